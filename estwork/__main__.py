@@ -1,0 +1,7 @@
+"""``python -m estwork``."""
+
+import sys
+
+from estwork.cli import main
+
+sys.exit(main())

@@ -1,0 +1,91 @@
+"""The ``estwork`` console script: one subcommand per module in this package."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import warnings
+from collections.abc import Sequence
+from types import ModuleType
+
+from estwork import __version__
+from estwork.errors import DataWarning, EstworkError
+
+__all__ = ["main"]
+
+COMMANDS: dict[str, str] = {
+    "info": "streams, types, counts, rates, time span and delays of a log",
+}
+
+
+def _module(name: str) -> ModuleType:
+    return importlib.import_module(f"estwork.cli.{name}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every subcommand."""
+    parser = argparse.ArgumentParser(
+        prog="estwork",
+        description="State-estimation workbench for multirotors.",
+    )
+    parser.add_argument("--version", action="version", version=f"estwork {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for name, help_text in COMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
+        _module(name).add_arguments(p)
+    return parser
+
+
+def _show_warning(
+    message: Warning | str,
+    category: type[Warning],
+    filename: str,
+    lineno: int,
+    file: object = None,
+    line: str | None = None,
+) -> None:
+    del filename, lineno, file, line
+    if issubclass(category, DataWarning):
+        print(f"estwork: warning: {message}", file=sys.stderr)
+    else:
+        print(f"estwork: {category.__name__}: {message}", file=sys.stderr)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI in-process.
+
+    Args:
+        argv: Arguments without the program name (``sys.argv[1:]`` when None).
+
+    Returns:
+        Exit code: 0 on success, 1 on an estwork error, 2 on a usage error.
+    """
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    previous = warnings.showwarning
+    warnings.showwarning = _show_warning  # type: ignore[assignment]
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("always", DataWarning)
+            warnings.showwarning = _show_warning  # type: ignore[assignment]
+            return int(_module(args.command).run(args))
+    except EstworkError as err:
+        print(f"estwork: error: {err}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("estwork: interrupted", file=sys.stderr)
+        return 130
+    finally:
+        warnings.showwarning = previous
+
+
+def progress_enabled(args: argparse.Namespace) -> bool:
+    """Progress bars only on a terminal and never under ``--quiet``."""
+    return not getattr(args, "quiet", False) and sys.stderr.isatty()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,209 @@
+"""TOML files into frozen dataclasses.
+
+A configuration class is a ``@dataclass(frozen=True)`` whose fields are floats,
+ints, strings, bools, tuples of those, enums or nested configuration classes.
+:func:`from_mapping` builds one from a parsed TOML table and rejects unknown,
+missing and mistyped keys with a :class:`~estwork.errors.ConfigError` that names
+the dotted key path and the file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import sys
+import types
+import typing
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, TypeVar
+
+from estwork.errors import ConfigError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python 3.10 only
+    import tomli as tomllib
+
+__all__ = ["from_mapping", "load_config", "read_toml", "to_mapping"]
+
+T = TypeVar("T")
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """Parse a TOML file.
+
+    Args:
+        path: File to read.
+
+    Returns:
+        The parsed document.
+
+    Raises:
+        ConfigError: The file is missing or is not valid TOML.
+    """
+    path = Path(path)
+    try:
+        with path.open("rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        msg = f"Config file {str(path)!r} does not exist; check the path."
+        raise ConfigError(msg) from None
+    except tomllib.TOMLDecodeError as err:
+        msg = f"Config file {str(path)!r} is not valid TOML: {err}"
+        raise ConfigError(msg) from None
+
+
+def load_config(path: str | Path, cls: type[T]) -> T:
+    """Read a TOML file into the configuration dataclass ``cls``.
+
+    Args:
+        path: TOML file.
+        cls: Frozen dataclass type to build.
+
+    Returns:
+        The configuration.
+
+    Raises:
+        ConfigError: Unknown, missing or mistyped key (the message names its path).
+    """
+    return from_mapping(cls, read_toml(path), source=str(path))
+
+
+def _where(source: str | None) -> str:
+    return f" in {source!r}" if source else ""
+
+
+def _convert(tp: Any, value: Any, key: str, source: str | None) -> Any:
+    origin = typing.get_origin(tp)
+    if tp is Any:
+        return value
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(tp)
+        if value is None and type(None) in args:
+            return None
+        errors: list[str] = []
+        for arg in args:
+            if arg is type(None):
+                continue
+            try:
+                return _convert(arg, value, key, source)
+            except ConfigError as err:
+                errors.append(str(err))
+        raise ConfigError(errors[0] if errors else f"Bad value for {key!r}{_where(source)}")
+    if dataclasses.is_dataclass(tp) and isinstance(tp, type):
+        if not isinstance(value, Mapping):
+            msg = f"Key {key!r}{_where(source)} must be a table, got {value!r}."
+            raise ConfigError(msg)
+        return from_mapping(tp, value, source=source, prefix=key)
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(value, list | tuple):
+            msg = f"Key {key!r}{_where(source)} must be an array, got {value!r}."
+            raise ConfigError(msg)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(args[0], v, f"{key}[{i}]", source) for i, v in enumerate(value))
+        if len(args) != len(value):
+            msg = f"Key {key!r}{_where(source)} must have {len(args)} elements, got {len(value)}."
+            raise ConfigError(msg)
+        return tuple(
+            _convert(a, v, f"{key}[{i}]", source) for i, (a, v) in enumerate(zip(args, value, strict=False))
+        )
+    if isinstance(tp, type) and issubclass(tp, enum.Enum):
+        try:
+            return tp(value)
+        except ValueError:
+            names = sorted(str(m.value) for m in tp)
+            msg = f"Key {key!r}{_where(source)} is {value!r}; choose one of {names}."
+            raise ConfigError(msg) from None
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            msg = f"Key {key!r}{_where(source)} must be a number, got {value!r}."
+            raise ConfigError(msg)
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            msg = f"Key {key!r}{_where(source)} must be an integer, got {value!r}."
+            raise ConfigError(msg)
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            msg = f"Key {key!r}{_where(source)} must be true or false, got {value!r}."
+            raise ConfigError(msg)
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            msg = f"Key {key!r}{_where(source)} must be a string, got {value!r}."
+            raise ConfigError(msg)
+        return value
+    msg = f"Unsupported config field type {tp!r} for {key!r}"
+    raise TypeError(msg)
+
+
+def from_mapping(cls: type[T], data: Mapping[str, Any], *, source: str | None = None, prefix: str = "") -> T:
+    """Build the frozen dataclass ``cls`` from a mapping, checking every key.
+
+    Fields with defaults may be omitted; fields without must be present.
+
+    Args:
+        cls: Dataclass type.
+        data: Parsed TOML table.
+        source: File name for messages.
+        prefix: Dotted path of ``data`` inside the file, for messages.
+
+    Returns:
+        The instance.
+
+    Raises:
+        ConfigError: Unknown, missing or mistyped key.
+    """
+    if not (dataclasses.is_dataclass(cls) and isinstance(cls, type)):
+        msg = f"{cls!r} is not a dataclass type"
+        raise TypeError(msg)
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    dotted = (lambda k: f"{prefix}.{k}") if prefix else (lambda k: k)
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        msg = f"Unknown key {dotted(unknown[0])!r}{_where(source)}; valid keys here are {sorted(fields)}."
+        raise ConfigError(msg)
+    kwargs: dict[str, Any] = {}
+    for name, field in fields.items():
+        if name not in data:
+            if field.default is dataclasses.MISSING and field.default_factory is dataclasses.MISSING:
+                msg = f"Missing key {dotted(name)!r}{_where(source)}; it has no default."
+                raise ConfigError(msg)
+            continue
+        kwargs[name] = _convert(hints[name], data[name], dotted(name), source)
+    try:
+        return cls(**kwargs)
+    except (ValueError, TypeError) as err:
+        where = f" under {prefix!r}" if prefix else ""
+        msg = f"Invalid configuration{where}{_where(source)}: {err}"
+        raise ConfigError(msg) from None
+
+
+def to_mapping(obj: Any) -> dict[str, Any]:
+    """Turn a configuration dataclass back into TOML-ready nested dicts.
+
+    Args:
+        obj: Dataclass instance.
+
+    Returns:
+        Nested dict with tuples as lists and enums as their values.
+    """
+
+    def plain(value: Any) -> Any:
+        if dataclasses.is_dataclass(value) and not isinstance(value, type):
+            return {f.name: plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+        if isinstance(value, enum.Enum):
+            return value.value
+        if isinstance(value, tuple | list):
+            return [plain(v) for v in value]
+        return value
+
+    result = plain(obj)
+    if not isinstance(result, dict):
+        msg = f"{obj!r} is not a dataclass instance"
+        raise TypeError(msg)
+    return result

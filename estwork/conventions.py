@@ -1,0 +1,186 @@
+"""Frames, constants and quaternion helpers: the only home of rotation conventions.
+
+Quaternions are Hamilton, unit norm, stored **x, y, z, w** (ROS field order and
+SciPy's default).  ``q_wb`` maps body vectors to world: ``v_w = R(q_wb) @ v_b``.
+Other orders appear only at boundaries and are converted here
+(:func:`xyzw_to_wxyz`, :func:`wxyz_to_xyzw`).  The world frame ``w`` is z-up with
+gravity ``G_W = [0, 0, -9.81]`` m/s², as in the EuRoC contest simulator.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from estwork.typing import FloatArray
+
+__all__ = [
+    "GRAVITY_MPS2",
+    "G_W",
+    "QUAT_COLUMNS",
+    "canonical_quat",
+    "gravity_w",
+    "quat_exp",
+    "quat_log",
+    "quat_multiply",
+    "quat_norm_error",
+    "quat_to_rotmat",
+    "rotate",
+    "rotmat_to_quat",
+    "wxyz_to_xyzw",
+    "xyzw_to_wxyz",
+]
+
+GRAVITY_MPS2: float = 9.81
+"""Magnitude of gravity used by default [m/s²] (contest simulator value)."""
+
+G_W: FloatArray = np.array([0.0, 0.0, -GRAVITY_MPS2])
+"""Gravity in the z-up world frame [m/s²], shape (3,)."""
+
+QUAT_COLUMNS: tuple[str, str, str, str] = ("qx", "qy", "qz", "qw")
+"""DataFrame column names of a quaternion, in storage order."""
+
+
+def gravity_w(magnitude_mps2: float = GRAVITY_MPS2) -> FloatArray:
+    """Gravity vector in the z-up world frame.
+
+    Args:
+        magnitude_mps2: |g| [m/s²].
+
+    Returns:
+        ``[0, 0, -magnitude_mps2]``, shape (3,).
+    """
+    return np.array([0.0, 0.0, -float(magnitude_mps2)])
+
+
+def xyzw_to_wxyz(q_xyzw: FloatArray) -> FloatArray:
+    """Reorder quaternions from x,y,z,w to w,x,y,z (evo, GTSAM, EuRoC CSV).
+
+    Args:
+        q_xyzw: Quaternions, shape (4,) or (N, 4).
+
+    Returns:
+        The same quaternions as w,x,y,z, same shape.
+    """
+    q = np.asarray(q_xyzw, dtype=np.float64)
+    return q[..., [3, 0, 1, 2]]
+
+
+def wxyz_to_xyzw(q_wxyz: FloatArray) -> FloatArray:
+    """Reorder quaternions from w,x,y,z to x,y,z,w.
+
+    Args:
+        q_wxyz: Quaternions, shape (4,) or (N, 4).
+
+    Returns:
+        The same quaternions as x,y,z,w, same shape.
+    """
+    q = np.asarray(q_wxyz, dtype=np.float64)
+    return q[..., [1, 2, 3, 0]]
+
+
+def quat_norm_error(q_xyzw: FloatArray) -> FloatArray:
+    """Deviation of each quaternion's norm from one, ``| |q| - 1 |``.
+
+    Args:
+        q_xyzw: Quaternions, shape (N, 4).
+
+    Returns:
+        Absolute norm error, shape (N,).
+    """
+    return np.abs(np.linalg.norm(np.asarray(q_xyzw, dtype=np.float64), axis=-1) - 1.0)
+
+
+def canonical_quat(q_xyzw: FloatArray) -> FloatArray:
+    """Normalise quaternions and flip their sign so that ``qw >= 0``.
+
+    Args:
+        q_xyzw: Quaternions, shape (4,) or (N, 4), any non-zero norm.
+
+    Returns:
+        Unit quaternions with non-negative w, same shape.
+    """
+    q = np.asarray(q_xyzw, dtype=np.float64)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    sign = np.where(q[..., 3:4] < 0.0, -1.0, 1.0)
+    return q * sign
+
+
+def quat_to_rotmat(q_xyzw: FloatArray) -> FloatArray:
+    """Rotation matrices of quaternions.
+
+    Args:
+        q_xyzw: Unit quaternions ``q_ab``, shape (4,) or (N, 4).
+
+    Returns:
+        ``R_ab`` with ``v_a = R_ab @ v_b``, shape (3, 3) or (N, 3, 3).
+    """
+    return np.asarray(Rotation.from_quat(q_xyzw).as_matrix(), dtype=np.float64)
+
+
+def rotmat_to_quat(R_ab: FloatArray) -> FloatArray:  # noqa: N803
+    """Quaternions of rotation matrices, canonicalised to ``qw >= 0``.
+
+    Args:
+        R_ab: Rotation matrices, shape (3, 3) or (N, 3, 3).
+
+    Returns:
+        ``q_ab`` as x,y,z,w, shape (4,) or (N, 4).
+    """
+    return canonical_quat(Rotation.from_matrix(R_ab).as_quat())
+
+
+def quat_multiply(q_ab: FloatArray, q_bc: FloatArray) -> FloatArray:
+    """Hamilton product ``q_ac = q_ab ⊗ q_bc``.
+
+    Args:
+        q_ab: Quaternions, shape (4,) or (N, 4).
+        q_bc: Quaternions, shape (4,) or (N, 4).
+
+    Returns:
+        ``q_ac``, canonicalised to ``qw >= 0``.
+    """
+    return canonical_quat((Rotation.from_quat(q_ab) * Rotation.from_quat(q_bc)).as_quat())
+
+
+def rotate(q_ab: FloatArray, v_b: FloatArray, *, inverse: bool = False) -> FloatArray:
+    """Express vectors of frame b in frame a: ``v_a = R(q_ab) @ v_b``.
+
+    Args:
+        q_ab: Quaternions, shape (4,) or (N, 4).
+        v_b: Vectors, shape (3,) or (N, 3).
+        inverse: Apply ``R(q_ab)ᵀ`` instead (vectors of a expressed in b).
+
+    Returns:
+        ``v_a`` (or ``v_b`` when ``inverse``), shape (3,) or (N, 3).
+    """
+    # scipy's Cython kernels refuse read-only buffers (pandas copy-on-write views)
+    v = np.array(v_b, dtype=np.float64)
+    return np.asarray(
+        Rotation.from_quat(np.array(q_ab, dtype=np.float64)).apply(v, inverse=inverse),
+        dtype=np.float64,
+    )
+
+
+def quat_exp(dtheta: FloatArray) -> FloatArray:
+    """Exponential map from a rotation vector to a quaternion, ``Exp(δθ)``.
+
+    Args:
+        dtheta: Rotation vectors [rad], shape (3,) or (N, 3).
+
+    Returns:
+        Unit quaternions x,y,z,w with ``qw >= 0``, shape (4,) or (N, 4).
+    """
+    return canonical_quat(Rotation.from_rotvec(dtheta).as_quat())
+
+
+def quat_log(q_xyzw: FloatArray) -> FloatArray:
+    """Logarithm map from a quaternion to its rotation vector, ``Log(q)``.
+
+    Args:
+        q_xyzw: Unit quaternions, shape (4,) or (N, 4).
+
+    Returns:
+        Rotation vectors [rad] with angle in [0, π], shape (3,) or (N, 3).
+    """
+    return np.asarray(Rotation.from_quat(q_xyzw).as_rotvec(), dtype=np.float64)

@@ -1,0 +1,56 @@
+"""The estwork error tree.
+
+Every error a user can cause derives from :class:`EstworkError`; the CLI turns
+it into one ``estwork: error: ...`` line and exit code 1.  ``ValueError`` and
+``TypeError`` stay reserved for programmer misuse of the library API.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "ConfigError",
+    "CovarianceError",
+    "DataError",
+    "DataWarning",
+    "EstworkError",
+    "FilterError",
+    "NotInitializedError",
+    "OosmError",
+    "SchemaError",
+]
+
+
+class EstworkError(Exception):
+    """Base of every error estwork raises on bad input."""
+
+
+class DataError(EstworkError):
+    """A log cannot be read or fails validation (missing topic, bad stamps, bad values)."""
+
+
+class SchemaError(DataError):
+    """A DataFrame column is missing or has the wrong type."""
+
+
+class ConfigError(EstworkError):
+    """A configuration file has an unknown, missing or mistyped key."""
+
+
+class FilterError(EstworkError):
+    """A filter cannot run."""
+
+
+class NotInitializedError(FilterError):
+    """A filter was used before ``initialize``."""
+
+
+class CovarianceError(FilterError):
+    """A covariance became non-finite or lost positive definiteness."""
+
+
+class OosmError(EstworkError):
+    """A delayed measurement is older than the history horizon."""
+
+
+class DataWarning(UserWarning):
+    """The data was usable but something was dropped or repaired; the message says what."""

@@ -1,0 +1,681 @@
+"""ROS 1 and ROS 2 bags (sqlite3, mcap, bare .mcap) to and from the canonical streams.
+
+Reading goes through rosbags' ``AnyReader`` (no ROS installation) for the index
+and type information, :mod:`estwork.io.bag_raw` for the payload bytes and
+:mod:`estwork.io.rosmsg` for decoding; per-message ``deserialize`` is the fallback.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import struct
+import tempfile
+import warnings
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from estwork.conventions import QUAT_COLUMNS, rotate
+from estwork.errors import DataError, DataWarning
+from estwork.io.bag_raw import RawBatch, ros1_batches, ros2_batches
+from estwork.io.ros1 import Ros1Bag
+from estwork.io.rosmsg import (
+    LAYOUTS,
+    Decoded,
+    MsgLayout,
+    decode_bulk,
+    encode_bulk,
+    floats_from_message,
+)
+from estwork.io.schema import POSE_VAR_COLUMNS, frame_from_block, make_frame
+
+__all__ = [
+    "IMU_TYPE",
+    "POSE_TYPES",
+    "TopicData",
+    "is_truth_topic",
+    "open_bag",
+    "read_topics",
+    "to_imu_frame",
+    "to_pose_frame",
+    "to_truth_frame",
+    "write_bag",
+]
+
+IMU_TYPE = "sensor_msgs/msg/Imu"
+POSE_TYPES: tuple[str, ...] = (
+    "geometry_msgs/msg/PoseStamped",
+    "geometry_msgs/msg/PoseWithCovarianceStamped",
+    "geometry_msgs/msg/TransformStamped",
+    "nav_msgs/msg/Odometry",
+    "geometry_msgs/msg/PointStamped",
+)
+BIAS_TYPE = "geometry_msgs/msg/Vector3Stamped"
+_COV_DIAG = (0, 7, 14, 21, 28, 35)
+_POSE7 = tuple(range(7))
+_DIAG = tuple(7 + k for k in _COV_DIAG)
+NEEDED_FIELDS: dict[str, tuple[int, ...]] = {
+    IMU_TYPE: (13, 14, 15, 25, 26, 27, 0, 1, 2, 3, 4),  # canonical column order, then cov[0]
+    "geometry_msgs/msg/PoseStamped": _POSE7,
+    "geometry_msgs/msg/TransformStamped": _POSE7,
+    "geometry_msgs/msg/PointStamped": (0, 1, 2),
+    "geometry_msgs/msg/Vector3Stamped": (0, 1, 2),
+    "geometry_msgs/msg/PoseWithCovarianceStamped": _POSE7 + _DIAG,
+    "nav_msgs/msg/Odometry": _POSE7 + _DIAG + tuple(range(43, 49)),
+}
+"""Floats each type's readers use (layout indices): only these are decoded."""
+
+
+def is_truth_topic(topic: str) -> bool:
+    """Whether a topic name marks ground truth (``truth`` or ``groundtruth`` in it)."""
+    name = topic.lower().replace("_", "").replace("-", "")
+    return "truth" in name
+
+
+@dataclass(frozen=True, slots=True)
+class TopicData:
+    """One decoded topic.
+
+    Attributes:
+        topic: Topic name.
+        msgtype: ROS 2 style type name.
+        decoded: Stamps, arrival times, floats and frame ids, sorted by arrival.
+    """
+
+    topic: str
+    msgtype: str
+    decoded: Decoded
+
+
+class BagSource:
+    """An open bag: its topics and a bulk reader of their payloads.
+
+    ROS 1 bags are indexed by :class:`~estwork.io.ros1.Ros1Bag`; ROS 2 bags and
+    MCAP files by rosbags' ``AnyReader``.  ``AnyReader`` (rosbags' own
+    ``deserialize``) also serves the per-message fallback.
+
+    Attributes:
+        path: The bag.
+        cdr: Whether payloads are CDR (ROS 2) rather than ROS 1 serialised.
+        topics: Message type of each topic.
+        counts: Message count of each topic.
+    """
+
+    def __init__(self, path: Path, *, ros1: bool) -> None:
+        self.path = path
+        self.where = str(path)
+        self.cdr = not ros1
+        self._ros1: Ros1Bag | None = None
+        self._reader: Any = None
+        if ros1:
+            self._ros1 = Ros1Bag(path)
+            counts = self._ros1.counts()
+            self.topics: dict[str, str] = {}
+            self.counts: dict[str, int] = {}
+            self._conn_ids: dict[str, list[int]] = {}
+            for cid, conn in self._ros1.connections.items():
+                self.topics[conn.topic] = conn.msgtype
+                self.counts[conn.topic] = self.counts.get(conn.topic, 0) + counts.get(cid, 0)
+                self._conn_ids.setdefault(conn.topic, []).append(cid)
+        else:
+            self._reader = _open_anyreader(path)
+            self.topics = {t: i.msgtype for t, i in self._reader.topics.items()}
+            self.counts = {t: i.msgcount for t, i in self._reader.topics.items()}
+
+    def close(self) -> None:
+        """Close the bag."""
+        if self._ros1 is not None:
+            self._ros1.close()
+        if self._reader is not None:
+            self._reader.close()
+
+    def batches(self, topics: Sequence[str]) -> Iterator[RawBatch]:
+        """Raw payloads of ``topics``, chunk by chunk."""
+        if self._ros1 is not None:
+            topic_of = {cid: t for t in topics for cid in self._conn_ids[t]}
+            yield from ros1_batches(self._ros1, topic_of)
+        else:
+            conns = [c for t in topics for c in self._reader.topics[t].connections]
+            yield from ros2_batches(self._reader, conns)
+
+    def deserialized(self, topic: str) -> Iterator[tuple[int, Any]]:
+        """``(log time, message object)`` of a topic through rosbags' ``deserialize``."""
+        reader = self._reader
+        if reader is None:
+            reader = self._reader = _open_anyreader(self.path)
+        for conn, log_ns, raw in reader.messages(connections=reader.topics[topic].connections):
+            yield log_ns, reader.deserialize(raw, conn.msgtype)
+
+
+def _open_anyreader(path: Path) -> Any:
+    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.rosbag1 import ReaderError as Reader1Error
+    from rosbags.rosbag2 import ReaderError as Reader2Error
+    from rosbags.typesys import Stores, get_typestore
+
+    reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
+    try:
+        reader.open()
+    except (
+        AnyReaderError,
+        Reader1Error,
+        Reader2Error,
+        OSError,
+        KeyError,
+        ValueError,
+        IndexError,
+        AssertionError,
+        struct.error,
+    ) as err:  # rosbags reports damage variously
+        detail = str(err) or type(err).__name__
+        msg = (
+            f"Cannot read bag {str(path)!r}: {detail}. The file may be truncated or damaged "
+            "(an interrupted recording); re-record it."
+        )
+        raise DataError(msg) from None
+    return reader
+
+
+@contextmanager
+def open_bag(path: Path, *, ros1: bool) -> Iterator[BagSource]:
+    """Open a bag for reading.
+
+    Args:
+        path: ROS 1 ``.bag`` (``ros1=True``), ROS 2 bag folder, or bare ``.mcap``/``.db3``.
+        ros1: Whether the content is a ROS 1 bag.
+
+    Yields:
+        The open :class:`BagSource`.
+
+    Raises:
+        DataError: The bag is damaged, truncated or not a bag.
+    """
+    source = BagSource(path, ros1=ros1)
+    try:
+        yield source
+    finally:
+        source.close()
+
+
+def _decode_fallback(source: BagSource, topic: str, layout: MsgLayout) -> Decoded:
+    """Per-message rosbags ``deserialize`` for payloads the bulk path cannot take."""
+    fields = NEEDED_FIELDS[layout.msgtype]
+    t_ns, t_recv, rows, frames, childs = [], [], [], {}, {}
+    try:
+        for log_ns, obj in source.deserialized(topic):
+            stamp, floats, frame, child = floats_from_message(obj, layout)
+            t_ns.append(stamp)
+            t_recv.append(log_ns)
+            rows.append(floats[list(fields)])
+            frames[frame] = None
+            if layout.child_frame:
+                childs[child] = None
+    except DataError:
+        raise
+    except Exception as err:  # rosbags raises plain exceptions on bad payloads
+        msg = f"{source.where}: cannot decode topic {topic!r}: {err}. The bag is damaged."
+        raise DataError(msg) from None
+    return Decoded(
+        layout,
+        fields,
+        np.asarray(t_ns, dtype=np.int64),
+        np.asarray(t_recv, dtype=np.int64),
+        np.asarray(rows, dtype=np.float64).reshape(-1, len(fields)),
+        tuple(frames),
+        tuple(childs),
+    )
+
+
+def read_topics(
+    source: BagSource,
+    topics: Sequence[str],
+    *,
+    tick: Callable[[int], None] | None = None,
+) -> dict[str, TopicData]:
+    """Decode whole topics of an open bag in one pass over its chunks.
+
+    Args:
+        source: Open bag.
+        topics: Topics to decode; each must have a supported type.
+        tick: Progress callback, called with message counts.
+
+    Returns:
+        Decoded data by topic, each sorted by arrival (log) time.
+
+    Raises:
+        DataError: A topic is missing or has an unsupported type, or the bag is damaged.
+    """
+    where = source.where
+    for topic in topics:
+        if topic not in source.topics:
+            msg = f"Topic {topic!r} not in {where}; it has {sorted(source.topics)}."
+            raise DataError(msg)
+        msgtype = source.topics[topic]
+        if msgtype not in LAYOUTS:
+            msg = (
+                f"Topic {topic!r} in {where} is {msgtype}, which estwork cannot read; supported "
+                f"types are {sorted(LAYOUTS)}."
+            )
+            raise DataError(msg)
+    acc = {t: _Accumulator(LAYOUTS[source.topics[t]], source.counts.get(t, 0)) for t in topics}
+    fallback: set[str] = set()
+    for batch in source.batches(topics):
+        if tick is not None:
+            tick(len(batch.starts))
+        if batch.topic in fallback:
+            continue
+        layout = LAYOUTS[source.topics[batch.topic]]
+        try:
+            acc[batch.topic].add(
+                decode_bulk(
+                    layout,
+                    batch.raw,
+                    batch.starts,
+                    batch.lengths,
+                    batch.t_recv_ns,
+                    cdr=source.cdr,
+                    where=f"{where} topic {batch.topic!r}",
+                    fields=NEEDED_FIELDS[layout.msgtype],
+                )
+            )
+        except DataError:
+            fallback.add(batch.topic)
+    result = {}
+    for topic in topics:
+        layout = LAYOUTS[source.topics[topic]]
+        dec = _decode_fallback(source, topic, layout) if topic in fallback else acc.pop(topic).result()
+        if len(dec.t_recv_ns) > 1 and (np.diff(dec.t_recv_ns) < 0).any():
+            dec = dec.take(np.argsort(dec.t_recv_ns, kind="stable"))
+        result[topic] = TopicData(topic, source.topics[topic], dec)
+    return result
+
+
+class _Accumulator:
+    """Decoded batches of one topic gathered into arrays sized from the bag's index."""
+
+    def __init__(self, layout: MsgLayout, expected: int) -> None:
+        self.layout = layout
+        self.fields = NEEDED_FIELDS[layout.msgtype]
+        self.t_ns = np.empty(expected, dtype=np.int64)
+        self.t_recv_ns = np.empty(expected, dtype=np.int64)
+        self.floats = np.empty((expected, len(self.fields)), dtype=np.float64)
+        self.n = 0
+        self.frame_ids: dict[str, None] = {}
+        self.child_ids: dict[str, None] = {}
+
+    def add(self, dec: Decoded) -> None:
+        m = len(dec.t_ns)
+        if self.n + m > len(self.t_ns):
+            grow = max(self.n + m, 2 * len(self.t_ns))
+            self.t_ns = np.resize(self.t_ns, grow)
+            self.t_recv_ns = np.resize(self.t_recv_ns, grow)
+            self.floats = np.resize(self.floats, (grow, len(self.fields)))
+        self.t_ns[self.n : self.n + m] = dec.t_ns
+        self.t_recv_ns[self.n : self.n + m] = dec.t_recv_ns
+        self.floats[self.n : self.n + m] = dec.floats
+        self.n += m
+        self.frame_ids.update(dict.fromkeys(dec.frame_ids))
+        self.child_ids.update(dict.fromkeys(dec.child_frame_ids))
+
+    def result(self) -> Decoded:
+        n = self.n
+        return Decoded(
+            self.layout,
+            self.fields,
+            self.t_ns[:n],
+            self.t_recv_ns[:n],
+            self.floats[:n],
+            tuple(self.frame_ids),
+            tuple(self.child_ids),
+        )
+
+
+def _stamp_sorted(td: TopicData, where: str) -> Decoded:
+    """The topic sorted by stamp, warning when the arrival order differed."""
+    dec = td.decoded
+    if len(dec.t_ns) < 2 or not (np.diff(dec.t_ns) < 0).any():
+        return dec
+    back = np.flatnonzero(np.diff(dec.t_ns) < 0)
+    first = int(back[0]) + 1
+    warnings.warn(
+        f"{where} topic {td.topic!r}: {len(back)} message(s) arrive with a stamp older than "
+        f"the one before, first message {first} (t_ns {int(dec.t_ns[first])}); the stream "
+        "is sorted by stamp (t_recv_ns keeps the arrival order).",
+        DataWarning,
+        stacklevel=3,
+    )
+    return dec.take(np.argsort(dec.t_ns, kind="stable"))
+
+
+def to_imu_frame(td: TopicData, where: str) -> pd.DataFrame:
+    """``sensor_msgs/Imu`` data as the canonical IMU frame.
+
+    The orientation columns are kept when every message reports one
+    (``orientation_covariance[0] != -1`` and a non-zero quaternion, REP 145).
+    """
+    d = _stamp_sorted(td, where)
+    # the decoded columns are already wx wy wz ax ay az qx qy qz qw cov0: frame them in place
+    q = d.floats[:, 6:10]
+    has_q = (d.floats[:, 10] != -1.0) & np.any(q, axis=1)
+    keep = 10 if len(q) and has_q.all() else 6
+    if 0 < has_q.sum() < len(q):
+        warnings.warn(
+            f"{where} topic {td.topic!r}: only {int(has_q.sum())} of {len(q)} messages report an "
+            "orientation; the IMU orientation is dropped.",
+            DataWarning,
+            stacklevel=2,
+        )
+    names = ["wx", "wy", "wz", "ax", "ay", "az", *QUAT_COLUMNS][:keep]
+    return frame_from_block(d.t_ns, d.t_recv_ns, d.floats[:, :keep], names)
+
+
+def _prefix(msgtype: str) -> tuple[str, str]:
+    """Attribute prefixes of position and orientation in a pose-type message."""
+    return {
+        "geometry_msgs/msg/PoseStamped": ("pose.position.", "pose.orientation."),
+        "geometry_msgs/msg/PoseWithCovarianceStamped": (
+            "pose.pose.position.",
+            "pose.pose.orientation.",
+        ),
+        "nav_msgs/msg/Odometry": ("pose.pose.position.", "pose.pose.orientation."),
+        "geometry_msgs/msg/TransformStamped": ("transform.translation.", "transform.rotation."),
+        "geometry_msgs/msg/PointStamped": ("point.", ""),
+        "geometry_msgs/msg/Vector3Stamped": ("vector.", ""),
+    }[msgtype]
+
+
+def to_pose_frame(td: TopicData, where: str) -> pd.DataFrame:
+    """A pose-type topic as the canonical pose frame.
+
+    Quaternions that are all zero on every message (drivers that do not fill the
+    orientation) make the stream position-only, with a warning.  The diagonal of
+    a pose covariance becomes ``var_*`` columns unless it is zero throughout.
+    """
+    d = _stamp_sorted(td, where)
+    p_prefix, q_prefix = _prefix(td.msgtype)
+    cols: dict[str, np.ndarray] = {"t_recv_ns": d.t_recv_ns}
+    p = d.cols(p_prefix, "xyz")
+    for i, name in enumerate(("px", "py", "pz")):
+        cols[name] = p[:, i]
+    if q_prefix:
+        q = d.cols(q_prefix, "xyzw")
+        if len(q) and not np.any(q):
+            warnings.warn(
+                f"{where} topic {td.topic!r}: every orientation is (0, 0, 0, 0); the stream is "
+                "read as position only.",
+                DataWarning,
+                stacklevel=2,
+            )
+        else:
+            for i, name in enumerate(QUAT_COLUMNS):
+                cols[name] = q[:, i]
+    if td.msgtype in ("geometry_msgs/msg/PoseWithCovarianceStamped", "nav_msgs/msg/Odometry"):
+        diag = np.column_stack([d.col(f"pose.covariance[{k}]") for k in _COV_DIAG])
+        if np.any(diag):
+            for i, name in enumerate(POSE_VAR_COLUMNS):
+                cols[name] = diag[:, i]
+    return make_frame(d.t_ns, cols)
+
+
+def to_truth_frame(td: TopicData, where: str, biases: dict[str, TopicData] | None = None) -> pd.DataFrame:
+    """A pose or odometry topic as the canonical truth frame.
+
+    ``nav_msgs/Odometry`` twists are in the child (body) frame (REP 105) and are
+    rotated into the world; poses without a twist get their velocity by
+    differentiating position (``np.gradient`` over the stamps).  ``biases`` maps
+    ``accel``/``gyro``/``velocity`` to ``Vector3Stamped`` topics with the same
+    stamps; a world-frame ``velocity`` topic replaces the rotated twist.
+    """
+    if td.msgtype == "geometry_msgs/msg/PointStamped":
+        msg = f"{where} topic {td.topic!r} is a PointStamped; truth needs an orientation."
+        raise DataError(msg)
+    d = _stamp_sorted(td, where)
+    p_prefix, q_prefix = _prefix(td.msgtype)
+    p = d.cols(p_prefix, "xyz")
+    q = d.cols(q_prefix, "xyzw")
+    w_b = None
+    if td.msgtype == "nav_msgs/msg/Odometry":
+        v_w = rotate(q, d.cols("twist.twist.linear.", "xyz")) if len(q) else np.empty((0, 3))
+        w_b = d.cols("twist.twist.angular.", "xyz")
+    else:
+        v_w = _differentiate(d.t_ns, p)
+    cols: dict[str, np.ndarray] = {}
+    for i, axis in enumerate("xyz"):
+        cols[f"p{axis}"] = p[:, i]
+    for i, axis in enumerate("xyz"):
+        cols[f"v{axis}"] = v_w[:, i]
+    for i, name in enumerate(QUAT_COLUMNS):
+        cols[name] = q[:, i]
+    if w_b is not None:
+        for i, axis in enumerate("xyz"):
+            cols[f"w{axis}"] = w_b[:, i]
+    for key, prefix in (("velocity", "v"), ("accel", "ba"), ("gyro", "bg")):
+        if biases and key in biases:
+            b = _stamp_sorted(biases[key], where)
+            if not np.array_equal(b.t_ns, d.t_ns):
+                warnings.warn(
+                    f"{where}: bias topic {biases[key].topic!r} does not share the stamps of "
+                    f"{td.topic!r}; the biases are not read.",
+                    DataWarning,
+                    stacklevel=2,
+                )
+                continue
+            bv = b.cols("vector.", "xyz")
+            for i, axis in enumerate("xyz"):
+                cols[f"{prefix}{axis}"] = bv[:, i]
+    return make_frame(d.t_ns, cols)
+
+
+def _differentiate(t_ns: np.ndarray, p: np.ndarray) -> np.ndarray:
+    if len(t_ns) < 2:
+        return np.zeros_like(p)
+    t_s = (t_ns - t_ns[0]) * 1e-9
+    return np.asarray(np.gradient(p, t_s, axis=0), dtype=np.float64)
+
+
+# --------------------------------------------------------------------------- writing
+
+
+def _topic_name(name: str, default: str) -> str:
+    name = name or default
+    return name if name.startswith("/") else f"/{name}"
+
+
+def _ros_pose_type(pose: pd.DataFrame, original: str) -> str:
+    if "qw" not in pose.columns:
+        return "geometry_msgs/msg/PointStamped"
+    if any(c in pose.columns for c in POSE_VAR_COLUMNS):
+        return "geometry_msgs/msg/PoseWithCovarianceStamped"
+    if original in ("geometry_msgs/msg/TransformStamped",):
+        return original
+    return "geometry_msgs/msg/PoseStamped"
+
+
+def _pose_floats(pose: pd.DataFrame, msgtype: str) -> np.ndarray:
+    layout = LAYOUTS[msgtype]
+    f = np.zeros((len(pose), layout.n_floats))
+    f[:, 0:3] = pose[["px", "py", "pz"]].to_numpy()
+    if "qw" in pose.columns:
+        f[:, 3:7] = pose[list(QUAT_COLUMNS)].to_numpy()
+    if msgtype == "geometry_msgs/msg/PoseWithCovarianceStamped":
+        for k, name in zip(_COV_DIAG, POSE_VAR_COLUMNS, strict=False):
+            if name in pose.columns:
+                f[:, 7 + k] = pose[name].to_numpy()
+    return f
+
+
+def _imu_floats(imu: pd.DataFrame) -> np.ndarray:
+    f = np.zeros((len(imu), LAYOUTS[IMU_TYPE].n_floats))
+    if "qw" in imu.columns:
+        f[:, 0:4] = imu[list(QUAT_COLUMNS)].to_numpy()
+    else:
+        f[:, 4] = -1.0  # REP 145: orientation not reported
+    f[:, 13:16] = imu[["wx", "wy", "wz"]].to_numpy()
+    f[:, 25:28] = imu[["ax", "ay", "az"]].to_numpy()
+    return f
+
+
+def _truth_floats(truth: pd.DataFrame) -> np.ndarray:
+    f = np.zeros((len(truth), LAYOUTS["nav_msgs/msg/Odometry"].n_floats))
+    q = truth[list(QUAT_COLUMNS)].to_numpy()
+    f[:, 0:3] = truth[["px", "py", "pz"]].to_numpy()
+    f[:, 3:7] = q
+    if len(truth):
+        f[:, 43:46] = rotate(q, truth[["vx", "vy", "vz"]].to_numpy(), inverse=True)
+    if "wx" in truth.columns:
+        f[:, 46:49] = truth[["wx", "wy", "wz"]].to_numpy()
+    return f
+
+
+@dataclass(frozen=True, slots=True)
+class _Stream:
+    topic: str
+    msgtype: str
+    rows: np.ndarray  # (N, size) uint8
+    t_log_ns: np.ndarray
+
+
+def write_bag(log: Any, path: Path, *, storage: str, tick: Callable[[int], None] | None = None) -> None:
+    """Write a Log as a ROS bag, messages in arrival order.
+
+    Topics: the IMU as ``sensor_msgs/Imu``; the pose as ``PoseStamped``
+    (``PoseWithCovarianceStamped`` when it has variances, ``PointStamped`` when
+    position-only); truth as ``nav_msgs/Odometry`` (twist in the body frame,
+    REP 105) plus ``Vector3Stamped`` topics ``<truth>/velocity`` (world frame,
+    so that velocities read back bit for bit) and, when the truth has biases,
+    ``<truth>/bias_accel`` and ``<truth>/bias_gyro``.  Log time is
+    ``t_recv_ns`` (truth: ``t_ns``).
+
+    Args:
+        log: The :class:`~estwork.io.log.Log`.
+        path: Output ``.bag`` file (``ros1``), bag folder (``sqlite3``, ``mcap``) or a
+            ``.mcap`` file (``mcap``: a bare MCAP file).
+        storage: ``ros1``, ``sqlite3`` or ``mcap``.
+        tick: Progress callback, called with message counts.
+    """
+    from rosbags.typesys import Stores, get_typestore
+
+    cdr = storage != "ros1"
+    typestore = get_typestore(Stores.ROS2_HUMBLE if cdr else Stores.ROS1_NOETIC)
+    meta = log.meta
+    frames = meta.frame_ids
+    world = frames.get("world", "world")
+    streams: list[_Stream] = []
+    if len(log.imu):
+        rows = encode_bulk(
+            LAYOUTS[IMU_TYPE],
+            log.imu.index.to_numpy(),
+            _imu_floats(log.imu),
+            frame_id=frames.get("imu", "imu"),
+            cdr=cdr,
+        )
+        streams.append(
+            _Stream(_topic_name(meta.imu_topic, "/imu"), IMU_TYPE, rows, log.imu["t_recv_ns"].to_numpy())
+        )
+    if len(log.pose):
+        original = meta.msgtypes.get(meta.pose_topic, "")
+        msgtype = _ros_pose_type(log.pose, original)
+        rows = encode_bulk(
+            LAYOUTS[msgtype],
+            log.pose.index.to_numpy(),
+            _pose_floats(log.pose, msgtype),
+            frame_id=frames.get("pose", world),
+            child_frame_id=frames.get("pose_child", "sensor"),
+            cdr=cdr,
+        )
+        streams.append(
+            _Stream(
+                _topic_name(meta.pose_topic, "/pose"),
+                msgtype,
+                rows,
+                log.pose["t_recv_ns"].to_numpy(),
+            )
+        )
+    if log.truth is not None and len(log.truth):
+        topic = meta.truth_topic if meta.truth_topic.startswith("/") else "/ground_truth/odometry"
+        t_ns = log.truth.index.to_numpy()
+        rows = encode_bulk(
+            LAYOUTS["nav_msgs/msg/Odometry"],
+            t_ns,
+            _truth_floats(log.truth),
+            frame_id=frames.get("truth", world),
+            child_frame_id=frames.get("truth_child", "body"),
+            cdr=cdr,
+        )
+        streams.append(_Stream(topic, "nav_msgs/msg/Odometry", rows, t_ns))
+        rows = encode_bulk(
+            LAYOUTS[BIAS_TYPE],
+            t_ns,
+            log.truth[["vx", "vy", "vz"]].to_numpy(),
+            frame_id=frames.get("truth", world),
+            cdr=cdr,
+        )
+        streams.append(_Stream(f"{topic}/velocity", BIAS_TYPE, rows, t_ns))
+        for key, prefix in (("accel", "ba"), ("gyro", "bg")):
+            names = [f"{prefix}{a}" for a in "xyz"]
+            if all(n in log.truth.columns for n in names):
+                rows = encode_bulk(
+                    LAYOUTS[BIAS_TYPE],
+                    t_ns,
+                    log.truth[names].to_numpy(),
+                    frame_id=frames.get("truth_child", "body"),
+                    cdr=cdr,
+                )
+                streams.append(_Stream(f"{topic}/bias_{key}", BIAS_TYPE, rows, t_ns))
+    _write_streams(streams, path, storage=storage, typestore=typestore, tick=tick)
+
+
+def _write_streams(
+    streams: list[_Stream],
+    path: Path,
+    *,
+    storage: str,
+    typestore: Any,
+    tick: Callable[[int], None] | None,
+) -> None:
+    from rosbags.rosbag1 import Writer as Writer1
+    from rosbags.rosbag2 import StoragePlugin
+    from rosbags.rosbag2 import Writer as Writer2
+
+    bare_mcap = storage == "mcap" and path.suffix == ".mcap"
+    tmpdir = Path(tempfile.mkdtemp(prefix=".estwork-", dir=path.parent))
+    try:
+        target = tmpdir / (path.name if not bare_mcap else path.stem)
+        if storage == "ros1":
+            writer: Any = Writer1(target)
+        else:
+            plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+            writer = Writer2(target, version=9, storage_plugin=plugin)
+        times = np.concatenate([s.t_log_ns for s in streams]) if streams else np.empty(0, np.int64)
+        which = (
+            np.concatenate([np.full(len(s.t_log_ns), i) for i, s in enumerate(streams)])
+            if streams
+            else np.empty(0, np.int64)
+        )
+        row = np.concatenate([np.arange(len(s.t_log_ns)) for s in streams]) if streams else which
+        order = np.lexsort((which, times))  # arrival order, IMU before pose on ties
+        with writer:
+            conns = [writer.add_connection(s.topic, s.msgtype, typestore=typestore) for s in streams]
+            write = writer.write
+            done = 0
+            for k in order:
+                i = int(which[k])
+                write(conns[i], int(times[k]), streams[i].rows[row[k]].tobytes())
+                done += 1
+                if tick is not None and done % 10_000 == 0:
+                    tick(10_000)
+            if tick is not None:
+                tick(done % 10_000)
+        if bare_mcap:
+            produced = target / f"{target.name}.mcap"
+            os.replace(produced, path)
+        else:
+            os.replace(target, path)
+    finally:
+        shutil.rmtree(tmpdir, ignore_errors=True)

@@ -1,0 +1,80 @@
+"""The canonical in-memory log: :class:`Log` and its metadata."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import pandas as pd
+
+__all__ = ["Log", "LogMeta"]
+
+
+@dataclass(frozen=True, slots=True)
+class LogMeta:
+    """Where a log came from and what the loader knows about its frames.
+
+    Attributes:
+        source: Path of the input (file or folder), as given.
+        sha256: Hex digest of the input's content ("" when not computed).
+        format: Detected format (``ros1``, ``ros2-sqlite3``, ``ros2-mcap``, ``mcap``,
+            ``euroc``, ``tum``, ``csv``, ``parquet``, ``sim``).
+        imu_topic: Topic or EuRoC stream of the IMU ("" when absent).
+        pose_topic: Topic or EuRoC stream of the pose sensor ("" when absent).
+        truth_topic: Topic, stream or file of the ground truth ("" when absent).
+        msgtypes: Message type (or stream kind) of each stream, by topic.
+        frame_ids: Frame ids by stream (``imu``, ``pose``, ``pose_child``, ``truth``,
+            ``truth_child``, ``world``) where the source names them.
+        p_bs: Sensor origin in the body frame [m], shape (3,), or None when unknown.
+        q_bs: Sensor orientation in the body frame (x,y,z,w), or None when unknown.
+        pose_time_offset_s: Offset already added to every pose stamp at load [s].
+        extra: Anything else the loader could not map (plain JSON-able values).
+    """
+
+    source: str = ""
+    sha256: str = ""
+    format: str = ""
+    imu_topic: str = ""
+    pose_topic: str = ""
+    truth_topic: str = ""
+    msgtypes: dict[str, str] = field(default_factory=dict)
+    frame_ids: dict[str, str] = field(default_factory=dict)
+    p_bs: tuple[float, float, float] | None = None
+    q_bs: tuple[float, float, float, float] | None = None
+    pose_time_offset_s: float = 0.0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True, slots=True)
+class Log:
+    """IMU, pose and optional truth streams in the canonical schema (DESIGN §2).
+
+    Every frame is indexed by ``t_ns`` (int64 measurement stamp, strictly
+    increasing) and holds float64 columns, plus int64 ``t_recv_ns`` (arrival) in
+    ``imu`` and ``pose``.  A stream a source does not have is an empty frame with
+    the required columns.
+
+    Attributes:
+        imu: Columns ``t_recv_ns, wx, wy, wz`` [rad/s], ``ax, ay, az`` [m/s²],
+            optional ``qx, qy, qz, qw`` (R_wb reported by the IMU).
+        pose: Columns ``t_recv_ns, px, py, pz`` [m] of the sensor in world,
+            optional ``qx, qy, qz, qw`` (R_ws) and ``var_px … var_rz`` [m², rad²].
+        truth: Columns ``px … pz, vx … vz, qx … qw`` of the body, optional
+            ``wx wy wz``, ``bax bay baz``, ``bgx bgy bgz``; None when absent.
+        meta: Source and frame information.
+    """
+
+    imu: pd.DataFrame
+    pose: pd.DataFrame
+    truth: pd.DataFrame | None = None
+    meta: LogMeta = field(default_factory=LogMeta)
+
+    @property
+    def has_orientation(self) -> bool:
+        """Whether the IMU stream reports an orientation (pseudo-AHRS)."""
+        return "qw" in self.imu.columns
+
+    @property
+    def pose_has_orientation(self) -> bool:
+        """Whether the pose stream is a full 6-DoF pose (not position only)."""
+        return "qw" in self.pose.columns

@@ -1,0 +1,143 @@
+"""A small, exactly known flight for examples, tests and benchmarks.
+
+The body flies a horizontal circle (radius 1 m, 0.5 rad/s) with its nose along
+the path and a slow altitude wave; the IMU (body = IMU frame) measures specific
+force and rate with constant biases and white noise, and reports its attitude;
+a pose sensor mounted at ``p_bs``/``q_bs`` is sampled at ``pose_rate_hz`` and
+delivered ``pose_delay_s`` after capture.  Truth holds the body state and the
+biases.  This is kinematics, not the Firefly simulator.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from estwork.conventions import GRAVITY_MPS2, canonical_quat, quat_multiply, rotate
+from estwork.io.log import Log, LogMeta
+from estwork.io.schema import make_frame
+
+__all__ = ["SyntheticSpec", "synthetic_log"]
+
+
+@dataclass(frozen=True, slots=True)
+class SyntheticSpec:
+    """Parameters of :func:`synthetic_log` (SI units)."""
+
+    duration_s: float = 20.0
+    imu_rate_hz: float = 200.0
+    pose_rate_hz: float = 20.0
+    pose_delay_s: float = 0.1
+    radius_m: float = 1.0
+    omega_radps: float = 0.5
+    accel_bias_mps2: tuple[float, float, float] = (0.2, 0.1, -0.3)
+    gyro_bias_radps: tuple[float, float, float] = (-0.02, 0.008, -0.01)
+    accel_noise_std_mps2: float = 0.04
+    gyro_noise_std_radps: float = 0.0034
+    pose_noise_std_m: float = 0.01
+    pose_noise_std_rad: float = 0.017
+    p_bs_m: tuple[float, float, float] = (0.03, -0.07, 0.1)
+    q_bs: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
+    t0_ns: int = 1_700_000_000_000_000_000
+
+
+def _body(spec: SyntheticSpec, t_s: np.ndarray) -> dict[str, np.ndarray]:
+    r, w = spec.radius_m, spec.omega_radps
+    wz = 0.3
+    c, s = np.cos(w * t_s), np.sin(w * t_s)
+    p = np.column_stack([r * c, r * s, 1.0 + 0.2 * np.sin(wz * t_s)])
+    v = np.column_stack([-r * w * s, r * w * c, 0.2 * wz * np.cos(wz * t_s)])
+    a = np.column_stack([-r * w**2 * c, -r * w**2 * s, -0.2 * wz**2 * np.sin(wz * t_s)])
+    yaw = w * t_s + np.pi / 2
+    q = canonical_quat(
+        np.column_stack([np.zeros_like(yaw), np.zeros_like(yaw), np.sin(yaw / 2), np.cos(yaw / 2)])
+    )
+    omega = np.tile([0.0, 0.0, w], (len(t_s), 1))
+    return {"p": p, "v": v, "a": a, "q": q, "w": omega}
+
+
+def synthetic_log(spec: SyntheticSpec | None = None, *, seed: int = 0) -> Log:
+    """Generate the flight.
+
+    Args:
+        spec: Parameters (defaults when None).
+        seed: Seed of the noise generator; the same seed gives the same Log.
+
+    Returns:
+        A Log with ``imu`` (with orientation), ``pose`` (sensor frame, delayed) and
+        ``truth`` (body state, rates and biases).
+    """
+    spec = spec or SyntheticSpec()
+    rng = np.random.default_rng(seed)
+    n_imu = round(spec.duration_s * spec.imu_rate_hz)
+    n_pose = round(spec.duration_s * spec.pose_rate_hz)
+    t_imu = spec.t0_ns + np.round(np.arange(n_imu) * 1e9 / spec.imu_rate_hz).astype(np.int64)
+    t_pose = spec.t0_ns + np.round(np.arange(n_pose) * 1e9 / spec.pose_rate_hz).astype(np.int64)
+    body = _body(spec, (t_imu - spec.t0_ns) * 1e-9)
+    b_a, b_g = np.asarray(spec.accel_bias_mps2), np.asarray(spec.gyro_bias_radps)
+    # f_b = R_wbᵀ (a_w − g_w), g_w = [0, 0, −g]
+    f_b = rotate(body["q"], body["a"] + np.array([0.0, 0.0, GRAVITY_MPS2]), inverse=True)
+    f_meas = f_b + b_a + rng.normal(0.0, spec.accel_noise_std_mps2, f_b.shape)
+    w_meas = body["w"] + b_g + rng.normal(0.0, spec.gyro_noise_std_radps, body["w"].shape)
+    imu_cols: dict[str, np.ndarray] = {"t_recv_ns": t_imu}
+    for i, axis in enumerate("xyz"):
+        imu_cols[f"w{axis}"] = w_meas[:, i]
+    for i, axis in enumerate("xyz"):
+        imu_cols[f"a{axis}"] = f_meas[:, i]
+    for i, name in enumerate(("qx", "qy", "qz", "qw")):
+        imu_cols[name] = body["q"][:, i]
+    imu = make_frame(t_imu, imu_cols)
+
+    pb = _body(spec, (t_pose - spec.t0_ns) * 1e-9)
+    p_bs, q_bs = np.asarray(spec.p_bs_m), np.asarray(spec.q_bs)
+    p_ws = pb["p"] + rotate(pb["q"], np.tile(p_bs, (n_pose, 1)))  # p_ws = p_wb + R_wb p_bs
+    q_ws = quat_multiply(pb["q"], np.tile(q_bs, (n_pose, 1)))  # q_ws = q_wb ⊗ q_bs
+    p_meas = p_ws + rng.normal(0.0, spec.pose_noise_std_m, p_ws.shape)
+    dtheta = rng.normal(0.0, spec.pose_noise_std_rad, (n_pose, 3))
+    from estwork.conventions import quat_exp
+
+    q_meas = quat_multiply(q_ws, quat_exp(dtheta))
+    delay_ns = round(spec.pose_delay_s * 1e9)
+    pose_cols: dict[str, np.ndarray] = {"t_recv_ns": t_pose + delay_ns}
+    for i, axis in enumerate("xyz"):
+        pose_cols[f"p{axis}"] = p_meas[:, i]
+    for i, name in enumerate(("qx", "qy", "qz", "qw")):
+        pose_cols[name] = q_meas[:, i]
+    pose = make_frame(t_pose, pose_cols)
+
+    truth_cols: dict[str, np.ndarray] = {}
+    for key, prefix in (("p", "p"), ("v", "v")):
+        for i, axis in enumerate("xyz"):
+            truth_cols[f"{prefix}{axis}"] = body[key][:, i]
+    for i, name in enumerate(("qx", "qy", "qz", "qw")):
+        truth_cols[name] = body["q"][:, i]
+    for i, axis in enumerate("xyz"):
+        truth_cols[f"w{axis}"] = body["w"][:, i]
+    for i, axis in enumerate("xyz"):
+        truth_cols[f"ba{axis}"] = np.full(n_imu, b_a[i])
+    for i, axis in enumerate("xyz"):
+        truth_cols[f"bg{axis}"] = np.full(n_imu, b_g[i])
+    truth = make_frame(t_imu, truth_cols)
+    meta = LogMeta(
+        source="synthetic",
+        format="synthetic",
+        imu_topic="/imu",
+        pose_topic="/pose",
+        truth_topic="/ground_truth/odometry",
+        msgtypes={
+            "/imu": "sensor_msgs/msg/Imu",
+            "/pose": "geometry_msgs/msg/PoseStamped",
+            "/ground_truth/odometry": "nav_msgs/msg/Odometry",
+        },
+        frame_ids={
+            "imu": "imu",
+            "pose": "world",
+            "world": "world",
+            "truth": "world",
+            "truth_child": "body",
+        },
+        p_bs=(float(p_bs[0]), float(p_bs[1]), float(p_bs[2])),
+        q_bs=(float(q_bs[0]), float(q_bs[1]), float(q_bs[2]), float(q_bs[3])),
+    )
+    return Log(imu, pose, truth, meta)

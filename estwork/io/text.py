@@ -1,0 +1,227 @@
+"""Tolerant parsing of numeric text tables (EuRoC ASL CSV, TUM, canonical CSV).
+
+Spreadsheet software re-saves such files with stamps in scientific notation and
+junk rows at the end.  :func:`read_numeric_table` parses stamps exactly (no
+float64 round trip), drops rows that are not all numbers with a warning that
+gives their line numbers, and reports the stamp resolution that was lost.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from decimal import ROUND_HALF_EVEN, Decimal, InvalidOperation
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from estwork.errors import DataError, DataWarning
+
+__all__ = ["NumericTable", "format_line_numbers", "parse_stamps", "read_numeric_table"]
+
+_NONFINITE = {"nan", "+nan", "-nan", "inf", "+inf", "-inf", "infinity", "+infinity", "-infinity"}
+
+
+@dataclass(frozen=True, slots=True)
+class NumericTable:
+    """A parsed table.
+
+    Attributes:
+        header: Column names from a leading ``#`` line (or the first line when it is
+            not numeric), stripped; empty when the file has none.
+        t_ns: First column as integer nanoseconds, shape (N,).
+        values: Remaining columns, float64, shape (N, C - 1).
+        lines: 1-based file line of each row, shape (N,).
+        text: The kept rows as strings (for columns that need exact integers).
+    """
+
+    header: tuple[str, ...]
+    t_ns: np.ndarray
+    values: np.ndarray
+    lines: np.ndarray
+    text: pd.DataFrame
+
+
+def format_line_numbers(lines: np.ndarray, limit: int = 8) -> str:
+    """Compact list of line numbers, runs shown as ranges (``3-9, 12``)."""
+    lines = np.asarray(lines, dtype=np.int64)
+    runs: list[str] = []
+    start = prev = None
+    for v in lines.tolist():
+        if start is None:
+            start = prev = v
+        elif v == prev + 1:
+            prev = v
+        else:
+            runs.append(f"{start}" if start == prev else f"{start}-{prev}")
+            start = prev = v
+    if start is not None:
+        runs.append(f"{start}" if start == prev else f"{start}-{prev}")
+    shown = ", ".join(runs[:limit])
+    return shown + (f" and {len(runs) - limit} more runs" if len(runs) > limit else "")
+
+
+def parse_stamps(text: pd.Series, scale_ns: int) -> tuple[np.ndarray, np.ndarray, int]:
+    """Parse stamp strings exactly into integer nanoseconds.
+
+    Args:
+        text: Stamp strings (integers, decimals or scientific notation).
+        scale_ns: Nanoseconds per unit of the text (1 for ns, 10**9 for seconds).
+
+    Returns:
+        ``(t_ns, ok, resolution_ns)``: stamps (0 where unparseable), a mask of
+        parseable rows, and the coarsest resolution implied by the digits written.
+    """
+    s = text.astype(str).str.strip()
+    n = len(s)
+    t_ns = np.zeros(n, dtype=np.int64)
+    ok = np.zeros(n, dtype=bool)
+    digits = s.str.fullmatch(r"\d{1,18}").to_numpy(dtype=bool)
+    if scale_ns == 1 and digits.any():
+        t_ns[digits] = s[digits].astype(np.int64).to_numpy()
+        ok[digits] = True
+    if scale_ns == 1_000_000_000:
+        plain = s.str.fullmatch(r"\d{1,10}(\.\d*)?").to_numpy(dtype=bool) & ~ok
+        if plain.any():
+            parts = s[plain].str.split(".", n=1, expand=True)
+            whole = parts[0].astype(np.int64).to_numpy()
+            frac_text = parts[1].fillna("") if parts.shape[1] > 1 else pd.Series("", index=parts.index)
+            frac = frac_text.str[:9].str.ljust(9, "0").astype(np.int64).to_numpy()
+            carry = (frac_text.str[9:10] >= "5").to_numpy(dtype=bool)
+            t_ns[plain] = whole * 1_000_000_000 + frac + carry
+            ok[plain] = True
+            resolution = 10 ** max(0, 9 - int(frac_text.str.len().min()))
+        else:
+            resolution = 1
+    else:
+        resolution = 1
+    for i in np.flatnonzero(~ok):
+        raw = s.iat[int(i)]
+        try:
+            d = Decimal(raw)
+        except InvalidOperation:
+            continue
+        if not d.is_finite():
+            continue
+        exact = d * scale_ns
+        value = int(exact.to_integral_value(rounding=ROUND_HALF_EVEN))
+        if not (0 <= value < 2**63):
+            continue
+        exponent = d.as_tuple().exponent
+        if isinstance(exponent, int):
+            resolution = max(resolution, int(Decimal(10) ** exponent * scale_ns) or 1)
+        t_ns[i] = value
+        ok[i] = True
+    return t_ns, ok, resolution
+
+
+def _is_number(col: pd.Series) -> tuple[np.ndarray, np.ndarray]:
+    text = col.astype(str).str.strip()
+    num = pd.to_numeric(text, errors="coerce").to_numpy(dtype=np.float64)
+    nonfinite_token = text.str.lower().isin(_NONFINITE).to_numpy(dtype=bool)
+    return num, ~np.isnan(num) | nonfinite_token
+
+
+def read_numeric_table(path: Path, *, sep: str, n_min: int, scale_ns: int, where: str) -> NumericTable:
+    """Read a numeric table whose first column is a stamp.
+
+    Rows that do not hold ``n_min`` or more numbers (blank, text, partial) are
+    dropped with one :class:`DataWarning` listing their lines; a stamp column
+    written with fewer digits than nanoseconds (scientific notation) gives a
+    warning with the resolution kept.  Literal ``nan``/``inf`` values are kept
+    for validation to reject.
+
+    Args:
+        path: File.
+        sep: ``","`` or ``"whitespace"``.
+        n_min: Columns a data row must have, stamp included.
+        scale_ns: Nanoseconds per stamp unit.
+        where: Name for messages.
+
+    Returns:
+        The table.
+
+    Raises:
+        DataError: No data row at all.
+    """
+    try:
+        if sep == "whitespace":
+            frame = pd.read_csv(
+                path,
+                sep=r"\s+",
+                header=None,
+                dtype=str,
+                keep_default_na=False,
+                skip_blank_lines=False,
+                engine="c",
+                names=range(64),
+            )
+        else:
+            frame = pd.read_csv(
+                path,
+                sep=sep,
+                header=None,
+                dtype=str,
+                keep_default_na=False,
+                skip_blank_lines=False,
+                names=range(64),
+                engine="c",
+            )
+    except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as err:
+        msg = f"{where}: cannot parse as a {'CSV' if sep == ',' else 'text'} table: {err}"
+        raise DataError(msg) from None
+    frame = frame.fillna("")
+    header: tuple[str, ...] = ()
+    first = frame.iloc[0].astype(str).str.strip() if len(frame) else pd.Series([], dtype=str)
+    starts_hash = len(first) > 0 and first.iat[0].startswith("#")
+    lines = np.arange(1, len(frame) + 1)
+    if starts_hash or (len(first) and not _is_number(first.iloc[:1])[1][0]):
+        names = [v for v in first.tolist() if v]
+        if names:
+            names[0] = names[0].lstrip("#").strip()
+        if sep == "whitespace" and starts_hash and names and names[0] == "":
+            names = names[1:]
+        header = tuple(names)
+        frame = frame.iloc[1:]
+        lines = lines[1:]
+    # further comment lines
+    comment = (
+        frame.iloc[:, 0].astype(str).str.strip().str.startswith("#").to_numpy(dtype=bool)
+        if len(frame)
+        else np.zeros(0, bool)
+    )
+    frame = frame.iloc[~comment]
+    lines = lines[~comment]
+    frame = frame.loc[:, (frame != "").any(axis=0).to_numpy()]
+    ncols = frame.shape[1]
+    if ncols < n_min:
+        msg = f"{where}: has {ncols} column(s), expected at least {n_min}; is it the right file?"
+        raise DataError(msg)
+    t_ns, ok, resolution = parse_stamps(frame.iloc[:, 0], scale_ns)
+    values = np.empty((len(frame), ncols - 1), dtype=np.float64)
+    present = np.ones((len(frame), ncols - 1), dtype=bool)
+    for j in range(1, ncols):
+        values[:, j - 1], present[:, j - 1] = _is_number(frame.iloc[:, j])
+    good = ok & present.all(axis=1)
+    bad = ~good
+    if bad.all():
+        msg = f"{where}: no data rows (each needs a stamp and {n_min - 1} numbers)."
+        raise DataError(msg)
+    if bad.any():
+        warnings.warn(
+            f"{where}: dropped {int(bad.sum())} row(s) that are not {n_min} numbers, at lines "
+            f"{format_line_numbers(lines[bad])}.",
+            DataWarning,
+            stacklevel=2,
+        )
+    if resolution > 1 and scale_ns == 1:
+        sample = frame.iloc[np.flatnonzero(good)[0], 0].strip()
+        warnings.warn(
+            f"{where}: stamps are written with limited digits (e.g. {sample!r}); their "
+            f"resolution is {resolution} ns instead of 1 ns.",
+            DataWarning,
+            stacklevel=2,
+        )
+    values = values[good]
+    return NumericTable(header, t_ns[good], values, lines[good], frame.iloc[good])

@@ -1,0 +1,84 @@
+"""TUM trajectory text: ``t px py pz qx qy qz qw`` (seconds; optional ``vx vy vz``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from estwork.errors import DataError
+from estwork.io.schema import make_frame
+from estwork.io.text import read_numeric_table
+
+__all__ = ["format_seconds", "read_tum", "write_tum"]
+
+
+def read_tum(path: Path, *, where: str) -> pd.DataFrame:
+    """Read a TUM trajectory as a truth frame (not yet validated).
+
+    Eight columns give position and orientation, and velocity is then
+    differentiated from position; eleven columns (Blackbird style) carry the
+    world-frame velocity too.
+
+    Args:
+        path: Text file, whitespace separated, ``#`` comments.
+        where: Name for messages.
+
+    Returns:
+        Truth frame indexed by ``t_ns``.
+    """
+    table = read_numeric_table(path, sep="whitespace", n_min=8, scale_ns=1_000_000_000, where=where)
+    v = table.values
+    if v.shape[1] not in (7, 10):
+        msg = (
+            f"{where}: TUM rows need 8 columns (t px py pz qx qy qz qw) or 11 (with vx vy vz), "
+            f"got {v.shape[1] + 1}."
+        )
+        raise DataError(msg)
+    t_ns = table.t_ns
+    if v.shape[1] == 10:
+        vel = v[:, 7:10]
+    else:
+        from estwork.io.bag import _differentiate
+
+        vel = _differentiate(t_ns, v[:, 0:3])
+    cols = {
+        "px": v[:, 0],
+        "py": v[:, 1],
+        "pz": v[:, 2],
+        "vx": vel[:, 0],
+        "vy": vel[:, 1],
+        "vz": vel[:, 2],
+        "qx": v[:, 3],
+        "qy": v[:, 4],
+        "qz": v[:, 5],
+        "qw": v[:, 6],
+    }
+    return make_frame(t_ns, cols)
+
+
+def format_seconds(t_ns: np.ndarray) -> list[str]:
+    """Integer nanoseconds as exact decimal seconds (``1403636580.838560000``)."""
+    t = np.asarray(t_ns, dtype=np.int64)
+    return [
+        f"{s}.{ns:09d}"
+        for s, ns in zip((t // 1_000_000_000).tolist(), (t % 1_000_000_000).tolist(), strict=False)
+    ]
+
+
+def write_tum(path: Path, t_ns: np.ndarray, p_w: np.ndarray, q_xyzw: np.ndarray) -> None:
+    """Write a TUM trajectory with exact stamps and round-trip float precision.
+
+    Args:
+        path: Output file.
+        t_ns: Stamps [ns], shape (N,).
+        p_w: Positions [m], shape (N, 3).
+        q_xyzw: Orientations, shape (N, 4).
+    """
+    stamps = format_seconds(t_ns)
+    body = np.column_stack([p_w, q_xyzw])
+    with path.open("w") as fh:
+        fh.write("# t px py pz qx qy qz qw\n")
+        for s, row in zip(stamps, body.tolist(), strict=False):
+            fh.write(s + " " + " ".join(repr(float(x)) for x in row) + "\n")

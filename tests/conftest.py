@@ -1,0 +1,43 @@
+"""Shared fixtures: synthetic logs written into tmp_path, and the real data when present."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import pytest
+
+from estwork.io import Log
+from estwork.io.synthetic import SyntheticSpec, synthetic_log
+
+SHARED_REAL = Path(__file__).resolve().parents[2] / "shared" / "real"
+
+
+@pytest.fixture(autouse=True)
+def _private_cache(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every test gets its own load cache."""
+    monkeypatch.setenv("ESTWORK_CACHE_DIR", str(tmp_path_factory.mktemp("cache")))
+
+
+@pytest.fixture
+def real() -> Path:
+    """``../shared/real``; tests using it skip cleanly when it is absent."""
+    if not SHARED_REAL.is_dir():
+        pytest.skip("../shared/real is not available")
+    return SHARED_REAL
+
+
+@pytest.fixture(scope="session")
+def flight() -> Log:
+    """A 10 s synthetic flight: IMU with orientation, delayed pose, truth with biases."""
+    return synthetic_log(SyntheticSpec(duration_s=10.0), seed=1)
+
+
+def sha256_tree(path: Path) -> str:
+    """Hash of a file or of every file under a folder (to prove inputs are unmodified)."""
+    h = hashlib.sha256()
+    files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
+    for f in files:
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()

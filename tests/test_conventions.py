@@ -1,0 +1,114 @@
+"""Quaternion and frame helpers, checked as properties against independent math."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from estwork.conventions import (
+    G_W,
+    canonical_quat,
+    quat_exp,
+    quat_log,
+    quat_multiply,
+    quat_to_rotmat,
+    rotate,
+    rotmat_to_quat,
+    wxyz_to_xyzw,
+    xyzw_to_wxyz,
+)
+
+finite = st.floats(-1.0, 1.0, allow_nan=False)
+quats = arrays(np.float64, 4, elements=finite).filter(lambda q: np.linalg.norm(q) > 1e-3)
+vectors = arrays(np.float64, 3, elements=st.floats(-10, 10, allow_nan=False))
+small_rotvecs = arrays(np.float64, 3, elements=st.floats(-3.0, 3.0, allow_nan=False)).filter(
+    lambda v: np.linalg.norm(v) < np.pi - 1e-3
+)
+
+
+def _hamilton(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product written out by hand (x, y, z, w)."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return np.array(
+        [
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ]
+    )
+
+
+def _same_rotation(q1: np.ndarray, q2: np.ndarray, tol: float = 1e-9) -> bool:
+    return bool(min(np.abs(q1 - q2).max(), np.abs(q1 + q2).max()) < tol)
+
+
+def test_gravity_points_down_in_the_z_up_world() -> None:
+    np.testing.assert_array_equal(G_W, [0.0, 0.0, -9.81])
+
+
+@given(quats)
+def test_quaternion_to_matrix_and_back_is_the_same_rotation(q: np.ndarray) -> None:
+    q = q / np.linalg.norm(q)
+    back = rotmat_to_quat(quat_to_rotmat(q))
+    assert _same_rotation(back, q)
+    assert back[3] >= 0.0
+
+
+@given(quats)
+def test_rotation_matrix_is_orthonormal_and_proper(q: np.ndarray) -> None:
+    R = quat_to_rotmat(q / np.linalg.norm(q))
+    np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
+    assert abs(np.linalg.det(R) - 1.0) < 1e-12
+
+
+@given(quats, quats)
+def test_product_matches_the_hamilton_formula(a: np.ndarray, b: np.ndarray) -> None:
+    a, b = a / np.linalg.norm(a), b / np.linalg.norm(b)
+    assert _same_rotation(quat_multiply(a, b), _hamilton(a, b))
+
+
+@given(quats, vectors)
+def test_rotate_is_matrix_times_vector_and_inverse_undoes_it(q: np.ndarray, v: np.ndarray) -> None:
+    q = q / np.linalg.norm(q)
+    v_a = rotate(q, v)
+    np.testing.assert_allclose(v_a, quat_to_rotmat(q) @ v, atol=1e-9)
+    np.testing.assert_allclose(rotate(q, v_a, inverse=True), v, atol=1e-9)
+
+
+@given(small_rotvecs)
+def test_exp_then_log_returns_the_rotation_vector(v: np.ndarray) -> None:
+    np.testing.assert_allclose(quat_log(quat_exp(v)), v, atol=1e-9)
+
+
+@given(small_rotvecs)
+def test_exp_agrees_with_the_closed_form(v: np.ndarray) -> None:
+    angle = np.linalg.norm(v)
+    axis = v / angle if angle > 0 else np.zeros(3)
+    expected = np.concatenate([axis * np.sin(angle / 2), [np.cos(angle / 2)]])
+    assert _same_rotation(quat_exp(v), expected)
+
+
+@given(quats, quats)
+def test_t_ab_times_t_ba_is_identity(a: np.ndarray, b: np.ndarray) -> None:
+    q_ab = a / np.linalg.norm(a)
+    q_ba = q_ab * np.array([-1, -1, -1, 1])
+    assert _same_rotation(quat_multiply(q_ab, q_ba), np.array([0.0, 0.0, 0.0, 1.0]))
+    del b
+
+
+@given(quats)
+def test_order_conversions_are_inverse(q: np.ndarray) -> None:
+    np.testing.assert_array_equal(wxyz_to_xyzw(xyzw_to_wxyz(q)), q)
+    assert xyzw_to_wxyz(q)[0] == q[3]
+
+
+@settings(max_examples=50)
+@given(arrays(np.float64, (5, 4), elements=finite).filter(lambda a: (np.linalg.norm(a, axis=1) > 1e-3).all()))
+def test_canonical_quat_is_unit_with_non_negative_w(q: np.ndarray) -> None:
+    c = canonical_quat(q)
+    np.testing.assert_allclose(np.linalg.norm(c, axis=1), 1.0, atol=1e-12)
+    assert (c[:, 3] >= 0).all()
