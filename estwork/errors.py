@@ -8,6 +8,7 @@ it into one ``estwork: error: ...`` line and exit code 1.  ``ValueError`` and
 from __future__ import annotations
 
 __all__ = [
+    "AmbiguousStreamError",
     "ConfigError",
     "CovarianceError",
     "DataError",
@@ -26,6 +27,10 @@ class EstworkError(Exception):
 
 class DataError(EstworkError):
     """A log cannot be read or fails validation (missing topic, bad stamps, bad values)."""
+
+
+class AmbiguousStreamError(DataError):
+    """Several topics or streams could serve one role; the message lists them."""
 
 
 class SchemaError(DataError):

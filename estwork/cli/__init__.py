@@ -39,6 +39,9 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+_SEEN: set[str] = set()
+
+
 def _show_warning(
     message: Warning | str,
     category: type[Warning],
@@ -48,6 +51,9 @@ def _show_warning(
     line: str | None = None,
 ) -> None:
     del filename, lineno, file, line
+    if str(message) in _SEEN:  # the same file read twice in one command says it once
+        return
+    _SEEN.add(str(message))
     if issubclass(category, DataWarning):
         print(f"estwork: warning: {message}", file=sys.stderr)
     else:
@@ -66,7 +72,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     previous = warnings.showwarning
-    warnings.showwarning = _show_warning  # type: ignore[assignment]
+    _SEEN.clear()
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("always", DataWarning)

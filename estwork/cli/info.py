@@ -13,6 +13,22 @@ __all__ = ["add_arguments", "format_inventory", "run"]
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of ``info``."""
     p.add_argument("log", help="bag (.bag, ROS 2 folder, .mcap), EuRoC folder, TUM, CSV or Parquet")
+    add_log_options(p)
+
+
+def add_log_options(p: argparse.ArgumentParser) -> None:
+    """The options that choose streams of a log (shared by the commands that load one)."""
+    p.add_argument("--imu-topic", help="IMU topic (found by type when omitted)")
+    p.add_argument("--pose-topic", help="pose topic, or EuRoC stream leica0 / vicon0")
+    p.add_argument("--truth", help="truth topic of the same log, or a TUM / EuRoC ground-truth file")
+    p.add_argument(
+        "--pose-time-offset",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="added to every pose stamp [s], for sensors whose clock is off",
+    )
+    p.add_argument("--no-cache", action="store_true", help="decode again instead of using the cache")
 
 
 def _num(value: float, fmt: str) -> str:
@@ -69,8 +85,44 @@ def format_inventory(inv: Inventory) -> str:
 def run(args: argparse.Namespace) -> int:
     """Print the inventory of ``args.log``."""
     from estwork.cli import progress_enabled
+    from estwork.errors import AmbiguousStreamError
+    from estwork.io import load
     from estwork.io.inventory import inventory
 
     inv = inventory(args.log, progress=progress_enabled(args))
     print(format_inventory(inv))
+    try:
+        log = load(
+            args.log,
+            imu_topic=args.imu_topic,
+            pose_topic=args.pose_topic,
+            truth=args.truth,
+            pose_time_offset_s=args.pose_time_offset,
+            cache=not args.no_cache,
+            progress=progress_enabled(args),
+        )
+    except AmbiguousStreamError as err:
+        print(f"selected: nothing yet: {err}")
+        return 0
+    print(format_selection(log))
     return 0
+
+
+def format_selection(log: object) -> str:
+    """One line per stream of a loaded Log: what a replay would use."""
+    from estwork.io import Log
+
+    assert isinstance(log, Log)
+    m = log.meta
+    parts = [
+        f"selected: imu {m.imu_topic or '-'} ({len(log.imu)} samples"
+        f"{', with orientation' if log.has_orientation else ''}),",
+        f"pose {m.pose_topic or '-'} ({len(log.pose)}"
+        f"{' poses' if log.pose_has_orientation else ' positions'}"
+        f"{f', stamps shifted {m.pose_time_offset_s:+g} s' if m.pose_time_offset_s else ''}),",
+        f"truth {m.truth_topic or '-'} ({0 if log.truth is None else len(log.truth)})",
+    ]
+    text = " ".join(parts)
+    if m.p_bs is not None:
+        text += f"; sensor lever arm p_bs = [{', '.join(f'{v:g}' for v in m.p_bs)}] m"
+    return text

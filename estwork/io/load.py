@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from estwork.errors import DataError, DataWarning
+from estwork.errors import AmbiguousStreamError, DataError, DataWarning
 from estwork.io import bag as bagio
 from estwork.io import euroc
 from estwork.io.cache import cache_get, cache_key, cache_put, content_sha256
@@ -81,7 +81,7 @@ def _pick(kind: str, given: str | None, candidates: list[str], where: str, optio
         return candidates[0]
     if len(candidates) > 1:
         msg = f"{where} has several {kind} candidates {candidates}; choose one with {option}."
-        raise DataError(msg)
+        raise AmbiguousStreamError(msg)
     return ""
 
 
