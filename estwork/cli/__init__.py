@@ -16,6 +16,7 @@ __all__ = ["main"]
 
 COMMANDS: dict[str, str] = {
     "info": "streams, types, counts, rates, time span and delays of a log",
+    "sample": "write a small synthetic flight log (IMU, delayed pose, truth) to try estwork on",
 }
 
 

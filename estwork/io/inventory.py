@@ -93,6 +93,13 @@ def _summary(t_ns: np.ndarray, t_recv_ns: np.ndarray | None) -> dict[str, float 
 
 
 def _bag_role(topic: str, msgtype: str) -> str:
+    parent, _, leaf = topic.rpartition("/")
+    if (
+        msgtype == bagio.BIAS_TYPE
+        and bagio.is_truth_topic(parent)
+        and leaf in ("velocity", "bias_accel", "bias_gyro")
+    ):
+        return f"truth.{leaf}"
     if msgtype == bagio.IMU_TYPE:
         return "imu"
     if msgtype in bagio.POSE_TYPES:

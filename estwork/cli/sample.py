@@ -1,0 +1,41 @@
+"""``estwork sample OUT``: write a small synthetic flight log to try estwork on."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+__all__ = ["add_arguments", "run"]
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Options of ``sample``."""
+    p.add_argument("out", type=Path, help="output path (flight.bag, a folder, or flight.mcap)")
+    p.add_argument(
+        "--format",
+        choices=("ros1", "ros2", "mcap", "euroc", "parquet"),
+        default=None,
+        help="output format (default: ros1 for .bag, mcap for .mcap, else ros2)",
+    )
+    p.add_argument("--duration", type=float, default=20.0, metavar="S", help="flight length [s]")
+    p.add_argument("--seed", type=int, default=0, help="noise seed")
+    p.add_argument("--force", action="store_true", help="replace an existing output")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Write the synthetic flight of :mod:`estwork.io.synthetic`."""
+    from estwork.errors import DataError
+    from estwork.io import save
+    from estwork.io.synthetic import SyntheticSpec, synthetic_log
+
+    if args.duration <= 0:
+        msg = f"--duration must be positive, got {args.duration}"
+        raise DataError(msg)
+    fmt = args.format or {".bag": "ros1", ".mcap": "mcap"}.get(args.out.suffix, "ros2")
+    log = synthetic_log(SyntheticSpec(duration_s=args.duration), seed=args.seed)
+    path = save(log, args.out, format=fmt, overwrite=args.force)
+    print(
+        f"wrote {path} ({fmt}): {len(log.imu)} IMU samples at 200 Hz, {len(log.pose)} poses at "
+        "20 Hz arriving 0.1 s late, truth"
+    )
+    return 0
