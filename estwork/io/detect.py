@@ -22,8 +22,9 @@ def detect_format(path: Path) -> str:
     Returns:
         ``ros1``, ``ros2`` (bag folder), ``mcap`` (bare file), ``db3`` (bare sqlite3),
         ``euroc`` (ASL folder), ``euroc-csv`` (one ASL ``data.csv``), ``tum``,
-        ``csv`` (canonical columns), ``parquet`` (file) or ``parquet-dir`` (folder
-        written by :func:`estwork.io.save`).
+        ``csv`` (canonical columns), ``parquet`` (file), ``parquet-dir`` (folder
+        written by :func:`estwork.io.save`), ``ulog`` (PX4), ``hdf5`` (learned-inertial
+        dataset layout) or ``named-csv`` (Xsens-style IMU or NED position export).
 
     Raises:
         DataError: The path is missing, empty, or holds no log estwork knows.
@@ -59,6 +60,10 @@ def detect_format(path: Path) -> str:
         return "db3"
     if head.startswith(_PARQUET_MAGIC):
         return "parquet"
+    if head.startswith(b"ULog\x01\x12\x35"):
+        return "ulog"
+    if head.startswith(b"\x89HDF\r\n\x1a\n"):
+        return "hdf5"
     try:
         text = head.decode("utf-8")
     except UnicodeDecodeError:
@@ -69,6 +74,10 @@ def detect_format(path: Path) -> str:
         names = [n.strip() for n in first.split(",")]
         if "t_ns" in names and ("px" in names or "ax" in names):
             return "csv"
+        from estwork.io.named_csv import named_csv_kind
+
+        if named_csv_kind(names):
+            return "named-csv"
         if any(n.split("[")[0].strip() in ("w_RS_S_x", "p_RS_R_x") for n in names) or (
             names and names[0].startswith("time(ns)")
         ):
@@ -83,7 +92,7 @@ def detect_format(path: Path) -> str:
                 return "euroc-csv"
     msg = (
         f"{str(path)!r} is no log estwork knows: expected a ROS 1 bag, a ROS 2 bag or MCAP "
-        "file, a EuRoC folder or CSV, TUM text, or canonical CSV/Parquet."
+        "file, a EuRoC folder or CSV, TUM text, canonical CSV/Parquet, PX4 ULog or HDF5."
     )
     raise DataError(msg)
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -155,6 +155,8 @@ def _bag_inventory(path: Path, fmt: str, progress: bool) -> list[StreamInfo]:
 
 def _frame_info(name: str, msgtype: str, role: str, frame: pd.DataFrame) -> StreamInfo:
     t_recv = frame["t_recv_ns"].to_numpy() if "t_recv_ns" in frame.columns else None
+    if t_recv is not None and np.array_equal(t_recv, frame.index.to_numpy()):
+        t_recv = None  # the format carries no arrival times: say unknown, not zero delay
     return StreamInfo(
         name,
         msgtype,
@@ -185,13 +187,19 @@ def _euroc_inventory(path: Path) -> list[StreamInfo]:
             if kind == "truth"
             else euroc.read_stream(csv, kind, where=str(csv))
         )
-        info = _frame_info(stream, f"euroc/{stream}", role, frame)
-        if "t_recv_ns" in frame.columns and np.array_equal(
-            frame["t_recv_ns"].to_numpy(), frame.index.to_numpy()
-        ):
-            # ASL files carry no arrival times: say unknown rather than zero delay
-            info = replace(info, delay_median_s=float("nan"), delay_max_s=float("nan"))
-        streams.append(info)
+        streams.append(_frame_info(stream, f"euroc/{stream}", role, frame))
+    return streams
+
+
+def _ulog_inventory(path: Path) -> list[StreamInfo]:
+    from estwork.io.ulog import POSE_TOPICS, ulog_topics
+
+    streams = []
+    for topic in sorted(ulog_topics(path), key=lambda t: t.name):
+        role = "imu" if topic.name == "sensor_combined" else "pose" if topic.name in POSE_TOPICS else "other"
+        streams.append(
+            StreamInfo(topic.name, "px4/ulog", role, len(topic.t_ns), **_summary(topic.t_ns, None))
+        )  # type: ignore[arg-type]
     return streams
 
 
@@ -216,6 +224,8 @@ def inventory(path: str | Path, *, progress: bool = False) -> Inventory:
             streams = _bag_inventory(path, fmt, progress)
         elif fmt == "euroc":
             streams = _euroc_inventory(path)
+        elif fmt == "ulog":
+            streams = _ulog_inventory(path)
         else:
             from estwork.io.load import load
 

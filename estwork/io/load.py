@@ -247,6 +247,8 @@ def _read_any(
             read_tum(path, where=str(path)),
             LogMeta(source=str(path), format=fmt, truth_topic=path.name),
         )
+    if fmt in ("ulog", "hdf5", "named-csv"):
+        return _read_other(path, fmt, pose_topic)
     kind, frame = read_stream_file(path, fmt)
     meta = LogMeta(source=str(path), format=fmt, **{f"{kind}_topic": path.name})
     if kind == "imu":
@@ -254,6 +256,45 @@ def _read_any(
     if kind == "pose":
         return empty_imu(), frame, None, meta
     return empty_imu(), empty_pose(), frame, meta
+
+
+def _read_other(
+    path: Path, fmt: str, pose_topic: str | None
+) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame | None, LogMeta]:
+    """PX4 ULog, HDF5 and named-column CSV files."""
+    if fmt == "ulog":
+        from estwork.io.ulog import read_ulog
+
+        imu, pose, pose_name = read_ulog(path, pose_topic)
+        meta = LogMeta(
+            source=str(path),
+            format=fmt,
+            imu_topic="sensor_combined" if imu is not None else "",
+            pose_topic=pose_name,
+        )
+        return (
+            imu if imu is not None else empty_imu(),
+            pose if pose is not None else empty_pose(),
+            None,
+            meta,
+        )
+    if fmt == "hdf5":
+        from estwork.io.hdf5 import read_hdf5
+
+        imu, truth_frame = read_hdf5(path)
+        meta = LogMeta(
+            source=str(path),
+            format=fmt,
+            imu_topic="imu",
+            truth_topic="traj_target" if truth_frame is not None else "",
+        )
+        return imu, empty_pose(), truth_frame, meta
+    from estwork.io.named_csv import read_named_csv
+
+    kind, frame = read_named_csv(path)
+    if kind == "imu":
+        return frame, empty_pose(), None, LogMeta(source=str(path), format=fmt, imu_topic=path.name)
+    return empty_imu(), frame, None, LogMeta(source=str(path), format=fmt, pose_topic=path.name)
 
 
 def _euroc_csv_kind(path: Path) -> str:
