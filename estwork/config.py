@@ -25,7 +25,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
-__all__ = ["from_mapping", "load_config", "read_toml", "to_mapping"]
+__all__ = ["dump_toml", "from_mapping", "load_config", "read_toml", "to_mapping"]
 
 T = TypeVar("T")
 
@@ -207,3 +207,36 @@ def to_mapping(obj: Any) -> dict[str, Any]:
         msg = f"{obj!r} is not a dataclass instance"
         raise TypeError(msg)
     return result
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int | float):
+        return repr(float(value)) if isinstance(value, float) else str(value)
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    msg = f"cannot write {value!r} to TOML"
+    raise TypeError(msg)
+
+
+def dump_toml(doc: dict[str, Any]) -> str:
+    """Nested dicts of scalars, strings and lists as TOML text (None values are left out)."""
+    lines: list[str] = []
+
+    def table(d: dict[str, Any], prefix: str) -> None:
+        scalars = {k: v for k, v in d.items() if not isinstance(v, dict) and v is not None}
+        tables = {k: v for k, v in d.items() if isinstance(v, dict)}
+        if prefix and (scalars or not tables):
+            lines.append(f"[{prefix}]")
+        for k, v in scalars.items():
+            lines.append(f"{k} = {_toml_value(v)}")
+        if scalars:
+            lines.append("")
+        for k, v in tables.items():
+            table(v, f"{prefix}.{k}" if prefix else k)
+
+    table(doc, "")
+    return "\n".join(lines).rstrip() + "\n"

@@ -20,13 +20,20 @@ __all__ = [
     "QUAT_COLUMNS",
     "canonical_quat",
     "gravity_w",
+    "qconj",
+    "qexp",
+    "qlog",
+    "qmul",
     "quat_exp",
     "quat_log",
     "quat_multiply",
     "quat_norm_error",
     "quat_to_rotmat",
+    "right_jacobian",
     "rotate",
+    "rotmat",
     "rotmat_to_quat",
+    "skew",
     "wxyz_to_xyzw",
     "xyzw_to_wxyz",
 ]
@@ -184,3 +191,76 @@ def quat_log(q_xyzw: FloatArray) -> FloatArray:
         Rotation vectors [rad] with angle in [0, π], shape (3,) or (N, 3).
     """
     return np.asarray(Rotation.from_quat(q_xyzw).as_rotvec(), dtype=np.float64)
+
+
+# --------------------------------------------------------------------------- single-sample helpers
+# Filters call these once per step: plain numpy on (3,)/(4,) arrays, no SciPy object overhead.
+
+
+def skew(v: FloatArray) -> FloatArray:
+    """Cross-product matrix ``[v]×`` with ``[v]× u = v × u``, shape (3, 3)."""
+    x, y, z = float(v[0]), float(v[1]), float(v[2])
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def rotmat(q_xyzw: FloatArray) -> FloatArray:
+    """Rotation matrix of one unit quaternion, shape (3, 3)."""
+    x, y, z, w = (float(c) for c in q_xyzw)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def qmul(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Hamilton product of two quaternions (x, y, z, w), not canonicalised, shape (4,)."""
+    ax, ay, az, aw = (float(c) for c in a)
+    bx, by, bz, bw = (float(c) for c in b)
+    return np.array(
+        [
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ]
+    )
+
+
+def qconj(q: FloatArray) -> FloatArray:
+    """Inverse of a unit quaternion, shape (4,)."""
+    return np.array([-q[0], -q[1], -q[2], q[3]], dtype=np.float64)
+
+
+def qexp(phi: FloatArray) -> FloatArray:
+    """``Exp(φ)`` of one rotation vector [rad] as a unit quaternion, shape (4,)."""
+    angle = float(np.sqrt(phi[0] ** 2 + phi[1] ** 2 + phi[2] ** 2))
+    if angle < 1e-8:
+        half = 0.5 - angle * angle / 48.0  # sin(θ/2)/θ to second order
+        return np.array([phi[0] * half, phi[1] * half, phi[2] * half, 1.0 - angle * angle / 8.0])
+    s = np.sin(angle / 2) / angle
+    return np.array([phi[0] * s, phi[1] * s, phi[2] * s, np.cos(angle / 2)])
+
+
+def qlog(q: FloatArray) -> FloatArray:
+    """``Log(q)`` of one unit quaternion: rotation vector [rad] with angle ≤ π, shape (3,)."""
+    x, y, z, w = (float(c) for c in q)
+    if w < 0:
+        x, y, z, w = -x, -y, -z, -w
+    n = float(np.sqrt(x * x + y * y + z * z))
+    if n < 1e-8:
+        return np.array([2 * x, 2 * y, 2 * z]) / max(w, 1e-300) * (1 - n * n / (3 * w * w))
+    angle = 2.0 * float(np.arctan2(n, w))
+    return np.array([x, y, z]) * (angle / n)
+
+
+def right_jacobian(phi: FloatArray) -> FloatArray:
+    """Right Jacobian of SO(3), ``Exp(φ + δ) ≈ Exp(φ) Exp(J_r(φ) δ)``, shape (3, 3)."""
+    angle = float(np.linalg.norm(phi))
+    K = skew(phi)  # noqa: N806
+    if angle < 1e-6:
+        return np.eye(3) - 0.5 * K + K @ K / 6.0
+    a2 = angle * angle
+    return np.eye(3) - (1 - np.cos(angle)) / a2 * K + (angle - np.sin(angle)) / (a2 * angle) * K @ K

@@ -17,6 +17,7 @@ __all__ = ["main"]
 COMMANDS: dict[str, str] = {
     "info": "streams, types, counts, rates, time span and delays of a log",
     "sample": "write a small synthetic flight log (IMU, delayed pose, truth) to try estwork on",
+    "replay": "one replay of a log through a filter and a delay strategy, with its metrics",
 }
 
 

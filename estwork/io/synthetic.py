@@ -1,8 +1,11 @@
 """A small, exactly known flight for examples, tests and benchmarks.
 
-The body flies a horizontal circle (radius 1 m, 0.5 rad/s) with its nose along
-the path and a slow altitude wave; the IMU (body = IMU frame) measures specific
-force and rate with constant biases and white noise, and reports its attitude;
+The body flies a horizontal circle (radius 1 m, 0.5 rad/s) with a slow altitude
+wave while yawing at a constant rate; the IMU (body = IMU frame) measures
+specific force and rate with constant biases and white noise, and reports its
+attitude.  Each IMU sample is the exact mean over the interval it closes
+(velocity increment over the step, constant rate), so a filter that holds the
+sample over its step integrates it without discretisation error;
 a pose sensor mounted at ``p_bs``/``q_bs`` is sampled at ``pose_rate_hz`` and
 delivered ``pose_delay_s`` after capture.  Truth holds the body state and the
 biases.  This is kinematics, not the Firefly simulator.
@@ -31,6 +34,7 @@ class SyntheticSpec:
     pose_delay_s: float = 0.1
     radius_m: float = 1.0
     omega_radps: float = 0.5
+    yaw_rate_radps: float = 0.2
     accel_bias_mps2: tuple[float, float, float] = (0.2, 0.1, -0.3)
     gyro_bias_radps: tuple[float, float, float] = (-0.02, 0.008, -0.01)
     accel_noise_std_mps2: float = 0.04
@@ -76,8 +80,12 @@ def synthetic_log(spec: SyntheticSpec | None = None, *, seed: int = 0) -> Log:
     t_pose = spec.t0_ns + np.round(np.arange(n_pose) * 1e9 / spec.pose_rate_hz).astype(np.int64)
     body = _body(spec, (t_imu - spec.t0_ns) * 1e-9)
     b_a, b_g = np.asarray(spec.accel_bias_mps2), np.asarray(spec.gyro_bias_radps)
-    # f_b = R_wbᵀ (a_w − g_w), g_w = [0, 0, −g]
-    f_b = rotate(body["q"], body["a"] + np.array([0.0, 0.0, GRAVITY_MPS2]), inverse=True)
+    # f_b = R_wbᵀ (ā_w − g_w), g_w = [0, 0, −g], with ā_w the mean acceleration of the step
+    # that the sample closes: (v(t_k) − v(t_k − dt)) / dt
+    dt_s = 1.0 / spec.imu_rate_hz
+    before = _body(spec, (t_imu - spec.t0_ns) * 1e-9 - dt_s)
+    a_mean = (body["v"] - before["v"]) / dt_s
+    f_b = rotate(body["q"], a_mean + np.array([0.0, 0.0, GRAVITY_MPS2]), inverse=True)
     f_meas = f_b + b_a + rng.normal(0.0, spec.accel_noise_std_mps2, f_b.shape)
     w_meas = body["w"] + b_g + rng.normal(0.0, spec.gyro_noise_std_radps, body["w"].shape)
     imu_cols: dict[str, np.ndarray] = {"t_recv_ns": t_imu}

@@ -1,0 +1,131 @@
+"""``estwork replay LOG --filter F --oosm S -o RUN``: one replay and its metrics."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from estwork.cli.info import add_log_options
+
+__all__ = ["add_arguments", "run"]
+
+
+def _vector(text: str) -> tuple[float, float, float]:
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        msg = f"expected X,Y,Z in metres, got {text!r}"
+        raise argparse.ArgumentTypeError(msg) from None
+    if len(values) != 3:
+        msg = f"expected three values X,Y,Z, got {text!r}"
+        raise argparse.ArgumentTypeError(msg)
+    return values  # type: ignore[return-value]
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Options of ``replay``."""
+    p.add_argument("log", help="log to replay (any format estwork info reads)")
+    p.add_argument(
+        "--filter", required=True, help="filter name (ekf, ukf, ekf-nobias, ekf-lever, eskf, ukf-eskf)"
+    )
+    p.add_argument("--oosm", default="reprocess", help="delay strategy: naive, drop or reprocess")
+    p.add_argument("--config", type=Path, help="tuning TOML (see estwork.filters.tuning)")
+    p.add_argument("-o", "--out", type=Path, required=True, help="run folder to write")
+    p.add_argument("--lever-arm", type=_vector, metavar="X,Y,Z", help="sensor origin in the body p_bs [m]")
+    p.add_argument(
+        "--init", choices=("truth", "data"), help="initial state from the first truth sample or the data"
+    )
+    p.add_argument("--gate", action="store_true", help="enable the chi-square innovation gate")
+    p.add_argument("--horizon", type=float, default=2.0, metavar="S", help="reprocess history [s]")
+    p.add_argument(
+        "--drop-tolerance", type=float, default=0.02, metavar="S", help="drop: oldest accepted lag [s]"
+    )
+    p.add_argument("--backend", choices=("filterpy",), default="filterpy", help="filter implementation")
+    add_log_options(p)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Load, replay, score and write the run folder."""
+    from dataclasses import replace
+
+    from estwork.cli import progress_enabled
+    from estwork.config import to_mapping
+    from estwork.eval import metrics
+    from estwork.filters import default_tuning, load_tuning, make_filter, names
+    from estwork.io import load
+    from estwork.io.load import progress_bar
+    from estwork.oosm import make_strategy
+    from estwork.replay import DivergenceError, replay
+    from estwork.replay.rundir import write_run
+
+    if args.filter not in names():
+        make_filter(args.filter)  # raises with the valid names
+    tuning = load_tuning(args.config) if args.config else default_tuning(args.filter)
+    log = load(
+        args.log,
+        imu_topic=args.imu_topic,
+        pose_topic=args.pose_topic,
+        truth=args.truth,
+        pose_time_offset_s=args.pose_time_offset,
+        cache=not args.no_cache,
+        progress=progress_enabled(args),
+    )
+    if args.lever_arm is not None:
+        tuning = tuning.with_lever_arm(args.lever_arm)
+    elif not tuning.lever_arm_m and log.meta.p_bs is not None:
+        tuning = tuning.with_lever_arm(log.meta.p_bs)
+    if not tuning.sensor_rotation_xyzw and log.meta.q_bs is not None:
+        tuning = replace(tuning, sensor_rotation_xyzw=tuple(log.meta.q_bs))
+    if args.gate:
+        tuning = replace(tuning, gate=replace(tuning.gate, enabled=True))
+    options = {"reprocess": {"horizon_s": args.horizon}, "drop": {"tolerance_s": args.drop_tolerance}}.get(
+        args.oosm, {}
+    )
+    filt = make_filter(args.filter, tuning)
+    from estwork.oosm import Gate
+
+    make_strategy(args.oosm, filt, Gate(tuning.gate), **options)  # unknown names fail before the work
+    config = {
+        "log": str(args.log),
+        "filter": args.filter,
+        "oosm": args.oosm,
+        "oosm_options": options,
+        "init": args.init or ("config" if tuning.initial.x0 else "data"),
+        "imu_topic": log.meta.imu_topic,
+        "pose_topic": log.meta.pose_topic,
+        "truth": log.meta.truth_topic,
+        "pose_time_offset_s": args.pose_time_offset,
+        "backend": args.backend,
+        "tuning": to_mapping(tuning),
+    }
+    total = len(log.imu) + len(log.pose)
+    tick, close = progress_bar(total, progress_enabled(args), f"replay {args.filter}/{args.oosm}")
+    try:
+        est = replay(log, filt, args.oosm, tuning, init=args.init, strategy_options=options, tick=tick)
+    except DivergenceError as err:
+        close()
+        partial = metrics(err.estimates, log.truth)
+        partial["diverged"] = str(err)
+        write_run(args.out, err.estimates, config, partial)
+        raise
+    finally:
+        close()
+    result = metrics(est, log.truth)
+    write_run(args.out, est, config, result)
+    keys = (
+        "position_rmse_m",
+        "velocity_rmse_mps",
+        "nees_in_band_fraction",
+        "nis_in_band_fraction",
+        "updates_applied",
+        "updates_too_late",
+        "imu_steps_per_s",
+    )
+    summary = ", ".join(
+        f"{k} {result[k]:.4g}" if isinstance(result.get(k), float) else f"{k} {result.get(k)}"
+        for k in keys
+        if k in result
+    )
+    print(f"{args.out}: {args.filter}/{args.oosm}: {summary}", file=sys.stdout)
+    return 0

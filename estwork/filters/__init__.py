@@ -1,0 +1,21 @@
+"""Interchangeable filters on filterpy, chosen by name (DESIGN §3)."""
+
+from __future__ import annotations
+
+from estwork.filters.base import Estimate, Filter, ImuSample, Innovation, Measurement
+from estwork.filters.registry import default_tuning, make_filter, names, register_filter
+from estwork.filters.tuning import Tuning, load_tuning
+
+__all__ = [
+    "Estimate",
+    "Filter",
+    "ImuSample",
+    "Innovation",
+    "Measurement",
+    "Tuning",
+    "default_tuning",
+    "load_tuning",
+    "make_filter",
+    "names",
+    "register_filter",
+]

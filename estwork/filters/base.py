@@ -1,0 +1,138 @@
+"""The Filter protocol and the values that pass through it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar, Protocol, runtime_checkable
+
+import numpy as np
+
+from estwork.typing import FloatArray
+
+__all__ = ["Estimate", "Filter", "ImuSample", "Innovation", "Measurement", "Snapshot"]
+
+
+@dataclass(frozen=True, slots=True)
+class ImuSample:
+    """One IMU sample, held over the interval that ends at its stamp.
+
+    Attributes:
+        t_ns: Sample stamp [ns].
+        omega_b: Gyro ω_wb_b [rad/s], shape (3,).
+        f_b: Specific force f_b [m/s²], shape (3,).
+        q_wb: Orientation R_wb reported by the IMU (x, y, z, w), or None.
+    """
+
+    t_ns: int
+    omega_b: FloatArray
+    f_b: FloatArray
+    q_wb: FloatArray | None = None
+
+    def at(self, t_ns: int) -> ImuSample:
+        """The same sample restamped (to split a step at a measurement stamp)."""
+        return ImuSample(t_ns, self.omega_b, self.f_b, self.q_wb)
+
+
+@dataclass(frozen=True, slots=True)
+class Measurement:
+    """A position or pose of the sensor frame ``s`` in the world.
+
+    Attributes:
+        t_ns: Measurement stamp [ns] (capture time).
+        t_recv_ns: Arrival time [ns].
+        p_ws: Sensor position [m], shape (3,).
+        q_ws: Sensor orientation (x, y, z, w), or None for position-only sensors.
+        var: Variances from the message ``(var_px, var_py, var_pz[, var_rx, var_ry, var_rz])``
+            [m², rad²], or None.
+    """
+
+    t_ns: int
+    t_recv_ns: int
+    p_ws: FloatArray
+    q_ws: FloatArray | None = None
+    var: FloatArray | None = None
+
+    @property
+    def lag_ns(self) -> int:
+        """Arrival minus stamp [ns]."""
+        return self.t_recv_ns - self.t_ns
+
+
+@dataclass(frozen=True, slots=True)
+class Innovation:
+    """What an update saw.
+
+    Attributes:
+        t_ns: Measurement stamp [ns].
+        nu: Innovation ν = z ⊖ h(x), shape (k,).
+        S: Innovation covariance, shape (k, k).
+        nis: ``νᵀ S⁻¹ ν``.
+        accepted: Whether the update was applied (False when gated).
+    """
+
+    t_ns: int
+    nu: FloatArray
+    S: FloatArray
+    nis: float
+    accepted: bool
+
+
+@dataclass(frozen=True, slots=True)
+class Estimate:
+    """A filter's state at one instant (copies).
+
+    Attributes:
+        t_ns: Time of the state [ns].
+        x: State in the filter's output layout (``state_names``), shape (n,).
+        P: Covariance of the filter's (error) state (``cov_names``), shape (m, m).
+    """
+
+    t_ns: int
+    x: FloatArray
+    P: FloatArray
+
+
+Snapshot = Any
+"""Opaque copy of everything ``predict``/``update`` change; only ``restore`` reads it."""
+
+
+@runtime_checkable
+class Filter(Protocol):
+    """What every estwork filter provides (see DESIGN §3).
+
+    ``state_names`` name the entries of ``Estimate.x`` (``px … baz``, ``qx … qw``);
+    ``cov_names`` name the rows of ``Estimate.P`` (error-state names for error-state
+    filters, e.g. ``thx`` for attitude).
+    """
+
+    name: ClassVar[str]
+    needs_orientation: ClassVar[bool]
+    state_names: tuple[str, ...]
+    cov_names: tuple[str, ...]
+
+    def initialize(self, x0: FloatArray, P0: FloatArray, t_ns: int) -> None: ...
+
+    def predict(self, imu: ImuSample) -> None: ...  # a sample at the current time: inputs only
+
+    def measurement_dim(self, z: Measurement) -> int: ...
+
+    def update(self, z: Measurement, gate: float | None = None) -> Innovation: ...
+
+    def estimate(self) -> Estimate: ...
+
+    def snapshot(self) -> Snapshot: ...
+
+    def restore(self, snapshot: Snapshot) -> None: ...
+
+    @property
+    def t_ns(self) -> int: ...
+
+
+def nis_of(nu: FloatArray, S: FloatArray) -> float:
+    """``νᵀ S⁻¹ ν`` through a Cholesky solve."""
+    try:
+        L = np.linalg.cholesky(S)
+    except np.linalg.LinAlgError:
+        return float("inf")
+    w = np.linalg.solve(L, nu)
+    return float(w @ w)

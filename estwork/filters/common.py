@@ -1,0 +1,93 @@
+"""Pieces the built-in filters share: names, noise matrices, square roots, checks."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from estwork.errors import CovarianceError, FilterError, NotInitializedError
+from estwork.filters.base import Measurement
+from estwork.filters.tuning import Tuning
+from estwork.typing import FloatArray
+
+__all__ = [
+    "INS_COV_NAMES",
+    "INS_STATE_NAMES",
+    "check_covariance",
+    "measurement_R",
+    "names_for",
+    "psd_sqrt",
+    "sensor_extrinsics",
+    "step_s",
+]
+
+_BLOCKS = {
+    "p": ("px", "py", "pz"),
+    "v": ("vx", "vy", "vz"),
+    "q": ("qx", "qy", "qz", "qw"),
+    "th": ("thx", "thy", "thz"),
+    "ba": ("bax", "bay", "baz"),
+    "bg": ("bgx", "bgy", "bgz"),
+    "l": ("lx", "ly", "lz"),
+}
+
+
+def names_for(*blocks: str) -> tuple[str, ...]:
+    """State names of the given blocks in order (``p, v, q, th, ba, bg, l``)."""
+    return tuple(n for b in blocks for n in _BLOCKS[b])
+
+
+INS_STATE_NAMES = names_for("p", "v", "q", "ba", "bg")
+INS_COV_NAMES = names_for("p", "v", "th", "ba", "bg")
+
+
+def sensor_extrinsics(tuning: Tuning) -> tuple[FloatArray, FloatArray]:
+    """``(p_bs [m], q_bs)`` of the tuning (zero / identity where unset)."""
+    p_bs = np.array(tuning.lever_arm_m if tuning.lever_arm_m else (0.0, 0.0, 0.0), dtype=np.float64)
+    q_bs = np.array(tuning.sensor_rotation_xyzw if tuning.sensor_rotation_xyzw else (0.0, 0.0, 0.0, 1.0))
+    return p_bs, q_bs / np.linalg.norm(q_bs)
+
+
+def measurement_R(z: Measurement, tuning: Tuning, *, with_orientation: bool) -> FloatArray:
+    """Measurement covariance: the message's variances when present and allowed, else the tuning's."""
+    m = tuning.measurement
+    k = 6 if with_orientation else 3
+    if (
+        m.use_message_covariance
+        and z.var is not None
+        and len(z.var) >= k
+        and np.all(np.asarray(z.var[:k]) > 0)
+    ):
+        return np.diag(np.asarray(z.var[:k], dtype=np.float64))
+    var = [m.position_std_m**2] * 3 + ([m.orientation_std_rad**2] * 3 if with_orientation else [])
+    return np.diag(var)
+
+
+def psd_sqrt(P: FloatArray) -> FloatArray:
+    """A matrix ``U`` with ``Uᵀ U = P`` (Cholesky, or the symmetric root when P is singular)."""
+    try:
+        return np.linalg.cholesky(P).T
+    except np.linalg.LinAlgError:
+        w, V = np.linalg.eigh((P + P.T) / 2)
+        return (V * np.sqrt(np.clip(w, 0.0, None))).T
+
+
+def step_s(t_from_ns: int | None, t_to_ns: int, name: str) -> float:
+    """``dt_s`` of a predict; refuses to run backwards or before ``initialize``."""
+    if t_from_ns is None:
+        msg = f"filter {name!r} used before initialize()"
+        raise NotInitializedError(msg)
+    if t_to_ns < t_from_ns:
+        msg = f"filter {name!r} asked to predict backwards from t_ns {t_from_ns} to {t_to_ns}"
+        raise FilterError(msg)
+    return (t_to_ns - t_from_ns) * 1e-9
+
+
+def check_covariance(P: FloatArray, name: str, t_ns: int) -> None:
+    """Raise :class:`CovarianceError` unless P is finite and positive semi-definite."""
+    if not np.all(np.isfinite(P)):
+        msg = f"filter {name!r}: covariance is not finite at t_ns {t_ns}"
+        raise CovarianceError(msg)
+    d = np.diag(P)
+    if np.any(d < -1e-12 * max(1.0, float(np.abs(d).max()))):
+        msg = f"filter {name!r}: covariance lost positive definiteness at t_ns {t_ns} (negative variance)"
+        raise CovarianceError(msg)

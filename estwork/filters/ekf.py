@@ -1,0 +1,124 @@
+"""The seed's EKF family on filterpy's ``ExtendedKalmanFilter``.
+
+State space (``ekf``): ``x = [p_wb(3), v_wb(3), b_a(3)]``; ``ekf-nobias`` drops
+``b_a``; ``ekf-lever`` appends the sensor lever arm ``p_bs(3)``.  The attitude is
+an input, taken from the IMU's orientation output (the contest's pseudo-AHRS), so
+these filters need an IMU that reports one.  Pose measurements use their position:
+``z = p_wb + R_wb p_bs``.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+
+from estwork.conventions import gravity_w, rotmat
+from estwork.filters.base import Estimate, ImuSample, Innovation, Measurement, nis_of
+from estwork.filters.common import measurement_R, names_for, sensor_extrinsics, step_s
+from estwork.filters.models import seed_F, seed_propagate, seed_Q
+from estwork.filters.tuning import Tuning
+from estwork.typing import FloatArray
+
+__all__ = ["SeedEkf"]
+
+
+class _ImuEKF(ExtendedKalmanFilter):  # type: ignore[misc]
+    """filterpy's EKF with the nonlinear IMU model in ``predict_x`` (filterpy #181)."""
+
+    bias: bool = True
+
+    def predict_x(self, u: Any = 0) -> None:
+        R_wb, f_b, dt_s, g_w = u
+        self.x = seed_propagate(self.x.ravel(), R_wb, f_b, dt_s, g_w, bias=self.bias).reshape(-1, 1)
+
+
+class SeedEkf:
+    """EKF with the IMU attitude as input (DESIGN §3 ``ekf``, ``ekf-nobias``, ``ekf-lever``)."""
+
+    name: ClassVar[str] = "ekf"
+    needs_orientation: ClassVar[bool] = True
+
+    def __init__(self, tuning: Tuning, *, bias: bool = True, lever: bool = False, name: str = "ekf") -> None:
+        self.tuning = tuning
+        self.bias = bias
+        self.lever = lever
+        self.name = name  # type: ignore[misc]
+        blocks = ("p", "v", *(("ba",) if bias else ()), *(("l",) if lever else ()))
+        self.state_names = names_for(*blocks)
+        self.cov_names = self.state_names
+        self.n = len(self.state_names)
+        self.kf = _ImuEKF(dim_x=self.n, dim_z=3)
+        self.kf.bias = bias
+        self._p_bs, _ = sensor_extrinsics(tuning)
+        self._g_w = gravity_w(tuning.gravity_mps2)
+        self._R_wb = np.eye(3)
+        self._t_ns: int | None = None
+
+    @property
+    def t_ns(self) -> int:
+        """Time of the current state [ns]."""
+        return -1 if self._t_ns is None else self._t_ns
+
+    def initialize(self, x0: FloatArray, P0: FloatArray, t_ns: int) -> None:
+        """Set ``x``, ``P`` and the time."""
+        self.kf.x = np.asarray(x0, dtype=np.float64).reshape(self.n, 1).copy()
+        self.kf.P = np.asarray(P0, dtype=np.float64).reshape(self.n, self.n).copy()
+        self._t_ns = int(t_ns)
+
+    def predict(self, imu: ImuSample) -> None:
+        """Propagate to ``imu.t_ns`` with the sample held over the step."""
+        dt_s = step_s(self._t_ns, imu.t_ns, self.name)
+        if imu.q_wb is None:
+            msg = f"filter {self.name!r} needs the IMU orientation; this IMU sample has none"
+            from estwork.errors import FilterError
+
+            raise FilterError(msg)
+        self._R_wb = rotmat(imu.q_wb)
+        if dt_s == 0.0:
+            return  # a sample at the current time only refreshes the attitude input
+        self.kf.F = seed_F(self.n, self._R_wb, dt_s, bias=self.bias)  # F = ∂f/∂x
+        self.kf.Q = seed_Q(self.n, dt_s, self.tuning.process, bias=self.bias, lever=self.lever)
+        self.kf.predict(u=(self._R_wb, imu.f_b, dt_s, self._g_w))  # x = f(x, u); P = F P Fᵀ + Q
+        self._t_ns = imu.t_ns
+
+    def _h(self) -> tuple[FloatArray, FloatArray]:
+        x = self.kf.x.ravel()
+        p_bs = x[self.n - 3 :] if self.lever else self._p_bs
+        H = np.zeros((3, self.n))
+        H[:, 0:3] = np.eye(3)
+        if self.lever:
+            H[:, self.n - 3 :] = self._R_wb
+        return x[0:3] + self._R_wb @ p_bs, H
+
+    def measurement_dim(self, z: Measurement) -> int:
+        """Size of the residual ``z`` gives: the position only."""
+        del z
+        return 3
+
+    def update(self, z: Measurement, gate: float | None = None) -> Innovation:
+        """Correct with the measured sensor position."""
+        h, H = self._h()
+        R = measurement_R(z, self.tuning, with_orientation=False)
+        nu = z.p_ws - h  # ν = z − h(x)
+        S = H @ self.kf.P @ H.T + R  # S = H P Hᵀ + R
+        nis = nis_of(nu, S)
+        if gate is not None and nis > gate:
+            return Innovation(z.t_ns, nu, S, nis, accepted=False)
+        # K = P Hᵀ S⁻¹; x = x + K ν; P = (I − K H) P (I − K H)ᵀ + K R Kᵀ
+        self.kf.update(z.p_ws.reshape(3, 1), HJacobian=lambda _x: H, Hx=lambda _x: h.reshape(3, 1), R=R)
+        return Innovation(z.t_ns, nu, S, nis, accepted=True)
+
+    def estimate(self) -> Estimate:
+        """Copy of the state."""
+        return Estimate(self.t_ns, self.kf.x.ravel().copy(), self.kf.P.copy())
+
+    def snapshot(self) -> tuple[int | None, FloatArray, FloatArray, FloatArray]:
+        """Everything predict/update change."""
+        return (self._t_ns, self.kf.x.copy(), self.kf.P.copy(), self._R_wb.copy())
+
+    def restore(self, snapshot: tuple[int | None, FloatArray, FloatArray, FloatArray]) -> None:
+        """Go back to a snapshot."""
+        t, x, P, R = snapshot
+        self._t_ns, self.kf.x, self.kf.P, self._R_wb = t, x.copy(), P.copy(), R.copy()

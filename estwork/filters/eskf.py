@@ -1,0 +1,134 @@
+"""Error-state INS on filterpy's ``ExtendedKalmanFilter`` (DESIGN §3 ``eskf``).
+
+State space: nominal ``[p_wb(3), v_wb(3), q_wb(4), b_a(3), b_g(3)]``; filterpy
+holds the error state ``δx = [δp(3), δv(3), δθ(3), δb_a(3), δb_g(3)]`` (zero
+between updates) and its covariance.  Attitude comes from integrating the gyro,
+so no IMU orientation is needed; position-only and full-pose measurements of a
+sensor at ``p_bs``, ``q_bs`` correct it.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+
+from estwork.conventions import gravity_w, qconj, qexp, qlog, qmul, skew
+from estwork.filters.base import Estimate, ImuSample, Innovation, Measurement, nis_of
+from estwork.filters.common import (
+    INS_COV_NAMES,
+    INS_STATE_NAMES,
+    measurement_R,
+    sensor_extrinsics,
+    step_s,
+)
+from estwork.filters.models import ins_F, ins_propagate, ins_Q, pose_H_ins, position_H_ins
+from estwork.filters.tuning import Tuning
+from estwork.typing import FloatArray
+
+__all__ = ["Eskf", "inject_error"]
+
+
+def inject_error(x_nom: FloatArray, dx: FloatArray) -> FloatArray:
+    """``x ⊞ δx``: add the error state to the nominal state (``q ⊗ Exp(δθ)``), shape (16,)."""
+    out = x_nom.copy()
+    out[0:6] += dx[0:6]
+    q = qmul(x_nom[6:10], qexp(dx[6:9]))
+    out[6:10] = q / np.linalg.norm(q)
+    out[10:16] += dx[9:15]
+    return out
+
+
+def pose_residual(z: Measurement, h_p: FloatArray, q_ws_pred: FloatArray | None) -> FloatArray:
+    """``z ⊖ h``: position difference, then ``Log(q̂_wsᵀ ⊗ q_ws)`` when orientation is measured."""
+    nu_p = z.p_ws - h_p
+    if q_ws_pred is None or z.q_ws is None:
+        return nu_p
+    return np.concatenate([nu_p, qlog(qmul(qconj(q_ws_pred), z.q_ws))])
+
+
+class Eskf:
+    """15-state error-state INS filter."""
+
+    name: ClassVar[str] = "eskf"
+    needs_orientation: ClassVar[bool] = False
+    state_names = INS_STATE_NAMES
+    cov_names = INS_COV_NAMES
+
+    def __init__(self, tuning: Tuning) -> None:
+        self.tuning = tuning
+        self.kf = ExtendedKalmanFilter(dim_x=15, dim_z=3)
+        self._p_bs, self._q_bs = sensor_extrinsics(tuning)
+        self._g_w = gravity_w(tuning.gravity_mps2)
+        self._x_nom = np.zeros(16)
+        self._t_ns: int | None = None
+
+    @property
+    def t_ns(self) -> int:
+        """Time of the current state [ns]."""
+        return -1 if self._t_ns is None else self._t_ns
+
+    def initialize(self, x0: FloatArray, P0: FloatArray, t_ns: int) -> None:
+        """Nominal state ``x0`` (16) and error covariance ``P0`` (15×15)."""
+        x0 = np.asarray(x0, dtype=np.float64).copy()
+        x0[6:10] /= np.linalg.norm(x0[6:10])
+        self._x_nom = x0
+        self.kf.x = np.zeros((15, 1))
+        self.kf.P = np.asarray(P0, dtype=np.float64).reshape(15, 15).copy()
+        self._t_ns = int(t_ns)
+
+    def predict(self, imu: ImuSample) -> None:
+        """Propagate the nominal state; ``P = F P Fᵀ + Q`` on the error state."""
+        dt_s = step_s(self._t_ns, imu.t_ns, self.name)
+        if dt_s == 0.0:
+            return
+        self.kf.F = ins_F(self._x_nom, imu.omega_b, imu.f_b, dt_s)
+        self.kf.Q = ins_Q(dt_s, self.tuning.process)
+        self.kf.predict()  # δx = F δx = 0; P = F P Fᵀ + Q
+        self._x_nom = ins_propagate(self._x_nom, imu.omega_b, imu.f_b, dt_s, self._g_w)
+        self._t_ns = imu.t_ns
+
+    def measurement_dim(self, z: Measurement) -> int:
+        """Size of the residual ``z`` gives: 6 for a pose, 3 for a position."""
+        return 6 if z.q_ws is not None else 3
+
+    def update(self, z: Measurement, gate: float | None = None) -> Innovation:
+        """Correct with a position or a full pose, then inject and reset the error state."""
+        full = z.q_ws is not None
+        if full:
+            h_p, q_pred, H = pose_H_ins(self._x_nom, self._p_bs, self._q_bs)
+        else:
+            (h_p, H), q_pred = position_H_ins(self._x_nom, self._p_bs), None
+        R = measurement_R(z, self.tuning, with_orientation=full)
+        nu = pose_residual(z, h_p, q_pred)  # ν = z ⊖ h(x̂)
+        S = H @ self.kf.P @ H.T + R
+        nis = nis_of(nu, S)
+        if gate is not None and nis > gate:
+            return Innovation(z.t_ns, nu, S, nis, accepted=False)
+        k = len(nu)
+        self.kf.update(nu.reshape(k, 1), HJacobian=lambda _x: H, Hx=lambda _x: np.zeros((k, 1)), R=R)
+        dx = self.kf.x.ravel().copy()
+        self._x_nom = inject_error(self._x_nom, dx)  # x = x̂ ⊞ δx
+        G = np.eye(15)  # reset Jacobian: δθ⁺ = (I − ½[δθ]×) δθ
+        G[6:9, 6:9] -= 0.5 * skew(dx[6:9])
+        self.kf.P = G @ self.kf.P @ G.T
+        self.kf.x = np.zeros((15, 1))
+        return Innovation(z.t_ns, nu, S, nis, accepted=True)
+
+    def estimate(self) -> Estimate:
+        """Nominal state (16, quaternion with ``qw ≥ 0``) and error covariance (15×15)."""
+        x = self._x_nom.copy()
+        if x[9] < 0:
+            x[6:10] = -x[6:10]
+        return Estimate(self.t_ns, x, self.kf.P.copy())
+
+    def snapshot(self) -> tuple[int | None, FloatArray, FloatArray]:
+        """Everything predict/update change."""
+        return (self._t_ns, self._x_nom.copy(), self.kf.P.copy())
+
+    def restore(self, snapshot: tuple[int | None, FloatArray, FloatArray]) -> None:
+        """Go back to a snapshot."""
+        t, x, P = snapshot
+        self._t_ns, self._x_nom, self.kf.P = t, x.copy(), P.copy()
+        self.kf.x = np.zeros((15, 1))

@@ -1,0 +1,155 @@
+"""Filter tunings: initial state and covariance, process and measurement noise, gates.
+
+Noise is given as continuous-time densities (``*_density_*_per_rthz``, ``*_rw_*``)
+that are discretised with each step's ``dt_s``, or as per-step variances
+(``*_step_var_*``) that are used as they are, whichever the file sets; a
+per-step variance overrides the density of its block.  Units are in the names.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+from estwork.config import load_config
+
+__all__ = ["GateTuning", "InitialTuning", "MeasurementTuning", "ProcessTuning", "Tuning", "load_tuning"]
+
+
+def _positive_or_none(name: str, value: float | None) -> None:
+    if value is not None and not value >= 0:
+        msg = f"{name} must be >= 0, got {value}"
+        raise ValueError(msg)
+
+
+@dataclass(frozen=True, slots=True)
+class ProcessTuning:
+    """Process noise. Densities are continuous-time; step variances are per IMU step."""
+
+    accel_noise_density_mps2_per_rthz: float = 2.0e-3
+    gyro_noise_density_radps_per_rthz: float = 1.7e-4
+    accel_bias_rw_mps3_per_rthz: float = 3.0e-3
+    gyro_bias_rw_radps2_per_rthz: float = 2.0e-5
+    lever_arm_rw_m_per_rthz: float = 1.0e-4
+    position_step_var_m2: float | None = None
+    velocity_step_var_m2ps2: float | None = None
+    attitude_step_var_rad2: float | None = None
+    accel_bias_step_var_m2ps4: float | None = None
+    gyro_bias_step_var_rad2ps2: float | None = None
+    lever_arm_step_var_m2: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in self.__dataclass_fields__:
+            _positive_or_none(name, getattr(self, name))
+
+
+@dataclass(frozen=True, slots=True)
+class MeasurementTuning:
+    """Pose-sensor noise (used when the message carries no covariance, or when told to)."""
+
+    position_std_m: float = 0.01
+    orientation_std_rad: float = 0.017
+    use_message_covariance: bool = True
+
+    def __post_init__(self) -> None:
+        if not (self.position_std_m > 0 and self.orientation_std_rad > 0):
+            msg = "position_std_m and orientation_std_rad must be positive"
+            raise ValueError(msg)
+
+
+@dataclass(frozen=True, slots=True)
+class GateTuning:
+    """Chi-square innovation gate and the rule that keeps it from locking the filter out.
+
+    After ``max_rejections`` consecutive rejections, or ``max_gap_s`` without an accepted
+    update, the next measurement is admitted unconditionally (and counted as a reset).
+    """
+
+    enabled: bool = False
+    probability: float = 0.9973
+    max_rejections: int = 10
+    max_gap_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not 0 < self.probability < 1:
+            msg = f"gate probability must be in (0, 1), got {self.probability}"
+            raise ValueError(msg)
+        if self.max_rejections < 1 or not self.max_gap_s > 0:
+            msg = "max_rejections must be >= 1 and max_gap_s > 0"
+            raise ValueError(msg)
+
+
+@dataclass(frozen=True, slots=True)
+class InitialTuning:
+    """Initial state (in the filter's ``state_names`` layout) and covariance diagonal.
+
+    Either may be empty: the state then comes from ``--init`` (truth or data) and
+    the covariance from the filter's defaults.
+    """
+
+    x0: tuple[float, ...] = ()
+    p0_var: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        if any(v < 0 for v in self.p0_var):
+            msg = "p0_var entries must be >= 0"
+            raise ValueError(msg)
+
+
+@dataclass(frozen=True, slots=True)
+class Tuning:
+    """Everything that tunes one filter.
+
+    Attributes:
+        initial: Initial state and covariance.
+        process: Process noise.
+        measurement: Pose-sensor noise.
+        gate: Innovation gate.
+        lever_arm_m: Sensor origin in the body ``p_bs`` [m]; empty = from the log, else zero.
+        sensor_rotation_xyzw: Sensor orientation in the body ``q_bs``; empty = from the log.
+        gravity_mps2: |g| [m/s²].
+        ukf_alpha: Spread of the UKF sigma points (Merwe).
+        ukf_beta: UKF prior-knowledge parameter.
+        ukf_kappa: UKF secondary scaling.
+    """
+
+    initial: InitialTuning = field(default_factory=InitialTuning)
+    process: ProcessTuning = field(default_factory=ProcessTuning)
+    measurement: MeasurementTuning = field(default_factory=MeasurementTuning)
+    gate: GateTuning = field(default_factory=GateTuning)
+    lever_arm_m: tuple[float, ...] = ()
+    sensor_rotation_xyzw: tuple[float, ...] = ()
+    gravity_mps2: float = 9.81
+    ukf_alpha: float = 1e-3
+    ukf_beta: float = 2.0
+    ukf_kappa: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.lever_arm_m and len(self.lever_arm_m) != 3:
+            msg = f"lever_arm_m needs 3 values, got {len(self.lever_arm_m)}"
+            raise ValueError(msg)
+        if self.sensor_rotation_xyzw and len(self.sensor_rotation_xyzw) != 4:
+            msg = f"sensor_rotation_xyzw needs 4 values, got {len(self.sensor_rotation_xyzw)}"
+            raise ValueError(msg)
+        if not self.gravity_mps2 > 0:
+            msg = f"gravity_mps2 must be positive, got {self.gravity_mps2}"
+            raise ValueError(msg)
+
+    def with_lever_arm(self, p_bs: tuple[float, float, float]) -> Tuning:
+        """A copy with the lever arm set."""
+        return replace(self, lever_arm_m=tuple(float(v) for v in p_bs))
+
+
+SEED_EKF = Tuning(
+    initial=InitialTuning(x0=(0.0, 0.0, 0.08, 0.0, 0.0, 0.0, 0.2, 0.1, -0.3), p0_var=(0.0,) * 9),
+    process=ProcessTuning(
+        position_step_var_m2=1.6e-10, velocity_step_var_m2ps2=1.6e-10, accel_bias_step_var_m2ps4=1.6e-7
+    ),
+    measurement=MeasurementTuning(position_std_m=0.01, use_message_covariance=False),
+)
+"""The seed solution's values (EuRoC 2014 C3 slides): x0, P0 = 0, Q per step, R = 1e-4 I."""
+
+
+def load_tuning(path: str | Path) -> Tuning:
+    """Read a tuning TOML file (unknown keys are errors that name their path)."""
+    return load_config(path, Tuning)

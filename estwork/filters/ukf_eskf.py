@@ -1,0 +1,157 @@
+"""Error-state INS on filterpy's ``UnscentedKalmanFilter`` (DESIGN §3 ``ukf-eskf``).
+
+State space: ``x = [p_wb(3), v_wb(3), θ(3), b_a(3), b_g(3)]`` where the attitude is
+``q_wb = q_ref ⊗ Exp(θ)`` about a reference quaternion kept outside the UKF (the
+MRP/rotation-vector workaround of filterpy #283).  After every predict and update
+the mean ``θ`` is folded into ``q_ref`` and reset to zero, so the sigma points
+always live in a small chart around the estimate.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
+
+from estwork.conventions import gravity_w, qconj, qexp, qlog, qmul, rotmat
+from estwork.filters.base import Estimate, ImuSample, Innovation, Measurement, nis_of
+from estwork.filters.common import (
+    INS_COV_NAMES,
+    INS_STATE_NAMES,
+    measurement_R,
+    psd_sqrt,
+    sensor_extrinsics,
+    step_s,
+)
+from estwork.filters.models import ins_propagate, ins_Q
+from estwork.filters.tuning import Tuning
+from estwork.typing import FloatArray
+
+__all__ = ["UkfEskf"]
+
+
+class UkfEskf:
+    """15-state INS filter with unscented propagation and update."""
+
+    name: ClassVar[str] = "ukf-eskf"
+    needs_orientation: ClassVar[bool] = False
+    state_names = INS_STATE_NAMES
+    cov_names = INS_COV_NAMES
+
+    def __init__(self, tuning: Tuning) -> None:
+        self.tuning = tuning
+        self._p_bs, self._q_bs = sensor_extrinsics(tuning)
+        self._g_w = gravity_w(tuning.gravity_mps2)
+        self._q_ref = np.array([0.0, 0.0, 0.0, 1.0])
+        self._t_ns: int | None = None
+        points = MerweScaledSigmaPoints(
+            15, alpha=tuning.ukf_alpha, beta=tuning.ukf_beta, kappa=tuning.ukf_kappa, sqrt_method=psd_sqrt
+        )
+        self.ukf = UnscentedKalmanFilter(
+            dim_x=15, dim_z=3, dt=0.01, hx=self._hx, fx=self._fx, points=points, sqrt_fn=psd_sqrt
+        )
+
+    @property
+    def t_ns(self) -> int:
+        """Time of the current state [ns]."""
+        return -1 if self._t_ns is None else self._t_ns
+
+    def _nominal(self, x: FloatArray, q_ref: FloatArray) -> FloatArray:
+        return np.concatenate([x[0:6], qmul(q_ref, qexp(x[6:9])), x[9:15]])
+
+    def _fx(
+        self,
+        x: FloatArray,
+        dt: float,
+        omega_b: FloatArray | None = None,
+        f_b: FloatArray | None = None,
+        q_next: FloatArray | None = None,
+    ) -> FloatArray:
+        assert omega_b is not None
+        assert f_b is not None
+        assert q_next is not None
+        nom = ins_propagate(self._nominal(x, self._q_ref), omega_b, f_b, dt, self._g_w)
+        out = np.empty(15)
+        out[0:6] = nom[0:6]
+        out[6:9] = qlog(qmul(qconj(q_next), nom[6:10]))  # θ' relative to the next reference
+        out[9:15] = nom[10:16]
+        return out
+
+    def _hx(self, x: FloatArray, q_ws_ref: FloatArray | None = None) -> FloatArray:
+        q = qmul(self._q_ref, qexp(x[6:9]))
+        p_s = x[0:3] + rotmat(q) @ self._p_bs
+        if q_ws_ref is None:
+            return p_s
+        return np.concatenate([p_s, qlog(qmul(qconj(q_ws_ref), qmul(q, self._q_bs)))])
+
+    def _recenter(self) -> None:
+        """Fold the mean θ into ``q_ref`` and redraw the sigma points."""
+        q = qmul(self._q_ref, qexp(self.ukf.x[6:9]))
+        self._q_ref = q / np.linalg.norm(q)
+        self.ukf.x[6:9] = 0.0
+        self.ukf.sigmas_f = self.ukf.points_fn.sigma_points(self.ukf.x, self.ukf.P)
+
+    def initialize(self, x0: FloatArray, P0: FloatArray, t_ns: int) -> None:
+        """Nominal state ``x0`` (16: p, v, q, b_a, b_g) and covariance ``P0`` (15×15)."""
+        x0 = np.asarray(x0, dtype=np.float64)
+        self._q_ref = x0[6:10] / np.linalg.norm(x0[6:10])
+        self.ukf.x = np.concatenate([x0[0:6], np.zeros(3), x0[10:16]])
+        self.ukf.P = np.asarray(P0, dtype=np.float64).reshape(15, 15).copy()
+        self.ukf.sigmas_f = self.ukf.points_fn.sigma_points(self.ukf.x, self.ukf.P)
+        self._t_ns = int(t_ns)
+
+    def predict(self, imu: ImuSample) -> None:
+        """Propagate every sigma point through the INS model."""
+        dt_s = step_s(self._t_ns, imu.t_ns, self.name)
+        if dt_s == 0.0:
+            return
+        mean = self._nominal(self.ukf.x, self._q_ref)
+        q_next = qmul(mean[6:10], qexp((imu.omega_b - mean[13:16]) * dt_s))
+        self.ukf.Q = ins_Q(dt_s, self.tuning.process)
+        self.ukf.predict(dt=dt_s, omega_b=imu.omega_b, f_b=imu.f_b, q_next=q_next)
+        self._q_ref = q_next / np.linalg.norm(q_next)
+        self._recenter()
+        self._t_ns = imu.t_ns
+
+    def measurement_dim(self, z: Measurement) -> int:
+        """Size of the residual ``z`` gives: 6 for a pose, 3 for a position."""
+        return 6 if z.q_ws is not None else 3
+
+    def update(self, z: Measurement, gate: float | None = None) -> Innovation:
+        """Unscented update with a position or a pose."""
+        full = z.q_ws is not None
+        R = measurement_R(z, self.tuning, with_orientation=full)
+        saved = self.snapshot()
+        if full:
+            assert z.q_ws is not None
+            q_ws_ref = qmul(self._q_ref, self._q_bs)
+            zvec = np.concatenate([z.p_ws, qlog(qmul(qconj(q_ws_ref), z.q_ws))])
+            self.ukf.update(zvec, R=R, q_ws_ref=q_ws_ref)
+        else:
+            self.ukf.update(z.p_ws.copy(), R=R)
+        nu, S = np.asarray(self.ukf.y).ravel().copy(), self.ukf.S.copy()
+        nis = nis_of(nu, S)
+        if gate is not None and nis > gate:
+            self.restore(saved)
+            return Innovation(z.t_ns, nu, S, nis, accepted=False)
+        self._recenter()
+        return Innovation(z.t_ns, nu, S, nis, accepted=True)
+
+    def estimate(self) -> Estimate:
+        """Nominal state (16, ``qw ≥ 0``) and covariance (15×15)."""
+        x = self._nominal(self.ukf.x, self._q_ref)
+        if x[9] < 0:
+            x[6:10] = -x[6:10]
+        return Estimate(self.t_ns, x, self.ukf.P.copy())
+
+    def snapshot(self) -> tuple[int | None, FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Everything predict/update change."""
+        u = self.ukf
+        return (self._t_ns, u.x.copy(), u.P.copy(), u.sigmas_f.copy(), self._q_ref.copy())
+
+    def restore(self, snapshot: tuple[int | None, FloatArray, FloatArray, FloatArray, FloatArray]) -> None:
+        """Go back to a snapshot."""
+        t, x, P, sig, q = snapshot
+        self._t_ns = t
+        self.ukf.x, self.ukf.P, self.ukf.sigmas_f, self._q_ref = x.copy(), P.copy(), sig.copy(), q.copy()

@@ -1,0 +1,55 @@
+"""Chi-square innovation gate that can never lock the filter out."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from scipy.stats import chi2
+
+from estwork.filters.base import Innovation
+from estwork.filters.tuning import GateTuning
+
+__all__ = ["Gate"]
+
+
+@dataclass
+class Gate:
+    """Gate thresholds per measurement size, and the re-admission rule (as PX4 resets).
+
+    After ``max_rejections`` consecutive rejections, or when ``max_gap_s`` has passed
+    since the last accepted update, the next measurement is admitted without a gate
+    and counted in ``readmitted``.
+    """
+
+    tuning: GateTuning
+    rejected: int = 0
+    readmitted: int = 0
+    _run: int = 0
+    _last_accept_ns: int | None = None
+    _thresholds: dict[int, float] = field(default_factory=dict)
+
+    def threshold(self, dim: int, t_ns: int) -> float | None:
+        """The NIS bound for a ``dim``-dimensional measurement at ``t_ns``, or None (admit)."""
+        if not self.tuning.enabled:
+            return None
+        stale = (
+            self._last_accept_ns is not None and (t_ns - self._last_accept_ns) * 1e-9 > self.tuning.max_gap_s
+        )
+        if self._run >= self.tuning.max_rejections or stale:
+            self.readmitted += 1
+            self._run = 0
+            return None
+        if dim not in self._thresholds:
+            self._thresholds[dim] = float(chi2.ppf(self.tuning.probability, dim))
+        return self._thresholds[dim]
+
+    def record(self, innovation: Innovation) -> None:
+        """Count an update's outcome."""
+        if innovation.accepted:
+            self._run = 0
+            self._last_accept_ns = innovation.t_ns
+        else:
+            self._run += 1
+            self.rejected += 1
+            if self._last_accept_ns is None:
+                self._last_accept_ns = innovation.t_ns
