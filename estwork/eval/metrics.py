@@ -56,7 +56,8 @@ def metrics(est: Estimates, truth: pd.DataFrame | None) -> dict[str, Any]:
     """The ``metrics.json`` of a run (units in the key names; truth keys absent without truth).
 
     Position and velocity errors are taken at the estimate stamps inside the truth
-    span, with the truth interpolated (linear).  ``ate_m`` is the position RMSE after
+    span, with the truth interpolated (linear): ``position_rmse_m`` of the online
+    estimates, ``position_rmse_filtered_m`` of the delay-compensated ones (reprocess).  ``ate_m`` is the position RMSE after
     an SE(3) Umeyama alignment.  NEES is of position and velocity (6 dof); NIS of each
     measurement with its own size; the fractions count samples inside the two-sided
     95 % chi-square band.
@@ -82,6 +83,14 @@ def metrics(est: Estimates, truth: pd.DataFrame | None) -> dict[str, Any]:
             if np.isfinite(nees).any():
                 out["nees_mean"] = float(np.nanmean(nees[np.isfinite(nees)]))
                 out["nees_in_band_fraction"] = _fraction(nees, chi2_band(6))
+    f = est.filtered
+    if truth is not None and len(truth) and f is not None and len(f) and "px" in f.columns:
+        tr = truth_at(truth, f.index.to_numpy())
+        if tr["mask"].any():
+            e_p = f[["px", "py", "pz"]].to_numpy()[tr["mask"]] - tr["p"]
+            e_v = f[["vx", "vy", "vz"]].to_numpy()[tr["mask"]] - tr["v"]
+            out["position_rmse_filtered_m"] = float(np.sqrt(np.mean(np.sum(e_p**2, axis=1))))
+            out["velocity_rmse_filtered_mps"] = float(np.sqrt(np.mean(np.sum(e_v**2, axis=1))))
     inn = est.innovations
     if len(inn):
         nis = inn["nis"].to_numpy()

@@ -49,12 +49,17 @@ def progress_bar(total: int, enabled: bool, desc: str) -> tuple[Callable[[int], 
     return bar.update, bar.close
 
 
-def read_truth_file(path: Path) -> pd.DataFrame:
-    """Ground truth from a TUM text file or a EuRoC / vicon2gt ground-truth CSV.
+def read_truth_file(path: str | Path) -> pd.DataFrame:
+    """Ground truth from a TUM text file or a EuRoC / vicon2gt ground-truth CSV, validated.
 
     Raises:
         DataError: The file is missing or not a trajectory.
     """
+    path = Path(path)
+    return validate_stream(_read_truth_file(path), "truth", where=str(path), recv_check=False)
+
+
+def _read_truth_file(path: Path) -> pd.DataFrame:
     fmt = detect_format(path)
     if fmt == "tum":
         return read_tum(path, where=str(path))
@@ -430,7 +435,7 @@ def _load_fresh(
         path, fmt, imu_topic, pose_topic, truth_topic if truth_path is None else "", progress
     )
     if truth_path is not None:
-        truth_frame = read_truth_file(truth_path)
+        truth_frame = _read_truth_file(truth_path)
         meta = dataclasses.replace(meta, truth_topic=str(truth_path))
     if pose_time_offset_s and len(pose):
         offset_ns = round(pose_time_offset_s * 1e9)

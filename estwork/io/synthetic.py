@@ -16,12 +16,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import pandas as pd
 
 from estwork.conventions import GRAVITY_MPS2, canonical_quat, quat_multiply, rotate
 from estwork.io.log import Log, LogMeta
 from estwork.io.schema import make_frame
 
-__all__ = ["SyntheticSpec", "synthetic_log"]
+__all__ = ["SyntheticSpec", "poses_from_truth", "synthetic_log"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -149,3 +150,49 @@ def synthetic_log(spec: SyntheticSpec | None = None, *, seed: int = 0) -> Log:
         q_bs=(float(q_bs[0]), float(q_bs[1]), float(q_bs[2]), float(q_bs[3])),
     )
     return Log(imu, pose, truth, meta)
+
+
+def poses_from_truth(
+    truth: pd.DataFrame,
+    *,
+    rate_hz: float = 10.0,
+    position_std_m: float = 0.01,
+    orientation_std_rad: float = 0.01,
+    delay_s: float = 0.1,
+    seed: int = 0,
+) -> pd.DataFrame:
+    """A pose stream sampled from a truth trajectory, with noise and a delivery delay.
+
+    Args:
+        truth: Truth frame (body pose in the world).
+        rate_hz: Sampling rate [Hz]; the truth stamp nearest each tick is used.
+        position_std_m: White position noise per axis [m].
+        orientation_std_rad: White attitude noise per axis (body frame) [rad].
+        delay_s: Arrival minus stamp [s].
+        seed: Noise seed.
+
+    Returns:
+        A pose frame (sensor = body) indexed by the chosen truth stamps.
+    """
+    rng = np.random.default_rng(seed)
+    t = truth.index.to_numpy()
+    ticks = np.arange(t[0], t[-1], round(1e9 / rate_hz), dtype=np.int64)
+    k = np.unique(np.clip(np.searchsorted(t, ticks), 0, len(t) - 1))
+    p = truth[["px", "py", "pz"]].to_numpy()[k] + rng.normal(0.0, position_std_m, (len(k), 3))
+    from estwork.conventions import quat_exp
+
+    q = quat_multiply(
+        truth[["qx", "qy", "qz", "qw"]].to_numpy()[k],
+        quat_exp(rng.normal(0.0, orientation_std_rad, (len(k), 3))),
+    )
+    cols = {
+        "t_recv_ns": t[k] + round(delay_s * 1e9),
+        "px": p[:, 0],
+        "py": p[:, 1],
+        "pz": p[:, 2],
+        "qx": q[:, 0],
+        "qy": q[:, 1],
+        "qz": q[:, 2],
+        "qw": q[:, 3],
+    }
+    return make_frame(t[k], cols)

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from estwork.errors import OosmError
-from estwork.filters.base import Filter, ImuSample, Innovation, Measurement
+from estwork.filters.base import Estimate, Filter, ImuSample, Innovation, Measurement
 from estwork.oosm.gate import Gate
 
 __all__ = ["STRATEGIES", "Drop", "Naive", "Reprocess", "Strategy", "make_strategy"]
@@ -59,6 +59,14 @@ class Strategy:
     def on_measurement(self, z: Measurement) -> list[tuple[Measurement, Innovation]]:
         """Handle one arriving measurement."""
         raise NotImplementedError
+
+    def finalized(self) -> list[Estimate]:
+        """Delay-compensated states that can no longer change (reprocess only), oldest first."""
+        return []
+
+    def finish(self) -> list[Estimate]:
+        """All remaining delay-compensated states at the end of a replay."""
+        return []
 
     def _apply(self, z: Measurement, *, decided: bool | None = None) -> Innovation | None:
         """Update with the gate (or with an earlier decision when re-running)."""
@@ -111,6 +119,7 @@ class _Entry:
     z: Measurement | None = field(default=None, compare=False)
     snapshot: Any = field(default=None, compare=False)
     accepted: bool | None = field(default=None, compare=False)
+    estimate: Estimate | None = field(default=None, compare=False)
 
 
 class Reprocess(Strategy):
@@ -126,6 +135,7 @@ class Reprocess(Strategy):
         self.horizon_ns = round(horizon_s * 1e9)
         self._entries: list[_Entry] = []
         self._pending: list[Measurement] = []
+        self._final: list[Estimate] = []
         self._seq = 0
 
     def _push(self, entry: _Entry) -> None:
@@ -135,7 +145,9 @@ class Reprocess(Strategy):
 
     def _start(self) -> None:
         if not self._entries:
-            self._push(_Entry(self.filt.t_ns, 0, "imu", snapshot=self.filt.snapshot()))
+            self._push(
+                _Entry(self.filt.t_ns, 0, "imu", snapshot=self.filt.snapshot(), estimate=self.filt.estimate())
+            )
 
     def _trim(self) -> None:
         """Drop history older than the horizon, keeping one restorable entry before it."""
@@ -147,7 +159,22 @@ class Reprocess(Strategy):
             if e.kind == "imu":
                 cut = i
         if cut > 64:
+            self._final.extend(
+                e.estimate for e in self._entries[:cut] if e.kind == "imu" and e.estimate is not None
+            )
             del self._entries[:cut]
+
+    def finalized(self) -> list[Estimate]:
+        """States whose window for late measurements has closed, since the last call."""
+        out, self._final = self._final, []
+        return out
+
+    def finish(self) -> list[Estimate]:
+        """Every state still in the history (the end of a replay)."""
+        out = self.finalized()
+        out.extend(e.estimate for e in self._entries if e.kind == "imu" and e.estimate is not None)
+        self._entries = []
+        return out
 
     def on_imu(self, imu: ImuSample) -> list[tuple[Measurement, Innovation]]:
         self._start()
@@ -165,7 +192,9 @@ class Reprocess(Strategy):
                 out.append((z, innovation))
         if imu.t_ns > self.filt.t_ns:
             self.filt.predict(imu)
-        self._push(_Entry(imu.t_ns, 0, "imu", imu=imu, snapshot=self.filt.snapshot()))
+        self._push(
+            _Entry(imu.t_ns, 0, "imu", imu=imu, snapshot=self.filt.snapshot(), estimate=self.filt.estimate())
+        )
         self._trim()
         return out
 
@@ -215,6 +244,7 @@ class Reprocess(Strategy):
                     self.filt.predict(e.imu)
                     self.counts.reprocessed_steps += 1
                 e.snapshot = self.filt.snapshot()
+                e.estimate = self.filt.estimate()
             else:
                 assert e.z is not None
                 nxt = self._next_imu(k + 1)

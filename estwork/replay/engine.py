@@ -32,6 +32,9 @@ class Estimates:
             without truth).  These are online estimates: what a controller had then.
         innovations: Index measurement ``t_ns``; ``t_recv_ns``, ``lag_ns``, ``dim``,
             ``nu_0 … nu_5``, ``nis``, ``accepted``.
+        filtered: With ``reprocess``, the delay-compensated states: each IMU stamp with every
+            measurement stamped up to it applied (what processing in stamp order gives);
+            same columns as ``states`` without ``nees_pv``.  None for other strategies.
         stats: Counts and timing (``imu_steps``, ``updates_applied``, ``updates_gated``,
             ``updates_dropped``, ``updates_too_late``, ``gate_readmissions``,
             ``reprocessed_steps``, ``wall_s``, ``imu_steps_per_s``).
@@ -44,6 +47,7 @@ class Estimates:
     stats: dict[str, Any] = field(default_factory=dict)
     filter_name: str = ""
     strategy: str = ""
+    filtered: pd.DataFrame | None = None
 
 
 class DivergenceError(CovarianceError):
@@ -125,11 +129,17 @@ def replay(
     f = imu[["ax", "ay", "az"]].to_numpy()
     q = imu[["qx", "qy", "qz", "qw"]].to_numpy() if log.has_orientation else None
     meas = _measurements(log)
-    t0 = int(t_imu[0])
+    first = 0
+    if init == "truth" and log.truth is not None and len(log.truth) and log.truth.index[0] > t_imu[0]:
+        first = int(np.searchsorted(t_imu, log.truth.index[0]))  # start where the truth starts
+        if first >= len(t_imu) - 1:
+            msg = f"{log.meta.source}: the truth starts after the last IMU sample; use --init data"
+            raise DataError(msg)
+    t0 = int(t_imu[first])
     x0 = initial_state(filt, log, tuning, init, t0)
     P0 = initial_covariance(filt, tuning)
     filt.initialize(x0, P0, t0)
-    filt.predict(ImuSample(t0, w[0], f[0], None if q is None else q[0]))  # inputs at t0, no step
+    filt.predict(ImuSample(t0, w[first], f[first], None if q is None else q[first]))  # inputs at t0, no step
     gate = Gate(tuning.gate)
     strat = make_strategy(strategy, filt, gate, **(strategy_options or {}))
 
@@ -172,17 +182,25 @@ def replay(
             except np.linalg.LinAlgError:
                 nees[k] = np.inf
 
-    def result() -> Estimates:
-        wall = time.perf_counter() - start
-        return _estimates(filt, strategy, t_imu, X, V, nees, done_imu, rows, strat, gate, steps, wall)
+    final: list[Any] = []
 
-    record(0)
-    done_imu[0] = True
+    def result(finish: bool = False) -> Estimates:
+        wall = time.perf_counter() - start
+        final.extend(strat.finish() if finish else strat.finalized())
+        est = _estimates(filt, strategy, t_imu, X, V, nees, done_imu, rows, strat, gate, steps, wall)
+        if strategy != "reprocess":
+            return est
+        return Estimates(
+            est.states, est.innovations, est.stats, est.filter_name, est.strategy, _filtered(filt, final)
+        )
+
+    record(first)
+    done_imu[first] = True
     try:
         for n, e in enumerate(order):
             i = int(idx[e])
             if kind[e] == 0:
-                if i == 0:
+                if i <= first:
                     continue
                 sample = ImuSample(int(t_imu[i]), w[i], f[i], None if q is None else q[i])
                 rows.extend(strat.on_imu(sample))
@@ -194,6 +212,10 @@ def replay(
                 check_covariance(est.P, filt.name, int(t_imu[i]))
                 record(i)
                 done_imu[i] = True
+                if i % 512 == 0:
+                    final.extend(strat.finalized())
+            elif meas[i].t_ns < t0:
+                strat.counts.too_late += 1  # stamped before the filter starts
             else:
                 rows.extend(strat.on_measurement(meas[i]))
             if tick is not None and n % 1000 == 999:
@@ -201,15 +223,25 @@ def replay(
     except CovarianceError as err:
         k = int(np.flatnonzero(done_imu)[-1]) if done_imu.any() else 0
         msg = f"{err} (step {k + 1} of {n_imu}); the estimates up to t_ns {int(t_imu[k])} are kept"
-        raise DivergenceError(msg, result()) from None
+        raise DivergenceError(msg, result(finish=True)) from None
     except np.linalg.LinAlgError as err:
         k = int(np.flatnonzero(done_imu)[-1])
         msg = (
             f"filter {filt.name!r} failed at step {k + 1} (t_ns {int(t_imu[k])}): {err}; the estimates "
             "so far are kept"
         )
-        raise DivergenceError(msg, result()) from None
-    return result()
+        raise DivergenceError(msg, result(finish=True)) from None
+    return result(finish=True)
+
+
+def _filtered(filt: Filter, final: list[Any]) -> pd.DataFrame:
+    t = np.array([e.t_ns for e in final], dtype=np.int64)
+    order = np.argsort(t, kind="stable")
+    keep = np.concatenate([[True], np.diff(t[order]) > 0]) if len(t) else np.array([], bool)
+    pick = order[keep]
+    cols = {n: np.array([final[k].x[j] for k in pick]) for j, n in enumerate(filt.state_names)}
+    cols |= {f"var_{n}": np.array([final[k].P[j, j] for k in pick]) for j, n in enumerate(filt.cov_names)}
+    return pd.DataFrame(cols, index=pd.Index(t[pick], name="t_ns"))
 
 
 def _estimates(

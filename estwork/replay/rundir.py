@@ -1,5 +1,6 @@
 """A run folder: ``config.toml``, ``estimates.parquet``, ``innovations.parquet``,
-``estimate.tum`` and ``metrics.json``, each written atomically."""
+``estimate.tum``, ``metrics.json`` and, with ``reprocess``, ``estimates_filtered.parquet``,
+each written atomically."""
 
 from __future__ import annotations
 
@@ -34,6 +35,8 @@ def write_run(out: Path, est: Estimates, config: dict[str, Any], metrics: dict[s
     _atomic(out / "config.toml", lambda p: p.write_text(dump_toml(config)))
     _atomic(out / "estimates.parquet", est.states.to_parquet)
     _atomic(out / "innovations.parquet", est.innovations.to_parquet)
+    if est.filtered is not None:
+        _atomic(out / "estimates_filtered.parquet", est.filtered.to_parquet)
     s = est.states
     if {"px", "qw"} <= set(s.columns):
         q = s[["qx", "qy", "qz", "qw"]].to_numpy()
