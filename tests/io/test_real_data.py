@@ -90,9 +90,10 @@ def test_v101_and_v102_counts_spans_and_truth(real: Path) -> None:
     assert {"bax", "bgz", "vx"} <= set(v102.truth.columns)
     gt = read_truth_file(real / "euroc_V1_02_medium/V102_groundtruth.csv")
     assert len(gt) == 16702 and gt.index[0] == 1403715524907143168
-    # EuRoC stores w, x, y, z: the loader reorders to x, y, z, w
-    np.testing.assert_array_equal(
-        gt.iloc[0][["qw", "qx", "qy", "qz"]].to_numpy(), [0.161996, 0.789985, -0.205376, 0.554528]
+    # EuRoC stores w, x, y, z: the loader reorders to x, y, z, w (and renormalises the
+    # 6-decimal values, hence the tolerance)
+    np.testing.assert_allclose(
+        gt.iloc[0][["qw", "qx", "qy", "qz"]].to_numpy(), [0.161996, 0.789985, -0.205376, 0.554528], atol=2e-6
     )
     ov = read_truth_file(real / "euroc_V1_01_easy/ov_data/euroc_mav/V1_01_easy.csv")
     assert len(ov) == 2895 and {"bax", "bgx"} <= set(ov.columns)
