@@ -59,8 +59,8 @@ def metrics(est: Estimates, truth: pd.DataFrame | None) -> dict[str, Any]:
     span, with the truth interpolated (linear): ``position_rmse_m`` of the online
     estimates, ``position_rmse_filtered_m`` of the delay-compensated ones (reprocess).
     ``ate_m`` is the position RMSE after an SE(3) Umeyama alignment.  NEES is of
-    position and velocity (6 dof); NIS of each measurement with its own size; the fractions count samples inside the two-sided
-    95 % chi-square band.
+    position and velocity (6 dof); NIS of each measurement with its own size; the
+    fractions count samples inside the two-sided 95 % chi-square band.
     """
     out: dict[str, Any] = {"filter": est.filter_name, "oosm": est.strategy}
     s = est.states
