@@ -18,7 +18,9 @@ class Gate:
 
     After ``max_rejections`` consecutive rejections, or when ``max_gap_s`` has passed
     since the last accepted update, the next measurement is admitted without a gate
-    and counted in ``readmitted``.
+    and counted in ``readmitted``; the strategy then widens the position and velocity
+    covariance by the innovation first (as PX4 EKF2 resets a timed-out fusion), so
+    that the filter follows the measurements again.
     """
 
     tuning: GateTuning
@@ -28,20 +30,24 @@ class Gate:
     _last_accept_ns: int | None = None
     _thresholds: dict[int, float] = field(default_factory=dict)
 
-    def threshold(self, dim: int, t_ns: int) -> float | None:
-        """The NIS bound for a ``dim``-dimensional measurement at ``t_ns``, or None (admit)."""
+    def threshold(self, dim: int, t_ns: int) -> tuple[float | None, bool]:
+        """The NIS bound for a ``dim``-dimensional measurement at ``t_ns``.
+
+        Returns:
+            ``(bound, readmit)``: a bound of None admits the measurement; ``readmit``
+            says the gate had locked the filter out and releases it now.
+        """
         if not self.tuning.enabled:
-            return None
-        stale = (
-            self._last_accept_ns is not None and (t_ns - self._last_accept_ns) * 1e-9 > self.tuning.max_gap_s
-        )
-        if self._run >= self.tuning.max_rejections or stale:
+            return None, False
+        last = self._last_accept_ns
+        stale = last is not None and (t_ns - last) * 1e-9 > self.tuning.max_gap_s
+        if self._run >= self.tuning.max_rejections or (stale and self._run > 0):
             self.readmitted += 1
             self._run = 0
-            return None
+            return None, True
         if dim not in self._thresholds:
             self._thresholds[dim] = float(chi2.ppf(self.tuning.probability, dim))
-        return self._thresholds[dim]
+        return self._thresholds[dim], False
 
     def record(self, innovation: Innovation) -> None:
         """Count an update's outcome."""

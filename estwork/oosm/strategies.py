@@ -49,6 +49,7 @@ class Strategy:
         self.filt = filt
         self.gate = gate
         self.counts = Counts()
+        self._last_reset = False
 
     def on_imu(self, imu: ImuSample) -> list[tuple[Measurement, Innovation]]:
         """Predict to the sample; returns innovations of measurements applied on the way."""
@@ -68,11 +69,18 @@ class Strategy:
         """All remaining delay-compensated states at the end of a replay."""
         return []
 
-    def _apply(self, z: Measurement, *, decided: bool | None = None) -> Innovation | None:
+    def _apply(
+        self, z: Measurement, *, decided: bool | None = None, reset: bool = False
+    ) -> Innovation | None:
         """Update with the gate (or with an earlier decision when re-running)."""
         if decided is False:
             return None
-        threshold = None if decided else self.gate.threshold(self.filt.measurement_dim(z), z.t_ns)
+        threshold = None
+        if decided is None:
+            threshold, reset = self.gate.threshold(self.filt.measurement_dim(z), z.t_ns)
+        if reset:
+            widen_covariance(self.filt, z)
+        self._last_reset = reset
         innovation = self.filt.update(z, threshold)
         if decided is None:
             self.gate.record(innovation)
@@ -81,6 +89,26 @@ class Strategy:
             else:
                 self.counts.gated += 1
         return innovation
+
+
+def widen_covariance(filt: Filter, z: Measurement) -> None:
+    """Add the squared position innovation to the position variance (and per second to velocity).
+
+    Used when the gate releases a locked-out filter: the filter keeps its state but
+    trusts it no more than the measurement disagrees with it.
+    """
+    est = filt.estimate()
+    P = est.P.copy()
+    nu = z.p_ws - est.x[0:3]
+    for axis, name in enumerate(("px", "py", "pz")):
+        if name in filt.cov_names:
+            i = filt.cov_names.index(name)
+            P[i, i] += nu[axis] ** 2
+    for axis, name in enumerate(("vx", "vy", "vz")):
+        if name in filt.cov_names:
+            i = filt.cov_names.index(name)
+            P[i, i] += nu[axis] ** 2  # as if the offset built up over a second
+    filt.initialize(est.x, P, est.t_ns)
 
 
 class Naive(Strategy):
@@ -120,6 +148,7 @@ class _Entry:
     snapshot: Any = field(default=None, compare=False)
     accepted: bool | None = field(default=None, compare=False)
     estimate: Estimate | None = field(default=None, compare=False)
+    reset: bool = field(default=False, compare=False)
 
 
 class Reprocess(Strategy):
@@ -209,6 +238,9 @@ class Reprocess(Strategy):
                 _Entry(z.t_ns, 0, "meas", z=z, accepted=None if innovation is None else innovation.accepted)
             )
             return [(z, innovation)] if innovation is not None else []
+        if self.filt.t_ns - z.t_ns > self.horizon_ns:
+            self.counts.too_late += 1  # older than the horizon: reported, never applied
+            return []
         times = [e.t_ns for e in self._entries]
         j = bisect.bisect_right(times, z.t_ns)  # insert after everything stamped <= t_m
         i = next((k for k in range(j - 1, -1, -1) if self._entries[k].kind == "imu"), None)
@@ -221,12 +253,16 @@ class Reprocess(Strategy):
         if z.t_ns > self.filt.t_ns and nxt is not None:
             self.filt.predict(nxt.at(z.t_ns))
         innovation = self._apply(z)
-        entry = _Entry(z.t_ns, 0, "meas", z=z, accepted=None if innovation is None else innovation.accepted)
+        entry = self._meas_entry(z, innovation)
         self._seq += 1
         entry.order = self._seq
         self._entries.insert(j, entry)
         self._rerun(j + 1, len(self._entries))
         return [(z, innovation)] if innovation is not None else []
+
+    def _meas_entry(self, z: Measurement, innovation: Innovation | None) -> _Entry:
+        accepted = None if innovation is None else innovation.accepted
+        return _Entry(z.t_ns, 0, "meas", z=z, accepted=accepted, reset=self._last_reset)
 
     def _next_imu(self, start: int) -> ImuSample | None:
         for e in self._entries[start:]:
@@ -250,7 +286,7 @@ class Reprocess(Strategy):
                 nxt = self._next_imu(k + 1)
                 if e.z.t_ns > self.filt.t_ns and nxt is not None:
                     self.filt.predict(nxt.at(e.z.t_ns))
-                self._apply(e.z, decided=e.accepted)
+                self._apply(e.z, decided=e.accepted, reset=e.reset)
 
 
 STRATEGIES: dict[str, Callable[..., Strategy]] = {"naive": Naive, "drop": Drop, "reprocess": Reprocess}

@@ -1,0 +1,158 @@
+"""``estwork replay``: the run folder, its metrics and config, and errors."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from estwork.cli import main
+from estwork.io import Log, save
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+
+@pytest.fixture
+def bag(flight: Log, tmp_path: Path) -> Path:
+    return save(flight, tmp_path / "f.bag", format="ros1")
+
+
+def test_replay_writes_the_run_folder(bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "run"
+    code = main(
+        [
+            "replay",
+            str(bag),
+            "--filter",
+            "eskf",
+            "--oosm",
+            "reprocess",
+            "--init",
+            "truth",
+            "--lever-arm",
+            "0.03,-0.07,0.1",
+            "-o",
+            str(out),
+            "--quiet",
+        ]
+    )
+    assert code == 0, capsys.readouterr().err
+    for name in (
+        "config.toml",
+        "estimates.parquet",
+        "innovations.parquet",
+        "estimate.tum",
+        "metrics.json",
+        "estimates_filtered.parquet",
+    ):
+        assert (out / name).is_file(), name
+    m = json.loads((out / "metrics.json").read_text())
+    for key in (
+        "position_rmse_m",
+        "velocity_rmse_mps",
+        "ate_m",
+        "nees_mean",
+        "nees_in_band_fraction",
+        "nis_mean",
+        "nis_in_band_fraction",
+        "updates_applied",
+        "updates_gated",
+        "updates_too_late",
+        "imu_steps",
+        "wall_s",
+        "imu_steps_per_s",
+    ):
+        assert key in m, key
+    assert m["position_rmse_m"] < 0.02
+    assert m["updates_applied"] == 200  # every pose of the 10 s flight
+    cfg = tomllib.loads((out / "config.toml").read_text())
+    assert cfg["filter"] == "eskf" and cfg["oosm"] == "reprocess" and cfg["init"] == "truth"
+    assert cfg["tuning"]["lever_arm_m"] == [0.03, -0.07, 0.1]
+    states = pd.read_parquet(out / "estimates.parquet")
+    assert list(states.columns[:6]) == ["px", "py", "pz", "vx", "vy", "vz"]
+    assert states.index.name == "t_ns"
+    tum = (out / "estimate.tum").read_text().splitlines()
+    assert tum[0].startswith("#") and len(tum) == len(states) + 1
+
+
+def test_the_saved_config_replays_to_the_same_result(bag: Path, tmp_path: Path) -> None:
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert main(["replay", str(bag), "--filter", "ekf", "--oosm", "naive", "-o", str(a), "--quiet"]) == 0
+    cfg = tomllib.loads((a / "config.toml").read_text())
+    from estwork.config import dump_toml
+
+    (tmp_path / "t.toml").write_text(dump_toml(cfg["tuning"]))
+    assert (
+        main(
+            [
+                "replay",
+                str(bag),
+                "--filter",
+                "ekf",
+                "--oosm",
+                "naive",
+                "--config",
+                str(tmp_path / "t.toml"),
+                "-o",
+                str(b),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
+    pd.testing.assert_frame_equal(
+        pd.read_parquet(a / "estimates.parquet"), pd.read_parquet(b / "estimates.parquet")
+    )
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--filter", "kalman"], "Unknown filter 'kalman'; choose one of"),
+        (["--filter", "eskf", "--oosm", "later"], "Unknown delay strategy 'later'"),
+    ],
+)
+def test_bad_names_list_the_valid_ones(
+    bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], needle: str
+) -> None:
+    assert main(["replay", str(bag), *args, "-o", str(tmp_path / "r")]) == 1
+    assert needle in capsys.readouterr().err
+
+
+def test_an_unknown_tuning_key_is_named(
+    bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "t.toml").write_text("[process]\naccel_noise = 1\n")
+    assert (
+        main(
+            [
+                "replay",
+                str(bag),
+                "--filter",
+                "eskf",
+                "--config",
+                str(tmp_path / "t.toml"),
+                "-o",
+                str(tmp_path / "r"),
+            ]
+        )
+        == 1
+    )
+    assert "Unknown key 'process.accel_noise'" in capsys.readouterr().err
+
+
+def test_orientation_filter_on_a_log_without_orientation(
+    flight: Log, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    folder = save(flight, tmp_path / "e", format="euroc")
+    imu_csv = folder / "mav0" / "imu0" / "data.csv"
+    frame = pd.read_csv(imu_csv)
+    frame[frame.columns[:7]].to_csv(imu_csv, index=False)  # drop the orientation and arrival columns
+    assert main(["replay", str(folder), "--filter", "ukf", "-o", str(tmp_path / "r")]) == 1
+    assert "use eskf or ukf-eskf" in capsys.readouterr().err

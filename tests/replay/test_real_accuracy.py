@@ -1,0 +1,75 @@
+"""Accuracy on real EuRoC data (skipped without ../shared/real)."""
+
+from __future__ import annotations
+
+import json
+import warnings
+from dataclasses import replace
+from importlib.resources import files
+from pathlib import Path
+
+import pytest
+
+from estwork.cli import main
+from estwork.errors import DataWarning
+from estwork.eval import metrics
+from estwork.filters import load_tuning, make_filter
+from estwork.io import Log, load, read_truth_file
+from estwork.io.synthetic import poses_from_truth
+from estwork.replay import replay
+
+pytestmark = [pytest.mark.real, pytest.mark.slow]
+TUNING = Path(str(files("estwork") / "filters" / "tunings" / "euroc_adis16448.toml"))
+
+
+def test_mh01_leica_eskf_reprocess_is_within_millimetres(real: Path, tmp_path: Path) -> None:
+    out = tmp_path / "mh01"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DataWarning)
+        code = main(
+            [
+                "replay",
+                str(real / "euroc_MH_01_easy"),
+                "--filter",
+                "eskf",
+                "--oosm",
+                "reprocess",
+                "--pose-time-offset",
+                "-0.135",
+                "--truth",
+                str(real / "euroc_MH_01_easy/ov_data/euroc_mav/MH_01_easy.txt"),
+                "--lever-arm",
+                "0.0749,-0.0185,-0.1202",
+                "--init",
+                "truth",
+                "--config",
+                str(TUNING),
+                "-o",
+                str(out),
+                "-q",
+            ]
+        )
+    assert code == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["position_rmse_filtered_m"] < 0.008  # delay-compensated estimates
+    assert m["position_rmse_m"] < 0.013  # online estimates, 0.135 s ahead of the last Leica fix
+    assert m["updates_applied"] > 3000
+
+
+def test_v101_delay_compensation_beats_naive_clearly(real: Path) -> None:
+    base = load(real / "euroc_V1_01_easy")
+    truth = read_truth_file(real / "euroc_V1_01_easy/ov_data/euroc_mav/V1_01_easy.csv")
+    pose = poses_from_truth(
+        truth, rate_hz=10.0, position_std_m=0.01, orientation_std_rad=0.01, delay_s=0.1, seed=1
+    )
+    log = Log(base.imu, pose, truth, base.meta)
+    tuning = load_tuning(TUNING)
+    tuning = replace(
+        tuning, measurement=replace(tuning.measurement, position_std_m=0.01, orientation_std_rad=0.01)
+    )
+    rmse = {}
+    for strategy in ("naive", "reprocess"):
+        est = replay(log, make_filter("eskf", tuning), strategy, tuning, init="truth")
+        rmse[strategy] = metrics(est, truth)["position_rmse_m"]
+    assert rmse["reprocess"] < 0.025
+    assert rmse["reprocess"] < 0.5 * rmse["naive"]
