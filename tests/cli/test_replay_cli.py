@@ -156,3 +156,54 @@ def test_orientation_filter_on_a_log_without_orientation(
     frame[frame.columns[:7]].to_csv(imu_csv, index=False)  # drop the orientation and arrival columns
     assert main(["replay", str(folder), "--filter", "ukf", "-o", str(tmp_path / "r")]) == 1
     assert "use eskf or ukf-eskf" in capsys.readouterr().err
+
+
+def test_a_diverging_replay_keeps_what_it_estimated(
+    bag: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import numpy as np
+    from filterpy.kalman import ExtendedKalmanFilter
+
+    import estwork.filters
+    from estwork.filters.adapter import FilterpyAdapter
+
+    F = np.eye(6) * 1e3
+
+    def exploding(name: str, tuning: object = None) -> FilterpyAdapter:
+        del name, tuning
+        return FilterpyAdapter(
+            ExtendedKalmanFilter(dim_x=6, dim_z=3),
+            names=("px", "py", "pz", "vx", "vy", "vz"),
+            name="exploder",
+            fx=lambda x, imu, dt: F @ x,
+            F=lambda x, imu, dt: F,
+            Q=lambda dt: np.eye(6) * 1e-6,
+            hx=lambda x, z: x[:3],
+            H=lambda x, z: np.hstack([np.eye(3), np.zeros((3, 3))]),
+            R=lambda z: np.eye(3),
+        )
+
+    monkeypatch.setattr(estwork.filters, "make_filter", exploding)
+    (tmp_path / "t.toml").write_text("[initial]\nx0 = [1, 1, 1, 1, 1, 1]\np0_var = [1, 1, 1, 1, 1, 1]\n")
+    out = tmp_path / "run"
+    code = main(
+        [
+            "replay",
+            str(bag),
+            "--filter",
+            "eskf",
+            "--oosm",
+            "naive",
+            "--config",
+            str(tmp_path / "t.toml"),
+            "-o",
+            str(out),
+            "-q",
+        ]
+    )
+    assert code == 1
+    err = capsys.readouterr().err
+    assert "estwork: error: filter 'exploder'" in err and "step" in err and "t_ns" in err
+    m = json.loads((out / "metrics.json").read_text())
+    assert "diverged" in m
+    assert len(pd.read_parquet(out / "estimates.parquet")) > 10

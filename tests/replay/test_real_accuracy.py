@@ -73,3 +73,25 @@ def test_v101_delay_compensation_beats_naive_clearly(real: Path) -> None:
         rmse[strategy] = metrics(est, truth)["position_rmse_m"]
     assert rmse["reprocess"] < 0.025
     assert rmse["reprocess"] < 0.5 * rmse["naive"]
+
+
+def test_mh01_strict_gate_without_clock_offset_recovers_instead_of_running_away(real: Path) -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DataWarning)
+        log = load(
+            real / "euroc_MH_01_easy", truth=real / "euroc_MH_01_easy/ov_data/euroc_mav/MH_01_easy.txt"
+        )
+    base = load_tuning(TUNING).with_lever_arm((0.0749, -0.0185, -0.1202))
+    results = {}
+    for label, gate in (
+        ("releasing", replace(base.gate, enabled=True)),
+        ("never releasing", replace(base.gate, enabled=True, max_rejections=10**9, max_gap_s=1e9)),
+    ):
+        tuning = replace(base, gate=gate)
+        est = replay(log, make_filter("eskf", tuning), "reprocess", tuning, init="truth")
+        results[label] = (metrics(est, log.truth), est.stats)
+    m, stats = results["releasing"]
+    assert stats["gate_readmissions"] > 0
+    assert m["position_rmse_m"] < 0.5
+    locked, _ = results["never releasing"]
+    assert locked["position_rmse_m"] > 10 * m["position_rmse_m"]
