@@ -1,0 +1,220 @@
+"""Scenario parameters as frozen dataclasses (read from TOML by :mod:`estwork.sim.scenario`).
+
+Defaults are the EuRoC 2014 Challenge 3 simulator's (RotorS/euroc_simulator, see DESIGN §6):
+the AscTec Firefly, the hector IMU with the contest offsets, the 10 Hz pose sensor
+delivered 0.1 s late, and no wind.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+__all__ = [
+    "ControllerParams",
+    "ImuParams",
+    "PoseSensorParams",
+    "ReferenceParams",
+    "ScenarioParams",
+    "VehicleParams",
+    "WindParams",
+]
+
+
+def _positive(**values: float) -> None:
+    for name, value in values.items():
+        if not (value > 0 and math.isfinite(value)):
+            msg = f"{name} must be positive, got {value}"
+            raise ValueError(msg)
+
+
+def _non_negative(**values: float) -> None:
+    for name, value in values.items():
+        if not (value >= 0 and math.isfinite(value)):
+            msg = f"{name} must be >= 0, got {value}"
+            raise ValueError(msg)
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleParams:
+    """AscTec Firefly hexacopter (RotorS ``firefly.xacro``)."""
+
+    mass_kg: float = 1.56779
+    inertia_kgm2: tuple[float, float, float] = (0.0347563, 0.0458929, 0.0977)
+    arm_length_m: float = 0.215
+    rotor_angles_deg: tuple[float, ...] = (30.0, 90.0, 150.0, -150.0, -90.0, -30.0)
+    rotor_directions: tuple[int, ...] = (1, -1, 1, -1, 1, -1)
+    thrust_constant: float = 8.54858e-6
+    """b in F = b ω² [N s²/rad²]."""
+    moment_constant_m: float = 0.016
+    """Drag torque per thrust, τ = 0.016 F (d = b · 0.016 = 1.3677e-7)."""
+    motor_time_constant_up_s: float = 0.0125
+    motor_time_constant_down_s: float = 0.025
+    max_rotor_speed_radps: float = 838.0
+    rotor_drag_coefficient: float = 8.06428e-5
+    """Rotor drag per rotor speed and air-relative speed [N s/(rad m)]."""
+    gravity_mps2: float = 9.81
+
+    def __post_init__(self) -> None:
+        _positive(mass_kg=self.mass_kg, arm_length_m=self.arm_length_m, thrust_constant=self.thrust_constant,
+                  motor_time_constant_up_s=self.motor_time_constant_up_s,
+                  motor_time_constant_down_s=self.motor_time_constant_down_s,
+                  max_rotor_speed_radps=self.max_rotor_speed_radps, gravity_mps2=self.gravity_mps2)
+        _non_negative(moment_constant_m=self.moment_constant_m, rotor_drag_coefficient=self.rotor_drag_coefficient)
+        for i, v in enumerate(self.inertia_kgm2):
+            _positive(**{f"inertia_kgm2[{i}]": v})
+        if len(self.rotor_angles_deg) != len(self.rotor_directions) or len(self.rotor_angles_deg) < 4:
+            msg = "rotor_angles_deg and rotor_directions must have the same length (>= 4)"
+            raise ValueError(msg)
+        if any(d not in (-1, 1) for d in self.rotor_directions):
+            msg = "rotor_directions must be +1 or -1"
+            raise ValueError(msg)
+
+
+@dataclass(frozen=True, slots=True)
+class ImuParams:
+    """The 2014 hector IMU: constant offset, slow drift, white noise; a pseudo-AHRS attitude."""
+
+    rate_hz: float = 100.0
+    accel_offset_mps2: tuple[float, float, float] = (0.2, 0.1, -0.3)
+    gyro_offset_radps: tuple[float, float, float] = (-0.02, 0.008, -0.01)
+    accel_noise_std_mps2: float = 0.04
+    gyro_noise_std_radps: float = 0.0033937
+    accel_drift_mps2: float = 2.5456
+    accel_drift_frequency_hz: float = 1.0 / 3600.0
+    gyro_drift_radps: float = 0.016455
+    gyro_drift_frequency_hz: float = 1.0 / 3600.0
+    orientation_output: bool = True
+    """Report the attitude tilted by the accelerometer error (the contest's pseudo-AHRS)."""
+
+    def __post_init__(self) -> None:
+        _positive(rate_hz=self.rate_hz)
+        _non_negative(accel_noise_std_mps2=self.accel_noise_std_mps2, gyro_noise_std_radps=self.gyro_noise_std_radps,
+                      accel_drift_mps2=self.accel_drift_mps2, gyro_drift_radps=self.gyro_drift_radps,
+                      accel_drift_frequency_hz=self.accel_drift_frequency_hz,
+                      gyro_drift_frequency_hz=self.gyro_drift_frequency_hz)
+
+
+@dataclass(frozen=True, slots=True)
+class PoseSensorParams:
+    """The 6-DoF pose sensor: sensor frame measured, stamped at capture, delivered late."""
+
+    rate_hz: float = 10.0
+    delay_s: float = 0.1
+    position_std_m: float = 0.01
+    orientation_std_rad: float = 0.017
+    p_bs_m: tuple[float, float, float] = (0.03, -0.07, 0.1)
+    rpy_bs_rad: tuple[float, float, float] = (0.2, -0.1, 0.3)
+
+    def __post_init__(self) -> None:
+        _positive(rate_hz=self.rate_hz)
+        _non_negative(delay_s=self.delay_s, position_std_m=self.position_std_m,
+                      orientation_std_rad=self.orientation_std_rad)
+
+
+@dataclass(frozen=True, slots=True)
+class WindParams:
+    """The contest wind plugin: a mean force, a gust window, and an air velocity for rotor drag."""
+
+    force_n: float = 0.0
+    direction: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    gust_force_n: float = 0.0
+    gust_direction: tuple[float, float, float] = (0.0, 1.0, 0.0)
+    gust_start_s: float = 10.0
+    gust_duration_s: float = 0.0
+    air_speed_mps: float = 0.0
+    air_direction: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    normalize_directions: bool = True
+    """False reproduces the July-2014 plugin, which applied the direction vectors unnormalised."""
+
+    def __post_init__(self) -> None:
+        _non_negative(force_n=self.force_n, gust_force_n=self.gust_force_n, gust_start_s=self.gust_start_s,
+                      gust_duration_s=self.gust_duration_s, air_speed_mps=self.air_speed_mps)
+
+
+@dataclass(frozen=True, slots=True)
+class ReferenceParams:
+    """The reference the controller tracks.
+
+    ``kind``: ``hover`` (hold ``position_m``), ``figure8`` (a horizontal figure-eight of
+    ``amplitude_m`` around ``position_m`` with ``period_s``, starting after ``start_s``) or
+    ``step_climb`` (climb by ``step_m`` every ``period_s`` after ``start_s``).
+    """
+
+    kind: str = "hover"
+    position_m: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    yaw_rad: float = 0.0
+    amplitude_m: float = 1.0
+    period_s: float = 10.0
+    step_m: float = 0.5
+    start_s: float = 5.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("hover", "figure8", "step_climb"):
+            msg = f"reference kind must be hover, figure8 or step_climb, got {self.kind!r}"
+            raise ValueError(msg)
+        _positive(period_s=self.period_s)
+        _non_negative(start_s=self.start_s, amplitude_m=self.amplitude_m)
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerParams:
+    """Gains of the seed's controllers (slide names in the docstrings of :mod:`estwork.control`).
+
+    Position/altitude integral backstepping: ``c_*`` (position error gain c), ``c_*dot``
+    (speed error gain c_dot), ``lambda_*`` (integral gain λ).  Geometric attitude
+    controller: ``attitude_gain`` (K_p) and ``angular_rate_gain`` (K_d), divided by the
+    inertia.  ``yaw_gain`` turns the yaw error into the yaw-rate command.
+    """
+
+    kind: str = "backstepping"
+    c_x: float = 1.0
+    c_xdot: float = 1.0
+    lambda_x: float = 0.2
+    c_y: float = 1.0
+    c_ydot: float = 1.0
+    lambda_y: float = 0.2
+    c_z: float = 2.0
+    c_zdot: float = 2.0
+    lambda_z: float = 0.5
+    attitude_gain: tuple[float, float, float] = (3.0, 3.0, 0.035)
+    angular_rate_gain: tuple[float, float, float] = (0.52, 0.52, 0.025)
+    yaw_gain: float = 1.0
+    max_tilt_rad: float = 0.5
+    rate_hz: float = 100.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("backstepping", "lee"):
+            msg = f"controller kind must be backstepping or lee, got {self.kind!r}"
+            raise ValueError(msg)
+        _positive(rate_hz=self.rate_hz, max_tilt_rad=self.max_tilt_rad)
+
+
+@dataclass(frozen=True, slots=True)
+class ScenarioParams:
+    """A whole simulated flight."""
+
+    name: str = "scenario"
+    duration_s: float = 60.0
+    physics_rate_hz: float = 1000.0
+    seed: int = 0
+    initial_position_m: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    start_time_ns: int = 1_000_000_000_000
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    imu: ImuParams = field(default_factory=ImuParams)
+    pose: PoseSensorParams = field(default_factory=PoseSensorParams)
+    wind: WindParams = field(default_factory=WindParams)
+    reference: ReferenceParams = field(default_factory=ReferenceParams)
+    controller: ControllerParams = field(default_factory=ControllerParams)
+
+    def __post_init__(self) -> None:
+        _positive(duration_s=self.duration_s, physics_rate_hz=self.physics_rate_hz)
+        if self.physics_rate_hz < 1000.0:
+            msg = f"physics_rate_hz must be at least 1000, got {self.physics_rate_hz}"
+            raise ValueError(msg)
+        for name, rate in (("imu.rate_hz", self.imu.rate_hz), ("pose.rate_hz", self.pose.rate_hz),
+                           ("controller.rate_hz", self.controller.rate_hz)):
+            ratio = self.physics_rate_hz / rate
+            if abs(ratio - round(ratio)) > 1e-9:
+                msg = f"{name} ({rate}) must divide physics_rate_hz ({self.physics_rate_hz})"
+                raise ValueError(msg)
