@@ -57,6 +57,7 @@ POSE_TYPES: tuple[str, ...] = (
     "geometry_msgs/msg/PointStamped",
 )
 BIAS_TYPE = "geometry_msgs/msg/Vector3Stamped"
+EXTRINSIC_TYPE = "geometry_msgs/msg/TransformStamped"
 _COV_DIAG = (0, 7, 14, 21, 28, 35)
 _POSE7 = tuple(range(7))
 _DIAG = tuple(7 + k for k in _COV_DIAG)
@@ -70,6 +71,11 @@ NEEDED_FIELDS: dict[str, tuple[int, ...]] = {
     "nav_msgs/msg/Odometry": _POSE7 + _DIAG + tuple(range(43, 49)),
 }
 """Floats each type's readers use (layout indices): only these are decoded."""
+
+
+def is_extrinsic_topic(topic: str) -> bool:
+    """Whether a topic carries the pose sensor's extrinsic (``…/extrinsic``)."""
+    return topic.rstrip("/").endswith("/extrinsic")
 
 
 def is_truth_topic(topic: str) -> bool:
@@ -541,7 +547,14 @@ class _Stream:
     t_log_ns: np.ndarray
 
 
-def write_bag(log: Any, path: Path, *, storage: str, tick: Callable[[int], None] | None = None) -> None:
+def write_bag(
+    log: Any,
+    path: Path,
+    *,
+    storage: str,
+    compress: bool = False,
+    tick: Callable[[int], None] | None = None,
+) -> None:
     """Write a Log as a ROS bag, messages in arrival order.
 
     Topics: the IMU as ``sensor_msgs/Imu``; the pose as ``PoseStamped``
@@ -549,7 +562,8 @@ def write_bag(log: Any, path: Path, *, storage: str, tick: Callable[[int], None]
     position-only); truth as ``nav_msgs/Odometry`` (twist in the body frame,
     REP 105) plus ``Vector3Stamped`` topics ``<truth>/velocity`` (world frame,
     so that velocities read back bit for bit) and, when the truth has biases,
-    ``<truth>/bias_accel`` and ``<truth>/bias_gyro``.  Log time is
+    ``<truth>/bias_accel`` and ``<truth>/bias_gyro``; the sensor extrinsic ``T_bs``,
+    when known, as one ``TransformStamped`` on ``<pose>/extrinsic``.  Log time is
     ``t_recv_ns`` (truth: ``t_ns``).
 
     Args:
@@ -557,6 +571,7 @@ def write_bag(log: Any, path: Path, *, storage: str, tick: Callable[[int], None]
         path: Output ``.bag`` file (``ros1``), bag folder (``sqlite3``, ``mcap``) or a
             ``.mcap`` file (``mcap``: a bare MCAP file).
         storage: ``ros1``, ``sqlite3`` or ``mcap``.
+        compress: Compress chunks (ROS 1: bz2; MCAP: zstd; sqlite3: not supported).
         tick: Progress callback, called with message counts.
     """
     from rosbags.typesys import Stores, get_typestore
@@ -628,7 +643,21 @@ def write_bag(log: Any, path: Path, *, storage: str, tick: Callable[[int], None]
                     cdr=cdr,
                 )
                 streams.append(_Stream(f"{topic}/bias_{key}", BIAS_TYPE, rows, t_ns))
-    _write_streams(streams, path, storage=storage, typestore=typestore, tick=tick)
+    if meta.p_bs is not None and len(log.pose):
+        q_bs = meta.q_bs if meta.q_bs is not None else (0.0, 0.0, 0.0, 1.0)
+        rows = encode_bulk(
+            LAYOUTS[EXTRINSIC_TYPE],
+            log.pose.index.to_numpy()[:1],
+            np.array([[*meta.p_bs, *q_bs]]),
+            frame_id=frames.get("imu", "imu"),
+            child_frame_id=frames.get("pose_child", "sensor"),
+            cdr=cdr,
+        )
+        pose_topic = _topic_name(meta.pose_topic, "/pose")
+        streams.append(
+            _Stream(f"{pose_topic}/extrinsic", EXTRINSIC_TYPE, rows, log.pose["t_recv_ns"].to_numpy()[:1])
+        )
+    _write_streams(streams, path, storage=storage, typestore=typestore, compress=compress, tick=tick)
 
 
 def _write_streams(
@@ -637,6 +666,7 @@ def _write_streams(
     *,
     storage: str,
     typestore: Any,
+    compress: bool,
     tick: Callable[[int], None] | None,
 ) -> None:
     from rosbags.rosbag1 import Writer as Writer1
@@ -649,9 +679,16 @@ def _write_streams(
         target = tmpdir / (path.name if not bare_mcap else path.stem)
         if storage == "ros1":
             writer: Any = Writer1(target)
+            if compress:
+                writer.set_compression(Writer1.CompressionFormat.BZ2)
         else:
+            from rosbags.rosbag2 import CompressionFormat, CompressionMode
+
             plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
             writer = Writer2(target, version=9, storage_plugin=plugin)
+            if compress:
+                mode = CompressionMode.STORAGE if storage == "mcap" else CompressionMode.FILE
+                writer.set_compression(mode, CompressionFormat.ZSTD)
         times = np.concatenate([s.t_log_ns for s in streams]) if streams else np.empty(0, np.int64)
         which = (
             np.concatenate([np.full(len(s.t_log_ns), i) for i, s in enumerate(streams)])

@@ -100,6 +100,8 @@ def _bag_role(topic: str, msgtype: str) -> str:
         and leaf in ("velocity", "bias_accel", "bias_gyro")
     ):
         return f"truth.{leaf}"
+    if msgtype == bagio.EXTRINSIC_TYPE and bagio.is_extrinsic_topic(topic):
+        return "extrinsic"
     if msgtype == bagio.IMU_TYPE:
         return "imu"
     if msgtype in bagio.POSE_TYPES:

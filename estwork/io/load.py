@@ -102,7 +102,11 @@ def _read_bag(
     with bag_path(path, fmt) as bp, bagio.open_bag(bp, ros1=fmt == "ros1") as reader:
         topics = dict(reader.topics)
         imus = [t for t, m in topics.items() if m == bagio.IMU_TYPE]
-        poses = [t for t, m in topics.items() if m in bagio.POSE_TYPES and not bagio.is_truth_topic(t)]
+        poses = [
+            t
+            for t, m in topics.items()
+            if m in bagio.POSE_TYPES and not bagio.is_truth_topic(t) and not bagio.is_extrinsic_topic(t)
+        ]
         truths = [t for t, m in topics.items() if m in bagio.POSE_TYPES and bagio.is_truth_topic(t)]
         imu_t = _pick("IMU topic", imu_topic, imus, where, "--imu-topic")
         pose_t = _pick("pose topic", pose_topic, poses, where, "--pose-topic")
@@ -125,7 +129,10 @@ def _read_bag(
         bias = {"velocity": f"{truth_t}/velocity"} if truth_t else {}
         bias |= {k: f"{truth_t}/bias_{k}" for k in ("accel", "gyro")} if truth_t else {}
         bias = {k: t for k, t in bias.items() if topics.get(t) == bagio.BIAS_TYPE}
-        wanted = [t for t in (imu_t, pose_t, truth_t, *bias.values()) if t]
+        extrinsic = f"{pose_t}/extrinsic" if pose_t else ""
+        if topics.get(extrinsic) != bagio.EXTRINSIC_TYPE:
+            extrinsic = ""
+        wanted = [t for t in (imu_t, pose_t, truth_t, *bias.values(), extrinsic) if t]
         total = sum(reader.counts[t] for t in wanted)
         tick, close = progress_bar(total, progress, f"loading {path.name}")
         try:
@@ -149,6 +156,13 @@ def _read_bag(
                     frame_ids[f"{key}_child"] = dec.child_frame_ids[0]
         if "pose" in frame_ids:
             frame_ids.setdefault("world", frame_ids["pose"])
+        p_bs = q_bs = None
+        if extrinsic and len(data[extrinsic].decoded.t_ns):
+            ext = data[extrinsic].decoded
+            p_bs = tuple(float(v) for v in ext.cols("transform.translation.", "xyz")[0])
+            q_bs = tuple(float(v) for v in ext.cols("transform.rotation.", "xyzw")[0])
+            if ext.child_frame_ids:
+                frame_ids.setdefault("pose_child", ext.child_frame_ids[0])
         meta = LogMeta(
             source=str(path),
             format="ros1" if fmt == "ros1" else f"ros2-{_storage(path)}",
@@ -157,6 +171,8 @@ def _read_bag(
             truth_topic=truth_t,
             msgtypes={t: topics[t] for t in wanted},
             frame_ids=frame_ids,
+            p_bs=p_bs,  # type: ignore[arg-type]
+            q_bs=q_bs,  # type: ignore[arg-type]
         )
     return imu, pose, truth_frame, meta
 

@@ -12,7 +12,14 @@ __all__ = ["SAVE_FORMATS", "save"]
 SAVE_FORMATS = ("ros1", "ros2", "mcap", "euroc", "parquet")
 
 
-def save(log: Log, path: str | Path, *, format: str, overwrite: bool = False) -> Path:
+def save(
+    log: Log,
+    path: str | Path,
+    *,
+    format: str,
+    overwrite: bool = False,
+    compress: bool = False,
+) -> Path:
     """Write a Log; reading the result with :func:`estwork.io.load` gives the same Log.
 
     Formats: ``ros1`` (a ``.bag`` file), ``ros2`` (a ROS 2 bag folder, sqlite3),
@@ -26,6 +33,7 @@ def save(log: Log, path: str | Path, *, format: str, overwrite: bool = False) ->
         path: Output path.
         format: One of :data:`SAVE_FORMATS`.
         overwrite: Replace an existing output instead of refusing.
+        compress: Compress bag chunks (ROS 1 bz2, MCAP zstd, ROS 2 sqlite3 zstd file).
 
     Returns:
         The path written.
@@ -51,7 +59,9 @@ def save(log: Log, path: str | Path, *, format: str, overwrite: bool = False) ->
     if format in ("ros1", "ros2", "mcap"):
         from estwork.io.bag import write_bag
 
-        write_bag(log, path, storage={"ros1": "ros1", "ros2": "sqlite3", "mcap": "mcap"}[format])
+        write_bag(
+            log, path, storage={"ros1": "ros1", "ros2": "sqlite3", "mcap": "mcap"}[format], compress=compress
+        )
     elif format == "euroc":
         from estwork.io.euroc import write_euroc
 

@@ -56,11 +56,18 @@ class VehicleParams:
     gravity_mps2: float = 9.81
 
     def __post_init__(self) -> None:
-        _positive(mass_kg=self.mass_kg, arm_length_m=self.arm_length_m, thrust_constant=self.thrust_constant,
-                  motor_time_constant_up_s=self.motor_time_constant_up_s,
-                  motor_time_constant_down_s=self.motor_time_constant_down_s,
-                  max_rotor_speed_radps=self.max_rotor_speed_radps, gravity_mps2=self.gravity_mps2)
-        _non_negative(moment_constant_m=self.moment_constant_m, rotor_drag_coefficient=self.rotor_drag_coefficient)
+        _positive(
+            mass_kg=self.mass_kg,
+            arm_length_m=self.arm_length_m,
+            thrust_constant=self.thrust_constant,
+            motor_time_constant_up_s=self.motor_time_constant_up_s,
+            motor_time_constant_down_s=self.motor_time_constant_down_s,
+            max_rotor_speed_radps=self.max_rotor_speed_radps,
+            gravity_mps2=self.gravity_mps2,
+        )
+        _non_negative(
+            moment_constant_m=self.moment_constant_m, rotor_drag_coefficient=self.rotor_drag_coefficient
+        )
         for i, v in enumerate(self.inertia_kgm2):
             _positive(**{f"inertia_kgm2[{i}]": v})
         if len(self.rotor_angles_deg) != len(self.rotor_directions) or len(self.rotor_angles_deg) < 4:
@@ -89,10 +96,14 @@ class ImuParams:
 
     def __post_init__(self) -> None:
         _positive(rate_hz=self.rate_hz)
-        _non_negative(accel_noise_std_mps2=self.accel_noise_std_mps2, gyro_noise_std_radps=self.gyro_noise_std_radps,
-                      accel_drift_mps2=self.accel_drift_mps2, gyro_drift_radps=self.gyro_drift_radps,
-                      accel_drift_frequency_hz=self.accel_drift_frequency_hz,
-                      gyro_drift_frequency_hz=self.gyro_drift_frequency_hz)
+        _non_negative(
+            accel_noise_std_mps2=self.accel_noise_std_mps2,
+            gyro_noise_std_radps=self.gyro_noise_std_radps,
+            accel_drift_mps2=self.accel_drift_mps2,
+            gyro_drift_radps=self.gyro_drift_radps,
+            accel_drift_frequency_hz=self.accel_drift_frequency_hz,
+            gyro_drift_frequency_hz=self.gyro_drift_frequency_hz,
+        )
 
 
 @dataclass(frozen=True, slots=True)
@@ -108,8 +119,11 @@ class PoseSensorParams:
 
     def __post_init__(self) -> None:
         _positive(rate_hz=self.rate_hz)
-        _non_negative(delay_s=self.delay_s, position_std_m=self.position_std_m,
-                      orientation_std_rad=self.orientation_std_rad)
+        _non_negative(
+            delay_s=self.delay_s,
+            position_std_m=self.position_std_m,
+            orientation_std_rad=self.orientation_std_rad,
+        )
 
 
 @dataclass(frozen=True, slots=True)
@@ -128,8 +142,13 @@ class WindParams:
     """False reproduces the July-2014 plugin, which applied the direction vectors unnormalised."""
 
     def __post_init__(self) -> None:
-        _non_negative(force_n=self.force_n, gust_force_n=self.gust_force_n, gust_start_s=self.gust_start_s,
-                      gust_duration_s=self.gust_duration_s, air_speed_mps=self.air_speed_mps)
+        _non_negative(
+            force_n=self.force_n,
+            gust_force_n=self.gust_force_n,
+            gust_start_s=self.gust_start_s,
+            gust_duration_s=self.gust_duration_s,
+            air_speed_mps=self.air_speed_mps,
+        )
 
 
 @dataclass(frozen=True, slots=True)
@@ -168,19 +187,21 @@ class ControllerParams:
     """
 
     kind: str = "backstepping"
-    c_x: float = 1.0
-    c_xdot: float = 1.0
-    lambda_x: float = 0.2
-    c_y: float = 1.0
-    c_ydot: float = 1.0
-    lambda_y: float = 0.2
-    c_z: float = 2.0
-    c_zdot: float = 2.0
-    lambda_z: float = 0.5
+    c_x: float = 3.0
+    c_xdot: float = 3.0
+    lambda_x: float = 2.0
+    c_y: float = 3.0
+    c_ydot: float = 3.0
+    lambda_y: float = 2.0
+    c_z: float = 3.0
+    c_zdot: float = 3.0
+    lambda_z: float = 2.0
     attitude_gain: tuple[float, float, float] = (3.0, 3.0, 0.035)
     angular_rate_gain: tuple[float, float, float] = (0.52, 0.52, 0.025)
     yaw_gain: float = 1.0
     max_tilt_rad: float = 0.5
+    lee_position_gain: tuple[float, float, float] = (6.0, 6.0, 6.0)
+    lee_velocity_gain: tuple[float, float, float] = (4.7, 4.7, 4.7)
     rate_hz: float = 100.0
 
     def __post_init__(self) -> None:
@@ -212,8 +233,11 @@ class ScenarioParams:
         if self.physics_rate_hz < 1000.0:
             msg = f"physics_rate_hz must be at least 1000, got {self.physics_rate_hz}"
             raise ValueError(msg)
-        for name, rate in (("imu.rate_hz", self.imu.rate_hz), ("pose.rate_hz", self.pose.rate_hz),
-                           ("controller.rate_hz", self.controller.rate_hz)):
+        for name, rate in (
+            ("imu.rate_hz", self.imu.rate_hz),
+            ("pose.rate_hz", self.pose.rate_hz),
+            ("controller.rate_hz", self.controller.rate_hz),
+        ):
             ratio = self.physics_rate_hz / rate
             if abs(ratio - round(ratio)) > 1e-9:
                 msg = f"{name} ({rate}) must divide physics_rate_hz ({self.physics_rate_hz})"

@@ -28,8 +28,10 @@ def allocation_matrix(vp: VehicleParams) -> FloatArray:
     """``[τx, τy, τz, T] = A ω²`` (RotorS ``calculateAllocationMatrix``), shape (4, n_rotors)."""
     a = np.deg2rad(np.asarray(vp.rotor_angles_deg))
     d = np.asarray(vp.rotor_directions, dtype=np.float64)
-    b, l = vp.thrust_constant, vp.arm_length_m
-    return np.vstack([np.sin(a) * l * b, -np.cos(a) * l * b, -d * b * vp.moment_constant_m, np.full(len(a), b)])
+    b, arm = vp.thrust_constant, vp.arm_length_m
+    return np.vstack(
+        [np.sin(a) * arm * b, -np.cos(a) * arm * b, -d * b * vp.moment_constant_m, np.full(len(a), b)]
+    )
 
 
 def hover_rotor_speed(vp: VehicleParams) -> float:
@@ -47,24 +49,51 @@ class Firefly:
     def constants(self) -> FloatArray:
         """``[m, Jx, Jy, Jz, b, k_m, τ_up, τ_down, ω_max, c_d, g]``."""
         vp = self.params
-        return np.array([vp.mass_kg, *vp.inertia_kgm2, vp.thrust_constant, vp.moment_constant_m,
-                         vp.motor_time_constant_up_s, vp.motor_time_constant_down_s, vp.max_rotor_speed_radps,
-                         vp.rotor_drag_coefficient, vp.gravity_mps2])
+        return np.array(
+            [
+                vp.mass_kg,
+                *vp.inertia_kgm2,
+                vp.thrust_constant,
+                vp.moment_constant_m,
+                vp.motor_time_constant_up_s,
+                vp.motor_time_constant_down_s,
+                vp.max_rotor_speed_radps,
+                vp.rotor_drag_coefficient,
+                vp.gravity_mps2,
+            ]
+        )
 
     @property
     def rotors(self) -> FloatArray:
         """Per rotor ``[x_b, y_b, direction]``, shape (n, 3)."""
         vp = self.params
         a = np.deg2rad(np.asarray(vp.rotor_angles_deg))
-        return np.column_stack([vp.arm_length_m * np.cos(a), vp.arm_length_m * np.sin(a),
-                                np.asarray(vp.rotor_directions, dtype=np.float64)])
+        return np.column_stack(
+            [
+                vp.arm_length_m * np.cos(a),
+                vp.arm_length_m * np.sin(a),
+                np.asarray(vp.rotor_directions, dtype=np.float64),
+            ]
+        )
 
 
 @njit(cache=True)
-def _deriv(s: FloatArray, w_cmd: FloatArray, f_wind: FloatArray, v_air: FloatArray, c: FloatArray,
-           rotors: FloatArray) -> FloatArray:  # pragma: no cover - compiled
-    m, jx, jy, jz, b, km, tau_up, tau_down, w_max, cd, g = (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8],
-                                                            c[9], c[10])
+def _deriv(
+    s: FloatArray, w_cmd: FloatArray, f_wind: FloatArray, v_air: FloatArray, c: FloatArray, rotors: FloatArray
+) -> FloatArray:  # pragma: no cover - compiled
+    m, jx, jy, jz, b, km, tau_up, tau_down, w_max, cd, g = (
+        c[0],
+        c[1],
+        c[2],
+        c[3],
+        c[4],
+        c[5],
+        c[6],
+        c[7],
+        c[8],
+        c[9],
+        c[10],
+    )
     qx, qy, qz, qw = s[6], s[7], s[8], s[9]
     wx, wy, wz = s[10], s[11], s[12]
     r00 = 1 - 2 * (qy * qy + qz * qz)
@@ -120,8 +149,16 @@ def _deriv(s: FloatArray, w_cmd: FloatArray, f_wind: FloatArray, v_air: FloatArr
 
 
 @njit(cache=True)
-def integrate(s: FloatArray, w_cmd: FloatArray, f_wind: FloatArray, v_air: FloatArray, dt_s: float, steps: int,
-              c: FloatArray, rotors: FloatArray) -> FloatArray:  # pragma: no cover - compiled
+def integrate(
+    s: FloatArray,
+    w_cmd: FloatArray,
+    f_wind: FloatArray,
+    v_air: FloatArray,
+    dt_s: float,
+    steps: int,
+    c: FloatArray,
+    rotors: FloatArray,
+) -> FloatArray:  # pragma: no cover - compiled
     """``steps`` RK4 steps of ``dt_s`` with constant commands and wind; returns the new state."""
     x = s.copy()
     for _ in range(steps):

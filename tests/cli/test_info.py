@@ -26,7 +26,7 @@ def test_info_table_lists_streams_counts_rates_and_delays(
     assert pose[3] == str(len(flight.pose)) and float(pose[4]) == pytest.approx(20.0)
     assert float(pose[8]) == pytest.approx(100.0) and float(pose[9]) == pytest.approx(100.0)  # ms
     assert "truth: yes (/ground_truth/odometry)" in out
-    assert "frame ids: body, imu, world" in out
+    assert "frame ids: body, imu, sensor, world" in out  # sensor: child of the extrinsic
     assert "selected: imu /imu" in out
 
 

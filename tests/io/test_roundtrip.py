@@ -50,6 +50,22 @@ def test_bags_keep_topics_types_and_frame_ids(flight: Log, tmp_path: Path, fmt: 
     assert back.meta.msgtypes["/pose"] == "geometry_msgs/msg/PoseStamped"
     assert back.meta.frame_ids["imu"] == "imu"
     assert back.meta.frame_ids["truth_child"] == "body"
+    assert back.meta.p_bs == flight.meta.p_bs  # the extrinsic travels as <pose>/extrinsic
+    assert back.meta.q_bs == flight.meta.q_bs
+
+
+@pytest.mark.parametrize(
+    ("fmt", "name"), [("ros1", "c.bag"), ("mcap", "c_mcap"), ("mcap", "c.mcap"), ("ros2", "c_db")]
+)
+def test_compressed_bags_round_trip(flight: Log, tmp_path: Path, fmt: str, name: str) -> None:
+    plain = save(flight, tmp_path / f"plain_{name}", format=fmt)
+    packed = save(flight, tmp_path / name, format=fmt, compress=True)
+    assert_same_streams(flight, load(packed, cache=False))
+
+    def size(p):
+        return sum(f.stat().st_size for f in p.rglob("*")) if p.is_dir() else p.stat().st_size
+
+    assert size(packed) < 0.8 * size(plain)
 
 
 def test_position_only_and_covariance_streams_round_trip(flight: Log, tmp_path: Path) -> None:

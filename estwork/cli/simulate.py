@@ -1,0 +1,64 @@
+"""``estwork simulate SCENARIO -o OUT``: fly a scenario and record IMU, delayed pose and truth."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+__all__ = ["add_arguments", "run"]
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Options of ``simulate``."""
+    p.add_argument(
+        "scenario", help="shipped scenario (t3_1_hover, t3_2_wind, t3_3_gust, figure8, step_climb) or TOML"
+    )
+    p.add_argument(
+        "-o", "--out", type=Path, required=True, help="output bag, bag folder, .mcap or EuRoC folder"
+    )
+    p.add_argument(
+        "--format",
+        choices=("ros1", "ros2", "mcap", "euroc", "parquet"),
+        default=None,
+        help="output format (default: ros1 for .bag, mcap for .mcap, else ros2)",
+    )
+    p.add_argument("--seed", type=int, help="noise seed (default: the scenario's)")
+    p.add_argument("--duration", type=float, metavar="S", help="flight length [s] (default: the scenario's)")
+    p.add_argument("--force", action="store_true", help="replace an existing output")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Simulate and write the log."""
+    from dataclasses import replace
+
+    from estwork.cli import progress_enabled
+    from estwork.errors import ConfigError
+    from estwork.io import save
+    from estwork.io.load import progress_bar
+    from estwork.sim import load_scenario
+    from estwork.sim.simulate import simulate
+
+    sc = load_scenario(args.scenario)
+    try:
+        if args.seed is not None:
+            sc = replace(sc, seed=args.seed)
+        if args.duration is not None:
+            sc = replace(sc, duration_s=args.duration)
+    except ValueError as err:
+        msg = f"Invalid option: {err}"
+        raise ConfigError(msg) from None
+    fmt = args.format or {".bag": "ros1", ".mcap": "mcap"}.get(args.out.suffix, "ros2")
+    tick, close = progress_bar(
+        round(sc.duration_s * sc.imu.rate_hz), progress_enabled(args), f"simulate {sc.name}"
+    )
+    try:
+        result = simulate(sc, tick=tick)
+    finally:
+        close()
+    path = save(result.log, args.out, format=fmt, overwrite=args.force)
+    log = result.log
+    print(
+        f"wrote {path} ({fmt}): {sc.name}, {sc.duration_s:g} s, seed {sc.seed}: {len(log.imu)} IMU samples, "
+        f"{len(log.pose)} poses {sc.pose.delay_s:g} s late, truth"
+    )
+    return 0

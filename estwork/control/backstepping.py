@@ -1,0 +1,87 @@
+"""The seed's integral backstepping position and altitude controller (EuRoC 2014 C3 slides).
+
+With tracking errors ``e_i = i_d − i``, integrals ``χ_i = ∫ e_i`` and speed errors
+``e_i̇ = c_i e_i + i̇_d + λ_i χ_i − i̇`` (gains ``c_i``, ``c_i̇``, ``λ_i`` > 0):
+
+    T  = m / (cos φ cos θ) · [g + (1 − c_z² + λ_z) e_z + (c_z + c_ż) e_ż − c_z λ_z χ_z]
+    θ_d =  (m/T) [(1 − c_x² + λ_x) e_x + (c_x + c_ẋ) e_ẋ − c_x λ_x χ_x]
+    φ_d = −(m/T) [(1 − c_y² + λ_y) e_y + (c_y + c_ẏ) e_ẏ − c_y λ_y χ_y]
+
+(the slide's thrust line has "=" where "·" is meant).  The x/y terms are rotated into
+the yaw frame before they become pitch and roll; the yaw rate is ``k_ψ (ψ_d − ψ)``.
+The attitude loop and allocation are :mod:`estwork.control.attitude`.
+
+Gain names in the scenario TOML (``[controller]``) and their slide symbols:
+``c_x, c_xdot, lambda_x`` = c_x, c_ẋ, λ_x (likewise y, z); ``attitude_gain`` = K_p and
+``angular_rate_gain`` = K_d of the attitude controller (divided by the inertia).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from estwork.control.attitude import (
+    Allocator,
+    angular_acceleration,
+    attitude_matrix,
+    desired_rotation,
+    yaw_of,
+)
+from estwork.control.base import Command, Reference, VehicleState
+from estwork.sim.params import ControllerParams, VehicleParams
+
+__all__ = ["BacksteppingController"]
+
+
+class BacksteppingController:
+    """Seed position/altitude backstepping + geometric attitude control + allocation."""
+
+    def __init__(self, gains: ControllerParams, vehicle: VehicleParams) -> None:
+        self.g = gains
+        self.m = vehicle.mass_kg
+        self.grav = vehicle.gravity_mps2
+        self.alloc = Allocator(vehicle)
+        self.kr = np.asarray(gains.attitude_gain, dtype=np.float64)
+        self.kw = np.asarray(gains.angular_rate_gain, dtype=np.float64)
+        self.chi = np.zeros(3)
+
+    def reset(self) -> None:
+        """Clear the integrals."""
+        self.chi = np.zeros(3)
+
+    def command(self, state: VehicleState, ref: Reference, dt_s: float) -> Command:
+        """Rotor speeds for one control period."""
+        g = self.g
+        c = np.array([g.c_x, g.c_y, g.c_z])
+        cd = np.array([g.c_xdot, g.c_ydot, g.c_zdot])
+        lam = np.array([g.lambda_x, g.lambda_y, g.lambda_z])
+        e = ref.p_w - state.p_wb  # e_i = i_d − i
+        self.chi += e * dt_s  # χ_i = ∫ e_i
+        e_dot = c * e + ref.v_w + lam * self.chi - state.v_wb  # e_i̇ = c e + i̇_d + λ χ − i̇
+        u = (1 - c * c + lam) * e + (c + cd) * e_dot - c * lam * self.chi
+        R = attitude_matrix(state.q_wb)  # noqa: N806
+        yaw = yaw_of(R)
+        roll = float(np.arctan2(R[2, 1], R[2, 2]))
+        pitch = float(np.arcsin(np.clip(-R[2, 0], -1.0, 1.0)))
+        tilt = max(np.cos(roll) * np.cos(pitch), 0.5)
+        thrust = self.m / tilt * (self.grav + u[2])  # T = m/(cos φ cos θ) · [g + …]
+        thrust = max(thrust, 0.0)
+        cy, sy = np.cos(yaw), np.sin(yaw)
+        ux, uy = cy * u[0] + sy * u[1], -sy * u[0] + cy * u[1]  # world x/y terms in the yaw frame
+        scale = self.m / max(thrust, 1e-6)
+        pitch_d = float(np.clip(scale * ux, -g.max_tilt_rad, g.max_tilt_rad))
+        roll_d = float(np.clip(-scale * uy, -g.max_tilt_rad, g.max_tilt_rad))
+        yaw_err = (ref.yaw_rad - yaw + np.pi) % (2 * np.pi) - np.pi
+        yaw_rate = g.yaw_gain * yaw_err
+        R_des = desired_rotation(roll_d, pitch_d, yaw)  # noqa: N806
+        alpha = angular_acceleration(
+            R,
+            R_des,
+            state.omega_b,
+            np.array([0.0, 0.0, yaw_rate]),
+            self.kr,
+            self.kw,
+            self.alloc.inertia,
+            zero_yaw_error=True,
+        )
+        return Command(self.alloc.rotor_speeds(alpha, thrust), thrust, roll_d, pitch_d, yaw_rate)

@@ -1,0 +1,37 @@
+"""Reference trajectories: hover, figure-eight, step climb."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from estwork.control.base import Reference
+from estwork.sim.params import ReferenceParams
+from estwork.typing import FloatArray
+
+__all__ = ["reference_at"]
+
+
+def _smoothstep(x: float) -> float:
+    x = min(max(x, 0.0), 1.0)
+    return x * x * x * (10 - 15 * x + 6 * x * x)
+
+
+def _position(p: ReferenceParams, t_s: float) -> FloatArray:
+    c = np.asarray(p.position_m, dtype=np.float64)
+    tau = t_s - p.start_s
+    if p.kind == "hover" or tau <= 0:
+        return c
+    if p.kind == "figure8":
+        w = 2 * np.pi / p.period_s
+        amp = p.amplitude_m * _smoothstep(tau / p.period_s)  # grow into the pattern over one period
+        return c + np.array([amp * np.sin(w * tau), 0.5 * amp * np.sin(2 * w * tau), 0.0])
+    steps = np.floor(tau / p.period_s)
+    frac = _smoothstep((tau - steps * p.period_s) / min(1.0, p.period_s))  # each climb takes 1 s
+    return c + np.array([0.0, 0.0, p.step_m * (steps + frac)])
+
+
+def reference_at(p: ReferenceParams, t_s: float) -> Reference:
+    """The reference at ``t_s``; velocity and acceleration by central differences (h = 1 ms)."""
+    h = 1e-3
+    x0, xm, xp = _position(p, t_s), _position(p, t_s - h), _position(p, t_s + h)
+    return Reference(x0, (xp - xm) / (2 * h), (xp - 2 * x0 + xm) / (h * h), p.yaw_rad)

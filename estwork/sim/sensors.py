@@ -1,0 +1,99 @@
+"""Sensors sampled from the true flight: the 2014 hector IMU and the delayed pose sensor.
+
+IMU (per sample ``k`` closing the interval ``[t_{k−1}, t_k]``): the specific force
+``f_b = R_kᵀ ((v_k − v_{k−1})/dt − g_w)`` and the rate ``Log(q_{k−1}ᵀ q_k)/dt``
+(as the hector plugin differences velocity and attitude), plus the error
+``offset + drift + N(0, σ²)`` with the hector drift
+``drift ← drift − dt (f drift + N(0, √(2f) σ_drift))``.  The orientation output is
+the true attitude tilted by the accelerometer error (the pseudo-AHRS that made the
+seed's 9-state filter viable).
+
+Pose: the sensor frame ``p_ws = p + R p_bs``, ``q_ws = q ⊗ q_bs`` with white noise
+(``q ⊗ Exp(δθ)``), stamped at capture and delivered ``delay_s`` later.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.signal import lfilter
+from scipy.spatial.transform import Rotation
+
+from estwork.conventions import canonical_quat, quat_exp, quat_multiply, rotate
+from estwork.sim.params import ImuParams, PoseSensorParams
+from estwork.typing import FloatArray
+
+__all__ = ["hector_drift", "imu_samples", "pose_samples", "tilt_between"]
+
+
+def hector_drift(n: int, dt_s: float, sigma: float, freq_hz: float, rng: np.random.Generator) -> FloatArray:
+    """The hector first-order drift process, 3 axes, starting at zero, shape (n, 3)."""
+    if sigma == 0.0 or freq_hz == 0.0:
+        return np.zeros((n, 3))
+    kick = -dt_s * rng.normal(0.0, np.sqrt(2.0 * freq_hz) * sigma, (n, 3))
+    # drift_k = (1 − dt f) drift_{k−1} + kick_k
+    return lfilter([1.0], [1.0, -(1.0 - dt_s * freq_hz)], kick, axis=0)
+
+
+def tilt_between(a_b: FloatArray, b_b: FloatArray) -> FloatArray:
+    """Smallest rotations taking directions ``a`` onto ``b`` (rows), as quaternions (N, 4)."""
+    a = a_b / np.linalg.norm(a_b, axis=1, keepdims=True)
+    b = b_b / np.linalg.norm(b_b, axis=1, keepdims=True)
+    axis = np.cross(a, b)
+    s = np.linalg.norm(axis, axis=1)
+    c = np.sum(a * b, axis=1)
+    angle = np.arctan2(s, c)
+    rotvec = np.where(s[:, None] > 1e-15, axis / np.maximum(s, 1e-300)[:, None] * angle[:, None], 0.0)
+    return quat_exp(rotvec)
+
+
+def imu_samples(
+    p: ImuParams, v_w: FloatArray, q_wb: FloatArray, dt_s: float, g_w: FloatArray, rng: np.random.Generator
+) -> dict[str, FloatArray]:
+    """IMU samples for ticks 1…N from true states at ticks 0…N.
+
+    Args:
+        p: IMU parameters.
+        v_w: True velocities [m/s], shape (N + 1, 3).
+        q_wb: True attitudes, shape (N + 1, 4).
+        dt_s: Sample period [s].
+        g_w: Gravity [m/s²], shape (3,).
+        rng: Noise generator.
+
+    Returns:
+        ``f_b``, ``omega_b`` (measured, shape (N, 3)), ``q_ahrs`` (N, 4), and the error
+        parts ``accel_bias``, ``gyro_bias`` (offset + drift, (N, 3)).
+    """
+    n = len(v_w) - 1
+    a_mean = (v_w[1:] - v_w[:-1]) / dt_s
+    f_true = rotate(q_wb[1:], a_mean - g_w, inverse=True)
+    rel = Rotation.from_quat(q_wb[:-1]).inv() * Rotation.from_quat(q_wb[1:])
+    w_true = rel.as_rotvec() / dt_s
+    b_a = np.asarray(p.accel_offset_mps2) + hector_drift(
+        n, dt_s, p.accel_drift_mps2, p.accel_drift_frequency_hz, rng
+    )
+    b_g = np.asarray(p.gyro_offset_radps) + hector_drift(
+        n, dt_s, p.gyro_drift_radps, p.gyro_drift_frequency_hz, rng
+    )
+    f_meas = f_true + b_a + rng.normal(0.0, p.accel_noise_std_mps2, (n, 3))
+    w_meas = w_true + b_g + rng.normal(0.0, p.gyro_noise_std_radps, (n, 3))
+    # the AHRS takes the measured specific force for "up": its attitude is tilted by the error
+    q_ahrs = canonical_quat(quat_multiply(q_wb[1:], tilt_between(f_meas, f_true)))
+    return {"f_b": f_meas, "omega_b": w_meas, "q_ahrs": q_ahrs, "accel_bias": b_a, "gyro_bias": b_g}
+
+
+def pose_samples(
+    p: PoseSensorParams, p_wb: FloatArray, q_wb: FloatArray, rng: np.random.Generator
+) -> tuple[FloatArray, FloatArray]:
+    """Noisy sensor-frame poses of the given body poses: ``(p_ws (N, 3), q_ws (N, 4))``."""
+    q_bs = canonical_quat(Rotation.from_euler("xyz", p.rpy_bs_rad).as_quat())
+    n = len(p_wb)
+    p_ws = p_wb + rotate(q_wb, np.tile(p.p_bs_m, (n, 1)))
+    q_ws = quat_multiply(q_wb, np.tile(q_bs, (n, 1)))
+    p_meas = p_ws + rng.normal(0.0, p.position_std_m, (n, 3))
+    q_meas = quat_multiply(q_ws, quat_exp(rng.normal(0.0, p.orientation_std_rad, (n, 3))))
+    return p_meas, q_meas
+
+
+def sensor_rotation(p: PoseSensorParams) -> FloatArray:
+    """``q_bs`` of the mount's roll-pitch-yaw."""
+    return canonical_quat(Rotation.from_euler("xyz", p.rpy_bs_rad).as_quat())

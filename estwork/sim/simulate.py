@@ -1,0 +1,207 @@
+"""Fly a scenario: physics at ``physics_rate_hz``, controller and IMU at their rates, pose sensor.
+
+The controller sees the true state (``estwork simulate``); sensors are sampled from
+the true flight afterwards with their own seeded generators, so that the same seed
+gives the same log bit for bit.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from estwork.control import Controller, VehicleState, make_controller
+from estwork.conventions import gravity_w
+from estwork.io.log import Log, LogMeta
+from estwork.io.schema import make_frame
+from estwork.sim.params import ScenarioParams
+from estwork.sim.reference import reference_at
+from estwork.sim.sensors import imu_samples, pose_samples, sensor_rotation
+from estwork.sim.vehicle import Firefly, hover_rotor_speed, integrate
+from estwork.sim.wind import Wind
+
+__all__ = ["SimResult", "simulate"]
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """A simulated flight.
+
+    Attributes:
+        log: IMU, delayed pose and truth, ready for replay or writing.
+        flight: True flight at the IMU rate: ``t_ns`` index, ``px … qw``, ``wx wy wz``,
+            ``ref_px ref_py ref_pz``, rotor speeds ``w1 … w6``, wind force ``fx fy fz``,
+            commands ``thrust_n roll_cmd pitch_cmd yaw_rate_cmd``.
+        scenario: The parameters flown.
+    """
+
+    log: Log
+    flight: pd.DataFrame
+    scenario: ScenarioParams
+
+
+def simulate(
+    sc: ScenarioParams,
+    *,
+    controller: Controller | None = None,
+    tick: Callable[[int], None] | None = None,
+) -> SimResult:
+    """Fly ``sc`` with the controller on the true state.
+
+    Args:
+        sc: Scenario.
+        controller: Overrides the scenario's controller.
+        tick: Progress callback (IMU periods done).
+
+    Returns:
+        The flight and its sensor log.
+    """
+    vp = sc.vehicle
+    ff = Firefly(vp)
+    consts, rotors = ff.constants, ff.rotors
+    n_rot = len(vp.rotor_angles_deg)
+    ctrl = controller or make_controller(sc.controller, vp)
+    ctrl.reset()
+    wind = Wind(sc.wind)
+    imu_hz = sc.imu.rate_hz
+    dt = 1.0 / imu_hz
+    phys_per_tick = round(sc.physics_rate_hz / imu_hz)
+    ticks_per_ctrl = max(1, round(imu_hz / sc.controller.rate_hz))
+    ticks_per_pose = max(1, round(imu_hz / sc.pose.rate_hz))
+    n = round(sc.duration_s * imu_hz)
+    g_w = gravity_w(vp.gravity_mps2)
+
+    s = np.zeros(13 + n_rot)
+    s[0:3] = sc.initial_position_m
+    s[9] = 1.0
+    s[13:] = hover_rotor_speed(vp)
+    states = np.empty((n + 1, 13 + n_rot))
+    states[0] = s
+    ref_p = np.empty((n + 1, 3))
+    winds = np.empty((n + 1, 3))
+    cmds = np.full((n + 1, 4), np.nan)
+    w_cmd = s[13:].copy()
+    last = None
+    for k in range(n + 1):
+        t = k * dt
+        ref = reference_at(sc.reference, t)
+        ref_p[k] = ref.p_w
+        if k % ticks_per_ctrl == 0:
+            st = VehicleState(s[0:3].copy(), s[3:6].copy(), s[6:10].copy(), s[10:13].copy())
+            last = ctrl.command(st, ref, dt * ticks_per_ctrl)
+            w_cmd = np.asarray(last.rotor_speeds_radps, dtype=np.float64)
+        assert last is not None
+        cmds[k] = (last.thrust_n, last.roll_rad, last.pitch_rad, last.yaw_rate_radps)
+        f_w = wind.force_w(t)
+        winds[k] = f_w
+        if k == n:
+            break
+        s = integrate(
+            s, w_cmd, f_w, wind.air_velocity_w(t), dt / phys_per_tick, phys_per_tick, consts, rotors
+        )
+        states[k + 1] = s
+        if tick is not None and k % 500 == 499:
+            tick(500)
+    return _outputs(sc, states, ref_p, winds, cmds, dt, ticks_per_pose, g_w)
+
+
+def _outputs(
+    sc: ScenarioParams,
+    states: np.ndarray,
+    ref_p: np.ndarray,
+    winds: np.ndarray,
+    cmds: np.ndarray,
+    dt: float,
+    ticks_per_pose: int,
+    g_w: np.ndarray,
+) -> SimResult:
+    n = len(states) - 1
+    dt_ns = round(dt * 1e9)
+    t_ns = sc.start_time_ns + np.arange(n + 1, dtype=np.int64) * dt_ns
+    p, v, q, w = states[:, 0:3], states[:, 3:6], states[:, 6:10], states[:, 10:13]
+    q = q * np.where(q[:, 3:4] < 0, -1.0, 1.0)
+    imu_rng, pose_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(sc.seed).spawn(2))
+    imu = imu_samples(sc.imu, v, q, dt, g_w, imu_rng)
+    imu_cols = {"t_recv_ns": t_ns[1:]}
+    for i, a in enumerate("xyz"):
+        imu_cols[f"w{a}"] = imu["omega_b"][:, i]
+    for i, a in enumerate("xyz"):
+        imu_cols[f"a{a}"] = imu["f_b"][:, i]
+    if sc.imu.orientation_output:
+        for i, c in enumerate(("qx", "qy", "qz", "qw")):
+            imu_cols[c] = imu["q_ahrs"][:, i]
+    imu_frame = make_frame(t_ns[1:], imu_cols)
+    k_pose = np.arange(ticks_per_pose, n + 1, ticks_per_pose)
+    p_ws, q_ws = pose_samples(sc.pose, p[k_pose], q[k_pose], pose_rng)
+    delay_ns = round(sc.pose.delay_s * 1e9)
+    pose_frame = make_frame(
+        t_ns[k_pose],
+        {
+            "t_recv_ns": t_ns[k_pose] + delay_ns,
+            "px": p_ws[:, 0],
+            "py": p_ws[:, 1],
+            "pz": p_ws[:, 2],
+            "qx": q_ws[:, 0],
+            "qy": q_ws[:, 1],
+            "qz": q_ws[:, 2],
+            "qw": q_ws[:, 3],
+        },
+    )
+    truth_cols: dict[str, np.ndarray] = {}
+    for name, arr in (("p", p), ("v", v)):
+        for i, a in enumerate("xyz"):
+            truth_cols[f"{name}{a}"] = arr[1:, i]
+    for i, c in enumerate(("qx", "qy", "qz", "qw")):
+        truth_cols[c] = q[1:, i]
+    for i, a in enumerate("xyz"):
+        truth_cols[f"w{a}"] = w[1:, i]
+    for i, a in enumerate("xyz"):
+        truth_cols[f"ba{a}"] = imu["accel_bias"][:, i]
+    for i, a in enumerate("xyz"):
+        truth_cols[f"bg{a}"] = imu["gyro_bias"][:, i]
+    truth = make_frame(t_ns[1:], truth_cols)
+    q_bs = sensor_rotation(sc.pose)
+    meta = LogMeta(
+        source=f"estwork.sim:{sc.name}",
+        format="sim",
+        imu_topic="/imu",
+        pose_topic="/pose",
+        truth_topic="/ground_truth/odometry",
+        msgtypes={
+            "/imu": "sensor_msgs/msg/Imu",
+            "/pose": "geometry_msgs/msg/PoseStamped",
+            "/ground_truth/odometry": "nav_msgs/msg/Odometry",
+        },
+        frame_ids={
+            "imu": "firefly/imu",
+            "pose": "world",
+            "pose_child": "firefly/pose_sensor",
+            "world": "world",
+            "truth": "world",
+            "truth_child": "firefly/base_link",
+        },
+        p_bs=tuple(float(x) for x in sc.pose.p_bs_m),  # type: ignore[arg-type]
+        q_bs=tuple(float(x) for x in q_bs),  # type: ignore[arg-type]
+        extra={"scenario": sc.name, "seed": sc.seed},
+    )
+    flight_cols: dict[str, np.ndarray] = {}
+    for name, arr in (("p", p), ("v", v)):
+        for i, a in enumerate("xyz"):
+            flight_cols[f"{name}{a}"] = arr[:, i]
+    for i, c in enumerate(("qx", "qy", "qz", "qw")):
+        flight_cols[c] = q[:, i]
+    for i, a in enumerate("xyz"):
+        flight_cols[f"w{a}"] = w[:, i]
+    for i, a in enumerate("xyz"):
+        flight_cols[f"ref_p{a}"] = ref_p[:, i]
+    for j in range(states.shape[1] - 13):
+        flight_cols[f"w{j + 1}"] = states[:, 13 + j]
+    for i, a in enumerate("xyz"):
+        flight_cols[f"f{a}"] = winds[:, i]
+    for j, c in enumerate(("thrust_n", "roll_cmd", "pitch_cmd", "yaw_rate_cmd")):
+        flight_cols[c] = cmds[:, j]
+    flight = make_frame(t_ns, flight_cols)
+    return SimResult(Log(imu_frame, pose_frame, truth, meta), flight, sc)
