@@ -191,3 +191,30 @@ def test_the_shipped_datasets_regenerate_bit_identically() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         _, fresh = make_datasets.generate("t3_3_gust", Path(tmp))
     assert fresh["sha256"] == manifest["t3_3_gust"]["sha256"]
+
+
+class _MotorsOff:
+    def reset(self) -> None:
+        pass
+
+    def command(self, state: object, ref: object, dt_s: float) -> object:
+        from estwork.control import Command
+
+        return Command(np.zeros(6), 0.0)
+
+
+def test_in_free_fall_the_accelerometer_reads_only_its_offset_and_noise() -> None:
+    sc = replace(load_scenario("t3_1_hover"), duration_s=2.0)
+    r = simulate(sc, controller=_MotorsOff())
+    truth = r.log.truth
+    # the body falls at g once the rotors have spun down
+    t = (truth.index.to_numpy() - truth.index[0]) * 1e-9
+    late = t > 1.0
+    acc = np.gradient(truth["vz"].to_numpy(), t)[late]
+    assert np.allclose(acc[1:-1], -9.81, atol=0.05)
+    f = r.log.imu[["ax", "ay", "az"]].to_numpy()[late]
+    offset = np.asarray(sc.imu.accel_offset_mps2)
+    np.testing.assert_allclose(
+        f.mean(axis=0), offset, atol=4 * sc.imu.accel_noise_std_mps2 / np.sqrt(len(f)) + 0.01
+    )
+    np.testing.assert_allclose(f.std(axis=0), sc.imu.accel_noise_std_mps2, rtol=0.15)
