@@ -4,14 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from estwork.conventions import rotmat
 from estwork.errors import CovarianceError, FilterError, NotInitializedError
-from estwork.filters.base import Measurement
+from estwork.filters.base import ImuSample, Measurement
 from estwork.filters.tuning import Tuning
 from estwork.typing import FloatArray
 
 __all__ = [
     "INS_COV_NAMES",
     "INS_STATE_NAMES",
+    "attitude_input",
     "check_covariance",
     "measurement_R",
     "names_for",
@@ -69,6 +71,14 @@ def psd_sqrt(P: FloatArray) -> FloatArray:
     except np.linalg.LinAlgError:
         w, V = np.linalg.eigh((P + P.T) / 2)
         return (V * np.sqrt(np.clip(w, 0.0, None))).T
+
+
+def attitude_input(imu: ImuSample, name: str) -> FloatArray:
+    """``R_wb`` from the IMU's orientation output, for filters that take it as an input."""
+    if imu.q_wb is None:
+        msg = f"filter {name!r} needs the IMU orientation; this IMU sample has none"
+        raise FilterError(msg)
+    return rotmat(imu.q_wb)
 
 
 def step_s(t_from_ns: int | None, t_to_ns: int, name: str) -> float:

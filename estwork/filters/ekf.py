@@ -14,9 +14,9 @@ from typing import Any, ClassVar
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-from estwork.conventions import gravity_w, rotmat
+from estwork.conventions import gravity_w
 from estwork.filters.base import Estimate, ImuSample, Innovation, Measurement, nis_of
-from estwork.filters.common import measurement_R, names_for, sensor_extrinsics, step_s
+from estwork.filters.common import attitude_input, measurement_R, names_for, sensor_extrinsics, step_s
 from estwork.filters.models import seed_F, seed_propagate, seed_Q
 from estwork.filters.tuning import Tuning
 from estwork.typing import FloatArray
@@ -70,12 +70,7 @@ class SeedEkf:
     def predict(self, imu: ImuSample) -> None:
         """Propagate to ``imu.t_ns`` with the sample held over the step."""
         dt_s = step_s(self._t_ns, imu.t_ns, self.name)
-        if imu.q_wb is None:
-            msg = f"filter {self.name!r} needs the IMU orientation; this IMU sample has none"
-            from estwork.errors import FilterError
-
-            raise FilterError(msg)
-        self._R_wb = rotmat(imu.q_wb)
+        self._R_wb = attitude_input(imu, self.name)
         if dt_s == 0.0:
             return  # a sample at the current time only refreshes the attitude input
         self.kf.F = seed_F(self.n, self._R_wb, dt_s, bias=self.bias)  # F = ∂f/∂x

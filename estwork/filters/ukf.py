@@ -10,10 +10,16 @@ from typing import ClassVar
 import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
-from estwork.conventions import gravity_w, rotmat
-from estwork.errors import FilterError
+from estwork.conventions import gravity_w
 from estwork.filters.base import Estimate, ImuSample, Innovation, Measurement, nis_of
-from estwork.filters.common import measurement_R, names_for, psd_sqrt, sensor_extrinsics, step_s
+from estwork.filters.common import (
+    attitude_input,
+    measurement_R,
+    names_for,
+    psd_sqrt,
+    sensor_extrinsics,
+    step_s,
+)
 from estwork.filters.models import seed_propagate, seed_Q
 from estwork.filters.tuning import Tuning
 from estwork.typing import FloatArray
@@ -65,10 +71,7 @@ class SeedUkf:
     def predict(self, imu: ImuSample) -> None:
         """Unscented transform of the IMU model over the step."""
         dt_s = step_s(self._t_ns, imu.t_ns, self.name)
-        if imu.q_wb is None:
-            msg = f"filter {self.name!r} needs the IMU orientation; this IMU sample has none"
-            raise FilterError(msg)
-        self._R_wb = rotmat(imu.q_wb)
+        self._R_wb = attitude_input(imu, self.name)
         if dt_s == 0.0:
             return  # a sample at the current time only refreshes the attitude input
         self.ukf.Q = seed_Q(self.n, dt_s, self.tuning.process, bias=True, lever=False)

@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from estwork.errors import DataError
-from estwork.io.schema import POSE_VAR_COLUMNS, make_frame
+from estwork.io.schema import POSE_VAR_COLUMNS, TRUTH_COLUMNS, TRUTH_OPTIONAL_COLUMNS, make_frame
 from estwork.io.text import parse_stamps, read_numeric_table
 
 __all__ = [
@@ -216,27 +216,7 @@ def _order(kind: str, cols: dict[str, np.ndarray]) -> list[str]:
         "imu": ("t_recv_ns", "wx", "wy", "wz", "ax", "ay", "az", "qx", "qy", "qz", "qw"),
         "position": ("t_recv_ns", "px", "py", "pz", *POSE_VAR_COLUMNS),
         "pose": ("t_recv_ns", "px", "py", "pz", "qx", "qy", "qz", "qw", *POSE_VAR_COLUMNS),
-        "truth": (
-            "px",
-            "py",
-            "pz",
-            "vx",
-            "vy",
-            "vz",
-            "qx",
-            "qy",
-            "qz",
-            "qw",
-            "wx",
-            "wy",
-            "wz",
-            "bax",
-            "bay",
-            "baz",
-            "bgx",
-            "bgy",
-            "bgz",
-        ),
+        "truth": (*TRUTH_COLUMNS, *TRUTH_OPTIONAL_COLUMNS),
     }[kind]
     return [c for c in canon if c in cols] + [c for c in cols if c not in canon]
 

@@ -24,7 +24,10 @@ __all__ = [
     "empty_imu",
     "empty_pose",
     "frame_from_block",
+    "imu_frame",
     "make_frame",
+    "pose_frame",
+    "truth_frame",
     "validate_stream",
 ]
 
@@ -97,6 +100,56 @@ def frame_from_block(
     if t_recv_ns is not None:
         frame.insert(0, "t_recv_ns", np.asarray(t_recv_ns, dtype=np.int64))
     return frame
+
+
+def _xyz(prefix: str, values: np.ndarray) -> dict[str, np.ndarray]:
+    return {f"{prefix}{a}": values[:, i] for i, a in enumerate("xyz")}
+
+
+def _quat(values: np.ndarray) -> dict[str, np.ndarray]:
+    return {c: values[:, i] for i, c in enumerate(QUAT_COLUMNS)}
+
+
+def imu_frame(
+    t_ns: np.ndarray,
+    t_recv_ns: np.ndarray,
+    omega_b: np.ndarray,
+    f_b: np.ndarray,
+    q_wb: np.ndarray | None = None,
+) -> pd.DataFrame:
+    """An IMU frame from arrays: rates [rad/s], specific force [m/s²] (N, 3), attitude (N, 4)."""
+    cols = {"t_recv_ns": t_recv_ns, **_xyz("w", omega_b), **_xyz("a", f_b)}
+    if q_wb is not None:
+        cols |= _quat(q_wb)
+    return make_frame(t_ns, cols)
+
+
+def pose_frame(
+    t_ns: np.ndarray, t_recv_ns: np.ndarray, p_ws: np.ndarray, q_ws: np.ndarray | None = None
+) -> pd.DataFrame:
+    """A pose frame from arrays: sensor position [m] (N, 3) and orientation (N, 4)."""
+    cols = {"t_recv_ns": t_recv_ns, **_xyz("p", p_ws)}
+    if q_ws is not None:
+        cols |= _quat(q_ws)
+    return make_frame(t_ns, cols)
+
+
+def truth_frame(
+    t_ns: np.ndarray,
+    p_wb: np.ndarray,
+    v_wb: np.ndarray,
+    q_wb: np.ndarray,
+    *,
+    omega_b: np.ndarray | None = None,
+    b_a: np.ndarray | None = None,
+    b_g: np.ndarray | None = None,
+) -> pd.DataFrame:
+    """A truth frame from arrays, each (N, 3) or (N, 4) for the attitude."""
+    cols = {**_xyz("p", p_wb), **_xyz("v", v_wb), **_quat(q_wb)}
+    for prefix, values in (("w", omega_b), ("ba", b_a), ("bg", b_g)):
+        if values is not None:
+            cols |= _xyz(prefix, values)
+    return make_frame(t_ns, cols)
 
 
 def empty_imu() -> pd.DataFrame:

@@ -20,7 +20,7 @@ import pandas as pd
 
 from estwork.conventions import GRAVITY_MPS2, canonical_quat, quat_multiply, rotate
 from estwork.io.log import Log, LogMeta
-from estwork.io.schema import make_frame
+from estwork.io.schema import imu_frame, make_frame, pose_frame, truth_frame
 
 __all__ = ["SyntheticSpec", "poses_from_truth", "synthetic_log"]
 
@@ -89,14 +89,7 @@ def synthetic_log(spec: SyntheticSpec | None = None, *, seed: int = 0) -> Log:
     f_b = rotate(body["q"], a_mean + np.array([0.0, 0.0, GRAVITY_MPS2]), inverse=True)
     f_meas = f_b + b_a + rng.normal(0.0, spec.accel_noise_std_mps2, f_b.shape)
     w_meas = body["w"] + b_g + rng.normal(0.0, spec.gyro_noise_std_radps, body["w"].shape)
-    imu_cols: dict[str, np.ndarray] = {"t_recv_ns": t_imu}
-    for i, axis in enumerate("xyz"):
-        imu_cols[f"w{axis}"] = w_meas[:, i]
-    for i, axis in enumerate("xyz"):
-        imu_cols[f"a{axis}"] = f_meas[:, i]
-    for i, name in enumerate(("qx", "qy", "qz", "qw")):
-        imu_cols[name] = body["q"][:, i]
-    imu = make_frame(t_imu, imu_cols)
+    imu = imu_frame(t_imu, t_imu, w_meas, f_meas, body["q"])
 
     pb = _body(spec, (t_pose - spec.t0_ns) * 1e-9)
     p_bs, q_bs = np.asarray(spec.p_bs_m), np.asarray(spec.q_bs)
@@ -108,26 +101,16 @@ def synthetic_log(spec: SyntheticSpec | None = None, *, seed: int = 0) -> Log:
 
     q_meas = quat_multiply(q_ws, quat_exp(dtheta))
     delay_ns = round(spec.pose_delay_s * 1e9)
-    pose_cols: dict[str, np.ndarray] = {"t_recv_ns": t_pose + delay_ns}
-    for i, axis in enumerate("xyz"):
-        pose_cols[f"p{axis}"] = p_meas[:, i]
-    for i, name in enumerate(("qx", "qy", "qz", "qw")):
-        pose_cols[name] = q_meas[:, i]
-    pose = make_frame(t_pose, pose_cols)
-
-    truth_cols: dict[str, np.ndarray] = {}
-    for key, prefix in (("p", "p"), ("v", "v")):
-        for i, axis in enumerate("xyz"):
-            truth_cols[f"{prefix}{axis}"] = body[key][:, i]
-    for i, name in enumerate(("qx", "qy", "qz", "qw")):
-        truth_cols[name] = body["q"][:, i]
-    for i, axis in enumerate("xyz"):
-        truth_cols[f"w{axis}"] = body["w"][:, i]
-    for i, axis in enumerate("xyz"):
-        truth_cols[f"ba{axis}"] = np.full(n_imu, b_a[i])
-    for i, axis in enumerate("xyz"):
-        truth_cols[f"bg{axis}"] = np.full(n_imu, b_g[i])
-    truth = make_frame(t_imu, truth_cols)
+    pose = pose_frame(t_pose, t_pose + delay_ns, p_meas, q_meas)
+    truth = truth_frame(
+        t_imu,
+        body["p"],
+        body["v"],
+        body["q"],
+        omega_b=body["w"],
+        b_a=np.tile(b_a, (n_imu, 1)),
+        b_g=np.tile(b_g, (n_imu, 1)),
+    )
     meta = LogMeta(
         source="synthetic",
         format="synthetic",

@@ -16,7 +16,7 @@ import pandas as pd
 from estwork.control import Controller, VehicleState, make_controller
 from estwork.conventions import gravity_w
 from estwork.io.log import Log, LogMeta
-from estwork.io.schema import make_frame
+from estwork.io.schema import imu_frame, make_frame, pose_frame, truth_frame
 from estwork.sim.params import ScenarioParams
 from estwork.sim.reference import reference_at
 from estwork.sim.sensors import imu_samples, pose_samples, sensor_rotation
@@ -125,44 +125,16 @@ def _outputs(
     q = q * np.where(q[:, 3:4] < 0, -1.0, 1.0)
     imu_rng, pose_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(sc.seed).spawn(2))
     imu = imu_samples(sc.imu, v, q, dt, g_w, imu_rng)
-    imu_cols = {"t_recv_ns": t_ns[1:]}
-    for i, a in enumerate("xyz"):
-        imu_cols[f"w{a}"] = imu["omega_b"][:, i]
-    for i, a in enumerate("xyz"):
-        imu_cols[f"a{a}"] = imu["f_b"][:, i]
-    if sc.imu.orientation_output:
-        for i, c in enumerate(("qx", "qy", "qz", "qw")):
-            imu_cols[c] = imu["q_ahrs"][:, i]
-    imu_frame = make_frame(t_ns[1:], imu_cols)
+    imu_frame_ = imu_frame(
+        t_ns[1:], t_ns[1:], imu["omega_b"], imu["f_b"], imu["q_ahrs"] if sc.imu.orientation_output else None
+    )
     k_pose = np.arange(ticks_per_pose, n + 1, ticks_per_pose)
     p_ws, q_ws = pose_samples(sc.pose, p[k_pose], q[k_pose], pose_rng)
     delay_ns = round(sc.pose.delay_s * 1e9)
-    pose_frame = make_frame(
-        t_ns[k_pose],
-        {
-            "t_recv_ns": t_ns[k_pose] + delay_ns,
-            "px": p_ws[:, 0],
-            "py": p_ws[:, 1],
-            "pz": p_ws[:, 2],
-            "qx": q_ws[:, 0],
-            "qy": q_ws[:, 1],
-            "qz": q_ws[:, 2],
-            "qw": q_ws[:, 3],
-        },
+    pose_frame_ = pose_frame(t_ns[k_pose], t_ns[k_pose] + delay_ns, p_ws, q_ws)
+    truth = truth_frame(
+        t_ns[1:], p[1:], v[1:], q[1:], omega_b=w[1:], b_a=imu["accel_bias"], b_g=imu["gyro_bias"]
     )
-    truth_cols: dict[str, np.ndarray] = {}
-    for name, arr in (("p", p), ("v", v)):
-        for i, a in enumerate("xyz"):
-            truth_cols[f"{name}{a}"] = arr[1:, i]
-    for i, c in enumerate(("qx", "qy", "qz", "qw")):
-        truth_cols[c] = q[1:, i]
-    for i, a in enumerate("xyz"):
-        truth_cols[f"w{a}"] = w[1:, i]
-    for i, a in enumerate("xyz"):
-        truth_cols[f"ba{a}"] = imu["accel_bias"][:, i]
-    for i, a in enumerate("xyz"):
-        truth_cols[f"bg{a}"] = imu["gyro_bias"][:, i]
-    truth = make_frame(t_ns[1:], truth_cols)
     q_bs = sensor_rotation(sc.pose)
     meta = LogMeta(
         source=f"estwork.sim:{sc.name}",
@@ -204,4 +176,4 @@ def _outputs(
     for j, c in enumerate(("thrust_n", "roll_cmd", "pitch_cmd", "yaw_rate_cmd")):
         flight_cols[c] = cmds[:, j]
     flight = make_frame(t_ns, flight_cols)
-    return SimResult(Log(imu_frame, pose_frame, truth, meta), flight, sc)
+    return SimResult(Log(imu_frame_, pose_frame_, truth, meta), flight, sc)
