@@ -6,8 +6,9 @@ import argparse
 import math
 
 from estwork.io.inventory import Inventory, StreamInfo
+from estwork.io.log import Log
 
-__all__ = ["add_arguments", "format_inventory", "run"]
+__all__ = ["add_arguments", "add_log_options", "format_inventory", "load_selected", "run"]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -86,26 +87,33 @@ def run(args: argparse.Namespace) -> int:
     """Print the inventory of ``args.log``."""
     from estwork.cli import progress_enabled
     from estwork.errors import AmbiguousStreamError
-    from estwork.io import load
     from estwork.io.inventory import inventory
 
     inv = inventory(args.log, progress=progress_enabled(args))
     print(format_inventory(inv))
     try:
-        log = load(
-            args.log,
-            imu_topic=args.imu_topic,
-            pose_topic=args.pose_topic,
-            truth=args.truth,
-            pose_time_offset_s=args.pose_time_offset,
-            cache=not args.no_cache,
-            progress=progress_enabled(args),
-        )
+        log = load_selected(args)
     except AmbiguousStreamError as err:
         print(f"selected: nothing yet: {err}")
         return 0
     print(format_selection(log))
     return 0
+
+
+def load_selected(args: argparse.Namespace) -> Log:
+    """``estwork.io.load`` with the stream options of :func:`add_log_options`."""
+    from estwork.cli import progress_enabled
+    from estwork.io import load
+
+    return load(
+        args.log,
+        imu_topic=args.imu_topic,
+        pose_topic=args.pose_topic,
+        truth=args.truth,
+        pose_time_offset_s=args.pose_time_offset,
+        cache=not args.no_cache,
+        progress=progress_enabled(args),
+    )
 
 
 def format_selection(log: object) -> str:

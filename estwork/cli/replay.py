@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from estwork.cli.info import add_log_options
+from estwork.cli.info import add_log_options, load_selected
 
 __all__ = ["add_arguments", "run"]
 
@@ -53,7 +53,6 @@ def run(args: argparse.Namespace) -> int:
     from estwork.config import to_mapping
     from estwork.eval import metrics
     from estwork.filters import default_tuning, load_tuning, make_filter, names
-    from estwork.io import load
     from estwork.io.load import progress_bar
     from estwork.oosm import make_strategy
     from estwork.replay import DivergenceError, replay
@@ -62,15 +61,7 @@ def run(args: argparse.Namespace) -> int:
     if args.filter not in names():
         make_filter(args.filter)  # raises with the valid names
     tuning = load_tuning(args.config) if args.config else default_tuning(args.filter)
-    log = load(
-        args.log,
-        imu_topic=args.imu_topic,
-        pose_topic=args.pose_topic,
-        truth=args.truth,
-        pose_time_offset_s=args.pose_time_offset,
-        cache=not args.no_cache,
-        progress=progress_enabled(args),
-    )
+    log = load_selected(args)
     if args.lever_arm is not None:
         tuning = tuning.with_lever_arm(args.lever_arm)
     elif not tuning.lever_arm_m and log.meta.p_bs is not None:

@@ -7,7 +7,7 @@ from typing import Any
 
 import pandas as pd
 
-__all__ = ["Log", "LogMeta"]
+__all__ = ["STANDARD_TOPICS", "Log", "LogMeta", "generated_meta"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -43,6 +43,27 @@ class LogMeta:
     q_bs: tuple[float, float, float, float] | None = None
     pose_time_offset_s: float = 0.0
     extra: dict[str, Any] = field(default_factory=dict)
+
+
+STANDARD_TOPICS = {
+    "/imu": "sensor_msgs/msg/Imu",
+    "/pose": "geometry_msgs/msg/PoseStamped",
+    "/ground_truth/odometry": "nav_msgs/msg/Odometry",
+}
+"""Topics and types of the logs estwork generates (synthetic flights, the simulator)."""
+
+
+def generated_meta(source: str, fmt: str, **fields: Any) -> LogMeta:
+    """LogMeta of a generated log on :data:`STANDARD_TOPICS` (``fields`` fill the rest)."""
+    return LogMeta(
+        source=source,
+        format=fmt,
+        imu_topic="/imu",
+        pose_topic="/pose",
+        truth_topic="/ground_truth/odometry",
+        msgtypes=dict(STANDARD_TOPICS),
+        **fields,
+    )
 
 
 @dataclass(frozen=True, slots=True)

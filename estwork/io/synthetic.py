@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from estwork.conventions import GRAVITY_MPS2, canonical_quat, quat_multiply, rotate
-from estwork.io.log import Log, LogMeta
+from estwork.io.log import Log, generated_meta
 from estwork.io.schema import imu_frame, make_frame, pose_frame, truth_frame
 
 __all__ = ["SyntheticSpec", "poses_from_truth", "synthetic_log"]
@@ -111,17 +111,9 @@ def synthetic_log(spec: SyntheticSpec | None = None, *, seed: int = 0) -> Log:
         b_a=np.tile(b_a, (n_imu, 1)),
         b_g=np.tile(b_g, (n_imu, 1)),
     )
-    meta = LogMeta(
-        source="synthetic",
-        format="synthetic",
-        imu_topic="/imu",
-        pose_topic="/pose",
-        truth_topic="/ground_truth/odometry",
-        msgtypes={
-            "/imu": "sensor_msgs/msg/Imu",
-            "/pose": "geometry_msgs/msg/PoseStamped",
-            "/ground_truth/odometry": "nav_msgs/msg/Odometry",
-        },
+    meta = generated_meta(
+        "synthetic",
+        "synthetic",
         frame_ids={
             "imu": "imu",
             "pose": "world",

@@ -15,7 +15,7 @@ import pandas as pd
 
 from estwork.control import Controller, VehicleState, make_controller
 from estwork.conventions import gravity_w
-from estwork.io.log import Log, LogMeta
+from estwork.io.log import Log, generated_meta
 from estwork.io.schema import imu_frame, make_frame, pose_frame, truth_frame
 from estwork.sim.params import ScenarioParams
 from estwork.sim.reference import reference_at
@@ -136,17 +136,9 @@ def _outputs(
         t_ns[1:], p[1:], v[1:], q[1:], omega_b=w[1:], b_a=imu["accel_bias"], b_g=imu["gyro_bias"]
     )
     q_bs = sensor_rotation(sc.pose)
-    meta = LogMeta(
-        source=f"estwork.sim:{sc.name}",
-        format="sim",
-        imu_topic="/imu",
-        pose_topic="/pose",
-        truth_topic="/ground_truth/odometry",
-        msgtypes={
-            "/imu": "sensor_msgs/msg/Imu",
-            "/pose": "geometry_msgs/msg/PoseStamped",
-            "/ground_truth/odometry": "nav_msgs/msg/Odometry",
-        },
+    meta = generated_meta(
+        f"estwork.sim:{sc.name}",
+        "sim",
         frame_ids={
             "imu": "firefly/imu",
             "pose": "world",
