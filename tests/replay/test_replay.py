@@ -107,3 +107,24 @@ def test_a_diverging_filter_stops_with_step_stamp_and_name_and_keeps_its_estimat
     kept = info.value.estimates.states
     assert 10 < len(kept) < len(flight.imu)
     assert np.isfinite(kept["var_px"].to_numpy()).all()
+
+
+def test_the_shipped_figure8_dataset_needs_delay_compensation() -> None:
+    from importlib.resources import files
+    from pathlib import Path
+
+    from estwork.filters import load_tuning
+    from estwork.io import load
+
+    bag = Path(__file__).resolve().parents[2] / "datasets" / "figure8.bag"
+    log = load(bag, cache=False)
+    assert log.meta.p_bs == pytest.approx((0.03, -0.07, 0.1))  # from /pose/extrinsic
+    tuning = load_tuning(Path(str(files("estwork") / "filters" / "tunings" / "euroc_c3_sim.toml")))
+    tuning = replace(tuning, lever_arm_m=log.meta.p_bs, sensor_rotation_xyzw=log.meta.q_bs)
+    rmse = {}
+    for strategy in ("naive", "reprocess"):
+        est = replay(log, make_filter("eskf", tuning), strategy, tuning, init="truth")
+        rmse[strategy] = metrics(est, log.truth)
+    assert rmse["reprocess"]["position_rmse_m"] < 0.02
+    assert rmse["reprocess"]["position_rmse_m"] < 0.3 * rmse["naive"]["position_rmse_m"]
+    assert rmse["reprocess"]["nees_in_band_fraction"] > 0.85
