@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import bz2
 import struct
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO
@@ -228,6 +228,3 @@ def _fields(data: bytes) -> dict[str, str]:
         out[name.decode()] = value.decode("utf-8", "replace")
         pos += 4 + flen
     return out
-
-
-Tick = Callable[[int], None]

@@ -57,7 +57,7 @@ def save(
             path.unlink()
     path.parent.mkdir(parents=True, exist_ok=True)
     if format in ("ros1", "ros2", "mcap"):
-        from estwork.io.bag import write_bag
+        from estwork.io.bag_write import write_bag
 
         write_bag(
             log, path, storage={"ros1": "ros1", "ros2": "sqlite3", "mcap": "mcap"}[format], compress=compress

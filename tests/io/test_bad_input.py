@@ -236,7 +236,7 @@ def test_stamps_out_of_order_in_a_bag_are_sorted_with_a_warning(flight: Log, tmp
     t = pose.index.to_numpy().copy()
     t[10], t[11] = t[11], t[10]
     pose.index = pd.Index(t, name="t_ns")
-    from estwork.io.bag import write_bag
+    from estwork.io.bag_write import write_bag
 
     path = tmp_path / "swap.bag"
     log = Log(flight.imu, pose, None, flight.meta)
