@@ -41,3 +41,24 @@ def sha256_tree(path: Path) -> str:
         h.update(f.name.encode())
         h.update(f.read_bytes())
     return h.hexdigest()
+
+
+def exploding_filter() -> object:
+    """A user filter (through the adapter) whose state grows a thousandfold per step."""
+    import numpy as np
+    from filterpy.kalman import ExtendedKalmanFilter
+
+    from estwork.filters.adapter import FilterpyAdapter
+
+    F = np.eye(6) * 1e3
+    return FilterpyAdapter(
+        ExtendedKalmanFilter(dim_x=6, dim_z=3),
+        names=("px", "py", "pz", "vx", "vy", "vz"),
+        name="exploder",
+        fx=lambda x, imu, dt: F @ x,
+        F=lambda x, imu, dt: F,
+        Q=lambda dt: np.eye(6) * 1e-6,
+        hx=lambda x, z: x[:3],
+        H=lambda x, z: np.hstack([np.eye(3), np.zeros((3, 3))]),
+        R=lambda z: np.eye(3),
+    )

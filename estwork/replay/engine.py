@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from estwork.errors import CovarianceError, DataError, FilterError
-from estwork.filters.base import Filter, ImuSample, Innovation, Measurement
+from estwork.filters.base import Estimate, Filter, ImuSample, Innovation, Measurement
 from estwork.filters.common import check_covariance
 from estwork.filters.tuning import Tuning
 from estwork.io.log import Log
@@ -169,8 +169,7 @@ def replay(
     start = time.perf_counter()
     steps = 0
 
-    def record(k: int) -> None:
-        est = filt.estimate()
+    def record(k: int, est: Estimate) -> None:
         X[k] = est.x
         V[k] = np.diag(est.P)
         if pv is not None and has_truth[k] and truth_p is not None and truth_v is not None:
@@ -194,7 +193,7 @@ def replay(
             est.states, est.innovations, est.stats, est.filter_name, est.strategy, _filtered(filt, final)
         )
 
-    record(first)
+    record(first, filt.estimate())
     done_imu[first] = True
     try:
         for n, e in enumerate(order):
@@ -210,7 +209,7 @@ def replay(
                     msg = f"filter {filt.name!r}: state is not finite at IMU step {i} (t_ns {int(t_imu[i])})"
                     raise CovarianceError(msg)
                 check_covariance(est.P, filt.name, int(t_imu[i]))
-                record(i)
+                record(i, est)
                 done_imu[i] = True
                 if i % 512 == 0:
                     final.extend(strat.finalized())

@@ -11,6 +11,7 @@ import pytest
 
 from estwork.cli import main
 from estwork.io import Log, save
+from tests.conftest import exploding_filter
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -161,27 +162,12 @@ def test_orientation_filter_on_a_log_without_orientation(
 def test_a_diverging_replay_keeps_what_it_estimated(
     bag: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    import numpy as np
-    from filterpy.kalman import ExtendedKalmanFilter
 
     import estwork.filters
-    from estwork.filters.adapter import FilterpyAdapter
 
-    F = np.eye(6) * 1e3
-
-    def exploding(name: str, tuning: object = None) -> FilterpyAdapter:
+    def exploding(name: str, tuning: object = None) -> object:
         del name, tuning
-        return FilterpyAdapter(
-            ExtendedKalmanFilter(dim_x=6, dim_z=3),
-            names=("px", "py", "pz", "vx", "vy", "vz"),
-            name="exploder",
-            fx=lambda x, imu, dt: F @ x,
-            F=lambda x, imu, dt: F,
-            Q=lambda dt: np.eye(6) * 1e-6,
-            hx=lambda x, z: x[:3],
-            H=lambda x, z: np.hstack([np.eye(3), np.zeros((3, 3))]),
-            R=lambda z: np.eye(3),
-        )
+        return exploding_filter()
 
     monkeypatch.setattr(estwork.filters, "make_filter", exploding)
     (tmp_path / "t.toml").write_text("[initial]\nx0 = [1, 1, 1, 1, 1, 1]\np0_var = [1, 1, 1, 1, 1, 1]\n")

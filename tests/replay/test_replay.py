@@ -6,16 +6,15 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from filterpy.kalman import ExtendedKalmanFilter
 
 from estwork.errors import DataError, FilterError
 from estwork.eval import chi2_band, metrics
 from estwork.filters import Tuning, make_filter, names
-from estwork.filters.adapter import FilterpyAdapter
 from estwork.filters.tuning import InitialTuning, MeasurementTuning, ProcessTuning
 from estwork.io import Log
 from estwork.io.synthetic import SyntheticSpec, synthetic_log
 from estwork.replay import DivergenceError, replay
+from tests.conftest import exploding_filter
 
 SPEC = SyntheticSpec(duration_s=20.0)
 # the synthetic IMU's per-sample noise as densities: σ_d = σ_sample / √rate
@@ -88,19 +87,7 @@ def test_init_from_data_starts_at_the_first_measurement(flight: Log) -> None:
 
 
 def test_a_diverging_filter_stops_with_step_stamp_and_name_and_keeps_its_estimates(flight: Log) -> None:
-    names_ = ("px", "py", "pz", "vx", "vy", "vz")
-    F = np.eye(6) * 1e3  # explodes within a few dozen steps
-    f = FilterpyAdapter(
-        ExtendedKalmanFilter(dim_x=6, dim_z=3),
-        names=names_,
-        name="exploder",
-        fx=lambda x, imu, dt: F @ x,
-        F=lambda x, imu, dt: F,
-        Q=lambda dt: np.eye(6) * 1e-6,
-        hx=lambda x, z: x[:3],
-        H=lambda x, z: np.hstack([np.eye(3), np.zeros((3, 3))]),
-        R=lambda z: np.eye(3),
-    )
+    f = exploding_filter()  # explodes within a few dozen steps
     tuning = replace(Tuning(), initial=InitialTuning(x0=(1.0,) * 6, p0_var=(1.0,) * 6))
     with pytest.raises(DivergenceError, match=r"'exploder'.*not finite at t_ns \d+.*step \d+ of") as info:
         replay(flight, f, "naive", tuning)
