@@ -17,6 +17,7 @@ __all__ = [
     "FilterError",
     "NotInitializedError",
     "OosmError",
+    "OutputError",
     "SchemaError",
 ]
 
@@ -55,6 +56,10 @@ class CovarianceError(FilterError):
 
 class OosmError(EstworkError):
     """A delayed measurement is older than the history horizon."""
+
+
+class OutputError(EstworkError):
+    """An output path cannot be written: it is an input, exists, or is not estwork's own."""
 
 
 class DataWarning(UserWarning):

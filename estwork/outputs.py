@@ -1,0 +1,249 @@
+"""Where estwork writes: checked before the work, replaced only when estwork's own, atomically.
+
+Every output folder estwork writes (a run, a compare, a report, a tune, a bag folder) carries a
+marker file, :data:`MARKER`, that names its kind and says that it is complete.  The rules:
+
+- An output path is checked before any work starts (:func:`check_output`): it must not be an
+  input, lie inside an input folder, or contain an input; its parent must be a folder that can be
+  written; an existing output is refused without ``force``.
+- ``force`` replaces only what estwork wrote: a folder with a marker, or a file whose content is a
+  format estwork writes (checked by the caller through ``recognise``).  Anything else is refused.
+- Replacement is atomic (:func:`atomic_dir`, :func:`atomic_file`): the new output is written
+  into a temporary sibling and renamed over the old one, so an interruption leaves the old output
+  or the new one, never neither and never a mix.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import ctypes.util
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Callable, Iterable, Iterator
+from pathlib import Path
+from typing import Any
+
+from estwork import __version__
+from estwork.errors import OutputError
+
+__all__ = [
+    "MARKER",
+    "atomic_dir",
+    "atomic_file",
+    "check_output",
+    "is_complete",
+    "read_marker",
+    "write_atomic_text",
+]
+
+MARKER = ".estwork.json"
+"""Name of the marker file in every folder estwork writes."""
+
+
+def read_marker(path: Path) -> dict[str, Any] | None:
+    """The marker of an estwork output folder, or None when ``path`` has none (or a broken one)."""
+    try:
+        data = json.loads((path / MARKER).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def is_complete(path: Path, kind: str | None = None) -> bool:
+    """Whether ``path`` is a complete estwork output folder (of ``kind``, when given)."""
+    marker = read_marker(path)
+    if marker is None or marker.get("complete") is not True:
+        return False
+    return kind is None or marker.get("kind") == kind
+
+
+def _display(path: Path) -> str:
+    return repr(os.fsdecode(path))
+
+
+def _overlaps(out: Path, inputs: Iterable[Path]) -> str | None:
+    """Why ``out`` may not be written next to these inputs, or None."""
+    for given in inputs:
+        inp = Path(os.path.abspath(given))
+        real = inp.resolve() if inp.exists() else inp
+        for candidate in {inp, real}:
+            if out == candidate:
+                return f"it is the input {_display(given)}"
+            if candidate in out.parents:
+                return f"it lies inside the input {_display(given)} (inputs are never modified)"
+            if out in candidate.parents:
+                return f"it contains the input {_display(given)}"
+    return None
+
+
+def check_output(
+    path: Path,
+    *,
+    inputs: Iterable[Path] = (),
+    force: bool = False,
+    kind: str,
+    recognise: Callable[[Path], bool] | None = None,
+) -> None:
+    """Refuse an output path before the work starts.
+
+    Args:
+        path: The output (a folder for run-like outputs, a file or folder for logs).
+        inputs: Paths the command reads; the output may not be one, lie in one, or contain one.
+        force: Whether an existing output may be replaced.
+        kind: What is written (``run``, ``compare``, ``report``, ``log`` …), for the messages
+            and for recognising an existing folder through its marker.
+        recognise: For outputs without a marker (a bag file), tells whether an existing
+            ``path`` is something estwork would write.
+
+    Raises:
+        OutputError: The path is unusable; the message says why and what to do.
+    """
+    out = Path(os.path.abspath(path))
+    shown = _display(path)
+    why = _overlaps(out, inputs)
+    if why is None and out.exists():
+        why = _overlaps(out.resolve(), inputs)
+    if why is not None:
+        msg = f"output {shown} is not allowed: {why}; choose an output outside the inputs"
+        raise OutputError(msg)
+    if out == Path(out.anchor) or out == Path.cwd() or out in Path.cwd().parents:
+        msg = f"output {shown} is the current folder or one above it; name a new folder for the {kind}"
+        raise OutputError(msg)
+    parent = out.parent
+    while not parent.exists():
+        if parent.is_symlink() or parent == parent.parent:
+            break
+        parent = parent.parent
+    if not parent.is_dir():
+        msg = f"output {shown} cannot be created: {_display(parent)} is not a folder"
+        raise OutputError(msg)
+    if not os.access(parent, os.W_OK | os.X_OK):
+        msg = f"output {shown} cannot be created: {_display(parent)} is not writable"
+        raise OutputError(msg)
+    if not (out.exists() or out.is_symlink()):
+        return
+    if not force:
+        msg = f"output {shown} exists; pass --force to replace it (only outputs estwork wrote are replaced)"
+        raise OutputError(msg)
+    if out.is_symlink():
+        msg = f"output {shown} is a symbolic link; --force replaces only outputs estwork wrote"
+        raise OutputError(msg)
+    if out.is_dir():
+        marker = read_marker(out)
+        if marker is None:
+            msg = (
+                f"output {shown} is a folder estwork did not write (no {MARKER}); --force replaces only "
+                "estwork's own outputs: remove it yourself or choose another path"
+            )
+            raise OutputError(msg)
+        if marker.get("kind") not in (kind, None):
+            msg = (
+                f"output {shown} holds an estwork {marker.get('kind')}, not a {kind}; choose another path"
+            )
+            raise OutputError(msg)
+        return
+    if recognise is None or not recognise(out):
+        msg = (
+            f"output {shown} is a file estwork did not write; --force replaces only estwork's own "
+            "outputs: remove it yourself or choose another path"
+        )
+        raise OutputError(msg)
+
+
+def _marker_text(kind: str, extra: dict[str, Any] | None) -> str:
+    body = {"kind": kind, "complete": True, "estwork": __version__, **(extra or {})}
+    return json.dumps(body, indent=1, sort_keys=True) + "\n"
+
+
+_RENAME_EXCHANGE = 2
+_AT_FDCWD = -100
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths in one step (Linux ``renameat2(RENAME_EXCHANGE)``); False where unsupported."""
+    name = ctypes.util.find_library("c")
+    if name is None:
+        return False
+    try:
+        libc = ctypes.CDLL(name, use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    renameat2.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    renameat2.restype = ctypes.c_int
+    done = renameat2(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE)
+    return bool(done == 0)
+
+
+def _replace_dir(tmp: Path, out: Path) -> None:
+    """Put the finished folder ``tmp`` at ``out``, replacing what is there in one step where possible."""
+    if not (out.exists() or out.is_symlink()):
+        os.rename(tmp, out)
+        return
+    if out.is_dir() and not out.is_symlink() and _exchange(tmp, out):
+        shutil.rmtree(tmp, ignore_errors=True)  # tmp now holds the old output
+        return
+    old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
+    old.rmdir()
+    os.rename(out, old)
+    os.rename(tmp, out)
+    if old.is_dir():
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        old.unlink()
+
+
+@contextlib.contextmanager
+def atomic_dir(path: Path, kind: str, *, marker: dict[str, Any] | None = None) -> Iterator[Path]:
+    """Write a folder atomically: yields a temporary sibling, renamed over ``path`` on success.
+
+    The marker (:data:`MARKER`, ``complete: true``) is written last, inside the temporary folder,
+    just before the rename; on any exception (Ctrl-C included) the temporary folder is removed
+    and ``path`` keeps what it held before.
+
+    Args:
+        path: The folder to produce.
+        kind: Its kind, recorded in the marker.
+        marker: More fields for the marker (e.g. the command line).
+
+    Yields:
+        The temporary folder to fill.
+    """
+    out = Path(os.path.abspath(path))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    try:
+        yield tmp
+        (tmp / MARKER).write_text(_marker_text(kind, marker), encoding="utf-8")
+        _replace_dir(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+@contextlib.contextmanager
+def atomic_file(path: Path) -> Iterator[Path]:
+    """Write a file atomically: yields a temporary sibling path, renamed over ``path`` on success."""
+    out = Path(os.path.abspath(path))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, name = tempfile.mkstemp(prefix=f".{out.name}.tmp-", dir=out.parent)
+    os.close(fd)
+    tmp = Path(name)
+    try:
+        yield tmp
+        os.replace(tmp, out)
+    except BaseException:
+        if tmp.is_dir():
+            shutil.rmtree(tmp, ignore_errors=True)
+        else:
+            tmp.unlink(missing_ok=True)
+        raise
+
+
+def write_atomic_text(path: Path, text: str) -> None:
+    """Write a text file atomically (UTF-8)."""
+    with atomic_file(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")

@@ -1,0 +1,138 @@
+"""Output paths: refused before the work, replaced only when estwork's own, atomically."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+
+import pytest
+
+from estwork.errors import OutputError
+from estwork.outputs import MARKER, atomic_dir, atomic_file, check_output, is_complete, read_marker
+
+
+def _tree_hash(root: Path) -> str:
+    h = hashlib.sha256()
+    for p in sorted(root.rglob("*")):
+        h.update(str(p.relative_to(root)).encode())
+        if p.is_file():
+            h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+def test_output_equal_to_or_inside_an_input_is_refused(tmp_path: Path) -> None:
+    data = tmp_path / "euroc"
+    (data / "mav0").mkdir(parents=True)
+    with pytest.raises(OutputError, match="is the input"):
+        check_output(data, inputs=[data], kind="run")
+    with pytest.raises(OutputError, match="inside the input"):
+        check_output(data / "runs" / "a", inputs=[data], kind="run")
+    with pytest.raises(OutputError, match="contains the input"):
+        check_output(tmp_path, inputs=[data], kind="run", force=True)
+
+
+def test_output_under_a_file_or_unwritable_place_is_refused(tmp_path: Path) -> None:
+    f = tmp_path / "file.txt"
+    f.write_text("x")
+    with pytest.raises(OutputError, match="not a folder"):
+        check_output(f / "run", kind="run")
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o500)
+    try:
+        if os.access(locked, os.W_OK):
+            pytest.skip("running as a user who can write anywhere")
+        with pytest.raises(OutputError, match="not writable"):
+            check_output(locked / "run", kind="run")
+    finally:
+        locked.chmod(0o700)
+
+
+def test_current_folder_is_never_an_output(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(OutputError, match="current folder"):
+        check_output(Path("."), kind="run", force=True)
+
+
+def test_existing_output_needs_force_and_must_be_estworks_own(tmp_path: Path) -> None:
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "thesis.tex").write_text("years of work")
+    before = _tree_hash(foreign)
+    with pytest.raises(OutputError, match="--force"):
+        check_output(foreign, kind="run")
+    with pytest.raises(OutputError, match="did not write"):
+        check_output(foreign, kind="run", force=True)
+    assert _tree_hash(foreign) == before
+    own = tmp_path / "own"
+    with atomic_dir(own, "run") as tmp:
+        (tmp / "metrics.json").write_text("{}")
+    check_output(own, kind="run", force=True)  # accepted
+    with pytest.raises(OutputError, match="estwork run, not a report"):
+        check_output(own, kind="report", force=True)
+
+
+def test_existing_file_is_replaced_only_when_recognised(tmp_path: Path) -> None:
+    f = tmp_path / "out.bag"
+    f.write_bytes(b"not a bag")
+    with pytest.raises(OutputError, match="did not write"):
+        check_output(f, kind="log", force=True, recognise=lambda p: p.read_bytes().startswith(b"#ROSBAG"))
+    f.write_bytes(b"#ROSBAG V2.0\n")
+    check_output(f, kind="log", force=True, recognise=lambda p: p.read_bytes().startswith(b"#ROSBAG"))
+
+
+def test_atomic_dir_marks_complete_and_replaces_in_one_step(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    with atomic_dir(out, "run", marker={"command": "estwork replay x"}) as tmp:
+        (tmp / "a.txt").write_text("old")
+        assert not out.exists()
+    assert is_complete(out, "run")
+    assert read_marker(out) is not None
+    assert read_marker(out)["command"] == "estwork replay x"  # type: ignore[index]
+    with atomic_dir(out, "run") as tmp:
+        (tmp / "b.txt").write_text("new")
+    assert sorted(p.name for p in out.iterdir()) == [MARKER, "b.txt"]  # nothing of the old run is left
+    assert [p.name for p in tmp_path.iterdir()] == ["run"]  # no temporary siblings remain
+
+
+def test_interrupted_atomic_dir_keeps_the_old_output(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    with atomic_dir(out, "run") as tmp:
+        (tmp / "a.txt").write_text("old")
+    before = _tree_hash(out)
+
+    def interrupted() -> None:
+        with atomic_dir(out, "run") as tmp:
+            (tmp / "a.txt").write_text("half")
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        interrupted()
+    assert _tree_hash(out) == before
+    assert [p.name for p in tmp_path.iterdir()] == ["run"]
+
+
+def test_folder_without_marker_is_not_complete(tmp_path: Path) -> None:
+    (tmp_path / "x").mkdir()
+    assert not is_complete(tmp_path / "x")
+    (tmp_path / "x" / MARKER).write_text("{broken")
+    assert not is_complete(tmp_path / "x")
+
+
+def test_interrupted_atomic_file_keeps_the_old_file(tmp_path: Path) -> None:
+    f = tmp_path / "m.json"
+    f.write_text("old")
+
+    def failing() -> None:
+        with atomic_file(f) as tmp:
+            tmp.write_text("new")
+            raise RuntimeError
+
+    with pytest.raises(RuntimeError):
+        failing()
+    assert f.read_text() == "old"
+    with atomic_file(f) as tmp:
+        tmp.write_text("new")
+    assert f.read_text() == "new"
+    assert [p.name for p in tmp_path.iterdir()] == ["m.json"]
