@@ -16,6 +16,7 @@ rosbags is pinned to 0.11.
 
 from __future__ import annotations
 
+import logging
 import struct
 from collections import defaultdict
 from collections.abc import Iterator, Sequence
@@ -27,10 +28,12 @@ import numpy as np
 
 from estwork.errors import DataError
 from estwork.io.ros1 import Ros1Bag
-from estwork.io.rosmsg import _Views
+from estwork.io.buffer import ByteViews
 from estwork.typing import IntArray
 
 __all__ = ["RawBatch", "ros1_batches", "ros2_batches"]
+
+_LOG = logging.getLogger("estwork.io")
 
 BLOCK_MESSAGES = 50_000
 """Messages per block on the paths that are not chunk-based."""
@@ -82,7 +85,7 @@ def _ros1_locate(raw: bytes, topic: str, t_ns: IntArray, offsets: IntArray, wher
     if (offsets + 8 > size).any():
         msg = f"{where}: the index of topic {topic!r} points past the end of a chunk; the bag is damaged."
         raise DataError(msg)
-    views = _Views(raw)
+    views = ByteViews(raw)
     hlen = views.read("<u4", offsets).astype(np.int64)
     # A record is message data when its header holds the field op=0x02; an index entry may
     # point at connection records that precede the message, which are walked over below.
@@ -129,10 +132,19 @@ def _ros1_skip_to_message(raw: bytes, pos: int, topic: str, where: str) -> tuple
 
 _MCAP_HEAD = struct.Struct("<BQ")
 _MCAP_MSG = struct.Struct("<HIQ")
+_MCAP_OP_MESSAGE = 0x05
+_MCAP_OP_MESSAGE_INDEX = 0x07
+_MCAP_MSG_PREFIX = 9 + 22
+"""Bytes of a message record before its payload: opcode, length, channel, sequence, two times."""
+_MCAP_INDEX_ENTRY = np.dtype([("log_time", "<u8"), ("offset", "<u8")])
 
 
 def _mcap(storage: Any, topic_of: dict[int, str]) -> Iterator[RawBatch]:
-    """ROS 2 MCAP: decompress each chunk once and scan its message records."""
+    """ROS 2 MCAP: decompress each chunk once and find its messages through the message index.
+
+    Chunks without a usable message index (it is optional in MCAP) are scanned
+    record by record.
+    """
     from rosbags.rosbag2.storage_mcap import decompress
 
     bio = storage.bio
@@ -144,30 +156,101 @@ def _mcap(storage: Any, topic_of: dict[int, str]) -> Iterator[RawBatch]:
         (crc,) = struct.unpack("<I", bio.read(4))
         _ = bio.seek(chunk.chunk_start_offset + 9 + 40 + len(chunk.compression))
         raw = decompress(bio.read(chunk.compressed_size), chunk.compression, chunk.uncompressed_size, crc)
-        found: dict[int, tuple[list[int], list[int], list[int]]] = defaultdict(lambda: ([], [], []))
-        pos, size = 0, len(raw)
-        head, body = _MCAP_HEAD.unpack_from, _MCAP_MSG.unpack_from
-        while pos + 9 <= size:
-            op, length = head(raw, pos)
-            if op == 0x05:
-                channel, _seq, log_time = body(raw, pos + 9)
-                if channel in wanted:
-                    starts, lengths, times = found[channel]
-                    starts.append(pos + 31)
-                    lengths.append(length - 22)
-                    times.append(log_time)
-            pos += 9 + length
-        if pos != size:
-            msg = "An MCAP chunk ends inside a record; the file is damaged."
-            raise DataError(msg)
-        for channel, (starts, lengths, times) in found.items():
-            yield RawBatch(
-                topic_of[channel],
-                raw,
-                np.asarray(starts, dtype=np.int64),
-                np.asarray(lengths, dtype=np.int64),
-                np.asarray(times, dtype=np.int64),
+        index = _mcap_message_index(bio, chunk, wanted)
+        found = _mcap_indexed(raw, index) if index is not None else None
+        if found is None:
+            _LOG.debug(
+                "%s: MCAP chunk at offset %d has no usable message index; scanning its records",
+                storage.path,
+                chunk.chunk_start_offset,
             )
+            found = _mcap_scan(raw, wanted)
+        for channel, (starts, lengths, times) in found.items():
+            yield RawBatch(topic_of[channel], raw, starts, lengths, times)
+
+
+def _mcap_message_index(bio: Any, chunk: Any, wanted: set[int]) -> dict[int, IntArray] | None:
+    """Record offsets (into the decompressed chunk) of the wanted channels, from the message index.
+
+    Returns:
+        Sorted offsets per channel, or None when the chunk has no index or it is inconsistent.
+    """
+    offsets: dict[int, int] = chunk.message_index_offsets
+    if not offsets:
+        return None
+    start = chunk.chunk_start_offset + chunk.chunk_length
+    _ = bio.seek(start)
+    data = bio.read(chunk.message_index_length)
+    out: dict[int, IntArray] = {}
+    for channel, file_pos in offsets.items():
+        if channel not in wanted:
+            continue
+        rel = file_pos - start
+        if rel < 0 or rel + 15 > len(data):
+            return None
+        op, _length = _MCAP_HEAD.unpack_from(data, rel)
+        ch, nbytes = struct.unpack_from("<HI", data, rel + 9)
+        if op != _MCAP_OP_MESSAGE_INDEX or ch != channel or nbytes % 16 or rel + 15 + nbytes > len(data):
+            return None
+        entries = np.frombuffer(data, dtype=_MCAP_INDEX_ENTRY, count=nbytes // 16, offset=rel + 15)
+        out[channel] = np.sort(entries["offset"].astype(np.int64))
+    return out
+
+
+def _mcap_indexed(
+    raw: bytes, index: dict[int, IntArray]
+) -> dict[int, tuple[IntArray, IntArray, IntArray]] | None:
+    """Payload positions, lengths and log times at the indexed record offsets, checked in bulk.
+
+    Returns:
+        ``(starts, lengths, t_recv_ns)`` per channel in chunk order, or None when some
+        offset does not point at a message record of its channel.
+    """
+    views = ByteViews(raw)
+    size = len(raw)
+    found: dict[int, tuple[IntArray, IntArray, IntArray]] = {}
+    for channel, offsets in index.items():
+        if not len(offsets):
+            continue
+        if offsets[0] < 0 or offsets[-1] + _MCAP_MSG_PREFIX > size:
+            return None
+        op = views.read("u1", offsets)
+        length = views.read("<u8", offsets + 1).astype(np.int64)
+        ch = views.read("<u2", offsets + 9)
+        ok = (op == _MCAP_OP_MESSAGE) & (ch == channel) & (length >= 22) & (offsets + 9 + length <= size)
+        if not ok.all():
+            return None
+        t_recv_ns = views.read("<u8", offsets + 15).astype(np.int64)
+        found[channel] = (offsets + _MCAP_MSG_PREFIX, length - 22, t_recv_ns)
+    return found
+
+
+def _mcap_scan(raw: bytes, wanted: set[int]) -> dict[int, tuple[IntArray, IntArray, IntArray]]:
+    """Payload positions, lengths and log times of the wanted channels, record by record."""
+    lists: dict[int, tuple[list[int], list[int], list[int]]] = defaultdict(lambda: ([], [], []))
+    pos, size = 0, len(raw)
+    head, body = _MCAP_HEAD.unpack_from, _MCAP_MSG.unpack_from
+    while pos + 9 <= size:
+        op, length = head(raw, pos)
+        if op == _MCAP_OP_MESSAGE:
+            channel, _seq, log_time = body(raw, pos + 9)
+            if channel in wanted:
+                starts, lengths, times = lists[channel]
+                starts.append(pos + _MCAP_MSG_PREFIX)
+                lengths.append(length - 22)
+                times.append(log_time)
+        pos += 9 + length
+    if pos != size:
+        msg = "An MCAP chunk ends inside a record; the file is damaged."
+        raise DataError(msg)
+    return {
+        channel: (
+            np.asarray(starts, dtype=np.int64),
+            np.asarray(lengths, dtype=np.int64),
+            np.asarray(times, dtype=np.int64),
+        )
+        for channel, (starts, lengths, times) in lists.items()
+    }
 
 
 def _sqlite(storage: Any, topic_of: dict[int, str]) -> Iterator[RawBatch]:

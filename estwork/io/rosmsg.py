@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from estwork.errors import DataError
+from estwork.io.buffer import ByteViews
 from estwork.typing import FloatArray, IntArray
 
 __all__ = [
@@ -226,53 +227,6 @@ def _struct_dtype(layout: MsgLayout, flen: int, clen: int, *, cdr: bool) -> np.d
     return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": size})
 
 
-class _Views:
-    """Typed views of a byte buffer at every misalignment, for gathers without copies."""
-
-    def __init__(self, raw: bytes | memoryview) -> None:
-        self.raw = raw
-        self.size = len(raw)
-        self._cache: dict[tuple[str, int], np.ndarray] = {}
-
-    def _view(self, dtype: str, shift: int) -> np.ndarray:
-        key = (dtype, shift)
-        if key not in self._cache:
-            item = np.dtype(dtype).itemsize
-            self._cache[key] = np.frombuffer(
-                self.raw, dtype=dtype, offset=shift, count=max(self.size - shift, 0) // item
-            )
-        return self._cache[key]
-
-    def read(self, dtype: str, pos: IntArray, count: int = 1) -> np.ndarray:
-        """Values of ``dtype`` at byte positions ``pos`` (and the ``count - 1`` after each).
-
-        Returns:
-            Shape (N,) for ``count == 1``, else (N, count).
-        """
-        item = np.dtype(dtype).itemsize
-        out = np.empty((len(pos), count), dtype=dtype)
-        shift = pos % item
-        steps = np.arange(count, dtype=np.int64)
-        for k in np.unique(shift).tolist():
-            sel = np.flatnonzero(shift == k) if item > 1 else slice(None)
-            base = (pos[sel] - k) // item
-            out[sel] = self._view(dtype, k)[base[:, None] + steps]
-        return out[:, 0] if count == 1 else out
-
-    def strings(self, pos: IntArray, length: IntArray) -> list[str]:
-        """Distinct strings ``raw[pos : pos + length]`` (NULs stripped), first-seen order."""
-        seen: dict[bytes, None] = {}
-        for n in np.unique(length).tolist():
-            sel = np.flatnonzero(length == n)
-            if n == 0:
-                seen[b""] = None
-                continue
-            rows = self.read("u1", pos[sel], n)
-            for row in np.unique(rows.view(f"V{n}").reshape(-1)):
-                seen[bytes(row)] = None
-        return list(dict.fromkeys(b.rstrip(b"\0").decode("utf-8", "replace") for b in seen))
-
-
 def _runs(fields: Sequence[int]) -> list[tuple[int, int]]:
     """Split field indices into runs of consecutive ones: (first, count)."""
     runs: list[tuple[int, int]] = []
@@ -322,7 +276,7 @@ def decode_bulk(
     n = len(starts)
     if n == 0:
         return Decoded.concat(layout, fields, [])
-    views = _Views(raw)
+    views = ByteViews(raw)
     starts = np.asarray(starts, dtype=np.int64)
     lengths = np.asarray(lengths, dtype=np.int64)
     end = starts + lengths
