@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import sys
 import warnings
 from collections.abc import Sequence
@@ -33,6 +34,12 @@ def build_parser() -> argparse.ArgumentParser:
         description="State-estimation workbench for multirotors.",
     )
     parser.add_argument("--version", action="version", version=f"estwork {__version__}")
+    parser.add_argument(
+        "--verbose",
+        "-v",
+        action="store_true",
+        help="log why bag decoding falls back to rosbags' per-message deserialize (debug log of estwork.io)",
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name, help_text in COMMANDS.items():
@@ -76,10 +83,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     previous = warnings.showwarning
     _SEEN.clear()
+    io_log = logging.getLogger("estwork.io")
+    handler: logging.Handler | None = None
+    level = io_log.level
+    if args.verbose:
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("estwork: debug: %(message)s"))
+        io_log.addHandler(handler)
+        io_log.setLevel(logging.DEBUG)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("always", DataWarning)
-            warnings.showwarning = _show_warning  # type: ignore[assignment]
+            warnings.showwarning = _show_warning
             return int(_module(args.command).run(args))
     except EstworkError as err:
         print(f"estwork: error: {err}", file=sys.stderr)
@@ -89,6 +104,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     finally:
         warnings.showwarning = previous
+        if handler is not None:
+            io_log.removeHandler(handler)
+            io_log.setLevel(level)
 
 
 def progress_enabled(args: argparse.Namespace) -> bool:

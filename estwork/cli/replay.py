@@ -20,7 +20,7 @@ def _vector(text: str) -> tuple[float, float, float]:
     if len(values) != 3:
         msg = f"expected three values X,Y,Z, got {text!r}"
         raise argparse.ArgumentTypeError(msg)
-    return values  # type: ignore[return-value]
+    return values[0], values[1], values[2]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     from estwork.config import to_mapping
     from estwork.eval import metrics
     from estwork.filters import default_tuning, load_tuning, make_filter, names
-    from estwork.io.load import progress_bar
+    from estwork.io.progress import progress_bar
     from estwork.oosm import make_strategy
     from estwork.replay import DivergenceError, replay
     from estwork.replay.rundir import write_run

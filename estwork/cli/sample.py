@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from estwork.io.save import SAVE_FORMATS
+
 __all__ = ["add_arguments", "run"]
 
 
@@ -13,7 +15,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("out", type=Path, help="output path (flight.bag, a folder, or flight.mcap)")
     p.add_argument(
         "--format",
-        choices=("ros1", "ros2", "mcap", "euroc", "parquet"),
+        choices=SAVE_FORMATS,
         default=None,
         help="output format (default: ros1 for .bag, mcap for .mcap, else ros2)",
     )

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from estwork.io.save import SAVE_FORMATS
+
 __all__ = ["add_arguments", "run"]
 
 
@@ -18,7 +20,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--format",
-        choices=("ros1", "ros2", "mcap", "euroc", "parquet"),
+        choices=SAVE_FORMATS,
         default=None,
         help="output format (default: ros1 for .bag, mcap for .mcap, else ros2)",
     )
@@ -34,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
     from estwork.cli import progress_enabled
     from estwork.errors import ConfigError
     from estwork.io import save
-    from estwork.io.load import progress_bar
+    from estwork.io.progress import progress_bar
     from estwork.sim import load_scenario
     from estwork.sim.simulate import simulate
 

@@ -2,13 +2,16 @@
 
 Writing is :mod:`estwork.io.bag_write`.
 
-Reading goes through rosbags' ``AnyReader`` (no ROS installation) for the index
-and type information, :mod:`estwork.io.bag_raw` for the payload bytes and
-:mod:`estwork.io.rosmsg` for decoding; per-message ``deserialize`` is the fallback.
+ROS 1 bags are indexed by :mod:`estwork.io.ros1`, ROS 2 bags and MCAP files by
+rosbags' ``AnyReader``; :mod:`estwork.io.bag_raw` reads the payload bytes in bulk,
+:mod:`estwork.io.rosmsg` decodes them and :mod:`estwork.io.messages` says which
+floats are which column.  rosbags' per-message ``deserialize`` is the fallback,
+and each fall back is logged (logger ``estwork.io``, debug level) with its reason.
 """
 
 from __future__ import annotations
 
+import logging
 import struct
 import warnings
 from collections.abc import Callable, Iterator, Sequence
@@ -23,21 +26,16 @@ import pandas as pd
 from estwork.conventions import QUAT_COLUMNS, rotate
 from estwork.errors import DataError, DataWarning
 from estwork.io.bag_raw import RawBatch, ros1_batches, ros2_batches
+from estwork.io.derive import differentiate
+from estwork.io.messages import SPECS, MessageRole, MessageSpec
 from estwork.io.ros1 import Ros1Bag
-from estwork.io.rosmsg import (
-    LAYOUTS,
-    Decoded,
-    MsgLayout,
-    decode_bulk,
-    floats_from_message,
-)
+from estwork.io.rosmsg import BulkDecodeError, Decoded, decode_bulk, floats_from_message
 from estwork.io.schema import POSE_VAR_COLUMNS, frame_from_block, make_frame
+from estwork.typing import FloatArray, IntArray
 
 __all__ = [
-    "IMU_TYPE",
-    "POSE_TYPES",
+    "BagSource",
     "TopicData",
-    "is_truth_topic",
     "open_bag",
     "read_topics",
     "to_imu_frame",
@@ -45,40 +43,7 @@ __all__ = [
     "to_truth_frame",
 ]
 
-IMU_TYPE = "sensor_msgs/msg/Imu"
-POSE_TYPES: tuple[str, ...] = (
-    "geometry_msgs/msg/PoseStamped",
-    "geometry_msgs/msg/PoseWithCovarianceStamped",
-    "geometry_msgs/msg/TransformStamped",
-    "nav_msgs/msg/Odometry",
-    "geometry_msgs/msg/PointStamped",
-)
-BIAS_TYPE = "geometry_msgs/msg/Vector3Stamped"
-EXTRINSIC_TYPE = "geometry_msgs/msg/TransformStamped"
-_COV_DIAG = (0, 7, 14, 21, 28, 35)
-_POSE7 = tuple(range(7))
-_DIAG = tuple(7 + k for k in _COV_DIAG)
-NEEDED_FIELDS: dict[str, tuple[int, ...]] = {
-    IMU_TYPE: (13, 14, 15, 25, 26, 27, 0, 1, 2, 3, 4),  # canonical column order, then cov[0]
-    "geometry_msgs/msg/PoseStamped": _POSE7,
-    "geometry_msgs/msg/TransformStamped": _POSE7,
-    "geometry_msgs/msg/PointStamped": (0, 1, 2),
-    "geometry_msgs/msg/Vector3Stamped": (0, 1, 2),
-    "geometry_msgs/msg/PoseWithCovarianceStamped": _POSE7 + _DIAG,
-    "nav_msgs/msg/Odometry": _POSE7 + _DIAG + tuple(range(43, 49)),
-}
-"""Floats each type's readers use (layout indices): only these are decoded."""
-
-
-def is_extrinsic_topic(topic: str) -> bool:
-    """Whether a topic carries the pose sensor's extrinsic (``…/extrinsic``)."""
-    return topic.rstrip("/").endswith("/extrinsic")
-
-
-def is_truth_topic(topic: str) -> bool:
-    """Whether a topic name marks ground truth (``truth`` or ``groundtruth`` in it)."""
-    name = topic.lower().replace("_", "").replace("-", "")
-    return "truth" in name
+_LOG = logging.getLogger("estwork.io")
 
 
 @dataclass(frozen=True, slots=True)
@@ -170,12 +135,10 @@ def _open_anyreader(path: Path) -> Any:
         Reader1Error,
         Reader2Error,
         OSError,
-        KeyError,
         ValueError,
-        IndexError,
-        AssertionError,
+        EOFError,
         struct.error,
-    ) as err:  # rosbags reports damage variously
+    ) as err:  # rosbags reports damage as its own errors or as the struct/decoding error met
         detail = str(err) or type(err).__name__
         msg = (
             f"Cannot read bag {str(path)!r}: {detail}. The file may be truncated or damaged "
@@ -206,10 +169,19 @@ def open_bag(path: Path, *, ros1: bool) -> Iterator[BagSource]:
         source.close()
 
 
-def _decode_fallback(source: BagSource, topic: str, layout: MsgLayout) -> Decoded:
+def _decode_fallback(source: BagSource, topic: str, spec: MessageSpec) -> Decoded:
     """Per-message rosbags ``deserialize`` for payloads the bulk path cannot take."""
-    fields = NEEDED_FIELDS[layout.msgtype]
-    t_ns, t_recv, rows, frames, childs = [], [], [], {}, {}
+    from rosbags.highlevel import AnyReaderError
+    from rosbags.serde import SerdeError
+    from rosbags.typesys import TypesysError
+
+    layout = spec.layout
+    fields = spec.fields
+    t_ns: list[int] = []
+    t_recv: list[int] = []
+    rows: list[FloatArray] = []
+    frames: dict[str, None] = {}
+    childs: dict[str, None] = {}
     try:
         for log_ns, obj in source.deserialized(topic):
             stamp, floats, frame, child = floats_from_message(obj, layout)
@@ -219,10 +191,11 @@ def _decode_fallback(source: BagSource, topic: str, layout: MsgLayout) -> Decode
             frames[frame] = None
             if layout.child_frame:
                 childs[child] = None
-    except DataError:
-        raise
-    except Exception as err:  # rosbags raises plain exceptions on bad payloads
-        msg = f"{source.where}: cannot decode topic {topic!r}: {err}. The bag is damaged."
+    except (AnyReaderError, SerdeError, TypesysError, struct.error, ValueError, IndexError) as err:
+        # rosbags' deserializers index and unpack the raw bytes: damage surfaces as these
+        msg = (
+            f"{source.where}: cannot decode topic {topic!r}: {err or type(err).__name__}. The bag is damaged."
+        )
         raise DataError(msg) from None
     return Decoded(
         layout,
@@ -260,39 +233,40 @@ def read_topics(
             msg = f"Topic {topic!r} not in {where}; it has {sorted(source.topics)}."
             raise DataError(msg)
         msgtype = source.topics[topic]
-        if msgtype not in LAYOUTS:
+        if msgtype not in SPECS:
             msg = (
                 f"Topic {topic!r} in {where} is {msgtype}, which estwork cannot read; supported "
-                f"types are {sorted(LAYOUTS)}."
+                f"types are {sorted(SPECS)}."
             )
             raise DataError(msg)
-    acc = {t: _Accumulator(LAYOUTS[source.topics[t]], source.counts.get(t, 0)) for t in topics}
+    acc = {t: _Accumulator(SPECS[source.topics[t]], source.counts.get(t, 0)) for t in topics}
     fallback: set[str] = set()
     for batch in source.batches(topics):
         if tick is not None:
             tick(len(batch.starts))
         if batch.topic in fallback:
             continue
-        layout = LAYOUTS[source.topics[batch.topic]]
+        spec = SPECS[source.topics[batch.topic]]
         try:
             acc[batch.topic].add(
                 decode_bulk(
-                    layout,
+                    spec.layout,
                     batch.raw,
                     batch.starts,
                     batch.lengths,
                     batch.t_recv_ns,
                     cdr=source.cdr,
                     where=f"{where} topic {batch.topic!r}",
-                    fields=NEEDED_FIELDS[layout.msgtype],
+                    fields=spec.fields,
                 )
             )
-        except DataError:
+        except BulkDecodeError as err:
+            _LOG.debug("%s: topic %r falls back to rosbags' deserialize: %s", where, batch.topic, err)
             fallback.add(batch.topic)
     result = {}
     for topic in topics:
-        layout = LAYOUTS[source.topics[topic]]
-        dec = _decode_fallback(source, topic, layout) if topic in fallback else acc.pop(topic).result()
+        spec = SPECS[source.topics[topic]]
+        dec = _decode_fallback(source, topic, spec) if topic in fallback else acc.pop(topic).result()
         if len(dec.t_recv_ns) > 1 and (np.diff(dec.t_recv_ns) < 0).any():
             dec = dec.take(np.argsort(dec.t_recv_ns, kind="stable"))
         result[topic] = TopicData(topic, source.topics[topic], dec)
@@ -302,9 +276,9 @@ def read_topics(
 class _Accumulator:
     """Decoded batches of one topic gathered into arrays sized from the bag's index."""
 
-    def __init__(self, layout: MsgLayout, expected: int) -> None:
-        self.layout = layout
-        self.fields = NEEDED_FIELDS[layout.msgtype]
+    def __init__(self, spec: MessageSpec, expected: int) -> None:
+        self.layout = spec.layout
+        self.fields = spec.fields
         self.t_ns = np.empty(expected, dtype=np.int64)
         self.t_recv_ns = np.empty(expected, dtype=np.int64)
         self.floats = np.empty((expected, len(self.fields)), dtype=np.float64)
@@ -356,6 +330,10 @@ def _stamp_sorted(td: TopicData, where: str) -> Decoded:
     return dec.take(np.argsort(dec.t_ns, kind="stable"))
 
 
+def _spec(td: TopicData) -> MessageSpec:
+    return SPECS[td.msgtype]
+
+
 def to_imu_frame(td: TopicData, where: str) -> pd.DataFrame:
     """``sensor_msgs/Imu`` data as the canonical IMU frame.
 
@@ -363,10 +341,12 @@ def to_imu_frame(td: TopicData, where: str) -> pd.DataFrame:
     (``orientation_covariance[0] != -1`` and a non-zero quaternion, REP 145).
     """
     d = _stamp_sorted(td, where)
-    # the decoded columns are already wx wy wz ax ay az qx qy qz qw cov0: frame them in place
-    q = d.floats[:, 6:10]
-    has_q = (d.floats[:, 10] != -1.0) & np.any(q, axis=1)
-    keep = 10 if len(q) and has_q.all() else 6
+    spec = _spec(td)
+    q = spec.values(d, QUAT_COLUMNS)
+    has_q = (spec.values(d, ("orientation_cov0",))[:, 0] != -1.0) & np.any(q, axis=1)
+    names = ["wx", "wy", "wz", "ax", "ay", "az"]
+    if len(q) and has_q.all():
+        names += QUAT_COLUMNS
     if 0 < has_q.sum() < len(q):
         warnings.warn(
             f"{where} topic {td.topic!r}: only {int(has_q.sum())} of {len(q)} messages report an "
@@ -374,23 +354,12 @@ def to_imu_frame(td: TopicData, where: str) -> pd.DataFrame:
             DataWarning,
             stacklevel=2,
         )
-    names = ["wx", "wy", "wz", "ax", "ay", "az", *QUAT_COLUMNS][:keep]
-    return frame_from_block(d.t_ns, d.t_recv_ns, d.floats[:, :keep], names)
+    return frame_from_block(d.t_ns, d.t_recv_ns, spec.values(d, names), names)
 
 
-def _prefix(msgtype: str) -> tuple[str, str]:
-    """Attribute prefixes of position and orientation in a pose-type message."""
-    return {
-        "geometry_msgs/msg/PoseStamped": ("pose.position.", "pose.orientation."),
-        "geometry_msgs/msg/PoseWithCovarianceStamped": (
-            "pose.pose.position.",
-            "pose.pose.orientation.",
-        ),
-        "nav_msgs/msg/Odometry": ("pose.pose.position.", "pose.pose.orientation."),
-        "geometry_msgs/msg/TransformStamped": ("transform.translation.", "transform.rotation."),
-        "geometry_msgs/msg/PointStamped": ("point.", ""),
-        "geometry_msgs/msg/Vector3Stamped": ("vector.", ""),
-    }[msgtype]
+def _columns(spec: MessageSpec, d: Decoded, names: tuple[str, ...]) -> dict[str, FloatArray]:
+    block = spec.values(d, names)
+    return {name: block[:, i] for i, name in enumerate(names)}
 
 
 def to_pose_frame(td: TopicData, where: str) -> pd.DataFrame:
@@ -401,13 +370,11 @@ def to_pose_frame(td: TopicData, where: str) -> pd.DataFrame:
     a pose covariance becomes ``var_*`` columns unless it is zero throughout.
     """
     d = _stamp_sorted(td, where)
-    p_prefix, q_prefix = _prefix(td.msgtype)
-    cols: dict[str, np.ndarray] = {"t_recv_ns": d.t_recv_ns}
-    p = d.cols(p_prefix, "xyz")
-    for i, name in enumerate(("px", "py", "pz")):
-        cols[name] = p[:, i]
-    if q_prefix:
-        q = d.cols(q_prefix, "xyzw")
+    spec = _spec(td)
+    cols: dict[str, IntArray | FloatArray] = {"t_recv_ns": d.t_recv_ns}
+    cols |= _columns(spec, d, ("px", "py", "pz"))
+    if spec.has(*QUAT_COLUMNS):
+        q = spec.values(d, QUAT_COLUMNS)
         if len(q) and not np.any(q):
             warnings.warn(
                 f"{where} topic {td.topic!r}: every orientation is (0, 0, 0, 0); the stream is "
@@ -416,13 +383,11 @@ def to_pose_frame(td: TopicData, where: str) -> pd.DataFrame:
                 stacklevel=2,
             )
         else:
-            for i, name in enumerate(QUAT_COLUMNS):
-                cols[name] = q[:, i]
-    if td.msgtype in ("geometry_msgs/msg/PoseWithCovarianceStamped", "nav_msgs/msg/Odometry"):
-        diag = np.column_stack([d.col(f"pose.covariance[{k}]") for k in _COV_DIAG])
+            cols |= _columns(spec, d, QUAT_COLUMNS)
+    if spec.has(*POSE_VAR_COLUMNS):
+        diag = spec.values(d, POSE_VAR_COLUMNS)
         if np.any(diag):
-            for i, name in enumerate(POSE_VAR_COLUMNS):
-                cols[name] = diag[:, i]
+            cols |= _columns(spec, d, POSE_VAR_COLUMNS)
     return make_frame(d.t_ns, cols)
 
 
@@ -435,20 +400,21 @@ def to_truth_frame(td: TopicData, where: str, biases: dict[str, TopicData] | Non
     ``accel``/``gyro``/``velocity`` to ``Vector3Stamped`` topics with the same
     stamps; a world-frame ``velocity`` topic replaces the rotated twist.
     """
-    if td.msgtype == "geometry_msgs/msg/PointStamped":
-        msg = f"{where} topic {td.topic!r} is a PointStamped; truth needs an orientation."
+    spec = _spec(td)
+    if spec.role is not MessageRole.POSE:
+        msg = f"{where} topic {td.topic!r} is a {td.msgtype.rsplit('/', 1)[-1]}; truth needs an orientation."
         raise DataError(msg)
     d = _stamp_sorted(td, where)
-    p_prefix, q_prefix = _prefix(td.msgtype)
-    p = d.cols(p_prefix, "xyz")
-    q = d.cols(q_prefix, "xyzw")
+    p = spec.values(d, ("px", "py", "pz"))
+    q = spec.values(d, QUAT_COLUMNS)
     w_b = None
-    if td.msgtype == "nav_msgs/msg/Odometry":
-        v_w = rotate(q, d.cols("twist.twist.linear.", "xyz")) if len(q) else np.empty((0, 3))
-        w_b = d.cols("twist.twist.angular.", "xyz")
+    if spec.has("vx_b", "vy_b", "vz_b", "wx", "wy", "wz"):
+        v_b = spec.values(d, ("vx_b", "vy_b", "vz_b"))
+        v_w = rotate(q, v_b) if len(q) else np.empty((0, 3))
+        w_b = spec.values(d, ("wx", "wy", "wz"))
     else:
-        v_w = _differentiate(d.t_ns, p)
-    cols: dict[str, np.ndarray] = {}
+        v_w = differentiate(d.t_ns, p)
+    cols: dict[str, FloatArray] = {}
     for i, axis in enumerate("xyz"):
         cols[f"p{axis}"] = p[:, i]
     for i, axis in enumerate("xyz"):
@@ -469,14 +435,7 @@ def to_truth_frame(td: TopicData, where: str, biases: dict[str, TopicData] | Non
                     stacklevel=2,
                 )
                 continue
-            bv = b.cols("vector.", "xyz")
+            bv = _spec(biases[key]).values(b, ("x", "y", "z"))
             for i, axis in enumerate("xyz"):
                 cols[f"{prefix}{axis}"] = bv[:, i]
     return make_frame(d.t_ns, cols)
-
-
-def _differentiate(t_ns: np.ndarray, p: np.ndarray) -> np.ndarray:
-    if len(t_ns) < 2:
-        return np.zeros_like(p)
-    t_s = (t_ns - t_ns[0]) * 1e-9
-    return np.asarray(np.gradient(p, t_s, axis=0), dtype=np.float64)

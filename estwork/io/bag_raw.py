@@ -27,8 +27,8 @@ from typing import Any
 import numpy as np
 
 from estwork.errors import DataError
-from estwork.io.ros1 import Ros1Bag
 from estwork.io.buffer import ByteViews
+from estwork.io.ros1 import Ros1Bag
 from estwork.typing import IntArray
 
 __all__ = ["RawBatch", "ros1_batches", "ros2_batches"]

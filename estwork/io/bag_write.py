@@ -14,11 +14,17 @@ import numpy as np
 import pandas as pd
 
 from estwork.conventions import QUAT_COLUMNS, rotate
-from estwork.io.bag import _COV_DIAG, BIAS_TYPE, EXTRINSIC_TYPE, IMU_TYPE
-from estwork.io.rosmsg import LAYOUTS, encode_bulk
+from estwork.io.messages import SPECS
+from estwork.io.rosmsg import encode_bulk
 from estwork.io.schema import POSE_VAR_COLUMNS
+from estwork.typing import FloatArray
 
 __all__ = ["write_bag"]
+
+IMU_TYPE = "sensor_msgs/msg/Imu"
+TRUTH_TYPE = "nav_msgs/msg/Odometry"
+VECTOR_TYPE = "geometry_msgs/msg/Vector3Stamped"
+EXTRINSIC_TYPE = "geometry_msgs/msg/TransformStamped"
 
 
 def _topic_name(name: str, default: str) -> str:
@@ -36,40 +42,24 @@ def _ros_pose_type(pose: pd.DataFrame, original: str) -> str:
     return "geometry_msgs/msg/PoseStamped"
 
 
-def _pose_floats(pose: pd.DataFrame, msgtype: str) -> np.ndarray:
-    layout = LAYOUTS[msgtype]
-    f = np.zeros((len(pose), layout.n_floats))
-    f[:, 0:3] = pose[["px", "py", "pz"]].to_numpy()
-    if "qw" in pose.columns:
-        f[:, 3:7] = pose[list(QUAT_COLUMNS)].to_numpy()
-    if msgtype == "geometry_msgs/msg/PoseWithCovarianceStamped":
-        for k, name in zip(_COV_DIAG, POSE_VAR_COLUMNS, strict=False):
-            if name in pose.columns:
-                f[:, 7 + k] = pose[name].to_numpy()
-    return f
+def _floats(frame: pd.DataFrame, msgtype: str, extra: dict[str, FloatArray] | None = None) -> FloatArray:
+    """The frame's columns that the message type carries, in its layout (zeros elsewhere)."""
+    spec = SPECS[msgtype]
+    values = {c: frame[c].to_numpy(dtype=np.float64) for c in spec.column_names if c in frame.columns}
+    return spec.layout_floats(values | (extra or {}), len(frame))
 
 
-def _imu_floats(imu: pd.DataFrame) -> np.ndarray:
-    f = np.zeros((len(imu), LAYOUTS[IMU_TYPE].n_floats))
-    if "qw" in imu.columns:
-        f[:, 0:4] = imu[list(QUAT_COLUMNS)].to_numpy()
-    else:
-        f[:, 4] = -1.0  # REP 145: orientation not reported
-    f[:, 13:16] = imu[["wx", "wy", "wz"]].to_numpy()
-    f[:, 25:28] = imu[["ax", "ay", "az"]].to_numpy()
-    return f
+def _truth_floats(truth: pd.DataFrame) -> FloatArray:
+    extra: dict[str, FloatArray] = {}
+    if len(truth):  # REP 105: the twist is in the child (body) frame
+        v_b = rotate(truth[list(QUAT_COLUMNS)].to_numpy(), truth[["vx", "vy", "vz"]].to_numpy(), inverse=True)
+        extra = {f"v{a}_b": v_b[:, i] for i, a in enumerate("xyz")}
+    return _floats(truth, TRUTH_TYPE, extra)
 
 
-def _truth_floats(truth: pd.DataFrame) -> np.ndarray:
-    f = np.zeros((len(truth), LAYOUTS["nav_msgs/msg/Odometry"].n_floats))
-    q = truth[list(QUAT_COLUMNS)].to_numpy()
-    f[:, 0:3] = truth[["px", "py", "pz"]].to_numpy()
-    f[:, 3:7] = q
-    if len(truth):
-        f[:, 43:46] = rotate(q, truth[["vx", "vy", "vz"]].to_numpy(), inverse=True)
-    if "wx" in truth.columns:
-        f[:, 46:49] = truth[["wx", "wy", "wz"]].to_numpy()
-    return f
+def _vector_floats(frame: pd.DataFrame, names: list[str]) -> FloatArray:
+    values = {a: frame[n].to_numpy(dtype=np.float64) for a, n in zip("xyz", names, strict=True)}
+    return SPECS[VECTOR_TYPE].layout_floats(values, len(frame))
 
 
 @dataclass(frozen=True, slots=True)
@@ -117,9 +107,11 @@ def write_bag(
     streams: list[_Stream] = []
     if len(log.imu):
         rows = encode_bulk(
-            LAYOUTS[IMU_TYPE],
+            SPECS[IMU_TYPE].layout,
             log.imu.index.to_numpy(),
-            _imu_floats(log.imu),
+            _floats(
+                log.imu, IMU_TYPE, {"orientation_cov0": np.zeros(len(log.imu))} if "qw" in log.imu else None
+            ),
             frame_id=frames.get("imu", "imu"),
             cdr=cdr,
         )
@@ -130,9 +122,9 @@ def write_bag(
         original = meta.msgtypes.get(meta.pose_topic, "")
         msgtype = _ros_pose_type(log.pose, original)
         rows = encode_bulk(
-            LAYOUTS[msgtype],
+            SPECS[msgtype].layout,
             log.pose.index.to_numpy(),
-            _pose_floats(log.pose, msgtype),
+            _floats(log.pose, msgtype),
             frame_id=frames.get("pose", world),
             child_frame_id=frames.get("pose_child", "sensor"),
             cdr=cdr,
@@ -149,39 +141,48 @@ def write_bag(
         topic = meta.truth_topic if meta.truth_topic.startswith("/") else "/ground_truth/odometry"
         t_ns = log.truth.index.to_numpy()
         rows = encode_bulk(
-            LAYOUTS["nav_msgs/msg/Odometry"],
+            SPECS[TRUTH_TYPE].layout,
             t_ns,
             _truth_floats(log.truth),
             frame_id=frames.get("truth", world),
             child_frame_id=frames.get("truth_child", "body"),
             cdr=cdr,
         )
-        streams.append(_Stream(topic, "nav_msgs/msg/Odometry", rows, t_ns))
+        streams.append(_Stream(topic, TRUTH_TYPE, rows, t_ns))
         rows = encode_bulk(
-            LAYOUTS[BIAS_TYPE],
+            SPECS[VECTOR_TYPE].layout,
             t_ns,
-            log.truth[["vx", "vy", "vz"]].to_numpy(),
+            _vector_floats(log.truth, ["vx", "vy", "vz"]),
             frame_id=frames.get("truth", world),
             cdr=cdr,
         )
-        streams.append(_Stream(f"{topic}/velocity", BIAS_TYPE, rows, t_ns))
+        streams.append(_Stream(f"{topic}/velocity", VECTOR_TYPE, rows, t_ns))
         for key, prefix in (("accel", "ba"), ("gyro", "bg")):
             names = [f"{prefix}{a}" for a in "xyz"]
             if all(n in log.truth.columns for n in names):
                 rows = encode_bulk(
-                    LAYOUTS[BIAS_TYPE],
+                    SPECS[VECTOR_TYPE].layout,
                     t_ns,
-                    log.truth[names].to_numpy(),
+                    _vector_floats(log.truth, names),
                     frame_id=frames.get("truth_child", "body"),
                     cdr=cdr,
                 )
-                streams.append(_Stream(f"{topic}/bias_{key}", BIAS_TYPE, rows, t_ns))
+                streams.append(_Stream(f"{topic}/bias_{key}", VECTOR_TYPE, rows, t_ns))
     if meta.p_bs is not None and len(log.pose):
         q_bs = meta.q_bs if meta.q_bs is not None else (0.0, 0.0, 0.0, 1.0)
         rows = encode_bulk(
-            LAYOUTS[EXTRINSIC_TYPE],
+            SPECS[EXTRINSIC_TYPE].layout,
             log.pose.index.to_numpy()[:1],
-            np.array([[*meta.p_bs, *q_bs]]),
+            SPECS[EXTRINSIC_TYPE].layout_floats(
+                dict(
+                    zip(
+                        ("px", "py", "pz", *QUAT_COLUMNS),
+                        np.array([[v] for v in (*meta.p_bs, *q_bs)]),
+                        strict=True,
+                    )
+                ),
+                1,
+            ),
             frame_id=frames.get("imu", "imu"),
             child_frame_id=frames.get("pose_child", "sensor"),
             cdr=cdr,

@@ -34,7 +34,9 @@ class ByteViews:
     def _window(self, width: int) -> np.ndarray[Any, np.dtype[np.uint8]]:
         if width not in self._windows:
             rows = max(self.size - width + 1, 0)
-            self._windows[width] = as_strided(self._bytes, shape=(rows, width), strides=(1, 1), writeable=False)
+            self._windows[width] = as_strided(
+                self._bytes, shape=(rows, width), strides=(1, 1), writeable=False
+            )
         return self._windows[width]
 
     def read(self, dtype: str, pos: IntArray, count: int = 1) -> np.ndarray[Any, Any]:

@@ -225,9 +225,9 @@ def read_gt_csv(csv: Path, *, where: str) -> pd.DataFrame:
     """A ground-truth CSV (EuRoC ``state_groundtruth_estimate0`` or vicon2gt style)."""
     frame = read_stream(csv, "truth", where=where)
     if "vx" not in frame.columns:
-        from estwork.io.bag import _differentiate
+        from estwork.io.derive import differentiate
 
-        v = _differentiate(frame.index.to_numpy(), frame[["px", "py", "pz"]].to_numpy())
+        v = differentiate(frame.index.to_numpy(), frame[["px", "py", "pz"]].to_numpy())
         for i, c in enumerate(("vx", "vy", "vz")):
             frame.insert(3 + i, c, v[:, i])
     return frame

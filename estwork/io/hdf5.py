@@ -67,9 +67,9 @@ def read_hdf5(path: Path) -> tuple[pd.DataFrame, pd.DataFrame | None]:
     )
     truth = None
     if target is not None and target.shape == (len(t_ns), 7):
-        from estwork.io.bag import _differentiate
+        from estwork.io.derive import differentiate
 
-        v = _differentiate(t_ns, target[:, 0:3])
+        v = differentiate(t_ns, target[:, 0:3])
         truth = make_frame(
             t_ns,
             {

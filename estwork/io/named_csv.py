@@ -15,9 +15,8 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from scipy.spatial.transform import Rotation
 
-from estwork.conventions import canonical_quat
+from estwork.conventions import quat_exp, quat_multiply
 from estwork.errors import DataError
 from estwork.io.schema import make_frame
 from estwork.io.text import parse_stamps
@@ -37,6 +36,17 @@ def named_csv_kind(header: list[str]) -> str | None:
     if "time" in names and {"north", "east", "down"} <= names:
         return "position"
     return None
+
+
+def _quat_from_zyx_deg(rpy_deg: np.ndarray) -> np.ndarray:
+    """q_wb from Euler angles (roll x, pitch y, yaw z) [deg], shape (N, 3).
+
+    Intrinsic z-y-x order: ``R_wb = Rz(yaw) Ry(pitch) Rx(roll)``; returns shape (N, 4), ``qw >= 0``.
+    """
+    rad = np.deg2rad(rpy_deg)
+    axes = np.eye(3)
+    q_z, q_y, q_x = (quat_exp(rad[:, [k]] * axes[k]) for k in (2, 1, 0))
+    return quat_multiply(quat_multiply(q_z, q_y), q_x)
 
 
 def read_named_csv(path: Path) -> tuple[str, pd.DataFrame]:
@@ -71,7 +81,7 @@ def read_named_csv(path: Path) -> tuple[str, pd.DataFrame]:
         if {"euler_x", "euler_y", "euler_z"} <= set(cols):
             rpy = np.column_stack([num("euler_x"), num("euler_y"), num("euler_z")])
             if np.isfinite(rpy).all():
-                q = canonical_quat(Rotation.from_euler("ZYX", rpy[:, ::-1], degrees=True).as_quat())
+                q = _quat_from_zyx_deg(rpy)
                 for i, name in enumerate(("qx", "qy", "qz", "qw")):
                     data[name] = q[:, i]
         return kind, make_frame(t_ns, data)

@@ -7,15 +7,14 @@ concatenated payloads instead of one Python object per message.  ROS 1
 serialisation is packed little-endian; CDR (ROS 2) adds a 4-byte encapsulation
 header and aligns each primitive to its size, counted from after that header.
 
-:func:`floats_from_message` and :func:`message_from_floats` do the same through
-rosbags' message classes; they are the fallback for anything the bulk path does
-not cover (big-endian CDR, damaged layouts) and the reference the tests compare
-against.
+:func:`floats_from_message` does the same through rosbags' message objects; it is
+the fallback for anything the bulk path does not cover (big-endian CDR, damaged
+layouts) and, with the message builders in the tests, the reference the tests
+compare against.  The layouts of the supported types are in :mod:`estwork.io.messages`.
 """
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -24,28 +23,23 @@ import numpy as np
 
 from estwork.errors import DataError
 from estwork.io.buffer import ByteViews
-from estwork.typing import FloatArray, IntArray
+from estwork.typing import BoolArray, FloatArray, IntArray
 
 __all__ = [
-    "LAYOUTS",
+    "BulkDecodeError",
     "Decoded",
     "MsgLayout",
     "decode_bulk",
     "encode_bulk",
     "floats_from_message",
-    "message_from_floats",
 ]
 
-_XYZ = ("x", "y", "z")
-_XYZW = ("x", "y", "z", "w")
 
+class BulkDecodeError(DataError):
+    """Payloads the bulk decoder cannot take (another layout, big-endian CDR, damage).
 
-def _vec(prefix: str, names: Sequence[str]) -> tuple[str, ...]:
-    return tuple(f"{prefix}.{n}" for n in names)
-
-
-def _arr(prefix: str, n: int) -> tuple[str, ...]:
-    return tuple(f"{prefix}[{i}]" for i in range(n))
+    Readers answer it by decoding per message through rosbags.
+    """
 
 
 @dataclass(frozen=True, slots=True)
@@ -72,58 +66,6 @@ class MsgLayout:
         return self.fields.index(path)
 
 
-LAYOUTS: dict[str, MsgLayout] = {
-    layout.msgtype: layout
-    for layout in (
-        MsgLayout(
-            "sensor_msgs/msg/Imu",
-            child_frame=False,
-            fields=(
-                *_vec("orientation", _XYZW),
-                *_arr("orientation_covariance", 9),
-                *_vec("angular_velocity", _XYZ),
-                *_arr("angular_velocity_covariance", 9),
-                *_vec("linear_acceleration", _XYZ),
-                *_arr("linear_acceleration_covariance", 9),
-            ),
-        ),
-        MsgLayout(
-            "geometry_msgs/msg/PoseStamped",
-            child_frame=False,
-            fields=(*_vec("pose.position", _XYZ), *_vec("pose.orientation", _XYZW)),
-        ),
-        MsgLayout(
-            "geometry_msgs/msg/PoseWithCovarianceStamped",
-            child_frame=False,
-            fields=(
-                *_vec("pose.pose.position", _XYZ),
-                *_vec("pose.pose.orientation", _XYZW),
-                *_arr("pose.covariance", 36),
-            ),
-        ),
-        MsgLayout(
-            "geometry_msgs/msg/TransformStamped",
-            child_frame=True,
-            fields=(*_vec("transform.translation", _XYZ), *_vec("transform.rotation", _XYZW)),
-        ),
-        MsgLayout("geometry_msgs/msg/PointStamped", child_frame=False, fields=_vec("point", _XYZ)),
-        MsgLayout("geometry_msgs/msg/Vector3Stamped", child_frame=False, fields=_vec("vector", _XYZ)),
-        MsgLayout(
-            "nav_msgs/msg/Odometry",
-            child_frame=True,
-            fields=(
-                *_vec("pose.pose.position", _XYZ),
-                *_vec("pose.pose.orientation", _XYZW),
-                *_arr("pose.covariance", 36),
-                *_vec("twist.twist.linear", _XYZ),
-                *_vec("twist.twist.angular", _XYZ),
-                *_arr("twist.covariance", 36),
-            ),
-        ),
-    )
-}
-
-
 @dataclass(frozen=True, slots=True)
 class Decoded:
     """One topic's messages as arrays.
@@ -146,13 +88,13 @@ class Decoded:
     frame_ids: tuple[str, ...]
     child_frame_ids: tuple[str, ...]
 
-    def col(self, path: str) -> FloatArray:
-        """The values of the float at attribute ``path`` (``pose.position.x``), shape (N,)."""
-        return self.floats[:, self.fields.index(self.layout.index(path))]
+    def select(self, paths: Sequence[str]) -> FloatArray:
+        """The decoded floats at attribute ``paths`` (``pose.position.x``) as columns, shape (N, len(paths)).
 
-    def cols(self, prefix: str, names: Sequence[str]) -> FloatArray:
-        """Several floats ``prefix.name`` as columns, shape (N, len(names))."""
-        idx = [self.fields.index(self.layout.index(f"{prefix}{n}")) for n in names]
+        Raises:
+            ValueError: A path is not in the layout or was not decoded.
+        """
+        idx = [self.fields.index(self.layout.index(p)) for p in paths]
         return self.floats[:, idx]
 
     def take(self, order: IntArray) -> Decoded:
@@ -168,33 +110,16 @@ class Decoded:
         )
 
     @staticmethod
-    def concat(layout: MsgLayout, fields: tuple[int, ...], parts: Sequence[Decoded]) -> Decoded:
-        """Join decoded batches in order."""
-        if not parts:
-            return Decoded(
-                layout,
-                fields,
-                np.empty(0, np.int64),
-                np.empty(0, np.int64),
-                np.empty((0, len(fields))),
-                (),
-                (),
-            )
-        if len(parts) == 1:
-            return parts[0]
-        frames: dict[str, None] = {}
-        childs: dict[str, None] = {}
-        for p in parts:
-            frames.update(dict.fromkeys(p.frame_ids))
-            childs.update(dict.fromkeys(p.child_frame_ids))
+    def empty(layout: MsgLayout, fields: tuple[int, ...]) -> Decoded:
+        """No messages."""
         return Decoded(
             layout,
             fields,
-            np.concatenate([p.t_ns for p in parts]),
-            np.concatenate([p.t_recv_ns for p in parts]),
-            np.concatenate([p.floats for p in parts]),
-            tuple(frames),
-            tuple(childs),
+            np.empty(0, np.int64),
+            np.empty(0, np.int64),
+            np.empty((0, len(fields))),
+            (),
+            (),
         )
 
 
@@ -268,22 +193,22 @@ def decode_bulk(
         The decoded arrays, in input order.
 
     Raises:
-        DataError: A payload's size does not match its layout (damaged bag or another
+        BulkDecodeError: A payload's size does not match its layout (damaged bag or another
             message definition), or a CDR payload is big-endian (callers fall back to
             rosbags' deserialize then).
     """
     fields = tuple(range(layout.n_floats)) if fields is None else tuple(fields)
     n = len(starts)
     if n == 0:
-        return Decoded.concat(layout, fields, [])
+        return Decoded.empty(layout, fields)
     views = ByteViews(raw)
     starts = np.asarray(starts, dtype=np.int64)
     lengths = np.asarray(lengths, dtype=np.int64)
     end = starts + lengths
 
-    def bad(mask: np.ndarray, what: str) -> DataError:
+    def bad(mask: BoolArray, what: str) -> BulkDecodeError:
         i = int(np.argmax(mask))
-        return DataError(
+        return BulkDecodeError(
             f"{where}: message {i} ({int(lengths[i])} bytes) {what}; the bag is "
             "damaged or its message definition differs."
         )
@@ -294,7 +219,7 @@ def decode_bulk(
         encap = views.read("u1", starts, 2)
         if not ((encap[:, 0] == 0) & (encap[:, 1] == 1)).all():
             msg = f"{where}: CDR payload is not little-endian; decode per message instead."
-            raise DataError(msg)
+            raise BulkDecodeError(msg)
     flen = views.read("<u4", starts + 12).astype(np.int64)
     frame_pos = starts + 16
     pos = frame_pos + flen
@@ -401,73 +326,3 @@ def floats_from_message(msg: Any, layout: MsgLayout) -> tuple[int, FloatArray, s
     floats = np.array([float(_get(msg, p)) for p in layout.fields], dtype=np.float64)
     child = str(msg.child_frame_id) if layout.child_frame else ""
     return t_ns, floats, str(msg.header.frame_id), child
-
-
-def message_from_floats(
-    typestore: Any,
-    layout: MsgLayout,
-    t_ns: int,
-    floats: FloatArray,
-    *,
-    frame_id: str,
-    child_frame_id: str = "",
-    seq: int = 0,
-) -> Any:
-    """Build a rosbags message object (the reference for :func:`encode_bulk`).
-
-    Args:
-        typestore: rosbags typestore (ROS 1 or ROS 2).
-        layout: Message layout.
-        t_ns: Stamp [ns].
-        floats: Values in layout order, shape (n_floats,).
-        frame_id: ``header.frame_id``.
-        child_frame_id: ``child_frame_id`` for layouts that have one.
-        seq: ROS 1 header sequence number.
-
-    Returns:
-        The message object.
-    """
-    types = typestore.types
-    header_cls = types["std_msgs/msg/Header"]
-    time = types["builtin_interfaces/msg/Time"](sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
-    fields = {f.name for f in dataclasses.fields(header_cls)}
-    header = (
-        header_cls(seq=seq, stamp=time, frame_id=frame_id)
-        if "seq" in fields
-        else header_cls(stamp=time, frame_id=frame_id)
-    )
-    values = dict(zip(layout.fields, (float(v) for v in floats), strict=False))
-    return _build(types, layout.msgtype, "", values, header, child_frame_id)
-
-
-def _build(types: Any, msgtype: str, prefix: str, values: dict[str, float], header: Any, child: str) -> Any:
-    cls = types[msgtype]
-    kwargs: dict[str, Any] = {}
-    for fdef in dataclasses.fields(cls):
-        name = fdef.name
-        if name.startswith("__"):
-            continue
-        path = f"{prefix}{name}"
-        if name == "header" and not prefix:
-            kwargs[name] = header
-        elif name == "child_frame_id" and not prefix:
-            kwargs[name] = child
-        elif path in values:
-            kwargs[name] = values[path]
-        elif f"{path}[0]" in values:
-            n = sum(1 for k in values if k.startswith(f"{path}["))
-            kwargs[name] = np.array([values[f"{path}[{i}]"] for i in range(n)], dtype=np.float64)
-        else:
-            sub = fdef.type if isinstance(fdef.type, str) else str(fdef.type)
-            kwargs[name] = _build(types, _type_name(cls, name, sub), f"{path}.", values, header, child)
-    return cls(**kwargs)
-
-
-def _type_name(cls: Any, field: str, annotation: str) -> str:
-    """ROS type name of a nested field from rosbags' generated annotations."""
-    name = annotation.split("[", maxsplit=1)[0].strip("'\"")
-    if "__" in name:
-        pkg, _, rest = name.partition("__msg__")
-        return f"{pkg}/msg/{rest}"
-    msg = f"Cannot resolve type of {cls.__name__}.{field} ({annotation})"
-    raise TypeError(msg)

@@ -5,11 +5,13 @@ from __future__ import annotations
 from pathlib import Path
 
 from estwork.errors import DataError
+from estwork.io.formats import FORMATS, writable_formats
 from estwork.io.log import Log
 
 __all__ = ["SAVE_FORMATS", "save"]
 
-SAVE_FORMATS = ("ros1", "ros2", "mcap", "euroc", "parquet")
+SAVE_FORMATS: tuple[str, ...] = writable_formats()
+"""Formats :func:`save` writes: those of the registry that have a writer."""
 
 
 def save(
@@ -42,7 +44,8 @@ def save(
         DataError: Unknown format, or the output exists and ``overwrite`` is False.
     """
     path = Path(path)
-    if format not in SAVE_FORMATS:
+    fmt = FORMATS.get(format)
+    if fmt is None or fmt.write is None:
         msg = f"Unknown output format {format!r}; choose one of {list(SAVE_FORMATS)}."
         raise DataError(msg)
     if path.exists() or path.is_symlink():
@@ -56,18 +59,5 @@ def save(
         else:
             path.unlink()
     path.parent.mkdir(parents=True, exist_ok=True)
-    if format in ("ros1", "ros2", "mcap"):
-        from estwork.io.bag_write import write_bag
-
-        write_bag(
-            log, path, storage={"ros1": "ros1", "ros2": "sqlite3", "mcap": "mcap"}[format], compress=compress
-        )
-    elif format == "euroc":
-        from estwork.io.euroc import write_euroc
-
-        write_euroc(log, path)
-    else:
-        from estwork.io.table import write_log_dir
-
-        write_log_dir(log, path)
+    fmt.write(log, path, compress)
     return path

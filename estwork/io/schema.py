@@ -258,8 +258,8 @@ def validate_stream(frame: pd.DataFrame, kind: str, *, where: str, recv_check: b
     for col in frame.columns:
         if col == "t_recv_ns":
             continue
-        values = frame[col].to_numpy()
-        finite = np.isfinite(values)
+        column = frame[col].to_numpy()
+        finite = np.isfinite(column)
         if not finite.all():
             n_bad = int(
                 np.sum(
@@ -269,7 +269,7 @@ def validate_stream(frame: pd.DataFrame, kind: str, *, where: str, recv_check: b
             row = int(np.argmin(finite))
             msg = (
                 f"{where}: {n_bad} {kind} row(s) hold NaN or Inf, first in column {col!r} at row "
-                f"{row} (t_ns {int(t_ns[row])}) = {values[row]}. Remove or repair those rows."
+                f"{row} (t_ns {int(t_ns[row])}) = {column[row]}. Remove or repair those rows."
             )
             raise DataError(msg)
 
@@ -313,11 +313,3 @@ def validate_stream(frame: pd.DataFrame, kind: str, *, where: str, recv_check: b
                 stacklevel=2,
             )
     return frame
-
-
-def require_columns(frame: pd.DataFrame, columns: Sequence[str], where: str) -> None:
-    """Raise :class:`SchemaError` unless ``frame`` has every column in ``columns``."""
-    missing = [c for c in columns if c not in frame.columns]
-    if missing:
-        msg = f"{where}: missing columns {missing}; have {list(frame.columns)}."
-        raise SchemaError(msg)

@@ -47,7 +47,8 @@ def format_line_numbers(lines: np.ndarray, limit: int = 8) -> str:
     """Compact list of line numbers, runs shown as ranges (``3-9, 12``)."""
     lines = np.asarray(lines, dtype=np.int64)
     runs: list[str] = []
-    start = prev = None
+    start: int | None = None
+    prev = 0
     for v in lines.tolist():
         if start is None:
             start = prev = v

@@ -40,9 +40,9 @@ def read_tum(path: Path, *, where: str) -> pd.DataFrame:
     if v.shape[1] == 10:
         vel = v[:, 7:10]
     else:
-        from estwork.io.bag import _differentiate
+        from estwork.io.derive import differentiate
 
-        vel = _differentiate(t_ns, v[:, 0:3])
+        vel = differentiate(t_ns, v[:, 0:3])
     cols = {
         "px": v[:, 0],
         "py": v[:, 1],

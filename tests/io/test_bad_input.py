@@ -15,7 +15,8 @@ from rosbags.typesys import Stores, get_typestore
 from estwork.cli import main
 from estwork.errors import DataError, DataWarning
 from estwork.io import Log, load, save
-from estwork.io.rosmsg import LAYOUTS, encode_bulk
+from estwork.io.messages import LAYOUTS
+from estwork.io.rosmsg import encode_bulk
 from tests.conftest import sha256_tree
 
 

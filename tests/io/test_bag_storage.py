@@ -12,8 +12,10 @@ from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin
 from rosbags.rosbag2 import Writer as Writer2
 from rosbags.typesys import Stores, get_typestore
 
-from estwork.io.bag import NEEDED_FIELDS, open_bag, read_topics
-from estwork.io.rosmsg import LAYOUTS, floats_from_message, message_from_floats
+from estwork.io.bag import open_bag, read_topics
+from estwork.io.messages import LAYOUTS, SPECS
+from estwork.io.rosmsg import floats_from_message
+from tests.io.msgbuild import message_from_floats
 
 TYPES = [
     "sensor_msgs/msg/Imu",
@@ -97,7 +99,7 @@ def test_every_storage_decodes_exactly_like_rosbags(
     with AnyReader([path]) as reader:
         for topic, info in reader.topics.items():
             layout = LAYOUTS[info.msgtype]
-            fields = list(NEEDED_FIELDS[info.msgtype])
+            fields = list(SPECS[info.msgtype].fields)
             ref = [
                 (log_ns, *floats_from_message(reader.deserialize(raw, c.msgtype), layout))
                 for c, log_ns, raw in reader.messages(connections=info.connections)

@@ -10,7 +10,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from estwork.io import inventory, load
-from estwork.io.detect import detect_format
+from estwork.io.formats import detect_format
 
 
 def test_hdf5_imu_and_truth(tmp_path: Path) -> None:

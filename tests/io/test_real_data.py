@@ -11,8 +11,9 @@ from rosbags.highlevel import AnyReader
 
 from estwork.errors import DataError, DataWarning
 from estwork.io import inventory, load, read_truth_file
-from estwork.io.bag import NEEDED_FIELDS, open_bag, read_topics
-from estwork.io.rosmsg import LAYOUTS, floats_from_message
+from estwork.io.bag import open_bag, read_topics
+from estwork.io.messages import LAYOUTS, SPECS
+from estwork.io.rosmsg import floats_from_message
 
 pytestmark = pytest.mark.real
 
@@ -111,7 +112,7 @@ def test_robot_localization_bags_topics_counts_and_values_match_rosbags(real: Pa
         for topic in decodable:
             conns = reader.topics[topic].connections
             layout = LAYOUTS[reader.topics[topic].msgtype]
-            fields = list(NEEDED_FIELDS[layout.msgtype])
+            fields = list(SPECS[layout.msgtype].fields)
             ref_t, ref_recv, ref_f = [], [], []
             for conn, log_ns, raw in reader.messages(connections=conns):
                 t, f, _fr, _ch = floats_from_message(reader.deserialize(raw, conn.msgtype), layout)

@@ -9,13 +9,9 @@ from hypothesis import strategies as st
 from rosbags.typesys import Stores, get_typestore
 
 from estwork.errors import DataError
-from estwork.io.rosmsg import (
-    LAYOUTS,
-    decode_bulk,
-    encode_bulk,
-    floats_from_message,
-    message_from_floats,
-)
+from estwork.io.messages import LAYOUTS
+from estwork.io.rosmsg import decode_bulk, encode_bulk, floats_from_message
+from tests.io.msgbuild import message_from_floats
 
 STORES = {False: get_typestore(Stores.ROS1_NOETIC), True: get_typestore(Stores.ROS2_HUMBLE)}
 frame_ids = st.text(alphabet="abcxyz_/0123456789", max_size=12)
