@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from estwork.conventions import QUAT_COLUMNS
-from estwork.errors import AmbiguousStreamError, DataError
+from estwork.errors import DataError
 from estwork.io import bag as bagio
-from estwork.io.format import Probe, ReadRequest, Streams
+from estwork.io.format import Probe, ReadRequest, Streams, pick
 from estwork.io.log import Log, LogMeta
 from estwork.io.messages import SPECS, MessageRole, TopicRole, spec_for, topic_role
 from estwork.io.progress import progress_bar
@@ -32,7 +32,6 @@ __all__ = [
     "is_mcap",
     "is_ros1",
     "is_ros2_folder",
-    "pick",
     "read_bag",
     "write_mcap",
     "write_ros1",
@@ -92,22 +91,6 @@ def _format_name(path: Path, source: bagio.BagSource) -> str:
         with path.open("rb") as fh:
             return "ros2-mcap" if fh.read(1) == b"\x89" else "ros2-sqlite3"
     return "ros2-mcap" if any(path.glob("*.mcap")) else "ros2-sqlite3"
-
-
-def pick(kind: str, given: str | None, candidates: list[str], where: str, option: str) -> str:
-    """The stream to use: the one given, else the only candidate, else "" (none).
-
-    Raises:
-        AmbiguousStreamError: Several candidates and none given.
-    """
-    if given is not None:
-        return given
-    if len(candidates) == 1:
-        return candidates[0]
-    if len(candidates) > 1:
-        msg = f"{where} has several {kind} candidates {candidates}; choose one with {option}."
-        raise AmbiguousStreamError(msg)
-    return ""
 
 
 def _valid_types(role: str) -> list[str]:

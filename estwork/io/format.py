@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from estwork.errors import AmbiguousStreamError
 from estwork.io.log import Log, LogMeta
 from estwork.io.schema import empty_imu, empty_pose
 from estwork.io.streaminfo import StreamInfo
@@ -23,6 +24,7 @@ __all__ = [
     "Probe",
     "ReadRequest",
     "Streams",
+    "pick",
     "single_stream",
     "stream_meta",
 ]
@@ -145,6 +147,22 @@ def single_stream(path: Path, fmt: str, kind: str, frame: pd.DataFrame) -> Strea
     if kind in ("pose", "position"):
         return Streams(empty_imu(), frame, None, stream_meta(path, fmt, pose_topic=path.name))
     return Streams(empty_imu(), empty_pose(), frame, stream_meta(path, fmt, truth_topic=path.name))
+
+
+def pick(kind: str, given: str | None, candidates: list[str], where: str, option: str) -> str:
+    """The stream to use: the one given, else the only candidate, else "" (none).
+
+    Raises:
+        AmbiguousStreamError: Several candidates and none given.
+    """
+    if given is not None:
+        return given
+    if len(candidates) == 1:
+        return candidates[0]
+    if len(candidates) > 1:
+        msg = f"{where} has several {kind} candidates {candidates}; choose one with {option}."
+        raise AmbiguousStreamError(msg)
+    return ""
 
 
 @dataclass(frozen=True, slots=True)

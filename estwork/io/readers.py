@@ -14,8 +14,7 @@ import pandas as pd
 
 from estwork.errors import DataError
 from estwork.io import euroc
-from estwork.io.bag_format import pick
-from estwork.io.format import Probe, ReadRequest, Streams, single_stream, stream_meta
+from estwork.io.format import Probe, ReadRequest, Streams, pick, single_stream, stream_meta
 from estwork.io.log import Log, LogMeta
 from estwork.io.schema import empty_imu, empty_pose
 from estwork.io.streaminfo import StreamInfo, frame_info, stream_summary
