@@ -19,14 +19,19 @@ from typing import Any, ClassVar
 import numpy as np
 
 from estwork.filters.base import Estimate, ImuSample, Innovation, Measurement, nis_of
-from estwork.filters.common import step_s
+from estwork.filters.filter_base import FilterBase
+from estwork.filters.layout import layout_from_names
+from estwork.filters.tuning import Tuning
 from estwork.typing import FloatArray
 
-__all__ = ["FilterpyAdapter"]
+__all__ = ["FilterpyAdapter", "seed_ekf_adapter"]
 
 
-class FilterpyAdapter:
+class FilterpyAdapter(FilterBase):
     """A filterpy KF/EKF with user model functions, as an estwork Filter.
+
+    Blocks (``position``, ``velocity`` …) are the runs of ``names`` that spell one
+    exactly (``px py pz``); metrics and strategies find them by that.
 
     Args:
         kf: ``filterpy.kalman.KalmanFilter`` or ``ExtendedKalmanFilter``.
@@ -47,7 +52,7 @@ class FilterpyAdapter:
 
     def __init__(
         self,
-        kf: Any,
+        kf: Any,  # filterpy's KalmanFilter / ExtendedKalmanFilter (untyped)
         *,
         names: tuple[str, ...],
         fx: Callable[[FloatArray, ImuSample, float], FloatArray],
@@ -61,19 +66,13 @@ class FilterpyAdapter:
         name: str = "user",
     ) -> None:
         self.kf = kf
-        self.state_names = names
-        self.cov_names = names
+        self._set_layout(layout_from_names(names), layout_from_names(names, covariance=True))
         self.n = len(names)
         self._fx, self._F, self._Q, self._hx, self._H, self._R = fx, F, Q, hx, H, R
         self._zvec = zvec or (lambda z: z.p_ws)
         self.name = name  # type: ignore[misc]
         self.needs_orientation = needs_orientation  # type: ignore[misc]
-        self._t_ns: int | None = None
-
-    @property
-    def t_ns(self) -> int:
-        """Time of the current state [ns]."""
-        return -1 if self._t_ns is None else self._t_ns
+        self._t_ns = None
 
     def initialize(self, x0: FloatArray, P0: FloatArray, t_ns: int) -> None:
         """Set the filterpy object's ``x`` (as a column) and ``P``."""
@@ -83,7 +82,7 @@ class FilterpyAdapter:
 
     def predict(self, imu: ImuSample) -> None:
         """``x = fx(x)``, ``P = F P Fᵀ + Q``."""
-        dt_s = step_s(self._t_ns, imu.t_ns, self.name)
+        dt_s = self._step_s(imu.t_ns)
         if dt_s == 0.0:
             return
         x = self.kf.x.ravel()
@@ -96,6 +95,10 @@ class FilterpyAdapter:
         """Size of the user's measurement vector."""
         return len(np.asarray(self._zvec(z)))
 
+    def predict_position(self, z: Measurement) -> FloatArray:
+        """First three entries of the user's ``hx(x, z)``: the expected sensor position [m], (3,)."""
+        return np.asarray(self._hx(self.kf.x.ravel(), z), dtype=np.float64)[:3]
+
     def update(self, z: Measurement, gate: float | None = None) -> Innovation:
         """Linearised update through filterpy's own ``update``."""
         x = self.kf.x.ravel()
@@ -105,7 +108,7 @@ class FilterpyAdapter:
         nu = zv - h
         S = H @ self.kf.P @ H.T + R
         nis = nis_of(nu, S)
-        if gate is not None and nis > gate:
+        if self._rejects(nis, gate):
             return Innovation(z.t_ns, nu, S, nis, accepted=False)
         k = len(zv)
         if hasattr(self.kf, "HJacobian") or type(self.kf).__name__ == "ExtendedKalmanFilter":
@@ -119,11 +122,53 @@ class FilterpyAdapter:
         """Copy of the state."""
         return Estimate(self.t_ns, self.kf.x.ravel().copy(), np.asarray(self.kf.P).copy())
 
-    def snapshot(self) -> tuple[int | None, FloatArray, FloatArray]:
-        """``(t, x, P)``."""
-        return (self._t_ns, self.kf.x.copy(), np.asarray(self.kf.P).copy())
+    def _arrays(self) -> tuple[FloatArray, ...]:
+        return (self.kf.x, np.asarray(self.kf.P))
 
-    def restore(self, snapshot: tuple[int | None, FloatArray, FloatArray]) -> None:
-        """Go back to a snapshot."""
-        t, x, P = snapshot
-        self._t_ns, self.kf.x, self.kf.P = t, x.copy(), P.copy()
+    def _load(self, arrays: tuple[FloatArray, ...]) -> None:
+        self.kf.x, self.kf.P = arrays
+
+    def _covariance(self) -> FloatArray:
+        return np.asarray(self.kf.P, dtype=np.float64)
+
+    def _set_covariance(self, P: FloatArray) -> None:
+        self.kf.P = P
+
+
+def seed_ekf_adapter(tuning: Tuning) -> FilterpyAdapter:
+    """The seed model written as user functions: the adapter's worked example and conformance case.
+
+    State space: ``x = [p_wb(3), v_wb(3), b_a(3)]``, attitude from the IMU's orientation
+    output as in ``ekf``; the sensor is taken at the body origin (``z = p_wb``), since
+    user functions see no attitude in ``hx``.
+
+    Args:
+        tuning: Process and measurement noise, gravity.
+
+    Returns:
+        A fresh adapter over filterpy's ``ExtendedKalmanFilter``.
+    """
+    from filterpy.kalman import ExtendedKalmanFilter
+
+    from estwork.conventions import gravity_w, rotmat
+    from estwork.filters.common import measurement_R
+    from estwork.filters.models import seed_F, seed_propagate, seed_Q
+
+    g_w = gravity_w(tuning.gravity_mps2)
+    H = np.hstack([np.eye(3), np.zeros((3, 6))])
+
+    def R_wb(imu: ImuSample) -> FloatArray:
+        return rotmat(imu.q_wb) if imu.q_wb is not None else np.eye(3)
+
+    return FilterpyAdapter(
+        ExtendedKalmanFilter(dim_x=9, dim_z=3),
+        names=("px", "py", "pz", "vx", "vy", "vz", "bax", "bay", "baz"),
+        fx=lambda x, imu, dt_s: seed_propagate(x, R_wb(imu), imu.f_b, dt_s, g_w, bias=True),
+        F=lambda x, imu, dt_s: seed_F(9, R_wb(imu), dt_s, bias=True),
+        Q=lambda dt_s: seed_Q(9, dt_s, tuning.process, bias=True, lever=False),
+        hx=lambda x, z: x[:3],
+        H=lambda x, z: H,
+        R=lambda z: measurement_R(z, tuning, with_orientation=False),
+        needs_orientation=True,
+        name="seed-ekf-adapter",
+    )

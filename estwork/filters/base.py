@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, ClassVar, Protocol, runtime_checkable
+from typing import ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -92,8 +93,18 @@ class Estimate:
     P: FloatArray
 
 
-Snapshot = Any
-"""Opaque copy of everything ``predict``/``update`` change; only ``restore`` reads it."""
+@dataclass(frozen=True, slots=True)
+class Snapshot:
+    """Copy of everything ``predict``/``update`` change; only the filter that took it reads it.
+
+    Attributes:
+        t_ns: Time of the state [ns], None before ``initialize``.
+        arrays: The filter's own arrays (``x``, ``P`` and whatever else its steps change),
+            copies that ``restore`` copies again (a snapshot can be restored many times).
+    """
+
+    t_ns: int | None
+    arrays: tuple[FloatArray, ...]
 
 
 @runtime_checkable
@@ -102,13 +113,18 @@ class Filter(Protocol):
 
     ``state_names`` name the entries of ``Estimate.x`` (``px … baz``, ``qx … qw``);
     ``cov_names`` name the rows of ``Estimate.P`` (error-state names for error-state
-    filters, e.g. ``thx`` for attitude).
+    filters, e.g. ``thx`` for attitude).  ``blocks`` and ``cov_blocks`` map the block
+    names of :mod:`estwork.filters.layout` (``position``, ``velocity``, ``attitude``,
+    ``accel_bias``, ``gyro_bias``, ``lever_arm``) to slices of ``x`` and rows of ``P``;
+    whatever needs a block asks for it by name.
     """
 
     name: ClassVar[str]
     needs_orientation: ClassVar[bool]
     state_names: tuple[str, ...]
     cov_names: tuple[str, ...]
+    blocks: Mapping[str, slice]
+    cov_blocks: Mapping[str, slice]
 
     def initialize(self, x0: FloatArray, P0: FloatArray, t_ns: int) -> None: ...
 
@@ -117,6 +133,14 @@ class Filter(Protocol):
     def measurement_dim(self, z: Measurement) -> int: ...
 
     def update(self, z: Measurement, gate: float | None = None) -> Innovation: ...
+
+    def predict_position(self, z: Measurement) -> FloatArray:
+        """``h(x)``'s position part: where the filter expects the sensor origin ``p_ws`` [m], shape (3,)."""
+        ...
+
+    def inflate_covariance(self, dP: FloatArray) -> None:
+        """``P = P + dP`` (state and time unchanged), shape (m, m) as ``cov_names``."""
+        ...
 
     def estimate(self) -> Estimate: ...
 

@@ -7,39 +7,34 @@ import numpy as np
 from estwork.conventions import rotmat
 from estwork.errors import CovarianceError, FilterError, NotInitializedError
 from estwork.filters.base import ImuSample, Measurement
+from estwork.filters.layout import (
+    ACCEL_BIAS,
+    ATTITUDE,
+    GYRO_BIAS,
+    POSITION,
+    VELOCITY,
+    cov_layout,
+    state_layout,
+)
 from estwork.filters.tuning import Tuning
 from estwork.typing import FloatArray
 
 __all__ = [
-    "INS_COV_NAMES",
-    "INS_STATE_NAMES",
+    "INS_COV",
+    "INS_STATE",
     "attitude_input",
     "check_covariance",
     "measurement_R",
-    "names_for",
     "psd_sqrt",
     "sensor_extrinsics",
     "step_s",
 ]
 
-_BLOCKS = {
-    "p": ("px", "py", "pz"),
-    "v": ("vx", "vy", "vz"),
-    "q": ("qx", "qy", "qz", "qw"),
-    "th": ("thx", "thy", "thz"),
-    "ba": ("bax", "bay", "baz"),
-    "bg": ("bgx", "bgy", "bgz"),
-    "l": ("lx", "ly", "lz"),
-}
-
-
-def names_for(*blocks: str) -> tuple[str, ...]:
-    """State names of the given blocks in order (``p, v, q, th, ba, bg, l``)."""
-    return tuple(n for b in blocks for n in _BLOCKS[b])
-
-
-INS_STATE_NAMES = names_for("p", "v", "q", "ba", "bg")
-INS_COV_NAMES = names_for("p", "v", "th", "ba", "bg")
+_INS_BLOCKS = (POSITION, VELOCITY, ATTITUDE, ACCEL_BIAS, GYRO_BIAS)
+INS_STATE = state_layout(*_INS_BLOCKS)
+"""Nominal state of the INS filters: ``[p_wb(3), v_wb(3), q_wb(4), b_a(3), b_g(3)]``."""
+INS_COV = cov_layout(*_INS_BLOCKS)
+"""Error state of the INS filters: ``[δp(3), δv(3), δθ(3), δb_a(3), δb_g(3)]``."""
 
 
 def sensor_extrinsics(tuning: Tuning) -> tuple[FloatArray, FloatArray]:

@@ -16,7 +16,9 @@ from filterpy.kalman import ExtendedKalmanFilter
 
 from estwork.conventions import gravity_w
 from estwork.filters.base import Estimate, ImuSample, Innovation, Measurement, nis_of
-from estwork.filters.common import attitude_input, measurement_R, names_for, sensor_extrinsics, step_s
+from estwork.filters.common import attitude_input, measurement_R, sensor_extrinsics
+from estwork.filters.filter_base import FilterBase
+from estwork.filters.layout import ACCEL_BIAS, LEVER_ARM, POSITION, VELOCITY, state_layout
 from estwork.filters.models import seed_F, seed_propagate, seed_Q
 from estwork.filters.tuning import Tuning
 from estwork.typing import FloatArray
@@ -34,7 +36,7 @@ class _ImuEKF(ExtendedKalmanFilter):  # type: ignore[misc]
         self.x = seed_propagate(self.x.ravel(), R_wb, f_b, dt_s, g_w, bias=self.bias).reshape(-1, 1)
 
 
-class SeedEkf:
+class SeedEkf(FilterBase):
     """EKF with the IMU attitude as input (DESIGN §3 ``ekf``, ``ekf-nobias``, ``ekf-lever``)."""
 
     name: ClassVar[str] = "ekf"
@@ -45,21 +47,17 @@ class SeedEkf:
         self.bias = bias
         self.lever = lever
         self.name = name  # type: ignore[misc]
-        blocks = ("p", "v", *(("ba",) if bias else ()), *(("l",) if lever else ()))
-        self.state_names = names_for(*blocks)
-        self.cov_names = self.state_names
+        layout = state_layout(
+            POSITION, VELOCITY, *((ACCEL_BIAS,) if bias else ()), *((LEVER_ARM,) if lever else ())
+        )
+        self._set_layout(layout, layout)
         self.n = len(self.state_names)
         self.kf = _ImuEKF(dim_x=self.n, dim_z=3)
         self.kf.bias = bias
         self._p_bs, _ = sensor_extrinsics(tuning)
         self._g_w = gravity_w(tuning.gravity_mps2)
         self._R_wb = np.eye(3)
-        self._t_ns: int | None = None
-
-    @property
-    def t_ns(self) -> int:
-        """Time of the current state [ns]."""
-        return -1 if self._t_ns is None else self._t_ns
+        self._t_ns = None
 
     def initialize(self, x0: FloatArray, P0: FloatArray, t_ns: int) -> None:
         """Set ``x``, ``P`` and the time."""
@@ -69,7 +67,7 @@ class SeedEkf:
 
     def predict(self, imu: ImuSample) -> None:
         """Propagate to ``imu.t_ns`` with the sample held over the step."""
-        dt_s = step_s(self._t_ns, imu.t_ns, self.name)
+        dt_s = self._step_s(imu.t_ns)
         self._R_wb = attitude_input(imu, self.name)
         if dt_s == 0.0:
             return  # a sample at the current time only refreshes the attitude input
@@ -79,6 +77,7 @@ class SeedEkf:
         self._t_ns = imu.t_ns
 
     def _h(self) -> tuple[FloatArray, FloatArray]:
+        """``h(x) = p_wb + R_wb p_bs`` (3,) and its Jacobian ``H`` (3, n)."""
         x = self.kf.x.ravel()
         p_bs = x[self.n - 3 :] if self.lever else self._p_bs
         H = np.zeros((3, self.n))
@@ -92,6 +91,11 @@ class SeedEkf:
         del z
         return 3
 
+    def predict_position(self, z: Measurement) -> FloatArray:
+        """``h(x) = p_wb + R_wb p_bs``: the sensor position the filter expects [m], shape (3,)."""
+        del z
+        return self._h()[0]
+
     def update(self, z: Measurement, gate: float | None = None) -> Innovation:
         """Correct with the measured sensor position."""
         h, H = self._h()
@@ -99,7 +103,7 @@ class SeedEkf:
         nu = z.p_ws - h  # ν = z − h(x)
         S = H @ self.kf.P @ H.T + R  # S = H P Hᵀ + R
         nis = nis_of(nu, S)
-        if gate is not None and nis > gate:
+        if self._rejects(nis, gate):
             return Innovation(z.t_ns, nu, S, nis, accepted=False)
         # K = P Hᵀ S⁻¹; x = x + K ν; P = (I − K H) P (I − K H)ᵀ + K R Kᵀ
         self.kf.update(z.p_ws.reshape(3, 1), HJacobian=lambda _x: H, Hx=lambda _x: h.reshape(3, 1), R=R)
@@ -109,11 +113,15 @@ class SeedEkf:
         """Copy of the state."""
         return Estimate(self.t_ns, self.kf.x.ravel().copy(), self.kf.P.copy())
 
-    def snapshot(self) -> tuple[int | None, FloatArray, FloatArray, FloatArray]:
-        """Everything predict/update change."""
-        return (self._t_ns, self.kf.x.copy(), self.kf.P.copy(), self._R_wb.copy())
+    def _arrays(self) -> tuple[FloatArray, ...]:
+        return (self.kf.x, self.kf.P, self._R_wb)
 
-    def restore(self, snapshot: tuple[int | None, FloatArray, FloatArray, FloatArray]) -> None:
-        """Go back to a snapshot."""
-        t, x, P, R = snapshot
-        self._t_ns, self.kf.x, self.kf.P, self._R_wb = t, x.copy(), P.copy(), R.copy()
+    def _load(self, arrays: tuple[FloatArray, ...]) -> None:
+        self.kf.x, self.kf.P, self._R_wb = arrays
+
+    def _covariance(self) -> FloatArray:
+        P: FloatArray = self.kf.P
+        return P
+
+    def _set_covariance(self, P: FloatArray) -> None:
+        self.kf.P = P

@@ -16,13 +16,8 @@ from filterpy.kalman import ExtendedKalmanFilter
 
 from estwork.conventions import gravity_w, qconj, qexp, qlog, qmul, skew
 from estwork.filters.base import Estimate, ImuSample, Innovation, Measurement, nis_of
-from estwork.filters.common import (
-    INS_COV_NAMES,
-    INS_STATE_NAMES,
-    measurement_R,
-    sensor_extrinsics,
-    step_s,
-)
+from estwork.filters.common import INS_COV, INS_STATE, measurement_R, sensor_extrinsics
+from estwork.filters.filter_base import FilterBase
 from estwork.filters.models import ins_F, ins_propagate, ins_Q, pose_H_ins, position_H_ins
 from estwork.filters.tuning import Tuning
 from estwork.typing import FloatArray
@@ -48,26 +43,20 @@ def pose_residual(z: Measurement, h_p: FloatArray, q_ws_pred: FloatArray | None)
     return np.concatenate([nu_p, qlog(qmul(qconj(q_ws_pred), z.q_ws))])
 
 
-class Eskf:
+class Eskf(FilterBase):
     """15-state error-state INS filter."""
 
     name: ClassVar[str] = "eskf"
     needs_orientation: ClassVar[bool] = False
-    state_names = INS_STATE_NAMES
-    cov_names = INS_COV_NAMES
 
     def __init__(self, tuning: Tuning) -> None:
         self.tuning = tuning
+        self._set_layout(INS_STATE, INS_COV)
         self.kf = ExtendedKalmanFilter(dim_x=15, dim_z=3)
         self._p_bs, self._q_bs = sensor_extrinsics(tuning)
         self._g_w = gravity_w(tuning.gravity_mps2)
         self._x_nom = np.zeros(16)
-        self._t_ns: int | None = None
-
-    @property
-    def t_ns(self) -> int:
-        """Time of the current state [ns]."""
-        return -1 if self._t_ns is None else self._t_ns
+        self._t_ns = None
 
     def initialize(self, x0: FloatArray, P0: FloatArray, t_ns: int) -> None:
         """Nominal state ``x0`` (16) and error covariance ``P0`` (15×15)."""
@@ -80,7 +69,7 @@ class Eskf:
 
     def predict(self, imu: ImuSample) -> None:
         """Propagate the nominal state; ``P = F P Fᵀ + Q`` on the error state."""
-        dt_s = step_s(self._t_ns, imu.t_ns, self.name)
+        dt_s = self._step_s(imu.t_ns)
         if dt_s == 0.0:
             return
         self.kf.F = ins_F(self._x_nom, imu.omega_b, imu.f_b, dt_s)
@@ -93,6 +82,11 @@ class Eskf:
         """Size of the residual ``z`` gives: 6 for a pose, 3 for a position."""
         return 6 if z.q_ws is not None else 3
 
+    def predict_position(self, z: Measurement) -> FloatArray:
+        """``h(x) = p_wb + R_wb p_bs``: the sensor position the filter expects [m], shape (3,)."""
+        del z
+        return position_H_ins(self._x_nom, self._p_bs)[0]
+
     def update(self, z: Measurement, gate: float | None = None) -> Innovation:
         """Correct with a position or a full pose, then inject and reset the error state."""
         full = z.q_ws is not None
@@ -104,7 +98,7 @@ class Eskf:
         nu = pose_residual(z, h_p, q_pred)  # ν = z ⊖ h(x̂)
         S = H @ self.kf.P @ H.T + R
         nis = nis_of(nu, S)
-        if gate is not None and nis > gate:
+        if self._rejects(nis, gate):
             return Innovation(z.t_ns, nu, S, nis, accepted=False)
         k = len(nu)
         self.kf.update(nu.reshape(k, 1), HJacobian=lambda _x: H, Hx=lambda _x: np.zeros((k, 1)), R=R)
@@ -123,12 +117,16 @@ class Eskf:
             x[6:10] = -x[6:10]
         return Estimate(self.t_ns, x, self.kf.P.copy())
 
-    def snapshot(self) -> tuple[int | None, FloatArray, FloatArray]:
-        """Everything predict/update change."""
-        return (self._t_ns, self._x_nom.copy(), self.kf.P.copy())
+    def _arrays(self) -> tuple[FloatArray, ...]:
+        return (self._x_nom, self.kf.P)
 
-    def restore(self, snapshot: tuple[int | None, FloatArray, FloatArray]) -> None:
-        """Go back to a snapshot."""
-        t, x, P = snapshot
-        self._t_ns, self._x_nom, self.kf.P = t, x.copy(), P.copy()
+    def _load(self, arrays: tuple[FloatArray, ...]) -> None:
+        self._x_nom, self.kf.P = arrays
         self.kf.x = np.zeros((15, 1))
+
+    def _covariance(self) -> FloatArray:
+        P: FloatArray = self.kf.P
+        return P
+
+    def _set_covariance(self, P: FloatArray) -> None:
+        self.kf.P = P

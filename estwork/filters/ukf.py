@@ -12,22 +12,20 @@ from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
 from estwork.conventions import gravity_w
 from estwork.filters.base import Estimate, ImuSample, Innovation, Measurement, nis_of
-from estwork.filters.common import (
-    attitude_input,
-    measurement_R,
-    names_for,
-    psd_sqrt,
-    sensor_extrinsics,
-    step_s,
-)
+from estwork.filters.common import attitude_input, measurement_R, psd_sqrt, sensor_extrinsics
+from estwork.filters.filter_base import FilterBase
+from estwork.filters.layout import ACCEL_BIAS, POSITION, VELOCITY, state_layout
 from estwork.filters.models import seed_propagate, seed_Q
 from estwork.filters.tuning import Tuning
 from estwork.typing import FloatArray
 
 __all__ = ["SeedUkf"]
 
+_NO_DEFAULT_DT_S = float("nan")
+"""filterpy's UKF wants a default step; every predict passes its own ``dt_s``, so none is kept."""
 
-class SeedUkf:
+
+class SeedUkf(FilterBase):
     """UKF with the IMU attitude as input (DESIGN §3 ``ukf``)."""
 
     name: ClassVar[str] = "ukf"
@@ -35,27 +33,28 @@ class SeedUkf:
 
     def __init__(self, tuning: Tuning) -> None:
         self.tuning = tuning
-        self.state_names = names_for("p", "v", "ba")
-        self.cov_names = self.state_names
+        layout = state_layout(POSITION, VELOCITY, ACCEL_BIAS)
+        self._set_layout(layout, layout)
         self.n = 9
         self._g_w = gravity_w(tuning.gravity_mps2)
         self._p_bs, _ = sensor_extrinsics(tuning)
         self._R_wb = np.eye(3)
-        self._t_ns: int | None = None
+        self._t_ns = None
         points = MerweScaledSigmaPoints(
             self.n, alpha=tuning.ukf_alpha, beta=tuning.ukf_beta, kappa=tuning.ukf_kappa, sqrt_method=psd_sqrt
         )
         self.ukf = UnscentedKalmanFilter(
-            dim_x=self.n, dim_z=3, dt=0.01, hx=self._hx, fx=self._fx, points=points, sqrt_fn=psd_sqrt
+            dim_x=self.n,
+            dim_z=3,
+            dt=_NO_DEFAULT_DT_S,
+            hx=self._hx,
+            fx=self._fx,
+            points=points,
+            sqrt_fn=psd_sqrt,
         )
 
-    @property
-    def t_ns(self) -> int:
-        """Time of the current state [ns]."""
-        return -1 if self._t_ns is None else self._t_ns
-
-    def _fx(self, x: FloatArray, dt: float, f_b: FloatArray | None = None) -> FloatArray:
-        assert f_b is not None
+    def _fx(self, x: FloatArray, dt: float, *, f_b: FloatArray) -> FloatArray:
+        """``x' = f(x, u)`` of the seed model over ``dt`` [s] (filterpy's ``fx`` hook)."""
         return seed_propagate(x, self._R_wb, f_b, dt, self._g_w, bias=True)
 
     def _hx(self, x: FloatArray) -> FloatArray:
@@ -70,7 +69,7 @@ class SeedUkf:
 
     def predict(self, imu: ImuSample) -> None:
         """Unscented transform of the IMU model over the step."""
-        dt_s = step_s(self._t_ns, imu.t_ns, self.name)
+        dt_s = self._step_s(imu.t_ns)
         self._R_wb = attitude_input(imu, self.name)
         if dt_s == 0.0:
             return  # a sample at the current time only refreshes the attitude input
@@ -83,6 +82,11 @@ class SeedUkf:
         del z
         return 3
 
+    def predict_position(self, z: Measurement) -> FloatArray:
+        """``h(x) = p_wb + R_wb p_bs`` at the mean: the sensor position expected [m], shape (3,)."""
+        del z
+        return self._hx(np.asarray(self.ukf.x, dtype=np.float64))
+
     def update(self, z: Measurement, gate: float | None = None) -> Innovation:
         """Unscented update with the measured sensor position."""
         R = measurement_R(z, self.tuning, with_orientation=False)
@@ -90,7 +94,7 @@ class SeedUkf:
         self.ukf.update(z.p_ws.copy(), R=R)
         nu, S = self.ukf.y.copy(), self.ukf.S.copy()
         nis = nis_of(nu, S)
-        if gate is not None and nis > gate:
+        if self._rejects(nis, gate):
             self.restore(saved)
             return Innovation(z.t_ns, nu, S, nis, accepted=False)
         # the next update (same stamp) must see sigma points of this posterior
@@ -101,13 +105,17 @@ class SeedUkf:
         """Copy of the state."""
         return Estimate(self.t_ns, self.ukf.x.copy(), self.ukf.P.copy())
 
-    def snapshot(self) -> tuple[int | None, FloatArray, FloatArray, FloatArray, FloatArray]:
-        """Everything predict/update change (the sigma points included)."""
+    def _arrays(self) -> tuple[FloatArray, ...]:
         u = self.ukf
-        return (self._t_ns, u.x.copy(), u.P.copy(), u.sigmas_f.copy(), self._R_wb.copy())
+        return (u.x, u.P, u.sigmas_f, self._R_wb)  # the sigma points included
 
-    def restore(self, snapshot: tuple[int | None, FloatArray, FloatArray, FloatArray, FloatArray]) -> None:
-        """Go back to a snapshot."""
-        t, x, P, sig, R = snapshot
-        self._t_ns = t
-        self.ukf.x, self.ukf.P, self.ukf.sigmas_f, self._R_wb = x.copy(), P.copy(), sig.copy(), R.copy()
+    def _load(self, arrays: tuple[FloatArray, ...]) -> None:
+        self.ukf.x, self.ukf.P, self.ukf.sigmas_f, self._R_wb = arrays
+
+    def _covariance(self) -> FloatArray:
+        P: FloatArray = self.ukf.P
+        return P
+
+    def _set_covariance(self, P: FloatArray) -> None:
+        self.ukf.P = P
+        self.ukf.sigmas_f = self.ukf.points_fn.sigma_points(self.ukf.x, self.ukf.P)

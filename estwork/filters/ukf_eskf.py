@@ -16,46 +16,43 @@ from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
 from estwork.conventions import gravity_w, qconj, qexp, qlog, qmul, rotmat
 from estwork.filters.base import Estimate, ImuSample, Innovation, Measurement, nis_of
-from estwork.filters.common import (
-    INS_COV_NAMES,
-    INS_STATE_NAMES,
-    measurement_R,
-    psd_sqrt,
-    sensor_extrinsics,
-    step_s,
-)
+from estwork.filters.common import INS_COV, INS_STATE, measurement_R, psd_sqrt, sensor_extrinsics
+from estwork.filters.filter_base import FilterBase
 from estwork.filters.models import ins_propagate, ins_Q
 from estwork.filters.tuning import Tuning
 from estwork.typing import FloatArray
 
 __all__ = ["UkfEskf"]
 
+_NO_DEFAULT_DT_S = float("nan")
+"""filterpy's UKF wants a default step; every predict passes its own ``dt_s``, so none is kept."""
 
-class UkfEskf:
+
+class UkfEskf(FilterBase):
     """15-state INS filter with unscented propagation and update."""
 
     name: ClassVar[str] = "ukf-eskf"
     needs_orientation: ClassVar[bool] = False
-    state_names = INS_STATE_NAMES
-    cov_names = INS_COV_NAMES
 
     def __init__(self, tuning: Tuning) -> None:
         self.tuning = tuning
+        self._set_layout(INS_STATE, INS_COV)
         self._p_bs, self._q_bs = sensor_extrinsics(tuning)
         self._g_w = gravity_w(tuning.gravity_mps2)
         self._q_ref = np.array([0.0, 0.0, 0.0, 1.0])
-        self._t_ns: int | None = None
+        self._t_ns = None
         points = MerweScaledSigmaPoints(
             15, alpha=tuning.ukf_alpha, beta=tuning.ukf_beta, kappa=tuning.ukf_kappa, sqrt_method=psd_sqrt
         )
         self.ukf = UnscentedKalmanFilter(
-            dim_x=15, dim_z=3, dt=0.01, hx=self._hx, fx=self._fx, points=points, sqrt_fn=psd_sqrt
+            dim_x=15,
+            dim_z=3,
+            dt=_NO_DEFAULT_DT_S,
+            hx=self._hx,
+            fx=self._fx,
+            points=points,
+            sqrt_fn=psd_sqrt,
         )
-
-    @property
-    def t_ns(self) -> int:
-        """Time of the current state [ns]."""
-        return -1 if self._t_ns is None else self._t_ns
 
     def _nominal(self, x: FloatArray, q_ref: FloatArray) -> FloatArray:
         return np.concatenate([x[0:6], qmul(q_ref, qexp(x[6:9])), x[9:15]])
@@ -64,13 +61,12 @@ class UkfEskf:
         self,
         x: FloatArray,
         dt: float,
-        omega_b: FloatArray | None = None,
-        f_b: FloatArray | None = None,
-        q_next: FloatArray | None = None,
+        *,
+        omega_b: FloatArray,
+        f_b: FloatArray,
+        q_next: FloatArray,
     ) -> FloatArray:
-        assert omega_b is not None
-        assert f_b is not None
-        assert q_next is not None
+        """INS model of every sigma point over ``dt`` [s], ``θ'`` relative to ``q_next`` (``fx`` hook)."""
         nom = ins_propagate(self._nominal(x, self._q_ref), omega_b, f_b, dt, self._g_w)
         out = np.empty(15)
         out[0:6] = nom[0:6]
@@ -103,7 +99,7 @@ class UkfEskf:
 
     def predict(self, imu: ImuSample) -> None:
         """Propagate every sigma point through the INS model."""
-        dt_s = step_s(self._t_ns, imu.t_ns, self.name)
+        dt_s = self._step_s(imu.t_ns)
         if dt_s == 0.0:
             return
         mean = self._nominal(self.ukf.x, self._q_ref)
@@ -118,13 +114,16 @@ class UkfEskf:
         """Size of the residual ``z`` gives: 6 for a pose, 3 for a position."""
         return 6 if z.q_ws is not None else 3
 
+    def predict_position(self, z: Measurement) -> FloatArray:
+        """``h(x) = p_wb + R_wb p_bs`` at the mean: the sensor position expected [m], shape (3,)."""
+        del z
+        return self._hx(np.asarray(self.ukf.x, dtype=np.float64))
+
     def update(self, z: Measurement, gate: float | None = None) -> Innovation:
         """Unscented update with a position or a pose."""
-        full = z.q_ws is not None
-        R = measurement_R(z, self.tuning, with_orientation=full)
+        R = measurement_R(z, self.tuning, with_orientation=z.q_ws is not None)
         saved = self.snapshot()
-        if full:
-            assert z.q_ws is not None
+        if z.q_ws is not None:
             q_ws_ref = qmul(self._q_ref, self._q_bs)
             zvec = np.concatenate([z.p_ws, qlog(qmul(qconj(q_ws_ref), z.q_ws))])
             self.ukf.update(zvec, R=R, q_ws_ref=q_ws_ref)
@@ -132,7 +131,7 @@ class UkfEskf:
             self.ukf.update(z.p_ws.copy(), R=R)
         nu, S = np.asarray(self.ukf.y).ravel().copy(), self.ukf.S.copy()
         nis = nis_of(nu, S)
-        if gate is not None and nis > gate:
+        if self._rejects(nis, gate):
             self.restore(saved)
             return Innovation(z.t_ns, nu, S, nis, accepted=False)
         self._recenter()
@@ -145,13 +144,17 @@ class UkfEskf:
             x[6:10] = -x[6:10]
         return Estimate(self.t_ns, x, self.ukf.P.copy())
 
-    def snapshot(self) -> tuple[int | None, FloatArray, FloatArray, FloatArray, FloatArray]:
-        """Everything predict/update change."""
+    def _arrays(self) -> tuple[FloatArray, ...]:
         u = self.ukf
-        return (self._t_ns, u.x.copy(), u.P.copy(), u.sigmas_f.copy(), self._q_ref.copy())
+        return (u.x, u.P, u.sigmas_f, self._q_ref)
 
-    def restore(self, snapshot: tuple[int | None, FloatArray, FloatArray, FloatArray, FloatArray]) -> None:
-        """Go back to a snapshot."""
-        t, x, P, sig, q = snapshot
-        self._t_ns = t
-        self.ukf.x, self.ukf.P, self.ukf.sigmas_f, self._q_ref = x.copy(), P.copy(), sig.copy(), q.copy()
+    def _load(self, arrays: tuple[FloatArray, ...]) -> None:
+        self.ukf.x, self.ukf.P, self.ukf.sigmas_f, self._q_ref = arrays
+
+    def _covariance(self) -> FloatArray:
+        P: FloatArray = self.ukf.P
+        return P
+
+    def _set_covariance(self, P: FloatArray) -> None:
+        self.ukf.P = P
+        self.ukf.sigmas_f = self.ukf.points_fn.sigma_points(self.ukf.x, self.ukf.P)
