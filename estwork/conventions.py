@@ -10,7 +10,7 @@ gravity ``G_W = [0, 0, -9.81]`` m/s², as in the EuRoC contest simulator.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
+from scipy.spatial.transform import Rotation, Slerp
 
 from estwork.typing import FloatArray
 
@@ -28,6 +28,7 @@ __all__ = [
     "quat_log",
     "quat_multiply",
     "quat_norm_error",
+    "quat_slerp",
     "quat_to_rotmat",
     "right_jacobian",
     "rotate",
@@ -179,6 +180,23 @@ def quat_exp(dtheta: FloatArray) -> FloatArray:
         Unit quaternions x,y,z,w with ``qw >= 0``, shape (4,) or (N, 4).
     """
     return canonical_quat(Rotation.from_rotvec(dtheta).as_quat())
+
+
+def quat_slerp(t_key_s: FloatArray, q_key_xyzw: FloatArray, t_s: FloatArray) -> FloatArray:
+    """Spherical linear interpolation of key quaternions at times inside their span.
+
+    Args:
+        t_key_s: Key times [s], strictly increasing, shape (K,).
+        q_key_xyzw: Key quaternions (any non-zero norm), shape (K, 4).
+        t_s: Query times [s] within ``[t_key_s[0], t_key_s[-1]]``, shape (N,).
+
+    Returns:
+        Unit quaternions canonicalised to ``qw >= 0``, shape (N, 4).
+    """
+    if not len(t_s):
+        return np.empty((0, 4))
+    q = Slerp(np.asarray(t_key_s, dtype=np.float64), Rotation.from_quat(q_key_xyzw))(t_s).as_quat()
+    return canonical_quat(q)
 
 
 def quat_log(q_xyzw: FloatArray) -> FloatArray:

@@ -20,7 +20,7 @@ def _vector(text: str) -> tuple[float, float, float]:
     if len(values) != 3:
         msg = f"expected three values X,Y,Z, got {text!r}"
         raise argparse.ArgumentTypeError(msg)
-    return values  # type: ignore[return-value]
+    return values[0], values[1], values[2]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -41,21 +41,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--drop-tolerance", type=float, default=0.02, metavar="S", help="drop: oldest accepted lag [s]"
     )
-    p.add_argument("--backend", choices=("filterpy",), default="filterpy", help="filter implementation")
     add_log_options(p)
 
 
 def run(args: argparse.Namespace) -> int:
     """Load, replay, score and write the run folder."""
-    from dataclasses import replace
+    from dataclasses import asdict, replace
 
     from estwork.cli import progress_enabled
     from estwork.config import to_mapping
-    from estwork.eval import metrics
+    from estwork.eval import metrics, with_nees
     from estwork.filters import default_tuning, load_tuning, make_filter, names
     from estwork.io.load import progress_bar
-    from estwork.oosm import make_strategy
-    from estwork.replay import DivergenceError, replay
+    from estwork.oosm import pick_options
+    from estwork.replay import DEFAULT_BACKEND, DivergenceError, replay
     from estwork.replay.rundir import write_run
 
     if args.filter not in names():
@@ -70,24 +69,20 @@ def run(args: argparse.Namespace) -> int:
         tuning = replace(tuning, sensor_rotation_xyzw=tuple(log.meta.q_bs))
     if args.gate:
         tuning = replace(tuning, gate=replace(tuning.gate, enabled=True))
-    options = {"reprocess": {"horizon_s": args.horizon}, "drop": {"tolerance_s": args.drop_tolerance}}.get(
-        args.oosm, {}
-    )
+    # each strategy takes the flags its options declare; unknown names fail before the work
+    options = pick_options(args.oosm, {"horizon_s": args.horizon, "tolerance_s": args.drop_tolerance})
     filt = make_filter(args.filter, tuning)
-    from estwork.oosm import Gate
-
-    make_strategy(args.oosm, filt, Gate(tuning.gate), **options)  # unknown names fail before the work
     config = {
         "log": str(args.log),
         "filter": args.filter,
         "oosm": args.oosm,
-        "oosm_options": options,
+        "oosm_options": asdict(options),
         "init": args.init or ("config" if tuning.initial.x0 else "data"),
         "imu_topic": log.meta.imu_topic,
         "pose_topic": log.meta.pose_topic,
         "truth": log.meta.truth_topic,
         "pose_time_offset_s": args.pose_time_offset,
-        "backend": args.backend,
+        "backend": DEFAULT_BACKEND,
         "tuning": to_mapping(tuning),
     }
     total = len(log.imu) + len(log.pose)
@@ -96,12 +91,14 @@ def run(args: argparse.Namespace) -> int:
         est = replay(log, filt, args.oosm, tuning, init=args.init, strategy_options=options, tick=tick)
     except DivergenceError as err:
         close()
-        partial = metrics(err.estimates, log.truth)
+        kept = with_nees(err.estimates, log.truth)
+        partial = metrics(kept, log.truth)
         partial["diverged"] = str(err)
-        write_run(args.out, err.estimates, config, partial)
+        write_run(args.out, kept, config, partial)
         raise
     finally:
         close()
+    est = with_nees(est, log.truth)
     result = metrics(est, log.truth)
     write_run(args.out, est, config, result)
     keys = (

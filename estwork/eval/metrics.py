@@ -9,8 +9,9 @@ import numpy as np
 import pandas as pd
 from scipy.stats import chi2
 
-from estwork.replay.engine import Estimates
-from estwork.replay.init import truth_at
+from estwork.eval.consistency import NEES_COLUMN, nees_pv
+from estwork.io.truth import associate_truth
+from estwork.replay.estimates import Estimates
 from estwork.typing import FloatArray
 
 __all__ = ["chi2_band", "metrics", "umeyama"]
@@ -45,11 +46,19 @@ def umeyama(src: FloatArray, dst: FloatArray, *, scale: bool = False) -> tuple[F
     return R, mu_d - s * R @ mu_s, s
 
 
-def _fraction(values: np.ndarray, band: tuple[float, float]) -> float:
+def _fraction(values: FloatArray, band: tuple[float, float]) -> float:
     v = values[np.isfinite(values)]
     if not len(v):
         return float("nan")
     return float(np.mean((v >= band[0]) & (v <= band[1])))
+
+
+def _nees(est: Estimates, truth: pd.DataFrame) -> FloatArray:
+    """NEES per online state: from the recorded covariance, else a ``nees_pv`` column already there."""
+    if est.pv_cov is not None:
+        return nees_pv(est, truth)
+    s = est.states
+    return s[NEES_COLUMN].to_numpy() if NEES_COLUMN in s.columns else np.array([])
 
 
 def metrics(est: Estimates, truth: pd.DataFrame | None) -> dict[str, Any]:
@@ -65,30 +74,30 @@ def metrics(est: Estimates, truth: pd.DataFrame | None) -> dict[str, Any]:
     out: dict[str, Any] = {"filter": est.filter_name, "oosm": est.strategy}
     s = est.states
     if truth is not None and len(truth) and {"px", "vx"} <= set(s.columns) and len(s):
-        tr = truth_at(truth, s.index.to_numpy())
-        m = tr["mask"]
+        tr = associate_truth(truth, s.index.to_numpy())
+        m = tr.mask
         if m.any():
             p = s[["px", "py", "pz"]].to_numpy()[m]
             v = s[["vx", "vy", "vz"]].to_numpy()[m]
-            e_p = p - tr["p"]
-            e_v = v - tr["v"]
+            e_p = p - tr.p_wb
+            e_v = v - tr.v_wb
             out["position_rmse_m"] = float(np.sqrt(np.mean(np.sum(e_p**2, axis=1))))
             out["position_rmse_xyz_m"] = [float(x) for x in np.sqrt(np.mean(e_p**2, axis=0))]
             out["velocity_rmse_mps"] = float(np.sqrt(np.mean(np.sum(e_v**2, axis=1))))
-            R, t, _ = umeyama(p, tr["p"])
+            R, t, _ = umeyama(p, tr.p_wb)
             aligned = p @ R.T + t
-            out["ate_m"] = float(np.sqrt(np.mean(np.sum((aligned - tr["p"]) ** 2, axis=1))))
+            out["ate_m"] = float(np.sqrt(np.mean(np.sum((aligned - tr.p_wb) ** 2, axis=1))))
             out["truth_steps"] = int(m.sum())
-            nees = s["nees_pv"].to_numpy() if "nees_pv" in s.columns else np.array([])
+            nees = _nees(est, truth)
             if np.isfinite(nees).any():
                 out["nees_mean"] = float(np.nanmean(nees[np.isfinite(nees)]))
                 out["nees_in_band_fraction"] = _fraction(nees, chi2_band(6))
     f = est.filtered
     if truth is not None and len(truth) and f is not None and len(f) and "px" in f.columns:
-        tr = truth_at(truth, f.index.to_numpy())
-        if tr["mask"].any():
-            e_p = f[["px", "py", "pz"]].to_numpy()[tr["mask"]] - tr["p"]
-            e_v = f[["vx", "vy", "vz"]].to_numpy()[tr["mask"]] - tr["v"]
+        tr = associate_truth(truth, f.index.to_numpy())
+        if tr.mask.any():
+            e_p = f[["px", "py", "pz"]].to_numpy()[tr.mask] - tr.p_wb
+            e_v = f[["vx", "vy", "vz"]].to_numpy()[tr.mask] - tr.v_wb
             out["position_rmse_filtered_m"] = float(np.sqrt(np.mean(np.sum(e_p**2, axis=1))))
             out["velocity_rmse_filtered_mps"] = float(np.sqrt(np.mean(np.sum(e_v**2, axis=1))))
     inn = est.innovations
@@ -102,16 +111,5 @@ def metrics(est: Estimates, truth: pd.DataFrame | None) -> dict[str, Any]:
         counts = [int((inn["dim"] == k).sum()) for k in np.unique(inn["dim"])]
         out["nis_in_band_fraction"] = float(np.average(inside, weights=counts))
         out["measurement_lag_median_s"] = float(np.median(inn["lag_ns"].to_numpy()) * 1e-9)
-    st = est.stats
-    out |= {
-        "updates_applied": st.get("updates_applied", 0),
-        "updates_gated": st.get("updates_gated", 0),
-        "updates_dropped": st.get("updates_dropped", 0),
-        "updates_too_late": st.get("updates_too_late", 0),
-        "gate_readmissions": st.get("gate_readmissions", 0),
-        "reprocessed_steps": st.get("reprocessed_steps", 0),
-        "imu_steps": st.get("imu_steps", 0),
-        "wall_s": st.get("wall_s", float("nan")),
-        "imu_steps_per_s": st.get("imu_steps_per_s", float("nan")),
-    }
+    out |= est.stats.as_dict()
     return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in out.items()}

@@ -62,10 +62,10 @@ def measurement_R(z: Measurement, tuning: Tuning, *, with_orientation: bool) -> 
 def psd_sqrt(P: FloatArray) -> FloatArray:
     """A matrix ``U`` with ``Uᵀ U = P`` (Cholesky, or the symmetric root when P is singular)."""
     try:
-        return np.linalg.cholesky(P).T
+        return np.asarray(np.linalg.cholesky(P).T, dtype=np.float64)
     except np.linalg.LinAlgError:
         w, V = np.linalg.eigh((P + P.T) / 2)
-        return (V * np.sqrt(np.clip(w, 0.0, None))).T
+        return np.asarray((V * np.sqrt(np.clip(w, 0.0, None))).T, dtype=np.float64)
 
 
 def attitude_input(imu: ImuSample, name: str) -> FloatArray:

@@ -30,6 +30,7 @@ class _ImuEKF(ExtendedKalmanFilter):  # type: ignore[misc]
     """filterpy's EKF with the nonlinear IMU model in ``predict_x`` (filterpy #181)."""
 
     bias: bool = True
+    x: FloatArray
 
     def predict_x(self, u: Any = 0) -> None:
         R_wb, f_b, dt_s, g_w = u

@@ -1,8 +1,44 @@
-"""What a late measurement does to the filter (DESIGN §4): ``naive``, ``drop``, ``reprocess``."""
+"""What a late measurement does to the filter (DESIGN §4): strategies by name, each with typed options.
+
+Built in: ``naive``, ``drop``, ``reprocess``.  A new strategy is a module with a
+``Strategy`` subclass decorated ``@register_strategy(name, options=ItsOptions)``,
+imported here.
+"""
 
 from __future__ import annotations
 
-from estwork.oosm.gate import Gate
-from estwork.oosm.strategies import STRATEGIES, Drop, Naive, Reprocess, Strategy, make_strategy
+from estwork.oosm.base import Counts, NoOptions, Strategy, StrategyOptions, widen_covariance
+from estwork.oosm.gate import Gate, GateState
+from estwork.oosm.registry import (
+    STRATEGIES,
+    StrategyEntry,
+    make_strategy,
+    pick_options,
+    register_strategy,
+    strategy_names,
+    strategy_options,
+)
+from estwork.oosm.reprocess import Reprocess, ReprocessOptions
+from estwork.oosm.strategies import Drop, DropOptions, Naive
 
-__all__ = ["STRATEGIES", "Drop", "Gate", "Naive", "Reprocess", "Strategy", "make_strategy"]
+__all__ = [
+    "STRATEGIES",
+    "Counts",
+    "Drop",
+    "DropOptions",
+    "Gate",
+    "GateState",
+    "Naive",
+    "NoOptions",
+    "Reprocess",
+    "ReprocessOptions",
+    "Strategy",
+    "StrategyEntry",
+    "StrategyOptions",
+    "make_strategy",
+    "pick_options",
+    "register_strategy",
+    "strategy_names",
+    "strategy_options",
+    "widen_covariance",
+]

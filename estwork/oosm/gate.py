@@ -9,7 +9,17 @@ from scipy.stats import chi2
 from estwork.filters.base import Innovation
 from estwork.filters.tuning import GateTuning
 
-__all__ = ["Gate"]
+__all__ = ["Gate", "GateState"]
+
+
+@dataclass(frozen=True, slots=True)
+class GateState:
+    """What a gate's decisions depend on and what it counted (snapshotted with the filter)."""
+
+    rejected: int
+    readmitted: int
+    run: int
+    last_accept_ns: int | None
 
 
 @dataclass
@@ -59,3 +69,12 @@ class Gate:
             self.rejected += 1
             if self._last_accept_ns is None:
                 self._last_accept_ns = innovation.t_ns
+
+    def snapshot(self) -> GateState:
+        """The gate's state, to rewind it with the filter (``reprocess``)."""
+        return GateState(self.rejected, self.readmitted, self._run, self._last_accept_ns)
+
+    def restore(self, state: GateState) -> None:
+        """Go back to a :meth:`snapshot`."""
+        self.rejected, self.readmitted = state.rejected, state.readmitted
+        self._run, self._last_accept_ns = state.run, state.last_accept_ns

@@ -3,71 +3,58 @@
 from __future__ import annotations
 
 import numpy as np
-import pandas as pd
-from scipy.spatial.transform import Rotation, Slerp
 
-from estwork.conventions import canonical_quat, qconj, qmul, rotmat
+from estwork.conventions import canonical_quat, qconj, qmul, quat_exp, rotmat
 from estwork.errors import DataError, FilterError
 from estwork.filters.base import Filter
 from estwork.filters.common import sensor_extrinsics
+from estwork.filters.layout import (
+    ACCEL_BIAS,
+    ATTITUDE,
+    GYRO_BIAS,
+    LEVER_ARM,
+    POSITION,
+    VELOCITY,
+)
 from estwork.filters.tuning import Tuning
 from estwork.io.log import Log
+from estwork.io.truth import TruthAtStamps, associate_truth
 from estwork.typing import FloatArray
 
-__all__ = ["DEFAULT_P0_VAR", "initial_covariance", "initial_state", "truth_at"]
+__all__ = ["DEFAULT_P0_VAR", "initial_covariance", "initial_state"]
 
-DEFAULT_P0_VAR = {"p": 1e-4, "v": 1e-2, "q": 1e-3, "th": 1e-3, "ba": 1e-2, "bg": 1e-4, "l": 1e-4}
+DEFAULT_P0_VAR = {
+    POSITION: 1e-4,
+    VELOCITY: 1e-2,
+    ATTITUDE: 1e-3,
+    ACCEL_BIAS: 1e-2,
+    GYRO_BIAS: 1e-4,
+    LEVER_ARM: 1e-4,
+}
 """Default initial variances per block [m², (m/s)², rad², (m/s²)², (rad/s)², m²]."""
 
-
-def truth_at(truth: pd.DataFrame, t_ns: np.ndarray) -> dict[str, np.ndarray]:
-    """Truth interpolated at stamps inside its span (p, v linear; q slerp; the rest linear).
-
-    Args:
-        truth: Truth frame.
-        t_ns: Stamps [ns], shape (N,).
-
-    Returns:
-        ``mask`` (which stamps lie inside the truth span) and arrays for ``p``, ``v``, ``q``
-        and, when present, ``ba``, ``bg``, each with one row per stamp inside the span.
-    """
-    tt = truth.index.to_numpy()
-    t = np.asarray(t_ns, dtype=np.int64)
-    mask = (t >= tt[0]) & (t <= tt[-1])
-    ts = (t[mask] - tt[0]) * 1e-9
-    base = (tt - tt[0]) * 1e-9
-    out: dict[str, np.ndarray] = {"mask": mask}
-
-    def lin(cols: list[str]) -> np.ndarray:
-        return np.column_stack([np.interp(ts, base, truth[c].to_numpy()) for c in cols])
-
-    out["p"] = lin(["px", "py", "pz"])
-    out["v"] = lin(["vx", "vy", "vz"])
-    rot = Rotation.from_quat(truth[["qx", "qy", "qz", "qw"]].to_numpy())
-    out["q"] = canonical_quat(Slerp(base, rot)(ts).as_quat()) if len(ts) else np.empty((0, 4))
-    if {"bax", "bay", "baz"} <= set(truth.columns):
-        out["ba"] = lin(["bax", "bay", "baz"])
-    if {"bgx", "bgy", "bgz"} <= set(truth.columns):
-        out["bg"] = lin(["bgx", "bgy", "bgz"])
-    return out
+_IDENTITY_XYZW = np.array([0.0, 0.0, 0.0, 1.0])
 
 
 def _compose(filt: Filter, parts: dict[str, FloatArray]) -> FloatArray:
-    names = filt.state_names
-    x = np.zeros(len(names))
-    blocks = {"p": "p", "v": "v", "q": "q", "ba": "ba", "bg": "bg", "l": "l"}
-    index = 0
-    while index < len(names):
-        n = names[index]
-        key = {"p": "p", "v": "v", "q": "q", "b": "ba" if n.startswith("ba") else "bg", "l": "l"}[n[0]]
-        size = 4 if key == "q" else 3
-        value = parts.get(blocks[key])
+    """``x0`` from values per block; blocks without a value are zero (identity attitude)."""
+    x = np.zeros(len(filt.state_names))
+    for block, rows in filt.blocks.items():
+        value = parts.get(block)
         if value is not None:
-            x[index : index + size] = value
-        elif key == "q":
-            x[index : index + 4] = (0.0, 0.0, 0.0, 1.0)
-        index += size
+            x[rows] = value
+        elif block == ATTITUDE:
+            x[rows] = _IDENTITY_XYZW
     return x
+
+
+def _truth_parts(truth: TruthAtStamps) -> dict[str, FloatArray]:
+    parts = {POSITION: truth.p_wb[0], VELOCITY: truth.v_wb[0], ATTITUDE: truth.q_wb[0]}
+    if truth.b_a is not None:
+        parts[ACCEL_BIAS] = truth.b_a[0]
+    if truth.b_g is not None:
+        parts[GYRO_BIAS] = truth.b_g[0]
+    return parts
 
 
 def _accel_alignment(f_b: FloatArray) -> FloatArray:
@@ -78,7 +65,7 @@ def _accel_alignment(f_b: FloatArray) -> FloatArray:
     s, c = np.linalg.norm(axis), float(f @ z)
     if s < 1e-12:
         return np.array([0.0, 0.0, 0.0, 1.0]) if c > 0 else np.array([1.0, 0.0, 0.0, 0.0])
-    return canonical_quat(Rotation.from_rotvec(axis / s * np.arctan2(s, c)).as_quat())
+    return quat_exp(axis / s * np.arctan2(s, c))
 
 
 def initial_state(filt: Filter, log: Log, tuning: Tuning, mode: str | None, t0_ns: int) -> FloatArray:
@@ -108,13 +95,13 @@ def initial_state(filt: Filter, log: Log, tuning: Tuning, mode: str | None, t0_n
         return x0
     mode = mode or "data"
     p_bs, q_bs = sensor_extrinsics(tuning)
-    parts: dict[str, FloatArray] = {"l": p_bs}
+    parts: dict[str, FloatArray] = {LEVER_ARM: p_bs}
     if mode == "truth":
         if log.truth is None or not len(log.truth):
             msg = "--init truth needs ground truth in the log or from --truth; use --init data"
             raise DataError(msg)
-        tr = truth_at(log.truth, np.array([t0_ns]))
-        if not tr["mask"][0]:
+        tr = associate_truth(log.truth, np.array([t0_ns], dtype=np.int64))
+        if not tr.mask[0]:
             t_first = int(log.truth.index[0])
             if t_first - t0_ns > 5_000_000_000:
                 msg = (
@@ -122,8 +109,8 @@ def initial_state(filt: Filter, log: Log, tuning: Tuning, mode: str | None, t0_n
                     "IMU sample; use --init data"
                 )
                 raise DataError(msg)
-            tr = truth_at(log.truth, np.array([t_first]))
-        parts |= {k: v[0] for k, v in tr.items() if k != "mask"}
+            tr = associate_truth(log.truth, np.array([t_first], dtype=np.int64))
+        parts |= _truth_parts(tr)
         return _compose(filt, parts)
     if mode != "data":
         msg = f"Unknown --init {mode!r}; choose truth or data."
@@ -138,11 +125,11 @@ def initial_state(filt: Filter, log: Log, tuning: Tuning, mode: str | None, t0_n
     else:
         window = imu[["ax", "ay", "az"]].to_numpy()[k : k + 200]
         q_wb = _accel_alignment(window.mean(axis=0))
-    parts["q"] = canonical_quat(q_wb)
+    parts[ATTITUDE] = canonical_quat(q_wb)
     if len(log.pose):
         p_ws = log.pose[["px", "py", "pz"]].to_numpy()[0]
-        parts["p"] = p_ws - rotmat(parts["q"]) @ p_bs
-    parts["v"] = np.zeros(3)
+        parts[POSITION] = p_ws - rotmat(parts[ATTITUDE]) @ p_bs
+    parts[VELOCITY] = np.zeros(3)
     return _compose(filt, parts)
 
 
@@ -157,6 +144,7 @@ def initial_covariance(filt: Filter, tuning: Tuning) -> FloatArray:
             )
             raise FilterError(msg)
         return np.diag(np.asarray(tuning.initial.p0_var, dtype=np.float64))
-    key = {"p": "p", "v": "v", "t": "th", "l": "l"}
-    var = [DEFAULT_P0_VAR[key.get(c[0], "ba" if c.startswith("ba") else "bg")] for c in filt.cov_names]
+    var = np.zeros(n)
+    for block, rows in filt.cov_blocks.items():
+        var[rows] = DEFAULT_P0_VAR[block]
     return np.diag(var)

@@ -13,12 +13,12 @@ from typing import Any
 
 from estwork.config import dump_toml
 from estwork.io.tum import write_tum
-from estwork.replay.engine import Estimates
+from estwork.replay.estimates import Estimates
 
 __all__ = ["write_run"]
 
 
-def _atomic(path: Path, write: Callable[[Path], None]) -> None:
+def _atomic(path: Path, write: Callable[[Path], object]) -> None:
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     os.close(fd)
     try:

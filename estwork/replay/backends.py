@@ -1,0 +1,154 @@
+"""Whole-loop backends by name: each runs a prepared replay and returns the same Estimates.
+
+The ``filterpy`` backend is the reference: the Python loop of :class:`Replayer` over
+the events, the filter and strategy objects as they are.  A compiled backend (a
+numba kernel of a built-in model) registers itself here with the same signature:
+it reads the arrays of ``job.inputs``, the filter's name, ``x0``/``P0`` and tuning,
+and assembles the same :class:`Estimates` (the recorders' ``frame`` methods are the
+reference layout).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from estwork.errors import CovarianceError, OosmError
+from estwork.filters.base import Filter
+from estwork.filters.tuning import Tuning
+from estwork.oosm.base import StrategyOptions
+from estwork.oosm.gate import Gate
+from estwork.oosm.registry import STRATEGIES, make_strategy
+from estwork.replay.estimates import DivergenceError, Estimates
+from estwork.replay.inputs import EVENT_IMU, ReplayInputs
+from estwork.replay.recorders import CompensatedRecorder, InnovationRecorder, OnlineRecorder, Recorder
+from estwork.replay.stats import ReplayStats
+from estwork.replay.stepper import Replayer
+
+__all__ = ["BACKENDS", "DEFAULT_BACKEND", "Backend", "ReplayJob", "register_backend", "run_filterpy"]
+
+TICK_EVERY_EVENTS = 1000
+"""Progress is reported every this many events."""
+
+
+@dataclass(frozen=True)
+class ReplayJob:
+    """Everything a backend needs for one replay.
+
+    Attributes:
+        inputs: The events as arrays.
+        filt: The filter, initialised at ``inputs.t0_ns`` with the first IMU sample's inputs.
+        strategy: Registered strategy name.
+        options: Its typed options.
+        tuning: The tuning the filter was built with (gate included).
+        keep_pv_cov: Record the position/velocity covariance (the log has truth to score).
+        recorders: Extra recorders that see every result as it is produced.
+        tick: Progress callback (events done since the last call), or None.
+    """
+
+    inputs: ReplayInputs
+    filt: Filter
+    strategy: str
+    options: StrategyOptions
+    tuning: Tuning
+    keep_pv_cov: bool = False
+    recorders: tuple[Recorder, ...] = ()
+    tick: Callable[[int], None] | None = field(default=None, compare=False)
+
+
+Backend = Callable[[ReplayJob], Estimates]
+"""Runs a whole replay; raises :class:`DivergenceError` with the estimates so far."""
+
+BACKENDS: dict[str, Backend] = {}
+"""Every registered backend by name."""
+
+DEFAULT_BACKEND = "filterpy"
+"""The reference backend."""
+
+
+def register_backend(name: str) -> Callable[[Backend], Backend]:
+    """Decorator: register a whole-loop backend under ``name``."""
+
+    def wrap(backend: Backend) -> Backend:
+        BACKENDS[name] = backend
+        return backend
+
+    return wrap
+
+
+def backend_for(name: str) -> Backend:
+    """The backend ``name``; an unknown name lists the registered ones."""
+    if name not in BACKENDS:
+        msg = f"Unknown replay backend {name!r}; choose one of {sorted(BACKENDS)}."
+        raise OosmError(msg)
+    return BACKENDS[name]
+
+
+@register_backend(DEFAULT_BACKEND)
+def run_filterpy(job: ReplayJob) -> Estimates:
+    """The Python loop: every event through the strategy and the filter objects, in arrival order."""
+    inputs, filt = job.inputs, job.filt
+    gate = Gate(job.tuning.gate)
+    strategy = make_strategy(job.strategy, filt, gate, job.options)
+    online = OnlineRecorder(filt, inputs.imu_t_ns, keep_pv_cov=job.keep_pv_cov)
+    innovations = InnovationRecorder(inputs.n_meas)
+    compensated = CompensatedRecorder(filt)
+    stepper = Replayer(filt, strategy, (online, innovations, compensated, *job.recorders))
+    first, tick = inputs.first, job.tick
+    kinds, indices = inputs.event_kind.tolist(), inputs.event_index.tolist()
+    start = time.perf_counter()
+
+    def result() -> Estimates:
+        wall_s = time.perf_counter() - start
+        stepper.finish()
+        c = strategy.counts
+        stats = ReplayStats(
+            imu_steps=stepper.steps,
+            updates_applied=c.applied,
+            updates_gated=c.gated,
+            updates_dropped=c.dropped,
+            updates_too_late=c.too_late,
+            gate_readmissions=gate.readmitted,
+            reprocessed_steps=c.reprocessed_steps,
+            wall_s=wall_s,
+            imu_steps_per_s=stepper.steps / wall_s if wall_s > 0 else float("nan"),
+        )
+        produces = STRATEGIES[job.strategy].produces_compensated
+        return Estimates(
+            online.frame(),
+            innovations.frame(),
+            stats,
+            filt.name,
+            job.strategy,
+            compensated.frame() if produces else None,
+            online.pv_cov(),
+        )
+
+    stepper.start(first)
+    try:
+        for n, (kind, i) in enumerate(zip(kinds, indices, strict=True)):
+            if kind == EVENT_IMU:
+                if i > first:
+                    stepper.push_imu(inputs.imu_sample(i), i)
+            else:
+                stepper.push_measurement(inputs.measurement(i))
+            if tick is not None and n % TICK_EVERY_EVENTS == TICK_EVERY_EVENTS - 1:
+                tick(TICK_EVERY_EVENTS)
+    except CovarianceError as err:
+        k = max(stepper.last_step, 0)
+        msg = (
+            f"{err} (step {k + 1} of {inputs.n_imu}); the estimates up to t_ns "
+            f"{int(inputs.imu_t_ns[k])} are kept"
+        )
+        raise DivergenceError(msg, result()) from None
+    except np.linalg.LinAlgError as err:
+        k = max(stepper.last_step, 0)
+        msg = (
+            f"filter {filt.name!r} failed at step {k + 1} (t_ns {int(inputs.imu_t_ns[k])}): {err}; the "
+            "estimates so far are kept"
+        )
+        raise DivergenceError(msg, result()) from None
+    return result()

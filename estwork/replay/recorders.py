@@ -1,0 +1,193 @@
+"""What the replay loop hands its results to: the Recorder protocol and the built-in recorders.
+
+The loop calls ``on_online`` after every IMU step, ``on_innovation`` after every
+update a strategy made, and ``on_compensated`` with every delay-compensated state a
+strategy hands out.  The built-in recorders preallocate arrays and turn them into
+the frames of :class:`~estwork.replay.estimates.Estimates`; a report, a live plot or
+a closed-loop controller adds its own recorder instead of editing the loop.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+from estwork.filters.base import Estimate, Filter, Innovation, Measurement
+from estwork.filters.layout import POSITION, VELOCITY
+from estwork.typing import FloatArray
+
+__all__ = ["CompensatedRecorder", "InnovationRecorder", "OnlineRecorder", "Recorder"]
+
+MAX_RESIDUAL_DIM = 6
+"""Innovations are stored padded to this many entries (``nu_0 … nu_5``)."""
+
+
+@runtime_checkable
+class Recorder(Protocol):
+    """Receives what a replay produces, as it is produced."""
+
+    def on_online(self, k: int, t_ns: int, x: FloatArray, P: FloatArray) -> None:
+        """The online estimate after IMU step ``k`` (stamp ``t_ns`` [ns]); ``x`` (n,), ``P`` (m, m)."""
+
+    def on_innovation(self, z: Measurement, innovation: Innovation) -> None:
+        """An update a strategy made (or gated)."""
+
+    def on_compensated(self, estimate: Estimate) -> None:
+        """A delay-compensated state that can no longer change."""
+
+
+def _pv_rows(filt: Filter) -> slice | NDArray[np.intp] | None:
+    """Covariance rows of the position and velocity blocks (a slice when adjacent), or None."""
+    blocks = filt.cov_blocks
+    if POSITION not in blocks or VELOCITY not in blocks or POSITION not in filt.blocks:
+        return None
+    p, v = blocks[POSITION], blocks[VELOCITY]
+    if p.stop == v.start:
+        return slice(p.start, v.stop)
+    rows = np.arange(len(filt.cov_names))
+    return np.concatenate([rows[p], rows[v]])
+
+
+class OnlineRecorder:
+    """Preallocated online states: ``x``, the covariance diagonal, optionally the p/v covariance block.
+
+    Args:
+        filt: The filter (names and blocks).
+        t_ns: IMU stamps of the replay [ns], shape (N,); ``k`` indexes them.
+        keep_pv_cov: Also keep the position/velocity covariance block (for NEES).
+    """
+
+    def __init__(self, filt: Filter, t_ns: NDArray[np.int64], *, keep_pv_cov: bool = False) -> None:
+        n = len(t_ns)
+        self.t_ns = t_ns
+        self.state_names, self.cov_names = filt.state_names, filt.cov_names
+        self.x = np.full((n, len(self.state_names)), np.nan)
+        self.var = np.full((n, len(self.cov_names)), np.nan)
+        self.done = np.zeros(n, dtype=bool)
+        self.last = -1
+        rows = _pv_rows(filt) if keep_pv_cov else None
+        self._pv: slice | NDArray[np.intp] | None = rows
+        self._pv_ix = None if rows is None or isinstance(rows, slice) else np.ix_(rows, rows)
+        self.pv_cov_rows = None if rows is None else np.full((n, 6, 6), np.nan)
+
+    def on_online(self, k: int, t_ns: int, x: FloatArray, P: FloatArray) -> None:
+        """Store row ``k``."""
+        del t_ns
+        self.x[k] = x
+        self.var[k] = np.diag(P)
+        self.done[k] = True
+        self.last = k
+        if self.pv_cov_rows is not None:
+            rows = self._pv
+            self.pv_cov_rows[k] = P[rows, rows] if isinstance(rows, slice) else P[self._pv_ix]
+
+    def on_innovation(self, z: Measurement, innovation: Innovation) -> None:
+        """Not kept here."""
+
+    def on_compensated(self, estimate: Estimate) -> None:
+        """Not kept here."""
+
+    def frame(self) -> pd.DataFrame:
+        """Index IMU ``t_ns`` of the recorded steps; state columns and ``var_<name>``."""
+        d = self.done
+        cols = {n: self.x[d, j] for j, n in enumerate(self.state_names)}
+        cols |= {f"var_{n}": self.var[d, j] for j, n in enumerate(self.cov_names)}
+        return pd.DataFrame(cols, index=pd.Index(self.t_ns[d], name="t_ns"))
+
+    def pv_cov(self) -> FloatArray | None:
+        """Position/velocity covariance of the recorded steps, shape (N, 6, 6), or None."""
+        return None if self.pv_cov_rows is None else self.pv_cov_rows[self.done]
+
+
+class InnovationRecorder:
+    """Preallocated innovations (grown when a strategy makes more updates than expected).
+
+    Args:
+        capacity: Expected number of updates (the number of measurements).
+    """
+
+    def __init__(self, capacity: int) -> None:
+        n = max(int(capacity), 1)
+        self.n = 0
+        self.t_ns = np.zeros(n, np.int64)
+        self.t_recv_ns = np.zeros(n, np.int64)
+        self.dim = np.zeros(n, np.int64)
+        self.nu = np.full((n, MAX_RESIDUAL_DIM), np.nan)
+        self.nis = np.zeros(n)
+        self.accepted = np.zeros(n, dtype=bool)
+
+    def _grow(self) -> None:
+        for name in ("t_ns", "t_recv_ns", "dim", "nis", "accepted"):
+            a = getattr(self, name)
+            setattr(self, name, np.concatenate([a, np.zeros_like(a)]))
+        self.nu = np.concatenate([self.nu, np.full_like(self.nu, np.nan)])
+
+    def on_online(self, k: int, t_ns: int, x: FloatArray, P: FloatArray) -> None:
+        """Not kept here."""
+
+    def on_innovation(self, z: Measurement, innovation: Innovation) -> None:
+        """Store one update."""
+        if self.n == len(self.t_ns):
+            self._grow()
+        r = self.n
+        self.t_ns[r], self.t_recv_ns[r] = z.t_ns, z.t_recv_ns
+        k = len(innovation.nu)
+        self.dim[r] = k
+        self.nu[r, :k] = innovation.nu
+        self.nis[r] = innovation.nis
+        self.accepted[r] = innovation.accepted
+        self.n += 1
+
+    def on_compensated(self, estimate: Estimate) -> None:
+        """Not kept here."""
+
+    def frame(self) -> pd.DataFrame:
+        """Index measurement ``t_ns``; ``t_recv_ns lag_ns dim nu_0 … nu_5 nis accepted``."""
+        n = self.n
+        return pd.DataFrame(
+            {
+                "t_recv_ns": self.t_recv_ns[:n].copy(),
+                "lag_ns": self.t_recv_ns[:n] - self.t_ns[:n],
+                "dim": self.dim[:n].copy(),
+                **{f"nu_{j}": self.nu[:n, j].copy() for j in range(MAX_RESIDUAL_DIM)},
+                "nis": self.nis[:n].copy(),
+                "accepted": self.accepted[:n].copy(),
+            },
+            index=pd.Index(self.t_ns[:n].copy(), name="t_ns"),
+        )
+
+
+class CompensatedRecorder:
+    """Delay-compensated states, one row per stamp (the first given for a stamp wins).
+
+    Args:
+        filt: The filter (names).
+    """
+
+    def __init__(self, filt: Filter) -> None:
+        self.state_names, self.cov_names = filt.state_names, filt.cov_names
+        self.estimates: list[Estimate] = []
+
+    def on_online(self, k: int, t_ns: int, x: FloatArray, P: FloatArray) -> None:
+        """Not kept here."""
+
+    def on_innovation(self, z: Measurement, innovation: Innovation) -> None:
+        """Not kept here."""
+
+    def on_compensated(self, estimate: Estimate) -> None:
+        """Keep one state."""
+        self.estimates.append(estimate)
+
+    def frame(self) -> pd.DataFrame:
+        """Index ``t_ns`` (sorted, unique); state columns and ``var_<name>``."""
+        final = self.estimates
+        t = np.array([e.t_ns for e in final], dtype=np.int64)
+        order = np.argsort(t, kind="stable")
+        keep = np.concatenate([[True], np.diff(t[order]) > 0]) if len(t) else np.array([], bool)
+        pick = order[keep]
+        cols = {n: np.array([final[k].x[j] for k in pick]) for j, n in enumerate(self.state_names)}
+        cols |= {f"var_{n}": np.array([final[k].P[j, j] for k in pick]) for j, n in enumerate(self.cov_names)}
+        return pd.DataFrame(cols, index=pd.Index(t[pick], name="t_ns"))
