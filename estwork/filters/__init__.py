@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from estwork.filters.base import Estimate, Filter, ImuSample, Innovation, Measurement
+from estwork.filters.base import Estimate, Filter, ImuSample, Innovation, Measurement, Snapshot
 from estwork.filters.registry import default_tuning, make_filter, names, register_filter
 from estwork.filters.tuning import Tuning, load_tuning
 
@@ -12,6 +12,7 @@ __all__ = [
     "ImuSample",
     "Innovation",
     "Measurement",
+    "Snapshot",
     "Tuning",
     "default_tuning",
     "load_tuning",

@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 
 from estwork.errors import OosmError
-from estwork.filters import Tuning, make_filter, names
-from estwork.filters.tuning import GateTuning
+from estwork.filters import Measurement, Tuning, make_filter, names
+from estwork.filters.tuning import GateTuning, MeasurementTuning
 from estwork.io import Log
 from estwork.io.schema import make_frame
 from estwork.io.synthetic import SyntheticSpec, synthetic_log
-from estwork.oosm import Gate, make_strategy
+from estwork.oosm import Gate, make_strategy, widen_covariance
 from estwork.replay import replay
 
 TUNING = Tuning(lever_arm_m=(0.03, -0.07, 0.1))
@@ -166,3 +166,56 @@ def test_the_gate_rejects_an_outlier_and_counts_it() -> None:
     est = replay(log, make_filter("eskf", gated), "reprocess", gated, init="truth")
     assert est.stats["updates_gated"] >= 1
     assert not est.innovations["accepted"].iloc[40]
+
+
+# an overconfident sensor model and a strict gate that re-admits after two rejections:
+# decisions depend on the state, so a rerun must decide again to match stamp order
+STRICT = replace(
+    TUNING,
+    measurement=MeasurementTuning(position_std_m=0.004),
+    gate=GateTuning(enabled=True, probability=0.9, max_rejections=2, max_gap_s=0.25),
+)
+
+
+@pytest.mark.parametrize("name", names(), ids=names())
+def test_reprocess_with_a_readmitting_gate_equals_stamp_order_decisions_included(name: str) -> None:
+    late = _shuffled(BASE, seed=0)
+    on_time = _with_arrivals(late, late.pose.index.to_numpy())
+    runs = [
+        replay(
+            log,
+            make_filter(name, STRICT),
+            "reprocess",
+            STRICT,
+            init="truth",
+            strategy_options={"horizon_s": 5.0},
+        )
+        for log in (late, on_time)
+    ]
+    a, b = runs
+    assert a.filtered is not None and b.filtered is not None
+    np.testing.assert_allclose(a.filtered.to_numpy(), b.filtered.to_numpy(), rtol=0, atol=1e-9)
+    for key in ("updates_applied", "updates_gated", "gate_readmissions"):
+        assert a.stats[key] == b.stats[key], key
+    assert b.stats["updates_gated"] > 5 and b.stats["gate_readmissions"] > 2  # the gate did decide
+    assert a.stats["updates_applied"] + a.stats["updates_gated"] == len(BASE.pose)
+
+
+def test_readmission_widens_the_covariance_by_the_sensor_position_innovation() -> None:
+    """The innovation is taken through h(x) (lever arm included), not against the body position."""
+    f = make_filter("eskf", TUNING)
+    t0 = int(BASE.imu.index[0])
+    from estwork.replay.init import initial_covariance, initial_state
+
+    f.initialize(initial_state(f, BASE, TUNING, "truth", t0), initial_covariance(f, TUNING), t0)
+    h = f.predict_position(Measurement(t0, t0, np.zeros(3)))
+    z = Measurement(t0, t0, h + np.array([0.3, -0.2, 0.1]))
+    before = f.estimate()
+    widen_covariance(f, z)
+    after = f.estimate()
+    np.testing.assert_array_equal(after.x, before.x)
+    rows_p, rows_v = f.cov_blocks["position"], f.cov_blocks["velocity"]
+    added = np.diag(after.P - before.P)
+    np.testing.assert_allclose(added[rows_p], [0.09, 0.04, 0.01], rtol=1e-12)
+    np.testing.assert_allclose(added[rows_v], [0.09, 0.04, 0.01], rtol=1e-12)
+    assert np.count_nonzero(after.P - before.P) == 6
