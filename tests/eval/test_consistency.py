@@ -1,0 +1,107 @@
+"""NEES, NIS and whiteness: bands against scipy, values by hand, coverage on simulated samples."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from estwork.errors import DataError
+from estwork.eval.consistency import (
+    autocorrelation,
+    chi2_band,
+    chi2_mean_band,
+    innovation_whiteness,
+    nees,
+    nees_values,
+    nis,
+    normalized_innovations,
+)
+
+
+def test_bands_are_scipys_two_sided_quantiles() -> None:
+    assert chi2_band(3) == pytest.approx((chi2.ppf(0.025, 3), chi2.ppf(0.975, 3)))
+    lo, hi = chi2_mean_band(3, 100)
+    assert (lo, hi) == pytest.approx((chi2.ppf(0.025, 300) / 100, chi2.ppf(0.975, 300) / 100))
+    assert lo < 3.0 < hi
+
+
+def test_nees_values_by_hand_with_full_and_diagonal_covariances() -> None:
+    e = np.array([[1.0, 2.0], [0.5, 0.0]])
+    var = np.array([[1.0, 4.0], [0.25, 1.0]])
+    np.testing.assert_allclose(nees_values(e, var), [2.0, 1.0])
+    P = np.array([[[2.0, 1.0], [1.0, 2.0]], [[1.0, 0.0], [0.0, 1.0]]])
+    np.testing.assert_allclose(nees_values(e, P), [float(e[0] @ np.linalg.solve(P[0], e[0])), 0.25])
+
+
+def test_nees_is_nan_where_the_covariance_is_not_positive_definite() -> None:
+    e = np.ones((2, 2))
+    P = np.array([np.eye(2), [[1.0, 2.0], [2.0, 1.0]]])
+    v = nees_values(e, P)
+    assert v[0] == pytest.approx(2.0) and np.isnan(v[1])
+    assert nees(e, P, block="p").count == 1
+
+
+def test_nees_of_a_consistent_estimator_is_inside_its_bands() -> None:
+    rng = np.random.default_rng(1)
+    n, k = 20_000, 3
+    A = rng.normal(size=(n, k, k))
+    P = A @ A.transpose(0, 2, 1) + 0.1 * np.eye(k)
+    e = np.einsum("nij,nj->ni", np.linalg.cholesky(P), rng.normal(size=(n, k)))
+    r = nees(e, P, block="p")
+    assert r.dof == 3 and r.count == n
+    assert r.mean_in_band
+    assert r.fraction_in_band == pytest.approx(0.95, abs=0.01)
+    d = r.as_dict()
+    assert d["nees_p_mean"] == r.mean and d["nees_p_in_band_fraction"] == r.fraction_in_band
+    over = nees(2.0 * e, P, block="p")
+    assert not over.mean_in_band and over.fraction_in_band < 0.8
+
+
+def test_nees_refuses_input_without_any_valid_sample() -> None:
+    with pytest.raises(DataError, match="no sample"):
+        nees(np.full((3, 2), np.nan), np.ones((3, 2)))
+    with pytest.raises(ValueError, match="Covariances"):
+        nees(np.ones((3, 2)), np.ones((3, 3)))
+
+
+def test_nis_bands_follow_each_samples_dimension() -> None:
+    rng = np.random.default_rng(2)
+    dims = np.where(rng.random(10_000) < 0.5, 3, 6)
+    values = rng.chisquare(dims)
+    r = nis(values, dims)
+    assert r.fraction_in_band == pytest.approx(0.95, abs=0.01)
+    total = int(dims.sum())
+    assert r.mean_band == pytest.approx((chi2.ppf(0.025, total) / 10_000, chi2.ppf(0.975, total) / 10_000))
+    assert r.mean_in_band
+    assert r.as_dict()["nis_in_band_fraction"] == r.fraction_in_band
+    # by hand: 0.5 is inside χ²(3)'s band [0.216, 9.35] but outside χ²(6)'s [1.24, 14.4]
+    assert nis(np.array([0.5, 0.5]), np.array([3, 6])).fraction_in_band == 0.5
+    with pytest.raises(DataError, match="no finite"):
+        nis(np.array([np.nan]), 3)
+
+
+def test_normalized_innovations_whiten_with_the_innovation_covariance() -> None:
+    S = np.array([[[4.0, 0.0], [0.0, 9.0]]])
+    nu = np.array([[2.0, -3.0]])
+    np.testing.assert_allclose(normalized_innovations(nu, S), [[1.0, -1.0]])
+    np.testing.assert_allclose(normalized_innovations(nu, np.array([[4.0, 9.0]])), [[1.0, -1.0]])
+
+
+def test_autocorrelation_by_hand() -> None:
+    x = np.array([1.0, -1.0, 1.0, -1.0])
+    # x̃ = x; Σx̃² = 4; lag 1: −3; lag 2: +2
+    np.testing.assert_allclose(autocorrelation(x, 2), [-0.75, 0.5])
+    with pytest.raises(DataError, match="constant"):
+        autocorrelation(np.ones(5), 1)
+
+
+def test_whiteness_accepts_white_noise_and_rejects_a_random_walk() -> None:
+    rng = np.random.default_rng(3)
+    white = innovation_whiteness(rng.normal(size=(2000, 3)), max_lag=20)
+    assert white.band == pytest.approx(1.96 / np.sqrt(2000))
+    assert white.rho.shape == (20, 3)
+    assert white.fraction_in_band > 0.85
+    walk = innovation_whiteness(np.cumsum(rng.normal(size=2000)), max_lag=20)
+    assert walk.fraction_in_band == 0.0
+    assert walk.as_dict()["innovation_acf_in_band_fraction"] == 0.0
