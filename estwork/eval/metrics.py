@@ -7,19 +7,16 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from scipy.stats import chi2
 
+from estwork.errors import DataError
+from estwork.eval.align import umeyama_alignment
+from estwork.eval.consistency import chi2_band
+from estwork.eval.trajectory import ate, vector_rmse
 from estwork.replay.engine import Estimates
 from estwork.replay.init import truth_at
 from estwork.typing import FloatArray
 
 __all__ = ["chi2_band", "metrics", "umeyama"]
-
-
-def chi2_band(dof: int, probability: float = 0.95) -> tuple[float, float]:
-    """Two-sided chi-square band holding ``probability`` of a single ``dof``-dimensional sample."""
-    tail = (1.0 - probability) / 2
-    return float(chi2.ppf(tail, dof)), float(chi2.ppf(1.0 - tail, dof))
 
 
 def umeyama(src: FloatArray, dst: FloatArray, *, scale: bool = False) -> tuple[FloatArray, FloatArray, float]:
@@ -31,18 +28,13 @@ def umeyama(src: FloatArray, dst: FloatArray, *, scale: bool = False) -> tuple[F
         scale: Estimate ``s`` (Sim(3)); else ``s = 1`` (SE(3)).
 
     Returns:
-        ``(R (3, 3), t (3,), s)``.
+        ``(R (3, 3), t (3,), s)``; see :func:`estwork.eval.align.umeyama_alignment`.
+
+    Raises:
+        DataError: Fewer than three, non-finite, identical or collinear points.
     """
-    mu_s, mu_d = src.mean(axis=0), dst.mean(axis=0)
-    xs, xd = src - mu_s, dst - mu_d
-    cov = xd.T @ xs / len(src)
-    U, d, Vt = np.linalg.svd(cov)
-    S = np.eye(3)
-    if np.linalg.det(U) * np.linalg.det(Vt) < 0:
-        S[2, 2] = -1
-    R = U @ S @ Vt
-    s = float(np.trace(np.diag(d) @ S) / (xs**2).sum(axis=1).mean()) if scale else 1.0
-    return R, mu_d - s * R @ mu_s, s
+    T = umeyama_alignment(src, dst, with_scale=scale)
+    return T.R, T.t, T.s
 
 
 def _fraction(values: np.ndarray, band: tuple[float, float]) -> float:
@@ -70,14 +62,12 @@ def metrics(est: Estimates, truth: pd.DataFrame | None) -> dict[str, Any]:
         if m.any():
             p = s[["px", "py", "pz"]].to_numpy()[m]
             v = s[["vx", "vy", "vz"]].to_numpy()[m]
-            e_p = p - tr["p"]
-            e_v = v - tr["v"]
-            out["position_rmse_m"] = float(np.sqrt(np.mean(np.sum(e_p**2, axis=1))))
-            out["position_rmse_xyz_m"] = [float(x) for x in np.sqrt(np.mean(e_p**2, axis=0))]
-            out["velocity_rmse_mps"] = float(np.sqrt(np.mean(np.sum(e_v**2, axis=1))))
-            R, t, _ = umeyama(p, tr["p"])
-            aligned = p @ R.T + t
-            out["ate_m"] = float(np.sqrt(np.mean(np.sum((aligned - tr["p"]) ** 2, axis=1))))
+            out |= vector_rmse(p - tr["p"]).as_dict("position", "m")
+            out["velocity_rmse_mps"] = vector_rmse(v - tr["v"]).norm
+            try:
+                out["ate_m"] = ate(p, tr["p"], "se3").stats.rmse
+            except DataError:  # too few or collinear positions: no rotation to fit
+                out["ate_m"] = float("nan")
             out["truth_steps"] = int(m.sum())
             nees = s["nees_pv"].to_numpy() if "nees_pv" in s.columns else np.array([])
             if np.isfinite(nees).any():
@@ -89,8 +79,8 @@ def metrics(est: Estimates, truth: pd.DataFrame | None) -> dict[str, Any]:
         if tr["mask"].any():
             e_p = f[["px", "py", "pz"]].to_numpy()[tr["mask"]] - tr["p"]
             e_v = f[["vx", "vy", "vz"]].to_numpy()[tr["mask"]] - tr["v"]
-            out["position_rmse_filtered_m"] = float(np.sqrt(np.mean(np.sum(e_p**2, axis=1))))
-            out["velocity_rmse_filtered_mps"] = float(np.sqrt(np.mean(np.sum(e_v**2, axis=1))))
+            out["position_rmse_filtered_m"] = vector_rmse(e_p).norm
+            out["velocity_rmse_filtered_mps"] = vector_rmse(e_v).norm
     inn = est.innovations
     if len(inn):
         nis = inn["nis"].to_numpy()

@@ -72,21 +72,20 @@ class ErrorStats:
 def error_stats(magnitude: FloatArray) -> ErrorStats:
     """RMSE, mean, median and maximum of error magnitudes.
 
+    Non-finite errors propagate (a diverged filter's RMSE is inf or nan, not an exception).
+
     Args:
-        magnitude: Error magnitudes, shape (N,), N ≥ 1, finite.
+        magnitude: Error magnitudes, shape (N,), N ≥ 1.
 
     Returns:
         The statistics.
 
     Raises:
-        DataError: No samples or non-finite ones.
+        DataError: No samples.
     """
     e = np.asarray(magnitude, dtype=np.float64).ravel()
     if not len(e):
         msg = "No error samples to summarise; is the truth's span disjoint from the estimate's?"
-        raise DataError(msg)
-    if not np.isfinite(e).all():
-        msg = f"{int((~np.isfinite(e)).sum())} of {len(e)} error samples are not finite"
         raise DataError(msg)
     return ErrorStats(
         rmse=float(np.sqrt(np.mean(e**2))),
@@ -133,13 +132,13 @@ def vector_rmse(error: FloatArray) -> VectorRmse:
     """Per-axis and norm RMSE of a 3-vector error (position [m], velocity [m/s], bias ...).
 
     Args:
-        error: ``estimate − truth``, shape (N, 3), N ≥ 1, finite.
+        error: ``estimate − truth``, shape (N, 3), N ≥ 1 (non-finite values propagate).
 
     Returns:
         The RMSEs, in the unit of ``error``.
 
     Raises:
-        DataError: No samples or non-finite ones.
+        DataError: No samples.
     """
     e = np.asarray(error, dtype=np.float64)
     if e.ndim != 2 or e.shape[1] != 3:

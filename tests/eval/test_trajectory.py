@@ -33,13 +33,12 @@ def test_vector_rmse_per_axis_and_norm_by_hand() -> None:
     }
 
 
-def test_error_stats_by_hand_and_refuses_empty_or_nan() -> None:
+def test_error_stats_by_hand_refuses_empty_and_propagates_divergence() -> None:
     s = error_stats(np.array([3.0, 4.0, 0.0, 1.0]))
     assert (s.rmse, s.mean, s.median, s.max, s.count) == pytest.approx((np.sqrt(6.5), 2.0, 2.0, 4.0, 4))
     with pytest.raises(DataError, match="No error samples"):
         error_stats(np.array([]))
-    with pytest.raises(DataError, match="not finite"):
-        error_stats(np.array([1.0, np.nan]))
+    assert error_stats(np.array([1.0, np.inf])).rmse == np.inf
 
 
 def test_attitude_error_is_the_angle_of_the_relative_rotation() -> None:
