@@ -17,9 +17,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import pandas as pd
 from scipy.stats import chi2
 
 from estwork.errors import DataError
+from estwork.eval.trajectory import attitude_error_rotvec
 from estwork.typing import FloatArray, IntArray
 
 __all__ = [
@@ -35,6 +37,7 @@ __all__ = [
     "nis",
     "nis_values",
     "normalized_innovations",
+    "state_nees",
 ]
 
 
@@ -378,3 +381,64 @@ def innovation_whiteness(nu: FloatArray, max_lag: int = 20, *, z: float = 1.96) 
         count=n,
         fraction_in_band=float(np.mean(np.abs(rho) <= band)),
     )
+
+
+def _block_error(
+    estimates: pd.DataFrame, prefix: str, truth: FloatArray
+) -> tuple[FloatArray, FloatArray] | None:
+    names = [f"{prefix}{a}" for a in "xyz"]
+    if not {*names, *(f"var_{n}" for n in names)} <= set(estimates.columns):
+        return None
+    error = estimates[names].to_numpy(dtype=np.float64) - np.asarray(truth, dtype=np.float64)
+    return error, estimates[[f"var_{n}" for n in names]].to_numpy(dtype=np.float64)
+
+
+def state_nees(
+    estimates: pd.DataFrame,
+    *,
+    p_true_wb: FloatArray | None = None,
+    v_true_wb: FloatArray | None = None,
+    q_true_wb: FloatArray | None = None,
+    ba_true: FloatArray | None = None,
+    bg_true: FloatArray | None = None,
+    probability: float = 0.95,
+) -> dict[str, NeesResult]:
+    """NEES per block of a run's estimates frame, and of all its blocks together (``full``).
+
+    The run folder stores the variances ``var_<name>`` only, so each block's covariance is
+    taken diagonal: cross-covariances (e.g. position-velocity) are ignored, and the values
+    differ from a NEES with the full P (the replay's ``nees_pv`` column).
+
+    Args:
+        estimates: Frame with ``px ..``, ``vx ..``, ``qx qy qz qw``, ``bax ..``, ``bgx ..`` and
+            their variances (``var_px`` [m²], ``var_vx`` [m²/s²], ``var_thx`` [rad²] ...).
+        p_true_wb: True positions at the estimate stamps [m], shape (N, 3) (NaN rows skipped).
+        v_true_wb: True velocities [m/s], shape (N, 3).
+        q_true_wb: True attitudes x,y,z,w, shape (N, 4); the error is ``Log(q_true⁻¹ ⊗ q_est)``.
+        ba_true: True accelerometer bias [m/s²], shape (N, 3).
+        bg_true: True gyro bias [rad/s], shape (N, 3).
+        probability: Band probability.
+
+    Returns:
+        ``{"p": …, "v": …, "th": …, "ba": …, "bg": …, "full": …}`` for the blocks that have
+        both truth and variances; ``full`` stacks them (absent when none has).
+    """
+    parts: dict[str, tuple[FloatArray, FloatArray]] = {}
+    for name, truth in (("p", p_true_wb), ("v", v_true_wb), ("ba", ba_true), ("bg", bg_true)):
+        if truth is not None and (block := _block_error(estimates, name, truth)) is not None:
+            parts[name] = block
+    th_var = [f"var_th{a}" for a in "xyz"]
+    if q_true_wb is not None and {"qx", "qy", "qz", "qw", *th_var} <= set(estimates.columns):
+        q_est = estimates[["qx", "qy", "qz", "qw"]].to_numpy(dtype=np.float64)
+        q_true = np.asarray(q_true_wb, dtype=np.float64)
+        ok = np.isfinite(q_true).all(axis=1) & np.isfinite(q_est).all(axis=1)
+        error = np.full((len(q_est), 3), np.nan)
+        if ok.any():
+            error[ok] = attitude_error_rotvec(q_est[ok], q_true[ok])
+        parts["th"] = (error, estimates[th_var].to_numpy(dtype=np.float64))
+    out = {name: nees(e, var, block=name, probability=probability) for name, (e, var) in parts.items()}
+    if parts:
+        e_full = np.hstack([e for e, _ in parts.values()])
+        var_full = np.hstack([v for _, v in parts.values()])
+        out["full"] = nees(e_full, var_full, block="full", probability=probability)
+    return out

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pytest
+from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
 
 from estwork.errors import DataError
@@ -16,6 +18,7 @@ from estwork.eval.consistency import (
     nees_values,
     nis,
     normalized_innovations,
+    state_nees,
 )
 
 
@@ -105,3 +108,25 @@ def test_whiteness_accepts_white_noise_and_rejects_a_random_walk() -> None:
     walk = innovation_whiteness(np.cumsum(rng.normal(size=2000)), max_lag=20)
     assert walk.fraction_in_band == 0.0
     assert walk.as_dict()["innovation_acf_in_band_fraction"] == 0.0
+
+
+def test_state_nees_per_block_and_full_from_a_run_frame() -> None:
+    rng = np.random.default_rng(5)
+    n = 5000
+    p_true = rng.normal(size=(n, 3))
+    sigma = np.array([0.1, 0.2, 0.3])
+    frame = pd.DataFrame(p_true + rng.normal(size=(n, 3)) * sigma, columns=["px", "py", "pz"])
+    for i, a in enumerate("xyz"):
+        frame[f"var_p{a}"] = sigma[i] ** 2
+    q_true = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
+    th = rng.normal(size=(n, 3)) * 0.01
+    q_est = Rotation.from_rotvec(th).as_quat()
+    frame[["qx", "qy", "qz", "qw"]] = q_est
+    for a in "xyz":
+        frame[f"var_th{a}"] = 1e-4
+    frame["vx"] = 0.0  # velocity without variances: no block
+    out = state_nees(frame, p_true_wb=p_true, q_true_wb=q_true, v_true_wb=np.zeros((n, 3)))
+    assert set(out) == {"p", "th", "full"}
+    assert out["p"].dof == 3 and out["full"].dof == 6
+    assert out["p"].mean_in_band and out["th"].mean_in_band and out["full"].mean_in_band
+    np.testing.assert_allclose(out["full"].values, out["p"].values + out["th"].values)
