@@ -74,8 +74,9 @@ def test_ate_equals_evos_ape_of_the_translation_part(
     ids=["1frame", "25frames", "0.5m", "2m"],
 )
 @pytest.mark.parametrize("relation", ["translation_part", "rotation_angle_deg"])
-def test_rpe_equals_evos_rpe_on_consecutive_pairs(
-    delta: float, unit: RpeUnit, evo_unit: str, relation: str
+@pytest.mark.parametrize("all_pairs", [False, True], ids=["consecutive", "all_pairs"])
+def test_rpe_equals_evos_rpe(
+    delta: float, unit: RpeUnit, evo_unit: str, relation: str, all_pairs: bool
 ) -> None:
     f = _flight(seed=2)
     ref = _evo(f["t_ns"], f["p_true"], f["q_true"])
@@ -84,11 +85,20 @@ def test_rpe_equals_evos_rpe_on_consecutive_pairs(
         getattr(evo_metrics.PoseRelation, relation),
         delta=delta,
         delta_unit=getattr(evo_metrics.Unit, evo_unit),
-        all_pairs=False,
+        all_pairs=all_pairs,
         pairs_from_reference=True,
     )
     metric.process_data((ref, est))
-    ours = rpe(f["t_ns"], f["p_est"], f["q_est"], f["p_true"], f["q_true"], delta=delta, unit=unit)
+    ours = rpe(
+        f["t_ns"],
+        f["p_est"],
+        f["q_est"],
+        f["p_true"],
+        f["q_true"],
+        delta=delta,
+        unit=unit,
+        all_pairs=all_pairs,
+    )
     np.testing.assert_array_equal(ours.pairs[:, 1], metric.delta_ids)
     got = ours.translation_error_m if relation == "translation_part" else ours.rotation_error_deg
     assert len(got) > 3
