@@ -464,8 +464,9 @@ def plot_nis(
         ax.plot(t_s[~accepted], values[~accepted], "x", ms=4, color=c, label=f"{label} gated")
     ax.set_yscale("log")
     bands = [chi2_band(int(k)) for k in np.unique(dims)]
-    finite = values[np.isfinite(values) & (values > 0.0)]
-    _log_limits(ax, finite, min(b[0] for b in bands), max(b[1] for b in bands))
+    if bands:
+        finite = values[np.isfinite(values) & (values > 0.0)]
+        _log_limits(ax, finite, min(b[0] for b in bands), max(b[1] for b in bands))
     ax.set_xlabel("time [s]")
     ax.set_ylabel("NIS [-]")
     sizes = ", ".join(str(int(k)) for k in np.unique(dims))
