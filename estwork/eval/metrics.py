@@ -7,20 +7,16 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from scipy.stats import chi2
 
-from estwork.eval.consistency import NEES_COLUMN, nees_pv
+from estwork.errors import DataError
+from estwork.eval.align import umeyama_alignment
+from estwork.eval.consistency import NEES_COLUMN, chi2_band, nees_pv
+from estwork.eval.trajectory import ate, vector_rmse
 from estwork.io.truth import associate_truth
 from estwork.replay.estimates import Estimates
 from estwork.typing import FloatArray
 
 __all__ = ["chi2_band", "metrics", "umeyama"]
-
-
-def chi2_band(dof: int, probability: float = 0.95) -> tuple[float, float]:
-    """Two-sided chi-square band holding ``probability`` of a single ``dof``-dimensional sample."""
-    tail = (1.0 - probability) / 2
-    return float(chi2.ppf(tail, dof)), float(chi2.ppf(1.0 - tail, dof))
 
 
 def umeyama(src: FloatArray, dst: FloatArray, *, scale: bool = False) -> tuple[FloatArray, FloatArray, float]:
@@ -32,18 +28,13 @@ def umeyama(src: FloatArray, dst: FloatArray, *, scale: bool = False) -> tuple[F
         scale: Estimate ``s`` (Sim(3)); else ``s = 1`` (SE(3)).
 
     Returns:
-        ``(R (3, 3), t (3,), s)``.
+        ``(R (3, 3), t (3,), s)``; see :func:`estwork.eval.align.umeyama_alignment`.
+
+    Raises:
+        DataError: Fewer than three, non-finite, identical or collinear points.
     """
-    mu_s, mu_d = src.mean(axis=0), dst.mean(axis=0)
-    xs, xd = src - mu_s, dst - mu_d
-    cov = xd.T @ xs / len(src)
-    U, d, Vt = np.linalg.svd(cov)
-    S = np.eye(3)
-    if np.linalg.det(U) * np.linalg.det(Vt) < 0:
-        S[2, 2] = -1
-    R = U @ S @ Vt
-    s = float(np.trace(np.diag(d) @ S) / (xs**2).sum(axis=1).mean()) if scale else 1.0
-    return R, mu_d - s * R @ mu_s, s
+    T = umeyama_alignment(src, dst, with_scale=scale)
+    return T.R, T.t, T.s
 
 
 def _fraction(values: FloatArray, band: tuple[float, float]) -> float:
@@ -79,14 +70,12 @@ def metrics(est: Estimates, truth: pd.DataFrame | None) -> dict[str, Any]:
         if m.any():
             p = s[["px", "py", "pz"]].to_numpy()[m]
             v = s[["vx", "vy", "vz"]].to_numpy()[m]
-            e_p = p - tr.p_wb
-            e_v = v - tr.v_wb
-            out["position_rmse_m"] = float(np.sqrt(np.mean(np.sum(e_p**2, axis=1))))
-            out["position_rmse_xyz_m"] = [float(x) for x in np.sqrt(np.mean(e_p**2, axis=0))]
-            out["velocity_rmse_mps"] = float(np.sqrt(np.mean(np.sum(e_v**2, axis=1))))
-            R, t, _ = umeyama(p, tr.p_wb)
-            aligned = p @ R.T + t
-            out["ate_m"] = float(np.sqrt(np.mean(np.sum((aligned - tr.p_wb) ** 2, axis=1))))
+            out |= vector_rmse(p - tr.p_wb).as_dict("position", "m")
+            out["velocity_rmse_mps"] = vector_rmse(v - tr.v_wb).norm
+            try:
+                out["ate_m"] = ate(p, tr.p_wb, "se3").stats.rmse
+            except DataError:  # too few or collinear positions: no rotation to fit
+                out["ate_m"] = float("nan")
             out["truth_steps"] = int(m.sum())
             nees = _nees(est, truth)
             if np.isfinite(nees).any():
@@ -98,8 +87,8 @@ def metrics(est: Estimates, truth: pd.DataFrame | None) -> dict[str, Any]:
         if tr.mask.any():
             e_p = f[["px", "py", "pz"]].to_numpy()[tr.mask] - tr.p_wb
             e_v = f[["vx", "vy", "vz"]].to_numpy()[tr.mask] - tr.v_wb
-            out["position_rmse_filtered_m"] = float(np.sqrt(np.mean(np.sum(e_p**2, axis=1))))
-            out["velocity_rmse_filtered_mps"] = float(np.sqrt(np.mean(np.sum(e_v**2, axis=1))))
+            out["position_rmse_filtered_m"] = vector_rmse(e_p).norm
+            out["velocity_rmse_filtered_mps"] = vector_rmse(e_v).norm
     inn = est.innovations
     if len(inn):
         nis = inn["nis"].to_numpy()
