@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import math
 import sys
 import types
 import typing
@@ -25,7 +26,15 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
-__all__ = ["dump_toml", "from_mapping", "load_config", "read_toml", "to_mapping"]
+__all__ = [
+    "dump_toml",
+    "from_mapping",
+    "load_config",
+    "read_toml",
+    "require_non_negative",
+    "require_positive",
+    "to_mapping",
+]
 
 T = TypeVar("T")
 
@@ -240,3 +249,33 @@ def dump_toml(doc: dict[str, Any]) -> str:
 
     table(doc, "")
     return "\n".join(lines).rstrip() + "\n"
+
+
+def require_positive(**values: float) -> None:
+    """Check that each named value is finite and > 0 (for ``__post_init__`` of config classes).
+
+    Args:
+        **values: Field name to value.
+
+    Raises:
+        ValueError: Naming the first field that is not positive, and its value.
+    """
+    for name, value in values.items():
+        if not (value > 0 and math.isfinite(value)):
+            msg = f"{name} must be positive, got {value}"
+            raise ValueError(msg)
+
+
+def require_non_negative(**values: float) -> None:
+    """Check that each named value is finite and >= 0 (for ``__post_init__`` of config classes).
+
+    Args:
+        **values: Field name to value.
+
+    Raises:
+        ValueError: Naming the first field that is negative or not finite, and its value.
+    """
+    for name, value in values.items():
+        if not (value >= 0 and math.isfinite(value)):
+            msg = f"{name} must be >= 0, got {value}"
+            raise ValueError(msg)

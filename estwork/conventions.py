@@ -18,6 +18,7 @@ __all__ = [
     "GRAVITY_MPS2",
     "G_W",
     "QUAT_COLUMNS",
+    "axis_rotmat_single",
     "canonical_quat",
     "gravity_w",
     "qconj",
@@ -29,10 +30,12 @@ __all__ = [
     "quat_multiply",
     "quat_norm_error",
     "quat_to_rotmat",
+    "relative_rotvec_batch",
     "right_jacobian",
     "rotate",
     "rotmat",
     "rotmat_to_quat",
+    "rpy_to_quat_batch",
     "skew",
     "wxyz_to_xyzw",
     "xyzw_to_wxyz",
@@ -193,6 +196,32 @@ def quat_log(q_xyzw: FloatArray) -> FloatArray:
     return np.asarray(Rotation.from_quat(q_xyzw).as_rotvec(), dtype=np.float64)
 
 
+def relative_rotvec_batch(q_wa: FloatArray, q_wb: FloatArray) -> FloatArray:
+    """Rotation vectors of the relative rotations ``Log(q_waᵀ ⊗ q_wb)``.
+
+    Args:
+        q_wa: Unit quaternions, shape (4,) or (N, 4).
+        q_wb: Unit quaternions, shape (4,) or (N, 4).
+
+    Returns:
+        ``Log(q_ab)`` [rad], angle in [0, π], in frame a, shape (3,) or (N, 3).
+    """
+    rel = Rotation.from_quat(q_wa).inv() * Rotation.from_quat(q_wb)
+    return np.asarray(rel.as_rotvec(), dtype=np.float64)
+
+
+def rpy_to_quat_batch(rpy_rad: FloatArray | tuple[float, float, float]) -> FloatArray:
+    """Quaternions of roll-pitch-yaw angles (fixed axes x, y, z: ``R = Rz(yaw) Ry(pitch) Rx(roll)``).
+
+    Args:
+        rpy_rad: Roll, pitch, yaw [rad], shape (3,) or (N, 3).
+
+    Returns:
+        Unit quaternions x,y,z,w with ``qw >= 0``, shape (4,) or (N, 4).
+    """
+    return canonical_quat(Rotation.from_euler("xyz", rpy_rad).as_quat())
+
+
 # --------------------------------------------------------------------------- single-sample helpers
 # Filters call these once per step: plain numpy on (3,)/(4,) arrays, no SciPy object overhead.
 
@@ -201,6 +230,30 @@ def skew(v: FloatArray) -> FloatArray:
     """Cross-product matrix ``[v]×`` with ``[v]× u = v × u``, shape (3, 3)."""
     x, y, z = float(v[0]), float(v[1]), float(v[2])
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def axis_rotmat_single(axis: str, angle_rad: float) -> FloatArray:
+    """Rotation matrix of one rotation about a coordinate axis.
+
+    Args:
+        axis: ``"x"``, ``"y"`` or ``"z"``.
+        angle_rad: Angle [rad], right-handed about the axis.
+
+    Returns:
+        ``R`` with ``v_a = R @ v_b`` for frame b rotated by the angle from a, shape (3, 3).
+
+    Raises:
+        ValueError: When ``axis`` is not one of x, y, z.
+    """
+    c, s = np.cos(angle_rad), np.sin(angle_rad)
+    if axis == "x":
+        return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+    if axis == "y":
+        return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    if axis == "z":
+        return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    msg = f"axis must be 'x', 'y' or 'z', got {axis!r}"
+    raise ValueError(msg)
 
 
 def rotmat(q_xyzw: FloatArray) -> FloatArray:

@@ -1,41 +1,25 @@
-"""Geometric attitude control and rotor allocation (the contest VM's ``AttitudeController``).
+"""Geometric attitude control (the contest VM's ``AttitudeController``).
 
 ``e_R = ½ vee(R_desᵀ R − Rᵀ R_des)`` (yaw component zeroed: yaw is rate-controlled),
 ``e_ω = ω − Rᵀ R_des ω_des``, angular acceleration ``α = −(K_R/J) e_R − (K_ω/J) e_ω``
 (gains divided by the inertia, so that tuning does not depend on it), then
-``ω² = A⁺ [J α; T]`` with ``A⁺ = Aᵀ (A Aᵀ)⁻¹`` and ω² clipped to the motor range.
+``ω² = A⁺ [J α; T]`` with ``A⁺ = Aᵀ (A Aᵀ)⁻¹`` and ω² clipped to the motor range
+(:class:`estwork.vehicle.allocation.Allocator`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from estwork.conventions import rotmat
-from estwork.sim.params import VehicleParams
-from estwork.sim.vehicle import allocation_matrix
+from estwork.conventions import axis_rotmat_single, rotmat
 from estwork.typing import FloatArray
 
-__all__ = ["Allocator", "angular_acceleration", "desired_rotation", "vee"]
+__all__ = ["angular_acceleration", "attitude_matrix", "desired_rotation", "vee", "yaw_of"]
 
 
 def vee(M: FloatArray) -> FloatArray:  # noqa: N803
     """The vector of a skew-symmetric matrix, shape (3,)."""
     return np.array([M[2, 1], M[0, 2], M[1, 0]])
-
-
-def _rx(a: float) -> FloatArray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def _ry(a: float) -> FloatArray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def _rz(a: float) -> FloatArray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def yaw_of(R: FloatArray) -> float:  # noqa: N803
@@ -45,7 +29,10 @@ def yaw_of(R: FloatArray) -> float:  # noqa: N803
 
 def desired_rotation(roll_rad: float, pitch_rad: float, yaw_rad: float) -> FloatArray:
     """``R_des = Rz(yaw) Rx(roll) Ry(pitch)`` as the RotorS roll-pitch-yawrate-thrust controller."""
-    return _rz(yaw_rad) @ _rx(roll_rad) @ _ry(pitch_rad)
+    r_z = axis_rotmat_single("z", yaw_rad)
+    r_x = axis_rotmat_single("x", roll_rad)
+    r_y = axis_rotmat_single("y", pitch_rad)
+    return r_z @ r_x @ r_y
 
 
 def angular_acceleration(
@@ -65,21 +52,6 @@ def angular_acceleration(
         e_R[2] = 0.0
     e_w = omega_b - R.T @ R_des @ omega_des_b
     return -(attitude_gain / inertia) * e_R - (rate_gain / inertia) * e_w
-
-
-class Allocator:
-    """Rotor speeds from angular acceleration and thrust: ``ω² = A⁺ [J α; T]``, clipped."""
-
-    def __init__(self, vp: VehicleParams) -> None:
-        A = allocation_matrix(vp)  # noqa: N806
-        self.pinv = A.T @ np.linalg.inv(A @ A.T)
-        self.inertia = np.asarray(vp.inertia_kgm2, dtype=np.float64)
-        self.w_max_sq = vp.max_rotor_speed_radps**2
-
-    def rotor_speeds(self, alpha: FloatArray, thrust_n: float) -> FloatArray:
-        """Rotor speeds [rad/s], shape (n_rotors,)."""
-        w2 = self.pinv @ np.concatenate([self.inertia * alpha, [thrust_n]])
-        return np.sqrt(np.clip(w2, 0.0, self.w_max_sq))
 
 
 def attitude_matrix(q_wb: FloatArray) -> FloatArray:

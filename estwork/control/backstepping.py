@@ -21,14 +21,15 @@ from __future__ import annotations
 import numpy as np
 
 from estwork.control.attitude import (
-    Allocator,
     angular_acceleration,
     attitude_matrix,
     desired_rotation,
     yaw_of,
 )
 from estwork.control.base import Command, Reference, VehicleState
-from estwork.sim.params import ControllerParams, VehicleParams
+from estwork.control.params import ControllerParams
+from estwork.vehicle.allocation import Allocator
+from estwork.vehicle.params import VehicleParams
 
 __all__ = ["BacksteppingController"]
 

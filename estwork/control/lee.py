@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from estwork.control.attitude import Allocator, angular_acceleration, attitude_matrix
+from estwork.control.attitude import angular_acceleration, attitude_matrix
 from estwork.control.base import Command, Reference, VehicleState
-from estwork.sim.params import ControllerParams, VehicleParams
+from estwork.control.params import ControllerParams
+from estwork.vehicle.allocation import Allocator
+from estwork.vehicle.params import VehicleParams
 
 __all__ = ["LeeController"]
 

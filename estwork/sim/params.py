@@ -1,81 +1,21 @@
 """Scenario parameters as frozen dataclasses (read from TOML by :mod:`estwork.sim.scenario`).
 
-Defaults are the EuRoC 2014 Challenge 3 simulator's (RotorS/euroc_simulator, see DESIGN §6):
-the AscTec Firefly, the hector IMU with the contest offsets, the 10 Hz pose sensor
-delivered 0.1 s late, and no wind.
+A scenario nests the vehicle (:class:`~estwork.vehicle.params.VehicleParams`) and the
+controller gains (:class:`~estwork.control.params.ControllerParams`), which live in the
+packages that own them.  Defaults are the EuRoC 2014 Challenge 3 simulator's
+(RotorS/euroc_simulator, see DESIGN §6): the AscTec Firefly, the hector IMU with the
+contest offsets, the 10 Hz pose sensor delivered 0.1 s late, and no wind.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
-__all__ = [
-    "ControllerParams",
-    "ImuParams",
-    "PoseSensorParams",
-    "ReferenceParams",
-    "ScenarioParams",
-    "VehicleParams",
-    "WindParams",
-]
+from estwork.config import require_non_negative, require_positive
+from estwork.control.params import ControllerParams
+from estwork.vehicle.params import VehicleParams
 
-
-def _positive(**values: float) -> None:
-    for name, value in values.items():
-        if not (value > 0 and math.isfinite(value)):
-            msg = f"{name} must be positive, got {value}"
-            raise ValueError(msg)
-
-
-def _non_negative(**values: float) -> None:
-    for name, value in values.items():
-        if not (value >= 0 and math.isfinite(value)):
-            msg = f"{name} must be >= 0, got {value}"
-            raise ValueError(msg)
-
-
-@dataclass(frozen=True, slots=True)
-class VehicleParams:
-    """AscTec Firefly hexacopter (RotorS ``firefly.xacro``)."""
-
-    mass_kg: float = 1.56779
-    inertia_kgm2: tuple[float, float, float] = (0.0347563, 0.0458929, 0.0977)
-    arm_length_m: float = 0.215
-    rotor_angles_deg: tuple[float, ...] = (30.0, 90.0, 150.0, -150.0, -90.0, -30.0)
-    rotor_directions: tuple[int, ...] = (1, -1, 1, -1, 1, -1)
-    thrust_constant: float = 8.54858e-6
-    """b in F = b ω² [N s²/rad²]."""
-    moment_constant_m: float = 0.016
-    """Drag torque per thrust, τ = 0.016 F (d = b · 0.016 = 1.3677e-7)."""
-    motor_time_constant_up_s: float = 0.0125
-    motor_time_constant_down_s: float = 0.025
-    max_rotor_speed_radps: float = 838.0
-    rotor_drag_coefficient: float = 8.06428e-5
-    """Rotor drag per rotor speed and air-relative speed [N s/(rad m)]."""
-    gravity_mps2: float = 9.81
-
-    def __post_init__(self) -> None:
-        _positive(
-            mass_kg=self.mass_kg,
-            arm_length_m=self.arm_length_m,
-            thrust_constant=self.thrust_constant,
-            motor_time_constant_up_s=self.motor_time_constant_up_s,
-            motor_time_constant_down_s=self.motor_time_constant_down_s,
-            max_rotor_speed_radps=self.max_rotor_speed_radps,
-            gravity_mps2=self.gravity_mps2,
-        )
-        _non_negative(
-            moment_constant_m=self.moment_constant_m, rotor_drag_coefficient=self.rotor_drag_coefficient
-        )
-        for i, v in enumerate(self.inertia_kgm2):
-            _positive(**{f"inertia_kgm2[{i}]": v})
-        if len(self.rotor_angles_deg) != len(self.rotor_directions) or len(self.rotor_angles_deg) < 4:
-            msg = "rotor_angles_deg and rotor_directions must have the same length (>= 4)"
-            raise ValueError(msg)
-        if any(d not in (-1, 1) for d in self.rotor_directions):
-            msg = "rotor_directions must be +1 or -1"
-            raise ValueError(msg)
+__all__ = ["ImuParams", "PoseSensorParams", "ReferenceParams", "ScenarioParams", "WindParams"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -95,8 +35,8 @@ class ImuParams:
     """Report the attitude tilted by the accelerometer error (the contest's pseudo-AHRS)."""
 
     def __post_init__(self) -> None:
-        _positive(rate_hz=self.rate_hz)
-        _non_negative(
+        require_positive(rate_hz=self.rate_hz)
+        require_non_negative(
             accel_noise_std_mps2=self.accel_noise_std_mps2,
             gyro_noise_std_radps=self.gyro_noise_std_radps,
             accel_drift_mps2=self.accel_drift_mps2,
@@ -118,8 +58,8 @@ class PoseSensorParams:
     rpy_bs_rad: tuple[float, float, float] = (0.2, -0.1, 0.3)
 
     def __post_init__(self) -> None:
-        _positive(rate_hz=self.rate_hz)
-        _non_negative(
+        require_positive(rate_hz=self.rate_hz)
+        require_non_negative(
             delay_s=self.delay_s,
             position_std_m=self.position_std_m,
             orientation_std_rad=self.orientation_std_rad,
@@ -142,7 +82,7 @@ class WindParams:
     """False reproduces the July-2014 plugin, which applied the direction vectors unnormalised."""
 
     def __post_init__(self) -> None:
-        _non_negative(
+        require_non_negative(
             force_n=self.force_n,
             gust_force_n=self.gust_force_n,
             gust_start_s=self.gust_start_s,
@@ -172,43 +112,8 @@ class ReferenceParams:
         if self.kind not in ("hover", "figure8", "step_climb"):
             msg = f"reference kind must be hover, figure8 or step_climb, got {self.kind!r}"
             raise ValueError(msg)
-        _positive(period_s=self.period_s)
-        _non_negative(start_s=self.start_s, amplitude_m=self.amplitude_m)
-
-
-@dataclass(frozen=True, slots=True)
-class ControllerParams:
-    """Gains of the seed's controllers (slide names in the docstrings of :mod:`estwork.control`).
-
-    Position/altitude integral backstepping: ``c_*`` (position error gain c), ``c_*dot``
-    (speed error gain c_dot), ``lambda_*`` (integral gain λ).  Geometric attitude
-    controller: ``attitude_gain`` (K_p) and ``angular_rate_gain`` (K_d), divided by the
-    inertia.  ``yaw_gain`` turns the yaw error into the yaw-rate command.
-    """
-
-    kind: str = "backstepping"
-    c_x: float = 3.0
-    c_xdot: float = 3.0
-    lambda_x: float = 2.0
-    c_y: float = 3.0
-    c_ydot: float = 3.0
-    lambda_y: float = 2.0
-    c_z: float = 3.0
-    c_zdot: float = 3.0
-    lambda_z: float = 2.0
-    attitude_gain: tuple[float, float, float] = (3.0, 3.0, 0.035)
-    angular_rate_gain: tuple[float, float, float] = (0.52, 0.52, 0.025)
-    yaw_gain: float = 1.0
-    max_tilt_rad: float = 0.5
-    lee_position_gain: tuple[float, float, float] = (6.0, 6.0, 6.0)
-    lee_velocity_gain: tuple[float, float, float] = (4.7, 4.7, 4.7)
-    rate_hz: float = 100.0
-
-    def __post_init__(self) -> None:
-        if self.kind not in ("backstepping", "lee"):
-            msg = f"controller kind must be backstepping or lee, got {self.kind!r}"
-            raise ValueError(msg)
-        _positive(rate_hz=self.rate_hz, max_tilt_rad=self.max_tilt_rad)
+        require_positive(period_s=self.period_s)
+        require_non_negative(start_s=self.start_s, amplitude_m=self.amplitude_m)
 
 
 @dataclass(frozen=True, slots=True)
@@ -229,7 +134,7 @@ class ScenarioParams:
     controller: ControllerParams = field(default_factory=ControllerParams)
 
     def __post_init__(self) -> None:
-        _positive(duration_s=self.duration_s, physics_rate_hz=self.physics_rate_hz)
+        require_positive(duration_s=self.duration_s, physics_rate_hz=self.physics_rate_hz)
         if self.physics_rate_hz < 1000.0:
             msg = f"physics_rate_hz must be at least 1000, got {self.physics_rate_hz}"
             raise ValueError(msg)

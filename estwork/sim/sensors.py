@@ -16,13 +16,19 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.signal import lfilter
-from scipy.spatial.transform import Rotation
 
-from estwork.conventions import canonical_quat, quat_exp, quat_multiply, rotate
+from estwork.conventions import (
+    canonical_quat,
+    quat_exp,
+    quat_multiply,
+    relative_rotvec_batch,
+    rotate,
+    rpy_to_quat_batch,
+)
 from estwork.sim.params import ImuParams, PoseSensorParams
 from estwork.typing import FloatArray
 
-__all__ = ["hector_drift", "imu_samples", "pose_samples", "tilt_between"]
+__all__ = ["hector_drift", "imu_samples", "pose_samples", "sensor_rotation", "tilt_between"]
 
 
 def hector_drift(n: int, dt_s: float, sigma: float, freq_hz: float, rng: np.random.Generator) -> FloatArray:
@@ -66,8 +72,7 @@ def imu_samples(
     n = len(v_w) - 1
     a_mean = (v_w[1:] - v_w[:-1]) / dt_s
     f_true = rotate(q_wb[1:], a_mean - g_w, inverse=True)
-    rel = Rotation.from_quat(q_wb[:-1]).inv() * Rotation.from_quat(q_wb[1:])
-    w_true = rel.as_rotvec() / dt_s
+    w_true = relative_rotvec_batch(q_wb[:-1], q_wb[1:]) / dt_s
     b_a = np.asarray(p.accel_offset_mps2) + hector_drift(
         n, dt_s, p.accel_drift_mps2, p.accel_drift_frequency_hz, rng
     )
@@ -85,7 +90,7 @@ def pose_samples(
     p: PoseSensorParams, p_wb: FloatArray, q_wb: FloatArray, rng: np.random.Generator
 ) -> tuple[FloatArray, FloatArray]:
     """Noisy sensor-frame poses of the given body poses: ``(p_ws (N, 3), q_ws (N, 4))``."""
-    q_bs = canonical_quat(Rotation.from_euler("xyz", p.rpy_bs_rad).as_quat())
+    q_bs = sensor_rotation(p)
     n = len(p_wb)
     p_ws = p_wb + rotate(q_wb, np.tile(p.p_bs_m, (n, 1)))
     q_ws = quat_multiply(q_wb, np.tile(q_bs, (n, 1)))
@@ -96,4 +101,4 @@ def pose_samples(
 
 def sensor_rotation(p: PoseSensorParams) -> FloatArray:
     """``q_bs`` of the mount's roll-pitch-yaw."""
-    return canonical_quat(Rotation.from_euler("xyz", p.rpy_bs_rad).as_quat())
+    return rpy_to_quat_batch(p.rpy_bs_rad)

@@ -17,11 +17,12 @@ from estwork.control import Controller, VehicleState, make_controller
 from estwork.conventions import gravity_w
 from estwork.io.log import Log, generated_meta
 from estwork.io.schema import imu_frame, make_frame, pose_frame, truth_frame
+from estwork.sim.dynamics import Firefly, integrate
 from estwork.sim.params import ScenarioParams
 from estwork.sim.reference import reference_at
 from estwork.sim.sensors import imu_samples, pose_samples, sensor_rotation
-from estwork.sim.vehicle import Firefly, hover_rotor_speed, integrate
 from estwork.sim.wind import Wind
+from estwork.vehicle.params import hover_rotor_speed
 
 __all__ = ["SimResult", "simulate"]
 

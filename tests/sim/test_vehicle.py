@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from estwork.conventions import rotmat
-from estwork.sim.params import VehicleParams
-from estwork.sim.vehicle import Firefly, allocation_matrix, hover_rotor_speed, integrate
+from estwork.sim.dynamics import Firefly, integrate
+from estwork.vehicle import VehicleParams, allocation_matrix, hover_rotor_speed
 
 VP = VehicleParams()
 FF = Firefly(VP)

@@ -16,27 +16,10 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from estwork.sim.params import VehicleParams
 from estwork.typing import FloatArray
+from estwork.vehicle.params import VehicleParams
 
-__all__ = ["Firefly", "allocation_matrix", "hover_rotor_speed", "integrate"]
-
-N_STATE = 19
-
-
-def allocation_matrix(vp: VehicleParams) -> FloatArray:
-    """``[τx, τy, τz, T] = A ω²`` (RotorS ``calculateAllocationMatrix``), shape (4, n_rotors)."""
-    a = np.deg2rad(np.asarray(vp.rotor_angles_deg))
-    d = np.asarray(vp.rotor_directions, dtype=np.float64)
-    b, arm = vp.thrust_constant, vp.arm_length_m
-    return np.vstack(
-        [np.sin(a) * arm * b, -np.cos(a) * arm * b, -d * b * vp.moment_constant_m, np.full(len(a), b)]
-    )
-
-
-def hover_rotor_speed(vp: VehicleParams) -> float:
-    """``√(m g / (n b))`` [rad/s]."""
-    return float(np.sqrt(vp.mass_kg * vp.gravity_mps2 / (len(vp.rotor_angles_deg) * vp.thrust_constant)))
+__all__ = ["Firefly", "integrate"]
 
 
 @dataclass(frozen=True)
