@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from estwork.io import Log
-from estwork.io.synthetic import SyntheticSpec, synthetic_log
+from estwork.sim.kinematic import SyntheticSpec, synthetic_log
 
 SHARED_REAL = Path(__file__).resolve().parents[2] / "shared" / "real"
 

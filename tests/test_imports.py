@@ -131,7 +131,8 @@ def test_find_cycle_names_a_cycle_and_accepts_a_layered_graph() -> None:
 
 def test_imports_inside_functions_and_relative_imports_are_edges(tmp_path: Path) -> None:
     src = tmp_path / "m.py"
-    src.write_text("def f():\n    from estwork.sim import simulate\nfrom ..io import load\n", encoding="utf-8")
+    text = "def f():\n    from estwork.sim import simulate\nfrom ..io import load\n"
+    src.write_text(text, encoding="utf-8")
     names = _imported_names("estwork.control.m", src, is_package=False)
     assert {"estwork.sim", "estwork.io", "estwork.io.load"} <= names
 

@@ -23,10 +23,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Write the synthetic flight of :mod:`estwork.io.synthetic`."""
+    """Write the synthetic flight of :mod:`estwork.sim.kinematic`."""
     from estwork.errors import DataError
     from estwork.io import save
-    from estwork.io.synthetic import SyntheticSpec, synthetic_log
+    from estwork.sim.kinematic import SyntheticSpec, synthetic_log
 
     if args.duration <= 0:
         msg = f"--duration must be positive, got {args.duration}"

@@ -24,10 +24,10 @@ def _position(p: ReferenceParams, t_s: float) -> FloatArray:
     if p.kind == "figure8":
         w = 2 * np.pi / p.period_s
         amp = p.amplitude_m * _smoothstep(tau / p.period_s)  # grow into the pattern over one period
-        return c + np.array([amp * np.sin(w * tau), 0.5 * amp * np.sin(2 * w * tau), 0.0])
+        return np.asarray(c + np.array([amp * np.sin(w * tau), 0.5 * amp * np.sin(2 * w * tau), 0.0]))
     steps = np.floor(tau / p.period_s)
     frac = _smoothstep((tau - steps * p.period_s) / min(1.0, p.period_s))  # each climb takes 1 s
-    return c + np.array([0.0, 0.0, p.step_m * (steps + frac)])
+    return np.asarray(c + np.array([0.0, 0.0, p.step_m * (steps + frac)]))
 
 
 def reference_at(p: ReferenceParams, t_s: float) -> Reference:

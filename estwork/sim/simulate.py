@@ -137,6 +137,7 @@ def _outputs(
         t_ns[1:], p[1:], v[1:], q[1:], omega_b=w[1:], b_a=imu["accel_bias"], b_g=imu["gyro_bias"]
     )
     q_bs = sensor_rotation(sc.pose)
+    p_bs = sc.pose.p_bs_m
     meta = generated_meta(
         f"estwork.sim:{sc.name}",
         "sim",
@@ -148,8 +149,8 @@ def _outputs(
             "truth": "world",
             "truth_child": "firefly/base_link",
         },
-        p_bs=tuple(float(x) for x in sc.pose.p_bs_m),  # type: ignore[arg-type]
-        q_bs=tuple(float(x) for x in q_bs),  # type: ignore[arg-type]
+        p_bs=(float(p_bs[0]), float(p_bs[1]), float(p_bs[2])),
+        q_bs=(float(q_bs[0]), float(q_bs[1]), float(q_bs[2]), float(q_bs[3])),
         extra={"scenario": sc.name, "seed": sc.seed},
     )
     flight_cols: dict[str, np.ndarray] = {}

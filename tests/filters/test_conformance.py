@@ -9,9 +9,9 @@ import pytest
 
 from estwork.filters import Filter, ImuSample, Measurement, Tuning, make_filter, names
 from estwork.filters.tuning import InitialTuning
-from estwork.io.synthetic import SyntheticSpec, synthetic_log
 from estwork.replay import replay
 from estwork.replay.init import initial_covariance, initial_state
+from estwork.sim.kinematic import SyntheticSpec, synthetic_log
 
 LOG = synthetic_log(SyntheticSpec(duration_s=3.0), seed=5)
 TUNING = Tuning(lever_arm_m=(0.03, -0.07, 0.1))

@@ -12,9 +12,9 @@ from estwork.filters import Tuning, make_filter, names
 from estwork.filters.tuning import GateTuning
 from estwork.io import Log
 from estwork.io.schema import make_frame
-from estwork.io.synthetic import SyntheticSpec, synthetic_log
 from estwork.oosm import Gate, make_strategy
 from estwork.replay import replay
+from estwork.sim.kinematic import SyntheticSpec, synthetic_log
 
 TUNING = Tuning(lever_arm_m=(0.03, -0.07, 0.1))
 BASE = synthetic_log(SyntheticSpec(duration_s=4.0, pose_rate_hz=20.0), seed=9)

@@ -15,8 +15,8 @@ from estwork.errors import DataWarning
 from estwork.eval import metrics
 from estwork.filters import load_tuning, make_filter
 from estwork.io import Log, load, read_truth_file
-from estwork.io.synthetic import poses_from_truth
 from estwork.replay import replay
+from estwork.sim.kinematic import poses_from_truth
 
 pytestmark = [pytest.mark.real, pytest.mark.slow]
 TUNING = Path(str(files("estwork") / "filters" / "tunings" / "euroc_adis16448.toml"))

@@ -12,8 +12,8 @@ from estwork.eval import chi2_band, metrics
 from estwork.filters import Tuning, make_filter, names
 from estwork.filters.tuning import InitialTuning, MeasurementTuning, ProcessTuning
 from estwork.io import Log
-from estwork.io.synthetic import SyntheticSpec, synthetic_log
 from estwork.replay import DivergenceError, replay
+from estwork.sim.kinematic import SyntheticSpec, synthetic_log
 from tests.conftest import exploding_filter
 
 SPEC = SyntheticSpec(duration_s=20.0)

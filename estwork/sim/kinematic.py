@@ -8,7 +8,10 @@ attitude.  Each IMU sample is the exact mean over the interval it closes
 sample over its step integrates it without discretisation error;
 a pose sensor mounted at ``p_bs``/``q_bs`` is sampled at ``pose_rate_hz`` and
 delivered ``pose_delay_s`` after capture.  Truth holds the body state and the
-biases.  This is kinematics, not the Firefly simulator.
+biases.  This is kinematics, not the Firefly simulator, but its sensor values
+(biases, noise, lever arm, delay) default to the simulator's
+(:class:`~estwork.sim.params.ImuParams`, :class:`~estwork.sim.params.PoseSensorParams`);
+only the rates (200 Hz and 20 Hz) and the unrotated mount are its own.
 """
 
 from __future__ import annotations
@@ -18,32 +21,42 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from estwork.conventions import GRAVITY_MPS2, canonical_quat, quat_multiply, rotate
+from estwork.conventions import GRAVITY_MPS2, canonical_quat, quat_exp, quat_multiply, rotate
 from estwork.io.log import Log, generated_meta
 from estwork.io.schema import imu_frame, make_frame, pose_frame, truth_frame
+from estwork.sim.params import ImuParams, PoseSensorParams
 
 __all__ = ["SyntheticSpec", "poses_from_truth", "synthetic_log"]
+
+_IMU = ImuParams()
+_POSE = PoseSensorParams()
 
 
 @dataclass(frozen=True, slots=True)
 class SyntheticSpec:
-    """Parameters of :func:`synthetic_log` (SI units)."""
+    """Parameters of :func:`synthetic_log` (SI units).
+
+    The sensor values default to the simulator's (:class:`~estwork.sim.params.ImuParams`
+    offsets and white noise, :class:`~estwork.sim.params.PoseSensorParams` noise, lever
+    arm and delay); the biases here are constant (no drift).
+    """
 
     duration_s: float = 20.0
     imu_rate_hz: float = 200.0
     pose_rate_hz: float = 20.0
-    pose_delay_s: float = 0.1
+    pose_delay_s: float = _POSE.delay_s
     radius_m: float = 1.0
     omega_radps: float = 0.5
     yaw_rate_radps: float = 0.2
-    accel_bias_mps2: tuple[float, float, float] = (0.2, 0.1, -0.3)
-    gyro_bias_radps: tuple[float, float, float] = (-0.02, 0.008, -0.01)
-    accel_noise_std_mps2: float = 0.04
-    gyro_noise_std_radps: float = 0.0034
-    pose_noise_std_m: float = 0.01
-    pose_noise_std_rad: float = 0.017
-    p_bs_m: tuple[float, float, float] = (0.03, -0.07, 0.1)
+    accel_bias_mps2: tuple[float, float, float] = _IMU.accel_offset_mps2
+    gyro_bias_radps: tuple[float, float, float] = _IMU.gyro_offset_radps
+    accel_noise_std_mps2: float = _IMU.accel_noise_std_mps2
+    gyro_noise_std_radps: float = _IMU.gyro_noise_std_radps
+    pose_noise_std_m: float = _POSE.position_std_m
+    pose_noise_std_rad: float = _POSE.orientation_std_rad
+    p_bs_m: tuple[float, float, float] = _POSE.p_bs_m
     q_bs: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
+    """The kinematic flight's pose sensor is mounted unrotated (the simulator's is not)."""
     t0_ns: int = 1_700_000_000_000_000_000
 
 
@@ -97,8 +110,6 @@ def synthetic_log(spec: SyntheticSpec | None = None, *, seed: int = 0) -> Log:
     q_ws = quat_multiply(pb["q"], np.tile(q_bs, (n_pose, 1)))  # q_ws = q_wb ⊗ q_bs
     p_meas = p_ws + rng.normal(0.0, spec.pose_noise_std_m, p_ws.shape)
     dtheta = rng.normal(0.0, spec.pose_noise_std_rad, (n_pose, 3))
-    from estwork.conventions import quat_exp
-
     q_meas = quat_multiply(q_ws, quat_exp(dtheta))
     delay_ns = round(spec.pose_delay_s * 1e9)
     pose = pose_frame(t_pose, t_pose + delay_ns, p_meas, q_meas)
@@ -130,10 +141,10 @@ def synthetic_log(spec: SyntheticSpec | None = None, *, seed: int = 0) -> Log:
 def poses_from_truth(
     truth: pd.DataFrame,
     *,
-    rate_hz: float = 10.0,
-    position_std_m: float = 0.01,
-    orientation_std_rad: float = 0.01,
-    delay_s: float = 0.1,
+    rate_hz: float = _POSE.rate_hz,
+    position_std_m: float = _POSE.position_std_m,
+    orientation_std_rad: float = _POSE.orientation_std_rad,
+    delay_s: float = _POSE.delay_s,
     seed: int = 0,
 ) -> pd.DataFrame:
     """A pose stream sampled from a truth trajectory, with noise and a delivery delay.
@@ -154,8 +165,6 @@ def poses_from_truth(
     ticks = np.arange(t[0], t[-1], round(1e9 / rate_hz), dtype=np.int64)
     k = np.unique(np.clip(np.searchsorted(t, ticks), 0, len(t) - 1))
     p = truth[["px", "py", "pz"]].to_numpy()[k] + rng.normal(0.0, position_std_m, (len(k), 3))
-    from estwork.conventions import quat_exp
-
     q = quat_multiply(
         truth[["qx", "qy", "qz", "qw"]].to_numpy()[k],
         quat_exp(rng.normal(0.0, orientation_std_rad, (len(k), 3))),
