@@ -89,6 +89,11 @@ def wxyz_to_xyzw(q_wxyz: FloatArray) -> FloatArray:
     return q[..., [1, 2, 3, 0]]
 
 
+# --------------------------------------------------------------------------- batch helpers
+# Arrays of many samples, shape (N, 4) / (N, 3) (a single (4,) / (3,) works too), mostly
+# through SciPy's vectorised Rotation.  Quaternion results are canonicalised to qw >= 0.
+
+
 def quat_norm_error(q_xyzw: FloatArray) -> FloatArray:
     """Deviation of each quaternion's norm from one, ``| |q| - 1 |``.
 
@@ -98,7 +103,7 @@ def quat_norm_error(q_xyzw: FloatArray) -> FloatArray:
     Returns:
         Absolute norm error, shape (N,).
     """
-    return np.abs(np.linalg.norm(np.asarray(q_xyzw, dtype=np.float64), axis=-1) - 1.0)
+    return np.asarray(np.abs(np.linalg.norm(np.asarray(q_xyzw, dtype=np.float64), axis=-1) - 1.0))
 
 
 def canonical_quat(q_xyzw: FloatArray) -> FloatArray:
@@ -113,7 +118,7 @@ def canonical_quat(q_xyzw: FloatArray) -> FloatArray:
     q = np.asarray(q_xyzw, dtype=np.float64)
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     sign = np.where(q[..., 3:4] < 0.0, -1.0, 1.0)
-    return q * sign
+    return np.asarray(q * sign, dtype=np.float64)
 
 
 def quat_to_rotmat(q_xyzw: FloatArray) -> FloatArray:
@@ -224,6 +229,8 @@ def rpy_to_quat_batch(rpy_rad: FloatArray | tuple[float, float, float]) -> Float
 
 # --------------------------------------------------------------------------- single-sample helpers
 # Filters call these once per step: plain numpy on (3,)/(4,) arrays, no SciPy object overhead.
+# Each agrees with its batch twin above (tests/test_conventions.py checks it), quaternions
+# included: both canonicalise to qw >= 0.  They do not renormalise: give them unit inputs.
 
 
 def skew(v: FloatArray) -> FloatArray:
@@ -257,7 +264,14 @@ def axis_rotmat_single(axis: str, angle_rad: float) -> FloatArray:
 
 
 def rotmat(q_xyzw: FloatArray) -> FloatArray:
-    """Rotation matrix of one unit quaternion, shape (3, 3)."""
+    """Rotation matrix of one unit quaternion; same result as the batch :func:`quat_to_rotmat`.
+
+    Args:
+        q_xyzw: Unit quaternion ``q_ab``, shape (4,).
+
+    Returns:
+        ``R_ab`` with ``v_a = R_ab @ v_b``, shape (3, 3).
+    """
     x, y, z, w = (float(c) for c in q_xyzw)
     return np.array(
         [
@@ -269,36 +283,73 @@ def rotmat(q_xyzw: FloatArray) -> FloatArray:
 
 
 def qmul(a: FloatArray, b: FloatArray) -> FloatArray:
-    """Hamilton product of two quaternions (x, y, z, w), not canonicalised, shape (4,)."""
+    """Hamilton product ``a ⊗ b`` of two unit quaternions (x, y, z, w), canonicalised.
+
+    Same result as the batch :func:`quat_multiply` for unit inputs, without renormalising.
+
+    Args:
+        a: Quaternion, shape (4,).
+        b: Quaternion, shape (4,).
+
+    Returns:
+        ``a ⊗ b`` with ``qw >= 0``, shape (4,).
+    """
     ax, ay, az, aw = (float(c) for c in a)
     bx, by, bz, bw = (float(c) for c in b)
-    return np.array(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ]
-    )
+    x = aw * bx + ax * bw + ay * bz - az * by
+    y = aw * by - ax * bz + ay * bw + az * bx
+    z = aw * bz + ax * by - ay * bx + az * bw
+    w = aw * bw - ax * bx - ay * by - az * bz
+    if w < 0.0:
+        return np.array([-x, -y, -z, -w])
+    return np.array([x, y, z, w])
 
 
 def qconj(q: FloatArray) -> FloatArray:
-    """Inverse of a unit quaternion, shape (4,)."""
+    """Inverse (conjugate) of one unit quaternion, canonicalised.
+
+    Args:
+        q: Quaternion, shape (4,).
+
+    Returns:
+        ``q⁻¹`` with ``qw >= 0``, shape (4,).
+    """
+    if q[3] < 0.0:
+        return np.array([q[0], q[1], q[2], -q[3]], dtype=np.float64)
     return np.array([-q[0], -q[1], -q[2], q[3]], dtype=np.float64)
 
 
 def qexp(phi: FloatArray) -> FloatArray:
-    """``Exp(φ)`` of one rotation vector [rad] as a unit quaternion, shape (4,)."""
+    """``Exp(φ)`` of one rotation vector as a unit quaternion, canonicalised.
+
+    Same result as the batch :func:`quat_exp`.
+
+    Args:
+        phi: Rotation vector [rad], shape (3,).
+
+    Returns:
+        Unit quaternion x,y,z,w with ``qw >= 0``, shape (4,).
+    """
     angle = float(np.sqrt(phi[0] ** 2 + phi[1] ** 2 + phi[2] ** 2))
     if angle < 1e-8:
         half = 0.5 - angle * angle / 48.0  # sin(θ/2)/θ to second order
         return np.array([phi[0] * half, phi[1] * half, phi[2] * half, 1.0 - angle * angle / 8.0])
     s = np.sin(angle / 2) / angle
-    return np.array([phi[0] * s, phi[1] * s, phi[2] * s, np.cos(angle / 2)])
+    c = np.cos(angle / 2)
+    if c < 0.0:  # angle > π: -q is the same rotation with qw >= 0
+        s, c = -s, -c
+    return np.array([phi[0] * s, phi[1] * s, phi[2] * s, c])
 
 
 def qlog(q: FloatArray) -> FloatArray:
-    """``Log(q)`` of one unit quaternion: rotation vector [rad] with angle ≤ π, shape (3,)."""
+    """``Log(q)`` of one unit quaternion; same result as the batch :func:`quat_log`.
+
+    Args:
+        q: Unit quaternion, shape (4,); ``q`` and ``-q`` give the same result.
+
+    Returns:
+        Rotation vector [rad] with angle in [0, π], shape (3,).
+    """
     x, y, z, w = (float(c) for c in q)
     if w < 0:
         x, y, z, w = -x, -y, -z, -w
@@ -316,4 +367,7 @@ def right_jacobian(phi: FloatArray) -> FloatArray:
     if angle < 1e-6:
         return np.eye(3) - 0.5 * K + K @ K / 6.0
     a2 = angle * angle
-    return np.eye(3) - (1 - np.cos(angle)) / a2 * K + (angle - np.sin(angle)) / (a2 * angle) * K @ K
+    return np.asarray(
+        np.eye(3) - (1 - np.cos(angle)) / a2 * K + (angle - np.sin(angle)) / (a2 * angle) * K @ K,
+        dtype=np.float64,
+    )

@@ -9,13 +9,21 @@ from hypothesis.extra.numpy import arrays
 
 from estwork.conventions import (
     G_W,
+    axis_rotmat_single,
     canonical_quat,
+    qconj,
+    qexp,
+    qlog,
+    qmul,
     quat_exp,
     quat_log,
     quat_multiply,
     quat_to_rotmat,
+    relative_rotvec_batch,
     rotate,
+    rotmat,
     rotmat_to_quat,
+    rpy_to_quat_batch,
     wxyz_to_xyzw,
     xyzw_to_wxyz,
 )
@@ -23,6 +31,8 @@ from estwork.conventions import (
 finite = st.floats(-1.0, 1.0, allow_nan=False)
 quats = arrays(np.float64, 4, elements=finite).filter(lambda q: np.linalg.norm(q) > 1e-3)
 vectors = arrays(np.float64, 3, elements=st.floats(-10, 10, allow_nan=False))
+any_rotvecs = arrays(np.float64, 3, elements=st.floats(-7.0, 7.0, allow_nan=False))
+angles = st.floats(-7.0, 7.0, allow_nan=False)
 small_rotvecs = arrays(np.float64, 3, elements=st.floats(-3.0, 3.0, allow_nan=False)).filter(
     lambda v: np.linalg.norm(v) < np.pi - 1e-3
 )
@@ -112,3 +122,78 @@ def test_canonical_quat_is_unit_with_non_negative_w(q: np.ndarray) -> None:
     c = canonical_quat(q)
     np.testing.assert_allclose(np.linalg.norm(c, axis=1), 1.0, atol=1e-12)
     assert (c[:, 3] >= 0).all()
+
+
+# ---------------------------------------------------------------- per-sample helpers = batch helpers
+
+
+def _unit(q: np.ndarray) -> np.ndarray:
+    return q / np.linalg.norm(q)
+
+
+@given(quats, quats)
+def test_per_sample_product_equals_the_batch_product_sign_included(a: np.ndarray, b: np.ndarray) -> None:
+    a, b = _unit(a), _unit(b)
+    one = qmul(a, b)
+    np.testing.assert_allclose(one, quat_multiply(a, b), atol=1e-12)
+    np.testing.assert_allclose(one, quat_multiply(a[None], b[None])[0], atol=1e-12)
+    assert one[3] >= 0.0
+
+
+@given(any_rotvecs)
+def test_per_sample_exp_equals_the_batch_exp_beyond_pi_too(v: np.ndarray) -> None:
+    one = qexp(v)
+    np.testing.assert_allclose(one, quat_exp(v[None])[0], atol=1e-12)
+    assert one[3] >= 0.0
+
+
+@given(quats)
+def test_per_sample_log_equals_the_batch_log(q: np.ndarray) -> None:
+    q = _unit(q)
+    one, batch = qlog(q), quat_log(q[None])[0]
+    if q[3] == 0.0:  # angle π: the axis and its opposite are the same rotation
+        assert min(np.abs(one - batch).max(), np.abs(one + batch).max()) < 1e-9
+        return
+    np.testing.assert_allclose(one, batch, atol=1e-9)
+    np.testing.assert_allclose(qlog(-q), one, atol=1e-12)
+
+
+@given(quats)
+def test_per_sample_matrix_equals_the_batch_matrix(q: np.ndarray) -> None:
+    q = _unit(q)
+    np.testing.assert_allclose(rotmat(q), quat_to_rotmat(q[None])[0], atol=1e-12)
+
+
+@given(quats)
+def test_per_sample_conjugate_is_the_canonical_inverse(q: np.ndarray) -> None:
+    q = _unit(q)
+    inv = qconj(q)
+    assert inv[3] >= 0.0
+    np.testing.assert_allclose(rotmat(inv), rotmat(q).T, atol=1e-12)
+    assert _same_rotation(qmul(q, inv), np.array([0.0, 0.0, 0.0, 1.0]), tol=1e-12)
+
+
+@given(angles, st.sampled_from("xyz"))
+def test_axis_rotation_is_exp_of_the_axis_times_the_angle(angle: float, axis: str) -> None:
+    rotvec = np.zeros(3)
+    rotvec["xyz".index(axis)] = angle
+    np.testing.assert_allclose(axis_rotmat_single(axis, angle), quat_to_rotmat(quat_exp(rotvec)), atol=1e-12)
+
+
+@given(arrays(np.float64, 3, elements=st.floats(-3.0, 3.0, allow_nan=False)))
+def test_roll_pitch_yaw_is_yaw_after_pitch_after_roll(rpy: np.ndarray) -> None:
+    q = rpy_to_quat_batch(rpy)
+    expected = (
+        axis_rotmat_single("z", rpy[2]) @ axis_rotmat_single("y", rpy[1]) @ axis_rotmat_single("x", rpy[0])
+    )
+    np.testing.assert_allclose(quat_to_rotmat(q), expected, atol=1e-12)
+    assert q[3] >= 0.0
+
+
+@settings(max_examples=50)
+@given(arrays(np.float64, (5, 4), elements=finite).filter(lambda a: (np.linalg.norm(a, axis=1) > 1e-3).all()))
+def test_relative_rotation_vector_is_log_of_the_relative_quaternion(q: np.ndarray) -> None:
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    rel = relative_rotvec_batch(q[:-1], q[1:])
+    for k in range(len(rel)):
+        np.testing.assert_allclose(rel[k], qlog(qmul(qconj(q[k]), q[k + 1])), atol=1e-9)
