@@ -11,9 +11,9 @@ from estwork.filters import Filter, ImuSample, Measurement, Tuning, make_filter,
 from estwork.filters.adapter import seed_ekf_adapter
 from estwork.filters.layout import BLOCK_NAMES
 from estwork.filters.tuning import InitialTuning
-from estwork.io.synthetic import SyntheticSpec, synthetic_log
 from estwork.replay import replay
 from estwork.replay.init import initial_covariance, initial_state
+from estwork.sim.kinematic import SyntheticSpec, synthetic_log
 
 LOG = synthetic_log(SyntheticSpec(duration_s=3.0), seed=5)
 TUNING = Tuning(lever_arm_m=(0.03, -0.07, 0.1))

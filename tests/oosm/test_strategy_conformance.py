@@ -10,9 +10,9 @@ import pytest
 from estwork.errors import OosmError
 from estwork.filters import Tuning, make_filter
 from estwork.io import Log
-from estwork.io.synthetic import SyntheticSpec, synthetic_log
 from estwork.oosm import STRATEGIES, Gate, make_strategy, pick_options, strategy_names, strategy_options
 from estwork.replay import replay
+from estwork.sim.kinematic import SyntheticSpec, synthetic_log
 
 TUNING = Tuning(lever_arm_m=(0.03, -0.07, 0.1))
 LOG = synthetic_log(SyntheticSpec(duration_s=3.0, pose_rate_hz=20.0), seed=3)

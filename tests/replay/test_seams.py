@@ -7,7 +7,6 @@ import pytest
 
 from estwork.errors import OosmError
 from estwork.filters import Estimate, Innovation, Measurement, Tuning, make_filter
-from estwork.io.synthetic import SyntheticSpec, synthetic_log
 from estwork.oosm import Gate, make_strategy
 from estwork.replay import (
     BACKENDS,
@@ -21,6 +20,7 @@ from estwork.replay import (
     replay,
 )
 from estwork.replay.init import initial_covariance, initial_state
+from estwork.sim.kinematic import SyntheticSpec, synthetic_log
 from estwork.typing import FloatArray
 
 TUNING = Tuning(lever_arm_m=(0.03, -0.07, 0.1))
