@@ -15,7 +15,7 @@ from enum import Enum
 
 import numpy as np
 
-from estwork.conventions import canonical_quat, quat_to_rotmat, rotmat_to_quat
+from estwork.conventions import canonical_quat_batch, quat_to_rotmat_batch, rotmat_to_quat_batch
 from estwork.errors import DataError
 from estwork.typing import FloatArray
 
@@ -83,8 +83,8 @@ class AlignmentTransform:
         Returns:
             Rotated attitudes x,y,z,w with ``qw >= 0``, shape (N, 4).
         """
-        R_wb = quat_to_rotmat(canonical_quat(q_wb))
-        return rotmat_to_quat(np.einsum("ij,njk->nik", self.R, R_wb))
+        R_wb = quat_to_rotmat_batch(canonical_quat_batch(q_wb))
+        return rotmat_to_quat_batch(np.einsum("ij,njk->nik", self.R, R_wb))
 
 
 def _check(p_est: FloatArray, p_true: FloatArray, minimum: int) -> tuple[FloatArray, FloatArray]:

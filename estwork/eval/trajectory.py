@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from estwork.conventions import canonical_quat, quat_log, quat_to_rotmat
+from estwork.conventions import canonical_quat_batch, quat_log_batch, quat_to_rotmat_batch
 from estwork.errors import DataError
 from estwork.eval.align import Alignment, AlignmentTransform, align
 from estwork.typing import FloatArray, IntArray
@@ -160,10 +160,10 @@ def attitude_error_rotvec(q_est_wb: FloatArray, q_true_wb: FloatArray) -> FloatA
         Rotation vectors [rad], angle in [0, π], shape (N, 3).
     """
     q_e, q_t = _vectors(q_est_wb, q_true_wb, 4, "attitude_error_rotvec")
-    q_t_inv = canonical_quat(q_t) * np.array([-1.0, -1.0, -1.0, 1.0])
+    q_t_inv = canonical_quat_batch(q_t) * np.array([-1.0, -1.0, -1.0, 1.0])
     # q_true⁻¹ ⊗ q_est, Hamilton product, vectorised
     x1, y1, z1, w1 = q_t_inv.T
-    x2, y2, z2, w2 = canonical_quat(q_e).T
+    x2, y2, z2, w2 = canonical_quat_batch(q_e).T
     dq = np.column_stack(
         [
             w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
@@ -172,7 +172,7 @@ def attitude_error_rotvec(q_est_wb: FloatArray, q_true_wb: FloatArray) -> FloatA
             w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
         ]
     )
-    return quat_log(canonical_quat(dq))
+    return quat_log_batch(canonical_quat_batch(dq))
 
 
 def attitude_error_deg(q_est_wb: FloatArray, q_true_wb: FloatArray) -> FloatArray:
@@ -366,7 +366,7 @@ class RpeResult:
 
 
 def _poses(p_wb: FloatArray, q_wb: FloatArray) -> tuple[FloatArray, FloatArray]:
-    return quat_to_rotmat(canonical_quat(q_wb)), np.asarray(p_wb, dtype=np.float64)
+    return quat_to_rotmat_batch(canonical_quat_batch(q_wb)), np.asarray(p_wb, dtype=np.float64)
 
 
 def rpe(

@@ -150,7 +150,7 @@ def seed_ekf_adapter(tuning: Tuning) -> FilterpyAdapter:
     """
     from filterpy.kalman import ExtendedKalmanFilter
 
-    from estwork.conventions import gravity_w, rotmat
+    from estwork.conventions import gravity_w, quat_to_rotmat_single
     from estwork.filters.common import measurement_R
     from estwork.filters.models import seed_F, seed_propagate, seed_Q
 
@@ -158,7 +158,7 @@ def seed_ekf_adapter(tuning: Tuning) -> FilterpyAdapter:
     H = np.hstack([np.eye(3), np.zeros((3, 6))])
 
     def R_wb(imu: ImuSample) -> FloatArray:
-        return rotmat(imu.q_wb) if imu.q_wb is not None else np.eye(3)
+        return quat_to_rotmat_single(imu.q_wb) if imu.q_wb is not None else np.eye(3)
 
     return FilterpyAdapter(
         ExtendedKalmanFilter(dim_x=9, dim_z=3),

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from estwork.conventions import QUAT_COLUMNS, rotate
+from estwork.conventions import QUAT_COLUMNS, rotate_batch
 from estwork.errors import DataError, DataWarning
 from estwork.io.bag_raw import RawBatch, ros1_batches, ros2_batches
 from estwork.io.derive import differentiate
@@ -410,7 +410,7 @@ def to_truth_frame(td: TopicData, where: str, biases: dict[str, TopicData] | Non
     w_b = None
     if spec.has("vx_b", "vy_b", "vz_b", "wx", "wy", "wz"):
         v_b = spec.values(d, ("vx_b", "vy_b", "vz_b"))
-        v_w = rotate(q, v_b) if len(q) else np.empty((0, 3))
+        v_w = rotate_batch(q, v_b) if len(q) else np.empty((0, 3))
         w_b = spec.values(d, ("wx", "wy", "wz"))
     else:
         v_w = differentiate(d.t_ns, p)

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from estwork.conventions import QUAT_COLUMNS, rotate
+from estwork.conventions import QUAT_COLUMNS, rotate_batch
 from estwork.io.messages import SPECS
 from estwork.io.rosmsg import encode_bulk
 from estwork.io.schema import POSE_VAR_COLUMNS
@@ -52,7 +52,9 @@ def _floats(frame: pd.DataFrame, msgtype: str, extra: dict[str, FloatArray] | No
 def _truth_floats(truth: pd.DataFrame) -> FloatArray:
     extra: dict[str, FloatArray] = {}
     if len(truth):  # REP 105: the twist is in the child (body) frame
-        v_b = rotate(truth[list(QUAT_COLUMNS)].to_numpy(), truth[["vx", "vy", "vz"]].to_numpy(), inverse=True)
+        v_b = rotate_batch(
+            truth[list(QUAT_COLUMNS)].to_numpy(), truth[["vx", "vy", "vz"]].to_numpy(), inverse=True
+        )
         extra = {f"v{a}_b": v_b[:, i] for i, a in enumerate("xyz")}
     return _floats(truth, TRUTH_TYPE, extra)
 

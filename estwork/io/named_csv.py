@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from estwork.conventions import quat_exp, quat_multiply
+from estwork.conventions import quat_exp_batch, quat_multiply_batch
 from estwork.errors import DataError
 from estwork.io.schema import make_frame
 from estwork.io.text import parse_stamps
@@ -45,8 +45,8 @@ def _quat_from_zyx_deg(rpy_deg: np.ndarray) -> np.ndarray:
     """
     rad = np.deg2rad(rpy_deg)
     axes = np.eye(3)
-    q_z, q_y, q_x = (quat_exp(rad[:, [k]] * axes[k]) for k in (2, 1, 0))
-    return quat_multiply(quat_multiply(q_z, q_y), q_x)
+    q_z, q_y, q_x = (quat_exp_batch(rad[:, [k]] * axes[k]) for k in (2, 1, 0))
+    return quat_multiply_batch(quat_multiply_batch(q_z, q_y), q_x)
 
 
 def read_named_csv(path: Path) -> tuple[str, pd.DataFrame]:

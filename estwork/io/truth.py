@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from estwork.conventions import QUAT_COLUMNS, quat_slerp
+from estwork.conventions import QUAT_COLUMNS, quat_slerp_batch
 from estwork.typing import FloatArray
 
 __all__ = ["TruthAtStamps", "associate_truth"]
@@ -69,7 +69,7 @@ def associate_truth(
         mask=mask,
         p_wb=lin(("px", "py", "pz")),
         v_wb=lin(("vx", "vy", "vz")),
-        q_wb=quat_slerp(base, truth[list(QUAT_COLUMNS)].to_numpy(), ts),
+        q_wb=quat_slerp_batch(base, truth[list(QUAT_COLUMNS)].to_numpy(), ts),
         b_a=lin(("bax", "bay", "baz")) if {"bax", "bay", "baz"} <= columns else None,
         b_g=lin(("bgx", "bgy", "bgz")) if {"bgx", "bgy", "bgz"} <= columns else None,
     )

@@ -4,7 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from estwork.conventions import canonical_quat, qconj, qmul, quat_exp, rotmat
+from estwork.conventions import (
+    canonical_quat_batch,
+    quat_conjugate_single,
+    quat_exp_batch,
+    quat_multiply_single,
+    quat_to_rotmat_single,
+)
 from estwork.errors import DataError, FilterError
 from estwork.filters.base import Filter
 from estwork.filters.common import sensor_extrinsics
@@ -65,7 +71,7 @@ def _accel_alignment(f_b: FloatArray) -> FloatArray:
     s, c = np.linalg.norm(axis), float(f @ z)
     if s < 1e-12:
         return np.array([0.0, 0.0, 0.0, 1.0]) if c > 0 else np.array([1.0, 0.0, 0.0, 0.0])
-    return quat_exp(axis / s * np.arctan2(s, c))
+    return quat_exp_batch(axis / s * np.arctan2(s, c))
 
 
 def initial_state(filt: Filter, log: Log, tuning: Tuning, mode: str | None, t0_ns: int) -> FloatArray:
@@ -121,14 +127,14 @@ def initial_state(filt: Filter, log: Log, tuning: Tuning, mode: str | None, t0_n
         q_wb = imu[["qx", "qy", "qz", "qw"]].to_numpy()[k]
     elif log.pose_has_orientation and len(log.pose):
         q_ws = log.pose[["qx", "qy", "qz", "qw"]].to_numpy()[0]
-        q_wb = qmul(q_ws, qconj(q_bs))
+        q_wb = quat_multiply_single(q_ws, quat_conjugate_single(q_bs))
     else:
         window = imu[["ax", "ay", "az"]].to_numpy()[k : k + 200]
         q_wb = _accel_alignment(window.mean(axis=0))
-    parts[ATTITUDE] = canonical_quat(q_wb)
+    parts[ATTITUDE] = canonical_quat_batch(q_wb)
     if len(log.pose):
         p_ws = log.pose[["px", "py", "pz"]].to_numpy()[0]
-        parts[POSITION] = p_ws - rotmat(parts[ATTITUDE]) @ p_bs
+        parts[POSITION] = p_ws - quat_to_rotmat_single(parts[ATTITUDE]) @ p_bs
     parts[VELOCITY] = np.zeros(3)
     return _compose(filt, parts)
 

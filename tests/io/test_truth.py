@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from estwork.conventions import quat_exp
+from estwork.conventions import quat_exp_batch
 from estwork.io.truth import associate_truth
 
 
 def _truth(t_ns: np.ndarray) -> pd.DataFrame:
     n = len(t_ns)
-    q = quat_exp(np.column_stack([np.zeros(n), np.zeros(n), np.linspace(0.0, 1.0, n)]))
+    q = quat_exp_batch(np.column_stack([np.zeros(n), np.zeros(n), np.linspace(0.0, 1.0, n)]))
     return pd.DataFrame(
         {
             "px": np.arange(n, dtype=float),
