@@ -65,7 +65,16 @@ def is_db3(probe: Probe) -> bool:
 
 @contextmanager
 def bag_path(path: Path, ros1: bool, mcap: bool) -> Iterator[Path]:
-    """A path AnyReader accepts: it tells ROS 1 from ROS 2 by the ``.bag`` suffix."""
+    """A path AnyReader accepts: it tells ROS 1 from ROS 2 by the ``.bag`` suffix.
+
+    Args:
+        path: The bag as given.
+        ros1: Whether its content is a ROS 1 bag.
+        mcap: Whether its content is MCAP (else sqlite3), for a ROS 2 file named ``.bag``.
+
+    Yields:
+        ``path``, or a symlink to it with the suffix of its content.
+    """
     wrong = not ros1 and path.suffix == ".bag" and path.is_file()
     if not wrong:
         yield path
@@ -78,7 +87,10 @@ def bag_path(path: Path, ros1: bool, mcap: bool) -> Iterator[Path]:
 
 @contextmanager
 def _open(path: Path) -> Iterator[bagio.BagSource]:
-    head = path.open("rb").read(16) if path.is_file() else b""
+    head = b""
+    if path.is_file():
+        with path.open("rb") as fh:
+            head = fh.read(16)
     ros1 = head.startswith(_ROS1_MAGIC)
     with bag_path(path, ros1, head.startswith(_MCAP_MAGIC)) as bp, bagio.open_bag(bp, ros1=ros1) as source:
         yield source
