@@ -19,22 +19,22 @@ __all__ = [
     "G_W",
     "QUAT_COLUMNS",
     "axis_rotmat_single",
-    "canonical_quat",
+    "canonical_quat_batch",
     "gravity_w",
-    "qconj",
-    "qexp",
-    "qlog",
-    "qmul",
-    "quat_exp",
-    "quat_log",
-    "quat_multiply",
+    "quat_conjugate_single",
+    "quat_exp_batch",
+    "quat_exp_single",
+    "quat_log_batch",
+    "quat_log_single",
+    "quat_multiply_batch",
+    "quat_multiply_single",
     "quat_norm_error",
-    "quat_to_rotmat",
+    "quat_to_rotmat_batch",
+    "quat_to_rotmat_single",
     "relative_rotvec_batch",
     "right_jacobian",
-    "rotate",
-    "rotmat",
-    "rotmat_to_quat",
+    "rotate_batch",
+    "rotmat_to_quat_batch",
     "rpy_to_quat_batch",
     "skew",
     "wxyz_to_xyzw",
@@ -106,7 +106,7 @@ def quat_norm_error(q_xyzw: FloatArray) -> FloatArray:
     return np.asarray(np.abs(np.linalg.norm(np.asarray(q_xyzw, dtype=np.float64), axis=-1) - 1.0))
 
 
-def canonical_quat(q_xyzw: FloatArray) -> FloatArray:
+def canonical_quat_batch(q_xyzw: FloatArray) -> FloatArray:
     """Normalise quaternions and flip their sign so that ``qw >= 0``.
 
     Args:
@@ -121,7 +121,7 @@ def canonical_quat(q_xyzw: FloatArray) -> FloatArray:
     return np.asarray(q * sign, dtype=np.float64)
 
 
-def quat_to_rotmat(q_xyzw: FloatArray) -> FloatArray:
+def quat_to_rotmat_batch(q_xyzw: FloatArray) -> FloatArray:
     """Rotation matrices of quaternions.
 
     Args:
@@ -133,7 +133,7 @@ def quat_to_rotmat(q_xyzw: FloatArray) -> FloatArray:
     return np.asarray(Rotation.from_quat(q_xyzw).as_matrix(), dtype=np.float64)
 
 
-def rotmat_to_quat(R_ab: FloatArray) -> FloatArray:  # noqa: N803
+def rotmat_to_quat_batch(R_ab: FloatArray) -> FloatArray:  # noqa: N803
     """Quaternions of rotation matrices, canonicalised to ``qw >= 0``.
 
     Args:
@@ -142,10 +142,10 @@ def rotmat_to_quat(R_ab: FloatArray) -> FloatArray:  # noqa: N803
     Returns:
         ``q_ab`` as x,y,z,w, shape (4,) or (N, 4).
     """
-    return canonical_quat(Rotation.from_matrix(R_ab).as_quat())
+    return canonical_quat_batch(Rotation.from_matrix(R_ab).as_quat())
 
 
-def quat_multiply(q_ab: FloatArray, q_bc: FloatArray) -> FloatArray:
+def quat_multiply_batch(q_ab: FloatArray, q_bc: FloatArray) -> FloatArray:
     """Hamilton product ``q_ac = q_ab ⊗ q_bc``.
 
     Args:
@@ -155,10 +155,10 @@ def quat_multiply(q_ab: FloatArray, q_bc: FloatArray) -> FloatArray:
     Returns:
         ``q_ac``, canonicalised to ``qw >= 0``.
     """
-    return canonical_quat((Rotation.from_quat(q_ab) * Rotation.from_quat(q_bc)).as_quat())
+    return canonical_quat_batch((Rotation.from_quat(q_ab) * Rotation.from_quat(q_bc)).as_quat())
 
 
-def rotate(q_ab: FloatArray, v_b: FloatArray, *, inverse: bool = False) -> FloatArray:
+def rotate_batch(q_ab: FloatArray, v_b: FloatArray, *, inverse: bool = False) -> FloatArray:
     """Express vectors of frame b in frame a: ``v_a = R(q_ab) @ v_b``.
 
     Args:
@@ -177,7 +177,7 @@ def rotate(q_ab: FloatArray, v_b: FloatArray, *, inverse: bool = False) -> Float
     )
 
 
-def quat_exp(dtheta: FloatArray) -> FloatArray:
+def quat_exp_batch(dtheta: FloatArray) -> FloatArray:
     """Exponential map from a rotation vector to a quaternion, ``Exp(δθ)``.
 
     Args:
@@ -186,10 +186,10 @@ def quat_exp(dtheta: FloatArray) -> FloatArray:
     Returns:
         Unit quaternions x,y,z,w with ``qw >= 0``, shape (4,) or (N, 4).
     """
-    return canonical_quat(Rotation.from_rotvec(dtheta).as_quat())
+    return canonical_quat_batch(Rotation.from_rotvec(dtheta).as_quat())
 
 
-def quat_log(q_xyzw: FloatArray) -> FloatArray:
+def quat_log_batch(q_xyzw: FloatArray) -> FloatArray:
     """Logarithm map from a quaternion to its rotation vector, ``Log(q)``.
 
     Args:
@@ -224,7 +224,7 @@ def rpy_to_quat_batch(rpy_rad: FloatArray | tuple[float, float, float]) -> Float
     Returns:
         Unit quaternions x,y,z,w with ``qw >= 0``, shape (4,) or (N, 4).
     """
-    return canonical_quat(Rotation.from_euler("xyz", rpy_rad).as_quat())
+    return canonical_quat_batch(Rotation.from_euler("xyz", rpy_rad).as_quat())
 
 
 # --------------------------------------------------------------------------- single-sample helpers
@@ -263,8 +263,8 @@ def axis_rotmat_single(axis: str, angle_rad: float) -> FloatArray:
     raise ValueError(msg)
 
 
-def rotmat(q_xyzw: FloatArray) -> FloatArray:
-    """Rotation matrix of one unit quaternion; same result as the batch :func:`quat_to_rotmat`.
+def quat_to_rotmat_single(q_xyzw: FloatArray) -> FloatArray:
+    """Rotation matrix of one unit quaternion; same result as the batch :func:`quat_to_rotmat_batch`.
 
     Args:
         q_xyzw: Unit quaternion ``q_ab``, shape (4,).
@@ -282,10 +282,10 @@ def rotmat(q_xyzw: FloatArray) -> FloatArray:
     )
 
 
-def qmul(a: FloatArray, b: FloatArray) -> FloatArray:
+def quat_multiply_single(a: FloatArray, b: FloatArray) -> FloatArray:
     """Hamilton product ``a ⊗ b`` of two unit quaternions (x, y, z, w), canonicalised.
 
-    Same result as the batch :func:`quat_multiply` for unit inputs, without renormalising.
+    Same result as the batch :func:`quat_multiply_batch` for unit inputs, without renormalising.
 
     Args:
         a: Quaternion, shape (4,).
@@ -305,7 +305,7 @@ def qmul(a: FloatArray, b: FloatArray) -> FloatArray:
     return np.array([x, y, z, w])
 
 
-def qconj(q: FloatArray) -> FloatArray:
+def quat_conjugate_single(q: FloatArray) -> FloatArray:
     """Inverse (conjugate) of one unit quaternion, canonicalised.
 
     Args:
@@ -319,10 +319,10 @@ def qconj(q: FloatArray) -> FloatArray:
     return np.array([-q[0], -q[1], -q[2], q[3]], dtype=np.float64)
 
 
-def qexp(phi: FloatArray) -> FloatArray:
+def quat_exp_single(phi: FloatArray) -> FloatArray:
     """``Exp(φ)`` of one rotation vector as a unit quaternion, canonicalised.
 
-    Same result as the batch :func:`quat_exp`.
+    Same result as the batch :func:`quat_exp_batch`.
 
     Args:
         phi: Rotation vector [rad], shape (3,).
@@ -341,8 +341,8 @@ def qexp(phi: FloatArray) -> FloatArray:
     return np.array([phi[0] * s, phi[1] * s, phi[2] * s, c])
 
 
-def qlog(q: FloatArray) -> FloatArray:
-    """``Log(q)`` of one unit quaternion; same result as the batch :func:`quat_log`.
+def quat_log_single(q: FloatArray) -> FloatArray:
+    """``Log(q)`` of one unit quaternion; same result as the batch :func:`quat_log_batch`.
 
     Args:
         q: Unit quaternion, shape (4,); ``q`` and ``-q`` give the same result.

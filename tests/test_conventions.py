@@ -10,19 +10,19 @@ from hypothesis.extra.numpy import arrays
 from estwork.conventions import (
     G_W,
     axis_rotmat_single,
-    canonical_quat,
-    qconj,
-    qexp,
-    qlog,
-    qmul,
-    quat_exp,
-    quat_log,
-    quat_multiply,
-    quat_to_rotmat,
+    canonical_quat_batch,
+    quat_conjugate_single,
+    quat_exp_batch,
+    quat_exp_single,
+    quat_log_batch,
+    quat_log_single,
+    quat_multiply_batch,
+    quat_multiply_single,
+    quat_to_rotmat_batch,
+    quat_to_rotmat_single,
     relative_rotvec_batch,
-    rotate,
-    rotmat,
-    rotmat_to_quat,
+    rotate_batch,
+    rotmat_to_quat_batch,
     rpy_to_quat_batch,
     wxyz_to_xyzw,
     xyzw_to_wxyz,
@@ -63,14 +63,14 @@ def test_gravity_points_down_in_the_z_up_world() -> None:
 @given(quats)
 def test_quaternion_to_matrix_and_back_is_the_same_rotation(q: np.ndarray) -> None:
     q = q / np.linalg.norm(q)
-    back = rotmat_to_quat(quat_to_rotmat(q))
+    back = rotmat_to_quat_batch(quat_to_rotmat_batch(q))
     assert _same_rotation(back, q)
     assert back[3] >= 0.0
 
 
 @given(quats)
 def test_rotation_matrix_is_orthonormal_and_proper(q: np.ndarray) -> None:
-    R = quat_to_rotmat(q / np.linalg.norm(q))
+    R = quat_to_rotmat_batch(q / np.linalg.norm(q))
     np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
     assert abs(np.linalg.det(R) - 1.0) < 1e-12
 
@@ -78,20 +78,20 @@ def test_rotation_matrix_is_orthonormal_and_proper(q: np.ndarray) -> None:
 @given(quats, quats)
 def test_product_matches_the_hamilton_formula(a: np.ndarray, b: np.ndarray) -> None:
     a, b = a / np.linalg.norm(a), b / np.linalg.norm(b)
-    assert _same_rotation(quat_multiply(a, b), _hamilton(a, b))
+    assert _same_rotation(quat_multiply_batch(a, b), _hamilton(a, b))
 
 
 @given(quats, vectors)
 def test_rotate_is_matrix_times_vector_and_inverse_undoes_it(q: np.ndarray, v: np.ndarray) -> None:
     q = q / np.linalg.norm(q)
-    v_a = rotate(q, v)
-    np.testing.assert_allclose(v_a, quat_to_rotmat(q) @ v, atol=1e-9)
-    np.testing.assert_allclose(rotate(q, v_a, inverse=True), v, atol=1e-9)
+    v_a = rotate_batch(q, v)
+    np.testing.assert_allclose(v_a, quat_to_rotmat_batch(q) @ v, atol=1e-9)
+    np.testing.assert_allclose(rotate_batch(q, v_a, inverse=True), v, atol=1e-9)
 
 
 @given(small_rotvecs)
 def test_exp_then_log_returns_the_rotation_vector(v: np.ndarray) -> None:
-    np.testing.assert_allclose(quat_log(quat_exp(v)), v, atol=1e-9)
+    np.testing.assert_allclose(quat_log_batch(quat_exp_batch(v)), v, atol=1e-9)
 
 
 @given(small_rotvecs)
@@ -99,14 +99,14 @@ def test_exp_agrees_with_the_closed_form(v: np.ndarray) -> None:
     angle = np.linalg.norm(v)
     axis = v / angle if angle > 0 else np.zeros(3)
     expected = np.concatenate([axis * np.sin(angle / 2), [np.cos(angle / 2)]])
-    assert _same_rotation(quat_exp(v), expected)
+    assert _same_rotation(quat_exp_batch(v), expected)
 
 
 @given(quats, quats)
 def test_t_ab_times_t_ba_is_identity(a: np.ndarray, b: np.ndarray) -> None:
     q_ab = a / np.linalg.norm(a)
     q_ba = q_ab * np.array([-1, -1, -1, 1])
-    assert _same_rotation(quat_multiply(q_ab, q_ba), np.array([0.0, 0.0, 0.0, 1.0]))
+    assert _same_rotation(quat_multiply_batch(q_ab, q_ba), np.array([0.0, 0.0, 0.0, 1.0]))
     del b
 
 
@@ -119,7 +119,7 @@ def test_order_conversions_are_inverse(q: np.ndarray) -> None:
 @settings(max_examples=50)
 @given(arrays(np.float64, (5, 4), elements=finite).filter(lambda a: (np.linalg.norm(a, axis=1) > 1e-3).all()))
 def test_canonical_quat_is_unit_with_non_negative_w(q: np.ndarray) -> None:
-    c = canonical_quat(q)
+    c = canonical_quat_batch(q)
     np.testing.assert_allclose(np.linalg.norm(c, axis=1), 1.0, atol=1e-12)
     assert (c[:, 3] >= 0).all()
 
@@ -134,50 +134,52 @@ def _unit(q: np.ndarray) -> np.ndarray:
 @given(quats, quats)
 def test_per_sample_product_equals_the_batch_product_sign_included(a: np.ndarray, b: np.ndarray) -> None:
     a, b = _unit(a), _unit(b)
-    one = qmul(a, b)
-    np.testing.assert_allclose(one, quat_multiply(a, b), atol=1e-12)
-    np.testing.assert_allclose(one, quat_multiply(a[None], b[None])[0], atol=1e-12)
+    one = quat_multiply_single(a, b)
+    np.testing.assert_allclose(one, quat_multiply_batch(a, b), atol=1e-12)
+    np.testing.assert_allclose(one, quat_multiply_batch(a[None], b[None])[0], atol=1e-12)
     assert one[3] >= 0.0
 
 
 @given(any_rotvecs)
 def test_per_sample_exp_equals_the_batch_exp_beyond_pi_too(v: np.ndarray) -> None:
-    one = qexp(v)
-    np.testing.assert_allclose(one, quat_exp(v[None])[0], atol=1e-12)
+    one = quat_exp_single(v)
+    np.testing.assert_allclose(one, quat_exp_batch(v[None])[0], atol=1e-12)
     assert one[3] >= 0.0
 
 
 @given(quats)
 def test_per_sample_log_equals_the_batch_log(q: np.ndarray) -> None:
     q = _unit(q)
-    one, batch = qlog(q), quat_log(q[None])[0]
+    one, batch = quat_log_single(q), quat_log_batch(q[None])[0]
     if q[3] == 0.0:  # angle π: the axis and its opposite are the same rotation
         assert min(np.abs(one - batch).max(), np.abs(one + batch).max()) < 1e-9
         return
     np.testing.assert_allclose(one, batch, atol=1e-9)
-    np.testing.assert_allclose(qlog(-q), one, atol=1e-12)
+    np.testing.assert_allclose(quat_log_single(-q), one, atol=1e-12)
 
 
 @given(quats)
 def test_per_sample_matrix_equals_the_batch_matrix(q: np.ndarray) -> None:
     q = _unit(q)
-    np.testing.assert_allclose(rotmat(q), quat_to_rotmat(q[None])[0], atol=1e-12)
+    np.testing.assert_allclose(quat_to_rotmat_single(q), quat_to_rotmat_batch(q[None])[0], atol=1e-12)
 
 
 @given(quats)
 def test_per_sample_conjugate_is_the_canonical_inverse(q: np.ndarray) -> None:
     q = _unit(q)
-    inv = qconj(q)
+    inv = quat_conjugate_single(q)
     assert inv[3] >= 0.0
-    np.testing.assert_allclose(rotmat(inv), rotmat(q).T, atol=1e-12)
-    assert _same_rotation(qmul(q, inv), np.array([0.0, 0.0, 0.0, 1.0]), tol=1e-12)
+    np.testing.assert_allclose(quat_to_rotmat_single(inv), quat_to_rotmat_single(q).T, atol=1e-12)
+    assert _same_rotation(quat_multiply_single(q, inv), np.array([0.0, 0.0, 0.0, 1.0]), tol=1e-12)
 
 
 @given(angles, st.sampled_from("xyz"))
 def test_axis_rotation_is_exp_of_the_axis_times_the_angle(angle: float, axis: str) -> None:
     rotvec = np.zeros(3)
     rotvec["xyz".index(axis)] = angle
-    np.testing.assert_allclose(axis_rotmat_single(axis, angle), quat_to_rotmat(quat_exp(rotvec)), atol=1e-12)
+    np.testing.assert_allclose(
+        axis_rotmat_single(axis, angle), quat_to_rotmat_batch(quat_exp_batch(rotvec)), atol=1e-12
+    )
 
 
 @given(arrays(np.float64, 3, elements=st.floats(-3.0, 3.0, allow_nan=False)))
@@ -186,7 +188,7 @@ def test_roll_pitch_yaw_is_yaw_after_pitch_after_roll(rpy: np.ndarray) -> None:
     expected = (
         axis_rotmat_single("z", rpy[2]) @ axis_rotmat_single("y", rpy[1]) @ axis_rotmat_single("x", rpy[0])
     )
-    np.testing.assert_allclose(quat_to_rotmat(q), expected, atol=1e-12)
+    np.testing.assert_allclose(quat_to_rotmat_batch(q), expected, atol=1e-12)
     assert q[3] >= 0.0
 
 
@@ -196,4 +198,6 @@ def test_relative_rotation_vector_is_log_of_the_relative_quaternion(q: np.ndarra
     q = q / np.linalg.norm(q, axis=1, keepdims=True)
     rel = relative_rotvec_batch(q[:-1], q[1:])
     for k in range(len(rel)):
-        np.testing.assert_allclose(rel[k], qlog(qmul(qconj(q[k]), q[k + 1])), atol=1e-9)
+        np.testing.assert_allclose(
+            rel[k], quat_log_single(quat_multiply_single(quat_conjugate_single(q[k]), q[k + 1])), atol=1e-9
+        )

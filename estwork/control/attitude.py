@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from estwork.conventions import axis_rotmat_single, rotmat
+from estwork.conventions import axis_rotmat_single, quat_to_rotmat_single
 from estwork.typing import FloatArray
 
 __all__ = ["angular_acceleration", "attitude_matrix", "desired_rotation", "vee", "yaw_of"]
@@ -56,4 +56,4 @@ def angular_acceleration(
 
 def attitude_matrix(q_wb: FloatArray) -> FloatArray:
     """``R_wb`` of the controller's attitude input."""
-    return rotmat(q_wb)
+    return quat_to_rotmat_single(q_wb)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from estwork.conventions import rotmat
+from estwork.conventions import quat_to_rotmat_single
 from estwork.errors import CovarianceError, FilterError, NotInitializedError
 from estwork.filters.base import ImuSample, Measurement
 from estwork.filters.tuning import Tuning
@@ -78,7 +78,7 @@ def attitude_input(imu: ImuSample, name: str) -> FloatArray:
     if imu.q_wb is None:
         msg = f"filter {name!r} needs the IMU orientation; this IMU sample has none"
         raise FilterError(msg)
-    return rotmat(imu.q_wb)
+    return quat_to_rotmat_single(imu.q_wb)
 
 
 def step_s(t_from_ns: int | None, t_to_ns: int, name: str) -> float:

@@ -14,7 +14,14 @@ from typing import ClassVar
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-from estwork.conventions import gravity_w, qconj, qexp, qlog, qmul, skew
+from estwork.conventions import (
+    gravity_w,
+    quat_conjugate_single,
+    quat_exp_single,
+    quat_log_single,
+    quat_multiply_single,
+    skew,
+)
 from estwork.filters.base import Estimate, ImuSample, Innovation, Measurement, nis_of
 from estwork.filters.common import (
     INS_COV_NAMES,
@@ -34,7 +41,7 @@ def inject_error(x_nom: FloatArray, dx: FloatArray) -> FloatArray:
     """``x ⊞ δx``: add the error state to the nominal state (``q ⊗ Exp(δθ)``), shape (16,)."""
     out = x_nom.copy()
     out[0:6] += dx[0:6]
-    q = qmul(x_nom[6:10], qexp(dx[6:9]))
+    q = quat_multiply_single(x_nom[6:10], quat_exp_single(dx[6:9]))
     out[6:10] = q / np.linalg.norm(q)
     out[10:16] += dx[9:15]
     return out
@@ -45,7 +52,9 @@ def pose_residual(z: Measurement, h_p: FloatArray, q_ws_pred: FloatArray | None)
     nu_p = z.p_ws - h_p
     if q_ws_pred is None or z.q_ws is None:
         return nu_p
-    return np.concatenate([nu_p, qlog(qmul(qconj(q_ws_pred), z.q_ws))])
+    return np.concatenate(
+        [nu_p, quat_log_single(quat_multiply_single(quat_conjugate_single(q_ws_pred), z.q_ws))]
+    )
 
 
 class Eskf:

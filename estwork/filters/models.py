@@ -16,7 +16,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from estwork.conventions import qexp, qmul, right_jacobian, rotmat, skew
+from estwork.conventions import (
+    quat_exp_single,
+    quat_multiply_single,
+    quat_to_rotmat_single,
+    right_jacobian,
+    skew,
+)
 from estwork.filters.tuning import ProcessTuning
 from estwork.typing import FloatArray
 
@@ -121,11 +127,11 @@ def ins_propagate(
 ) -> FloatArray:
     """Nominal INS state ``[p(3), v(3), q(4), b_a(3), b_g(3)]`` over one step, shape (16,)."""
     p, v, q, b_a, b_g = x_nom[0:3], x_nom[3:6], x_nom[6:10], x_nom[10:13], x_nom[13:16]
-    a_w = rotmat(q) @ (f_b - b_a) + g_w
+    a_w = quat_to_rotmat_single(q) @ (f_b - b_a) + g_w
     out = x_nom.copy()
     out[0:3] = p + dt_s * v + 0.5 * dt_s * dt_s * a_w
     out[3:6] = v + dt_s * a_w
-    q_new = qmul(q, qexp((omega_b - b_g) * dt_s))
+    q_new = quat_multiply_single(q, quat_exp_single((omega_b - b_g) * dt_s))
     out[6:10] = q_new / np.linalg.norm(q_new)
     return out
 
@@ -137,7 +143,7 @@ def ins_F(x_nom: FloatArray, omega_b: FloatArray, f_b: FloatArray, dt_s: float) 
     ``δv' = δv − dt R[a]×δθ − dt R δb_a``,
     ``δθ' = Exp(w dt)ᵀ δθ − J_r(w dt) dt δb_g``, with ``a = f − b_a``, ``w = ω − b_g``.
     """
-    R = rotmat(x_nom[6:10])
+    R = quat_to_rotmat_single(x_nom[6:10])
     a = f_b - x_nom[10:13]
     phi = (omega_b - x_nom[13:16]) * dt_s
     Ra = R @ skew(a)
@@ -147,7 +153,7 @@ def ins_F(x_nom: FloatArray, omega_b: FloatArray, f_b: FloatArray, dt_s: float) 
     F[0:3, 9:12] = -0.5 * dt_s * dt_s * R
     F[3:6, 6:9] = -dt_s * Ra
     F[3:6, 9:12] = -dt_s * R
-    F[6:9, 6:9] = rotmat(qexp(phi)).T
+    F[6:9, 6:9] = quat_to_rotmat_single(quat_exp_single(phi)).T
     F[6:9, 12:15] = -right_jacobian(phi) * dt_s
     return F
 
@@ -172,7 +178,7 @@ def position_H_ins(x_nom: FloatArray, p_bs: FloatArray) -> tuple[FloatArray, Flo
     Returns:
         ``(h of shape (3,), H of shape (3, 15))``.
     """
-    R = rotmat(x_nom[6:10])
+    R = quat_to_rotmat_single(x_nom[6:10])
     H = np.zeros((3, 15))
     H[:, 0:3] = I3
     H[:, 6:9] = -R @ skew(p_bs)
@@ -193,5 +199,5 @@ def pose_H_ins(
     h_p, H_p = position_H_ins(x_nom, p_bs)
     H = np.zeros((6, 15))
     H[0:3] = H_p
-    H[3:6, 6:9] = rotmat(q_bs).T
-    return h_p, qmul(x_nom[6:10], q_bs), H
+    H[3:6, 6:9] = quat_to_rotmat_single(q_bs).T
+    return h_p, quat_multiply_single(x_nom[6:10], q_bs), H

@@ -14,7 +14,14 @@ from typing import ClassVar
 import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
-from estwork.conventions import gravity_w, qconj, qexp, qlog, qmul, rotmat
+from estwork.conventions import (
+    gravity_w,
+    quat_conjugate_single,
+    quat_exp_single,
+    quat_log_single,
+    quat_multiply_single,
+    quat_to_rotmat_single,
+)
 from estwork.filters.base import Estimate, ImuSample, Innovation, Measurement, nis_of
 from estwork.filters.common import (
     INS_COV_NAMES,
@@ -58,7 +65,7 @@ class UkfEskf:
         return -1 if self._t_ns is None else self._t_ns
 
     def _nominal(self, x: FloatArray, q_ref: FloatArray) -> FloatArray:
-        return np.concatenate([x[0:6], qmul(q_ref, qexp(x[6:9])), x[9:15]])
+        return np.concatenate([x[0:6], quat_multiply_single(q_ref, quat_exp_single(x[6:9])), x[9:15]])
 
     def _fx(
         self,
@@ -74,20 +81,29 @@ class UkfEskf:
         nom = ins_propagate(self._nominal(x, self._q_ref), omega_b, f_b, dt, self._g_w)
         out = np.empty(15)
         out[0:6] = nom[0:6]
-        out[6:9] = qlog(qmul(qconj(q_next), nom[6:10]))  # θ' relative to the next reference
+        out[6:9] = quat_log_single(
+            quat_multiply_single(quat_conjugate_single(q_next), nom[6:10])
+        )  # θ' relative to the next reference
         out[9:15] = nom[10:16]
         return out
 
     def _hx(self, x: FloatArray, q_ws_ref: FloatArray | None = None) -> FloatArray:
-        q = qmul(self._q_ref, qexp(x[6:9]))
-        p_s = x[0:3] + rotmat(q) @ self._p_bs
+        q = quat_multiply_single(self._q_ref, quat_exp_single(x[6:9]))
+        p_s = x[0:3] + quat_to_rotmat_single(q) @ self._p_bs
         if q_ws_ref is None:
             return p_s
-        return np.concatenate([p_s, qlog(qmul(qconj(q_ws_ref), qmul(q, self._q_bs)))])
+        return np.concatenate(
+            [
+                p_s,
+                quat_log_single(
+                    quat_multiply_single(quat_conjugate_single(q_ws_ref), quat_multiply_single(q, self._q_bs))
+                ),
+            ]
+        )
 
     def _recenter(self) -> None:
         """Fold the mean θ into ``q_ref`` and redraw the sigma points."""
-        q = qmul(self._q_ref, qexp(self.ukf.x[6:9]))
+        q = quat_multiply_single(self._q_ref, quat_exp_single(self.ukf.x[6:9]))
         self._q_ref = q / np.linalg.norm(q)
         self.ukf.x[6:9] = 0.0
         self.ukf.sigmas_f = self.ukf.points_fn.sigma_points(self.ukf.x, self.ukf.P)
@@ -107,7 +123,7 @@ class UkfEskf:
         if dt_s == 0.0:
             return
         mean = self._nominal(self.ukf.x, self._q_ref)
-        q_next = qmul(mean[6:10], qexp((imu.omega_b - mean[13:16]) * dt_s))
+        q_next = quat_multiply_single(mean[6:10], quat_exp_single((imu.omega_b - mean[13:16]) * dt_s))
         self.ukf.Q = ins_Q(dt_s, self.tuning.process)
         self.ukf.predict(dt=dt_s, omega_b=imu.omega_b, f_b=imu.f_b, q_next=q_next)
         self._q_ref = q_next / np.linalg.norm(q_next)
@@ -125,8 +141,10 @@ class UkfEskf:
         saved = self.snapshot()
         if full:
             assert z.q_ws is not None
-            q_ws_ref = qmul(self._q_ref, self._q_bs)
-            zvec = np.concatenate([z.p_ws, qlog(qmul(qconj(q_ws_ref), z.q_ws))])
+            q_ws_ref = quat_multiply_single(self._q_ref, self._q_bs)
+            zvec = np.concatenate(
+                [z.p_ws, quat_log_single(quat_multiply_single(quat_conjugate_single(q_ws_ref), z.q_ws))]
+            )
             self.ukf.update(zvec, R=R, q_ws_ref=q_ws_ref)
         else:
             self.ukf.update(z.p_ws.copy(), R=R)

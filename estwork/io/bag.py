@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from estwork.conventions import QUAT_COLUMNS, rotate
+from estwork.conventions import QUAT_COLUMNS, rotate_batch
 from estwork.errors import DataError, DataWarning
 from estwork.io.bag_raw import RawBatch, ros1_batches, ros2_batches
 from estwork.io.ros1 import Ros1Bag
@@ -444,7 +444,7 @@ def to_truth_frame(td: TopicData, where: str, biases: dict[str, TopicData] | Non
     q = d.cols(q_prefix, "xyzw")
     w_b = None
     if td.msgtype == "nav_msgs/msg/Odometry":
-        v_w = rotate(q, d.cols("twist.twist.linear.", "xyz")) if len(q) else np.empty((0, 3))
+        v_w = rotate_batch(q, d.cols("twist.twist.linear.", "xyz")) if len(q) else np.empty((0, 3))
         w_b = d.cols("twist.twist.angular.", "xyz")
     else:
         v_w = _differentiate(d.t_ns, p)

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from estwork.conventions import QUAT_COLUMNS, rotate
+from estwork.conventions import QUAT_COLUMNS, rotate_batch
 from estwork.io.bag import _COV_DIAG, BIAS_TYPE, EXTRINSIC_TYPE, IMU_TYPE
 from estwork.io.rosmsg import LAYOUTS, encode_bulk
 from estwork.io.schema import POSE_VAR_COLUMNS
@@ -66,7 +66,7 @@ def _truth_floats(truth: pd.DataFrame) -> np.ndarray:
     f[:, 0:3] = truth[["px", "py", "pz"]].to_numpy()
     f[:, 3:7] = q
     if len(truth):
-        f[:, 43:46] = rotate(q, truth[["vx", "vy", "vz"]].to_numpy(), inverse=True)
+        f[:, 43:46] = rotate_batch(q, truth[["vx", "vy", "vz"]].to_numpy(), inverse=True)
     if "wx" in truth.columns:
         f[:, 46:49] = truth[["wx", "wy", "wz"]].to_numpy()
     return f

@@ -251,10 +251,10 @@ def read_t_bs(
         return None
     if len(values) != 16:
         return None
-    from estwork.conventions import rotmat_to_quat
+    from estwork.conventions import rotmat_to_quat_batch
 
     T = np.array(values).reshape(4, 4)  # noqa: N806
-    q = rotmat_to_quat(T[:3, :3])
+    q = rotmat_to_quat_batch(T[:3, :3])
     return (float(T[0, 3]), float(T[1, 3]), float(T[2, 3])), (
         float(q[0]),
         float(q[1]),
@@ -284,9 +284,9 @@ def _sensor_yaml(kind: str, p_bs: tuple[float, ...] | None, q_bs: tuple[float, .
     if p_bs is not None:
         T[:3, 3] = p_bs
     if q_bs is not None:
-        from estwork.conventions import quat_to_rotmat
+        from estwork.conventions import quat_to_rotmat_batch
 
-        T[:3, :3] = quat_to_rotmat(np.asarray(q_bs))
+        T[:3, :3] = quat_to_rotmat_batch(np.asarray(q_bs))
     data = ",\n         ".join(", ".join(f"{v:.17g}" for v in row) for row in T)
     return (
         "%YAML:1.0\n# Written by estwork.\n"

@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 from scipy.spatial.transform import Rotation
 
-from estwork.conventions import canonical_quat
+from estwork.conventions import canonical_quat_batch
 from estwork.errors import DataError
 from estwork.io.schema import make_frame
 from estwork.io.text import parse_stamps
@@ -71,7 +71,7 @@ def read_named_csv(path: Path) -> tuple[str, pd.DataFrame]:
         if {"euler_x", "euler_y", "euler_z"} <= set(cols):
             rpy = np.column_stack([num("euler_x"), num("euler_y"), num("euler_z")])
             if np.isfinite(rpy).all():
-                q = canonical_quat(Rotation.from_euler("ZYX", rpy[:, ::-1], degrees=True).as_quat())
+                q = canonical_quat_batch(Rotation.from_euler("ZYX", rpy[:, ::-1], degrees=True).as_quat())
                 for i, name in enumerate(("qx", "qy", "qz", "qw")):
                     data[name] = q[:, i]
         return kind, make_frame(t_ns, data)

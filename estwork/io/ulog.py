@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from estwork.conventions import quat_multiply
+from estwork.conventions import quat_multiply_batch
 from estwork.errors import DataError
 from estwork.io.schema import make_frame
 
@@ -97,7 +97,7 @@ def read_ulog(path: Path, pose_topic: str | None) -> tuple[pd.DataFrame | None, 
         p_ned = np.column_stack([_field(od, f"position[{i}]", "xyz"[i]) for i in range(3)])
         q_wxyz = np.column_stack([_field(od, f"q[{i}]") for i in range(4)])
         q_ned_b = q_wxyz[:, [1, 2, 3, 0]]
-        q_enu_b = quat_multiply(np.tile(_Q_ENU_NED, (len(q_ned_b), 1)), q_ned_b)
+        q_enu_b = quat_multiply_batch(np.tile(_Q_ENU_NED, (len(q_ned_b), 1)), q_ned_b)
         pose = make_frame(
             od.t_ns,
             {

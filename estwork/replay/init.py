@@ -6,7 +6,12 @@ import numpy as np
 import pandas as pd
 from scipy.spatial.transform import Rotation, Slerp
 
-from estwork.conventions import canonical_quat, qconj, qmul, rotmat
+from estwork.conventions import (
+    canonical_quat_batch,
+    quat_conjugate_single,
+    quat_multiply_single,
+    quat_to_rotmat_single,
+)
 from estwork.errors import DataError, FilterError
 from estwork.filters.base import Filter
 from estwork.filters.common import sensor_extrinsics
@@ -44,7 +49,7 @@ def truth_at(truth: pd.DataFrame, t_ns: np.ndarray) -> dict[str, np.ndarray]:
     out["p"] = lin(["px", "py", "pz"])
     out["v"] = lin(["vx", "vy", "vz"])
     rot = Rotation.from_quat(truth[["qx", "qy", "qz", "qw"]].to_numpy())
-    out["q"] = canonical_quat(Slerp(base, rot)(ts).as_quat()) if len(ts) else np.empty((0, 4))
+    out["q"] = canonical_quat_batch(Slerp(base, rot)(ts).as_quat()) if len(ts) else np.empty((0, 4))
     if {"bax", "bay", "baz"} <= set(truth.columns):
         out["ba"] = lin(["bax", "bay", "baz"])
     if {"bgx", "bgy", "bgz"} <= set(truth.columns):
@@ -78,7 +83,7 @@ def _accel_alignment(f_b: FloatArray) -> FloatArray:
     s, c = np.linalg.norm(axis), float(f @ z)
     if s < 1e-12:
         return np.array([0.0, 0.0, 0.0, 1.0]) if c > 0 else np.array([1.0, 0.0, 0.0, 0.0])
-    return canonical_quat(Rotation.from_rotvec(axis / s * np.arctan2(s, c)).as_quat())
+    return canonical_quat_batch(Rotation.from_rotvec(axis / s * np.arctan2(s, c)).as_quat())
 
 
 def initial_state(filt: Filter, log: Log, tuning: Tuning, mode: str | None, t0_ns: int) -> FloatArray:
@@ -134,14 +139,14 @@ def initial_state(filt: Filter, log: Log, tuning: Tuning, mode: str | None, t0_n
         q_wb = imu[["qx", "qy", "qz", "qw"]].to_numpy()[k]
     elif log.pose_has_orientation and len(log.pose):
         q_ws = log.pose[["qx", "qy", "qz", "qw"]].to_numpy()[0]
-        q_wb = qmul(q_ws, qconj(q_bs))
+        q_wb = quat_multiply_single(q_ws, quat_conjugate_single(q_bs))
     else:
         window = imu[["ax", "ay", "az"]].to_numpy()[k : k + 200]
         q_wb = _accel_alignment(window.mean(axis=0))
-    parts["q"] = canonical_quat(q_wb)
+    parts["q"] = canonical_quat_batch(q_wb)
     if len(log.pose):
         p_ws = log.pose[["px", "py", "pz"]].to_numpy()[0]
-        parts["p"] = p_ws - rotmat(parts["q"]) @ p_bs
+        parts["p"] = p_ws - quat_to_rotmat_single(parts["q"]) @ p_bs
     parts["v"] = np.zeros(3)
     return _compose(filt, parts)
 

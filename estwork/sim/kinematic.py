@@ -21,7 +21,13 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from estwork.conventions import GRAVITY_MPS2, canonical_quat, quat_exp, quat_multiply, rotate
+from estwork.conventions import (
+    GRAVITY_MPS2,
+    canonical_quat_batch,
+    quat_exp_batch,
+    quat_multiply_batch,
+    rotate_batch,
+)
 from estwork.io.log import Log, generated_meta
 from estwork.io.schema import imu_frame, make_frame, pose_frame, truth_frame
 from estwork.sim.params import ImuParams, PoseSensorParams
@@ -68,7 +74,7 @@ def _body(spec: SyntheticSpec, t_s: np.ndarray) -> dict[str, np.ndarray]:
     v = np.column_stack([-r * w * s, r * w * c, 0.2 * wz * np.cos(wz * t_s)])
     a = np.column_stack([-r * w**2 * c, -r * w**2 * s, -0.2 * wz**2 * np.sin(wz * t_s)])
     yaw = w * t_s + np.pi / 2
-    q = canonical_quat(
+    q = canonical_quat_batch(
         np.column_stack([np.zeros_like(yaw), np.zeros_like(yaw), np.sin(yaw / 2), np.cos(yaw / 2)])
     )
     omega = np.tile([0.0, 0.0, w], (len(t_s), 1))
@@ -99,18 +105,18 @@ def synthetic_log(spec: SyntheticSpec | None = None, *, seed: int = 0) -> Log:
     dt_s = 1.0 / spec.imu_rate_hz
     before = _body(spec, (t_imu - spec.t0_ns) * 1e-9 - dt_s)
     a_mean = (body["v"] - before["v"]) / dt_s
-    f_b = rotate(body["q"], a_mean + np.array([0.0, 0.0, GRAVITY_MPS2]), inverse=True)
+    f_b = rotate_batch(body["q"], a_mean + np.array([0.0, 0.0, GRAVITY_MPS2]), inverse=True)
     f_meas = f_b + b_a + rng.normal(0.0, spec.accel_noise_std_mps2, f_b.shape)
     w_meas = body["w"] + b_g + rng.normal(0.0, spec.gyro_noise_std_radps, body["w"].shape)
     imu = imu_frame(t_imu, t_imu, w_meas, f_meas, body["q"])
 
     pb = _body(spec, (t_pose - spec.t0_ns) * 1e-9)
     p_bs, q_bs = np.asarray(spec.p_bs_m), np.asarray(spec.q_bs)
-    p_ws = pb["p"] + rotate(pb["q"], np.tile(p_bs, (n_pose, 1)))  # p_ws = p_wb + R_wb p_bs
-    q_ws = quat_multiply(pb["q"], np.tile(q_bs, (n_pose, 1)))  # q_ws = q_wb ⊗ q_bs
+    p_ws = pb["p"] + rotate_batch(pb["q"], np.tile(p_bs, (n_pose, 1)))  # p_ws = p_wb + R_wb p_bs
+    q_ws = quat_multiply_batch(pb["q"], np.tile(q_bs, (n_pose, 1)))  # q_ws = q_wb ⊗ q_bs
     p_meas = p_ws + rng.normal(0.0, spec.pose_noise_std_m, p_ws.shape)
     dtheta = rng.normal(0.0, spec.pose_noise_std_rad, (n_pose, 3))
-    q_meas = quat_multiply(q_ws, quat_exp(dtheta))
+    q_meas = quat_multiply_batch(q_ws, quat_exp_batch(dtheta))
     delay_ns = round(spec.pose_delay_s * 1e9)
     pose = pose_frame(t_pose, t_pose + delay_ns, p_meas, q_meas)
     truth = truth_frame(
@@ -165,9 +171,9 @@ def poses_from_truth(
     ticks = np.arange(t[0], t[-1], round(1e9 / rate_hz), dtype=np.int64)
     k = np.unique(np.clip(np.searchsorted(t, ticks), 0, len(t) - 1))
     p = truth[["px", "py", "pz"]].to_numpy()[k] + rng.normal(0.0, position_std_m, (len(k), 3))
-    q = quat_multiply(
+    q = quat_multiply_batch(
         truth[["qx", "qy", "qz", "qw"]].to_numpy()[k],
-        quat_exp(rng.normal(0.0, orientation_std_rad, (len(k), 3))),
+        quat_exp_batch(rng.normal(0.0, orientation_std_rad, (len(k), 3))),
     )
     cols = {
         "t_recv_ns": t[k] + round(delay_s * 1e9),

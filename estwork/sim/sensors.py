@@ -18,11 +18,11 @@ import numpy as np
 from scipy.signal import lfilter
 
 from estwork.conventions import (
-    canonical_quat,
-    quat_exp,
-    quat_multiply,
+    canonical_quat_batch,
+    quat_exp_batch,
+    quat_multiply_batch,
     relative_rotvec_batch,
-    rotate,
+    rotate_batch,
     rpy_to_quat_batch,
 )
 from estwork.sim.params import ImuParams, PoseSensorParams
@@ -49,7 +49,7 @@ def tilt_between(a_b: FloatArray, b_b: FloatArray) -> FloatArray:
     c = np.sum(a * b, axis=1)
     angle = np.arctan2(s, c)
     rotvec = np.where(s[:, None] > 1e-15, axis / np.maximum(s, 1e-300)[:, None] * angle[:, None], 0.0)
-    return quat_exp(rotvec)
+    return quat_exp_batch(rotvec)
 
 
 def imu_samples(
@@ -71,7 +71,7 @@ def imu_samples(
     """
     n = len(v_w) - 1
     a_mean = (v_w[1:] - v_w[:-1]) / dt_s
-    f_true = rotate(q_wb[1:], a_mean - g_w, inverse=True)
+    f_true = rotate_batch(q_wb[1:], a_mean - g_w, inverse=True)
     w_true = relative_rotvec_batch(q_wb[:-1], q_wb[1:]) / dt_s
     b_a = np.asarray(p.accel_offset_mps2) + hector_drift(
         n, dt_s, p.accel_drift_mps2, p.accel_drift_frequency_hz, rng
@@ -82,7 +82,7 @@ def imu_samples(
     f_meas = f_true + b_a + rng.normal(0.0, p.accel_noise_std_mps2, (n, 3))
     w_meas = w_true + b_g + rng.normal(0.0, p.gyro_noise_std_radps, (n, 3))
     # the AHRS takes the measured specific force for "up": its attitude is tilted by the error
-    q_ahrs = canonical_quat(quat_multiply(q_wb[1:], tilt_between(f_meas, f_true)))
+    q_ahrs = canonical_quat_batch(quat_multiply_batch(q_wb[1:], tilt_between(f_meas, f_true)))
     return {"f_b": f_meas, "omega_b": w_meas, "q_ahrs": q_ahrs, "accel_bias": b_a, "gyro_bias": b_g}
 
 
@@ -92,10 +92,10 @@ def pose_samples(
     """Noisy sensor-frame poses of the given body poses: ``(p_ws (N, 3), q_ws (N, 4))``."""
     q_bs = sensor_rotation(p)
     n = len(p_wb)
-    p_ws = p_wb + rotate(q_wb, np.tile(p.p_bs_m, (n, 1)))
-    q_ws = quat_multiply(q_wb, np.tile(q_bs, (n, 1)))
+    p_ws = p_wb + rotate_batch(q_wb, np.tile(p.p_bs_m, (n, 1)))
+    q_ws = quat_multiply_batch(q_wb, np.tile(q_bs, (n, 1)))
     p_meas = p_ws + rng.normal(0.0, p.position_std_m, (n, 3))
-    q_meas = quat_multiply(q_ws, quat_exp(rng.normal(0.0, p.orientation_std_rad, (n, 3))))
+    q_meas = quat_multiply_batch(q_ws, quat_exp_batch(rng.normal(0.0, p.orientation_std_rad, (n, 3))))
     return p_meas, q_meas
 
 

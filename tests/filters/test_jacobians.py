@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from estwork.conventions import qconj, qlog, qmul
+from estwork.conventions import quat_conjugate_single, quat_log_single, quat_multiply_single
 from estwork.filters.eskf import inject_error
 from estwork.filters.models import ins_F, ins_propagate, pose_H_ins, position_H_ins, seed_F, seed_propagate
 
@@ -28,7 +28,13 @@ def _ins_state(rng: np.random.Generator) -> np.ndarray:
 
 def _ominus(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Error state a ⊖ b of two nominal INS states."""
-    return np.concatenate([a[0:6] - b[0:6], qlog(qmul(qconj(b[6:10]), a[6:10])), a[10:16] - b[10:16]])
+    return np.concatenate(
+        [
+            a[0:6] - b[0:6],
+            quat_log_single(quat_multiply_single(quat_conjugate_single(b[6:10]), a[6:10])),
+            a[10:16] - b[10:16],
+        ]
+    )
 
 
 @pytest.mark.parametrize(("n", "bias"), [(6, False), (9, True), (12, True)])
@@ -37,9 +43,9 @@ def test_seed_process_jacobian(n: int, bias: bool) -> None:
     x = rng.normal(size=n)
     q = rng.normal(size=4)
     q /= np.linalg.norm(q)
-    from estwork.conventions import rotmat
+    from estwork.conventions import quat_to_rotmat_single
 
-    R, f, dt = rotmat(q), rng.normal(size=3), 0.013
+    R, f, dt = quat_to_rotmat_single(q), rng.normal(size=3), 0.013
     num = np.zeros((n, n))
     for i in range(n):
         d = np.zeros(n)
@@ -85,7 +91,10 @@ def test_position_and_pose_measurement_jacobians(seed: int) -> None:
         num_p[:, i] = (hp - hm) / (2 * EPS)
         _, qp, _ = pose_H_ins(inject_error(x, d), p_bs, q_bs)
         _, qm, _ = pose_H_ins(inject_error(x, -d), p_bs, q_bs)
-        num_q[:, i] = (qlog(qmul(qconj(q0), qp)) - qlog(qmul(qconj(q0), qm))) / (2 * EPS)
+        num_q[:, i] = (
+            quat_log_single(quat_multiply_single(quat_conjugate_single(q0), qp))
+            - quat_log_single(quat_multiply_single(quat_conjugate_single(q0), qm))
+        ) / (2 * EPS)
     np.testing.assert_allclose(H, num_p, atol=1e-8)
     np.testing.assert_allclose(H6[0:3], num_p, atol=1e-8)
     np.testing.assert_allclose(H6[3:6], num_q, atol=1e-7)

@@ -66,13 +66,13 @@ def test_mh01_leica_with_clock_offset_and_tum_truth(real: Path) -> None:
     assert log.truth is not None and len(log.truth) == 36382
     assert log.truth.index[0] == 1403636580838560000
     # the prism is the truth pose moved by the lever arm: a few mm once the clock is fixed
-    from estwork.conventions import rotate
+    from estwork.conventions import rotate_batch
 
     t = log.truth
     inside = (log.pose.index > t.index[0]) & (log.pose.index < t.index[-1])
     stamps = log.pose.index[inside].to_numpy()
     k = np.searchsorted(t.index.to_numpy(), stamps)
-    p_ws = t[["px", "py", "pz"]].to_numpy()[k] + rotate(
+    p_ws = t[["px", "py", "pz"]].to_numpy()[k] + rotate_batch(
         t[["qx", "qy", "qz", "qw"]].to_numpy()[k], np.tile(log.meta.p_bs, (len(k), 1))
     )
     err = np.linalg.norm(p_ws - log.pose.loc[inside, ["px", "py", "pz"]].to_numpy(), axis=1)

@@ -80,9 +80,11 @@ def test_init_from_data_starts_at_the_first_measurement(flight: Log) -> None:
     first = est.states.iloc[0]
     p_ws = flight.pose[["px", "py", "pz"]].to_numpy()[0]
     q = flight.imu[["qx", "qy", "qz", "qw"]].to_numpy()[0]
-    from estwork.conventions import rotate
+    from estwork.conventions import rotate_batch
 
-    np.testing.assert_allclose(first[["px", "py", "pz"]].to_numpy(), p_ws - rotate(q, np.array(SPEC.p_bs_m)))
+    np.testing.assert_allclose(
+        first[["px", "py", "pz"]].to_numpy(), p_ws - rotate_batch(q, np.array(SPEC.p_bs_m))
+    )
     assert np.allclose(first[["vx", "vy", "vz"]].to_numpy(), 0.0)
 
 

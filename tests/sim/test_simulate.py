@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from estwork.cli import main
-from estwork.conventions import rotate
+from estwork.conventions import rotate_batch
 from estwork.errors import ConfigError
 from estwork.io import load
 from estwork.sim import SHIPPED, load_scenario
@@ -66,7 +66,7 @@ def test_the_lever_arm_and_mount_rotation_show_up_in_the_pose() -> None:
     r = simulate(sc)
     pose, truth = r.log.pose, r.log.truth
     tr = truth.loc[pose.index]
-    expected = tr[["px", "py", "pz"]].to_numpy() + rotate(
+    expected = tr[["px", "py", "pz"]].to_numpy() + rotate_batch(
         tr[["qx", "qy", "qz", "qw"]].to_numpy(), np.tile(sc.pose.p_bs_m, (len(pose), 1))
     )
     np.testing.assert_allclose(pose[["px", "py", "pz"]].to_numpy(), expected, atol=1e-12)

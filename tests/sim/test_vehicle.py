@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from estwork.conventions import rotmat
+from estwork.conventions import quat_to_rotmat_single
 from estwork.sim.dynamics import Firefly, integrate
 from estwork.vehicle import VehicleParams, allocation_matrix, hover_rotor_speed
 
@@ -65,7 +65,7 @@ def test_a_pure_yaw_torque_yaws_without_tilting() -> None:
     w2 = pinv @ np.array([0.0, 0.0, 0.02, thrust])
     w = np.sqrt(w2)
     s = _fly(_state(hover_rotor_speed(VP)), w, 1.0)
-    R = rotmat(s[6:10])
+    R = quat_to_rotmat_single(s[6:10])
     yaw = np.arctan2(R[1, 0], R[0, 0])
     assert abs(yaw) > 0.05
     assert abs(R[2, 0]) < 1e-9 and abs(R[2, 1]) < 1e-9  # body z still vertical
