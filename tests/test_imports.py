@@ -23,12 +23,13 @@ ROOT = Path(estwork.__file__).parent
 # STYLE §1: errors, typing, conventions, config <- io, filters, vehicle <- control <- sim;
 # filters <- oosm <- replay <- eval <- report <- cli.  A unit may import only units listed
 # as below it; None means unconstrained (the top).
-BASE = frozenset({"errors", "typing", "conventions", "config"})
+BASE = frozenset({"errors", "typing", "conventions", "config", "outputs"})
 ALLOWED: dict[str, frozenset[str] | None] = {
     "errors": frozenset(),
     "typing": frozenset(),
     "conventions": frozenset({"typing", "errors"}),
     "config": frozenset({"typing", "errors"}),
+    "outputs": frozenset({"errors"}),
     "io": BASE,
     "filters": BASE,
     "vehicle": BASE,
@@ -38,6 +39,9 @@ ALLOWED: dict[str, frozenset[str] | None] = {
     "replay": BASE | {"io", "filters", "oosm"},
     "eval": BASE | {"io", "filters", "oosm", "replay"},
     "report": BASE | {"io", "filters", "oosm", "replay", "eval"},
+    "fast": BASE | {"io", "filters", "oosm", "replay"},
+    "tune": BASE | {"io", "filters", "oosm", "replay", "eval", "report"},
+    "compare": BASE | {"io", "filters", "oosm", "replay", "eval", "report", "sim"},
     "cli": None,
     "__main__": None,
 }
