@@ -198,6 +198,10 @@ def test_relative_rotation_vector_is_log_of_the_relative_quaternion(q: np.ndarra
     q = q / np.linalg.norm(q, axis=1, keepdims=True)
     rel = relative_rotvec_batch(q[:-1], q[1:])
     for k in range(len(rel)):
+        expected = quat_log_single(quat_multiply_single(quat_conjugate_single(q[k]), q[k + 1]))
+        # at an angle of π, +θ and −θ are the same rotation: compare the rotations
         np.testing.assert_allclose(
-            rel[k], quat_log_single(quat_multiply_single(quat_conjugate_single(q[k]), q[k + 1])), atol=1e-9
+            quat_to_rotmat_single(quat_exp_single(rel[k])),
+            quat_to_rotmat_single(quat_exp_single(expected)),
+            atol=1e-9,
         )
