@@ -38,6 +38,8 @@ ALLOWED: dict[str, frozenset[str] | None] = {
     "replay": BASE | {"io", "filters", "oosm"},
     "eval": BASE | {"io", "filters", "oosm", "replay"},
     "report": BASE | {"io", "filters", "oosm", "replay", "eval"},
+    "outputs": BASE,
+    "compare": BASE | {"outputs", "io", "filters", "oosm", "replay", "eval", "report"},
     "cli": None,
     "__main__": None,
 }

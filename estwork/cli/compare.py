@@ -1,0 +1,134 @@
+"""``estwork compare LOG... --filters F,... --oosm S,... -o DIR``: every combination, a table, a report."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+from estwork.cli.info import add_log_options
+from estwork.cli.replay import _vector
+
+__all__ = ["add_arguments", "run"]
+
+
+def _names(text: str) -> tuple[str, ...]:
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    if not names:
+        msg = f"expected comma-separated names, got {text!r}"
+        raise argparse.ArgumentTypeError(msg)
+    return names
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Options of ``compare``."""
+    p.add_argument("logs", nargs="+", metavar="LOG", help="logs to replay (any format estwork info reads)")
+    p.add_argument(
+        "--filters", type=_names, required=True, metavar="F,...", help="filter names, e.g. ekf,ukf,eskf"
+    )
+    p.add_argument(
+        "--oosm",
+        type=_names,
+        default=("reprocess",),
+        metavar="S,...",
+        help="delay strategies, e.g. naive,reprocess",
+    )
+    p.add_argument(
+        "--config",
+        type=Path,
+        action="append",
+        default=[],
+        metavar="T.toml",
+        help="tuning TOML; repeat to compare tunings (default: each filter's own)",
+    )
+    p.add_argument("--grid", type=Path, metavar="GRID.toml", help="tuning values or scale factors to sweep")
+    p.add_argument("-o", "--out", type=Path, required=True, help="compare folder (resumed when it exists)")
+    p.add_argument("--jobs", "-j", type=int, default=1, metavar="N", help="jobs run at once")
+    p.add_argument("--executor", choices=("local", "dask"), default="local", help="where jobs run")
+    p.add_argument(
+        "--scheduler", metavar="ADDR", help="Dask scheduler, tcp://HOST:8786 (default: a LocalCluster)"
+    )
+    p.add_argument("--lever-arm", type=_vector, metavar="X,Y,Z", help="sensor origin in the body p_bs [m]")
+    p.add_argument(
+        "--init", choices=("truth", "data"), help="initial state from the first truth sample or the data"
+    )
+    p.add_argument("--gate", action="store_true", help="enable the chi-square innovation gate")
+    p.add_argument("--horizon", type=float, default=2.0, metavar="S", help="reprocess history [s]")
+    p.add_argument(
+        "--drop-tolerance", type=float, default=0.02, metavar="S", help="drop: oldest accepted lag [s]"
+    )
+    add_log_options(p)
+
+
+def _command(args: argparse.Namespace) -> str:
+    """The command line, as typed when it was the console script's, else its main parts."""
+    if sys.argv[1:2] == ["compare"]:
+        return shlex.join(["estwork", *sys.argv[1:]])
+    parts = ["estwork", "compare", *args.logs, "--filters", ",".join(args.filters)]
+    parts += ["--oosm", ",".join(args.oosm), "-o", str(args.out)]
+    return shlex.join(parts)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Plan, run (or resume) and tabulate the compare."""
+    from estwork.cli import progress_enabled
+    from estwork.compare import CompareSpec, LogSource, ReplayOptions, load_grid, run_compare
+
+    sources = tuple(
+        LogSource(
+            Path(log),
+            imu_topic=args.imu_topic,
+            pose_topic=args.pose_topic,
+            truth=args.truth,
+            pose_time_offset_s=args.pose_time_offset,
+            cache=not args.no_cache,
+        )
+        for log in args.logs
+    )
+    spec = CompareSpec(
+        logs=sources,
+        filters=args.filters,
+        strategies=args.oosm,
+        configs=tuple(args.config),
+        grid=load_grid(args.grid) if args.grid is not None else None,
+        options=ReplayOptions(
+            init=args.init,
+            gate=args.gate,
+            horizon_s=args.horizon,
+            drop_tolerance_s=args.drop_tolerance,
+            lever_arm_m=args.lever_arm,
+        ),
+        command=_command(args),
+    )
+    result = run_compare(
+        spec,
+        args.out,
+        jobs=args.jobs,
+        executor=args.executor,
+        progress=progress_enabled(args),
+        scheduler=args.scheduler,
+    )
+    n = len(result.job_ids)
+    done = n - len(result.failed)
+    print(
+        f"{args.out}: {n} jobs, {len(result.ran)} run now, {len(result.skipped)} done before, "
+        f"{len(result.failed)} failed, {len(result.diverged)} diverged; results {args.out / 'results.csv'}"
+        + (f"; report {result.report}" if result.report is not None else "")
+    )
+    table = result.results
+    if done and "position_rmse_m" in table.columns:
+        best = table.sort_values("position_rmse_m", na_position="last").iloc[0]
+        print(
+            f"lowest position_rmse_m {best['position_rmse_m']:.4g} m: {best['filter']}/{best['oosm']} "
+            f"({best['config']}, job {best['job_id']})"
+        )
+    if result.failed:
+        first = table.loc[table["status"] == "failed", "error"].iloc[0]
+        print(
+            f"estwork: error: {len(result.failed)} of {n} jobs failed (first: {first}); see "
+            f"{args.out / 'jobs'}/<job_id>/error.json and run the same command again to retry them",
+            file=sys.stderr,
+        )
+        return 1
+    return 0

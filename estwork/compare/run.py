@@ -1,0 +1,242 @@
+"""``run_compare``: plan the jobs, run those not done yet, tabulate every job, write the report.
+
+The compare folder::
+
+    DIR/.estwork.json        kind "compare"; complete once every job has finished
+    DIR/jobs/<job_id>/       one run folder per job, or only error.json for a failed one
+    DIR/results.parquet      one row per job: job_id, status, error, parameters, every metric
+    DIR/results.csv          the same table as text
+    DIR/report/              the report over the finished runs (estwork.report.build)
+
+Running the same compare again resumes it: jobs whose folder holds their complete run are
+not run again, failed ones are retried, and the table is rebuilt from the job folders, so it
+is the same whichever executor, worker count or sequence of interruptions produced them.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import json
+import math
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from estwork import __version__
+from estwork.compare.executor import check_executor, run_jobs
+from estwork.compare.jobs import Job, expand_jobs
+from estwork.compare.spec import CompareSpec
+from estwork.compare.worker import ERROR_FILE, JobOutcome, is_done
+from estwork.outputs import MARKER, atomic_file, check_output, read_marker, write_atomic_text
+
+__all__ = ["TIMING_COLUMNS", "CompareResult", "plan_compare", "results_table", "run_compare"]
+
+TIMING_COLUMNS = ("wall_s", "imu_steps_per_s")
+"""Results columns that measure the machine, not the estimate (they differ between runs)."""
+
+_DROPPED_METRICS = ("filter", "oosm", "diverged")  # already columns (params, error)
+
+
+@dataclass(frozen=True, slots=True)
+class CompareResult:
+    """What a compare did.
+
+    Attributes:
+        out: The compare folder.
+        results: The results table (as in ``results.parquet``), one row per job, by job id.
+        job_ids: Every job of the compare, sorted.
+        ran: Jobs run by this call.
+        skipped: Jobs found finished in ``out`` and not run again.
+        failed: Jobs whose folder holds only ``error.json``.
+        report: ``index.html`` of the report, or None when no report was written.
+        diverged: Jobs whose filter diverged (complete runs up to the divergence).
+    """
+
+    out: Path
+    results: pd.DataFrame
+    job_ids: tuple[str, ...]
+    ran: tuple[str, ...] = ()
+    skipped: tuple[str, ...] = ()
+    failed: tuple[str, ...] = ()
+    report: Path | None = None
+    diverged: tuple[str, ...] = ()
+
+
+def _check_out(out: Path, spec: CompareSpec) -> None:
+    """A new folder, or a compare folder to resume; anything else is refused before the work."""
+    marker = read_marker(out) if out.is_dir() else None
+    resuming = marker is not None and marker.get("kind") == "compare"
+    check_output(out, inputs=spec.inputs(), force=resuming, kind="compare")
+
+
+def plan_compare(spec: CompareSpec) -> list[Job]:
+    """Validate a compare and expand it into jobs, loading every log once.
+
+    Raises:
+        ConfigError: Bad lists, tuning files or grid.
+        FilterError: Unknown filter.
+        OosmError: Unknown strategy.
+        DataError: A log that does not load.
+    """
+    spec.validate()
+    logs = [source.load() for source in spec.logs]
+    return expand_jobs(spec, logs)
+
+
+def _cell(value: Any) -> Any:
+    if isinstance(value, list | tuple | dict):
+        return json.dumps(value, sort_keys=True)
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _row(job: Job, jobs_dir: Path) -> dict[str, Any]:
+    job_dir = jobs_dir / job.job_id
+    row: dict[str, Any] = {"job_id": job.job_id}
+    metrics: dict[str, Any] = {}
+    if is_done(job_dir, job.job_id):
+        metrics = json.loads((job_dir / "metrics.json").read_text(encoding="utf-8"))
+        diverged = metrics.get("diverged")
+        row["status"] = "diverged" if diverged else "ok"
+        row["error"] = str(diverged) if diverged else ""
+    elif (job_dir / ERROR_FILE).is_file():
+        doc = json.loads((job_dir / ERROR_FILE).read_text(encoding="utf-8"))
+        row["status"] = "failed"
+        row["error"] = str(doc.get("error", ""))
+    else:
+        row["status"] = "missing"
+        row["error"] = "not run"
+    row |= {k: _cell(v) for k, v in job.params.items()}
+    row |= {k: _cell(v) for k, v in sorted(metrics.items()) if k not in _DROPPED_METRICS}
+    return row
+
+
+def results_table(jobs: Sequence[Job], jobs_dir: Path) -> pd.DataFrame:
+    """One row per job (sorted by id), read from the job folders.
+
+    Columns: ``job_id``, ``status`` (``ok``, ``diverged``, ``failed`` or ``missing``), ``error``,
+    the job's parameters (``log``, ``filter``, ``config``, grid axes, ``oosm``), then every
+    metric of ``metrics.json`` (NaN where a run lacks it).
+    """
+    rows = [_row(job, jobs_dir) for job in sorted(jobs, key=lambda j: j.job_id)]
+    columns: dict[str, None] = {}
+    for row in rows:
+        columns.update(dict.fromkeys(row))
+    return pd.DataFrame(rows, columns=list(columns)).reset_index(drop=True)
+
+
+def _write_results(table: pd.DataFrame, out: Path) -> None:
+    with atomic_file(out / "results.parquet") as tmp:
+        table.to_parquet(tmp, index=False)
+    with atomic_file(out / "results.csv") as tmp:
+        table.to_csv(tmp, index=False)
+
+
+def _write_marker(out: Path, *, complete: bool, jobs: int, failed: int) -> None:
+    doc = {"kind": "compare", "complete": complete, "estwork": __version__, "jobs": jobs, "failed": failed}
+    write_atomic_text(out / MARKER, json.dumps(doc, indent=1, sort_keys=True) + "\n")
+
+
+def _report(runs: Sequence[Path], out: Path, spec: CompareSpec) -> Path | None:
+    """The report over the finished runs, when the report module is part of this installation."""
+    if not runs or importlib.util.find_spec("estwork.report.build") is None:
+        return None
+    build = importlib.import_module("estwork.report.build")
+    title = f"Compare: {', '.join(spec.filters)} × {', '.join(spec.strategies)} on {len(spec.logs)} log(s)"
+    path: Path = build.write_report(list(runs), out / "report", title=title, force=True)
+    return path
+
+
+def run_compare(
+    spec: CompareSpec,
+    out: Path,
+    *,
+    jobs: int = 1,
+    executor: str = "local",
+    progress: bool = False,
+    scheduler: str | None = None,
+) -> CompareResult:
+    """Run (or resume) a compare into ``out``.
+
+    Everything is checked before the first job starts: names, tuning files, grid, every log,
+    the executor and the output folder.  A failing job is recorded in its folder and the rest
+    go on; run the same compare again to retry the failed jobs only.
+
+    Args:
+        spec: The compare.
+        out: The compare folder (new, or one written by an earlier run of a compare).
+        jobs: Jobs run at once (local processes, or LocalCluster workers).
+        executor: ``local`` or ``dask``.
+        progress: Show a progress bar over jobs on stderr.
+        scheduler: Dask scheduler address (``tcp://HOST:8786``); a LocalCluster when None.
+
+    Returns:
+        What was run, skipped and failed, the results table and the report path.
+
+    Raises:
+        EstworkError: Invalid input (nothing has run then).
+    """
+    out = Path(out)
+    check_executor(executor, jobs, scheduler)
+    _check_out(out, spec)
+    planned = plan_compare(spec)
+    jobs_dir = out / "jobs"
+    jobs_dir.mkdir(parents=True, exist_ok=True)
+    if not (out / MARKER).is_file() or read_marker(out) is None:
+        _write_marker(out, complete=False, jobs=len(planned), failed=0)
+    skipped = tuple(j.job_id for j in planned if is_done(jobs_dir / j.job_id, j.job_id))
+    todo = [j for j in planned if j.job_id not in set(skipped)]
+    outcomes = _run_with_progress(todo, jobs_dir, executor, jobs, scheduler, progress, len(skipped))
+    table = results_table(planned, jobs_dir)
+    _write_results(table, out)
+    status = dict(zip(table["job_id"], table["status"], strict=True))
+    finished = [jobs_dir / j.job_id for j in planned if status[j.job_id] in ("ok", "diverged")]
+    failed = tuple(k for k, v in status.items() if v not in ("ok", "diverged"))
+    report = _report(finished, out, spec)
+    _write_marker(out, complete=not failed, jobs=len(planned), failed=len(failed))
+    return CompareResult(
+        out=out,
+        results=table,
+        job_ids=tuple(j.job_id for j in planned),
+        ran=tuple(o.job_id for o in outcomes),
+        skipped=skipped,
+        failed=failed,
+        report=report,
+        diverged=tuple(k for k, v in status.items() if v == "diverged"),
+    )
+
+
+def _run_with_progress(
+    todo: Sequence[Job],
+    jobs_dir: Path,
+    executor: str,
+    workers: int,
+    scheduler: str | None,
+    progress: bool,
+    skipped: int,
+) -> list[JobOutcome]:
+    from tqdm import tqdm
+
+    desc = f"compare ({skipped} done before)" if skipped else "compare"
+    bar = tqdm(total=len(todo), unit="job", desc=desc, file=sys.stderr, disable=not progress, leave=False)
+    failures = 0
+
+    def on_done(outcome: JobOutcome) -> None:
+        nonlocal failures
+        failures += outcome.status == "failed"
+        bar.update(1)
+        if failures:
+            bar.set_postfix(failed=failures)
+
+    try:
+        return run_jobs(
+            todo, jobs_dir, executor=executor, workers=workers, scheduler=scheduler, on_done=on_done
+        )
+    finally:
+        bar.close()
