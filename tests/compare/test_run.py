@@ -1,0 +1,213 @@
+"""run_compare: atomic job folders, failing jobs recorded and retried, resume redoes nothing,
+the results do not depend on --jobs or the executor."""
+
+from __future__ import annotations
+
+import importlib.machinery
+import json
+import sys
+import types
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+import pytest
+
+import estwork.replay
+from estwork.compare import TIMING_COLUMNS, CompareResult, run_compare
+from estwork.errors import DataError, OutputError
+from estwork.outputs import MARKER, is_complete, read_marker
+from tests.compare.conftest import small_spec
+
+
+def comparable(table: pd.DataFrame) -> pd.DataFrame:
+    """The results without the columns that time the machine."""
+    return table.drop(columns=[c for c in TIMING_COLUMNS if c in table.columns])
+
+
+@pytest.fixture(scope="module")
+def reference(short_bag: Path, tmp_path_factory: pytest.TempPathFactory) -> CompareResult:
+    """The uninterrupted compare, run in this process."""
+    return run_compare(small_spec(short_bag), tmp_path_factory.mktemp("ref") / "cmp")
+
+
+def test_a_compare_writes_one_complete_run_folder_per_job_and_the_table(reference: CompareResult) -> None:
+    out = reference.out
+    assert len(reference.job_ids) == 4 and reference.ran == reference.job_ids and not reference.failed
+    assert is_complete(out, "compare")
+    for job_id in reference.job_ids:
+        job_dir = out / "jobs" / job_id
+        assert is_complete(job_dir, "run")
+        marker = read_marker(job_dir)
+        assert marker is not None and marker["job_id"] == job_id and marker["filter"] == "ekf"
+        for name in ("config.toml", "estimates.parquet", "innovations.parquet", "metrics.json"):
+            assert (job_dir / name).is_file(), name
+    assert not [p for p in (out / "jobs").iterdir() if p.name.startswith(".")]  # no temporaries left
+    table = pd.read_parquet(out / "results.parquet")
+    csv = pd.read_csv(out / "results.csv")
+    assert list(table["job_id"]) == sorted(reference.job_ids) == list(csv["job_id"])
+    assert (table["status"] == "ok").all()
+    params = ("log", "filter", "oosm", "config", "measurement.position_std_m")
+    for col in (*params, "position_rmse_m", "nis_mean"):
+        assert col in table.columns, col
+    pd.testing.assert_frame_equal(comparable(table), comparable(reference.results))
+    assert table["position_rmse_m"].between(0.0, 0.1).all()
+    reprocess = table[table["oosm"] == "reprocess"]
+    assert reprocess["position_rmse_filtered_m"].notna().all()
+
+
+def _failing_replay(monkeypatch: pytest.MonkeyPatch, calls: list[str]) -> None:
+    """``replay`` raises for reprocess with 0.02 m pose noise; every call is counted."""
+    real = estwork.replay.replay
+
+    def flaky(log: Any, filt: Any, strategy: str, tuning: Any, **kw: Any) -> Any:
+        calls.append(strategy)
+        if strategy == "reprocess" and tuning.measurement.position_std_m == 0.02:
+            msg = "injected failure"
+            raise RuntimeError(msg)
+        return real(log, filt, strategy, tuning, **kw)
+
+    monkeypatch.setattr(estwork.replay, "replay", flaky)
+
+
+def _counting_replay(monkeypatch: pytest.MonkeyPatch, calls: list[str]) -> None:
+    real = estwork.replay.replay
+
+    def counted(log: Any, filt: Any, strategy: str, tuning: Any, **kw: Any) -> Any:
+        calls.append(strategy)
+        return real(log, filt, strategy, tuning, **kw)
+
+    monkeypatch.setattr(estwork.replay, "replay", counted)
+
+
+def test_failing_job_is_recorded_and_the_resume_equals_an_uninterrupted_compare(
+    short_bag: Path, tmp_path: Path, reference: CompareResult, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    out = tmp_path / "cmp"
+    calls: list[str] = []
+    with monkeypatch.context() as m:
+        _failing_replay(m, calls)
+        first = run_compare(small_spec(short_bag), out)
+    assert len(calls) == 4 and len(first.failed) == 1
+    (bad,) = first.failed
+    bad_dir = out / "jobs" / bad
+    assert sorted(p.name for p in bad_dir.iterdir()) == ["error.json"]  # no marker, no partial run
+    doc = json.loads((bad_dir / "error.json").read_text())
+    assert doc["error"] == "RuntimeError: injected failure"
+    assert doc["params"]["oosm"] == "reprocess" and doc["params"]["measurement.position_std_m"] == 0.02
+    row = first.results.set_index("job_id").loc[bad]
+    assert row["status"] == "failed" and "injected failure" in row["error"]
+    assert not is_complete(out, "compare")
+    assert (read_marker(out) or {}).get("failed") == 1
+    finished = {j: (out / "jobs" / j / MARKER).stat().st_mtime_ns for j in first.job_ids if j != bad}
+
+    calls.clear()
+    _counting_replay(monkeypatch, calls)
+    second = run_compare(small_spec(short_bag), out)
+    assert calls == ["reprocess"]  # only the failed job ran again
+    assert second.ran == (bad,) and set(second.skipped) == set(finished) and not second.failed
+    assert {j: (out / "jobs" / j / MARKER).stat().st_mtime_ns for j in finished} == finished
+    assert is_complete(out / "jobs" / bad, "run") and not (out / "jobs" / bad / "error.json").exists()
+    assert is_complete(out, "compare")
+    pd.testing.assert_frame_equal(comparable(second.results), comparable(reference.results))
+    pd.testing.assert_frame_equal(
+        comparable(pd.read_parquet(out / "results.parquet")), comparable(reference.results)
+    )
+
+    calls.clear()
+    third = run_compare(small_spec(short_bag), out)
+    assert calls == [] and third.ran == () and len(third.skipped) == 4
+
+
+def test_ctrl_c_inside_a_job_leaves_no_partial_folder_and_a_resume_finishes(
+    short_bag: Path, tmp_path: Path, reference: CompareResult, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    out = tmp_path / "cmp"
+    real = estwork.replay.replay
+    seen: list[str] = []
+
+    def interrupted(log: Any, filt: Any, strategy: str, tuning: Any, **kw: Any) -> Any:
+        seen.append(strategy)
+        if len(seen) == 3:
+            raise KeyboardInterrupt
+        return real(log, filt, strategy, tuning, **kw)
+
+    with monkeypatch.context() as m:
+        m.setattr(estwork.replay, "replay", interrupted)
+        with pytest.raises(KeyboardInterrupt):
+            run_compare(small_spec(short_bag), out)
+    folders = sorted((out / "jobs").iterdir())
+    assert len(folders) == 2 and all(is_complete(f, "run") for f in folders)  # the two finished jobs only
+    assert not (out / "results.parquet").exists()
+    second = run_compare(small_spec(short_bag), out)
+    assert len(second.ran) == 2 and len(second.skipped) == 2
+    pd.testing.assert_frame_equal(comparable(second.results), comparable(reference.results))
+
+
+def test_two_local_processes_give_the_same_results_as_one(
+    short_bag: Path, tmp_path: Path, reference: CompareResult
+) -> None:
+    result = run_compare(small_spec(short_bag), tmp_path / "cmp", jobs=2)
+    assert len(result.ran) == 4 and not result.failed
+    pd.testing.assert_frame_equal(comparable(result.results), comparable(reference.results))
+
+
+def test_a_dask_local_cluster_gives_the_same_results_as_local_processes(
+    short_bag: Path, tmp_path: Path, reference: CompareResult
+) -> None:
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster:
+        result = run_compare(
+            small_spec(short_bag), tmp_path / "cmp", executor="dask", scheduler=cluster.scheduler_address
+        )
+    assert len(result.ran) == 4 and not result.failed
+    pd.testing.assert_frame_equal(comparable(result.results), comparable(reference.results))
+
+
+def test_the_report_gets_every_finished_run(
+    short_bag: Path, tmp_path: Path, reference: CompareResult, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    got: dict[str, Any] = {}
+
+    def write_report(runs: list[Path], out: Path, *, title: str, force: bool = False) -> Path:
+        got.update(runs=runs, out=out, title=title, force=force)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "index.html").write_text("<html></html>")
+        return out / "index.html"
+
+    fake = types.ModuleType("estwork.report.build")
+    fake.__spec__ = importlib.machinery.ModuleSpec("estwork.report.build", None)
+    fake.write_report = write_report  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "estwork.report.build", fake)
+    out = tmp_path / "cmp"
+    result = run_compare(small_spec(short_bag), out)
+    assert result.report == out / "report" / "index.html"
+    assert got["runs"] == [out / "jobs" / j for j in sorted(reference.job_ids)]
+    assert got["out"] == out / "report" and "ekf" in got["title"] and got["force"] is True
+
+
+def test_a_log_that_does_not_load_stops_the_compare_before_anything_is_written(
+    short_bag: Path, tmp_path: Path
+) -> None:
+    broken = tmp_path / "broken.bag"
+    broken.write_bytes(b"#ROSBAG V2.0\n" + b"\0" * 64)
+    spec = small_spec(short_bag)
+    from dataclasses import replace
+
+    from estwork.compare import LogSource
+
+    with pytest.raises(DataError):
+        run_compare(replace(spec, logs=(*spec.logs, LogSource(broken))), tmp_path / "cmp")
+    assert not (tmp_path / "cmp").exists()
+
+
+def test_an_existing_folder_that_is_not_a_compare_is_refused(short_bag: Path, tmp_path: Path) -> None:
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "notes.txt").write_text("keep")
+    with pytest.raises(OutputError, match="exists"):
+        run_compare(small_spec(short_bag), out)
+    with pytest.raises(OutputError, match="inside the input"):
+        run_compare(small_spec(short_bag), short_bag / "cmp")
