@@ -41,6 +41,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--drop-tolerance", type=float, default=0.02, metavar="S", help="drop: oldest accepted lag [s]"
     )
+    p.add_argument(
+        "--odometry-bag",
+        type=Path,
+        metavar="PATH",
+        help="also write the online estimate as nav_msgs/Odometry (.bag ROS 1, .mcap, else a ROS 2 folder)",
+    )
     add_log_options(p)
 
 
@@ -60,6 +66,10 @@ def run(args: argparse.Namespace) -> int:
     if args.filter not in names():
         make_filter(args.filter)  # raises with the valid names
     tuning = load_tuning(args.config) if args.config else default_tuning(args.filter)
+    if args.odometry_bag is not None:
+        from estwork.outputs import check_output
+
+        check_output(args.odometry_bag, inputs=[Path(args.log)], kind="odometry bag")
     log = load_selected(args)
     if args.lever_arm is not None:
         tuning = tuning.with_lever_arm(args.lever_arm)
@@ -101,6 +111,10 @@ def run(args: argparse.Namespace) -> int:
     est = with_nees(est, log.truth)
     result = metrics(est, log.truth)
     write_run(args.out, est, config, result)
+    if args.odometry_bag is not None:
+        from estwork.replay.odometry import write_odometry_bag
+
+        write_odometry_bag(args.odometry_bag, est, log)
     keys = (
         "position_rmse_m",
         "velocity_rmse_mps",

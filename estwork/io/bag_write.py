@@ -19,7 +19,7 @@ from estwork.io.rosmsg import encode_bulk
 from estwork.io.schema import POSE_VAR_COLUMNS
 from estwork.typing import FloatArray
 
-__all__ = ["write_bag"]
+__all__ = ["write_bag", "write_odometry"]
 
 IMU_TYPE = "sensor_msgs/msg/Imu"
 TRUTH_TYPE = "nav_msgs/msg/Odometry"
@@ -252,3 +252,38 @@ def _write_streams(
             os.replace(target, path)
     finally:
         shutil.rmtree(tmpdir, ignore_errors=True)
+
+
+def write_odometry(
+    path: Path,
+    t_ns: np.ndarray,
+    t_log_ns: np.ndarray,
+    floats: FloatArray,
+    *,
+    storage: str,
+    topic: str = "/estwork/odometry",
+    frame_id: str = "world",
+    child_frame_id: str = "base_link",
+) -> None:
+    """Write one ``nav_msgs/Odometry`` topic as a ROS bag (the estimate, for rviz and Foxglove).
+
+    Args:
+        path: Output ``.bag`` (``ros1``), bag folder (``sqlite3``) or ``.mcap`` file (``mcap``).
+        t_ns: ``header.stamp`` of each message [ns], shape (N,).
+        t_log_ns: Log time of each message [ns] (when the estimate was available), shape (N,).
+        floats: The message floats in the layout of ``SPECS["nav_msgs/msg/Odometry"]``,
+            shape (N, n_floats).
+        storage: ``ros1``, ``sqlite3`` or ``mcap``.
+        topic: Topic name.
+        frame_id: ``header.frame_id``: the frame of the pose (REP 105 ``odom``/``world``).
+        child_frame_id: The frame of the twist (REP 105 ``base_link``).
+    """
+    from rosbags.typesys import Stores, get_typestore
+
+    cdr = storage != "ros1"
+    typestore = get_typestore(Stores.ROS2_HUMBLE if cdr else Stores.ROS1_NOETIC)
+    rows = encode_bulk(
+        SPECS[TRUTH_TYPE].layout, t_ns, floats, frame_id=frame_id, child_frame_id=child_frame_id, cdr=cdr
+    )
+    stream = _Stream(topic, TRUTH_TYPE, rows, np.asarray(t_log_ns, dtype=np.int64))
+    _write_streams([stream], path, storage=storage, typestore=typestore, compress=False, tick=None)
