@@ -19,6 +19,7 @@ import importlib
 import importlib.util
 import json
 import math
+import shutil
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -138,6 +139,16 @@ def _write_results(table: pd.DataFrame, out: Path) -> None:
         table.to_csv(tmp, index=False)
 
 
+def _remove_leftovers(jobs_dir: Path) -> None:
+    """Temporary job folders of a run that was killed (``kill -9``) before it could clean up.
+
+    A compare folder has one writer at a time: run one compare per folder.
+    """
+    for tmp in jobs_dir.glob(".*.tmp-*"):
+        if tmp.is_dir() and not tmp.is_symlink():
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
 def _write_marker(out: Path, *, complete: bool, jobs: int, failed: int) -> None:
     doc = {"kind": "compare", "complete": complete, "estwork": __version__, "jobs": jobs, "failed": failed}
     write_atomic_text(out / MARKER, json.dumps(doc, indent=1, sort_keys=True) + "\n")
@@ -188,6 +199,7 @@ def run_compare(
     planned = plan_compare(spec)
     jobs_dir = out / "jobs"
     jobs_dir.mkdir(parents=True, exist_ok=True)
+    _remove_leftovers(jobs_dir)
     if not (out / MARKER).is_file() or read_marker(out) is None:
         _write_marker(out, complete=False, jobs=len(planned), failed=0)
     skipped = tuple(j.job_id for j in planned if is_done(jobs_dir / j.job_id, j.job_id))

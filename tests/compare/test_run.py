@@ -211,3 +211,41 @@ def test_an_existing_folder_that_is_not_a_compare_is_refused(short_bag: Path, tm
         run_compare(small_spec(short_bag), out)
     with pytest.raises(OutputError, match="inside the input"):
         run_compare(small_spec(short_bag), short_bag / "cmp")
+
+
+def test_a_compare_killed_with_sigkill_resumes_without_losing_or_redoing_finished_jobs(
+    short_bag: Path, tmp_path: Path, reference: CompareResult
+) -> None:
+    import os
+    import signal
+    import subprocess
+    import time
+
+    out = tmp_path / "cmp"
+    root = Path(__file__).resolve().parents[2]
+    cmd = [sys.executable, "-m", "estwork", "compare", str(short_bag), "--filters", "ekf"]
+    cmd += ["--oosm", "naive,reprocess", "--grid", str(tmp_path / "grid.toml"), "--init", "truth"]
+    cmd += ["-o", str(out), "--quiet"]
+    (tmp_path / "grid.toml").write_text("[measurement]\nposition_std_m = [0.01, 0.02]\n")
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    proc = subprocess.Popen(cmd, cwd=root, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 300
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            done = [p for p in (out / "jobs").glob("*") if is_complete(p, "run")] if out.is_dir() else []
+            if done:
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait()
+    finished = {
+        p.name: (p / MARKER).stat().st_mtime_ns for p in (out / "jobs").iterdir() if is_complete(p, "run")
+    }
+    assert 1 <= len(finished) < 4
+    resumed = run_compare(small_spec(short_bag), out)
+    assert set(resumed.skipped) == set(finished) and len(resumed.ran) == 4 - len(finished)
+    assert {j: (out / "jobs" / j / MARKER).stat().st_mtime_ns for j in finished} == finished
+    assert sorted(p.name for p in (out / "jobs").iterdir()) == sorted(reference.job_ids)  # no temporaries
+    pd.testing.assert_frame_equal(comparable(resumed.results), comparable(reference.results))
