@@ -84,8 +84,20 @@ def plan_compare(spec: CompareSpec) -> list[Job]:
         OosmError: Unknown strategy.
         DataError: A log that does not load.
     """
+    from estwork.errors import FilterError
+    from estwork.filters import default_tuning, make_filter
+
     spec.validate()
     logs = [source.load() for source in spec.logs]
+    for source, log in zip(spec.logs, logs, strict=True):
+        for name in spec.filters:
+            if make_filter(name, default_tuning(name)).needs_orientation and not log.has_orientation:
+                msg = (
+                    f"filter {name!r} takes the attitude from the IMU's orientation output, and the IMU "
+                    f"of {source.path} reports none; leave it out or use eskf / ukf-eskf, which "
+                    "integrate the gyro"
+                )
+                raise FilterError(msg)
     return expand_jobs(spec, logs)
 
 

@@ -249,3 +249,23 @@ def test_a_compare_killed_with_sigkill_resumes_without_losing_or_redoing_finishe
     assert {j: (out / "jobs" / j / MARKER).stat().st_mtime_ns for j in finished} == finished
     assert sorted(p.name for p in (out / "jobs").iterdir()) == sorted(reference.job_ids)  # no temporaries
     pd.testing.assert_frame_equal(comparable(resumed.results), comparable(reference.results))
+
+
+def test_a_filter_that_needs_an_imu_orientation_the_log_lacks_is_refused_before_any_job(
+    tmp_path: Path,
+) -> None:
+    import dataclasses
+
+    from estwork.errors import FilterError
+    from estwork.io import save
+    from estwork.sim.kinematic import SyntheticSpec, synthetic_log
+
+    log = synthetic_log(SyntheticSpec(duration_s=1.0), seed=4)
+    bare = dataclasses.replace(log, imu=log.imu.drop(columns=["qx", "qy", "qz", "qw"]))
+    path = save(bare, tmp_path / "bare.bag", format="ros1")
+    from estwork.compare import CompareSpec, LogSource
+
+    spec = CompareSpec(logs=(LogSource(path),), filters=("eskf", "ekf"), strategies=("naive",))
+    with pytest.raises(FilterError, match=r"filter 'ekf' takes the attitude .*bare\.bag reports none"):
+        run_compare(spec, tmp_path / "cmp")
+    assert not (tmp_path / "cmp").exists()
