@@ -231,6 +231,13 @@ def _toml_value(value: Any) -> str:
     raise TypeError(msg)
 
 
+def _toml_key(key: str) -> str:
+    """A bare key where TOML allows one, else a quoted key (``"process.x.scale"`` stays one key)."""
+    if key and all(c.isascii() and (c.isalnum() or c in "_-") for c in key):
+        return key
+    return _toml_value(key)
+
+
 def dump_toml(doc: dict[str, Any]) -> str:
     """Nested dicts of scalars, strings and lists as TOML text (None values are left out)."""
     lines: list[str] = []
@@ -241,11 +248,11 @@ def dump_toml(doc: dict[str, Any]) -> str:
         if prefix and (scalars or not tables):
             lines.append(f"[{prefix}]")
         for k, v in scalars.items():
-            lines.append(f"{k} = {_toml_value(v)}")
+            lines.append(f"{_toml_key(k)} = {_toml_value(v)}")
         if scalars:
             lines.append("")
         for k, v in tables.items():
-            table(v, f"{prefix}.{k}" if prefix else k)
+            table(v, f"{prefix}.{_toml_key(k)}" if prefix else _toml_key(k))
 
     table(doc, "")
     return "\n".join(lines).rstrip() + "\n"

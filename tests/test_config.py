@@ -96,3 +96,20 @@ def test_invalid_toml_and_missing_file_are_config_errors(tmp_path: Path) -> None
 def test_to_mapping_round_trips() -> None:
     cfg = Tuning("a", 5, Noise(1.0, 2.0), (1.0, 2.0, 3.0), Mode.FAST, None)
     assert from_mapping(Tuning, {k: v for k, v in to_mapping(cfg).items() if v is not None}) == cfg
+
+
+def test_dump_toml_quotes_keys_that_are_not_bare_so_they_read_back_as_one_key() -> None:
+    import sys
+
+    from estwork.config import dump_toml
+
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover
+        import tomli as tomllib
+
+    doc = {
+        "params": {"measurement.position_std_m": 0.02, "measurement.position_std_m.scale": 2.0, "log": "a b"},
+        "odd key": {"x": 1},
+    }
+    assert tomllib.loads(dump_toml(doc)) == doc

@@ -269,3 +269,28 @@ def test_a_filter_that_needs_an_imu_orientation_the_log_lacks_is_refused_before_
     with pytest.raises(FilterError, match=r"filter 'ekf' takes the attitude .*bare\.bag reports none"):
         run_compare(spec, tmp_path / "cmp")
     assert not (tmp_path / "cmp").exists()
+
+
+def test_the_run_config_of_a_scaled_grid_job_reads_back_with_its_parameters(
+    short_bag: Path, tmp_path: Path
+) -> None:
+    import dataclasses
+
+    from estwork.compare import parse_grid
+
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover
+        import tomli as tomllib
+
+    grid = parse_grid({"measurement": {"position_std_m": {"scale": [2.0]}}}, source="g.toml")
+    spec = dataclasses.replace(small_spec(short_bag), strategies=("naive",), grid=grid)
+    result = run_compare(spec, tmp_path / "cmp")
+    (job_id,) = result.job_ids
+    cfg = tomllib.loads((tmp_path / "cmp" / "jobs" / job_id / "config.toml").read_text())
+    assert cfg["job_id"] == job_id and cfg["oosm"] == "naive"
+    assert cfg["params"]["measurement.position_std_m.scale"] == 2.0
+    assert cfg["params"]["measurement.position_std_m"] == 0.02
+    assert cfg["tuning"]["measurement"]["position_std_m"] == 0.02
+    row = result.results.iloc[0]
+    assert row["measurement.position_std_m.scale"] == 2.0 and row["measurement.position_std_m"] == 0.02
