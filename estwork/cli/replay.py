@@ -111,10 +111,6 @@ def run(args: argparse.Namespace) -> int:
     est = with_nees(est, log.truth)
     result = metrics(est, log.truth)
     write_run(args.out, est, config, result)
-    if args.odometry_bag is not None:
-        from estwork.replay.odometry import write_odometry_bag
-
-        write_odometry_bag(args.odometry_bag, est, log)
     keys = (
         "position_rmse_m",
         "velocity_rmse_mps",
@@ -129,5 +125,9 @@ def run(args: argparse.Namespace) -> int:
         for k in keys
         if k in result
     )
+    if args.odometry_bag is not None:
+        from estwork.replay.odometry import write_odometry_bag
+
+        write_odometry_bag(args.odometry_bag, est, log)
     print(f"{args.out}: {args.filter}/{args.oosm}: {summary}", file=sys.stdout)
     return 0
