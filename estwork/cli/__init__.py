@@ -19,8 +19,8 @@ COMMANDS: dict[str, str] = {
     "info": "streams, types, counts, rates, time span and delays of a log",
     "sample": "write a small synthetic flight log (IMU, delayed pose, truth) to try estwork on",
     "replay": "one replay of a log through a filter and a delay strategy, with its metrics",
-    "compare": "every combination of logs, filters, delay strategies and tunings: a results table, a report",
     "simulate": "fly a scenario of the EuRoC Challenge 3 simulator and record IMU, delayed pose and truth",
+    "compare": "every combination of logs, filters, delay strategies and tunings: a results table, a report",
 }
 
 

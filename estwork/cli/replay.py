@@ -66,10 +66,6 @@ def run(args: argparse.Namespace) -> int:
     if args.filter not in names():
         make_filter(args.filter)  # raises with the valid names
     tuning = load_tuning(args.config) if args.config else default_tuning(args.filter)
-    if args.odometry_bag is not None:
-        from estwork.outputs import check_output
-
-        check_output(args.odometry_bag, inputs=[Path(args.log)], kind="odometry bag")
     log = load_selected(args)
     if args.lever_arm is not None:
         tuning = tuning.with_lever_arm(args.lever_arm)
@@ -82,6 +78,10 @@ def run(args: argparse.Namespace) -> int:
     # each strategy takes the flags its options declare; unknown names fail before the work
     options = pick_options(args.oosm, {"horizon_s": args.horizon, "tolerance_s": args.drop_tolerance})
     filt = make_filter(args.filter, tuning)
+    if args.odometry_bag is not None:
+        from estwork.outputs import check_output
+
+        check_output(args.odometry_bag, inputs=[Path(args.log)], kind="odometry bag")
     config = {
         "log": str(args.log),
         "filter": args.filter,
