@@ -141,7 +141,26 @@ def results_table(jobs: Sequence[Job], jobs_dir: Path) -> pd.DataFrame:
     columns: dict[str, None] = {}
     for row in rows:
         columns.update(dict.fromkeys(row))
-    return pd.DataFrame(rows, columns=list(columns)).reset_index(drop=True)
+    table = pd.DataFrame(rows, columns=list(columns)).reset_index(drop=True)
+    return _normalise(table)
+
+
+def _normalise(table: pd.DataFrame) -> pd.DataFrame:
+    """Column types that survive Parquet unchanged: flags with gaps as nullable booleans,
+    numbers with gaps as floats (NaN), everything else as it is."""
+    out = table.copy()
+    for name in out.columns:
+        col = out[name]
+        if col.dtype != object:
+            continue
+        present = [v for v in col if v is not None and not (isinstance(v, float) and math.isnan(v))]
+        if present and all(isinstance(v, bool) for v in present):
+            out[name] = col.astype("boolean")
+        elif present and all(isinstance(v, int | float) and not isinstance(v, bool) for v in present):
+            out[name] = pd.to_numeric(col, errors="coerce").astype("float64")
+        elif not present:
+            out[name] = col.astype("float64")
+    return out
 
 
 def _write_results(table: pd.DataFrame, out: Path) -> None:

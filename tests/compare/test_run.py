@@ -294,3 +294,22 @@ def test_the_run_config_of_a_scaled_grid_job_reads_back_with_its_parameters(
     assert cfg["tuning"]["measurement"]["position_std_m"] == 0.02
     row = result.results.iloc[0]
     assert row["measurement.position_std_m.scale"] == 2.0 and row["measurement.position_std_m"] == 0.02
+
+
+def test_results_columns_read_back_from_parquet_unchanged(tmp_path: Path) -> None:
+    from estwork.compare.run import _normalise
+
+    table = _normalise(
+        pd.DataFrame(
+            {
+                "job_id": ["a", "b", "c"],
+                "flag": [None, False, True],  # a metric some runs lack
+                "count": [None, 3, 4],
+                "none": [None, None, None],
+                "error": ["", "x", ""],
+            }
+        )
+    )
+    assert str(table["flag"].dtype) == "boolean" and table["count"].dtype == "float64"
+    table.to_parquet(tmp_path / "t.parquet", index=False)
+    pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "t.parquet"), table)
