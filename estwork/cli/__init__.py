@@ -20,6 +20,7 @@ COMMANDS: dict[str, str] = {
     "sample": "write a small synthetic flight log (IMU, delayed pose, truth) to try estwork on",
     "replay": "one replay of a log through a filter and a delay strategy, with its metrics",
     "simulate": "fly a scenario of the EuRoC Challenge 3 simulator and record IMU, delayed pose and truth",
+    "compare": "every combination of logs, filters, delay strategies and tunings: a results table, a report",
 }
 
 

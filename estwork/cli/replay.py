@@ -41,6 +41,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--drop-tolerance", type=float, default=0.02, metavar="S", help="drop: oldest accepted lag [s]"
     )
+    p.add_argument(
+        "--odometry-bag",
+        type=Path,
+        metavar="PATH",
+        help="also write the online estimate as nav_msgs/Odometry (.bag ROS 1, .mcap, else a ROS 2 folder)",
+    )
     add_log_options(p)
 
 
@@ -72,6 +78,10 @@ def run(args: argparse.Namespace) -> int:
     # each strategy takes the flags its options declare; unknown names fail before the work
     options = pick_options(args.oosm, {"horizon_s": args.horizon, "tolerance_s": args.drop_tolerance})
     filt = make_filter(args.filter, tuning)
+    if args.odometry_bag is not None:
+        from estwork.outputs import check_output
+
+        check_output(args.odometry_bag, inputs=[Path(args.log)], kind="odometry bag")
     config = {
         "log": str(args.log),
         "filter": args.filter,
@@ -115,5 +125,9 @@ def run(args: argparse.Namespace) -> int:
         for k in keys
         if k in result
     )
+    if args.odometry_bag is not None:
+        from estwork.replay.odometry import write_odometry_bag
+
+        write_odometry_bag(args.odometry_bag, est, log)
     print(f"{args.out}: {args.filter}/{args.oosm}: {summary}", file=sys.stdout)
     return 0
