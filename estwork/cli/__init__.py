@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import shlex
 import sys
 import warnings
 from collections.abc import Sequence
@@ -80,7 +81,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         Exit code: 0 on success, 1 on an estwork error, 2 on a usage error.
     """
     parser = build_parser()
-    args = parser.parse_args(argv)
+    words = list(sys.argv[1:] if argv is None else argv)
+    args = parser.parse_args(words)
+    args.argv = words
     previous = warnings.showwarning
     _SEEN.clear()
     io_log = logging.getLogger("estwork.io")
@@ -107,6 +110,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         if handler is not None:
             io_log.removeHandler(handler)
             io_log.setLevel(level)
+
+
+def command_line(args: argparse.Namespace) -> str:
+    """The command line that produced ``args`` (``estwork replay LOG …``), shell-quoted."""
+    return shlex.join(["estwork", *getattr(args, "argv", [])])
 
 
 def progress_enabled(args: argparse.Namespace) -> bool:

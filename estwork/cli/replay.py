@@ -32,6 +32,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--oosm", default="reprocess", help="delay strategy: naive, drop or reprocess")
     p.add_argument("--config", type=Path, help="tuning TOML (see estwork.filters.tuning)")
     p.add_argument("-o", "--out", type=Path, required=True, help="run folder to write")
+    p.add_argument("--force", action="store_true", help="replace an existing run folder (only a run folder)")
     p.add_argument("--lever-arm", type=_vector, metavar="X,Y,Z", help="sensor origin in the body p_bs [m]")
     p.add_argument(
         "--init", choices=("truth", "data"), help="initial state from the first truth sample or the data"
@@ -48,15 +49,19 @@ def run(args: argparse.Namespace) -> int:
     """Load, replay, score and write the run folder."""
     from dataclasses import asdict, replace
 
-    from estwork.cli import progress_enabled
+    from estwork.cli import command_line, progress_enabled
     from estwork.config import to_mapping
     from estwork.eval import metrics, with_nees
+    from estwork.eval.metrics import truth_at_estimates
     from estwork.filters import default_tuning, load_tuning, make_filter, names
     from estwork.io.progress import progress_bar
     from estwork.oosm import pick_options
+    from estwork.outputs import check_output
     from estwork.replay import DEFAULT_BACKEND, DivergenceError, replay
-    from estwork.replay.rundir import write_run
+    from estwork.replay.rundir import RUN_KIND, write_run
 
+    inputs = [Path(args.log)] + [Path(p) for p in (args.config, args.truth) if p and Path(p).exists()]
+    check_output(args.out, inputs=inputs, force=args.force, kind=RUN_KIND)
     if args.filter not in names():
         make_filter(args.filter)  # raises with the valid names
     tuning = load_tuning(args.config) if args.config else default_tuning(args.filter)
@@ -73,6 +78,7 @@ def run(args: argparse.Namespace) -> int:
     options = pick_options(args.oosm, {"horizon_s": args.horizon, "tolerance_s": args.drop_tolerance})
     filt = make_filter(args.filter, tuning)
     config = {
+        "command": command_line(args),
         "log": str(args.log),
         "filter": args.filter,
         "oosm": args.oosm,
@@ -94,13 +100,15 @@ def run(args: argparse.Namespace) -> int:
         kept = with_nees(err.estimates, log.truth)
         partial = metrics(kept, log.truth)
         partial["diverged"] = str(err)
-        write_run(args.out, kept, config, partial)
+        at = truth_at_estimates(log.truth, kept.states.index) if log.truth is not None else None
+        write_run(args.out, kept, config, partial, truth_at=at, marker={"diverged": str(err)})
         raise
     finally:
         close()
     est = with_nees(est, log.truth)
     result = metrics(est, log.truth)
-    write_run(args.out, est, config, result)
+    at = truth_at_estimates(log.truth, est.states.index) if log.truth is not None and len(log.truth) else None
+    write_run(args.out, est, config, result, truth_at=at)
     keys = (
         "position_rmse_m",
         "velocity_rmse_mps",

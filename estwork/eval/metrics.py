@@ -1,7 +1,15 @@
-"""Accuracy and consistency of a replay: RMSE, ATE, NEES and NIS with their chi-square bands."""
+"""Accuracy and consistency of a replay: the one function that makes a run's ``metrics.json``.
+
+:func:`metrics` scores the online estimates (what a controller had at each IMU step) and,
+where the strategy produced them (``reprocess``), the delay-compensated ones: every
+accuracy and NEES key then has a ``_filtered`` twin (:func:`filtered_key`:
+``position_rmse_m`` → ``position_rmse_filtered_m``, ``nees_mean`` → ``nees_mean_filtered``).
+Innovation keys (NIS, whiteness) and counts describe the replay itself and have no twin.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import math
 from typing import Any
 
@@ -10,13 +18,45 @@ import pandas as pd
 
 from estwork.errors import DataError
 from estwork.eval.align import umeyama_alignment
-from estwork.eval.consistency import NEES_COLUMN, chi2_band, nees_pv
-from estwork.eval.trajectory import ate, vector_rmse
+from estwork.eval.consistency import NEES_COLUMN, chi2_band, innovation_whiteness, nees, nees_pv, state_nees
+from estwork.eval.trajectory import ate, attitude_rmse, rpe, vector_rmse
 from estwork.io.truth import associate_truth
 from estwork.replay.estimates import Estimates
 from estwork.typing import FloatArray
 
-__all__ = ["chi2_band", "metrics", "umeyama"]
+__all__ = [
+    "RPE_WINDOW_S",
+    "UNIT_SUFFIXES",
+    "chi2_band",
+    "filtered_key",
+    "metrics",
+    "truth_at_estimates",
+    "umeyama",
+]
+
+UNIT_SUFFIXES: tuple[str, ...] = ("_mps2", "_radps", "_mps", "_deg", "_m", "_s")
+"""Unit suffixes of metric keys; :func:`filtered_key` puts ``_filtered`` before them."""
+
+RPE_WINDOW_S = 1.0
+"""Window of the relative pose error in ``metrics.json`` [s]."""
+
+_TRUTH_COLUMNS = ("px", "py", "pz", "vx", "vy", "vz", "qx", "qy", "qz", "qw")
+_BIAS_COLUMNS = ("bax", "bay", "baz", "bgx", "bgy", "bgz")
+
+
+def filtered_key(key: str) -> str:
+    """The ``_filtered`` twin of a metric key: before its unit suffix, else at the end.
+
+    Args:
+        key: An online metric key (``position_rmse_m``, ``nees_mean``).
+
+    Returns:
+        The key of the same metric of the delay-compensated estimates.
+    """
+    for unit in UNIT_SUFFIXES:
+        if key.endswith(unit):
+            return f"{key[: -len(unit)]}_filtered{unit}"
+    return f"{key}_filtered"
 
 
 def umeyama(src: FloatArray, dst: FloatArray, *, scale: bool = False) -> tuple[FloatArray, FloatArray, float]:
@@ -37,6 +77,31 @@ def umeyama(src: FloatArray, dst: FloatArray, *, scale: bool = False) -> tuple[F
     return T.R, T.t, T.s
 
 
+def truth_at_estimates(truth: pd.DataFrame, t_ns: FloatArray | pd.Index) -> pd.DataFrame:
+    """Truth associated with estimate stamps (linear p, v, biases; slerp attitude).
+
+    Args:
+        truth: Truth frame (DESIGN §2).
+        t_ns: Estimate stamps [ns], shape (N,).
+
+    Returns:
+        Index ``t_ns`` (the given stamps); ``px py pz`` [m], ``vx vy vz`` [m/s],
+        ``qx qy qz qw`` and, when the truth has them, ``bax … baz`` [m/s²], ``bgx … bgz``
+        [rad/s]; NaN rows at stamps outside the truth span.
+    """
+    t = np.asarray(t_ns, dtype=np.int64)
+    tr = associate_truth(truth, t)
+    parts = [tr.p_wb, tr.v_wb, tr.q_wb]
+    names = list(_TRUTH_COLUMNS)
+    if tr.b_a is not None and tr.b_g is not None:
+        parts += [tr.b_a, tr.b_g]
+        names += list(_BIAS_COLUMNS)
+    values = np.full((len(t), len(names)), np.nan)
+    if tr.mask.any():
+        values[tr.mask] = np.hstack(parts)
+    return pd.DataFrame(values, columns=names, index=pd.Index(t, name="t_ns"))
+
+
 def _fraction(values: FloatArray, band: tuple[float, float]) -> float:
     v = values[np.isfinite(values)]
     if not len(v):
@@ -52,53 +117,142 @@ def _nees(est: Estimates, truth: pd.DataFrame) -> FloatArray:
     return s[NEES_COLUMN].to_numpy() if NEES_COLUMN in s.columns else np.array([])
 
 
+def _cols(frame: pd.DataFrame, names: tuple[str, ...]) -> FloatArray | None:
+    return frame[list(names)].to_numpy(dtype=np.float64) if set(names) <= set(frame.columns) else None
+
+
+def _accuracy(states: pd.DataFrame, at: pd.DataFrame) -> dict[str, Any]:
+    """RMSE (p, v, attitude, biases), ATE, RPE and diagonal NEES per block of one estimates frame.
+
+    Args:
+        states: Estimates (online or compensated), index ``t_ns``.
+        at: :func:`truth_at_estimates` at the same stamps.
+    """
+    out: dict[str, Any] = {}
+    m = np.isfinite(at["px"].to_numpy())
+    if not m.any() or not {"px", "vx"} <= set(states.columns):
+        return out
+    s, tr = states[m], at[m]
+    p, p_t = s[["px", "py", "pz"]].to_numpy(), tr[["px", "py", "pz"]].to_numpy()
+    v, v_t = s[["vx", "vy", "vz"]].to_numpy(), tr[["vx", "vy", "vz"]].to_numpy()
+    out |= vector_rmse(p - p_t).as_dict("position", "m")
+    out |= vector_rmse(v - v_t).as_dict("velocity", "mps")
+    q, q_t = _cols(s, ("qx", "qy", "qz", "qw")), tr[["qx", "qy", "qz", "qw"]].to_numpy()
+    if q is not None:
+        out |= attitude_rmse(q, q_t).as_dict("attitude", "deg")
+    if (b := _cols(s, ("bax", "bay", "baz"))) is not None and "bax" in tr.columns:
+        out |= vector_rmse(b - tr[["bax", "bay", "baz"]].to_numpy()).as_dict("bias_accel", "mps2")
+    if (b := _cols(s, ("bgx", "bgy", "bgz"))) is not None and "bgx" in tr.columns:
+        out |= vector_rmse(b - tr[["bgx", "bgy", "bgz"]].to_numpy()).as_dict("bias_gyro", "radps")
+    try:
+        result = ate(p, p_t, "se3")
+        out["ate_m"] = result.stats.rmse
+        out |= result.as_dict()
+    except DataError:  # too few or collinear positions: no rotation to fit
+        out["ate_m"] = float("nan")
+    if q is not None:
+        with contextlib.suppress(DataError):  # the run is shorter than one window
+            out |= rpe(s.index.to_numpy(), p, q, p_t, q_t, delta=RPE_WINDOW_S, unit="s").as_dict()
+    blocks = state_nees(
+        s,
+        p_true_wb=p_t,
+        v_true_wb=v_t,
+        q_true_wb=q_t,
+        ba_true=tr[["bax", "bay", "baz"]].to_numpy() if "bax" in tr.columns else None,
+        bg_true=tr[["bgx", "bgy", "bgz"]].to_numpy() if "bgx" in tr.columns else None,
+    )
+    for block in blocks.values():
+        out |= block.as_dict()
+    out["truth_steps"] = int(m.sum())
+    return out
+
+
+def _pv_nees_diagonal(states: pd.DataFrame, at: pd.DataFrame) -> dict[str, Any]:
+    """``nees_mean``/``nees_in_band_fraction`` of p and v with the diagonal variances (6 dof)."""
+    names = ("px", "py", "pz", "vx", "vy", "vz")
+    x = _cols(states, names)
+    var = _cols(states, tuple(f"var_{n}" for n in names))
+    if x is None or var is None:
+        return {}
+    try:
+        result = nees(x - at[list(names)].to_numpy(), var, block="pv")
+    except DataError:
+        return {}
+    return {"nees_mean": result.mean, "nees_in_band_fraction": result.fraction_in_band}
+
+
+def _innovation_metrics(inn: pd.DataFrame) -> dict[str, Any]:
+    """NIS with its band fraction, the measurement lag and the whiteness of the innovations."""
+    out: dict[str, Any] = {}
+    if not len(inn):
+        return out
+    nis = inn["nis"].to_numpy(dtype=np.float64)
+    finite = np.isfinite(nis)
+    out["nis_mean"] = float(nis[finite].mean()) if finite.any() else float("nan")
+    dims = inn["dim"].to_numpy()
+    sizes = np.unique(dims)
+    inside = [_fraction(nis[dims == k], chi2_band(int(k))) for k in sizes]
+    out["nis_in_band_fraction"] = float(np.average(inside, weights=[int((dims == k).sum()) for k in sizes]))
+    out["measurement_lag_median_s"] = float(np.median(inn["lag_ns"].to_numpy()) * 1e-9)
+    # whiteness of the commonest measurement size, components scaled by √diag(S) when recorded
+    k = int(sizes[np.argmax([(dims == d).sum() for d in sizes])])
+    rows = (dims == k) & (inn["accepted"].to_numpy(dtype=bool) if "accepted" in inn.columns else True)
+    nu_cols = [f"nu_{j}" for j in range(k)]
+    if not set(nu_cols) <= set(inn.columns) or rows.sum() < 3:
+        return out
+    nu = inn.loc[rows, nu_cols].to_numpy(dtype=np.float64)
+    var_cols = [f"var_nu_{j}" for j in range(k)]
+    if set(var_cols) <= set(inn.columns):
+        nu = nu / np.sqrt(inn.loc[rows, var_cols].to_numpy(dtype=np.float64))
+    nu = nu[np.isfinite(nu).all(axis=1)]
+    with contextlib.suppress(DataError):  # too short or a constant component
+        out |= innovation_whiteness(nu).as_dict()
+    return out
+
+
 def metrics(est: Estimates, truth: pd.DataFrame | None) -> dict[str, Any]:
     """The ``metrics.json`` of a run (units in the key names; truth keys absent without truth).
 
-    Position and velocity errors are taken at the estimate stamps inside the truth
-    span, with the truth interpolated (linear): ``position_rmse_m`` of the online
-    estimates, ``position_rmse_filtered_m`` of the delay-compensated ones (reprocess).
-    ``ate_m`` is the position RMSE after an SE(3) Umeyama alignment.  NEES is of
-    position and velocity (6 dof); NIS of each measurement with its own size; the
-    fractions count samples inside the two-sided 95 % chi-square band.
+    Errors are taken at the estimate stamps inside the truth span, truth interpolated
+    (:func:`truth_at_estimates`).  Online keys: ``position_rmse_m`` (norm) and
+    ``position_rmse_xyz_m`` (per axis), likewise ``velocity_*_mps``, ``attitude_*_deg``
+    (filters with attitude), ``bias_accel_*_mps2`` and ``bias_gyro_*_radps`` (truth with
+    biases); ``ate_m`` (SE(3)-aligned, = ``ate_se3_rmse_m``) with ``ate_se3_*`` statistics;
+    ``rpe_1s_trans_*_m`` and ``rpe_1s_rot_*_deg``; ``nees_mean`` and
+    ``nees_in_band_fraction`` of position+velocity (6 dof, the full covariance block when
+    recorded) and ``nees_<block>_*`` per block (``p v th ba bg full``, diagonal
+    variances); ``nis_mean``, ``nis_in_band_fraction``, ``innovation_acf_*`` (whiteness);
+    the replay stats (``updates_applied`` … ``wall_s``, ``imu_steps_per_s``).  With
+    compensated estimates every truth key has its :func:`filtered_key` twin (their
+    ``nees_mean_filtered`` uses the diagonal variances: the compensated states keep no
+    cross-covariance).  Fractions count samples inside the two-sided 95 % χ² band.
     """
     out: dict[str, Any] = {"filter": est.filter_name, "oosm": est.strategy}
     s = est.states
-    if truth is not None and len(truth) and {"px", "vx"} <= set(s.columns) and len(s):
-        tr = associate_truth(truth, s.index.to_numpy())
-        m = tr.mask
-        if m.any():
-            p = s[["px", "py", "pz"]].to_numpy()[m]
-            v = s[["vx", "vy", "vz"]].to_numpy()[m]
-            out |= vector_rmse(p - tr.p_wb).as_dict("position", "m")
-            out["velocity_rmse_mps"] = vector_rmse(v - tr.v_wb).norm
-            try:
-                out["ate_m"] = ate(p, tr.p_wb, "se3").stats.rmse
-            except DataError:  # too few or collinear positions: no rotation to fit
-                out["ate_m"] = float("nan")
-            out["truth_steps"] = int(m.sum())
-            nees = _nees(est, truth)
-            if np.isfinite(nees).any():
-                out["nees_mean"] = float(np.nanmean(nees[np.isfinite(nees)]))
-                out["nees_in_band_fraction"] = _fraction(nees, chi2_band(6))
+    has_truth = truth is not None and len(truth) > 0
+    if has_truth and truth is not None and len(s):
+        out |= _accuracy(s, truth_at_estimates(truth, s.index))
+        if "position_rmse_m" in out:
+            values = _nees(est, truth)
+            if np.isfinite(values).any():
+                out["nees_mean"] = float(np.mean(values[np.isfinite(values)]))
+                out["nees_in_band_fraction"] = _fraction(values, chi2_band(6))
     f = est.filtered
-    if truth is not None and len(truth) and f is not None and len(f) and "px" in f.columns:
-        tr = associate_truth(truth, f.index.to_numpy())
-        if tr.mask.any():
-            e_p = f[["px", "py", "pz"]].to_numpy()[tr.mask] - tr.p_wb
-            e_v = f[["vx", "vy", "vz"]].to_numpy()[tr.mask] - tr.v_wb
-            out["position_rmse_filtered_m"] = vector_rmse(e_p).norm
-            out["velocity_rmse_filtered_mps"] = vector_rmse(e_v).norm
-    inn = est.innovations
-    if len(inn):
-        nis = inn["nis"].to_numpy()
-        finite = np.isfinite(nis)
-        out["nis_mean"] = float(nis[finite].mean()) if finite.any() else float("nan")
-        inside = [
-            _fraction(nis[(inn["dim"] == k).to_numpy()], chi2_band(int(k))) for k in np.unique(inn["dim"])
-        ]
-        counts = [int((inn["dim"] == k).sum()) for k in np.unique(inn["dim"])]
-        out["nis_in_band_fraction"] = float(np.average(inside, weights=counts))
-        out["measurement_lag_median_s"] = float(np.median(inn["lag_ns"].to_numpy()) * 1e-9)
+    if has_truth and truth is not None and f is not None and len(f):
+        at = truth_at_estimates(truth, f.index)
+        twin = _accuracy(f, at)
+        if twin:
+            twin |= _pv_nees_diagonal(f, at)
+        out |= {filtered_key(k): v for k, v in twin.items()}
+    out |= _innovation_metrics(est.innovations)
     out |= est.stats.as_dict()
-    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in out.items()}
+    return {k: _finite(v) for k, v in out.items()}
+
+
+def _finite(value: Any) -> Any:
+    """JSON-safe: non-finite floats become None (also inside lists)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, list):
+        return [_finite(v) for v in value]
+    return value

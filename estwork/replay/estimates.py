@@ -23,7 +23,8 @@ class Estimates:
             covariance diagonal.  These are online estimates: what a controller had then.
             (``estwork.eval.with_nees`` adds ``nees_pv`` against truth.)
         innovations: Index measurement ``t_ns``; ``t_recv_ns``, ``lag_ns``, ``dim``,
-            ``nu_0 … nu_5``, ``nis``, ``accepted`` (as decided when the measurement arrived).
+            ``nu_0 … nu_5``, ``var_nu_0 … var_nu_5`` (diagonal of S), ``logdet_S``, ``nis``,
+            ``accepted`` (as decided when the measurement arrived).
         stats: Counts and timing.
         filter_name: Filter that ran.
         strategy: Delay strategy that ran.

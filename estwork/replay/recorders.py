@@ -116,6 +116,8 @@ class InnovationRecorder:
         self.t_recv_ns = np.zeros(n, np.int64)
         self.dim = np.zeros(n, np.int64)
         self.nu = np.full((n, MAX_RESIDUAL_DIM), np.nan)
+        self.var_nu = np.full((n, MAX_RESIDUAL_DIM), np.nan)
+        self.logdet_S = np.full(n, np.nan)
         self.nis = np.zeros(n)
         self.accepted = np.zeros(n, dtype=bool)
 
@@ -123,7 +125,9 @@ class InnovationRecorder:
         for name in ("t_ns", "t_recv_ns", "dim", "nis", "accepted"):
             a = getattr(self, name)
             setattr(self, name, np.concatenate([a, np.zeros_like(a)]))
-        self.nu = np.concatenate([self.nu, np.full_like(self.nu, np.nan)])
+        for name in ("nu", "var_nu", "logdet_S"):
+            a = getattr(self, name)
+            setattr(self, name, np.concatenate([a, np.full_like(a, np.nan)]))
 
     def on_online(self, k: int, t_ns: int, x: FloatArray, P: FloatArray) -> None:
         """Not kept here."""
@@ -137,6 +141,9 @@ class InnovationRecorder:
         k = len(innovation.nu)
         self.dim[r] = k
         self.nu[r, :k] = innovation.nu
+        S = np.asarray(innovation.S, dtype=np.float64).reshape(k, k)
+        self.var_nu[r, :k] = np.diag(S)
+        self.logdet_S[r] = np.linalg.slogdet(S)[1]  # log det S (natural log)
         self.nis[r] = innovation.nis
         self.accepted[r] = innovation.accepted
         self.n += 1
@@ -145,7 +152,11 @@ class InnovationRecorder:
         """Not kept here."""
 
     def frame(self) -> pd.DataFrame:
-        """Index measurement ``t_ns``; ``t_recv_ns lag_ns dim nu_0 … nu_5 nis accepted``."""
+        """Index measurement ``t_ns``; ``t_recv_ns lag_ns dim nu_* var_nu_* logdet_S nis accepted``.
+
+        ``var_nu_j`` is the diagonal of the innovation covariance S (NaN past ``dim``),
+        ``logdet_S`` the natural log of det S (``np.linalg.slogdet(S)[1]``).
+        """
         n = self.n
         return pd.DataFrame(
             {
@@ -153,6 +164,8 @@ class InnovationRecorder:
                 "lag_ns": self.t_recv_ns[:n] - self.t_ns[:n],
                 "dim": self.dim[:n].copy(),
                 **{f"nu_{j}": self.nu[:n, j].copy() for j in range(MAX_RESIDUAL_DIM)},
+                **{f"var_nu_{j}": self.var_nu[:n, j].copy() for j in range(MAX_RESIDUAL_DIM)},
+                "logdet_S": self.logdet_S[:n].copy(),
                 "nis": self.nis[:n].copy(),
                 "accepted": self.accepted[:n].copy(),
             },

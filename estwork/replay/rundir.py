@@ -1,52 +1,181 @@
-"""A run folder: ``config.toml``, ``estimates.parquet``, ``innovations.parquet``,
-``estimate.tum``, ``metrics.json`` and, with ``reprocess``, ``estimates_filtered.parquet``,
-each written atomically."""
+"""A run folder, written atomically with its completion marker and read back for reports.
+
+Files (DESIGN §9): ``config.toml`` (resolved, with ``command``, the command line),
+``estimates.parquet`` (online), ``innovations.parquet``, ``estimate.tum``, ``metrics.json``
+and, where the strategy produces delay-compensated states (``reprocess``),
+``estimates_filtered.parquet`` and ``estimate_filtered.tum``; with truth,
+``truth_at_estimates.parquet`` (the truth associated at the online stamps, so a report
+needs no log).  The folder is written through :func:`estwork.outputs.atomic_dir` with
+kind ``run``: its marker carries ``filter``, ``oosm`` and ``log``.
+"""
 
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from estwork.config import dump_toml
+import numpy as np
+import pandas as pd
+
+from estwork.config import dump_toml, read_toml
+from estwork.errors import ConfigError, DataError
 from estwork.io.tum import write_tum
+from estwork.outputs import MARKER, atomic_dir, is_complete, read_marker
 from estwork.replay.estimates import Estimates
 
-__all__ = ["write_run"]
+__all__ = ["REQUIRED_FILES", "RUN_KIND", "RunFolder", "read_run", "write_run"]
+
+RUN_KIND = "run"
+"""Marker kind of a run folder."""
+
+REQUIRED_FILES: tuple[str, ...] = (
+    "config.toml",
+    "estimates.parquet",
+    "innovations.parquet",
+    "estimate.tum",
+    "metrics.json",
+)
+"""Files every complete run folder holds."""
 
 
-def _atomic(path: Path, write: Callable[[Path], object]) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-
-
-def write_run(out: Path, est: Estimates, config: dict[str, Any], metrics: dict[str, Any]) -> None:
-    """Write the run files into ``out`` (created if needed)."""
-    out.mkdir(parents=True, exist_ok=True)
-    _atomic(out / "config.toml", lambda p: p.write_text(dump_toml(config)))
-    _atomic(out / "estimates.parquet", est.states.to_parquet)
-    _atomic(out / "innovations.parquet", est.innovations.to_parquet)
-    if est.filtered is not None:
-        _atomic(out / "estimates_filtered.parquet", est.filtered.to_parquet)
-    s = est.states
-    if {"px", "qw"} <= set(s.columns):
-        q = s[["qx", "qy", "qz", "qw"]].to_numpy()
+def _tum(path: Path, states: pd.DataFrame) -> None:
+    """``t px py pz qx qy qz qw``; identity attitude for filters without one."""
+    if {"qx", "qy", "qz", "qw"} <= set(states.columns):
+        q = states[["qx", "qy", "qz", "qw"]].to_numpy()
     else:
-        import numpy as np
+        q = np.tile([0.0, 0.0, 0.0, 1.0], (len(states), 1))
+    write_tum(path, states.index.to_numpy(), states[["px", "py", "pz"]].to_numpy(), q)
 
-        q = np.tile([0.0, 0.0, 0.0, 1.0], (len(s), 1))
-    _atomic(
-        out / "estimate.tum", lambda p: write_tum(p, s.index.to_numpy(), s[["px", "py", "pz"]].to_numpy(), q)
-    )
-    _atomic(
-        out / "metrics.json", lambda p: p.write_text(json.dumps(metrics, indent=1, sort_keys=True) + "\n")
+
+def write_run(
+    out: Path,
+    est: Estimates,
+    config: dict[str, Any],
+    metrics: dict[str, Any],
+    *,
+    truth_at: pd.DataFrame | None = None,
+    marker: dict[str, Any] | None = None,
+) -> Path:
+    """Write a complete run folder at ``out``, atomically (replacing what is there).
+
+    The caller checks the path first (:func:`estwork.outputs.check_output`, kind ``run``).
+
+    Args:
+        out: The run folder.
+        est: What the replay produced.
+        config: The resolved configuration (``log``, ``filter``, ``oosm``, ``command`` …).
+        metrics: The ``metrics.json`` dict (:func:`estwork.eval.metrics`).
+        truth_at: Truth at the online stamps (:func:`estwork.eval.metrics.truth_at_estimates`),
+            written as ``truth_at_estimates.parquet``; None writes none.
+        marker: More marker fields (e.g. ``diverged``).
+
+    Returns:
+        The run folder.
+    """
+    fields = {"filter": est.filter_name, "oosm": est.strategy, "log": str(config.get("log", ""))}
+    writes: list[tuple[str, Callable[[Path], object]]] = [
+        ("config.toml", lambda p: p.write_text(dump_toml(config), encoding="utf-8")),
+        ("estimates.parquet", est.states.to_parquet),
+        ("innovations.parquet", est.innovations.to_parquet),
+        ("estimate.tum", lambda p: _tum(p, est.states)),
+        (
+            "metrics.json",
+            lambda p: p.write_text(json.dumps(metrics, indent=1, sort_keys=True) + "\n", encoding="utf-8"),
+        ),
+    ]
+    filtered = est.filtered
+    if filtered is not None:
+        writes += [
+            ("estimates_filtered.parquet", filtered.to_parquet),
+            ("estimate_filtered.tum", lambda p: _tum(p, filtered)),
+        ]
+    if truth_at is not None:
+        writes.append(("truth_at_estimates.parquet", truth_at.to_parquet))
+    with atomic_dir(out, RUN_KIND, marker=fields | (marker or {})) as tmp:
+        for name, write in writes:
+            write(tmp / name)
+    return out
+
+
+@dataclass(frozen=True, slots=True)
+class RunFolder:
+    """A complete run folder, read back.
+
+    Attributes:
+        path: The folder.
+        config: ``config.toml``.
+        metrics: ``metrics.json``.
+        states: Online estimates, index ``t_ns``.
+        innovations: Innovations, index measurement ``t_ns``.
+        filtered: Delay-compensated estimates, or None.
+        truth_at: Truth at the online stamps, or None.
+        marker: The folder's marker.
+    """
+
+    path: Path
+    config: dict[str, Any]
+    metrics: dict[str, Any]
+    states: pd.DataFrame
+    innovations: pd.DataFrame
+    filtered: pd.DataFrame | None
+    truth_at: pd.DataFrame | None
+    marker: dict[str, Any]
+
+    @property
+    def label(self) -> str:
+        """``filter/oosm``, the run's name in tables and legends."""
+        filt = self.metrics.get("filter") or self.marker.get("filter")
+        oosm = self.metrics.get("oosm") or self.marker.get("oosm")
+        return f"{filt}/{oosm}"
+
+
+def read_run(path: Path) -> RunFolder:
+    """Read a complete run folder.
+
+    Args:
+        path: The run folder.
+
+    Returns:
+        Its contents.
+
+    Raises:
+        DataError: Not a folder, no complete ``run`` marker, or a required file missing or
+            unreadable; the message names the folder and the file.
+    """
+    shown = repr(str(path))
+    if not path.is_dir():
+        msg = f"run folder {shown} does not exist or is not a folder"
+        raise DataError(msg)
+    for name in REQUIRED_FILES:
+        if not (path / name).is_file():
+            msg = f"run folder {shown} is missing {name}; rerun `estwork replay ... -o {path}`"
+            raise DataError(msg)
+    if not is_complete(path, RUN_KIND):
+        found = read_marker(path)
+        why = f"its {MARKER} is missing" if found is None else f"its {MARKER} says {found!r}"
+        msg = f"run folder {shown} is not a complete run ({why}); rerun the replay that writes it"
+        raise DataError(msg)
+    try:
+        config = read_toml(path / "config.toml")
+        metrics = json.loads((path / "metrics.json").read_text(encoding="utf-8"))
+        states = pd.read_parquet(path / "estimates.parquet")
+        innovations = pd.read_parquet(path / "innovations.parquet")
+        f_path, t_path = path / "estimates_filtered.parquet", path / "truth_at_estimates.parquet"
+        filtered = pd.read_parquet(f_path) if f_path.is_file() else None
+        truth_at = pd.read_parquet(t_path) if t_path.is_file() else None
+    except (OSError, ValueError, ConfigError) as err:
+        msg = f"run folder {shown} has an unreadable file: {err}"
+        raise DataError(msg) from err
+    return RunFolder(
+        path=path,
+        config=config,
+        metrics=metrics,
+        states=states,
+        innovations=innovations,
+        filtered=filtered,
+        truth_at=truth_at,
+        marker=read_marker(path) or {},
     )
