@@ -1,0 +1,293 @@
+"""``write_report``: a self-contained HTML page and a Markdown page with PNGs, from run folders.
+
+One run gives its appendix: metrics (online and delay-compensated side by side), the
+command line, the resolved configuration and every figure of :mod:`estwork.report.panels`.
+Several runs add, first, a comparison table sortable by any metric (a few lines of inline
+JavaScript, no network) and grouped bar charts (one colour per filter), then one section
+per run.  ``index.html`` embeds its figures (base64 PNG); ``index.md`` links
+``figures/*.png`` beside it.  The folder is written atomically with a ``report`` marker.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import re
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from estwork.eval.metrics import filtered_key
+from estwork.outputs import atomic_dir, check_output
+from estwork.replay.rundir import RunFolder, read_run
+from estwork.report.panels import COMPACT, RenderedFigure, comparison_bars, log_name, run_figures
+
+__all__ = ["COMPARED_METRICS", "REPORT_KIND", "write_report"]
+
+REPORT_KIND = "report"
+"""Marker kind of a report folder."""
+
+COMPARED_METRICS: tuple[tuple[str, str], ...] = (
+    ("position_rmse_m", "position RMSE, online [m]"),
+    ("position_rmse_filtered_m", "position RMSE, compensated [m]"),
+    ("velocity_rmse_mps", "velocity RMSE, online [m/s]"),
+    ("attitude_rmse_deg", "attitude RMSE, online [deg]"),
+    ("ate_m", "ATE (SE(3)-aligned), online [m]"),
+    ("nees_in_band_fraction", "NEES p,v in 95 % band [-]"),
+    ("nis_in_band_fraction", "NIS in 95 % band [-]"),
+    ("innovation_acf_in_band_fraction", "innovation ACF in band [-]"),
+    ("updates_applied", "updates applied [-]"),
+    ("imu_steps_per_s", "IMU steps per second [1/s]"),
+)
+"""Columns of the comparison table, with their headings; the first ones are also charted."""
+
+_CHARTED = 7
+
+_UNITS = {"_mps2": "m/s²", "_radps": "rad/s", "_mps": "m/s", "_deg": "deg", "_m": "m", "_s": "s"}
+
+_SORT_JS = """
+document.querySelectorAll('table.sortable th').forEach(function (th, col) {
+  th.addEventListener('click', function () {
+    var body = th.closest('table').tBodies[0];
+    var rows = Array.from(body.rows);
+    var up = th.dataset.dir !== 'up';
+    th.closest('tr').querySelectorAll('th').forEach(function (h) { h.dataset.dir = ''; });
+    th.dataset.dir = up ? 'up' : 'down';
+    rows.sort(function (a, b) {
+      var x = a.cells[col].dataset.v, y = b.cells[col].dataset.v;
+      var nx = parseFloat(x), ny = parseFloat(y);
+      var c = (isNaN(nx) || isNaN(ny)) ? String(x).localeCompare(String(y)) : nx - ny;
+      return up ? c : -c;
+    });
+    rows.forEach(function (r) { body.appendChild(r); });
+  });
+});
+"""
+
+_CSS = """
+body { font-family: Georgia, 'DejaVu Serif', serif; max-width: 62rem; margin: 2rem auto; padding: 0 1rem;
+       color: #222; line-height: 1.45; }
+h1, h2, h3 { font-family: 'DejaVu Sans', Arial, sans-serif; }
+table { border-collapse: collapse; margin: 0.8rem 0; font-size: 0.9rem; }
+th, td { border: 1px solid #bbb; padding: 0.25rem 0.5rem; text-align: right; }
+th:first-child, td:first-child { text-align: left; }
+table.sortable th { cursor: pointer; background: #eef; }
+table.sortable th[data-dir=up]::after { content: ' ▲'; }
+table.sortable th[data-dir=down]::after { content: ' ▼'; }
+figure { margin: 1rem 0; }
+figure img { max-width: 100%; border: 1px solid #ddd; }
+figcaption { font-size: 0.9rem; color: #444; }
+pre { background: #f6f6f6; padding: 0.6rem; overflow-x: auto; font-size: 0.8rem; }
+.note { color: #555; font-size: 0.9rem; }
+"""
+
+
+def _unit(key: str) -> str:
+    for suffix, unit in _UNITS.items():
+        if key.endswith(suffix):
+            return unit
+    return "-"
+
+
+def _fmt(value: Any) -> str:
+    if value is None:
+        return "—"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    if isinstance(value, list):
+        return "[" + ", ".join(_fmt(v) for v in value) + "]"
+    return str(value)
+
+
+def _metric_rows(metrics: dict[str, Any]) -> list[tuple[str, str, str, str]]:
+    """(metric, unit, online, compensated) for every online metric; compensated is ``—`` without twin."""
+    twins = {filtered_key(k) for k in metrics}
+    rows = []
+    for key in sorted(metrics):
+        if key in twins or key in ("filter", "oosm") or "_filtered" in key:
+            continue
+        rows.append((key, _unit(key), _fmt(metrics[key]), _fmt(metrics.get(filtered_key(key)))))
+    return rows
+
+
+def _sort_value(value: Any) -> str:
+    """What the table sorts a cell by: the number, or empty for none."""
+    return repr(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else ""
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9]+", "-", text).strip("-").lower()
+
+
+def _run_section(
+    run: RunFolder, prefix: str, anchor: str, *, compact: bool
+) -> tuple[list[str], list[str], dict[str, bytes]]:
+    """The HTML and Markdown of one run's appendix, and its PNGs by file name."""
+    figures = run_figures(run, only=COMPACT if compact else None)
+    level = 3 if compact else 2
+    h, hx = "#" * level, f"h{level}"
+    title = f"{run.label} on {log_name(run)}"
+    command = str(run.config.get("command", "(not recorded)"))
+    config_text = (run.path / "config.toml").read_text(encoding="utf-8")
+    rows = _metric_rows(run.metrics)
+    comp = (
+        "delay-compensated (``estimates_filtered``)"
+        if run.filtered is not None
+        else "no compensated estimate"
+    )
+    md = [
+        f"{h} {title}",
+        "",
+        f"Run folder `{run.path}`. Online = what a controller had at each IMU step; compensated = "
+        f"every measurement applied at its stamp ({comp.replace('``', '`')}).",
+        "",
+        f"Command: `{command}`",
+        "",
+        "| metric | unit | online | compensated |",
+        "| --- | --- | ---: | ---: |",
+        *(f"| {k} | {u} | {a} | {b} |" for k, u, a, b in rows),
+        "",
+    ]
+    body = "".join(
+        f"<tr><td>{html.escape(k)}</td><td>{html.escape(u)}</td><td>{html.escape(a)}</td>"
+        f"<td>{html.escape(b)}</td></tr>"
+        for k, u, a, b in rows
+    )
+    out = [
+        f'<section id="{anchor}"><{hx}>{html.escape(title)}</{hx}>',
+        f"<p class=note>Run folder <code>{html.escape(str(run.path))}</code>. <b>Online</b> = what a "
+        "controller had at each IMU step; <b>compensated</b> = every measurement applied at its stamp "
+        f"({html.escape(comp.replace('``', ''))}).</p>",
+        f"<p>Command: <code>{html.escape(command)}</code></p>",
+        "<table><thead><tr><th>metric</th><th>unit</th><th>online</th><th>compensated</th></tr></thead>",
+        f"<tbody>{body}</tbody></table>",
+        "<details><summary>Resolved configuration (config.toml)</summary>"
+        f"<pre>{html.escape(config_text)}</pre></details>",
+    ]
+    md += [
+        "<details><summary>Resolved configuration (config.toml)</summary>",
+        "",
+        "```toml",
+        config_text.rstrip(),
+        "```",
+        "",
+        "</details>",
+        "",
+    ]
+    pngs: dict[str, bytes] = {}
+    for fig in figures:
+        name = f"{prefix}{fig.name}.png"
+        pngs[name] = fig.png
+        md += [f"![{fig.caption}](figures/{name})", "", f"*{fig.caption}*", ""]
+        out.append(_figure_html(fig, name))
+    out.append("</section>")
+    return out, md, pngs
+
+
+def _figure_html(fig: RenderedFigure, name: str) -> str:
+    data = base64.b64encode(fig.png).decode("ascii")
+    caption = html.escape(fig.caption)
+    return (
+        f'<figure><img src="data:image/png;base64,{data}" alt="{caption}" data-name="{html.escape(name)}">'
+        f"<figcaption>{caption}</figcaption></figure>"
+    )
+
+
+def _comparison(runs: Sequence[RunFolder]) -> tuple[list[str], list[str], dict[str, bytes]]:
+    present = [(k, t) for k, t in COMPARED_METRICS if any(k in r.metrics for r in runs)]
+    head = ["run", "log", "filter", "strategy", *(t for _, t in present)]
+    md = [
+        "## Comparison",
+        "",
+        f"{len(runs)} runs. Online = estimate a controller had at each IMU step; compensated = with every "
+        "measurement applied at its stamp (reprocess only). Bands are two-sided 95 % χ².",
+        "",
+        "| " + " | ".join(head) + " |",
+        "| " + " | ".join(["---"] * 4 + ["---:"] * len(present)) + " |",
+    ]
+    cells_html = []
+    for i, r in enumerate(runs):
+        base = [r.label, log_name(r), str(r.metrics.get("filter", "")), str(r.metrics.get("oosm", ""))]
+        vals = [r.metrics.get(k) for k, _ in present]
+        md.append("| " + " | ".join([*base, *(_fmt(v) for v in vals)]) + " |")
+        link = f'<a href="#run-{i:02d}">{html.escape(base[0])}</a>'
+        tds = [f'<td data-v="{html.escape(base[0])}">{link}</td>']
+        tds += [f'<td data-v="{html.escape(b)}">{html.escape(b)}</td>' for b in base[1:]]
+        tds += [f'<td data-v="{_sort_value(v)}">{_fmt(v)}</td>' for v in vals]
+        cells_html.append("<tr>" + "".join(tds) + "</tr>")
+    out = [
+        "<section id=comparison><h2>Comparison</h2>",
+        f"<p class=note>{len(runs)} runs; click a column heading to sort. Online = estimate a "
+        "controller had at each IMU step; compensated = every measurement applied at its stamp "
+        "(reprocess only). "
+        "Bands are two-sided 95 % χ².</p>",
+        '<table class="sortable" id="comparison-table"><thead><tr>'
+        + "".join(f"<th>{html.escape(h)}</th>" for h in head)
+        + "</tr></thead><tbody>"
+        + "".join(cells_html)
+        + "</tbody></table>",
+    ]
+    md.append("")
+    pngs: dict[str, bytes] = {}
+    for fig in comparison_bars(runs, present[:_CHARTED]):
+        name = f"{fig.name}.png"
+        pngs[name] = fig.png
+        md += [f"![{fig.caption}](figures/{name})", "", f"*{fig.caption}*", ""]
+        out.append(_figure_html(fig, name))
+    out.append("</section>")
+    return out, md, pngs
+
+
+def write_report(runs: Sequence[Path], out: Path, *, title: str, force: bool = False) -> Path:
+    """Write the report of one or several run folders.
+
+    Args:
+        runs: Complete run folders (written by :func:`estwork.replay.rundir.write_run`).
+        out: Report folder: ``index.html``, ``index.md``, ``figures/*.png``.
+        title: Heading of the report (says what is compared).
+        force: Replace an existing report folder (only one estwork wrote).
+
+    Returns:
+        The path of ``index.html``.
+
+    Raises:
+        DataError: A run folder is missing a file or is not complete (named in the message).
+        OutputError: ``out`` is unusable (see :func:`estwork.outputs.check_output`).
+    """
+    if not runs:
+        msg = "write_report needs at least one run folder"
+        raise ValueError(msg)
+    check_output(out, inputs=list(runs), force=force, kind=REPORT_KIND)
+    loaded = [read_run(Path(p)) for p in runs]
+    html_parts = [f"<h1>{html.escape(title)}</h1>"]
+    md = [f"# {title}", ""]
+    pngs: dict[str, bytes] = {}
+    if len(loaded) > 1:
+        h, m, p = _comparison(loaded)
+        html_parts += h
+        md += m
+        pngs |= p
+        html_parts.append("<h2>Runs</h2>")
+        md += ["## Runs", ""]
+    for i, run in enumerate(loaded):
+        several = len(loaded) > 1
+        prefix = f"run-{i:02d}-{_slug(log_name(run))}-{_slug(run.label)}-" if several else ""
+        h, m, p = _run_section(run, prefix, f"run-{i:02d}", compact=several)
+        html_parts += h
+        md += m
+        pngs |= p
+    page = (
+        "<!DOCTYPE html><html lang=en><head><meta charset=utf-8>"
+        f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>"
+        + "\n".join(html_parts)
+        + f"<script>{_SORT_JS}</script></body></html>\n"
+    )
+    with atomic_dir(out, REPORT_KIND, marker={"title": title, "runs": [str(p) for p in runs]}) as tmp:
+        (tmp / "figures").mkdir()
+        for name, data in sorted(pngs.items()):
+            (tmp / "figures" / name).write_bytes(data)
+        (tmp / "index.md").write_text("\n".join(md).rstrip() + "\n", encoding="utf-8")
+        (tmp / "index.html").write_text(page, encoding="utf-8")
+    return Path(out) / "index.html"
