@@ -28,16 +28,16 @@ REPORT_KIND = "report"
 """Marker kind of a report folder."""
 
 COMPARED_METRICS: tuple[tuple[str, str], ...] = (
-    ("position_rmse_m", "position RMSE, online [m]"),
-    ("position_rmse_filtered_m", "position RMSE, compensated [m]"),
-    ("velocity_rmse_mps", "velocity RMSE, online [m/s]"),
-    ("attitude_rmse_deg", "attitude RMSE, online [deg]"),
-    ("ate_m", "ATE (SE(3)-aligned), online [m]"),
-    ("nees_in_band_fraction", "NEES p,v in 95 % band [-]"),
-    ("nis_in_band_fraction", "NIS in 95 % band [-]"),
-    ("innovation_acf_in_band_fraction", "innovation ACF in band [-]"),
-    ("updates_applied", "updates applied [-]"),
-    ("imu_steps_per_s", "IMU steps per second [1/s]"),
+    ("position_rmse_m", "pos. RMSE online [m]"),
+    ("position_rmse_filtered_m", "pos. RMSE compensated [m]"),
+    ("velocity_rmse_mps", "vel. RMSE online [m/s]"),
+    ("attitude_rmse_deg", "att. RMSE online [deg]"),
+    ("ate_m", "ATE SE(3) online [m]"),
+    ("nees_in_band_fraction", "NEES p,v in band [-]"),
+    ("nis_in_band_fraction", "NIS in band [-]"),
+    ("innovation_acf_in_band_fraction", "ACF in band [-]"),
+    ("updates_applied", "updates [-]"),
+    ("imu_steps_per_s", "steps/s [1/s]"),
 )
 """Columns of the comparison table, with their headings; the first ones are also charted."""
 
@@ -79,10 +79,14 @@ figure img { max-width: 100%; border: 1px solid #ddd; }
 figcaption { font-size: 0.9rem; color: #444; }
 pre { background: #f6f6f6; padding: 0.6rem; overflow-x: auto; font-size: 0.8rem; }
 .note { color: #555; font-size: 0.9rem; }
+.wide { overflow-x: auto; }
+details { margin: 0.5rem 0; }
 """
 
 
 def _unit(key: str) -> str:
+    if key.endswith("_per_s"):
+        return "1/s"
     for suffix, unit in _UNITS.items():
         if key.endswith(suffix):
             return unit
@@ -101,8 +105,41 @@ def _fmt(value: Any) -> str:
     return str(value)
 
 
-def _metric_rows(metrics: dict[str, Any]) -> list[tuple[str, str, str, str]]:
-    """(metric, unit, online, compensated) for every online metric; compensated is ``—`` without twin."""
+HEADLINE: tuple[tuple[str, str], ...] = (
+    ("position_rmse_m", "position RMSE (norm)"),
+    ("position_rmse_xyz_m", "position RMSE per axis x, y, z"),
+    ("velocity_rmse_mps", "velocity RMSE (norm)"),
+    ("attitude_rmse_deg", "attitude RMSE (angle)"),
+    ("bias_accel_rmse_mps2", "accelerometer bias RMSE"),
+    ("bias_gyro_rmse_radps", "gyro bias RMSE"),
+    ("ate_m", "ATE after SE(3) alignment (RMSE)"),
+    ("rpe_1s_trans_rmse_m", "RPE over 1 s, translation (RMSE)"),
+    ("rpe_1s_rot_rmse_deg", "RPE over 1 s, rotation (RMSE)"),
+    ("nees_mean", "NEES p,v mean (6 dof: 6 expected)"),
+    ("nees_in_band_fraction", "NEES p,v in 95 % band (0.95 expected)"),
+    ("nis_mean", "NIS mean (measurement size expected)"),
+    ("nis_in_band_fraction", "NIS in 95 % band (0.95 expected)"),
+    ("innovation_acf_in_band_fraction", "innovation autocorrelation in white band"),
+    ("updates_applied", "updates applied"),
+    ("updates_too_late", "updates too late for the history"),
+    ("imu_steps", "IMU steps"),
+    ("wall_s", "wall time of the replay"),
+    ("imu_steps_per_s", "IMU steps per second"),
+)
+"""Rows of a run's main metrics table (all other keys go to the full table)."""
+
+
+def _metric_rows(metrics: dict[str, Any], *, headline: bool) -> list[tuple[str, str, str, str]]:
+    """(metric, unit, online, compensated); compensated is ``—`` without a twin.
+
+    ``headline`` gives the :data:`HEADLINE` rows with their descriptions, else every key.
+    """
+    if headline:
+        return [
+            (f"{text} ({key})", _unit(key), _fmt(metrics[key]), _fmt(metrics.get(filtered_key(key))))
+            for key, text in HEADLINE
+            if key in metrics
+        ]
     twins = {filtered_key(k) for k in metrics}
     rows = []
     for key in sorted(metrics):
@@ -110,6 +147,16 @@ def _metric_rows(metrics: dict[str, Any]) -> list[tuple[str, str, str, str]]:
             continue
         rows.append((key, _unit(key), _fmt(metrics[key]), _fmt(metrics.get(filtered_key(key)))))
     return rows
+
+
+def _table_html(rows: list[tuple[str, str, str, str]]) -> str:
+    body = "".join(
+        f"<tr><td>{html.escape(k)}</td><td>{html.escape(u)}</td><td>{html.escape(a)}</td>"
+        f"<td>{html.escape(b)}</td></tr>"
+        for k, u, a, b in rows
+    )
+    head = "<thead><tr><th>metric</th><th>unit</th><th>online</th><th>compensated</th></tr></thead>"
+    return f"<table>{head}<tbody>{body}</tbody></table>"
 
 
 def _sort_value(value: Any) -> str:
@@ -131,7 +178,8 @@ def _run_section(
     title = f"{run.label} on {log_name(run)}"
     command = str(run.config.get("command", "(not recorded)"))
     config_text = (run.path / "config.toml").read_text(encoding="utf-8")
-    rows = _metric_rows(run.metrics)
+    rows = _metric_rows(run.metrics, headline=True)
+    every = _metric_rows(run.metrics, headline=False)
     comp = (
         "delay-compensated (``estimates_filtered``)"
         if run.filtered is not None
@@ -149,20 +197,23 @@ def _run_section(
         "| --- | --- | ---: | ---: |",
         *(f"| {k} | {u} | {a} | {b} |" for k, u, a, b in rows),
         "",
+        "<details><summary>Every metric (metrics.json)</summary>",
+        "",
+        "| metric | unit | online | compensated |",
+        "| --- | --- | ---: | ---: |",
+        *(f"| {k} | {u} | {a} | {b} |" for k, u, a, b in every),
+        "",
+        "</details>",
+        "",
     ]
-    body = "".join(
-        f"<tr><td>{html.escape(k)}</td><td>{html.escape(u)}</td><td>{html.escape(a)}</td>"
-        f"<td>{html.escape(b)}</td></tr>"
-        for k, u, a, b in rows
-    )
     out = [
         f'<section id="{anchor}"><{hx}>{html.escape(title)}</{hx}>',
         f"<p class=note>Run folder <code>{html.escape(str(run.path))}</code>. <b>Online</b> = what a "
         "controller had at each IMU step; <b>compensated</b> = every measurement applied at its stamp "
         f"({html.escape(comp.replace('``', ''))}).</p>",
         f"<p>Command: <code>{html.escape(command)}</code></p>",
-        "<table><thead><tr><th>metric</th><th>unit</th><th>online</th><th>compensated</th></tr></thead>",
-        f"<tbody>{body}</tbody></table>",
+        _table_html(rows),
+        f"<details><summary>Every metric (metrics.json)</summary>{_table_html(every)}</details>",
         "<details><summary>Resolved configuration (config.toml)</summary>"
         f"<pre>{html.escape(config_text)}</pre></details>",
     ]
@@ -223,11 +274,11 @@ def _comparison(runs: Sequence[RunFolder]) -> tuple[list[str], list[str], dict[s
         "controller had at each IMU step; compensated = every measurement applied at its stamp "
         "(reprocess only). "
         "Bands are two-sided 95 % χ².</p>",
-        '<table class="sortable" id="comparison-table"><thead><tr>'
+        '<div class=wide><table class="sortable" id="comparison-table"><thead><tr>'
         + "".join(f"<th>{html.escape(h)}</th>" for h in head)
         + "</tr></thead><tbody>"
         + "".join(cells_html)
-        + "</tbody></table>",
+        + "</tbody></table></div>",
     ]
     md.append("")
     pngs: dict[str, bytes] = {}

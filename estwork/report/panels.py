@@ -303,25 +303,29 @@ def run_figures(run: RunFolder, *, only: frozenset[str] | None = None) -> list[R
 
 
 def comparison_bars(runs: Sequence[RunFolder], keys: Sequence[tuple[str, str]]) -> list[RenderedFigure]:
-    """Grouped bar charts: one panel per metric, groups by log, one bar per run (colour = filter).
+    """Grouped bar charts in one figure: a panel per metric, groups by log, a bar per run.
 
     Args:
         runs: The runs.
-        keys: ``(metric key, axis label with unit)`` to chart; keys no run has are skipped.
+        keys: ``(metric key, label with unit)`` to chart; keys no run has are skipped.
 
     Returns:
-        One figure per charted metric.
+        One figure (``compare_metrics``), or none when no run has any of the keys.
     """
     logs = sorted({log_name(r) for r in runs})
     labels = sorted({r.label for r in runs})
-    out: list[RenderedFigure] = []
+    charted = [(k, u) for k, u in keys if any(isinstance(r.metrics.get(k), (int, float)) for r in runs)]
+    if not charted:
+        return []
+    cols = 2
+    rows = (len(charted) + cols - 1) // cols
+    group_w = max(4.5, 0.28 * len(logs) * len(labels) + 1.5)
+    fig, grid = plt.subplots(rows, cols, figsize=(2 * group_w, 2.9 * rows + 0.8), squeeze=False)
+    axes = [a for row in grid for a in row]
     width = 0.8 / max(len(labels), 1)
-    for key, unit in keys:
+    x = np.arange(len(logs), dtype=np.float64)
+    for ax, (key, unit) in zip(axes, charted, strict=False):
         values = {(log_name(r), r.label): r.metrics.get(key) for r in runs}
-        if not any(isinstance(v, (int, float)) for v in values.values()):
-            continue
-        fig, ax = plt.subplots(figsize=(max(6.0, 1.2 * len(logs) * max(1, len(labels)) * 0.35 + 3), 3.4))
-        x = np.arange(len(logs), dtype=np.float64)
         for j, lab in enumerate(labels):
             ys = [values.get((log, lab)) for log in logs]
             heights = [float(y) if isinstance(y, (int, float)) else np.nan for y in ys]
@@ -335,14 +339,20 @@ def comparison_bars(runs: Sequence[RunFolder], keys: Sequence[tuple[str, str]]) 
                 label=lab,
             )
         ax.set_xticks(x, logs)
-        ax.set_ylabel(unit)
-        ax.set_title(f"{key}: per log and filter/strategy (colour = filter, hatched = reprocess)")
+        ax.set_xlim(-0.5, len(logs) - 0.5)
+        ax.set_ylabel(unit.rsplit("[", 1)[-1].rstrip("]").replace("-", "fraction") if "[" in unit else "")
+        ax.set_title(unit, fontsize="medium")
         ax.grid(True, axis="y", alpha=0.3)
-        ax.legend(fontsize="small", ncol=min(len(labels), 4), loc="best")
-        out.append(
-            RenderedFigure(f"compare_{key}", f"{key} [{unit}] of every run, grouped by log.", _png(fig))
-        )
-    return out
+    for ax in axes[len(charted) :]:
+        ax.set_visible(False)
+    handles, names = axes[0].get_legend_handles_labels()
+    fig.legend(handles, names, loc="upper center", ncol=min(len(labels), 6), fontsize="small", frameon=False)
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - 0.45 / (2.9 * rows + 0.8)))
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=DPI)
+    plt.close(fig)
+    cap = "Metrics of every run, grouped by log; one colour per filter, hatched bars for reprocess."
+    return [RenderedFigure("compare_metrics", cap, buf.getvalue())]
 
 
 def log_name(run: RunFolder) -> str:
