@@ -20,6 +20,7 @@ COMMANDS: dict[str, str] = {
     "info": "streams, types, counts, rates, time span and delays of a log",
     "sample": "write a small synthetic flight log (IMU, delayed pose, truth) to try estwork on",
     "replay": "one replay of a log through a filter and a delay strategy, with its metrics",
+    "demo": "the main job end to end: shipped logs through several filters and strategies, then the report",
     "report": "an estimation report (HTML and Markdown with figures) of one or several run folders",
     "simulate": "fly a scenario of the EuRoC Challenge 3 simulator and record IMU, delayed pose and truth",
 }

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import base64
 import html
+import os
 import re
 from collections.abc import Sequence
 from pathlib import Path
@@ -168,14 +169,23 @@ def _slug(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9]+", "-", text).strip("-").lower()
 
 
+def _shown_path(path: Path, base: Path) -> str:
+    """``path`` relative to the report's parent folder when it lies below it, else as given."""
+    try:
+        return str(Path(os.path.abspath(path)).relative_to(Path(os.path.abspath(base))))
+    except ValueError:
+        return str(path)
+
+
 def _run_section(
-    run: RunFolder, prefix: str, anchor: str, *, compact: bool
+    run: RunFolder, prefix: str, anchor: str, *, compact: bool, base: Path
 ) -> tuple[list[str], list[str], dict[str, bytes]]:
     """The HTML and Markdown of one run's appendix, and its PNGs by file name."""
     figures = run_figures(run, only=COMPACT if compact else None)
     level = 3 if compact else 2
     h, hx = "#" * level, f"h{level}"
     title = f"{run.label} on {log_name(run)}"
+    shown = _shown_path(run.path, base)
     command = str(run.config.get("command", "(not recorded)"))
     config_text = (run.path / "config.toml").read_text(encoding="utf-8")
     rows = _metric_rows(run.metrics, headline=True)
@@ -188,7 +198,7 @@ def _run_section(
     md = [
         f"{h} {title}",
         "",
-        f"Run folder `{run.path}`. Online = what a controller had at each IMU step; compensated = "
+        f"Run folder `{shown}`. Online = what a controller had at each IMU step; compensated = "
         f"every measurement applied at its stamp ({comp.replace('``', '`')}).",
         "",
         f"Command: `{command}`",
@@ -208,7 +218,7 @@ def _run_section(
     ]
     out = [
         f'<section id="{anchor}"><{hx}>{html.escape(title)}</{hx}>',
-        f"<p class=note>Run folder <code>{html.escape(str(run.path))}</code>. <b>Online</b> = what a "
+        f"<p class=note>Run folder <code>{html.escape(shown)}</code>. <b>Online</b> = what a "
         "controller had at each IMU step; <b>compensated</b> = every measurement applied at its stamp "
         f"({html.escape(comp.replace('``', ''))}).</p>",
         f"<p>Command: <code>{html.escape(command)}</code></p>",
@@ -325,7 +335,7 @@ def write_report(runs: Sequence[Path], out: Path, *, title: str, force: bool = F
     for i, run in enumerate(loaded):
         several = len(loaded) > 1
         prefix = f"run-{i:02d}-{_slug(log_name(run))}-{_slug(run.label)}-" if several else ""
-        h, m, p = _run_section(run, prefix, f"run-{i:02d}", compact=several)
+        h, m, p = _run_section(run, prefix, f"run-{i:02d}", compact=several, base=Path(out).parent)
         html_parts += h
         md += m
         pngs |= p
