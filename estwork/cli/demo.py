@@ -40,7 +40,9 @@ DATASETS = Path(__file__).resolve().parents[2] / "datasets"
 """The shipped logs (``datasets/manifest.toml``)."""
 
 FULL_LOGS = ("t3_1_hover", "t3_2_wind", "t3_3_gust", "figure8")
-QUICK_LOGS = ("t3_3_gust",)
+QUICK_LOGS = ("figure8",)
+TUNING = Path(__file__).resolve().parents[1] / "filters" / "tunings" / "euroc_c3_sim.toml"
+"""The tuning of every demo job: the noise of the simulator that made the shipped logs."""
 FILTERS = ("ekf", "eskf")
 STRATEGIES = ("naive", "reprocess")
 OOSM_OPTIONS = {"horizon_s": 2.0, "tolerance_s": 0.02}
@@ -66,22 +68,28 @@ class DemoJob:
     def job_id(self) -> str:
         """First 16 hex of a sha256 over the log's bytes, filter, strategy, tuning and options."""
         from estwork.config import to_mapping
-        from estwork.filters import default_tuning
 
         digest = hashlib.sha256(self.log.read_bytes()).hexdigest()
         spec = {
             "log_sha256": digest,
             "filter": self.filter_name,
             "oosm": self.strategy,
-            "tuning": to_mapping(default_tuning(self.filter_name)),
+            "tuning": to_mapping(demo_tuning()),
             "options": OOSM_OPTIONS,
             "init": "truth",
         }
         return hashlib.sha256(json.dumps(spec, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
+def demo_tuning() -> Any:
+    """The :class:`estwork.filters.Tuning` of the demo (:data:`TUNING`)."""
+    from estwork.filters import load_tuning
+
+    return load_tuning(TUNING)
+
+
 def demo_jobs(*, quick: bool, datasets: Path = DATASETS) -> list[DemoJob]:
-    """The job list: every shipped log (one with ``quick``) × ekf, eskf × naive, reprocess."""
+    """The job list: every shipped log (figure8 alone with ``quick``) × ekf, eskf × naive, reprocess."""
     logs = QUICK_LOGS if quick else FULL_LOGS
     return [DemoJob(datasets / f"{n}.bag", f, s) for n in logs for f in FILTERS for s in STRATEGIES]
 
@@ -93,14 +101,14 @@ def _run_job(job: DemoJob, out: Path, command: str) -> Path:
     from estwork.config import to_mapping
     from estwork.eval import metrics, with_nees
     from estwork.eval.metrics import truth_at_estimates
-    from estwork.filters import default_tuning, make_filter
+    from estwork.filters import make_filter
     from estwork.io import load
     from estwork.oosm import pick_options
     from estwork.replay import DEFAULT_BACKEND, replay
     from estwork.replay.rundir import write_run
 
     log = load(job.log)
-    tuning = default_tuning(job.filter_name)
+    tuning = demo_tuning()
     if log.meta.p_bs is not None:
         tuning = tuning.with_lever_arm(log.meta.p_bs)
     if log.meta.q_bs is not None:
@@ -212,7 +220,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "-o", "--out", type=Path, default=Path("reports/demo"), help="output folder (default reports/demo)"
     )
-    p.add_argument("--quick", action="store_true", help="one log instead of four (the CI size, ~4 runs)")
+    p.add_argument(
+        "--quick", action="store_true", help="figure8 alone instead of four logs (4 runs, the CI size)"
+    )
     p.add_argument("--jobs", type=int, default=2, metavar="N", help="replays in parallel (default 2)")
     p.add_argument("--force", action="store_true", help="replace an existing demo folder")
 
@@ -225,7 +235,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"report: {s['report']}", file=sys.stdout)
     print(f"best online position RMSE: {s['best_position_rmse_m']:.4f} m ({s['best_run']})", file=sys.stdout)
     print(
-        f"reprocess vs naive: online position RMSE {s['reprocess_gain']:.2f}x lower (median)", file=sys.stdout
+        f"reprocess vs naive: online position RMSE {s['reprocess_gain']:.2f}x lower "
+        "(naive / reprocess, median over log × filter)",
+        file=sys.stdout,
     )
     nees = s["nees_in_band_fraction"]
     shown = "n/a" if nees is None else f"{nees:.2f}"
