@@ -94,6 +94,14 @@ def demo_jobs(*, quick: bool, datasets: Path = DATASETS) -> list[DemoJob]:
     return [DemoJob(datasets / f"{n}.bag", f, s) for n in logs for f in FILTERS for s in STRATEGIES]
 
 
+def _shown(path: Path) -> str:
+    """``path`` relative to the current folder when it lies below it (reports show no home folders)."""
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
 def _run_job(job: DemoJob, out: Path, command: str) -> Path:
     """Replay one job into the run folder ``out`` (what ``estwork replay`` does, defaults throughout)."""
     from dataclasses import asdict, replace
@@ -125,7 +133,7 @@ def _run_job(job: DemoJob, out: Path, command: str) -> Path:
     est = with_nees(est, log.truth)
     config = {
         "command": command,
-        "log": str(job.log),
+        "log": _shown(job.log),
         "job_id": job.job_id,
         "filter": job.filter_name,
         "oosm": job.strategy,
