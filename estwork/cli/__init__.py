@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import shlex
 import sys
 import warnings
 from collections.abc import Sequence
@@ -19,6 +20,8 @@ COMMANDS: dict[str, str] = {
     "info": "streams, types, counts, rates, time span and delays of a log",
     "sample": "write a small synthetic flight log (IMU, delayed pose, truth) to try estwork on",
     "replay": "one replay of a log through a filter and a delay strategy, with its metrics",
+    "demo": "the main job end to end: shipped logs through several filters and strategies, then the report",
+    "report": "an estimation report (HTML and Markdown with figures) of one or several run folders",
     "simulate": "fly a scenario of the EuRoC Challenge 3 simulator and record IMU, delayed pose and truth",
     "compare": "every combination of logs, filters, delay strategies and tunings: a results table, a report",
 }
@@ -81,7 +84,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         Exit code: 0 on success, 1 on an estwork error, 2 on a usage error.
     """
     parser = build_parser()
-    args = parser.parse_args(argv)
+    words = list(sys.argv[1:] if argv is None else argv)
+    args = parser.parse_args(words)
+    args.argv = words
     previous = warnings.showwarning
     _SEEN.clear()
     io_log = logging.getLogger("estwork.io")
@@ -108,6 +113,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         if handler is not None:
             io_log.removeHandler(handler)
             io_log.setLevel(level)
+
+
+def command_line(args: argparse.Namespace) -> str:
+    """The command line that produced ``args`` (``estwork replay LOG …``), shell-quoted."""
+    return shlex.join(["estwork", *getattr(args, "argv", [])])
 
 
 def progress_enabled(args: argparse.Namespace) -> bool:
