@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 
+from estwork.cli.options import MAX_TIME_OFFSET_S, finite_float
 from estwork.io.inventory import Inventory, StreamInfo
 from estwork.io.log import Log
 
@@ -24,7 +25,7 @@ def add_log_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--truth", help="truth topic of the same log, or a TUM / EuRoC ground-truth file")
     p.add_argument(
         "--pose-time-offset",
-        type=float,
+        type=finite_float("seconds", -MAX_TIME_OFFSET_S, MAX_TIME_OFFSET_S),
         default=0.0,
         metavar="S",
         help="added to every pose stamp [s], for sensors whose clock is off",

@@ -7,20 +7,9 @@ import sys
 from pathlib import Path
 
 from estwork.cli.info import add_log_options, load_selected
+from estwork.cli.options import MAX_HORIZON_S, MIN_HORIZON_S, non_negative_seconds, positive_seconds, vector3
 
 __all__ = ["add_arguments", "run"]
-
-
-def _vector(text: str) -> tuple[float, float, float]:
-    try:
-        values = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        msg = f"expected X,Y,Z in metres, got {text!r}"
-        raise argparse.ArgumentTypeError(msg) from None
-    if len(values) != 3:
-        msg = f"expected three values X,Y,Z, got {text!r}"
-        raise argparse.ArgumentTypeError(msg)
-    return values[0], values[1], values[2]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -32,14 +21,26 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--oosm", default="reprocess", help="delay strategy: naive, drop or reprocess")
     p.add_argument("--config", type=Path, help="tuning TOML (see estwork.filters.tuning)")
     p.add_argument("-o", "--out", type=Path, required=True, help="run folder to write")
-    p.add_argument("--lever-arm", type=_vector, metavar="X,Y,Z", help="sensor origin in the body p_bs [m]")
+    p.add_argument(
+        "--lever-arm", type=vector3("metres"), metavar="X,Y,Z", help="sensor origin in the body p_bs [m]"
+    )
     p.add_argument(
         "--init", choices=("truth", "data"), help="initial state from the first truth sample or the data"
     )
     p.add_argument("--gate", action="store_true", help="enable the chi-square innovation gate")
-    p.add_argument("--horizon", type=float, default=2.0, metavar="S", help="reprocess history [s]")
     p.add_argument(
-        "--drop-tolerance", type=float, default=0.02, metavar="S", help="drop: oldest accepted lag [s]"
+        "--horizon",
+        type=positive_seconds(MIN_HORIZON_S, MAX_HORIZON_S),
+        default=2.0,
+        metavar="S",
+        help="reprocess history [s]",
+    )
+    p.add_argument(
+        "--drop-tolerance",
+        type=non_negative_seconds(MAX_HORIZON_S),
+        default=0.02,
+        metavar="S",
+        help="drop: oldest accepted lag [s]",
     )
     add_log_options(p)
 

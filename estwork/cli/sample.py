@@ -5,9 +5,21 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from estwork.cli.options import MAX_SAMPLE_DURATION_S, MIN_SAMPLE_DURATION_S, positive_seconds, seed
 from estwork.io.save import SAVE_FORMATS
 
-__all__ = ["add_arguments", "run"]
+__all__ = ["add_arguments", "is_estwork_log", "run"]
+
+
+def is_estwork_log(path: Path) -> bool:
+    """Whether the file ``path`` holds a log of a format estwork writes (what ``--force`` may replace)."""
+    from estwork.errors import DataError
+    from estwork.io.formats import detect_format
+
+    try:
+        return detect_format(path) in SAVE_FORMATS
+    except DataError:
+        return False
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -19,21 +31,25 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=None,
         help="output format (default: ros1 for .bag, mcap for .mcap, else ros2)",
     )
-    p.add_argument("--duration", type=float, default=20.0, metavar="S", help="flight length [s]")
-    p.add_argument("--seed", type=int, default=0, help="noise seed")
+    p.add_argument(
+        "--duration",
+        type=positive_seconds(MIN_SAMPLE_DURATION_S, MAX_SAMPLE_DURATION_S),
+        default=20.0,
+        metavar="S",
+        help=f"flight length [s], {MIN_SAMPLE_DURATION_S:g} to {MAX_SAMPLE_DURATION_S:g}",
+    )
+    p.add_argument("--seed", type=seed, default=0, help="noise seed")
     p.add_argument("--force", action="store_true", help="replace an existing output")
 
 
 def run(args: argparse.Namespace) -> int:
     """Write the synthetic flight of :mod:`estwork.sim.kinematic`."""
-    from estwork.errors import DataError
     from estwork.io import save
+    from estwork.outputs import check_output
     from estwork.sim.kinematic import SyntheticSpec, synthetic_log
 
-    if args.duration <= 0:
-        msg = f"--duration must be positive, got {args.duration}"
-        raise DataError(msg)
     fmt = args.format or {".bag": "ros1", ".mcap": "mcap"}.get(args.out.suffix, "ros2")
+    check_output(args.out, force=args.force, kind="log", recognise=is_estwork_log)
     log = synthetic_log(SyntheticSpec(duration_s=args.duration), seed=args.seed)
     path = save(log, args.out, format=fmt, overwrite=args.force)
     print(

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from estwork.cli.options import MAX_SIM_DURATION_S, MIN_SIM_DURATION_S, positive_seconds, seed
+from estwork.cli.sample import is_estwork_log
 from estwork.io.save import SAVE_FORMATS
 
 __all__ = ["add_arguments", "run"]
@@ -24,8 +26,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=None,
         help="output format (default: ros1 for .bag, mcap for .mcap, else ros2)",
     )
-    p.add_argument("--seed", type=int, help="noise seed (default: the scenario's)")
-    p.add_argument("--duration", type=float, metavar="S", help="flight length [s] (default: the scenario's)")
+    p.add_argument("--seed", type=seed, help="noise seed (default: the scenario's)")
+    p.add_argument(
+        "--duration",
+        type=positive_seconds(MIN_SIM_DURATION_S, MAX_SIM_DURATION_S),
+        metavar="S",
+        help=f"flight length [s], {MIN_SIM_DURATION_S:g} to {MAX_SIM_DURATION_S:g} (default: the scenario's)",
+    )
     p.add_argument("--force", action="store_true", help="replace an existing output")
 
 
@@ -37,9 +44,13 @@ def run(args: argparse.Namespace) -> int:
     from estwork.errors import ConfigError
     from estwork.io import save
     from estwork.io.progress import progress_bar
+    from estwork.outputs import check_output
     from estwork.sim import load_scenario
     from estwork.sim.simulate import simulate
 
+    scenario_file = Path(args.scenario)
+    inputs = [scenario_file] if scenario_file.exists() else []
+    check_output(args.out, inputs=inputs, force=args.force, kind="log", recognise=is_estwork_log)
     sc = load_scenario(args.scenario)
     try:
         if args.seed is not None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import warnings
 from pathlib import Path
 
@@ -15,7 +16,10 @@ from estwork.io.formats import detect
 from estwork.io.log import Log
 from estwork.io.schema import validate_stream
 
-__all__ = ["load", "read_truth_file"]
+__all__ = ["MAX_POSE_TIME_OFFSET_S", "load", "read_truth_file"]
+
+MAX_POSE_TIME_OFFSET_S = 7 * 86400.0
+"""Largest accepted ``pose_time_offset_s`` magnitude [s] (one week)."""
 
 
 def read_truth_file(path: str | Path) -> pd.DataFrame:
@@ -75,6 +79,12 @@ def load(
             topics, and data that fails validation.
     """
     path = Path(path)
+    if not (math.isfinite(pose_time_offset_s) and abs(pose_time_offset_s) <= MAX_POSE_TIME_OFFSET_S):
+        msg = (
+            f"pose time offset {pose_time_offset_s!r} s is not a finite number within "
+            f"±{MAX_POSE_TIME_OFFSET_S:g} s; give the sensor's clock offset in seconds"
+        )
+        raise DataError(msg)
     fmt = detect(path)
     truth_path: Path | None = None
     truth_topic: str | None = None

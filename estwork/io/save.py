@@ -2,13 +2,21 @@
 
 from __future__ import annotations
 
+import json
+import os
+import shutil
+import tempfile
 from pathlib import Path
 
 from estwork.errors import DataError
 from estwork.io.formats import FORMATS, writable_formats
 from estwork.io.log import Log
 
-__all__ = ["SAVE_FORMATS", "save"]
+__all__ = ["LOG_MARKER", "SAVE_FORMATS", "save"]
+
+LOG_MARKER = ".estwork.json"
+"""Marker file of a log folder estwork wrote: the name of ``estwork.outputs.MARKER`` (which
+sits above ``io`` in the layers), with ``{"kind": "log", "complete": true}``."""
 
 SAVE_FORMATS: tuple[str, ...] = writable_formats()
 """Formats :func:`save` writes: those of the registry that have a writer."""
@@ -28,7 +36,10 @@ def save(
     ``mcap`` (a ROS 2 bag folder with MCAP storage, or a bare MCAP file when
     ``path`` ends in ``.mcap``), ``euroc`` (an ASL folder) and ``parquet`` (a Log
     folder).  Output is written to a temporary sibling and renamed into place,
-    so an interrupted write leaves nothing behind.
+    so an interrupted write leaves nothing behind; with ``overwrite`` the new output
+    replaces the old one in one step (the old one stays if the write fails).  Folders
+    get the marker :data:`LOG_MARKER` (kind ``log``), so that ``--force``
+    recognises them as estwork's own.
 
     Args:
         log: The Log.
@@ -48,16 +59,37 @@ def save(
     if fmt is None or fmt.write is None:
         msg = f"Unknown output format {format!r}; choose one of {list(SAVE_FORMATS)}."
         raise DataError(msg)
-    if path.exists() or path.is_symlink():
-        if not overwrite:
-            msg = f"{str(path)!r} exists already; remove it or choose another output path."
-            raise DataError(msg)
-        import shutil
-
-        if path.is_dir():
-            shutil.rmtree(path)
-        else:
-            path.unlink()
+    exists = path.exists() or path.is_symlink()
+    if exists and not overwrite:
+        msg = f"{str(path)!r} exists already; remove it or choose another output path."
+        raise DataError(msg)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fmt.write(log, path, compress)
+    staging = Path(tempfile.mkdtemp(prefix=f".{path.name}.tmp-", dir=path.parent))
+    try:
+        tmp = staging / path.name
+        fmt.write(log, tmp, compress)
+        if tmp.is_dir():
+            marker = {"kind": "log", "complete": True, "format": format}
+            text = json.dumps(marker, indent=1, sort_keys=True) + "\n"
+            (tmp / LOG_MARKER).write_text(text, encoding="utf-8")
+        _replace(tmp, path, staging)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
     return path
+
+
+def _replace(tmp: Path, out: Path, staging: Path) -> None:
+    """Move the finished ``tmp`` to ``out``; an existing ``out`` is set aside first, removed last.
+
+    A file replaces a file in one ``os.replace``.  Otherwise the old output is renamed into
+    ``staging`` (same folder, same file system) and the new one renamed into place right after,
+    so ``out`` holds the old output or the new one, never a mix.
+    """
+    if not (out.exists() or out.is_symlink()):
+        os.replace(tmp, out)
+        return
+    if not tmp.is_dir() and not out.is_dir():
+        os.replace(tmp, out)
+        return
+    os.replace(out, staging / ".old")
+    os.replace(tmp, out)

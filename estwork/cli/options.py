@@ -1,0 +1,174 @@
+"""Validated argparse types: every numeric option is checked where it is parsed, and named.
+
+Each factory returns a callable for ``add_argument(type=...)``.  A bad value becomes
+argparse's one-line usage error, ``estwork COMMAND: error: argument --NAME: ...``, exit
+code 2, before any work starts.  Non-finite values (``nan``, ``inf``) are refused
+everywhere; ranges are closed intervals ``[lo, hi]``.
+
+The documented limits (also in the README):
+
+- ``--pose-time-offset``: ``|S| <= MAX_TIME_OFFSET_S`` (one week; a clock further off is a
+  wrong unit, not an offset).
+- ``--horizon``: ``MIN_HORIZON_S <= S <= MAX_HORIZON_S``; ``--drop-tolerance``: ``0 <= S <= MAX_HORIZON_S``.
+- ``sample --duration``: ``MIN_SAMPLE_DURATION_S <= S <= MAX_SAMPLE_DURATION_S``.
+- ``simulate --duration``: ``MIN_SIM_DURATION_S <= S <= MAX_SIM_DURATION_S``.
+- ``--lever-arm``: three finite values, each ``|v| <= MAX_LEVER_ARM_M``.
+- ``--seed``: an integer in ``[0, 2**63 - 1]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Callable
+
+from estwork.io.load import MAX_POSE_TIME_OFFSET_S
+
+__all__ = [
+    "MAX_HORIZON_S",
+    "MAX_LEVER_ARM_M",
+    "MAX_SAMPLE_DURATION_S",
+    "MAX_SEED",
+    "MAX_SIM_DURATION_S",
+    "MAX_TIME_OFFSET_S",
+    "MIN_HORIZON_S",
+    "MIN_SAMPLE_DURATION_S",
+    "MIN_SIM_DURATION_S",
+    "bounded_int",
+    "finite_float",
+    "non_negative_seconds",
+    "parse_finite",
+    "positive_seconds",
+    "seed",
+    "vector3",
+]
+
+MAX_TIME_OFFSET_S = MAX_POSE_TIME_OFFSET_S
+"""Largest ``--pose-time-offset`` magnitude [s] (one week, as ``estwork.io.load`` accepts)."""
+MIN_HORIZON_S = 1e-3
+"""Shortest reprocess history [s]."""
+MAX_HORIZON_S = 3600.0
+"""Largest history horizon or drop tolerance [s]."""
+MIN_SAMPLE_DURATION_S = 0.5
+"""Shortest ``sample --duration`` [s]: enough for several poses at 20 Hz after the 0.1 s delay."""
+MAX_SAMPLE_DURATION_S = 3600.0
+"""Longest ``sample --duration`` [s] (720 000 IMU samples, about 100 MiB of bag)."""
+MIN_SIM_DURATION_S = 1.0
+"""Shortest ``simulate --duration`` [s]: a few poses at 10 Hz after the 0.1 s delay."""
+MAX_SIM_DURATION_S = 3600.0
+"""Longest ``simulate --duration`` [s] (3.6 million physics steps at 1 kHz)."""
+MAX_LEVER_ARM_M = 100.0
+"""Largest magnitude of one ``--lever-arm`` component [m]."""
+MAX_SEED = 2**63 - 1
+"""Largest ``--seed``."""
+
+
+def parse_finite(text: str, what: str) -> float:
+    """``float(text)``, refusing what is not a finite number.
+
+    Args:
+        text: The option's text.
+        what: What the value is, for the message (``"seconds"``).
+
+    Returns:
+        The value.
+
+    Raises:
+        argparse.ArgumentTypeError: Not a number, or nan / inf.
+    """
+    try:
+        value = float(text)
+    except ValueError:
+        msg = f"expected a number ({what}), got {text!r}"
+        raise argparse.ArgumentTypeError(msg) from None
+    if not math.isfinite(value):
+        msg = f"expected a finite number ({what}), got {text!r}"
+        raise argparse.ArgumentTypeError(msg)
+    return value
+
+
+def finite_float(what: str, lo: float = -math.inf, hi: float = math.inf) -> Callable[[str], float]:
+    """An argparse type for a finite float in ``[lo, hi]``.
+
+    Args:
+        what: Unit or meaning for the message (``"seconds"``, ``"metres"``).
+        lo: Smallest accepted value.
+        hi: Largest accepted value.
+
+    Returns:
+        The parser.
+    """
+
+    def parse(text: str) -> float:
+        value = parse_finite(text, what)
+        if not lo <= value <= hi:
+            msg = f"must be in [{lo:g}, {hi:g}] ({what}), got {text!r}"
+            raise argparse.ArgumentTypeError(msg)
+        return value
+
+    parse.__name__ = "number"  # argparse names the type in "invalid number value" messages
+    return parse
+
+
+def positive_seconds(lo: float, hi: float) -> Callable[[str], float]:
+    """An argparse type for a duration [s] in ``[lo, hi]`` with ``lo > 0``."""
+    if not lo > 0:
+        msg = f"positive_seconds needs lo > 0, got {lo}"
+        raise ValueError(msg)
+    return finite_float("seconds", lo, hi)
+
+
+def non_negative_seconds(hi: float) -> Callable[[str], float]:
+    """An argparse type for a duration [s] in ``[0, hi]``."""
+    return finite_float("seconds", 0.0, hi)
+
+
+def bounded_int(what: str, lo: int, hi: int) -> Callable[[str], int]:
+    """An argparse type for an integer in ``[lo, hi]``."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text, 10)
+        except ValueError:
+            msg = f"expected an integer ({what}), got {text!r}"
+            raise argparse.ArgumentTypeError(msg) from None
+        if not lo <= value <= hi:
+            msg = f"must be in [{lo}, {hi}] ({what}), got {text!r}"
+            raise argparse.ArgumentTypeError(msg)
+        return value
+
+    parse.__name__ = "integer"
+    return parse
+
+
+def seed(text: str) -> int:
+    """An argparse type for a random seed, ``0 <= seed <= MAX_SEED``."""
+    return bounded_int("seed", 0, MAX_SEED)(text)
+
+
+def vector3(
+    what: str = "metres", bound: float = MAX_LEVER_ARM_M
+) -> Callable[[str], tuple[float, float, float]]:
+    """An argparse type for ``X,Y,Z``: three finite numbers, each with ``|v| <= bound``.
+
+    Args:
+        what: Unit for the message.
+        bound: Largest magnitude of one component.
+
+    Returns:
+        The parser, giving a 3-tuple.
+    """
+
+    def parse(text: str) -> tuple[float, float, float]:
+        parts = text.split(",")
+        if len(parts) != 3:
+            msg = f"expected three values X,Y,Z ({what}), got {text!r}"
+            raise argparse.ArgumentTypeError(msg)
+        values = [parse_finite(v.strip(), what) for v in parts]
+        if any(abs(v) > bound for v in values):
+            msg = f"each of X,Y,Z must be within ±{bound:g} ({what}), got {text!r}"
+            raise argparse.ArgumentTypeError(msg)
+        return values[0], values[1], values[2]
+
+    parse.__name__ = "vector"
+    return parse
