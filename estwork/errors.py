@@ -14,6 +14,7 @@ __all__ = [
     "DataError",
     "DataWarning",
     "EstworkError",
+    "FilterDivergedError",
     "FilterError",
     "NotInitializedError",
     "OosmError",
@@ -52,6 +53,10 @@ class NotInitializedError(FilterError):
 
 class CovarianceError(FilterError):
     """A covariance became non-finite or lost positive definiteness."""
+
+
+class FilterDivergedError(CovarianceError):
+    """A health check failed: the state or covariance left the plausible range (filters/health.py)."""
 
 
 class OosmError(EstworkError):

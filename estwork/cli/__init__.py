@@ -94,6 +94,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("always", DataWarning)
+            # numpy's floating-point warnings of a diverging filter: the health checks name the step
+            warnings.filterwarnings(
+                "ignore",
+                message=r"(overflow|invalid value|divide by zero) encountered",
+                category=RuntimeWarning,
+            )
             warnings.showwarning = _show_warning
             return int(_module(args.command).run(args))
     except EstworkError as err:

@@ -55,7 +55,9 @@ def measurement_R(z: Measurement, tuning: Tuning, *, with_orientation: bool) -> 
         and np.all(np.asarray(z.var[:k]) > 0)
     ):
         return np.diag(np.asarray(z.var[:k], dtype=np.float64))
-    var = [m.position_std_m**2] * 3 + ([m.orientation_std_rad**2] * 3 if with_orientation else [])
+    var = [m.position_std_m * m.position_std_m] * 3 + (
+        [m.orientation_std_rad * m.orientation_std_rad] * 3 if with_orientation else []
+    )
     return np.diag(var)
 
 

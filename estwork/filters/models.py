@@ -91,7 +91,8 @@ def kinematic_Q(dt_s: float, proc: ProcessTuning) -> FloatArray:
         Q[0:3, 0:3] = (proc.position_step_var_m2 or 0.0) * I3
         Q[3:6, 3:6] = (proc.velocity_step_var_m2ps2 or 0.0) * I3
         return Q
-    s2 = proc.accel_noise_density_mps2_per_rthz**2
+    sigma = proc.accel_noise_density_mps2_per_rthz
+    s2 = sigma * sigma  # a product, not **: a huge density gives inf (caught as divergence), no OverflowError
     Q[0:3, 0:3] = s2 * dt_s**3 / 3 * I3
     Q[0:3, 3:6] = Q[3:6, 0:3] = s2 * dt_s**2 / 2 * I3
     Q[3:6, 3:6] = s2 * dt_s * I3

@@ -8,6 +8,8 @@ per-step variance overrides the density of its block.  Units are in the names.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -17,9 +19,16 @@ __all__ = ["GateTuning", "InitialTuning", "MeasurementTuning", "ProcessTuning", 
 
 
 def _positive_or_none(name: str, value: float | None) -> None:
-    if value is not None and not value >= 0:
-        msg = f"{name} must be >= 0, got {value}"
+    if value is not None and not (value >= 0 and math.isfinite(value)):
+        msg = f"{name} must be a finite number >= 0, got {value}"
         raise ValueError(msg)
+
+
+def _finite(name: str, values: Iterable[float]) -> None:
+    for i, v in enumerate(values):
+        if not math.isfinite(v):
+            msg = f"{name}[{i}] must be a finite number, got {v}"
+            raise ValueError(msg)
 
 
 @dataclass(frozen=True, slots=True)
@@ -52,9 +61,11 @@ class MeasurementTuning:
     use_message_covariance: bool = True
 
     def __post_init__(self) -> None:
-        if not (self.position_std_m > 0 and self.orientation_std_rad > 0):
-            msg = "position_std_m and orientation_std_rad must be positive"
-            raise ValueError(msg)
+        for name in ("position_std_m", "orientation_std_rad"):
+            value = getattr(self, name)
+            if not (value > 0 and math.isfinite(value)):
+                msg = f"{name} must be a finite number > 0, got {value}"
+                raise ValueError(msg)
 
 
 @dataclass(frozen=True, slots=True)
@@ -74,8 +85,11 @@ class GateTuning:
         if not 0 < self.probability < 1:
             msg = f"gate probability must be in (0, 1), got {self.probability}"
             raise ValueError(msg)
-        if self.max_rejections < 1 or not self.max_gap_s > 0:
-            msg = "max_rejections must be >= 1 and max_gap_s > 0"
+        if self.max_rejections < 1 or not (self.max_gap_s > 0 and math.isfinite(self.max_gap_s)):
+            msg = (
+                f"max_rejections must be >= 1 and max_gap_s a finite number > 0, got "
+                f"{self.max_rejections} and {self.max_gap_s}"
+            )
             raise ValueError(msg)
 
 
@@ -91,9 +105,11 @@ class InitialTuning:
     p0_var: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
-        if any(v < 0 for v in self.p0_var):
-            msg = "p0_var entries must be >= 0"
-            raise ValueError(msg)
+        _finite("x0", self.x0)
+        for i, v in enumerate(self.p0_var):
+            if not (v >= 0 and math.isfinite(v)):
+                msg = f"p0_var[{i}] must be a finite number >= 0, got {v}"
+                raise ValueError(msg)
 
 
 @dataclass(frozen=True, slots=True)
@@ -131,9 +147,23 @@ class Tuning:
         if self.sensor_rotation_xyzw and len(self.sensor_rotation_xyzw) != 4:
             msg = f"sensor_rotation_xyzw needs 4 values, got {len(self.sensor_rotation_xyzw)}"
             raise ValueError(msg)
-        if not self.gravity_mps2 > 0:
-            msg = f"gravity_mps2 must be positive, got {self.gravity_mps2}"
+        _finite("lever_arm_m", self.lever_arm_m)
+        _finite("sensor_rotation_xyzw", self.sensor_rotation_xyzw)
+        if self.sensor_rotation_xyzw:
+            norm = math.sqrt(sum(v * v for v in self.sensor_rotation_xyzw))
+            if abs(norm - 1.0) > 1e-3:
+                msg = (
+                    f"sensor_rotation_xyzw must be a unit quaternion (x, y, z, w), got |q| = {norm:.6g}; "
+                    "the identity is [0, 0, 0, 1]"
+                )
+                raise ValueError(msg)
+        if not (self.gravity_mps2 > 0 and math.isfinite(self.gravity_mps2)):
+            msg = f"gravity_mps2 must be a finite number > 0, got {self.gravity_mps2}"
             raise ValueError(msg)
+        if not (self.ukf_alpha > 0 and math.isfinite(self.ukf_alpha)):
+            msg = f"ukf_alpha must be a finite number > 0, got {self.ukf_alpha}"
+            raise ValueError(msg)
+        _finite("ukf_beta, ukf_kappa", (self.ukf_beta, self.ukf_kappa))
 
     def with_lever_arm(self, p_bs: tuple[float, float, float]) -> Tuning:
         """A copy with the lever arm set."""

@@ -261,11 +261,8 @@ def validate_stream(frame: pd.DataFrame, kind: str, *, where: str, recv_check: b
         column = frame[col].to_numpy()
         finite = np.isfinite(column)
         if not finite.all():
-            n_bad = int(
-                np.sum(
-                    ~np.isfinite(frame.drop(columns=["t_recv_ns"], errors="ignore").to_numpy()).any(axis=1)
-                )
-            )
+            values = frame.drop(columns=["t_recv_ns"], errors="ignore").to_numpy(dtype=np.float64)
+            n_bad = int(np.sum((~np.isfinite(values)).any(axis=1)))  # rows with at least one bad value
             row = int(np.argmin(finite))
             msg = (
                 f"{where}: {n_bad} {kind} row(s) hold NaN or Inf, first in column {col!r} at row "
@@ -275,13 +272,14 @@ def validate_stream(frame: pd.DataFrame, kind: str, *, where: str, recv_check: b
 
     if "qw" in frame.columns:
         qx, qy, qz, qw = (frame[c].to_numpy() for c in QUAT_COLUMNS)
-        err = np.abs(np.sqrt(qx * qx + qy * qy + qz * qz + qw * qw) - 1.0)
+        norm = np.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+        err = np.abs(norm - 1.0)
         if (err > QUAT_REJECT_TOL).any():
             row = int(np.argmax(err > QUAT_REJECT_TOL))
             msg = (
                 f"{where}: {int((err > QUAT_REJECT_TOL).sum())} {kind} quaternion(s) are not unit "
                 f"norm, first at row {row} (t_ns {int(t_ns[row])}, |q| = "
-                f"{err[row] + 1.0:.6g}). Fix the source or check the column order "
+                f"{norm[row]:.6g}). Fix the source or check the column order "
                 "(x, y, z, w)."
             )
             raise DataError(msg)
@@ -312,4 +310,29 @@ def validate_stream(frame: pd.DataFrame, kind: str, *, where: str, recv_check: b
                 DataWarning,
                 stacklevel=2,
             )
+    if kind == "imu" and len(frame) > 2:
+        _warn_gaps(frame.index.to_numpy(), where)
     return frame
+
+
+IMU_GAP_FACTOR = 20.0
+"""An IMU gap longer than this many median sample periods (and :data:`IMU_GAP_MIN_S`) is reported."""
+IMU_GAP_MIN_S = 0.1
+"""Shortest IMU gap that is reported [s]."""
+
+
+def _warn_gaps(t_ns: np.ndarray, where: str) -> None:
+    """Warn about IMU gaps: across one the filter dead-reckons, with no input at all."""
+    dt_ns = np.diff(t_ns)
+    median_ns = float(np.median(dt_ns))
+    limit_ns = max(IMU_GAP_FACTOR * median_ns, IMU_GAP_MIN_S * 1e9)
+    gaps = dt_ns > limit_ns
+    if gaps.any():
+        worst = int(np.argmax(dt_ns))
+        warnings.warn(
+            f"{where}: {int(gaps.sum())} IMU gap(s) longer than {limit_ns * 1e-9:.3g} s, the longest "
+            f"{dt_ns[worst] * 1e-9:.3g} s after t_ns {int(t_ns[worst])}; estimates across a gap are "
+            "extrapolated from one sample.",
+            DataWarning,
+            stacklevel=3,
+        )

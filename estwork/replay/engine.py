@@ -7,12 +7,13 @@ produces goes to recorders; scoring against truth is ``estwork.eval``'s job.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
-from estwork.errors import DataError, FilterError
+from estwork.errors import DataError, DataWarning, FilterError
 from estwork.filters.base import Filter
 from estwork.filters.registry import make_filter
 from estwork.filters.tuning import Tuning
@@ -100,4 +101,24 @@ def replay(
     f.predict(inputs.imu_sample(inputs.first))  # the inputs at t0, no step
     keep_pv_cov = log.truth is not None and len(log.truth) > 0
     job = ReplayJob(inputs, f, strategy, options, tuning, keep_pv_cov, tuple(recorders), tick)
-    return run(job)
+    if not len(log.pose):
+        msg = f"{log.meta.source}: the log has no pose measurements; the replay only integrates the IMU"
+        warnings.warn(msg, DataWarning, stacklevel=2)
+    est = run(job)
+    _warn_unused(log, est)
+    return est
+
+
+def _warn_unused(log: Log, est: Estimates) -> None:
+    """A named warning when measurements arrived but none was ever applied."""
+    s = est.stats
+    if s.updates_applied or not len(log.pose):
+        return
+    unused = max(len(log.pose) - s.updates_too_late - s.updates_dropped - s.updates_gated, 0)
+    msg = (
+        f"{log.meta.source}: no measurement was ever applied ({len(log.pose)} in the log: "
+        f"{s.updates_too_late} too late or stamped before the start, {s.updates_dropped} dropped, "
+        f"{s.updates_gated} gated, {unused} stamped after the last IMU sample); check the pose "
+        "stamps against the IMU's (--pose-time-offset)"
+    )
+    warnings.warn(msg, DataWarning, stacklevel=3)

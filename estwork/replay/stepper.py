@@ -6,11 +6,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-import numpy as np
-
-from estwork.errors import CovarianceError
 from estwork.filters.base import Estimate, Filter, ImuSample, Measurement
-from estwork.filters.common import check_covariance
+from estwork.filters.health import HealthMonitor
 from estwork.oosm.base import Strategy, Update
 from estwork.replay.recorders import Recorder
 
@@ -37,6 +34,7 @@ class Replayer:
         self.steps = 0
         self._k = -1
         self._estimate = filt.estimate()
+        self.health = HealthMonitor(filt)
 
     def start(self, k: int = 0) -> Estimate:
         """Record the initial state as online estimate ``k`` (the IMU sample the filter starts at)."""
@@ -55,16 +53,13 @@ class Replayer:
             The online estimate after the step.
 
         Raises:
-            CovarianceError: The state or covariance is not finite, or lost definiteness.
+            FilterDivergedError: A health check failed (see :mod:`estwork.filters.health`).
         """
         k = self._k + 1 if k is None else k
         self._hand(self.strategy.on_imu(imu))
         self.steps += 1
         est = self.filt.estimate()
-        if not np.all(np.isfinite(est.x)):
-            msg = f"filter {self.filt.name!r}: state is not finite at IMU step {k} (t_ns {imu.t_ns})"
-            raise CovarianceError(msg)
-        check_covariance(est.P, self.filt.name, imu.t_ns)
+        self.health.check_estimate(est, k)  # filters/health.py: finite, PD, plausible ranges
         self._record(k, est)
         if self.steps % FLUSH_EVERY_STEPS == 0:
             self.flush()
@@ -105,5 +100,6 @@ class Replayer:
 
     def _hand(self, updates: list[Update]) -> None:
         for z, innovation in updates:
+            self.health.check_innovation(innovation, self._k, z.t_ns)
             for r in self.recorders:
                 r.on_innovation(z, innovation)
