@@ -52,6 +52,12 @@ class ProcessTuning:
             _positive_or_none(name, getattr(self, name))
 
 
+MAX_POSITION_STD_M = 1e6
+"""Largest pose position noise [m]: beyond it a measurement carries no information."""
+MAX_ORIENTATION_STD_RAD = 10.0
+"""Largest pose orientation noise [rad] (π is already no information)."""
+
+
 @dataclass(frozen=True, slots=True)
 class MeasurementTuning:
     """Pose-sensor noise (used when the message carries no covariance, or when told to)."""
@@ -61,10 +67,13 @@ class MeasurementTuning:
     use_message_covariance: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("position_std_m", "orientation_std_rad"):
+        for name, top in (
+            ("position_std_m", MAX_POSITION_STD_M),
+            ("orientation_std_rad", MAX_ORIENTATION_STD_RAD),
+        ):
             value = getattr(self, name)
-            if not (value > 0 and math.isfinite(value)):
-                msg = f"{name} must be a finite number > 0, got {value}"
+            if not (0 < value <= top):
+                msg = f"{name} must be a finite number in (0, {top:g}], got {value}"
                 raise ValueError(msg)
 
 

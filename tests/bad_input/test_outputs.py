@@ -70,7 +70,7 @@ def test_simulate_may_not_overwrite_its_scenario(cli, tmp_path: Path) -> None:  
     assert sha256_tree(scenario) == before
 
 
-@pytest.mark.parametrize("name,fmt", [("s.bag", "ros1"), ("s_ros2", "ros2")])
+@pytest.mark.parametrize(("name", "fmt"), [("s.bag", "ros1"), ("s_ros2", "ros2")])
 def test_sample_force_replaces_its_own_output(cli, tmp_path: Path, name: str, fmt: str) -> None:  # type: ignore[no-untyped-def]
     out = tmp_path / name
     assert cli("sample", str(out), "--duration", "1").code == 0

@@ -28,6 +28,7 @@ CASES = {
     "gravity_zero": ("gravity_mps2 = 0.0\n", "gravity_mps2"),
     "gravity_nan": ("gravity_mps2 = nan\n", "gravity_mps2"),
     "position_std_zero": ("[measurement]\nposition_std_m = 0.0\n", "position_std_m"),
+    "position_std_huge": ("[measurement]\nposition_std_m = 1e200\n", "position_std_m"),
     "orientation_std_inf": ("[measurement]\norientation_std_rad = inf\n", "orientation_std_rad"),
     "gate_probability_nan": ("[gate]\nprobability = nan\n", "probability"),
     "gate_gap_inf": ("[gate]\nmax_gap_s = inf\n", "max_gap_s"),
@@ -39,7 +40,7 @@ CASES = {
 }
 
 
-@pytest.mark.parametrize("body,key", list(CASES.values()), ids=list(CASES))
+@pytest.mark.parametrize(("body", "key"), list(CASES.values()), ids=list(CASES))
 def test_bad_tuning_value_names_key_and_file(
     cli, tiny_bag: Path, tmp_path: Path, body: str, key: str
 ) -> None:  # type: ignore[no-untyped-def]
