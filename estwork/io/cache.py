@@ -51,7 +51,7 @@ def content_sha256(path: Path) -> str:
     h = hashlib.sha256()
     for f in _files(path):
         if path.is_dir():
-            h.update(str(f.relative_to(path)).encode() + b"\0")
+            h.update(os.fsencode(f.relative_to(path)) + b"\0")  # fsencode: non-UTF-8 names too
         with f.open("rb") as fh:
             for block in iter(lambda: fh.read(1 << 22), b""):
                 h.update(block)
@@ -64,7 +64,7 @@ def content_fingerprint(path: Path) -> str:
     edge, block, samples = 1 << 20, 1 << 16, 32
     for f in _files(path):
         size = f.stat().st_size
-        h.update(f"{f.name}:{size}".encode())
+        h.update(os.fsencode(f.name) + f":{size}".encode())
         with f.open("rb") as fh:
             if size <= 2 * edge + samples * block:
                 h.update(fh.read())
@@ -82,13 +82,14 @@ def cache_key(path: Path, options: dict[str, Any]) -> str:
     """Key of one load: resolved path, sizes and mtimes, content fingerprint and options."""
     stats = [(str(f), f.stat().st_size, f.stat().st_mtime_ns) for f in _files(path)]
     doc = {
-        "path": str(path.resolve()),
+        "path": os.fsencode(path.resolve()).hex(),
         "stats": stats,
         "content": content_fingerprint(path),
         "options": options,
         "schema": SCHEMA_VERSION,
     }
-    return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:32]
+    text = json.dumps(doc, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode("utf-8", "surrogateescape")).hexdigest()[:32]
 
 
 def cache_get(key: str) -> tuple[Log, list[str]] | None:

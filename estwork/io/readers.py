@@ -8,11 +8,12 @@ stream listing.  The parsing itself lives in the module of each format.
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import pandas as pd
 
-from estwork.errors import DataError
+from estwork.errors import DataError, DataWarning
 from estwork.io import euroc
 from estwork.io.format import Probe, ReadRequest, Streams, pick, single_stream, stream_meta
 from estwork.io.log import Log, LogMeta
@@ -79,6 +80,9 @@ def read_euroc(path: Path, request: ReadRequest) -> Streams:
     root = _root(path)
     imu_csv = root / "imu0" / "data.csv"
     imu = euroc.read_stream(imu_csv, "imu", where=str(imu_csv)) if imu_csv.is_file() else empty_imu()
+    if not imu_csv.is_file():
+        msg = f"{str(path)!r}: the EuRoC folder has no imu0/data.csv, so the log has no IMU samples to replay"
+        warnings.warn(msg, DataWarning, stacklevel=2)
     present = [s for s in euroc.POSE_STREAMS if (root / s / "data.csv").is_file()]
     stream = pick("pose stream", request.pose_topic, present, str(path), "--pose-topic (leica0 or vicon0)")
     pose = empty_pose()
