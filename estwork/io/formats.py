@@ -171,10 +171,30 @@ def detect(path: Path) -> Format:
         )
     else:
         msg = (
-            f"{str(path)!r} is no log estwork knows: expected a ROS 1 bag, a ROS 2 bag or MCAP "
-            "file, a EuRoC folder or CSV, TUM text, canonical CSV/Parquet, PX4 ULog or HDF5."
+            f"{str(path)!r} is no log estwork knows{_text_hint(path)}: expected a ROS 1 bag, a ROS 2 "
+            "bag or MCAP file, a EuRoC folder or CSV, TUM text, canonical CSV/Parquet, PX4 ULog or HDF5."
         )
     raise DataError(msg)
+
+
+def _text_hint(path: Path) -> str:
+    """Why a numeric text file is not TUM, e.g. " (rows of 7 numbers; TUM needs 8 or 11)"; else ""."""
+    try:
+        with path.open("rb") as fh:
+            head = fh.read(4096).decode("utf-8")
+    except (OSError, UnicodeDecodeError):
+        return ""
+    for line in head.splitlines():
+        text = line.strip()
+        if not text or text.startswith("#"):
+            continue
+        parts = text.replace(",", " ").split()
+        try:
+            [float(v) for v in parts]
+        except ValueError:
+            return ""
+        return f" (rows of {len(parts)} numbers; TUM needs 8: t px py pz qx qy qz qw, or 11 with vx vy vz)"
+    return ""
 
 
 def detect_format(path: Path) -> str:
