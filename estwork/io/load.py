@@ -96,7 +96,7 @@ def load(
         elif candidate.exists():
             truth_path = candidate
         elif topics and candidate.suffix:  # a file name (.txt, .csv), not a topic
-            msg = f"Truth file {str(truth)!r} does not exist; give a TUM or EuRoC ground-truth file, or a topic."
+            msg = f"Truth file {str(truth)!r} does not exist; give a TUM or EuRoC truth file, or a topic."
             raise DataError(msg)
         elif topics:
             truth_topic = str(truth)
