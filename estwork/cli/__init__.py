@@ -79,6 +79,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     Returns:
         Exit code: 0 on success, 1 on an estwork error, 2 on a usage error.
     """
+    for stream in (sys.stdout, sys.stderr):  # file names with non-UTF-8 bytes print as \xff, never crash
+        reconfigure = getattr(stream, "reconfigure", None)
+        if reconfigure is not None:
+            reconfigure(errors="backslashreplace")
     parser = build_parser()
     args = parser.parse_args(argv)
     previous = warnings.showwarning

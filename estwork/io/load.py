@@ -18,6 +18,8 @@ from estwork.io.schema import validate_stream
 
 __all__ = ["MAX_POSE_TIME_OFFSET_S", "load", "read_truth_file"]
 
+TRUTH_FILE_SUFFIXES = frozenset({".txt", ".csv", ".tum"})
+"""A ``truth`` argument ending so is a file, never a topic."""
 MAX_POSE_TIME_OFFSET_S = 7 * 86400.0
 """Largest accepted ``pose_time_offset_s`` magnitude [s] (one week)."""
 
@@ -91,13 +93,13 @@ def load(
     topics = fmt.takes(Option.TRUTH_TOPIC)
     if truth is not None:
         candidate = Path(truth)
+        if candidate.suffix.lower() in TRUTH_FILE_SUFFIXES and not candidate.exists():
+            msg = f"Truth file {str(truth)!r} does not exist; give a TUM or EuRoC truth file, or a topic."
+            raise DataError(msg)
         if topics and str(truth).startswith("/") and not candidate.exists():
             truth_topic = str(truth)
         elif candidate.exists():
             truth_path = candidate
-        elif topics and candidate.suffix:  # a file name (.txt, .csv), not a topic
-            msg = f"Truth file {str(truth)!r} does not exist; give a TUM or EuRoC truth file, or a topic."
-            raise DataError(msg)
         elif topics:
             truth_topic = str(truth)
         else:

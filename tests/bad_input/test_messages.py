@@ -1,0 +1,107 @@
+"""Unusable input gets a named warning or one right error line: numbers right, file named."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from estwork.errors import DataError, DataWarning
+from estwork.io import save
+from estwork.io.schema import validate_stream
+from estwork.sim.kinematic import SyntheticSpec, synthetic_log
+from tests.bad_input.conftest import assert_one_error
+from tests.conftest import sha256_tree
+
+
+def test_nan_in_one_row_counts_one_row() -> None:
+    log = synthetic_log(SyntheticSpec(duration_s=1.0), seed=0)
+    imu = log.imu.copy()
+    imu.iloc[5, imu.columns.get_loc("ax")] = np.nan
+    with pytest.raises(
+        DataError, match=r"here: 1 imu row\(s\) hold NaN or Inf, first in column 'ax' at row 5"
+    ):
+        validate_stream(imu, "imu", where="here")
+
+
+def test_nan_in_three_rows_counts_three() -> None:
+    log = synthetic_log(SyntheticSpec(duration_s=1.0), seed=0)
+    imu = log.imu.copy()
+    for row, col in ((2, "ax"), (4, "wy"), (9, "az")):
+        imu.iloc[row, imu.columns.get_loc(col)] = np.inf
+    with pytest.raises(DataError, match=r"3 imu row\(s\)"):
+        validate_stream(imu, "imu", where="here")
+
+
+def test_a_zero_quaternion_reports_norm_zero() -> None:
+    log = synthetic_log(SyntheticSpec(duration_s=1.0), seed=0)
+    pose = log.pose.copy()
+    pose.iloc[3, [pose.columns.get_loc(c) for c in ("qx", "qy", "qz", "qw")]] = 0.0
+    with pytest.raises(DataError, match=r"\|q\| = 0\b"):
+        validate_stream(pose, "pose", where="here")
+
+
+def test_an_imu_gap_is_a_named_warning() -> None:
+    log = synthetic_log(SyntheticSpec(duration_s=4.0), seed=0)
+    imu = log.imu.drop(log.imu.index[200:500])  # 1.5 s without IMU at 200 Hz
+    with pytest.warns(DataWarning, match=r"1 IMU gap\(s\).*longest 1.51 s"):
+        validate_stream(imu, "imu", where="here")
+
+
+def test_a_tum_file_with_seven_columns_says_so(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    path = tmp_path / "traj.txt"
+    path.write_text("1.0 0 0 0 0 0 1\n2.0 0 0 0 0 0 1\n")
+    assert_one_error(cli("info", str(path)), 1, "traj.txt", "rows of 7 numbers", "TUM needs 8")
+
+
+def test_a_missing_truth_file_is_named_as_a_file(cli, tiny_bag: Path, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    result = cli("info", str(tiny_bag), "--truth", str(tmp_path / "gt.txt"))
+    assert_one_error(result, 1, "Truth file", "gt.txt", "does not exist")
+
+
+def test_poses_a_day_off_say_no_measurement_was_applied(cli, tiny_bag: Path, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    before = sha256_tree(tiny_bag)
+    result = cli(
+        "replay",
+        str(tiny_bag),
+        "--filter",
+        "ekf",
+        "-o",
+        str(tmp_path / "r"),
+        "--pose-time-offset",
+        "86400",
+        "-q",
+    )
+    assert result.code == 0, result.err
+    assert any("no measurement was ever applied" in w for w in result.warnings), result.err
+    assert sha256_tree(tiny_bag) == before
+
+
+def test_a_log_without_poses_warns_before_replaying(tmp_path: Path) -> None:
+    from estwork.filters import default_tuning
+    from estwork.io import Log
+    from estwork.replay import replay
+
+    log = synthetic_log(SyntheticSpec(duration_s=1.0), seed=0)
+    empty = Log(log.imu, log.pose.iloc[:0], log.truth, log.meta)
+    with pytest.warns(DataWarning, match="no pose measurements"):
+        replay(empty, "ekf", "naive", default_tuning("ekf"))
+
+
+def test_a_euroc_folder_without_imu0_warns(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    log = synthetic_log(SyntheticSpec(duration_s=1.0), seed=0)
+    folder = save(log, tmp_path / "euroc", format="euroc")
+    shutil.rmtree(folder / "mav0" / "imu0")
+    result = cli("info", str(folder))
+    assert any("no imu0/data.csv" in w for w in result.warnings), result.err
+
+
+def test_a_non_utf8_file_name_loads(cli, tiny_bag: Path, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    import os
+
+    odd = Path(os.fsdecode(os.fsencode(str(tmp_path)) + b"/fl\xffght.bag"))
+    shutil.copyfile(tiny_bag, odd)
+    assert cli("info", str(odd)).code == 0
+    assert cli("info", str(odd)).code == 0  # the second time from the cache
