@@ -20,6 +20,7 @@ __all__ = [
     "OosmError",
     "OutputError",
     "SchemaError",
+    "one_line",
 ]
 
 
@@ -69,3 +70,21 @@ class OutputError(EstworkError):
 
 class DataWarning(UserWarning):
     """The data was usable but something was dropped or repaired; the message says what."""
+
+
+def one_line(text: str) -> str:
+    """A library's multi-line message as one line: source echoes and caret lines dropped.
+
+    YAML and similar parsers print the offending source line after a line ending in ``:`` and a
+    ``^`` under it; both are dropped, the rest is joined with spaces.
+    """
+    kept: list[str] = []
+    skip = False
+    for raw in text.splitlines():
+        line = raw.strip()
+        if skip or not line or line.startswith("^"):
+            skip = False
+            continue
+        kept.append(line)
+        skip = line.endswith(":") and len(kept) > 1  # the next line echoes the source
+    return " ".join(kept)

@@ -11,7 +11,7 @@ from collections.abc import Sequence
 from types import ModuleType
 
 from estwork import __version__
-from estwork.errors import DataWarning, EstworkError
+from estwork.errors import DataWarning, EstworkError, one_line
 
 __all__ = ["main"]
 
@@ -107,7 +107,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             warnings.showwarning = _show_warning
             return int(_module(args.command).run(args))
     except EstworkError as err:
-        print(f"estwork: error: {err}", file=sys.stderr)
+        print(f"estwork: error: {one_line(str(err))}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("estwork: interrupted", file=sys.stderr)

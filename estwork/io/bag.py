@@ -24,7 +24,7 @@ import numpy as np
 import pandas as pd
 
 from estwork.conventions import QUAT_COLUMNS, rotate_batch
-from estwork.errors import DataError, DataWarning
+from estwork.errors import DataError, DataWarning, one_line
 from estwork.io.bag_raw import RawBatch, ros1_batches, ros2_batches
 from estwork.io.derive import differentiate
 from estwork.io.messages import SPECS, MessageRole, MessageSpec
@@ -139,7 +139,7 @@ def _open_anyreader(path: Path) -> Any:
         EOFError,
         struct.error,
     ) as err:  # rosbags reports damage as its own errors or as the struct/decoding error met
-        detail = str(err) or type(err).__name__
+        detail = one_line(str(err)) or type(err).__name__
         msg = (
             f"Cannot read bag {str(path)!r}: {detail}. The file may be truncated or damaged "
             "(an interrupted recording); re-record it."

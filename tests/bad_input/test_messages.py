@@ -105,3 +105,22 @@ def test_a_non_utf8_file_name_loads(cli, tiny_bag: Path, tmp_path: Path) -> None
     shutil.copyfile(tiny_bag, odd)
     assert cli("info", str(odd)).code == 0
     assert cli("info", str(odd)).code == 0  # the second time from the cache
+
+
+def test_a_bad_ros2_metadata_yaml_is_one_line_naming_the_file(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    log = synthetic_log(SyntheticSpec(duration_s=1.0), seed=0)
+    folder = save(log, tmp_path / "r2", format="ros2")
+    (folder / "metadata.yaml").write_text("rosbag2_bagfile_information:\n  version: [oops\n")
+    before = sha256_tree(folder)
+    result = cli("info", str(folder))
+    assert_one_error(result, 1, "metadata.yaml", "line 2")
+    assert result.err.count("\n") == 1, result.err
+    assert sha256_tree(folder) == before
+
+
+def test_one_line_drops_source_echoes_and_carets() -> None:
+    from estwork.errors import one_line
+
+    text = 'while parsing\n  in "<s>", line 2, column 3:\n    version: [x\n    ^\nexpected ]'
+    assert one_line(text) == 'while parsing in "<s>", line 2, column 3: expected ]'
+    assert one_line("plain") == "plain"
