@@ -5,7 +5,8 @@ limits, ``EKF2_*`` parameters), a :class:`HealthMonitor` looks at every online e
 of a replay and at every innovation, and raises :class:`~estwork.errors.FilterDivergedError`
 naming the filter and the stamp (the replay adds the step) at the first of these:
 
-State and covariance (every step, cheap):
+State and covariance (every step, cheap; the ranges only for registered filters, whose
+blocks mean the multirotor state):
 
 - any entry of the state ``x`` or of the covariance ``P`` is not finite;
 - a variance (diagonal of ``P``) is negative beyond rounding
@@ -83,12 +84,21 @@ class HealthMonitor:
     Args:
         filt: The filter watched (its ``name``, ``blocks`` and ``cov_blocks`` are read).
         limits: The limits.
+        ranges: Apply the state and variance ranges; by default only to registered filters
+            (the built-in multirotor models): a user's adapter filter may use other units, and
+            gets the finiteness, variance-sign, Cholesky and innovation checks only.
     """
 
-    def __init__(self, filt: Filter, limits: HealthLimits | None = None) -> None:
+    def __init__(
+        self, filt: Filter, limits: HealthLimits | None = None, *, ranges: bool | None = None
+    ) -> None:
+        from estwork.filters.registry import names
+
         self.name = filt.name
         self.limits = limits or HealthLimits()
-        blocks, cov = filt.blocks, filt.cov_blocks
+        use_ranges = filt.name in names() if ranges is None else ranges
+        blocks = filt.blocks if use_ranges else {}
+        cov = filt.cov_blocks if use_ranges else {}
         lim = self.limits
         self._magnitudes = [
             (block, blocks[block], bound, unit)
