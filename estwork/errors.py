@@ -14,11 +14,13 @@ __all__ = [
     "DataError",
     "DataWarning",
     "EstworkError",
+    "FilterDivergedError",
     "FilterError",
     "NotInitializedError",
     "OosmError",
     "OutputError",
     "SchemaError",
+    "one_line",
 ]
 
 
@@ -54,6 +56,10 @@ class CovarianceError(FilterError):
     """A covariance became non-finite or lost positive definiteness."""
 
 
+class FilterDivergedError(CovarianceError):
+    """A health check failed: the state or covariance left the plausible range (filters/health.py)."""
+
+
 class OosmError(EstworkError):
     """A delayed measurement is older than the history horizon."""
 
@@ -64,3 +70,21 @@ class OutputError(EstworkError):
 
 class DataWarning(UserWarning):
     """The data was usable but something was dropped or repaired; the message says what."""
+
+
+def one_line(text: str) -> str:
+    """A library's multi-line message as one line: source echoes and caret lines dropped.
+
+    YAML and similar parsers print the offending source line after a line ending in ``:`` and a
+    ``^`` under it; both are dropped, the rest is joined with spaces.
+    """
+    kept: list[str] = []
+    skip = False
+    for raw in text.splitlines():
+        line = raw.strip()
+        if skip or not line or line.startswith("^"):
+            skip = False
+            continue
+        kept.append(line)
+        skip = line.endswith(":") and len(kept) > 1  # the next line echoes the source
+    return " ".join(kept)

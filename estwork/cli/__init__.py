@@ -12,7 +12,7 @@ from collections.abc import Sequence
 from types import ModuleType
 
 from estwork import __version__
-from estwork.errors import DataWarning, EstworkError
+from estwork.errors import DataWarning, EstworkError, one_line
 
 __all__ = ["main"]
 
@@ -83,6 +83,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     Returns:
         Exit code: 0 on success, 1 on an estwork error, 2 on a usage error.
     """
+    for stream in (sys.stdout, sys.stderr):  # file names with non-UTF-8 bytes print as \xff, never crash
+        reconfigure = getattr(stream, "reconfigure", None)
+        if reconfigure is not None:
+            reconfigure(errors="backslashreplace")
     parser = build_parser()
     words = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(words)
@@ -100,10 +104,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("always", DataWarning)
+            # numpy's floating-point warnings of a diverging filter: the health checks name the step
+            warnings.filterwarnings(
+                "ignore",
+                message=r"(overflow|invalid value|divide by zero) encountered",
+                category=RuntimeWarning,
+            )
             warnings.showwarning = _show_warning
             return int(_module(args.command).run(args))
     except EstworkError as err:
-        print(f"estwork: error: {err}", file=sys.stderr)
+        print(f"estwork: error: {one_line(str(err))}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("estwork: interrupted", file=sys.stderr)

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from estwork.cli.info import add_log_options
-from estwork.cli.replay import _vector
+from estwork.cli.options import vector3
 
 __all__ = ["add_arguments", "run"]
 
@@ -49,7 +49,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--scheduler", metavar="ADDR", help="Dask scheduler, tcp://HOST:8786 (default: a LocalCluster)"
     )
-    p.add_argument("--lever-arm", type=_vector, metavar="X,Y,Z", help="sensor origin in the body p_bs [m]")
+    p.add_argument("--lever-arm", type=vector3("metres"), metavar="X,Y,Z", help="sensor origin in the body p_bs [m]")
     p.add_argument(
         "--init", choices=("truth", "data"), help="initial state from the first truth sample or the data"
     )

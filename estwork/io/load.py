@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import warnings
 from pathlib import Path
 
@@ -15,7 +16,12 @@ from estwork.io.formats import detect
 from estwork.io.log import Log
 from estwork.io.schema import validate_stream
 
-__all__ = ["load", "read_truth_file"]
+__all__ = ["MAX_POSE_TIME_OFFSET_S", "load", "read_truth_file"]
+
+TRUTH_FILE_SUFFIXES = frozenset({".txt", ".csv", ".tum"})
+"""A ``truth`` argument ending so is a file, never a topic."""
+MAX_POSE_TIME_OFFSET_S = 7 * 86400.0
+"""Largest accepted ``pose_time_offset_s`` magnitude [s] (one week)."""
 
 
 def read_truth_file(path: str | Path) -> pd.DataFrame:
@@ -75,12 +81,21 @@ def load(
             topics, and data that fails validation.
     """
     path = Path(path)
+    if not (math.isfinite(pose_time_offset_s) and abs(pose_time_offset_s) <= MAX_POSE_TIME_OFFSET_S):
+        msg = (
+            f"pose time offset {pose_time_offset_s!r} s is not a finite number within "
+            f"±{MAX_POSE_TIME_OFFSET_S:g} s; give the sensor's clock offset in seconds"
+        )
+        raise DataError(msg)
     fmt = detect(path)
     truth_path: Path | None = None
     truth_topic: str | None = None
     topics = fmt.takes(Option.TRUTH_TOPIC)
     if truth is not None:
         candidate = Path(truth)
+        if candidate.suffix.lower() in TRUTH_FILE_SUFFIXES and not candidate.exists():
+            msg = f"Truth file {str(truth)!r} does not exist; give a TUM or EuRoC truth file, or a topic."
+            raise DataError(msg)
         if topics and str(truth).startswith("/") and not candidate.exists():
             truth_topic = str(truth)
         elif candidate.exists():
