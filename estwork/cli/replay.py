@@ -5,10 +5,15 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from estwork.cli.info import add_log_options, load_selected
 
-__all__ = ["add_arguments", "run"]
+if TYPE_CHECKING:
+    from estwork.io.log import Log
+    from estwork.replay.sources import ResolvedTuning
+
+__all__ = ["add_arguments", "resolve_args_tuning", "run"]
 
 
 def _vector(text: str) -> tuple[float, float, float]:
@@ -44,31 +49,48 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_log_options(p)
 
 
+def resolve_args_tuning(args: argparse.Namespace, log: Log) -> ResolvedTuning:
+    """The tuning of a run: ``--lever-arm``/``--gate`` > ``--config`` > the log's description > defaults.
+
+    Args:
+        args: Parsed options (``filter``, ``config``, ``lever_arm``, ``gate``).
+        log: The loaded log (its sensor description and extrinsics).
+
+    Returns:
+        The tuning and where each of its values came from.
+    """
+    from estwork.io.sensors import describe_log
+    from estwork.replay.sources import data_layer, resolve_tuning
+
+    overrides: dict[str, tuple[object, str]] = {}
+    if getattr(args, "lever_arm", None) is not None:
+        overrides["lever_arm_m"] = ([float(v) for v in args.lever_arm], "cli:--lever-arm")
+    if getattr(args, "gate", False):
+        overrides["gate.enabled"] = (True, "cli:--gate")
+    return resolve_tuning(
+        args.filter, config=args.config, data=data_layer(describe_log(log), log), overrides=overrides
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     """Load, replay, score and write the run folder."""
-    from dataclasses import asdict, replace
+    from dataclasses import asdict
 
     from estwork.cli import progress_enabled
     from estwork.config import to_mapping
     from estwork.eval import metrics, with_nees
-    from estwork.filters import default_tuning, load_tuning, make_filter, names
+    from estwork.filters import make_filter, names
     from estwork.io.progress import progress_bar
     from estwork.oosm import pick_options
     from estwork.replay import DEFAULT_BACKEND, DivergenceError, replay
     from estwork.replay.rundir import write_run
+    from estwork.replay.sources import nest
 
     if args.filter not in names():
         make_filter(args.filter)  # raises with the valid names
-    tuning = load_tuning(args.config) if args.config else default_tuning(args.filter)
     log = load_selected(args)
-    if args.lever_arm is not None:
-        tuning = tuning.with_lever_arm(args.lever_arm)
-    elif not tuning.lever_arm_m and log.meta.p_bs is not None:
-        tuning = tuning.with_lever_arm(log.meta.p_bs)
-    if not tuning.sensor_rotation_xyzw and log.meta.q_bs is not None:
-        tuning = replace(tuning, sensor_rotation_xyzw=tuple(log.meta.q_bs))
-    if args.gate:
-        tuning = replace(tuning, gate=replace(tuning.gate, enabled=True))
+    resolved = resolve_args_tuning(args, log)
+    tuning = resolved.tuning
     # each strategy takes the flags its options declare; unknown names fail before the work
     options = pick_options(args.oosm, {"horizon_s": args.horizon, "tolerance_s": args.drop_tolerance})
     filt = make_filter(args.filter, tuning)
@@ -84,6 +106,7 @@ def run(args: argparse.Namespace) -> int:
         "pose_time_offset_s": args.pose_time_offset,
         "backend": DEFAULT_BACKEND,
         "tuning": to_mapping(tuning),
+        "provenance": nest(resolved.provenance),
     }
     total = len(log.imu) + len(log.pose)
     tick, close = progress_bar(total, progress_enabled(args), f"replay {args.filter}/{args.oosm}")

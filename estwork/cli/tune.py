@@ -1,0 +1,201 @@
+"""``estwork tune LOG... --filter F --oosm S [--params a,b] [--config START.toml] -o DIR``.
+
+Fits noise values by the innovation likelihood of the replays (no truth used) and
+writes ``DIR/tuning.toml`` (for ``--config``), ``DIR/fit.json``,
+``DIR/evaluations.csv`` and ``DIR/index.html`` + ``DIR/figures/``.  While it runs,
+the evaluations are appended to ``DIR.partial/evaluations.csv`` (beside ``DIR``);
+the same command run again after an interruption resumes from them, and the
+partial folder is removed once ``DIR`` is complete.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import sys
+from pathlib import Path
+from typing import Any
+
+from estwork.cli.info import add_log_options
+
+__all__ = ["add_arguments", "run"]
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Options of ``tune``."""
+    p.add_argument("logs", nargs="+", metavar="LOG", help="logs to fit on (their likelihoods add up)")
+    p.add_argument(
+        "--filter", required=True, help="filter name (ekf, ukf, ekf-nobias, ekf-lever, eskf, ukf-eskf)"
+    )
+    p.add_argument("--oosm", default="reprocess", help="delay strategy: naive, drop or reprocess")
+    p.add_argument(
+        "--params",
+        help="comma-separated values to fit: accel_noise, gyro_noise, accel_bias_rw, gyro_bias_rw, "
+        "lever_arm_rw, position_std, orientation_std (or their tuning field names); "
+        "default: the filter's process noise",
+    )
+    p.add_argument(
+        "--config", type=Path, help="starting tuning TOML (else the data's description and defaults)"
+    )
+    p.add_argument("-o", "--out", type=Path, required=True, help="tune folder to write")
+    p.add_argument("--force", action="store_true", help="replace an existing tune folder")
+    p.add_argument(
+        "--init", choices=("truth", "data"), help="initial state from the first truth sample or the data"
+    )
+    p.add_argument("--horizon", type=float, default=2.0, metavar="S", help="reprocess history [s]")
+    p.add_argument(
+        "--drop-tolerance", type=float, default=0.02, metavar="S", help="drop: oldest accepted lag [s]"
+    )
+    p.add_argument("--max-iterations", type=int, default=40, help="optimiser iterations (L-BFGS-B)")
+    p.add_argument("--backend", default="filterpy", help="replay backend (filterpy, or a compiled one)")
+    add_log_options(p)
+
+
+def _summary_runs(est: Any, truth: Any) -> dict[str, float]:
+    from estwork.eval import metrics, with_nees
+    from estwork.eval.likelihood import innovation_loglik
+
+    scored = with_nees(est, truth)
+    m = metrics(scored, truth)
+    out = {"loglik": innovation_loglik(est.innovations)}
+    for key in ("nis_mean", "nis_in_band_fraction", "position_rmse_m", "nees_mean", "nees_in_band_fraction"):
+        value = m.get(key)
+        if isinstance(value, float | int):
+            out[key] = float(value)
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    """Load the logs, fit, and write the tune folder."""
+    import json
+    import math
+    import shutil
+
+    import numpy as np
+
+    from estwork.cli import progress_enabled
+    from estwork.cli.info import load_selected
+    from estwork.cli.replay import resolve_args_tuning
+    from estwork.errors import ConfigError
+    from estwork.filters import make_filter, names
+    from estwork.io.progress import progress_bar
+    from estwork.oosm import pick_options
+    from estwork.outputs import atomic_dir, check_output
+    from estwork.tune import Objective, TuneLog, default_params, fit, parse_params
+    from estwork.tune.output import tuning_text, write_figures, write_index
+    from estwork.tune.params import PARAMETERS, param_values
+
+    if args.filter not in names():
+        make_filter(args.filter)  # raises with the valid names
+    params = parse_params(args.params) if args.params else default_params(args.filter)
+    out = Path(args.out)
+    check_output(out, inputs=[Path(p) for p in args.logs], force=args.force, kind="tune")
+    logs: list[TuneLog] = []
+    provenance: dict[str, str] = {}
+    for i, path in enumerate(args.logs):
+        ns = copy.copy(args)
+        ns.log, ns.lever_arm, ns.gate = path, None, False
+        log = load_selected(ns)
+        resolved = resolve_args_tuning(ns, log)
+        logs.append(TuneLog(str(path), log, resolved.tuning))
+        if i == 0:
+            provenance = resolved.provenance
+    start = param_values(logs[0].tuning, params)
+    if not np.all(start > 0):
+        bad = [PARAMETERS[n] for n, v in zip(params, start, strict=True) if not v > 0]
+        msg = f"--params: {bad} start at 0; give a positive starting value with --config"
+        raise ConfigError(msg)
+    theta0 = np.log(start)
+    options = pick_options(args.oosm, {"horizon_s": args.horizon, "tolerance_s": args.drop_tolerance})
+    partial = out.parent / f"{out.name}.partial"
+    partial.mkdir(parents=True, exist_ok=True)
+    identity = {
+        "logs": [str(p) for p in args.logs],
+        "filter": args.filter,
+        "oosm": args.oosm,
+        "params": list(params),
+        "config": str(args.config) if args.config else None,
+        "init": args.init,
+        "theta0": [float(t) for t in theta0],
+    }
+    ident_path, evals_path = partial / "inputs.json", partial / "evaluations.csv"
+    if ident_path.is_file() and json.loads(ident_path.read_text()) != identity:
+        evals_path.unlink(missing_ok=True)  # another tune's evaluations: start over
+    ident_path.write_text(json.dumps(identity, indent=1) + "\n")
+    enabled = progress_enabled(args)
+    tick, close = progress_bar(args.max_iterations * (2 * len(params) + 1), enabled, f"tune {args.filter}")
+    objective = Objective(
+        logs,
+        args.filter,
+        args.oosm,
+        params,
+        evaluations=evals_path,
+        init=args.init,
+        strategy_options=options,
+        backend=args.backend,
+        on_eval=lambda _k, _f: tick(1),
+    )
+    try:
+        result = fit(objective, theta0, max_iterations=args.max_iterations)
+    finally:
+        close()
+    summary_logs: dict[str, Any] = {}
+    nis: dict[str, tuple[Any, Any]] = {}
+    for item in logs:
+        before, after = objective.run(item, result.theta0), objective.run(item, result.theta)
+        summary_logs[item.name] = {
+            "start": _summary_runs(before, item.log.truth),
+            "fitted": _summary_runs(after, item.log.truth),
+        }
+        nis[item.name] = (before.innovations, after.innovations)
+    fitted = objective.tuning_for(logs[0], result.theta)
+    summary: dict[str, Any] = {
+        "command": " ".join(["estwork", *sys.argv[1:]]) if sys.argv else "estwork tune",
+        "filter": args.filter,
+        "oosm": args.oosm,
+        "backend": args.backend,
+        "parameters": [
+            {
+                "name": n,
+                "field": PARAMETERS[n],
+                "start": math.exp(float(t0)),
+                "fitted": float(v),
+                "log_std": float(s),
+                "factor": float(f),
+            }
+            for n, t0, v, s, f in zip(
+                params, result.theta0, result.values, result.std_theta, result.factor, strict=True
+            )
+        ],
+        "fit": {
+            "neg_loglik_start": result.neg_loglik0,
+            "neg_loglik": result.neg_loglik,
+            "iterations": result.iterations,
+            "evaluations": result.evaluations,
+            "replays": objective.replayed,
+            "resumed_evaluations": objective.resumed,
+            "converged": result.converged,
+            "message": result.message,
+            "hessian_log_params": result.hessian.tolist(),
+        },
+        "logs": summary_logs,
+        "start_provenance": provenance,
+    }
+    header = f"estwork tune: {summary['command']}"
+    with atomic_dir(
+        out, "tune", marker={"filter": args.filter, "oosm": args.oosm, "logs": identity["logs"]}
+    ) as tmp:
+        (tmp / "tuning.toml").write_text(tuning_text(fitted, provenance, result, header), encoding="utf-8")
+        shutil.copyfile(evals_path, tmp / "evaluations.csv")
+        figures = write_figures(tmp, result, nis)
+        write_index(tmp, summary, [tmp / "figures" / p.name for p in figures])
+    shutil.rmtree(partial, ignore_errors=True)
+    parts = [
+        f"{PARAMETERS[n].split('.')[1]} {v:.4g} (x/÷ {f:.3g})"
+        for n, v, f in zip(params, result.values, result.factor, strict=True)
+    ]
+    print(
+        f"{out}: {args.filter}/{args.oosm}: -logL {result.neg_loglik0:.6g} -> {result.neg_loglik:.6g}; "
+        + ", ".join(parts)
+    )
+    return 0

@@ -1,0 +1,181 @@
+"""The fit: a bounded optimiser over log-parameters, then the curvature at the optimum.
+
+``θ = log(value)`` is searched by L-BFGS-B (central finite differences of the
+replay likelihood, which is smooth in the noise values) within ``bounds_decades``
+decades of the start.  The uncertainty of each fitted value comes from the
+curvature: ``H`` = the numerical Hessian of ``−log L`` in θ at the optimum
+(second differences with step ``hessian_step``), ``cov(θ) ≈ H⁻¹`` (the inverse
+observed information), ``std(θ_i) = sqrt((H⁻¹)_ii)``, reported as the
+multiplicative factor ``exp(std)`` (the value is known to within ×/÷ that factor
+at one sigma).  The same evaluations give the profile of log L along each
+parameter around the optimum for the report.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import minimize
+
+from estwork.tune.objective import Objective
+from estwork.typing import FloatArray
+
+__all__ = ["PROFILE_OFFSETS", "TuneResult", "curvature", "fit"]
+
+PROFILE_OFFSETS = (-1.0, -0.5, 0.5, 1.0)
+"""Offsets of log-parameters [nepers] of the profile points beyond the Hessian's."""
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    """What a fit found.
+
+    Attributes:
+        names: Fitted parameters (short names).
+        theta0: Start log-values, shape (n,).
+        theta: Fitted log-values, shape (n,).
+        neg_loglik0: ``−log L`` at the start.
+        neg_loglik: ``−log L`` at the optimum.
+        std_theta: One-sigma std of each log-value from the curvature (nan where H is not PD), shape (n,).
+        hessian: Hessian of ``−log L`` in θ at the optimum, shape (n, n).
+        iterations: Optimiser iterations.
+        evaluations: Objective evaluations (cached ones included).
+        converged: Whether the optimiser reported success.
+        message: The optimiser's message.
+        profile: Per parameter: (offsets from the optimum in θ, ``−log L`` there).
+    """
+
+    names: tuple[str, ...]
+    theta0: FloatArray
+    theta: FloatArray
+    neg_loglik0: float
+    neg_loglik: float
+    std_theta: FloatArray
+    hessian: FloatArray
+    iterations: int
+    evaluations: int
+    converged: bool
+    message: str
+    profile: dict[str, tuple[FloatArray, FloatArray]] = field(default_factory=dict)
+
+    @property
+    def values(self) -> FloatArray:
+        """Fitted values in the fields' units, shape (n,)."""
+        return np.exp(self.theta)
+
+    @property
+    def factor(self) -> FloatArray:
+        """One-sigma multiplicative uncertainty ``exp(std θ)`` of each value, shape (n,)."""
+        return np.exp(self.std_theta)
+
+
+def curvature(objective: Objective, theta: FloatArray, step: float) -> tuple[FloatArray, FloatArray]:
+    """Numerical Hessian of the objective at ``theta`` and the std of each log-value.
+
+    Diagonal: ``(f(θ+h e_i) − 2 f(θ) + f(θ−h e_i)) / h²``; off-diagonal from the
+    points ``θ ± h(e_i + e_j)``: ``(f(++) − f(+i) − f(+j) + 2f − f(−i) − f(−j) + f(−−)) / 2h²``.
+
+    Args:
+        objective: The objective.
+        theta: The optimum, shape (n,).
+        step: ``h`` [nepers].
+
+    Returns:
+        The Hessian, shape (n, n), and ``sqrt(diag(H⁻¹))``, shape (n,) (nan when H is not PD).
+    """
+    n = len(theta)
+    f0 = objective(theta)
+    e = np.eye(n) * step
+    fp = np.array([objective(theta + e[i]) for i in range(n)])
+    fm = np.array([objective(theta - e[i]) for i in range(n)])
+    H = np.zeros((n, n))  # noqa: N806
+    for i in range(n):
+        H[i, i] = (fp[i] - 2.0 * f0 + fm[i]) / step**2
+        for j in range(i + 1, n):
+            fpp = objective(theta + e[i] + e[j])
+            fmm = objective(theta - e[i] - e[j])
+            H[i, j] = H[j, i] = (fpp - fp[i] - fp[j] + 2.0 * f0 - fm[i] - fm[j] + fmm) / (2.0 * step**2)
+    std = np.full(n, np.nan)
+    try:
+        np.linalg.cholesky(H)
+        std = np.sqrt(np.diag(np.linalg.inv(H)))
+    except np.linalg.LinAlgError:
+        diag = np.diag(H)
+        std = np.where(diag > 0, 1.0 / np.sqrt(np.where(diag > 0, diag, 1.0)), np.nan)
+    return H, std
+
+
+def fit(
+    objective: Objective,
+    theta0: FloatArray,
+    *,
+    bounds_decades: float = 3.0,
+    max_iterations: int = 60,
+    fd_step: float = 1e-3,
+    hessian_step: float = 0.1,
+    profile: bool = True,
+) -> TuneResult:
+    """Maximise the likelihood over the log-parameters, starting from ``theta0``.
+
+    Args:
+        objective: ``θ ↦ −log L``.
+        theta0: Start log-values, shape (n,).
+        bounds_decades: Search within ×/÷ ``10**bounds_decades`` of the start.
+        max_iterations: L-BFGS-B iteration limit.
+        fd_step: Central finite-difference step of the gradient [nepers].
+        hessian_step: Step of the curvature's second differences [nepers].
+        profile: Also evaluate the profile points (:data:`PROFILE_OFFSETS`) for the report.
+
+    Returns:
+        The result.
+    """
+    theta0 = np.asarray(theta0, dtype=np.float64)
+    span = bounds_decades * math.log(10.0)
+    bounds = [(t - span, t + span) for t in theta0]
+    f0 = objective(theta0)
+
+    def gradient(theta: FloatArray) -> FloatArray:
+        g = np.zeros_like(theta)
+        for i in range(len(theta)):
+            d = np.zeros_like(theta)
+            d[i] = fd_step
+            g[i] = (objective(theta + d) - objective(theta - d)) / (2.0 * fd_step)
+        return g
+
+    res = minimize(
+        objective,
+        theta0,
+        jac=gradient,
+        method="L-BFGS-B",
+        bounds=bounds,
+        # stop when an iteration gains less than ~1e-3 nats, or the gradient is below 0.05 nats/neper
+        options={"maxiter": max_iterations, "ftol": 1e-3 / max(abs(f0), 1.0), "gtol": 0.05},
+    )
+    theta = np.asarray(res.x, dtype=np.float64)
+    f_opt = objective(theta)
+    H, std = curvature(objective, theta, hessian_step)  # noqa: N806
+    profiles: dict[str, tuple[FloatArray, FloatArray]] = {}
+    for i, name in enumerate(objective.names):
+        offsets = sorted({0.0, hessian_step, -hessian_step, *(PROFILE_OFFSETS if profile else ())})
+        values = []
+        for off in offsets:
+            d = np.zeros_like(theta)
+            d[i] = off
+            values.append(objective(theta + d))
+        profiles[name] = (np.asarray(offsets), np.asarray(values))
+    return TuneResult(
+        names=objective.names,
+        theta0=theta0,
+        theta=theta,
+        neg_loglik0=f0,
+        neg_loglik=f_opt,
+        std_theta=std,
+        hessian=H,
+        iterations=int(res.nit),
+        evaluations=len(objective.rows),
+        converged=bool(res.success),
+        message=str(res.message),
+        profile=profiles,
+    )
