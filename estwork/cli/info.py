@@ -97,6 +97,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"selected: nothing yet: {err}")
         return 0
     print(format_selection(log))
+    from estwork.io.sensors import describe_log, format_description
+
+    described = format_description(describe_log(log))
+    if described:
+        print(described)
     return 0
 
 

@@ -1,0 +1,89 @@
+"""EuRoC sensor.yaml: IMU noise and T_BS, and the clear line a bad file gives."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import pytest
+
+from estwork.errors import DataError, DataWarning
+from estwork.io.sensors import describe_euroc, format_description, read_imu_noise
+
+_IMU_YAML = """%YAML:1.0
+sensor_type: imu
+T_BS:
+  cols: 4
+  rows: 4
+  data: [1.0, 0.0, 0.0, 0.0,
+         0.0, 1.0, 0.0, 0.0,
+         0.0, 0.0, 1.0, 0.0,
+         0.0, 0.0, 0.0, 1.0]
+rate_hz: 200
+gyroscope_noise_density: 1.6968e-04     # [ rad / s / sqrt(Hz) ]
+gyroscope_random_walk: 1.9393e-05       # [ rad / s^2 / sqrt(Hz) ]
+accelerometer_noise_density: 2.0000e-3  # [ m / s^2 / sqrt(Hz) ]
+accelerometer_random_walk: 3.0000e-3    # [ m / s^3 / sqrt(Hz) ]
+"""
+
+_LEICA_YAML = """sensor_type: position
+T_BS:
+  cols: 4
+  rows: 4
+  data: [1.0, 0.0, 0.0,  7.48903e-02,
+         0.0, 1.0, 0.0, -1.84772e-02,
+         0.0, 0.0, 1.0, -1.20209e-01,
+         0.0, 0.0, 0.0,  1.0]
+"""
+
+
+def _folder(tmp_path: Path, imu_yaml: str) -> Path:
+    root = tmp_path / "seq" / "mav0"
+    for stream, text in (("imu0", imu_yaml), ("leica0", _LEICA_YAML)):
+        (root / stream).mkdir(parents=True)
+        (root / stream / "sensor.yaml").write_text(text)
+        (root / stream / "data.csv").write_text("#timestamp [ns]\n")
+    return tmp_path / "seq"
+
+
+def test_euroc_sensor_yaml_gives_imu_densities_random_walks_and_the_leica_lever_arm(tmp_path: Path) -> None:
+    desc = describe_euroc(_folder(tmp_path, _IMU_YAML))
+    assert desc.imu is not None
+    assert desc.imu.values == {
+        "gyro_noise_density_radps_per_rthz": 1.6968e-4,
+        "gyro_bias_rw_radps2_per_rthz": 1.9393e-5,
+        "accel_noise_density_mps2_per_rthz": 2.0e-3,
+        "accel_bias_rw_mps3_per_rthz": 3.0e-3,
+    }
+    assert desc.imu.rate_hz == 200.0
+    assert desc.frames["leica0"].p_bs == pytest.approx((0.0748903, -0.0184772, -0.120209))
+    text = format_description(desc)
+    assert "accel_noise_density_mps2_per_rthz = 0.002" in text
+    assert "leica0: p_bs [0.0748903, -0.0184772, -0.120209]" in text
+
+
+def test_sensor_yaml_with_missing_keys_warns_naming_them_and_keeps_the_others(tmp_path: Path) -> None:
+    text = _IMU_YAML.replace("gyroscope_random_walk: 1.9393e-05", "")
+    path = _folder(tmp_path, text) / "mav0" / "imu0" / "sensor.yaml"
+    with pytest.warns(DataWarning, match="no gyroscope_random_walk"):
+        noise = read_imu_noise(path)
+    assert noise is not None
+    assert "gyro_bias_rw_radps2_per_rthz" not in noise.values
+    assert noise.values["accel_noise_density_mps2_per_rthz"] == 2.0e-3
+
+
+@pytest.mark.parametrize("bad", ["-2.0e-3", "0", "abc"])
+def test_sensor_yaml_with_a_bad_value_is_one_clear_error(tmp_path: Path, bad: str) -> None:
+    text = _IMU_YAML.replace("accelerometer_noise_density: 2.0000e-3", f"accelerometer_noise_density: {bad}")
+    path = _folder(tmp_path, text)
+    with pytest.raises(DataError, match="accelerometer_noise_density must be a positive number") as info:
+        describe_euroc(path)
+    assert "\n" not in str(info.value)
+
+
+def test_a_sensor_yaml_without_noise_keys_gives_no_imu_noise(tmp_path: Path) -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        desc = describe_euroc(_folder(tmp_path, "sensor_type: imu\n"))
+    assert desc.imu is None
+    assert "leica0" in desc.frames

@@ -1,0 +1,81 @@
+"""Tuning precedence (--config > the data's description > filter defaults) and provenance."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from estwork.errors import ConfigError
+from estwork.filters.tuning import SEED_EKF
+from estwork.io import Log
+from estwork.io.log import LogMeta
+from estwork.io.sensors import ImuNoise, SensorDescription
+from estwork.replay.sources import data_layer, resolve_tuning
+
+_DESC = SensorDescription(
+    imu=ImuNoise(
+        {"accel_noise_density_mps2_per_rthz": 5.0e-3, "gyro_noise_density_radps_per_rthz": 2.0e-4},
+        "mav0/imu0/sensor.yaml",
+    )
+)
+
+
+def _log(flight: Log) -> Log:
+    meta = LogMeta(source="seq", format="euroc", pose_topic="leica0", p_bs=(0.1, 0.2, 0.3))
+    return Log(flight.imu, flight.pose, flight.truth, meta)
+
+
+def test_without_config_the_data_overrides_the_filter_defaults_and_says_so(flight: Log) -> None:
+    r = resolve_tuning("eskf", data=data_layer(_DESC, _log(flight)))
+    assert r.tuning.process.accel_noise_density_mps2_per_rthz == 5.0e-3
+    assert r.tuning.lever_arm_m == (0.1, 0.2, 0.3)
+    p = r.provenance
+    assert p["process.accel_noise_density_mps2_per_rthz"] == "data:mav0/imu0/sensor.yaml"
+    assert p["lever_arm_m"] == "data:seq (leica0)"
+    assert p["process.accel_bias_rw_mps3_per_rthz"] == "default:eskf"
+    assert p["measurement.position_std_m"] == "default:eskf"
+
+
+def test_config_values_beat_the_data_and_unset_ones_fall_through(flight: Log, tmp_path: Path) -> None:
+    cfg = tmp_path / "t.toml"
+    cfg.write_text(
+        "lever_arm_m = []\n[process]\naccel_noise_density_mps2_per_rthz = 0.02\n"
+        "[measurement]\nposition_std_m = 0.002\n"
+    )
+    r = resolve_tuning("eskf", config=cfg, data=data_layer(_DESC, _log(flight)))
+    assert r.tuning.process.accel_noise_density_mps2_per_rthz == 0.02
+    assert r.tuning.process.gyro_noise_density_radps_per_rthz == 2.0e-4  # from the data
+    assert r.tuning.measurement.position_std_m == 0.002
+    assert r.provenance["process.accel_noise_density_mps2_per_rthz"] == f"config:{cfg}"
+    assert r.provenance["process.gyro_noise_density_radps_per_rthz"] == "data:mav0/imu0/sensor.yaml"
+    assert r.provenance["process.accel_bias_rw_mps3_per_rthz"] == "default"
+    assert r.tuning.lever_arm_m == (0.1, 0.2, 0.3)  # an empty list in the file means "from the log"
+
+
+def test_overrides_beat_the_config(flight: Log, tmp_path: Path) -> None:
+    cfg = tmp_path / "t.toml"
+    cfg.write_text("lever_arm_m = [1.0, 1.0, 1.0]\n")
+    r = resolve_tuning(
+        "eskf",
+        config=cfg,
+        data=data_layer(_DESC, _log(flight)),
+        overrides={"lever_arm_m": ([0.0, 0.0, 0.5], "cli:--lever-arm")},
+    )
+    assert r.tuning.lever_arm_m == (0.0, 0.0, 0.5)
+    assert r.provenance["lever_arm_m"] == "cli:--lever-arm"
+
+
+def test_a_density_from_the_data_drops_the_default_step_variance_that_would_hide_it(flight: Log) -> None:
+    assert SEED_EKF.process.velocity_step_var_m2ps2 is not None
+    r = resolve_tuning("ekf", data=data_layer(_DESC, _log(flight)))
+    assert r.tuning.process.velocity_step_var_m2ps2 is None
+    assert r.tuning.process.accel_bias_step_var_m2ps4 == SEED_EKF.process.accel_bias_step_var_m2ps4
+    assert "dropped for data:mav0/imu0/sensor.yaml" in r.provenance["process.velocity_step_var_m2ps2"]
+
+
+def test_an_unknown_config_key_names_the_file(tmp_path: Path) -> None:
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text("[process]\naccel_noise = 1.0\n")
+    with pytest.raises(ConfigError, match="Unknown key 'process.accel_noise'.*bad.toml"):
+        resolve_tuning("eskf", config=cfg)
