@@ -4,6 +4,12 @@ Noise is given as continuous-time densities (``*_density_*_per_rthz``, ``*_rw_*`
 that are discretised with each step's ``dt_s``, or as per-step variances
 (``*_step_var_*``) that are used as they are, whichever the file sets; a
 per-step variance overrides the density of its block.  Units are in the names.
+
+Per-message variances (``sensor_msgs/Imu`` covariances) convert to densities with the
+IMU step: a sample at rate ``1/dt`` whose white noise has per-sample variance σ²
+corresponds to a continuous-time density ``σ·sqrt(dt)`` (σ² = density²/dt), e.g.
+σ = 0.04 m/s² at 100 Hz is 4e-3 m/s²/√Hz; the filter then discretises the density
+with each step's own dt (``Q ≈ density²·dt``), which gives back σ²-sized steps.
 """
 
 from __future__ import annotations

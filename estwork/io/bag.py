@@ -30,7 +30,7 @@ from estwork.io.derive import differentiate
 from estwork.io.messages import SPECS, MessageRole, MessageSpec
 from estwork.io.ros1 import Ros1Bag
 from estwork.io.rosmsg import BulkDecodeError, Decoded, decode_bulk, floats_from_message
-from estwork.io.schema import POSE_VAR_COLUMNS, frame_from_block, make_frame
+from estwork.io.schema import IMU_VAR_COLUMNS, POSE_VAR_COLUMNS, frame_from_block, make_frame
 from estwork.typing import FloatArray, IntArray
 
 __all__ = [
@@ -354,7 +354,41 @@ def to_imu_frame(td: TopicData, where: str) -> pd.DataFrame:
             DataWarning,
             stacklevel=2,
         )
+    if spec.has(*IMU_VAR_COLUMNS):
+        names += _imu_variances(spec, d, f"{where} topic {td.topic!r}")
     return frame_from_block(d.t_ns, d.t_recv_ns, spec.values(d, names), names)
+
+
+def _imu_variances(spec: MessageSpec, d: Decoded, where: str) -> list[str]:
+    """The ``var_*`` columns of the IMU covariances every message gives (REP 145).
+
+    A covariance whose element 0 is −1 is "not given"; one that is all zeros on the
+    diagonal is "unknown"; either on any message drops that sensor's variances.
+
+    Raises:
+        DataError: A given variance is negative or not finite.
+    """
+    out: list[str] = []
+    for group, what in (
+        (IMU_VAR_COLUMNS[:3], "angular_velocity"),
+        (IMU_VAR_COLUMNS[3:], "linear_acceleration"),
+    ):
+        var = spec.values(d, group)
+        if not len(var):
+            continue
+        given = (var[:, 0] != -1.0) & np.any(var != 0.0, axis=1)
+        if not given.all():
+            continue
+        bad = ~np.isfinite(var) | (var < 0)
+        if bad.any():
+            row = int(np.argmax(bad.any(axis=1)))
+            msg = (
+                f"{where}: {what}_covariance has a negative or non-finite variance "
+                f"{var[row].tolist()} (message {row}); fix the log or ignore it with --config"
+            )
+            raise DataError(msg)
+        out.extend(group)
+    return out
 
 
 def _columns(spec: MessageSpec, d: Decoded, names: tuple[str, ...]) -> dict[str, FloatArray]:

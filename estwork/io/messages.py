@@ -187,12 +187,17 @@ SPECS: dict[str, MessageSpec] = {
             ),
             MessageRole.IMU,
             _named(
-                ("wx", "wy", "wz", "ax", "ay", "az", "qx", "qy", "qz", "qw", "orientation_cov0"),
+                (
+                    *("wx", "wy", "wz", "ax", "ay", "az", "qx", "qy", "qz", "qw", "orientation_cov0"),
+                    *("var_wx", "var_wy", "var_wz", "var_ax", "var_ay", "var_az"),
+                ),
                 (
                     *_vec("angular_velocity", _XYZ),
                     *_vec("linear_acceleration", _XYZ),
                     *_vec("orientation", _XYZW),
                     "orientation_covariance[0]",
+                    *(f"angular_velocity_covariance[{k}]" for k in (0, 4, 8)),
+                    *(f"linear_acceleration_covariance[{k}]" for k in (0, 4, 8)),
                 ),
             ),
             empty_orientation_cov0=-1.0,

@@ -13,6 +13,7 @@ from estwork.errors import DataError, DataWarning, SchemaError
 
 __all__ = [
     "IMU_COLUMNS",
+    "IMU_VAR_COLUMNS",
     "IMU_QUAT_COLUMNS",
     "POSE_COLUMNS",
     "POSE_VAR_COLUMNS",
@@ -33,6 +34,8 @@ __all__ = [
 
 IMU_COLUMNS: tuple[str, ...] = ("t_recv_ns", "wx", "wy", "wz", "ax", "ay", "az")
 IMU_QUAT_COLUMNS: tuple[str, ...] = QUAT_COLUMNS
+IMU_VAR_COLUMNS: tuple[str, ...] = ("var_wx", "var_wy", "var_wz", "var_ax", "var_ay", "var_az")
+"""Per-sample variances of the gyro [rad²/s²] and accelerometer [m²/s⁴] axes, where messages give them."""
 POSE_COLUMNS: tuple[str, ...] = ("t_recv_ns", "px", "py", "pz")
 POSE_VAR_COLUMNS: tuple[str, ...] = ("var_px", "var_py", "var_pz", "var_rx", "var_ry", "var_rz")
 TRUTH_COLUMNS: tuple[str, ...] = ("px", "py", "pz", "vx", "vy", "vz", "qx", "qy", "qz", "qw")
@@ -56,7 +59,7 @@ QUAT_EXACT_TOL = 1e-15
 """Norm errors up to this (a few ulp) count as unit norm and are left bit for bit."""
 
 _KIND_COLUMNS = {
-    "imu": (IMU_COLUMNS, IMU_QUAT_COLUMNS),
+    "imu": (IMU_COLUMNS, (*IMU_QUAT_COLUMNS, *IMU_VAR_COLUMNS)),
     "pose": (POSE_COLUMNS, (*QUAT_COLUMNS, *POSE_VAR_COLUMNS)),
     "truth": (TRUTH_COLUMNS, TRUTH_OPTIONAL_COLUMNS),
 }

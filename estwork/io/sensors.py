@@ -1,6 +1,9 @@
 """What a log says about its own sensors: IMU noise and sensor extrinsics.
 
-EuRoC ASL folders carry a ``sensor.yaml`` per stream: ``imu0`` gives the IMU's
+IMU messages (``sensor_msgs/Imu``) may carry per-sample covariances (REP 145:
+element 0 = −1 means "not given", all zeros "unknown"); the loader keeps their
+diagonals as ``var_*`` columns, and :func:`imu_noise_from_variances` turns them
+into densities.  EuRoC ASL folders carry a ``sensor.yaml`` per stream: ``imu0`` gives the IMU's
 continuous-time noise model (``gyroscope_noise_density`` [rad/s/√Hz],
 ``gyroscope_random_walk`` [rad/s²/√Hz], ``accelerometer_noise_density``
 [m/s²/√Hz], ``accelerometer_random_walk`` [m/s³/√Hz]) and every stream its
@@ -19,12 +22,16 @@ from __future__ import annotations
 import math
 import re
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
+
+import numpy as np
+import pandas as pd
 
 from estwork.errors import DataError, DataWarning
 from estwork.io.euroc import POSE_STREAMS, euroc_root, read_t_bs
 from estwork.io.log import Log
+from estwork.io.schema import IMU_VAR_COLUMNS
 
 __all__ = [
     "IMU_NOISE_KEYS",
@@ -34,6 +41,7 @@ __all__ = [
     "describe_euroc",
     "describe_log",
     "format_description",
+    "imu_noise_from_variances",
     "read_imu_noise",
 ]
 
@@ -204,6 +212,42 @@ def describe_log(log: Log) -> SensorDescription:
     Raises:
         DataError: A ``sensor.yaml`` noise value is not a positive number.
     """
+    desc = SensorDescription()
     if log.meta.format == "euroc" and log.meta.source:
-        return describe_euroc(Path(log.meta.source))
-    return SensorDescription()
+        desc = describe_euroc(Path(log.meta.source))
+    from_messages = imu_noise_from_variances(log.imu, f"{log.meta.imu_topic or 'imu'} messages")
+    if from_messages is not None:
+        merged = {**(desc.imu.values if desc.imu else {}), **from_messages.values}
+        desc = replace(desc, imu=ImuNoise(merged, from_messages.source, from_messages.rate_hz))
+    return desc
+
+
+def imu_noise_from_variances(imu: pd.DataFrame, source: str) -> ImuNoise | None:
+    """White-noise densities from the per-sample variances IMU messages carry (``var_w*``, ``var_a*``).
+
+    A sample at rate ``1/dt`` with per-sample variance σ² corresponds to a white-noise
+    density ``σ·sqrt(dt)`` (σ² = density² / dt); ``dt`` is the median IMU step.  The
+    density is that of the mean variance over the three axes (median over messages).
+
+    Args:
+        imu: The IMU frame (index ``t_ns``).
+        source: Label for the provenance.
+
+    Returns:
+        ``gyro_noise_density_radps_per_rthz`` and/or ``accel_noise_density_mps2_per_rthz``, or None.
+    """
+    if len(imu) < 2:
+        return None
+    dt_s = float(np.median(np.diff(imu.index.to_numpy()))) * 1e-9
+    values: dict[str, float] = {}
+    for cols, name in (
+        (IMU_VAR_COLUMNS[:3], "gyro_noise_density_radps_per_rthz"),
+        (IMU_VAR_COLUMNS[3:], "accel_noise_density_mps2_per_rthz"),
+    ):
+        if all(c in imu.columns for c in cols):
+            var = float(np.median(imu[list(cols)].to_numpy().mean(axis=1)))
+            if var > 0 and dt_s > 0:
+                values[name] = math.sqrt(var * dt_s)
+    if not values:
+        return None
+    return ImuNoise(values, f"{source} (REP 145 covariances, σ·sqrt(dt) at dt {dt_s:.4g} s)", 1.0 / dt_s)

@@ -144,14 +144,18 @@ def fit(
             g[i] = (objective(theta + d) - objective(theta - d)) / (2.0 * fd_step)
         return g
 
+    # Scale −log L so that its gradient at the start is of order one: L-BFGS-B's first step is
+    # 1/|g| long, and a raw gradient of 1e5 nats/neper would send it straight to the bounds.
+    g0 = gradient(theta0)
+    scale = max(float(np.max(np.abs(g0))), 1.0)
     res = minimize(
-        objective,
+        lambda t: objective(t) / scale,
         theta0,
-        jac=gradient,
+        jac=lambda t: gradient(t) / scale,
         method="L-BFGS-B",
         bounds=bounds,
         # stop when an iteration gains less than ~1e-3 nats, or the gradient is below 0.05 nats/neper
-        options={"maxiter": max_iterations, "ftol": 1e-3 / max(abs(f0), 1.0), "gtol": 0.05},
+        options={"maxiter": max_iterations, "ftol": 1e-3 / max(abs(f0), 1.0), "gtol": 0.05 / scale},
     )
     theta = np.asarray(res.x, dtype=np.float64)
     f_opt = objective(theta)
