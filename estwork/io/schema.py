@@ -13,8 +13,8 @@ from estwork.errors import DataError, DataWarning, SchemaError
 
 __all__ = [
     "IMU_COLUMNS",
-    "IMU_VAR_COLUMNS",
     "IMU_QUAT_COLUMNS",
+    "IMU_VAR_COLUMNS",
     "POSE_COLUMNS",
     "POSE_VAR_COLUMNS",
     "QUAT_EXACT_TOL",

@@ -148,10 +148,17 @@ def fit(
     # 1/|g| long, and a raw gradient of 1e5 nats/neper would send it straight to the bounds.
     g0 = gradient(theta0)
     scale = max(float(np.max(np.abs(g0))), 1.0)
+
+    def scaled(theta: FloatArray) -> float:
+        return objective(theta) / scale
+
+    def scaled_gradient(theta: FloatArray) -> FloatArray:
+        return gradient(theta) / scale
+
     res = minimize(
-        lambda t: objective(t) / scale,
+        scaled,
         theta0,
-        jac=lambda t: gradient(t) / scale,
+        jac=scaled_gradient,
         method="L-BFGS-B",
         bounds=bounds,
         # stop when an iteration gains less than ~1e-3 nats, or the gradient is below 0.05 nats/neper

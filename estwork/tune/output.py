@@ -58,7 +58,10 @@ def tuning_text(tuning: Tuning, provenance: Mapping[str, str], result: TuneResul
     return "\n".join(lines) + "\n" + dump_toml(tuning_document(tuning, provenance))
 
 
-_STYLE = "body{font-family:sans-serif;max-width:1100px;margin:2em auto}td,th{padding:2px 8px;border-bottom:1px solid #ccc}"
+_STYLE = (
+    "body{font-family:sans-serif;max-width:1100px;margin:2em auto}"
+    "td,th{padding:2px 8px;border-bottom:1px solid #ccc}"
+)
 
 
 def _png(path: Path) -> str:

@@ -23,7 +23,7 @@ class _KeepS:
     def __init__(self) -> None:
         self.items: list[Innovation] = []
 
-    def on_online(self, k: int, t_ns: int, x: FloatArray, P: FloatArray) -> None:  # noqa: N803
+    def on_online(self, k: int, t_ns: int, x: FloatArray, P: FloatArray) -> None:
         del k, t_ns, x, P
 
     def on_innovation(self, z: Measurement, innovation: Innovation) -> None:

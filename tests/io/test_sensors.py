@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import math
 import warnings
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from estwork.errors import DataError, DataWarning
-from estwork.io.sensors import describe_euroc, format_description, read_imu_noise
+from estwork.io import Log, load, save
+from estwork.io.sensors import describe_euroc, describe_log, format_description, read_imu_noise
 
 _IMU_YAML = """%YAML:1.0
 sensor_type: imu
@@ -87,3 +90,46 @@ def test_a_sensor_yaml_without_noise_keys_gives_no_imu_noise(tmp_path: Path) -> 
         desc = describe_euroc(_folder(tmp_path, "sensor_type: imu\n"))
     assert desc.imu is None
     assert "leica0" in desc.frames
+
+
+def _imu_with_variances(flight: Log, var_w: float, var_a: float) -> Log:
+    imu = flight.imu.copy()
+    for c in ("var_wx", "var_wy", "var_wz"):
+        imu[c] = var_w
+    for c in ("var_ax", "var_ay", "var_az"):
+        imu[c] = var_a
+    return Log(imu, flight.pose, flight.truth, flight.meta)
+
+
+def test_imu_message_covariances_round_trip_through_a_bag_and_become_densities(
+    flight: Log, tmp_path: Path
+) -> None:
+    dt_s = float(np.median(np.diff(flight.imu.index.to_numpy()))) * 1e-9
+    bag = save(_imu_with_variances(flight, 0.0034**2, 0.04**2), tmp_path / "cov.bag", format="ros1")
+    log = load(bag)
+    assert np.allclose(log.imu["var_ax"], 0.04**2)
+    desc = describe_log(log)
+    assert desc.imu is not None
+    assert desc.imu.values["accel_noise_density_mps2_per_rthz"] == pytest.approx(0.04 * math.sqrt(dt_s))
+    assert desc.imu.values["gyro_noise_density_radps_per_rthz"] == pytest.approx(0.0034 * math.sqrt(dt_s))
+    assert "REP 145" in desc.imu.source
+
+
+@pytest.mark.parametrize("marker", [-1.0, 0.0])
+def test_imu_covariances_not_given_or_unknown_give_no_noise(
+    flight: Log, tmp_path: Path, marker: float
+) -> None:
+    # REP 145: element 0 = -1 is "not given"; all zeros is "unknown"
+    log = _imu_with_variances(flight, marker, marker)
+    if marker == -1.0:
+        log.imu[["var_wy", "var_wz", "var_ay", "var_az"]] = 0.0
+    back = load(save(log, tmp_path / "none.bag", format="ros1"))
+    assert not any(c.startswith("var_") for c in back.imu.columns)
+    assert describe_log(back).imu is None
+
+
+def test_negative_imu_covariances_are_one_clear_error(flight: Log, tmp_path: Path) -> None:
+    bag = save(_imu_with_variances(flight, 1e-5, -1e-3), tmp_path / "neg.bag", format="ros1")
+    with pytest.raises(DataError, match="linear_acceleration_covariance has a negative") as info:
+        load(bag, cache=False)
+    assert "\n" not in str(info.value)

@@ -77,5 +77,5 @@ def test_a_density_from_the_data_drops_the_default_step_variance_that_would_hide
 def test_an_unknown_config_key_names_the_file(tmp_path: Path) -> None:
     cfg = tmp_path / "bad.toml"
     cfg.write_text("[process]\naccel_noise = 1.0\n")
-    with pytest.raises(ConfigError, match="Unknown key 'process.accel_noise'.*bad.toml"):
+    with pytest.raises(ConfigError, match=r"Unknown key 'process\.accel_noise'.*bad\.toml"):
         resolve_tuning("eskf", config=cfg)
