@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from estwork.cli.info import add_log_options
+from estwork.cli.replay import _vector
 
 __all__ = ["add_arguments", "run"]
 
@@ -39,6 +40,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("-o", "--out", type=Path, required=True, help="tune folder to write")
     p.add_argument("--force", action="store_true", help="replace an existing tune folder")
+    p.add_argument(
+        "--lever-arm", type=_vector, metavar="X,Y,Z", help="sensor origin in the body p_bs [m] (every log)"
+    )
     p.add_argument(
         "--init", choices=("truth", "data"), help="initial state from the first truth sample or the data"
     )
@@ -94,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
     provenance: dict[str, str] = {}
     for i, path in enumerate(args.logs):
         ns = copy.copy(args)
-        ns.log, ns.lever_arm, ns.gate = path, None, False
+        ns.log, ns.gate = path, False
         log = load_selected(ns)
         resolved = resolve_args_tuning(ns, log)
         logs.append(TuneLog(str(path), log, resolved.tuning))
