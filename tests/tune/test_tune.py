@@ -1,0 +1,110 @@
+"""``estwork tune``: recovery of known densities, resume from evaluations, the CLI folder and bad input."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from estwork.cli import main
+from estwork.errors import ConfigError
+from estwork.filters.tuning import MeasurementTuning, ProcessTuning, Tuning, load_tuning
+from estwork.io import Log, save
+from estwork.outputs import is_complete
+from estwork.sim.kinematic import SyntheticSpec, synthetic_log
+from estwork.tune import Objective, TuneLog, fit, parse_params
+
+_IMU_HZ = 100.0
+_ACCEL_DENSITY = 0.04 * math.sqrt(1.0 / _IMU_HZ)  # per-sample σ 0.04 m/s² at 100 Hz, as a density
+_POSITION_STD_M = 0.01
+
+
+@pytest.fixture(scope="module")
+def short_log() -> Log:
+    spec = SyntheticSpec(
+        duration_s=5.0, imu_rate_hz=_IMU_HZ, pose_rate_hz=20.0, pose_noise_std_m=_POSITION_STD_M
+    )
+    return synthetic_log(spec, seed=4)
+
+
+def _start(log: Log, factor: float) -> Tuning:
+    return Tuning(
+        process=ProcessTuning(
+            accel_noise_density_mps2_per_rthz=_ACCEL_DENSITY * factor, accel_bias_rw_mps3_per_rthz=1e-4
+        ),
+        measurement=MeasurementTuning(position_std_m=_POSITION_STD_M * factor, use_message_covariance=False),
+        lever_arm_m=log.meta.p_bs or (),
+    )
+
+
+def test_tune_recovers_the_simulated_pose_noise_from_a_start_three_times_off(short_log: Log) -> None:
+    # A 4 s log pins the measurement noise well; the accelerometer density needs a longer
+    # log (figure8, 60 s: see the tune report) and is held at its simulated value here.
+    names = ("position_std",)
+    obj = Objective(
+        [TuneLog("short", short_log, _start(short_log, 1.0))], "ekf", "naive", names, init="truth"
+    )
+    result = fit(obj, np.log([_POSITION_STD_M * 3.0]), profile=False, max_iterations=15)
+    assert result.neg_loglik < result.neg_loglik0
+    assert result.values[0] / _POSITION_STD_M == pytest.approx(1.0, rel=0.15)
+    assert np.all(np.isfinite(result.std_theta)) and np.all(result.factor > 1.0)
+    # the optimum is a maximum of log L: the curvature is positive definite
+    assert np.all(np.linalg.eigvalsh(result.hessian) > 0)
+    # and the true value lies within three sigma of the fit
+    assert abs(result.theta[0] - math.log(_POSITION_STD_M)) < 3.0 * result.std_theta[0]
+
+
+def test_an_interrupted_tune_resumes_from_its_evaluations_without_replaying(
+    short_log: Log, tmp_path: Path
+) -> None:
+    evals = tmp_path / "evaluations.csv"
+    names = ("position_std",)
+    log = TuneLog("short", short_log, _start(short_log, 1.0))
+    first = Objective([log], "ekf", "naive", names, evaluations=evals, init="truth")
+    values = [first(np.array([math.log(s)])) for s in (0.01, 0.02)]
+    assert first.replayed == 2
+    with evals.open(newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [float(r["neg_loglik"]) for r in rows] == values
+    again = Objective([log], "ekf", "naive", names, evaluations=evals, init="truth")
+    assert again.resumed == 2
+    assert [again(np.array([math.log(s)])) for s in (0.01, 0.02)] == values
+    assert again.replayed == 0
+    other = Objective([log], "ekf", "naive", ("accel_noise",), evaluations=evals, init="truth")
+    assert other.resumed == 0  # another tune's file is not trusted
+
+
+def test_tune_cli_writes_a_tuning_file_for_config_and_its_report(
+    short_log: Log, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bag = save(short_log, tmp_path / "s.bag", format="ros1")
+    out = tmp_path / "tuned"
+    code = main(
+        ["tune", str(bag), "--filter", "ekf", "--oosm", "naive", "--params", "position_std",
+         "--init", "truth", "--max-iterations", "1", "--lever-arm", "0.03,-0.07,0.1",
+         "-o", str(out), "--quiet"]
+    )  # fmt: skip
+    assert code == 0, capsys.readouterr().err
+    assert is_complete(out, "tune")
+    for name in ("tuning.toml", "evaluations.csv", "fit.json", "index.html", "figures/loglik_profile.png"):
+        assert (out / name).is_file(), name
+    assert not (tmp_path / "tuned.partial").exists()
+    tuning = load_tuning(out / "tuning.toml")
+    assert tuning.measurement.use_message_covariance is False
+    assert 0.001 < tuning.measurement.position_std_m < 0.1  # one iteration from the seed tuning
+    assert tuning.lever_arm_m == (0.03, -0.07, 0.1)  # given on the command line, so kept
+
+
+def test_unknown_params_are_one_clear_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(ConfigError, match="unknown parameter 'accel_nois'"):
+        parse_params("accel_nois,position_std")
+    code = main(
+        ["tune", str(tmp_path / "x.bag"), "--filter", "ekf", "--params", "bogus", "-o", str(tmp_path / "o")]
+    )
+    err = capsys.readouterr().err.strip()
+    assert code == 1
+    assert err.startswith("estwork: error: --params: unknown parameter 'bogus'")
+    assert "\n" not in err
