@@ -38,6 +38,8 @@ ALLOWED: dict[str, frozenset[str] | None] = {
     "replay": BASE | {"io", "filters", "oosm"},
     "eval": BASE | {"io", "filters", "oosm", "replay"},
     "report": BASE | {"io", "filters", "oosm", "replay", "eval"},
+    "outputs": BASE,
+    "tune": BASE | {"io", "filters", "oosm", "replay", "eval", "outputs"},
     "cli": None,
     "__main__": None,
 }
