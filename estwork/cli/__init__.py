@@ -22,6 +22,7 @@ COMMANDS: dict[str, str] = {
     "replay": "one replay of a log through a filter and a delay strategy, with its metrics",
     "demo": "the main job end to end: shipped logs through several filters and strategies, then the report",
     "report": "an estimation report (HTML and Markdown with figures) of one or several run folders",
+    "tune": "fit noise values by the innovation likelihood of the replays; writes tuning.toml for --config",
     "simulate": "fly a scenario of the EuRoC Challenge 3 simulator and record IMU, delayed pose and truth",
     "compare": "every combination of logs, filters, delay strategies and tunings: a results table, a report",
 }
