@@ -41,7 +41,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-o", "--out", type=Path, required=True, help="tune folder to write")
     p.add_argument("--force", action="store_true", help="replace an existing tune folder")
     p.add_argument(
-        "--lever-arm", type=vector3("metres"), metavar="X,Y,Z", help="sensor origin in the body p_bs [m] (every log)"
+        "--lever-arm",
+        type=vector3("metres"),
+        metavar="X,Y,Z",
+        help="sensor origin in the body p_bs [m] (every log)",
     )
     p.add_argument(
         "--init", choices=("truth", "data"), help="initial state from the first truth sample or the data"
