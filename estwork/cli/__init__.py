@@ -19,6 +19,7 @@ COMMANDS: dict[str, str] = {
     "info": "streams, types, counts, rates, time span and delays of a log",
     "sample": "write a small synthetic flight log (IMU, delayed pose, truth) to try estwork on",
     "replay": "one replay of a log through a filter and a delay strategy, with its metrics",
+    "calibrate": "estimate the pose sensor's clock offset by the innovation likelihood",
     "simulate": "fly a scenario of the EuRoC Challenge 3 simulator and record IMU, delayed pose and truth",
 }
 

@@ -8,7 +8,15 @@ import math
 from estwork.io.inventory import Inventory, StreamInfo
 from estwork.io.log import Log
 
-__all__ = ["add_arguments", "add_log_options", "format_inventory", "load_selected", "run"]
+__all__ = [
+    "add_arguments",
+    "add_log_options",
+    "format_inventory",
+    "given_offset_s",
+    "load_selected",
+    "pose_time_offset",
+    "run",
+]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -24,12 +32,29 @@ def add_log_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--truth", help="truth topic of the same log, or a TUM / EuRoC ground-truth file")
     p.add_argument(
         "--pose-time-offset",
-        type=float,
+        type=pose_time_offset,
         default=0.0,
         metavar="S",
-        help="added to every pose stamp [s], for sensors whose clock is off",
+        help="added to every pose stamp [s], for sensors whose clock is off ('auto': estimated, replay only)",
     )
     p.add_argument("--no-cache", action="store_true", help="decode again instead of using the cache")
+
+
+def pose_time_offset(text: str) -> float | str:
+    """``--pose-time-offset``: seconds, or ``auto`` (estimated by the innovation likelihood)."""
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        return float(text)
+    except ValueError:
+        msg = f"expected seconds or 'auto', got {text!r}"
+        raise argparse.ArgumentTypeError(msg) from None
+
+
+def given_offset_s(args: argparse.Namespace) -> float:
+    """The ``--pose-time-offset`` to apply at load [s] (0 for ``auto``, estimated afterwards)."""
+    value = getattr(args, "pose_time_offset", 0.0)
+    return 0.0 if isinstance(value, str) else float(value)
 
 
 def _num(value: float, fmt: str) -> str:
@@ -110,7 +135,7 @@ def load_selected(args: argparse.Namespace) -> Log:
         imu_topic=args.imu_topic,
         pose_topic=args.pose_topic,
         truth=args.truth,
-        pose_time_offset_s=args.pose_time_offset,
+        pose_time_offset_s=given_offset_s(args),
         cache=not args.no_cache,
         progress=progress_enabled(args),
     )

@@ -42,6 +42,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--drop-tolerance", type=float, default=0.02, metavar="S", help="drop: oldest accepted lag [s]"
     )
     add_log_options(p)
+    from estwork.cli.calibrate import add_search_options
+
+    add_search_options(p)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -49,9 +52,12 @@ def run(args: argparse.Namespace) -> int:
     from dataclasses import asdict, replace
 
     from estwork.cli import progress_enabled
+    from estwork.cli.calibrate import calibrated_offset, resolve_tuning
+    from estwork.cli.info import given_offset_s
     from estwork.config import to_mapping
     from estwork.eval import metrics, with_nees
-    from estwork.filters import default_tuning, load_tuning, make_filter, names
+    from estwork.eval.time_offset import shift_pose_stamps
+    from estwork.filters import make_filter, names
     from estwork.io.progress import progress_bar
     from estwork.oosm import pick_options
     from estwork.replay import DEFAULT_BACKEND, DivergenceError, replay
@@ -59,14 +65,15 @@ def run(args: argparse.Namespace) -> int:
 
     if args.filter not in names():
         make_filter(args.filter)  # raises with the valid names
-    tuning = load_tuning(args.config) if args.config else default_tuning(args.filter)
     log = load_selected(args)
-    if args.lever_arm is not None:
-        tuning = tuning.with_lever_arm(args.lever_arm)
-    elif not tuning.lever_arm_m and log.meta.p_bs is not None:
-        tuning = tuning.with_lever_arm(log.meta.p_bs)
-    if not tuning.sensor_rotation_xyzw and log.meta.q_bs is not None:
-        tuning = replace(tuning, sensor_rotation_xyzw=tuple(log.meta.q_bs))
+    tuning = resolve_tuning(args, log)
+    offset_s, offset_std_s = given_offset_s(args), None
+    if args.pose_time_offset == "auto":  # estimated on a slice, then the whole log replayed with it
+        found = calibrated_offset(args, log, tuning)
+        log = shift_pose_stamps(log, found.offset_s)
+        offset_s, offset_std_s = found.offset_s, found.std_s
+        if not args.quiet:
+            print(f"pose time offset: {offset_s:+.5f} ± {offset_std_s:.5f} s (auto)", file=sys.stderr)
     if args.gate:
         tuning = replace(tuning, gate=replace(tuning.gate, enabled=True))
     # each strategy takes the flags its options declare; unknown names fail before the work
@@ -81,7 +88,8 @@ def run(args: argparse.Namespace) -> int:
         "imu_topic": log.meta.imu_topic,
         "pose_topic": log.meta.pose_topic,
         "truth": log.meta.truth_topic,
-        "pose_time_offset_s": args.pose_time_offset,
+        "pose_time_offset_s": offset_s,
+        **({} if offset_std_s is None else {"pose_time_offset_std_s": offset_std_s}),
         "backend": DEFAULT_BACKEND,
         "tuning": to_mapping(tuning),
     }

@@ -117,10 +117,11 @@ class InnovationRecorder:
         self.dim = np.zeros(n, np.int64)
         self.nu = np.full((n, MAX_RESIDUAL_DIM), np.nan)
         self.nis = np.zeros(n)
+        self.logdet_S = np.zeros(n)
         self.accepted = np.zeros(n, dtype=bool)
 
     def _grow(self) -> None:
-        for name in ("t_ns", "t_recv_ns", "dim", "nis", "accepted"):
+        for name in ("t_ns", "t_recv_ns", "dim", "nis", "logdet_S", "accepted"):
             a = getattr(self, name)
             setattr(self, name, np.concatenate([a, np.zeros_like(a)]))
         self.nu = np.concatenate([self.nu, np.full_like(self.nu, np.nan)])
@@ -138,6 +139,7 @@ class InnovationRecorder:
         self.dim[r] = k
         self.nu[r, :k] = innovation.nu
         self.nis[r] = innovation.nis
+        self.logdet_S[r] = np.linalg.slogdet(innovation.S)[1]
         self.accepted[r] = innovation.accepted
         self.n += 1
 
@@ -145,7 +147,11 @@ class InnovationRecorder:
         """Not kept here."""
 
     def frame(self) -> pd.DataFrame:
-        """Index measurement ``t_ns``; ``t_recv_ns lag_ns dim nu_0 … nu_5 nis accepted``."""
+        """Index measurement ``t_ns``; ``t_recv_ns lag_ns dim nu_0 … nu_5 nis logdet_S accepted``.
+
+        ``logdet_S`` is ``log det S`` of the full innovation covariance (for the innovation
+        log-likelihood, :func:`estwork.eval.likelihood.innovation_loglik`).
+        """
         n = self.n
         return pd.DataFrame(
             {
@@ -154,6 +160,7 @@ class InnovationRecorder:
                 "dim": self.dim[:n].copy(),
                 **{f"nu_{j}": self.nu[:n, j].copy() for j in range(MAX_RESIDUAL_DIM)},
                 "nis": self.nis[:n].copy(),
+                "logdet_S": self.logdet_S[:n].copy(),
                 "accepted": self.accepted[:n].copy(),
             },
             index=pd.Index(self.t_ns[:n].copy(), name="t_ns"),

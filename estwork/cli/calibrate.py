@@ -1,0 +1,133 @@
+"""``estwork calibrate LOG -o DIR``: the pose sensor's clock offset by the innovation likelihood."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from estwork.cli.info import add_log_options, given_offset_s, load_selected
+from estwork.cli.replay import _vector
+
+if TYPE_CHECKING:
+    from estwork.eval.time_offset import OffsetResult, OffsetSearch
+    from estwork.filters.tuning import Tuning
+    from estwork.io.log import Log
+
+__all__ = ["add_arguments", "add_search_options", "calibrated_offset", "resolve_tuning", "run"]
+
+
+def add_search_options(p: argparse.ArgumentParser) -> None:
+    """The options of the offset search (shared with ``replay --pose-time-offset auto``)."""
+    p.add_argument("--offset-min", type=float, default=-0.3, metavar="S", help="smallest candidate [s]")
+    p.add_argument("--offset-max", type=float, default=0.3, metavar="S", help="largest candidate [s]")
+    p.add_argument("--offset-step", type=float, default=0.05, metavar="S", help="coarse grid step [s]")
+    p.add_argument(
+        "--calib-window", type=float, default=20.0, metavar="S", help="log slice scored by the search [s]"
+    )
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Options of ``calibrate``."""
+    p.add_argument("log", help="log to calibrate (any format estwork info reads)")
+    p.add_argument("-o", "--out", type=Path, required=True, help="calibration folder to write")
+    p.add_argument("--filter", default="eskf", help="filter replayed for the likelihood (default eskf)")
+    p.add_argument("--config", type=Path, help="tuning TOML (see estwork.filters.tuning)")
+    p.add_argument("--lever-arm", type=_vector, metavar="X,Y,Z", help="sensor origin in the body p_bs [m]")
+    p.add_argument(
+        "--init", choices=("truth", "data"), help="initial state from the first truth sample or the data"
+    )
+    p.add_argument("--force", action="store_true", help="replace an existing calibration folder")
+    add_search_options(p)
+    add_log_options(p)
+
+
+def resolve_tuning(args: argparse.Namespace, log: Log) -> Tuning:
+    """The tuning a replay of ``log`` uses: ``--config`` or the defaults, lever arm and sensor rotation."""
+    from dataclasses import replace
+
+    from estwork.filters import default_tuning, load_tuning, make_filter, names
+
+    if args.filter not in names():
+        make_filter(args.filter)  # raises with the valid names
+    tuning = load_tuning(args.config) if args.config else default_tuning(args.filter)
+    if args.lever_arm is not None:
+        tuning = tuning.with_lever_arm(args.lever_arm)
+    elif not tuning.lever_arm_m and log.meta.p_bs is not None:
+        tuning = tuning.with_lever_arm(log.meta.p_bs)
+    if not tuning.sensor_rotation_xyzw and log.meta.q_bs is not None:
+        tuning = replace(tuning, sensor_rotation_xyzw=tuple(log.meta.q_bs))
+    return tuning
+
+
+def search_from_args(args: argparse.Namespace) -> OffsetSearch:
+    """The :class:`~estwork.eval.time_offset.OffsetSearch` of the command line."""
+    from estwork.eval.time_offset import OffsetSearch
+
+    return OffsetSearch(
+        min_s=args.offset_min,
+        max_s=args.offset_max,
+        step_s=args.offset_step,
+        window_s=args.calib_window,
+        filter=args.filter,
+        init=args.init,
+    )
+
+
+def calibrated_offset(args: argparse.Namespace, log: Log, tuning: Tuning) -> OffsetResult:
+    """Run the search on ``log`` (loaded without offset), printing each evaluation unless quiet."""
+    from estwork.eval.time_offset import estimate_pose_time_offset
+
+    quiet = getattr(args, "quiet", False)
+
+    def show(tau: float, loglik: float) -> None:
+        if not quiet:
+            print(f"calibrate: offset {tau:+.4f} s: log L {loglik:.2f}", file=sys.stderr, flush=True)
+
+    return estimate_pose_time_offset(log, tuning, search_from_args(args), progress=show)
+
+
+def _plot(result: OffsetResult, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7.0, 4.0), dpi=110)
+    ax.plot(result.offsets_s, result.logliks, "o-", ms=3, lw=1)
+    ax.axvline(result.offset_s, color="C3", lw=1, label=f"{result.offset_s * 1e3:+.2f} ms")
+    ax.set_xlabel("pose time offset [s]")
+    ax.set_ylabel("innovation log-likelihood [nats]")
+    ax.set_title(f"clock offset: {result.offset_s * 1e3:+.2f} ± {result.std_s * 1e3:.2f} ms")
+    ax.legend(loc="best")
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Load, search the offset, write ``calibration.json`` and ``loglik_curve.png``."""
+    from estwork.outputs import atomic_dir, check_output
+
+    log_path = Path(args.log)
+    inputs = [log_path] + ([Path(args.truth)] if args.truth and Path(args.truth).exists() else [])
+    check_output(args.out, inputs=inputs, force=args.force, kind="calibration")
+    log = load_selected(args)
+    tuning = resolve_tuning(args, log)
+    result = calibrated_offset(args, log, tuning)
+    body = result.as_dict()
+    # the stamps were already shifted by the given --pose-time-offset: the total is what to pass
+    body["pose_time_offset_s"] = result.offset_s + given_offset_s(args)
+    body |= {"log": str(args.log), "pose_topic": log.meta.pose_topic, "filter": args.filter}
+    marker = {"command": " ".join(["estwork", *sys.argv[1:]]), "log": str(args.log)}
+    with atomic_dir(args.out, "calibration", marker=marker) as tmp:
+        (tmp / "calibration.json").write_text(json.dumps(body, indent=2) + "\n", encoding="utf-8")
+        _plot(result, tmp / "loglik_curve.png")
+    print(
+        f"{args.out}: pose_time_offset_s {body['pose_time_offset_s']:+.5f} "
+        f"± {result.std_s:.5f} s ({result.measurements} measurements scored)"
+    )
+    return 0

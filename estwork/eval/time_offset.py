@@ -1,0 +1,286 @@
+"""Clock offset of the pose sensor relative to the IMU, by the innovation likelihood.
+
+A pose sensor whose clock runs ``τ`` late stamps a measurement taken at IMU time
+``t`` as ``t − τ``… or, as ``--pose-time-offset`` puts it, the corrected stamp is
+``t_ns + offset``.  For each candidate offset the log is replayed with the pose
+stamps shifted by it and the Gaussian log-likelihood of the innovations
+(:func:`~estwork.eval.likelihood.innovation_loglik`) is taken; the offset is its
+maximiser.  The search is a coarse grid over ``[min_s, max_s]`` followed by a bounded
+scalar search (``scipy.optimize.minimize_scalar``, method ``bounded``) within one grid
+step either side of the best grid point.  The uncertainty is the curvature of the
+log-likelihood at the optimum (the observed Fisher information of the one
+parameter):  ``σ_τ = 1 / sqrt(d²(−log L)/dτ²)``, the second derivative taken by a
+central difference of step ``curvature_step_s``.
+
+Each candidate replays the measurements in stamp order (their arrival set to their
+shifted stamp): the likelihood of an offset is that of the exact, stamp-ordered
+filter, which every exact delay strategy reproduces, so arrival times and the
+strategy do not enter the search, and no re-running is needed.  Only a window of the
+log is replayed (the one with the most motion in the pose stream: a stationary sensor
+carries no information on its clock), preceded by a warm-up whose innovations are not
+counted; every candidate counts the same measurements (those whose unshifted stamp lies
+in the window shrunk by the largest |offset|), so the likelihoods compare.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from scipy.optimize import minimize_scalar
+
+from estwork.errors import DataError
+from estwork.eval.likelihood import innovation_loglik
+from estwork.filters.tuning import Tuning
+from estwork.io.log import Log
+from estwork.replay.engine import replay
+
+__all__ = [
+    "OffsetResult",
+    "OffsetSearch",
+    "estimate_pose_time_offset",
+    "motion_window",
+    "shift_pose_stamps",
+]
+
+_NS = 1_000_000_000
+
+
+@dataclass(frozen=True, slots=True)
+class OffsetSearch:
+    """How the offset is searched.
+
+    Attributes:
+        min_s: Smallest candidate offset [s].
+        max_s: Largest candidate offset [s].
+        step_s: Coarse grid step [s].
+        window_s: Length of the log slice whose innovations are scored [s].
+        warmup_s: Replayed before the window, not scored [s].
+        xatol_s: Absolute tolerance of the scalar refinement [s].
+        curvature_step_s: Step of the central difference for the curvature [s].
+        filter: Registered filter name replayed for the likelihood.
+        init: ``truth``, ``data`` or None (as in :func:`estwork.replay.replay`).
+    """
+
+    min_s: float = -0.3
+    max_s: float = 0.3
+    step_s: float = 0.05
+    window_s: float = 20.0
+    warmup_s: float = 3.0
+    xatol_s: float = 2e-4
+    curvature_step_s: float = 2e-3
+    filter: str = "eskf"
+    init: str | None = None
+
+    def __post_init__(self) -> None:
+        if not self.max_s > self.min_s:
+            msg = f"offset search range is empty: [{self.min_s}, {self.max_s}] s"
+            raise DataError(msg)
+        if not (self.step_s > 0 and self.window_s > 0 and self.warmup_s >= 0):
+            msg = "offset search: step_s and window_s must be positive, warmup_s not negative"
+            raise DataError(msg)
+        if not (self.xatol_s > 0 and self.curvature_step_s > 0):
+            msg = "offset search: xatol_s and curvature_step_s must be positive"
+            raise DataError(msg)
+
+
+@dataclass(frozen=True, slots=True)
+class OffsetResult:
+    """The estimated offset and the likelihood evaluations behind it.
+
+    Attributes:
+        offset_s: The maximum-likelihood offset, the value for ``--pose-time-offset`` [s].
+        std_s: Its standard deviation from the curvature [s] (inf when the curvature is not negative).
+        loglik: log L at ``offset_s`` [nats].
+        curvature: d²(log L)/dτ² at the optimum [nats/s²].
+        offsets_s: Every offset evaluated, sorted [s], shape (K,).
+        logliks: log L at each of them [nats], shape (K,).
+        window_ns: Scored window ``(start, stop)`` of IMU time [ns].
+        measurements: Measurements scored per candidate.
+    """
+
+    offset_s: float
+    std_s: float
+    loglik: float
+    curvature: float
+    offsets_s: tuple[float, ...]
+    logliks: tuple[float, ...]
+    window_ns: tuple[int, int]
+    measurements: int
+
+    def as_dict(self) -> dict[str, object]:
+        """The JSON form (``calibration.json``)."""
+        return {
+            "pose_time_offset_s": self.offset_s,
+            "pose_time_offset_std_s": self.std_s,
+            "loglik": self.loglik,
+            "loglik_curvature_per_s2": self.curvature,
+            "window_t_ns": list(self.window_ns),
+            "measurements_scored": self.measurements,
+            "curve": {"offset_s": list(self.offsets_s), "loglik": list(self.logliks)},
+        }
+
+
+def shift_pose_stamps(log: Log, offset_s: float) -> Log:
+    """The log with ``offset_s`` added to every pose stamp (what ``--pose-time-offset`` does at load).
+
+    Args:
+        log: A validated log.
+        offset_s: Added to every pose stamp [s]; arrivals (``t_recv_ns``) are unchanged.
+
+    Returns:
+        A new log; ``meta.pose_time_offset_s`` grows by ``offset_s``.
+    """
+    if not offset_s or not len(log.pose):
+        return log
+    offset_ns = round(offset_s * _NS)
+    pose = log.pose.set_axis(pd.Index(log.pose.index.to_numpy() + offset_ns, name="t_ns"), axis=0)
+    meta = dataclasses.replace(log.meta, pose_time_offset_s=log.meta.pose_time_offset_s + offset_s)
+    return dataclasses.replace(log, pose=pose, meta=meta)
+
+
+def motion_window(log: Log, window_s: float, *, earliest_ns: int | None = None) -> tuple[int, int]:
+    """The IMU-time window of ``window_s`` where the pose stream moves most.
+
+    Motion is the mean norm of the pose acceleration (second differences of the
+    positions over about 0.25 s); a clock offset shows only where the velocity changes.
+
+    Args:
+        log: The log (pose positions).
+        window_s: Window length [s].
+        earliest_ns: The window starts no earlier than this stamp [ns].
+
+    Returns:
+        ``(start_ns, stop_ns)``; the whole pose span when it is shorter than ``window_s``.
+    """
+    t = log.pose.index.to_numpy().astype(np.int64)
+    lo = int(t[0]) if earliest_ns is None else max(int(t[0]), earliest_ns)
+    hi = int(min(t[-1], log.imu.index[-1]))
+    width = round(window_s * _NS)
+    if hi - lo <= width:
+        return lo, hi
+    p = log.pose[["px", "py", "pz"]].to_numpy()
+    dt_s = float(np.median(np.diff(t))) / _NS
+    lag = max(1, round(0.25 / dt_s)) if dt_s > 0 else 1
+    if len(p) <= 2 * lag:
+        return lo, lo + width
+    acc = np.linalg.norm(p[2 * lag :] - 2.0 * p[lag:-lag] + p[: -2 * lag], axis=1)
+    t_acc = t[lag:-lag]
+    starts = np.linspace(lo, hi - width, 50).astype(np.int64)
+    cum = np.concatenate([[0.0], np.cumsum(acc)])
+    a = np.searchsorted(t_acc, starts)
+    b = np.searchsorted(t_acc, starts + width)
+    score = (cum[b] - cum[a]) / np.maximum(b - a, 1)
+    start = int(starts[int(np.argmax(score))])
+    return start, start + width
+
+
+class _Scorer:
+    """log L of one offset on the prepared slice (cached per offset)."""
+
+    def __init__(self, log: Log, tuning: Tuning, search: OffsetSearch) -> None:
+        earliest = None
+        if search.init == "truth" and log.truth is not None and len(log.truth):
+            earliest = int(log.truth.index[0]) + round(search.warmup_s * _NS)
+        margin = round(max(abs(search.min_s), abs(search.max_s)) * _NS) + 1
+        start, stop = motion_window(log, search.window_s, earliest_ns=earliest)
+        self.window_ns = (start, stop)
+        first = start - round(search.warmup_s * _NS)
+        imu = log.imu[(log.imu.index >= first) & (log.imu.index <= stop)]
+        t_pose = log.pose.index.to_numpy()
+        # scored: unshifted stamps in the window shrunk by the largest |offset|
+        scored = (t_pose >= start + margin) & (t_pose <= stop - margin)
+        used = (t_pose >= first) & (t_pose <= stop - margin)
+        if not scored.any() or len(imu) < 2:
+            msg = f"{log.meta.source}: the calibration window holds no pose measurements to score"
+            raise DataError(msg)
+        self.pose = log.pose[used]
+        self.scored_t_ns = t_pose[scored]
+        self.measurements = int(scored.sum())
+        self.log = dataclasses.replace(log, imu=imu, pose=self.pose)
+        self.tuning, self.search = tuning, search
+        self.cache: dict[int, float] = {}
+
+    def __call__(self, offset_s: float) -> float:
+        key = round(offset_s * _NS)
+        if key in self.cache:
+            return self.cache[key]
+        t = self.pose.index.to_numpy() + key
+        pose = self.pose.set_axis(pd.Index(t, name="t_ns"), axis=0).assign(t_recv_ns=t)
+        est = replay(
+            dataclasses.replace(self.log, pose=pose),
+            self.search.filter,
+            "reprocess",
+            self.tuning,
+            init=self.search.init,
+        )
+        inn = est.innovations
+        counted = np.isin(inn.index.to_numpy() - key, self.scored_t_ns)
+        value = innovation_loglik(inn[counted])
+        self.cache[key] = value
+        return value
+
+
+def estimate_pose_time_offset(
+    log: Log,
+    tuning: Tuning,
+    search: OffsetSearch | None = None,
+    *,
+    progress: Callable[[float, float], None] | None = None,
+) -> OffsetResult:
+    """Maximum-likelihood clock offset of the pose sensor (see the module docstring).
+
+    Args:
+        log: The log, loaded without a pose time offset (or with the one to refine).
+        tuning: Tuning of the filter (lever arm, noise); the same a replay would use.
+        search: Grid, window and filter of the search.
+        progress: Called with ``(offset_s, loglik)`` after every new evaluation.
+
+    Returns:
+        The offset to give ``--pose-time-offset`` (added to the stamps of ``log``), its
+        standard deviation and the likelihood curve.
+
+    Raises:
+        DataError: The log is too short or holds no measurements in the window.
+    """
+    s = search or OffsetSearch()
+    score = _Scorer(log, tuning, s)
+
+    def evaluate(tau: float) -> float:
+        fresh = round(tau * _NS) not in score.cache
+        value = score(tau)
+        if fresh and progress is not None:
+            progress(tau, value)
+        return value
+
+    n = max(2, math.floor((s.max_s - s.min_s) / s.step_s + 1e-9) + 1)
+    grid = np.linspace(s.min_s, s.min_s + (n - 1) * s.step_s, n)
+    values = np.array([evaluate(float(tau)) for tau in grid])
+    best = int(np.argmax(values))
+    lo = float(grid[max(best - 1, 0)])
+    hi = float(grid[min(best + 1, n - 1)])
+    res = minimize_scalar(
+        lambda tau: -evaluate(float(tau)), bounds=(lo, hi), method="bounded", options={"xatol": s.xatol_s}
+    )
+    tau = float(res.x)
+    if values[best] > -float(res.fun):  # the refinement never does worse than the grid
+        tau = float(grid[best])
+    h = s.curvature_step_s
+    l0, lp, lm = evaluate(tau), evaluate(tau + h), evaluate(tau - h)
+    curvature = (lp - 2.0 * l0 + lm) / (h * h)
+    std = 1.0 / math.sqrt(-curvature) if curvature < 0 else math.inf
+    offsets = sorted(score.cache)
+    return OffsetResult(
+        offset_s=tau,
+        std_s=std,
+        loglik=l0,
+        curvature=curvature,
+        offsets_s=tuple(k / _NS for k in offsets),
+        logliks=tuple(score.cache[k] for k in offsets),
+        window_ns=score.window_ns,
+        measurements=score.measurements,
+    )
