@@ -1,6 +1,6 @@
 """What a late measurement does to the filter (DESIGN §4): strategies by name, each with typed options.
 
-Built in: ``naive``, ``drop``, ``reprocess``.  A new strategy is a module with a
+Built in: ``naive``, ``drop``, ``reprocess``, ``horizon``.  A new strategy is a module with a
 ``Strategy`` subclass decorated ``@register_strategy(name, options=ItsOptions)``,
 imported here.
 """
@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from estwork.oosm.base import Counts, NoOptions, Strategy, StrategyOptions, widen_covariance
 from estwork.oosm.gate import Gate, GateState
+from estwork.oosm.horizon import Horizon, HorizonOptions
 from estwork.oosm.registry import (
     STRATEGIES,
     StrategyEntry,
@@ -28,6 +29,8 @@ __all__ = [
     "DropOptions",
     "Gate",
     "GateState",
+    "Horizon",
+    "HorizonOptions",
     "Naive",
     "NoOptions",
     "Reprocess",

@@ -111,6 +111,11 @@ class Strategy(Generic[OptionsT]):
         """Handle one arriving measurement."""
         raise NotImplementedError
 
+    def estimate(self) -> Estimate:
+        """The online estimate after the last event: the filter's, unless the strategy keeps its own
+        (``horizon``'s output predictor)."""
+        return self.filt.estimate()
+
     def finalized(self) -> list[Estimate]:
         """Delay-compensated states that can no longer change, oldest first (since the last call)."""
         return []

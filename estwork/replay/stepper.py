@@ -60,7 +60,7 @@ class Replayer:
         k = self._k + 1 if k is None else k
         self._hand(self.strategy.on_imu(imu))
         self.steps += 1
-        est = self.filt.estimate()
+        est = self.strategy.estimate()
         if not np.all(np.isfinite(est.x)):
             msg = f"filter {self.filt.name!r}: state is not finite at IMU step {k} (t_ns {imu.t_ns})"
             raise CovarianceError(msg)

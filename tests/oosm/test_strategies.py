@@ -127,7 +127,8 @@ def test_reprocess_beats_naive_on_delayed_poses() -> None:
 def test_unknown_strategy_lists_the_valid_ones() -> None:
     f = make_filter("eskf", TUNING)
     with pytest.raises(
-        OosmError, match=r"Unknown delay strategy 'later'; choose one of \['drop', 'naive', 'reprocess'\]"
+        OosmError,
+        match=r"Unknown delay strategy 'later'; choose one of \['drop', 'horizon', 'naive', 'reprocess'\]",
     ):
         make_strategy("later", f, Gate(TUNING.gate))
 

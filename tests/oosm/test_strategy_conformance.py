@@ -73,8 +73,9 @@ def test_options_are_typed_have_defaults_and_reject_unknown_keys(name: str) -> N
     entry = STRATEGIES[name]
     options = strategy_options(name)
     assert isinstance(options, entry.options)
-    assert pick_options(name, {"horizon_s": 3.0, "tolerance_s": 0.5, "unrelated": 1}) == entry.options(
-        **{f.name: {"horizon_s": 3.0, "tolerance_s": 0.5}[f.name] for f in fields(entry.options)}
+    flags = {"horizon_s": 3.0, "tolerance_s": 0.5, "delay_s": 0.2, "tau_vel_s": 0.3, "tau_pos_s": 0.4}
+    assert pick_options(name, {**flags, "unrelated": 1}) == entry.options(
+        **{f.name: flags[f.name] for f in fields(entry.options)}
     )
     with pytest.raises(OosmError, match=r"takes no option \['bogus_s'\]"):
         strategy_options(name, {"bogus_s": 1.0})
