@@ -108,3 +108,34 @@ def test_calibrate_cli_writes_the_folder(tmp_path: Path, fast_flight: Log) -> No
     assert body["pose_time_offset_std_s"] > 0
     assert (out / "loglik_curve.png").stat().st_size > 1000
     assert main(["calibrate", *args]) == 1  # exists: refused without --force
+
+
+def test_replay_with_auto_offset_uses_the_offset_found(tmp_path: Path, fast_flight: Log) -> None:
+    import tomllib
+
+    from estwork.cli import main
+    from estwork.io import save
+
+    bag = save(shift_pose_stamps(fast_flight, 0.03), tmp_path / "late.bag", format="ros1")
+    out = tmp_path / "run"
+    args = ["replay", str(bag), "--filter", "ekf", "--oosm", "reprocess", "--init", "truth", "--quiet"]
+    args += [
+        "--pose-time-offset",
+        "auto",
+        "--offset-min",
+        "-0.1",
+        "--offset-max",
+        "0.1",
+        "--calib-window",
+        "6",
+    ]
+    assert main([*args, "-o", str(out)]) == 0
+    config = tomllib.loads((out / "config.toml").read_text())
+    assert abs(config["pose_time_offset_s"] + 0.03) < 2e-3
+    assert config["pose_time_offset_std_s"] > 0
+    hand = tmp_path / "hand"
+    given = [a if a != "auto" else f"{config['pose_time_offset_s']!r}" for a in args]
+    assert main([*given, "-o", str(hand)]) == 0
+    auto_m = json.loads((out / "metrics.json").read_text())
+    hand_m = json.loads((hand / "metrics.json").read_text())
+    assert auto_m["position_rmse_m"] == pytest.approx(hand_m["position_rmse_m"], rel=1e-6)
