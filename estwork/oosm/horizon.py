@@ -24,6 +24,9 @@ predictor's stored state at ``t_d`` give
     g_v = dt / clamp(tau_vel_s, dt, 10),  g_p = dt / clamp(tau_pos_s, dt, 10),
     Δv = e_v·g_v + (Σ e_v)·g_v²·0.1,  Δp = e_p·g_p + (Σ e_p)·g_p²·0.1,
 
+(PX4 adds Δp to the stored positions; here each also gets Δv·(t − t_d), the velocity
+change carried through the kinematics)
+
 added to every stored predictor state newer than ``t_d`` and to the current one
 (a PD-like loop tuned for about 5 % overshoot); the attitude error
 ``δθ = Log(q_out(t_d)⁻¹ ⊗ q_filter)`` (body frame) is fed into the next steps' delta angles
@@ -181,11 +184,11 @@ class Horizon(Strategy[HorizonOptions]):
         self._pos_integ += e_p
         dv = e_v * g_v + self._vel_integ * g_v * g_v * 0.1
         dp = e_p * g_p + self._pos_integ * g_p * g_p * 0.1
-        for h in self._history:
+        for h in self._history:  # a velocity change moves the later positions too: Δv·(t − t_d)
             h.v += dv
-            h.p += dp
+            h.p += dp + dv * ((h.t_ns - t_d) * 1e-9)
         self._out.v = self._out.v + dv
-        self._out.p = self._out.p + dp
+        self._out.p = self._out.p + dp + dv * ((self._out.t_ns - t_d) * 1e-9)
         if ref.q is not None and ATTITUDE in b:
             q_f = x[b[ATTITUDE]]
             conj = np.array([-ref.q[0], -ref.q[1], -ref.q[2], ref.q[3]])
