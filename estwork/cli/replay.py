@@ -23,7 +23,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--filter", required=True, help="filter name (ekf, ukf, ekf-nobias, ekf-lever, eskf, ukf-eskf)"
     )
-    p.add_argument("--oosm", default="reprocess", help="delay strategy: naive, drop or reprocess")
+    p.add_argument("--oosm", default="reprocess", help="delay strategy: naive, drop, reprocess or horizon")
     p.add_argument("--config", type=Path, help="tuning TOML (see estwork.filters.tuning)")
     p.add_argument("-o", "--out", type=Path, required=True, help="run folder to write")
     p.add_argument("--force", action="store_true", help="replace an existing run folder (only a run folder)")
@@ -55,6 +55,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="also write the online estimate as nav_msgs/Odometry (.bag ROS 1, .mcap, else a ROS 2 folder)",
     )
     add_log_options(p)
+    from estwork.cli.calibrate import add_search_options
+
+    add_search_options(p)
 
 
 def resolve_args_tuning(args: argparse.Namespace, log: Log) -> ResolvedTuning:
@@ -85,9 +88,12 @@ def run(args: argparse.Namespace) -> int:
     from dataclasses import asdict
 
     from estwork.cli import command_line, progress_enabled
+    from estwork.cli.calibrate import calibrated_offset
+    from estwork.cli.info import given_offset_s
     from estwork.config import to_mapping
     from estwork.eval import metrics, with_nees
     from estwork.eval.metrics import truth_at_estimates
+    from estwork.eval.time_offset import shift_pose_stamps
     from estwork.filters import make_filter, names
     from estwork.io.progress import progress_bar
     from estwork.oosm import pick_options
@@ -103,6 +109,13 @@ def run(args: argparse.Namespace) -> int:
     log = load_selected(args)
     resolved = resolve_args_tuning(args, log)
     tuning = resolved.tuning
+    offset_s, offset_std_s = given_offset_s(args), None
+    if args.pose_time_offset == "auto":  # estimated on a slice, then the whole log replayed with it
+        found = calibrated_offset(args, log, tuning)
+        log = shift_pose_stamps(log, found.offset_s)
+        offset_s, offset_std_s = found.offset_s, found.std_s
+        if not args.quiet:
+            print(f"pose time offset: {offset_s:+.5f} ± {offset_std_s:.5f} s (auto)", file=sys.stderr)
     # each strategy takes the flags its options declare; unknown names fail before the work
     options = pick_options(args.oosm, {"horizon_s": args.horizon, "tolerance_s": args.drop_tolerance})
     filt = make_filter(args.filter, tuning)
@@ -120,7 +133,8 @@ def run(args: argparse.Namespace) -> int:
         "imu_topic": log.meta.imu_topic,
         "pose_topic": log.meta.pose_topic,
         "truth": log.meta.truth_topic,
-        "pose_time_offset_s": args.pose_time_offset,
+        "pose_time_offset_s": offset_s,
+        **({} if offset_std_s is None else {"pose_time_offset_std_s": offset_std_s}),
         "backend": DEFAULT_BACKEND,
         "tuning": to_mapping(tuning),
         "provenance": nest(resolved.provenance),

@@ -156,6 +156,9 @@ class InnovationRecorder:
 
         ``var_nu_j`` is the diagonal of the innovation covariance S (NaN past ``dim``),
         ``logdet_S`` the natural log of det S (``np.linalg.slogdet(S)[1]``).
+
+        ``logdet_S`` is ``log det S`` of the full innovation covariance (for the innovation
+        log-likelihood, :func:`estwork.eval.likelihood.innovation_loglik`).
         """
         n = self.n
         return pd.DataFrame(

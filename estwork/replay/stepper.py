@@ -58,7 +58,7 @@ class Replayer:
         k = self._k + 1 if k is None else k
         self._hand(self.strategy.on_imu(imu))
         self.steps += 1
-        est = self.filt.estimate()
+        est = self.strategy.estimate()
         self.health.check_estimate(est, k)  # filters/health.py: finite, PD, plausible ranges
         self._record(k, est)
         if self.steps % FLUSH_EVERY_STEPS == 0:
