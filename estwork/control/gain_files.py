@@ -1,0 +1,61 @@
+"""Controller gain files: TOML into :class:`ControlGains`, read like the scenario files.
+
+A gain file has two tables, both optional (missing keys keep the seed's defaults)::
+
+    [controller]     # ControllerParams: c_x … lambda_z, attitude_gain, angular_rate_gain, yaw_gain
+    [imu_attitude]   # ImuAttitudeParams: the attitude loop's IMU prefilter
+
+The shipped files, one per contest task, live in ``estwork/control/gains/`` and are found by
+name (``t3_1_hover``, ``t3_2_wind``, ``t3_3_gust``, and ``seed``: the seed's gains on the raw
+IMU); ``bench/search_gains.py`` documents how they were found.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from importlib.resources import files
+from pathlib import Path
+
+from estwork.config import from_mapping, read_toml
+from estwork.control.imu_attitude import ImuAttitudeParams
+from estwork.errors import ConfigError
+from estwork.sim.params import ControllerParams
+
+__all__ = ["SHIPPED_GAINS", "ControlGains", "gains_path", "load_gains"]
+
+SHIPPED_GAINS = ("seed", "t3_1_hover", "t3_2_wind", "t3_3_gust")
+
+
+@dataclass(frozen=True, slots=True)
+class ControlGains:
+    """Everything the closed loop's controller is tuned by.
+
+    Attributes:
+        controller: Backstepping and attitude gains.
+        imu_attitude: The attitude loop's IMU prefilter.
+    """
+
+    controller: ControllerParams = field(default_factory=ControllerParams)
+    imu_attitude: ImuAttitudeParams = field(default_factory=ImuAttitudeParams)
+
+
+def gains_path(name_or_path: str | Path) -> Path:
+    """The TOML file of a shipped gain set's name, or the given path.
+
+    Raises:
+        ConfigError: Neither a shipped name nor a file.
+    """
+    text = str(name_or_path)
+    if text in SHIPPED_GAINS:
+        return Path(str(files("estwork.control") / "gains" / f"{text}.toml"))
+    path = Path(text)
+    if not path.is_file():
+        msg = f"Gain file {text!r} is neither a shipped gain set {list(SHIPPED_GAINS)} nor a file."
+        raise ConfigError(msg)
+    return path
+
+
+def load_gains(name_or_path: str | Path) -> ControlGains:
+    """Read a gain file (shipped name or TOML path); unknown keys are errors naming the key."""
+    path = gains_path(name_or_path)
+    return from_mapping(ControlGains, read_toml(path), source=str(path))

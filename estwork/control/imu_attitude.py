@@ -1,0 +1,91 @@
+"""What the attitude loop reads from the IMU: its attitude and rates, optionally filtered.
+
+The contest's attitude controller flies on the IMU's orientation output (a pseudo-AHRS whose
+attitude is tilted by the accelerometer error, so it carries the accelerometer's white noise,
+about 0.04/9.81 ≈ 4 mrad per sample) and on the raw gyro (white noise 3.4 mrad/s, offset up to
+0.02 rad/s).  Fed through the attitude gain, the AHRS noise is what makes the vehicle's rates
+jitter in hover.  :class:`ImuAttitude` is a Mahony-type complementary filter on those two
+signals (nothing else):
+
+    q ← q ⊗ Exp((ω_m − b̂) dt)                 gyro prediction
+    e = Log(q⁻¹ ⊗ q_ahrs)                      attitude residual in b [rad]
+    q ← q ⊗ Exp(k_q dt e),  b̂ ← b̂ − k_b dt e   correction towards the AHRS, gyro offset
+
+and the rates the damping term sees are ``ω_m − b̂``, low-passed at ``rate_cutoff_hz``.  With
+``attitude_gain_per_s = 0`` the AHRS attitude and the raw gyro pass through unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from estwork.conventions import qconj, qexp, qlog, qmul
+from estwork.typing import FloatArray
+
+__all__ = ["ImuAttitude", "ImuAttitudeParams"]
+
+
+@dataclass(frozen=True, slots=True)
+class ImuAttitudeParams:
+    """Settings of the attitude loop's IMU prefilter.
+
+    Attributes:
+        attitude_gain_per_s: k_q, pull towards the AHRS attitude [1/s]; 0 passes the AHRS
+            attitude and raw gyro through.
+        bias_gain_per_s2: k_b, gyro offset estimation gain [1/s²]; 0 estimates none.
+        rate_cutoff_hz: Cut-off of the first-order low-pass on the rates [Hz]; 0 for none.
+    """
+
+    attitude_gain_per_s: float = 0.0
+    bias_gain_per_s2: float = 0.0
+    rate_cutoff_hz: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("attitude_gain_per_s", "bias_gain_per_s2", "rate_cutoff_hz"):
+            value = getattr(self, name)
+            if not (value >= 0 and math.isfinite(value)):
+                msg = f"{name} must be >= 0, got {value}"
+                raise ValueError(msg)
+
+
+class ImuAttitude:
+    """Attitude ``q_wb`` and rates ``ω_b`` for the attitude loop from IMU samples."""
+
+    def __init__(self, params: ImuAttitudeParams) -> None:
+        self.p = params
+        self.q_wb = np.array([0.0, 0.0, 0.0, 1.0])
+        self.b_g = np.zeros(3)
+        self.omega_b = np.zeros(3)
+        self._started = False
+
+    def update(self, omega_m_b: FloatArray, q_ahrs_wb: FloatArray, dt_s: float) -> None:
+        """Take one IMU sample.
+
+        Args:
+            omega_m_b: Measured rates [rad/s], shape (3,).
+            q_ahrs_wb: The IMU's orientation output (x, y, z, w).
+            dt_s: Sample period [s].
+        """
+        p = self.p
+        if p.attitude_gain_per_s == 0.0:
+            self.q_wb = np.asarray(q_ahrs_wb, dtype=np.float64)
+            rate = np.asarray(omega_m_b, dtype=np.float64)
+        elif not self._started:
+            self.q_wb = np.asarray(q_ahrs_wb, dtype=np.float64).copy()
+            rate = np.asarray(omega_m_b, dtype=np.float64)
+        else:
+            rate = omega_m_b - self.b_g
+            q = qmul(self.q_wb, qexp(rate * dt_s))  # q ← q ⊗ Exp((ω_m − b̂) dt)
+            e = qlog(qmul(qconj(q), q_ahrs_wb))  # e = Log(q⁻¹ ⊗ q_ahrs)
+            q = qmul(q, qexp(p.attitude_gain_per_s * dt_s * e))
+            self.q_wb = q / np.linalg.norm(q)
+            self.b_g = self.b_g - p.bias_gain_per_s2 * dt_s * e  # b̂ ← b̂ − k_b dt e
+        if p.rate_cutoff_hz > 0.0 and self._started:
+            a = 1.0 - math.exp(-2.0 * math.pi * p.rate_cutoff_hz * dt_s)
+            self.omega_b = self.omega_b + a * (rate - self.omega_b)  # y ← y + a (x − y)
+        else:
+            self.omega_b = np.array(rate, dtype=np.float64)
+        self._started = True

@@ -1,0 +1,130 @@
+"""The EuRoC 2014 Challenge 3 scores of a closed-loop flight (DESIGN §7).
+
+The official scorer is not public; DESIGN §7 defines the three figures:
+
+- **position RMS** ``√(mean ‖p − p_ref‖²)`` over the samples with ``t ≥ window_start_s``;
+- **angular-velocity RMS** ``√(mean ‖ω‖²)`` of the true body rates over the same window;
+- **settling time**: from the disturbance onset until ``‖p − p_ref‖`` enters the band
+  ``band_m`` and stays inside it to the end of the flight.
+
+Times are relative to the first sample (``t_ns[0]`` is the start of the flight).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from estwork.typing import FloatArray, IntArray
+
+__all__ = ["SEED_SCORES", "ContestScores", "contest_scores", "settling_time"]
+
+
+@dataclass(frozen=True, slots=True)
+class ContestScores:
+    """The three contest figures of one flight.
+
+    Attributes:
+        position_rms_m: RMS of ``‖p − p_ref‖`` over the window [m].
+        angular_velocity_rms_radps: RMS of ``‖ω‖`` over the window [rad/s].
+        settling_time_s: Seconds from the disturbance onset until the error stays inside the
+            band; ``None`` without a disturbance, ``inf`` when it never settles.
+    """
+
+    position_rms_m: float
+    angular_velocity_rms_radps: float
+    settling_time_s: float | None
+
+    def as_dict(self) -> dict[str, float | None]:
+        """The ``metrics.json`` keys (DESIGN §10) and their values."""
+        return {
+            "position_rms_m": self.position_rms_m,
+            "angular_velocity_rms_radps": self.angular_velocity_rms_radps,
+            "settling_time_s": self.settling_time_s,
+        }
+
+
+SEED_SCORES: dict[str, ContestScores] = {
+    "t3_1_hover": ContestScores(0.027, 0.014, None),
+    "t3_2_wind": ContestScores(0.031, 0.041, 4.63),
+    "t3_3_gust": ContestScores(0.070, 0.017, 5.76),
+}
+"""The seed team's published figures per task (the targets of issue 11)."""
+
+
+def settling_time(t_s: FloatArray, error_m: FloatArray, onset_s: float, band_m: float) -> float:
+    """Seconds from ``onset_s`` until ``error_m`` enters ``band_m`` and stays inside to the end.
+
+    The error is taken as piecewise constant between samples: the flight counts as settled at
+    the first sample after the last one outside the band (at ``onset_s`` when no sample after
+    the onset is outside it).
+
+    Args:
+        t_s: Sample times [s], increasing, shape (N,).
+        error_m: Position error norms [m], shape (N,).
+        onset_s: Disturbance onset [s].
+        band_m: Band half-width [m].
+
+    Returns:
+        The settling time [s]; ``inf`` when the last sample is outside the band.
+    """
+    after = t_s >= onset_s
+    t_after, e_after = t_s[after], error_m[after]
+    outside = np.flatnonzero(e_after >= band_m)
+    if len(outside) == 0:
+        return 0.0
+    last = int(outside[-1])
+    if last == len(t_after) - 1:
+        return float("inf")
+    return float(t_after[last + 1] - onset_s)
+
+
+def contest_scores(
+    t_ns: IntArray,
+    p_wb: FloatArray,
+    p_ref: FloatArray,
+    omega_b: FloatArray,
+    *,
+    window_start_s: float = 10.0,
+    disturbance_onset_s: float | None = None,
+    band_m: float = 0.05,
+) -> ContestScores:
+    """The contest scores of a flight.
+
+    Args:
+        t_ns: Sample stamps [ns], increasing, shape (N,); times are relative to ``t_ns[0]``.
+        p_wb: True body position in world [m], shape (N, 3).
+        p_ref: Reference position in world [m], shape (N, 3).
+        omega_b: True body rates ω_wb_b [rad/s], shape (N, 3).
+        window_start_s: Start of the RMS window, relative to the first sample [s].
+        disturbance_onset_s: Disturbance onset relative to the first sample [s]; ``None``
+            gives no settling time.
+        band_m: Settling band [m].
+
+    Returns:
+        The three figures.
+
+    Raises:
+        ValueError: On mismatched shapes or an empty window.
+    """
+    t_ns = np.asarray(t_ns, dtype=np.int64)
+    p_wb, p_ref, omega_b = (np.asarray(a, dtype=np.float64) for a in (p_wb, p_ref, omega_b))
+    n = len(t_ns)
+    for name, a in (("p_wb", p_wb), ("p_ref", p_ref), ("omega_b", omega_b)):
+        if a.shape != (n, 3):
+            msg = f"{name} must have shape ({n}, 3), got {a.shape}"
+            raise ValueError(msg)
+    t_s = (t_ns - t_ns[0]) * 1e-9 if n else np.zeros(0)
+    window = t_s >= window_start_s
+    if not np.any(window):
+        msg = f"No samples at or after window_start_s = {window_start_s} s (flight lasts {t_s[-1] if n else 0} s)"
+        raise ValueError(msg)
+    err = np.linalg.norm(p_wb - p_ref, axis=1)
+    rate = np.linalg.norm(omega_b, axis=1)
+    settle = None if disturbance_onset_s is None else settling_time(t_s, err, disturbance_onset_s, band_m)
+    return ContestScores(
+        float(np.sqrt(np.mean(err[window] ** 2))),
+        float(np.sqrt(np.mean(rate[window] ** 2))),
+        settle,
+    )

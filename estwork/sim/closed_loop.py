@@ -1,0 +1,218 @@
+"""Closed-loop flights as in the contest: the controller flies on what the vehicle measures.
+
+Each IMU period (100 Hz) the simulator advances the true state, the IMU sample closing the
+period is formed from it (the same hector model and the same seeded draws as
+:func:`estwork.sim.sensors.imu_samples`, so the flight's recorded log is exactly what the loop
+saw), the poses captured at 10 Hz are delivered ``pose.delay_s`` later, and then:
+
+- the attitude loop reads the IMU's orientation output and gyro through
+  :class:`~estwork.control.imu_attitude.ImuAttitude`;
+- the position loop reads an :class:`OnlineEstimator` fed with every IMU sample and every
+  pose on its arrival (IMU before pose on ties), or the true position and velocity when no
+  estimator is given (``on truth``).
+
+The command computed after sample ``k`` drives the rotors over ``[t_k, t_{k+1})``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+import pandas as pd
+
+from estwork.control import VehicleState, make_controller
+from estwork.control.gain_files import ControlGains
+from estwork.control.imu_attitude import ImuAttitude
+from estwork.control.scores import ContestScores, contest_scores
+from estwork.conventions import canonical_quat, gravity_w, qconj, qexp, qlog, qmul, rotmat
+from estwork.filters.base import Estimate, ImuSample, Measurement
+from estwork.sim.params import ScenarioParams
+from estwork.sim.reference import reference_at
+from estwork.sim.sensors import hector_drift, sensor_rotation, tilt_between
+from estwork.sim.simulate import SimResult, _outputs
+from estwork.sim.vehicle import Firefly, hover_rotor_speed, integrate
+from estwork.sim.wind import Wind
+from estwork.typing import FloatArray
+
+__all__ = ["ClosedLoopResult", "OnlineEstimator", "disturbance_onset_s", "fly"]
+
+
+class OnlineEstimator(Protocol):
+    """A state estimator stepped by the flight: the replay stepper's interface.
+
+    ``estimate().x`` starts with ``p_wb(3), v_wb(3)`` (every built-in filter's layout).
+    """
+
+    def push_imu(self, sample: ImuSample) -> None: ...
+
+    def push_measurement(self, z: Measurement) -> None: ...
+
+    def estimate(self) -> Estimate: ...
+
+
+@dataclass(frozen=True)
+class ClosedLoopResult:
+    """A closed-loop flight.
+
+    Attributes:
+        sim: The true flight and its sensor log (the IMU and poses the loop consumed).
+        estimates: Online estimate after each IMU sample: index IMU ``t_ns``, columns
+            ``px py pz vx vy vz``; None on truth.
+        attitude: What the attitude loop read after each IMU sample: index ``t_ns``, columns
+            ``qx qy qz qw wx wy wz``.
+        scores: The contest scores of the true flight (DESIGN §7).
+    """
+
+    sim: SimResult
+    estimates: pd.DataFrame | None
+    attitude: pd.DataFrame
+    scores: ContestScores
+
+
+def disturbance_onset_s(sc: ScenarioParams) -> float | None:
+    """When the scenario's wind starts [s] (None in still air)."""
+    return Wind(sc.wind).disturbance_start_s
+
+
+class _ImuErrors:
+    """The IMU's offsets, drifts and noise for a whole flight, drawn as ``imu_samples`` draws them."""
+
+    def __init__(self, sc: ScenarioParams, n: int, dt_s: float, rng: np.random.Generator) -> None:
+        p = sc.imu
+        self.b_a = np.asarray(p.accel_offset_mps2) + hector_drift(
+            n, dt_s, p.accel_drift_mps2, p.accel_drift_frequency_hz, rng
+        )
+        self.b_g = np.asarray(p.gyro_offset_radps) + hector_drift(
+            n, dt_s, p.gyro_drift_radps, p.gyro_drift_frequency_hz, rng
+        )
+        self.n_a = rng.normal(0.0, p.accel_noise_std_mps2, (n, 3))
+        self.n_g = rng.normal(0.0, p.gyro_noise_std_radps, (n, 3))
+
+
+def _imu_sample(
+    s_prev: FloatArray, s: FloatArray, j: int, err: _ImuErrors, dt_s: float, g_w: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Measured ``(ω_b, f_b, q_ahrs)`` of the period from ``s_prev`` to ``s`` (error row ``j``)."""
+    q_prev, q = s_prev[6:10], s[6:10]
+    f_true = rotmat(q).T @ ((s[3:6] - s_prev[3:6]) / dt_s - g_w)  # f_b = Rᵀ (Δv/dt − g)
+    w_true = qlog(qmul(qconj(q_prev), q)) / dt_s  # Log(q_{k−1}⁻¹ q_k)/dt
+    f_meas = f_true + err.b_a[j] + err.n_a[j]
+    w_meas = w_true + err.b_g[j] + err.n_g[j]
+    tilt = tilt_between(f_meas[None, :], f_true[None, :])[0]
+    q_ahrs = canonical_quat(qmul(q, tilt)[None, :])[0]
+    return w_meas, f_meas, q_ahrs
+
+
+def fly(
+    sc: ScenarioParams,
+    gains: ControlGains | None = None,
+    *,
+    estimator: OnlineEstimator | None = None,
+    tick: Callable[[int], None] | None = None,
+) -> ClosedLoopResult:
+    """Fly ``sc`` in closed loop: attitude on the IMU, position on ``estimator`` (or on truth).
+
+    Args:
+        sc: Scenario (its ``controller`` table is ignored when ``gains`` is given).
+        gains: Controller gains and the attitude loop's IMU prefilter (default: the
+            scenario's controller on the raw IMU).
+        estimator: Online position/velocity estimator; None flies the position loop on truth.
+        tick: Progress callback (IMU periods done).
+
+    Returns:
+        The flight, its sensor log, the estimates and the scores.
+    """
+    gains = gains or ControlGains(controller=sc.controller)
+    vp = sc.vehicle
+    ff = Firefly(vp)
+    consts, rotors = ff.constants, ff.rotors
+    n_rot = len(vp.rotor_angles_deg)
+    ctrl = make_controller(gains.controller, vp)
+    ctrl.reset()
+    att = ImuAttitude(gains.imu_attitude)
+    wind = Wind(sc.wind)
+    imu_hz = sc.imu.rate_hz
+    dt = 1.0 / imu_hz
+    dt_ns = round(dt * 1e9)
+    phys_per_tick = round(sc.physics_rate_hz / imu_hz)
+    ticks_per_ctrl = max(1, round(imu_hz / gains.controller.rate_hz))
+    ticks_per_pose = max(1, round(imu_hz / sc.pose.rate_hz))
+    delay_ticks = round(sc.pose.delay_s * imu_hz)
+    n = round(sc.duration_s * imu_hz)
+    g_w = gravity_w(vp.gravity_mps2)
+    imu_rng, pose_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(sc.seed).spawn(2))
+    err = _ImuErrors(sc, n, dt, imu_rng)
+    n_pose = len(range(ticks_per_pose, n + 1, ticks_per_pose))
+    pose_dp = pose_rng.normal(0.0, sc.pose.position_std_m, (n_pose, 3))  # as pose_samples draws
+    pose_dth = pose_rng.normal(0.0, sc.pose.orientation_std_rad, (n_pose, 3))
+    p_bs = np.asarray(sc.pose.p_bs_m, dtype=np.float64)
+    q_bs = sensor_rotation(sc.pose)
+
+    s = np.zeros(13 + n_rot)
+    s[0:3] = sc.initial_position_m
+    s[9] = 1.0
+    s[13:] = hover_rotor_speed(vp)
+    states = np.empty((n + 1, 13 + n_rot))
+    states[0] = s
+    ref_p = np.empty((n + 1, 3))
+    winds = np.empty((n + 1, 3))
+    cmds = np.full((n + 1, 4), np.nan)
+    est_pv = np.full((n + 1, 6), np.nan)
+    att_log = np.full((n + 1, 7), np.nan)
+    w_cmd = s[13:].copy()
+    pending: list[Measurement] = []
+    for k in range(n + 1):
+        t = k * dt
+        t_ns = sc.start_time_ns + k * dt_ns
+        ref = reference_at(sc.reference, t)
+        ref_p[k] = ref.p_w
+        if k > 0:
+            w_m, f_m, q_ahrs = _imu_sample(states[k - 1], s, k - 1, err, dt, g_w)
+            att.update(w_m, q_ahrs, dt)
+            att_log[k, :4], att_log[k, 4:] = att.q_wb, att.omega_b
+            if k % ticks_per_pose == 0:  # a pose captured now, delivered delay_s later
+                j = k // ticks_per_pose - 1
+                q_ws = qmul(qmul(s[6:10], q_bs), qexp(pose_dth[j]))
+                p_ws = s[0:3] + rotmat(s[6:10]) @ p_bs + pose_dp[j]
+                pending.append(Measurement(t_ns, t_ns + delay_ticks * dt_ns, p_ws, q_ws))
+            if estimator is not None:
+                estimator.push_imu(ImuSample(t_ns, w_m, f_m, q_ahrs))
+                while pending and pending[0].t_recv_ns <= t_ns:
+                    estimator.push_measurement(pending.pop(0))
+                x = estimator.estimate().x
+                est_pv[k] = x[:6]
+            if k % ticks_per_ctrl == 0:
+                p_c, v_c = (s[0:3].copy(), s[3:6].copy()) if estimator is None else (est_pv[k, :3], est_pv[k, 3:])
+                last = ctrl.command(VehicleState(p_c, v_c, att.q_wb, att.omega_b), ref, dt * ticks_per_ctrl)
+                w_cmd = np.asarray(last.rotor_speeds_radps, dtype=np.float64)
+                cmds[k] = (last.thrust_n, last.roll_rad, last.pitch_rad, last.yaw_rate_radps)
+            else:
+                cmds[k] = cmds[k - 1]
+        f_w = wind.force_w(t)
+        winds[k] = f_w
+        if k == n:
+            break
+        s = integrate(s, w_cmd, f_w, wind.air_velocity_w(t), dt / phys_per_tick, phys_per_tick, consts, rotors)
+        states[k + 1] = s
+        if tick is not None and k % 500 == 499:
+            tick(500)
+    sim = _outputs(sc, states, ref_p, winds, cmds, dt, ticks_per_pose, g_w)
+    f = sim.flight
+    index = f.index
+    scores = contest_scores(
+        index.to_numpy(),
+        f[["px", "py", "pz"]].to_numpy(),
+        f[["ref_px", "ref_py", "ref_pz"]].to_numpy(),
+        f[["wx", "wy", "wz"]].to_numpy(),
+        disturbance_onset_s=disturbance_onset_s(sc),
+    )
+    attitude = pd.DataFrame(att_log[1:], index=index[1:], columns=["qx", "qy", "qz", "qw", "wx", "wy", "wz"])
+    estimates = (
+        None
+        if estimator is None
+        else pd.DataFrame(est_pv[1:], index=index[1:], columns=["px", "py", "pz", "vx", "vy", "vz"])
+    )
+    return ClosedLoopResult(sim, estimates, attitude, scores)
