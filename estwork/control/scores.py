@@ -118,7 +118,8 @@ def contest_scores(
     t_s = (t_ns - t_ns[0]) * 1e-9 if n else np.zeros(0)
     window = t_s >= window_start_s
     if not np.any(window):
-        msg = f"No samples at or after window_start_s = {window_start_s} s (flight lasts {t_s[-1] if n else 0} s)"
+        span = t_s[-1] if n else 0.0
+        msg = f"No samples at or after window_start_s = {window_start_s} s (the flight lasts {span} s)"
         raise ValueError(msg)
     err = np.linalg.norm(p_wb - p_ref, axis=1)
     rate = np.linalg.norm(omega_b, axis=1)

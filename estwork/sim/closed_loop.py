@@ -8,14 +8,18 @@ saw), the poses captured at 10 Hz are delivered ``pose.delay_s`` later, and then
 - the attitude loop reads the IMU's orientation output and gyro through
   :class:`~estwork.control.imu_attitude.ImuAttitude`;
 - the position loop reads an :class:`OnlineEstimator` fed with every IMU sample and every
-  pose on its arrival (IMU before pose on ties), or the true position and velocity when no
-  estimator is given (``on truth``).
+  pose on its arrival, or the true position and velocity when no estimator is given
+  (``on truth``).  It reads the estimate right after the IMU sample, before the poses arriving
+  at the same stamp are pushed: the order and the online estimate of
+  :func:`estwork.replay.replay` (IMU before measurement on ties), so that the estimates the
+  controller flew on equal a replay of the flight's log.
 
 The command computed after sample ``k`` drives the rotors over ``[t_k, t_{k+1})``.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
@@ -27,11 +31,11 @@ from estwork.control import VehicleState, make_controller
 from estwork.control.gain_files import ControlGains
 from estwork.control.imu_attitude import ImuAttitude
 from estwork.control.scores import ContestScores, contest_scores
-from estwork.conventions import canonical_quat, gravity_w, qconj, qexp, qlog, qmul, rotmat
+from estwork.conventions import gravity_w, qconj, qexp, qlog, qmul, rotmat
 from estwork.filters.base import Estimate, ImuSample, Measurement
 from estwork.sim.params import ScenarioParams
 from estwork.sim.reference import reference_at
-from estwork.sim.sensors import hector_drift, sensor_rotation, tilt_between
+from estwork.sim.sensors import hector_drift, sensor_rotation
 from estwork.sim.simulate import SimResult, _outputs
 from estwork.sim.vehicle import Firefly, hover_rotor_speed, integrate
 from estwork.sim.wind import Wind
@@ -101,9 +105,20 @@ def _imu_sample(
     w_true = qlog(qmul(qconj(q_prev), q)) / dt_s  # Log(q_{k−1}⁻¹ q_k)/dt
     f_meas = f_true + err.b_a[j] + err.n_a[j]
     w_meas = w_true + err.b_g[j] + err.n_g[j]
-    tilt = tilt_between(f_meas[None, :], f_true[None, :])[0]
-    q_ahrs = canonical_quat(qmul(q, tilt)[None, :])[0]
-    return w_meas, f_meas, q_ahrs
+    q_ahrs = qmul(q, _tilt(f_meas, f_true))
+    return w_meas, f_meas, q_ahrs if q_ahrs[3] >= 0 else -q_ahrs
+
+
+def _tilt(a_b: FloatArray, b_b: FloatArray) -> FloatArray:
+    """The smallest rotation taking direction ``a`` onto ``b`` (one row of ``tilt_between``)."""
+    a = a_b / math.sqrt(a_b @ a_b)
+    b = b_b / math.sqrt(b_b @ b_b)
+    axis = np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+    s = math.sqrt(axis @ axis)
+    if s <= 1e-15:
+        return np.array([0.0, 0.0, 0.0, 1.0])
+    half = 0.5 * math.atan2(s, float(a @ b))
+    return np.append(axis * (math.sin(half) / s), math.cos(half))
 
 
 def fly(
@@ -111,6 +126,7 @@ def fly(
     gains: ControlGains | None = None,
     *,
     estimator: OnlineEstimator | None = None,
+    window_start_s: float = 10.0,
     tick: Callable[[int], None] | None = None,
 ) -> ClosedLoopResult:
     """Fly ``sc`` in closed loop: attitude on the IMU, position on ``estimator`` (or on truth).
@@ -120,6 +136,7 @@ def fly(
         gains: Controller gains and the attitude loop's IMU prefilter (default: the
             scenario's controller on the raw IMU).
         estimator: Online position/velocity estimator; None flies the position loop on truth.
+        window_start_s: Start of the scores' RMS window [s] (DESIGN §7: 10 s).
         tick: Progress callback (IMU periods done).
 
     Returns:
@@ -180,22 +197,25 @@ def fly(
                 pending.append(Measurement(t_ns, t_ns + delay_ticks * dt_ns, p_ws, q_ws))
             if estimator is not None:
                 estimator.push_imu(ImuSample(t_ns, w_m, f_m, q_ahrs))
-                while pending and pending[0].t_recv_ns <= t_ns:
-                    estimator.push_measurement(pending.pop(0))
-                x = estimator.estimate().x
-                est_pv[k] = x[:6]
+                est_pv[k] = estimator.estimate().x[:6]  # replay's online estimate at this IMU stamp
             if k % ticks_per_ctrl == 0:
-                p_c, v_c = (s[0:3].copy(), s[3:6].copy()) if estimator is None else (est_pv[k, :3], est_pv[k, 3:])
+                p_c, v_c = (
+                    (s[0:3].copy(), s[3:6].copy()) if estimator is None else (est_pv[k, :3], est_pv[k, 3:])
+                )
                 last = ctrl.command(VehicleState(p_c, v_c, att.q_wb, att.omega_b), ref, dt * ticks_per_ctrl)
                 w_cmd = np.asarray(last.rotor_speeds_radps, dtype=np.float64)
                 cmds[k] = (last.thrust_n, last.roll_rad, last.pitch_rad, last.yaw_rate_radps)
             else:
                 cmds[k] = cmds[k - 1]
+            while estimator is not None and pending and pending[0].t_recv_ns <= t_ns:
+                estimator.push_measurement(pending.pop(0))  # arrivals at t_k: after the IMU (replay's order)
         f_w = wind.force_w(t)
         winds[k] = f_w
         if k == n:
             break
-        s = integrate(s, w_cmd, f_w, wind.air_velocity_w(t), dt / phys_per_tick, phys_per_tick, consts, rotors)
+        s = integrate(
+            s, w_cmd, f_w, wind.air_velocity_w(t), dt / phys_per_tick, phys_per_tick, consts, rotors
+        )
         states[k + 1] = s
         if tick is not None and k % 500 == 499:
             tick(500)
@@ -207,6 +227,7 @@ def fly(
         f[["px", "py", "pz"]].to_numpy(),
         f[["ref_px", "ref_py", "ref_pz"]].to_numpy(),
         f[["wx", "wy", "wz"]].to_numpy(),
+        window_start_s=window_start_s,
         disturbance_onset_s=disturbance_onset_s(sc),
     )
     attitude = pd.DataFrame(att_log[1:], index=index[1:], columns=["qx", "qy", "qz", "qw", "wx", "wy", "wz"])
