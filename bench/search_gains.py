@@ -41,6 +41,7 @@ from estwork.sim import load_scenario
 from estwork.sim.closed_loop import fly
 
 sys.path.insert(0, str(Path(__file__).parent))
+from fly_scores import estimator_for
 from hover_surrogate import surrogate_scores
 
 NAMES = ("c_xy", "c_xydot", "lambda_xy", "K_R", "K_w")
@@ -92,13 +93,17 @@ def main() -> int:
     ap.add_argument("--top", type=int, default=4, help="best surrogate sets flown on the simulator")
     ap.add_argument("--refine", type=int, default=30, help="Nelder–Mead evaluations")
     ap.add_argument("--seed", type=int, default=0, help="sampling seed")
+    ap.add_argument(
+        "--estimator", help="fly the position loop on FILTER/STRATEGY (e.g. ekf/reprocess) instead of truth"
+    )
+    ap.add_argument("--x0", help="comma-separated start point (default: the start file's gains)")
     ap.add_argument("-o", "--out", type=Path, required=True, help="results table (Markdown)")
     ap.add_argument("--write", type=Path, help="write the best gain set here (TOML)")
     args = ap.parse_args()
 
     sc = load_scenario(args.task)
     base = load_gains(args.start)
-    x0 = np.log(params_of(base))
+    x0 = np.log(params_of(base) if args.x0 is None else np.array([float(v) for v in args.x0.split(",")]))
     rows: list[str] = []
     best: list[tuple[float, np.ndarray, ContestScores]] = []
 
@@ -106,7 +111,8 @@ def main() -> int:
         x = np.exp(logx)
         t0 = time.perf_counter()
         try:
-            s = fly(sc, gains_of(base, x)).scores
+            est = None if args.estimator is None else estimator_for(sc, *args.estimator.split("/"))
+            s = fly(sc, gains_of(base, x), estimator=est).scores
         except (ValueError, FloatingPointError) as err:  # a gain set that crashes the flight
             print(f"{phase}: {x} failed: {err}", file=sys.stderr)
             return 1000.0
@@ -126,7 +132,7 @@ def main() -> int:
         head = (
             f"# Gain search for {args.task} (bench/search_gains.py, start {args.start!r})\n\n"
             f"Seed figures: {SEED_SCORES[args.task].as_dict()}.\n"
-            "Flights on truth, attitude loop on the IMU.\n\n"
+            f"Position loop on {args.estimator or 'truth'}, attitude loop on the IMU.\n\n"
             "| # | phase | "
             + " | ".join(NAMES)
             + " | position RMS [m] | ω RMS [rad/s] | settling [s] | J |\n"
@@ -137,18 +143,19 @@ def main() -> int:
 
     evaluate(x0, "start")
     rng = np.random.default_rng(args.seed)
-    cand = np.exp(rng.uniform(np.log(LOW), np.log(HIGH), (args.samples, len(x0))))
-    sur = surrogate_scores(
-        sc, cand, z_gains=(base.controller.c_z, base.controller.c_zdot, base.controller.lambda_z)
-    )
-    j_sur = [
-        cost(args.task, ContestScores(float(p), float(w), float(t)))
-        for p, w, t in zip(
-            sur["position_rms_m"], sur["angular_velocity_rms_radps"], sur["settling_time_s"], strict=True
+    if args.top > 0:  # the linear model is noise-free: it ranks disturbance responses only
+        cand = np.exp(rng.uniform(np.log(LOW), np.log(HIGH), (args.samples, len(x0))))
+        sur = surrogate_scores(
+            sc, cand, z_gains=(base.controller.c_z, base.controller.c_zdot, base.controller.lambda_z)
         )
-    ]
-    for i in np.argsort(j_sur)[: args.top]:
-        evaluate(np.log(cand[i]), f"surrogate (J {j_sur[i]:.3f})")
+        j_sur = [
+            cost(args.task, ContestScores(float(p), float(w), float(t)))
+            for p, w, t in zip(
+                sur["position_rms_m"], sur["angular_velocity_rms_radps"], sur["settling_time_s"], strict=True
+            )
+        ]
+        for i in np.argsort(j_sur)[: args.top]:
+            evaluate(np.log(cand[i]), f"surrogate (J {j_sur[i]:.3f})")
     j_best, x_best, _ = min(best, key=lambda b: b[0])
     simplex = np.log(x_best) + np.vstack([np.zeros(len(x0)), 0.25 * np.eye(len(x0))])
     minimize(

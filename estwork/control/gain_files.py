@@ -4,10 +4,13 @@ A gain file has two tables, both optional (missing keys keep the seed's defaults
 
     [controller]     # ControllerParams: c_x … lambda_z, attitude_gain, angular_rate_gain, yaw_gain
     [imu_attitude]   # ImuAttitudeParams: the attitude loop's IMU prefilter
+    [position_input] # PositionInputParams: the position loop's input low-pass
 
-The shipped files, one per contest task, live in ``estwork/control/gains/`` and are found by
-name (``t3_1_hover``, ``t3_2_wind``, ``t3_3_gust``, and ``seed``: the seed's gains on the raw
-IMU); ``bench/search_gains.py`` documents how they were found.
+The shipped files live in ``estwork/control/gains/`` and are found by name: ``t3_1_hover``,
+``t3_2_wind``, ``t3_3_gust`` (tuned with the position loop on truth), ``<task>_ekf_reprocess``
+(tuned with the position loop on the ``ekf`` filter behind ``reprocess``), and ``seed`` (the
+seed's gains on the raw IMU).  ``bench/search_gains.py`` documents how they were found, and
+``bench/results/`` holds its tables.
 """
 
 from __future__ import annotations
@@ -18,12 +21,13 @@ from pathlib import Path
 
 from estwork.config import from_mapping, read_toml
 from estwork.control.imu_attitude import ImuAttitudeParams
+from estwork.control.input_filter import PositionInputParams
 from estwork.errors import ConfigError
 from estwork.sim.params import ControllerParams
 
 __all__ = ["SHIPPED_GAINS", "ControlGains", "gains_path", "load_gains"]
 
-SHIPPED_GAINS = ("seed", "t3_1_hover", "t3_2_wind", "t3_3_gust")
+SHIPPED_GAINS = ("seed", "t3_1_hover", "t3_2_wind", "t3_3_gust", "t3_1_hover_ekf_reprocess")
 
 
 @dataclass(frozen=True, slots=True)
@@ -33,10 +37,12 @@ class ControlGains:
     Attributes:
         controller: Backstepping and attitude gains.
         imu_attitude: The attitude loop's IMU prefilter.
+        position_input: The position loop's input low-pass.
     """
 
     controller: ControllerParams = field(default_factory=ControllerParams)
     imu_attitude: ImuAttitudeParams = field(default_factory=ImuAttitudeParams)
+    position_input: PositionInputParams = field(default_factory=PositionInputParams)
 
 
 def gains_path(name_or_path: str | Path) -> Path:

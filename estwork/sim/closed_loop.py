@@ -6,7 +6,8 @@ period is formed from it (the same hector model and the same seeded draws as
 saw), the poses captured at 10 Hz are delivered ``pose.delay_s`` later, and then:
 
 - the attitude loop reads the IMU's orientation output and gyro through
-  :class:`~estwork.control.imu_attitude.ImuAttitude`;
+  :class:`~estwork.control.imu_attitude.ImuAttitude`, the position loop its inputs through
+  :class:`~estwork.control.input_filter.PositionInputFilter`;
 - the position loop reads an :class:`OnlineEstimator` fed with every IMU sample and every
   pose on its arrival, or the true position and velocity when no estimator is given
   (``on truth``).  It reads the estimate right after the IMU sample, before the poses arriving
@@ -30,6 +31,7 @@ import pandas as pd
 from estwork.control import VehicleState, make_controller
 from estwork.control.gain_files import ControlGains
 from estwork.control.imu_attitude import ImuAttitude
+from estwork.control.input_filter import PositionInputFilter
 from estwork.control.scores import ContestScores, contest_scores
 from estwork.conventions import gravity_w, qconj, qexp, qlog, qmul, rotmat
 from estwork.filters.base import Estimate, ImuSample, Measurement
@@ -150,6 +152,7 @@ def fly(
     ctrl = make_controller(gains.controller, vp)
     ctrl.reset()
     att = ImuAttitude(gains.imu_attitude)
+    smooth = PositionInputFilter(gains.position_input)
     wind = Wind(sc.wind)
     imu_hz = sc.imu.rate_hz
     dt = 1.0 / imu_hz
@@ -202,6 +205,7 @@ def fly(
                 p_c, v_c = (
                     (s[0:3].copy(), s[3:6].copy()) if estimator is None else (est_pv[k, :3], est_pv[k, 3:])
                 )
+                p_c, v_c = smooth.update(p_c, v_c, dt * ticks_per_ctrl)
                 last = ctrl.command(VehicleState(p_c, v_c, att.q_wb, att.omega_b), ref, dt * ticks_per_ctrl)
                 w_cmd = np.asarray(last.rotor_speeds_radps, dtype=np.float64)
                 cmds[k] = (last.thrust_n, last.roll_rad, last.pitch_rad, last.yaw_rate_radps)

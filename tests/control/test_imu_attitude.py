@@ -73,3 +73,22 @@ def test_unknown_gain_key_is_named(tmp_path: object) -> None:
         load_gains(path)
     with pytest.raises(ConfigError, match="neither a shipped"):
         load_gains(Path(str(tmp_path)) / "missing.toml")
+
+
+def test_position_input_filter_passes_through_when_off_and_lags_a_step_when_on() -> None:
+    from estwork.control.input_filter import PositionInputFilter, PositionInputParams
+
+    off = PositionInputFilter(PositionInputParams())
+    p, v = off.update(np.array([1.0, 2.0, 3.0]), np.array([0.1, 0.2, 0.3]), 0.01)
+    np.testing.assert_array_equal(p, [1.0, 2.0, 3.0])
+    np.testing.assert_array_equal(v, [0.1, 0.2, 0.3])
+    on = PositionInputFilter(PositionInputParams(cutoff_hz=1.0))
+    on.update(np.zeros(3), np.zeros(3), 0.01)  # settled at zero
+    a = 1.0 - np.exp(-2.0 * np.pi * 0.01)
+    p1, _ = on.update(np.ones(3), np.ones(3), 0.01)
+    np.testing.assert_allclose(p1, a * a)  # two sections: the first step moves by a²
+    for _ in range(1000):
+        p1, v1 = on.update(np.ones(3), np.ones(3), 0.01)
+    np.testing.assert_allclose(np.concatenate([p1, v1]), 1.0, atol=1e-9)
+    with pytest.raises(ValueError, match="cutoff_hz"):
+        PositionInputParams(cutoff_hz=float("nan"))
