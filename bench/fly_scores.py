@@ -31,9 +31,15 @@ from estwork.sim import ScenarioParams, load_scenario
 from estwork.sim.closed_loop import fly
 
 
-def estimator_for(sc: ScenarioParams, filter_name: str, strategy: str) -> StrategyEstimator:
-    """``filter_name`` behind ``strategy`` with the C3 tuning, started at the scenario's hover."""
+def estimator_for(
+    sc: ScenarioParams, filter_name: str, strategy: str, *, process: dict[str, float] | None = None
+) -> StrategyEstimator:
+    """``filter_name`` behind ``strategy`` with the C3 tuning, started at the scenario's hover.
+
+    ``process`` overrides keys of the tuning's ``[process]`` table.
+    """
     tuning = load_tuning(str(files("estwork") / "filters" / "tunings" / "euroc_c3_sim.toml"))
+    tuning = replace(tuning, process=replace(tuning.process, **(process or {})))
     x0 = (*sc.initial_position_m, 0.0, 0.0, 0.0, *sc.imu.accel_offset_mps2)
     p0 = (1e-4,) * 6 + (1e-2,) * 3
     tuning = replace(tuning.with_lever_arm(sc.pose.p_bs_m), initial=InitialTuning(x0=x0, p0_var=p0))
@@ -47,8 +53,22 @@ def main() -> int:
     ap.add_argument("--modes", nargs="+", default=["truth", "ekf/reprocess"], help="truth or FILTER/STRATEGY")
     ap.add_argument("--gains", help="one gain file for every task (default: the task's shipped file)")
     ap.add_argument("--seeds", type=int, nargs="*", help="noise seeds (default: the scenario's)")
+    ap.add_argument("--accel-density", type=float, help="filter accel_noise_density_mps2_per_rthz")
+    ap.add_argument("--accel-bias-rw", type=float, help="filter accel_bias_rw_mps3_per_rthz")
     ap.add_argument("-o", "--out", type=Path, help="append the table here (Markdown)")
     args = ap.parse_args()
+    process = {
+        k: v
+        for k, v in (
+            ("accel_noise_density_mps2_per_rthz", args.accel_density),
+            ("accel_bias_rw_mps3_per_rthz", args.accel_bias_rw),
+        )
+        if v is not None
+    }
+
+    def label(mode: str) -> str:
+        return mode if mode == "truth" or not process else f"{mode} {process}"
+
     rows = [
         "| task | position loop on | seed | gains | position RMS [m] | ω RMS [rad/s] | settling [s] "
         "| wall [s] |",
@@ -65,12 +85,12 @@ def main() -> int:
         for seed in args.seeds or [base.seed]:
             sc = replace(base, seed=seed)
             for mode in args.modes:
-                est = None if mode == "truth" else estimator_for(sc, *mode.split("/"))
+                est = None if mode == "truth" else estimator_for(sc, *mode.split("/"), process=process)
                 t0 = time.perf_counter()
                 s = fly(sc, gains, estimator=est).scores
                 st = "—" if s.settling_time_s is None else f"{s.settling_time_s:.2f}"
                 rows.append(
-                    f"| {task} | {mode} | {seed} | {Path(gains_name).stem} | {s.position_rms_m:.4f} | "
+                    f"| {task} | {label(mode)} | {seed} | {Path(gains_name).stem} | {s.position_rms_m:.4f} | "
                     f"{s.angular_velocity_rms_radps:.4f} | {st} | {time.perf_counter() - t0:.0f} |"
                 )
                 print(rows[-1], flush=True)

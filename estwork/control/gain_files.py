@@ -27,7 +27,14 @@ from estwork.sim.params import ControllerParams
 
 __all__ = ["SHIPPED_GAINS", "ControlGains", "gains_path", "load_gains"]
 
-SHIPPED_GAINS = ("seed", "t3_1_hover", "t3_2_wind", "t3_3_gust", "t3_1_hover_ekf_reprocess")
+SHIPPED_GAINS = (
+    "seed",
+    "t3_1_hover",
+    "t3_2_wind",
+    "t3_3_gust",
+    "t3_1_hover_ekf_reprocess",
+    "t3_3_gust_ekf_reprocess",
+)
 
 
 @dataclass(frozen=True, slots=True)
