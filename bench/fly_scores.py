@@ -26,14 +26,14 @@ from estwork.control.gain_files import load_gains
 from estwork.control.scores import SEED_SCORES
 from estwork.filters.registry import make_filter
 from estwork.filters.tuning import InitialTuning, load_tuning
-from estwork.oosm.online import StrategyEstimator
+from estwork.replay.live import LiveEstimator
 from estwork.sim import ScenarioParams, load_scenario
 from estwork.sim.closed_loop import fly
 
 
 def estimator_for(
     sc: ScenarioParams, filter_name: str, strategy: str, *, process: dict[str, float] | None = None
-) -> StrategyEstimator:
+) -> LiveEstimator:
     """``filter_name`` behind ``strategy`` with the C3 tuning, started at the scenario's hover.
 
     ``process`` overrides keys of the tuning's ``[process]`` table.
@@ -44,7 +44,7 @@ def estimator_for(
     p0 = (1e-4,) * 6 + (1e-2,) * 3
     tuning = replace(tuning.with_lever_arm(sc.pose.p_bs_m), initial=InitialTuning(x0=x0, p0_var=p0))
     filt = make_filter(filter_name, tuning)
-    return StrategyEstimator(filt, strategy, np.array(x0), np.diag(p0))
+    return LiveEstimator(filt, strategy, np.array(x0), np.diag(p0))
 
 
 def main() -> int:

@@ -17,9 +17,9 @@ task's window (10 s to the end) and the 0.05 m band.
 from __future__ import annotations
 
 import numpy as np
+from estwork.sim.vehicle import hover_rotor_speed
 
 from estwork.sim.params import ScenarioParams, VehicleParams
-from estwork.sim.vehicle import hover_rotor_speed
 from estwork.sim.wind import Wind
 
 

@@ -34,7 +34,7 @@ ALLOWED: dict[str, frozenset[str] | None] = {
     "filters": BASE,
     "vehicle": BASE,
     "control": BASE | {"vehicle"},
-    "sim": BASE | {"io", "vehicle", "control"},
+    "sim": BASE | {"io", "filters", "vehicle", "control"},
     "oosm": BASE | {"filters"},
     "replay": BASE | {"io", "filters", "oosm"},
     "eval": BASE | {"io", "filters", "oosm", "replay"},

@@ -22,8 +22,8 @@ from pathlib import Path
 from estwork.config import from_mapping, read_toml
 from estwork.control.imu_attitude import ImuAttitudeParams
 from estwork.control.input_filter import PositionInputParams
+from estwork.control.params import ControllerParams
 from estwork.errors import ConfigError
-from estwork.sim.params import ControllerParams
 
 __all__ = ["SHIPPED_GAINS", "ControlGains", "gains_path", "load_gains"]
 

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from estwork.conventions import qconj, qexp, qlog, qmul
+from estwork.conventions import quat_conjugate_single, quat_exp_single, quat_log_single, quat_multiply_single
 from estwork.typing import FloatArray
 
 __all__ = ["ImuAttitude", "ImuAttitudeParams"]
@@ -78,9 +78,10 @@ class ImuAttitude:
             rate = np.asarray(omega_m_b, dtype=np.float64)
         else:
             rate = omega_m_b - self.b_g
-            q = qmul(self.q_wb, qexp(rate * dt_s))  # q ← q ⊗ Exp((ω_m − b̂) dt)
-            e = qlog(qmul(qconj(q), q_ahrs_wb))  # e = Log(q⁻¹ ⊗ q_ahrs)
-            q = qmul(q, qexp(p.attitude_gain_per_s * dt_s * e))
+            q = quat_multiply_single(self.q_wb, quat_exp_single(rate * dt_s))  # q ← q ⊗ Exp((ω_m − b̂) dt)
+            # e = Log(q⁻¹ ⊗ q_ahrs)
+            e = quat_log_single(quat_multiply_single(quat_conjugate_single(q), q_ahrs_wb))
+            q = quat_multiply_single(q, quat_exp_single(p.attitude_gain_per_s * dt_s * e))
             self.q_wb = q / np.linalg.norm(q)
             self.b_g = self.b_g - p.bias_gain_per_s2 * dt_s * e  # b̂ ← b̂ − k_b dt e
         if p.rate_cutoff_hz > 0.0 and self._started:

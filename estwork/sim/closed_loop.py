@@ -33,15 +33,23 @@ from estwork.control.gain_files import ControlGains
 from estwork.control.imu_attitude import ImuAttitude
 from estwork.control.input_filter import PositionInputFilter
 from estwork.control.scores import ContestScores, contest_scores
-from estwork.conventions import gravity_w, qconj, qexp, qlog, qmul, rotmat
+from estwork.conventions import (
+    gravity_w,
+    quat_conjugate_single,
+    quat_exp_single,
+    quat_log_single,
+    quat_multiply_single,
+    quat_to_rotmat_single,
+)
 from estwork.filters.base import Estimate, ImuSample, Measurement
+from estwork.sim.dynamics import Firefly, integrate
 from estwork.sim.params import ScenarioParams
 from estwork.sim.reference import reference_at
 from estwork.sim.sensors import hector_drift, sensor_rotation
 from estwork.sim.simulate import SimResult, _outputs
-from estwork.sim.vehicle import Firefly, hover_rotor_speed, integrate
 from estwork.sim.wind import Wind
 from estwork.typing import FloatArray
+from estwork.vehicle import hover_rotor_speed
 
 __all__ = ["ClosedLoopResult", "OnlineEstimator", "disturbance_onset_s", "fly"]
 
@@ -103,11 +111,12 @@ def _imu_sample(
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Measured ``(ω_b, f_b, q_ahrs)`` of the period from ``s_prev`` to ``s`` (error row ``j``)."""
     q_prev, q = s_prev[6:10], s[6:10]
-    f_true = rotmat(q).T @ ((s[3:6] - s_prev[3:6]) / dt_s - g_w)  # f_b = Rᵀ (Δv/dt − g)
-    w_true = qlog(qmul(qconj(q_prev), q)) / dt_s  # Log(q_{k−1}⁻¹ q_k)/dt
+    f_true = quat_to_rotmat_single(q).T @ ((s[3:6] - s_prev[3:6]) / dt_s - g_w)  # f_b = Rᵀ (Δv/dt − g)
+    # ω_b = Log(q_{k−1}⁻¹ q_k) / dt
+    w_true = quat_log_single(quat_multiply_single(quat_conjugate_single(q_prev), q)) / dt_s
     f_meas = f_true + err.b_a[j] + err.n_a[j]
     w_meas = w_true + err.b_g[j] + err.n_g[j]
-    q_ahrs = qmul(q, _tilt(f_meas, f_true))
+    q_ahrs = quat_multiply_single(q, _tilt(f_meas, f_true))
     return w_meas, f_meas, q_ahrs if q_ahrs[3] >= 0 else -q_ahrs
 
 
@@ -195,8 +204,8 @@ def fly(
             att_log[k, :4], att_log[k, 4:] = att.q_wb, att.omega_b
             if k % ticks_per_pose == 0:  # a pose captured now, delivered delay_s later
                 j = k // ticks_per_pose - 1
-                q_ws = qmul(qmul(s[6:10], q_bs), qexp(pose_dth[j]))
-                p_ws = s[0:3] + rotmat(s[6:10]) @ p_bs + pose_dp[j]
+                q_ws = quat_multiply_single(quat_multiply_single(s[6:10], q_bs), quat_exp_single(pose_dth[j]))
+                p_ws = s[0:3] + quat_to_rotmat_single(s[6:10]) @ p_bs + pose_dp[j]
                 pending.append(Measurement(t_ns, t_ns + delay_ticks * dt_ns, p_ws, q_ws))
             if estimator is not None:
                 estimator.push_imu(ImuSample(t_ns, w_m, f_m, q_ahrs))

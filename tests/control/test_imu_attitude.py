@@ -7,17 +7,17 @@ import pytest
 
 from estwork.control.gain_files import SHIPPED_GAINS, load_gains
 from estwork.control.imu_attitude import ImuAttitude, ImuAttitudeParams
-from estwork.conventions import qconj, qexp, qlog, qmul
+from estwork.conventions import quat_conjugate_single, quat_exp_single, quat_log_single, quat_multiply_single
 from estwork.errors import ConfigError
 
 
 def _angle(q_a: np.ndarray, q_b: np.ndarray) -> float:
-    return float(np.linalg.norm(qlog(qmul(qconj(q_a), q_b))))
+    return float(np.linalg.norm(quat_log_single(quat_multiply_single(quat_conjugate_single(q_a), q_b))))
 
 
 def test_zero_attitude_gain_passes_the_ahrs_and_gyro_through() -> None:
     f = ImuAttitude(ImuAttitudeParams())
-    q = qexp(np.array([0.1, -0.2, 0.3]))
+    q = quat_exp_single(np.array([0.1, -0.2, 0.3]))
     f.update(np.array([0.01, 0.02, 0.03]), q, 0.01)
     f.update(np.array([0.04, 0.05, 0.06]), q, 0.01)
     np.testing.assert_array_equal(f.q_wb, q)
@@ -33,8 +33,8 @@ def test_filter_learns_the_gyro_offset_and_smooths_the_ahrs_noise() -> None:
     q = np.array([0.0, 0.0, 0.0, 1.0])
     raw, filt = [], []
     for _ in range(n):
-        q = qmul(q, qexp(omega_true * dt))
-        q_ahrs = qmul(q, qexp(rng.normal(0.0, 0.004, 3)))
+        q = quat_multiply_single(q, quat_exp_single(omega_true * dt))
+        q_ahrs = quat_multiply_single(q, quat_exp_single(rng.normal(0.0, 0.004, 3)))
         f.update(omega_true + offset + rng.normal(0.0, 0.0034, 3), q_ahrs, dt)
         raw.append(_angle(q, q_ahrs))
         filt.append(_angle(q, f.q_wb))

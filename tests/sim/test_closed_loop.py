@@ -11,8 +11,8 @@ from estwork.control.gain_files import load_gains
 from estwork.filters.base import Estimate, ImuSample, Measurement
 from estwork.filters.registry import make_filter
 from estwork.filters.tuning import InitialTuning, load_tuning
-from estwork.oosm.online import StrategyEstimator
 from estwork.replay.engine import replay
+from estwork.replay.live import LiveEstimator
 from estwork.sim import load_scenario
 from estwork.sim.closed_loop import disturbance_onset_s, fly
 
@@ -70,7 +70,7 @@ def test_estimator_in_the_loop_equals_a_replay_of_the_flights_log() -> None:
         load_tuning(_c3_tuning()).with_lever_arm(sc.pose.p_bs_m),
         initial=InitialTuning(x0=x0, p0_var=(1e-4,) * 3 + (1e-4,) * 3 + (1e-2,) * 3),
     )
-    est = StrategyEstimator(
+    est = LiveEstimator(
         make_filter("ekf", tuning), "reprocess", np.array(x0), np.diag(tuning.initial.p0_var)
     )
     r = fly(sc, load_gains("t3_1_hover"), estimator=est, window_start_s=0.0)
