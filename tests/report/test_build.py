@@ -60,7 +60,7 @@ def test_a_comparison_report_has_a_sortable_table_bars_and_sections(compare_repo
     assert 'class="sortable"' in text and "addEventListener('click'" in text
     assert text.count("<tr><td data-v=") == 2
     figures = sorted(p.name for p in (compare_report.parent / "figures").glob("*.png"))
-    assert "compare_position_rmse_m.png" in figures
+    assert "compare_metrics.png" in figures
     assert any(n.startswith("run-00-") for n in figures) and any(n.startswith("run-01-") for n in figures)
     per_run = {n.split("-", 5)[-1].removesuffix(".png") for n in figures if n.startswith("run-")}
     assert per_run <= set(COMPACT)
