@@ -88,5 +88,6 @@ def test_the_committed_demo_report_matches_a_fresh_quick_run(quick_demo: tuple[P
     md = (COMMITTED / "report" / "index.md").read_text(encoding="utf-8")
     assert f"{committed['best_position_rmse_m']:.4g}" in md
     figures = list((COMMITTED / "report" / "figures").glob("*.png"))
-    kept = [*figures, COMMITTED / "report" / "index.md", COMMITTED / "summary.json", COMMITTED / "results.csv"]
+    report = COMMITTED / "report"
+    kept = [*figures, report / "index.md", COMMITTED / "summary.json", COMMITTED / "results.csv"]
     assert figures and sum(p.stat().st_size for p in kept) < 3_000_000  # what git keeps (reports/.gitignore)
