@@ -36,7 +36,7 @@ ALLOWED: dict[str, frozenset[str] | None] = {
     "control": BASE | {"vehicle"},
     "sim": BASE | {"io", "filters", "vehicle", "control"},
     "oosm": BASE | {"filters"},
-    "replay": BASE | {"io", "filters", "oosm"},
+    "replay": BASE | {"io", "filters", "oosm", "outputs"},
     "eval": BASE | {"io", "filters", "oosm", "replay"},
     "report": BASE | {"io", "filters", "oosm", "replay", "eval"},
     "fast": BASE | {"io", "filters", "oosm", "replay"},
