@@ -241,7 +241,9 @@ def test_a_compare_killed_with_sigkill_resumes_without_losing_or_redoing_finishe
     finally:
         proc.wait()
     finished = {
-        p.name: (p / MARKER).stat().st_mtime_ns for p in (out / "jobs").iterdir() if is_complete(p, "run")
+        p.name: (p / MARKER).stat().st_mtime_ns
+        for p in (out / "jobs").iterdir()
+        if is_complete(p, "run") and not p.name.startswith(".")  # a temporary may hold a marker
     }
     assert 1 <= len(finished) < 4
     resumed = run_compare(small_spec(short_bag), out)
