@@ -108,3 +108,16 @@ def test_huge_noise_gives_the_divergence_message_and_a_partial_run(  # type: ign
     assert "diverged" in line or "not finite" in line
     assert (out / "estimates.parquet").exists()
     assert result.err.count("\n") == 1, result.err  # no numpy warning lines either
+
+
+def test_a_user_filter_gets_no_ranges_but_still_the_finite_checks() -> None:
+    from tests.conftest import exploding_filter
+
+    filt = exploding_filter()
+    monitor = HealthMonitor(filt)  # type: ignore[arg-type]
+    monitor.check_estimate(_estimate(np.full(6, 1e12)), 1)  # its units are its own
+    with pytest.raises(FilterDivergedError, match="'exploder' diverged: the state is not finite"):
+        monitor.check_estimate(_estimate(np.full(6, np.nan)), 2)
+    ranged = HealthMonitor(filt, ranges=True)  # type: ignore[arg-type]
+    with pytest.raises(FilterDivergedError, match=r"\|position\|"):
+        ranged.check_estimate(_estimate(np.full(6, 1e12)), 1)
