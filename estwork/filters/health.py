@@ -138,27 +138,25 @@ class HealthMonitor:
             FilterDivergedError: A check failed; the message names filter, step, stamp and check.
         """
         x, P, t_ns = est.x, est.P, est.t_ns
-        if not np.all(np.isfinite(x)):
+        if not np.isfinite(x).all():
             what = "the state is not finite"
             raise self._fail(what, step, t_ns)
-        if not np.all(np.isfinite(P)):
+        if not np.isfinite(P).all():
             what = "the covariance is not finite"
             raise self._fail(what, step, t_ns)
-        d = np.diag(P)
-        scale = max(1.0, float(np.abs(d).max())) if d.size else 1.0
-        if np.any(d < -1e-12 * scale):
+        d = P.diagonal()
+        if d.size and d.min() < 0 and d.min() < -1e-12 * max(1.0, float(np.abs(d).max())):
             i = int(np.argmin(d))
             what = f"variance {i} is negative ({d[i]:.3g})"
             raise self._fail(what, step, t_ns)
         for block, rows, bound, unit in self._magnitudes:
-            size = float(np.linalg.norm(x[rows]))
-            if size > bound:
-                what = f"|{block}| = {size:.3g} {unit} exceeds {bound:g} {unit}"
+            v = x[rows]
+            if v @ v > bound * bound:
+                what = f"|{block}| = {float(np.sqrt(v @ v)):.3g} {unit} exceeds {bound:g} {unit}"
                 raise self._fail(what, step, t_ns)
         for block, rows, bound, unit in self._variances:
-            top = float(d[rows].max())
-            if top > bound:
-                what = f"{block} variance {top:.3g} {unit} exceeds {bound:g} {unit}"
+            if d[rows].max() > bound:
+                what = f"{block} variance {float(d[rows].max()):.3g} {unit} exceeds {bound:g} {unit}"
                 raise self._fail(what, step, t_ns)
         every = self.limits.cholesky_every_steps
         if every > 0 and step % every == 0 and d.size:
