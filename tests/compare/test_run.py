@@ -232,7 +232,7 @@ def test_a_compare_killed_with_sigkill_resumes_without_losing_or_redoing_finishe
     deadline = time.monotonic() + 300
     try:
         while time.monotonic() < deadline and proc.poll() is None:
-            done = [p for p in (out / "jobs").glob("*") if is_complete(p, "run")] if out.is_dir() else []
+            done = [p for p in (out / "jobs").glob("[!.]*") if is_complete(p, "run")] if out.is_dir() else []
             if done:
                 break
             time.sleep(0.05)
