@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import logging
 import struct
+import zlib
 from collections import defaultdict
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -156,6 +157,12 @@ def _mcap(storage: Any, topic_of: dict[int, str]) -> Iterator[RawBatch]:
         (crc,) = struct.unpack("<I", bio.read(4))
         _ = bio.seek(chunk.chunk_start_offset + 9 + 40 + len(chunk.compression))
         raw = decompress(bio.read(chunk.compressed_size), chunk.compression, chunk.uncompressed_size, crc)
+        if crc and zlib.crc32(raw) != crc:  # a CRC of 0 means "not computed" (MCAP spec)
+            msg = (
+                f"{storage.path}: the MCAP chunk at byte {chunk.chunk_start_offset} fails its CRC check; "
+                "the file is damaged: re-record or re-copy it"
+            )
+            raise DataError(msg)
         index = _mcap_message_index(bio, chunk, wanted)
         found = _mcap_indexed(raw, index) if index is not None else None
         if found is None:
@@ -164,7 +171,7 @@ def _mcap(storage: Any, topic_of: dict[int, str]) -> Iterator[RawBatch]:
                 storage.path,
                 chunk.chunk_start_offset,
             )
-            found = _mcap_scan(raw, wanted)
+            found = _mcap_scan(raw, wanted, f"{storage.path} (chunk at byte {chunk.chunk_start_offset})")
         for channel, (starts, lengths, times) in found.items():
             yield RawBatch(topic_of[channel], raw, starts, lengths, times)
 
@@ -225,8 +232,16 @@ def _mcap_indexed(
     return found
 
 
-def _mcap_scan(raw: bytes, wanted: set[int]) -> dict[int, tuple[IntArray, IntArray, IntArray]]:
-    """Payload positions, lengths and log times of the wanted channels, record by record."""
+def _mcap_scan(
+    raw: bytes, wanted: set[int], where: str
+) -> dict[int, tuple[IntArray, IntArray, IntArray]]:
+    """Payload positions, lengths and log times of the wanted channels, record by record.
+
+    Args:
+        raw: The decompressed chunk.
+        wanted: Channel ids to collect.
+        where: File and chunk, for the message of a damaged chunk.
+    """
     lists: dict[int, tuple[list[int], list[int], list[int]]] = defaultdict(lambda: ([], [], []))
     pos, size = 0, len(raw)
     head, body = _MCAP_HEAD.unpack_from, _MCAP_MSG.unpack_from
@@ -241,7 +256,7 @@ def _mcap_scan(raw: bytes, wanted: set[int]) -> dict[int, tuple[IntArray, IntArr
                 times.append(log_time)
         pos += 9 + length
     if pos != size:
-        msg = "An MCAP chunk ends inside a record; the file is damaged."
+        msg = f"{where}: an MCAP chunk ends inside a record; the file is damaged: re-record or re-copy it"
         raise DataError(msg)
     return {
         channel: (

@@ -124,3 +124,18 @@ def test_one_line_drops_source_echoes_and_carets() -> None:
     text = 'while parsing\n  in "<s>", line 2, column 3:\n    version: [x\n    ^\nexpected ]'
     assert one_line(text) == 'while parsing in "<s>", line 2, column 3: expected ]'
     assert one_line("plain") == "plain"
+
+
+def test_a_damaged_mcap_chunk_names_the_file_and_the_chunk(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    log = synthetic_log(SyntheticSpec(duration_s=5.0), seed=3)
+    good = save(log, tmp_path / "good.mcap", format="mcap")
+    data = bytearray(good.read_bytes())
+    start = len(data) // 5  # inside the first chunk's records
+    for i in range(start, start + 64):
+        data[i] ^= 0xFF
+    bad = tmp_path / "damaged.mcap"
+    bad.write_bytes(bytes(data))
+    before = sha256_tree(bad)
+    line = assert_one_error(cli("info", str(bad), "--no-cache"), 1, "damaged.mcap", "chunk at byte", "damaged")
+    assert "re-record" in line
+    assert sha256_tree(bad) == before
