@@ -136,6 +136,7 @@ def test_a_damaged_mcap_chunk_names_the_file_and_the_chunk(cli, tmp_path: Path) 
     bad = tmp_path / "damaged.mcap"
     bad.write_bytes(bytes(data))
     before = sha256_tree(bad)
-    line = assert_one_error(cli("info", str(bad), "--no-cache"), 1, "damaged.mcap", "chunk at byte", "damaged")
+    result = cli("info", str(bad), "--no-cache")
+    line = assert_one_error(result, 1, "damaged.mcap", "chunk at byte", "damaged")
     assert "re-record" in line
     assert sha256_tree(bad) == before
