@@ -12,12 +12,13 @@ import os
 import re
 import shutil
 import tempfile
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from estwork.errors import DataError
+from estwork.errors import DataError, DataWarning
 from estwork.io.schema import POSE_VAR_COLUMNS, TRUTH_COLUMNS, TRUTH_OPTIONAL_COLUMNS, make_frame
 from estwork.io.text import parse_stamps, read_numeric_table
 
@@ -239,21 +240,38 @@ _TBS = re.compile(r"T_BS\s*:.*?data\s*:\s*\[([^\]]*)\]", re.DOTALL)
 def read_t_bs(
     sensor_yaml: Path,
 ) -> tuple[tuple[float, float, float], tuple[float, float, float, float]] | None:
-    """``T_BS`` of a EuRoC ``sensor.yaml`` as (p_bs [m], q_bs x,y,z,w), or None if absent."""
+    """``T_BS`` of a EuRoC ``sensor.yaml`` as (p_bs [m], q_bs x,y,z,w), or None if absent.
+
+    A file that exists but whose ``T_BS`` cannot be read (missing, not 16 numbers, not a
+    rigid transform) gives a named :class:`DataWarning`: the sensor is then taken at the
+    body origin, which a replay must not do silently.
+    """
     if not sensor_yaml.is_file():
         return None
     match = _TBS.search(sensor_yaml.read_text(errors="replace"))
-    if not match:
-        return None
-    try:
-        values = [float(v) for v in match.group(1).replace("\n", " ").split(",") if v.strip()]
-    except ValueError:
-        return None
-    if len(values) != 16:
+    values: list[float] = []
+    if match:
+        try:
+            values = [float(v) for v in match.group(1).replace("\n", " ").split(",") if v.strip()]
+        except ValueError:
+            values = []
+    T = np.array(values).reshape(4, 4) if len(values) == 16 else None  # noqa: N806
+    rigid = (
+        T is not None
+        and bool(np.all(np.isfinite(T)))
+        and bool(np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-3))
+        and bool(np.allclose(T[3], [0.0, 0.0, 0.0, 1.0]))
+    )
+    if T is None or not rigid:
+        why = "no T_BS with 16 numbers" if T is None else "T_BS is not a rigid transform"
+        msg = (
+            f"{sensor_yaml}: {why}; the sensor is taken at the body origin (no lever arm, no "
+            "rotation): fix the file or pass --lever-arm"
+        )
+        warnings.warn(msg, DataWarning, stacklevel=2)
         return None
     from estwork.conventions import rotmat_to_quat_batch
 
-    T = np.array(values).reshape(4, 4)  # noqa: N806
     q = rotmat_to_quat_batch(T[:3, :3])
     return (float(T[0, 3]), float(T[1, 3]), float(T[2, 3])), (
         float(q[0]),

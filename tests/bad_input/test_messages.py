@@ -140,3 +140,16 @@ def test_a_damaged_mcap_chunk_names_the_file_and_the_chunk(cli, tmp_path: Path) 
     line = assert_one_error(result, 1, "damaged.mcap", "chunk at byte", "damaged")
     assert "re-record" in line
     assert sha256_tree(bad) == before
+
+
+@pytest.mark.parametrize("text", ["T_BS: [this is: not valid\n", "sensor_type: visualization\n"])
+def test_an_unreadable_sensor_yaml_warns_that_the_lever_arm_is_lost(cli, tmp_path: Path, text: str) -> None:  # type: ignore[no-untyped-def]
+    log = synthetic_log(SyntheticSpec(duration_s=2.0), seed=3)
+    folder = save(log, tmp_path / "euroc", format="euroc")
+    yaml = folder / "mav0" / "vicon0" / "sensor.yaml"
+    yaml.write_text(text)
+    before = sha256_tree(folder)
+    result = cli("info", str(folder), "--no-cache")
+    assert result.code == 0
+    assert any("vicon0/sensor.yaml" in w and "--lever-arm" in w for w in result.warnings), result.err
+    assert sha256_tree(folder) == before
