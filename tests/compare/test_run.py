@@ -229,7 +229,7 @@ def test_a_compare_killed_with_sigkill_resumes_without_losing_or_redoing_finishe
     (tmp_path / "grid.toml").write_text("[measurement]\nposition_std_m = [0.01, 0.02]\n")
     env = {**os.environ, "PYTHONPATH": str(root)}
     proc = subprocess.Popen(cmd, cwd=root, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    deadline = time.monotonic() + 300
+    deadline = time.monotonic() + 900  # generous: the first job includes a cold start
     try:
         while time.monotonic() < deadline and proc.poll() is None:
             done = [p for p in (out / "jobs").glob("[!.]*") if is_complete(p, "run")] if out.is_dir() else []
