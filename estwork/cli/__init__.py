@@ -25,6 +25,7 @@ COMMANDS: dict[str, str] = {
     "tune": "fit noise values by the innovation likelihood of the replays; writes tuning.toml for --config",
     "calibrate": "estimate the pose sensor's clock offset by the innovation likelihood",
     "simulate": "fly a scenario of the EuRoC Challenge 3 simulator and record IMU, delayed pose and truth",
+    "fly": "a closed-loop flight: the controller on the online estimate (or truth), the contest scores",
     "compare": "every combination of logs, filters, delay strategies and tunings: a results table, a report",
 }
 

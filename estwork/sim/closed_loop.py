@@ -41,6 +41,7 @@ from estwork.conventions import (
     quat_multiply_single,
     quat_to_rotmat_single,
 )
+from estwork.errors import EstworkError
 from estwork.filters.base import Estimate, ImuSample, Measurement
 from estwork.sim.dynamics import Firefly, integrate
 from estwork.sim.params import ScenarioParams
@@ -51,7 +52,11 @@ from estwork.sim.wind import Wind
 from estwork.typing import FloatArray
 from estwork.vehicle import hover_rotor_speed
 
-__all__ = ["ClosedLoopResult", "OnlineEstimator", "disturbance_onset_s", "fly"]
+__all__ = ["ClosedLoopResult", "OnlineEstimator", "StopCheck", "disturbance_onset_s", "fly"]
+
+StopCheck = Callable[[float, FloatArray, FloatArray], str | None]
+"""``(t_s, state, p_ref_w) -> cause or None``: called after each IMU period on the true state
+(``p v q ω`` then the rotor speeds, shape (13 + rotors,)) and the reference position [m]."""
 
 
 class OnlineEstimator(Protocol):
@@ -77,13 +82,16 @@ class ClosedLoopResult:
             ``px py pz vx vy vz``; None on truth.
         attitude: What the attitude loop read after each IMU sample: index ``t_ns``, columns
             ``qx qy qz qw wx wy wz``.
-        scores: The contest scores of the true flight (DESIGN §7).
+        scores: The contest scores of the true flight (DESIGN §7); None when a stopped
+            flight ends before the RMS window.
+        stopped: Why the flight stopped early (``"at 12.34 s: …"``), None when it flew to the end.
     """
 
     sim: SimResult
     estimates: pd.DataFrame | None
     attitude: pd.DataFrame
-    scores: ContestScores
+    scores: ContestScores | None
+    stopped: str | None = None
 
 
 def disturbance_onset_s(sc: ScenarioParams) -> float | None:
@@ -139,6 +147,7 @@ def fly(
     estimator: OnlineEstimator | None = None,
     window_start_s: float = 10.0,
     tick: Callable[[int], None] | None = None,
+    stop: StopCheck | None = None,
 ) -> ClosedLoopResult:
     """Fly ``sc`` in closed loop: attitude on the IMU, position on ``estimator`` (or on truth).
 
@@ -149,9 +158,14 @@ def fly(
         estimator: Online position/velocity estimator; None flies the position loop on truth.
         window_start_s: Start of the scores' RMS window [s] (DESIGN §7: 10 s).
         tick: Progress callback (IMU periods done).
+        stop: Divergence check; a cause it returns ends the flight there, keeping what was
+            flown.  An estimator error (:class:`~estwork.errors.EstworkError`, e.g. a filter
+            health check) also ends the flight, with its message as the cause.
 
     Returns:
-        The flight, its sensor log, the estimates and the scores.
+        The flight, its sensor log, the estimates and the scores.  A stopped flight's
+        ``sim.flight`` and estimates end at the stop; its ``sim.log`` is drawn again for that
+        length, so its noise is not the one the loop saw.
     """
     gains = gains or ControlGains(controller=sc.controller)
     vp = sc.vehicle
@@ -193,6 +207,8 @@ def fly(
     att_log = np.full((n + 1, 7), np.nan)
     w_cmd = s[13:].copy()
     pending: list[Measurement] = []
+    stopped: str | None = None
+    n_flown = n
     for k in range(n + 1):
         t = k * dt
         t_ns = sc.start_time_ns + k * dt_ns
@@ -208,7 +224,11 @@ def fly(
                 p_ws = s[0:3] + quat_to_rotmat_single(s[6:10]) @ p_bs + pose_dp[j]
                 pending.append(Measurement(t_ns, t_ns + delay_ticks * dt_ns, p_ws, q_ws))
             if estimator is not None:
-                estimator.push_imu(ImuSample(t_ns, w_m, f_m, q_ahrs))
+                try:
+                    estimator.push_imu(ImuSample(t_ns, w_m, f_m, q_ahrs))
+                except EstworkError as err:
+                    stopped, n_flown = f"at {t:.2f} s: estimator: {err}", k - 1
+                    break
                 est_pv[k] = estimator.estimate().x[:6]  # replay's online estimate at this IMU stamp
             if k % ticks_per_ctrl == 0:
                 p_c, v_c = (
@@ -220,8 +240,12 @@ def fly(
                 cmds[k] = (last.thrust_n, last.roll_rad, last.pitch_rad, last.yaw_rate_radps)
             else:
                 cmds[k] = cmds[k - 1]
-            while estimator is not None and pending and pending[0].t_recv_ns <= t_ns:
-                estimator.push_measurement(pending.pop(0))  # arrivals at t_k: after the IMU (replay's order)
+            try:
+                while estimator is not None and pending and pending[0].t_recv_ns <= t_ns:
+                    estimator.push_measurement(pending.pop(0))  # arrivals at t_k: after the IMU (replay's order)
+            except EstworkError as err:
+                stopped, n_flown = f"at {t:.2f} s: estimator: {err}", k
+                break
         f_w = wind.force_w(t)
         winds[k] = f_w
         if k == n:
@@ -232,16 +256,32 @@ def fly(
         states[k + 1] = s
         if tick is not None and k % 500 == 499:
             tick(500)
+        cause = None if stop is None else stop((k + 1) * dt, s, reference_at(sc.reference, (k + 1) * dt).p_w)
+        if cause is not None:
+            stopped, n_flown = f"at {(k + 1) * dt:.2f} s: {cause}", k + 1
+            break
+    if stopped is not None:
+        m = n_flown + 1
+        states, ref_p, winds, cmds, est_pv, att_log = (
+            a[:m] for a in (states, ref_p, winds, cmds, est_pv, att_log)
+        )
+        ref_p[-1] = reference_at(sc.reference, n_flown * dt).p_w
+        winds[-1] = wind.force_w(n_flown * dt)
     sim = _outputs(sc, states, ref_p, winds, cmds, dt, ticks_per_pose, g_w)
     f = sim.flight
     index = f.index
-    scores = contest_scores(
-        index.to_numpy(),
-        f[["px", "py", "pz"]].to_numpy(),
-        f[["ref_px", "ref_py", "ref_pz"]].to_numpy(),
-        f[["wx", "wy", "wz"]].to_numpy(),
-        window_start_s=window_start_s,
-        disturbance_onset_s=disturbance_onset_s(sc),
+    window_ok = len(index) and (index[-1] - index[0]) * 1e-9 >= window_start_s
+    scores = (
+        contest_scores(
+            index.to_numpy(),
+            f[["px", "py", "pz"]].to_numpy(),
+            f[["ref_px", "ref_py", "ref_pz"]].to_numpy(),
+            f[["wx", "wy", "wz"]].to_numpy(),
+            window_start_s=window_start_s,
+            disturbance_onset_s=disturbance_onset_s(sc),
+        )
+        if stopped is None or window_ok
+        else None
     )
     attitude = pd.DataFrame(att_log[1:], index=index[1:], columns=["qx", "qy", "qz", "qw", "wx", "wy", "wz"])
     estimates = (
@@ -249,4 +289,4 @@ def fly(
         if estimator is None
         else pd.DataFrame(est_pv[1:], index=index[1:], columns=["px", "py", "pz", "vx", "vy", "vz"])
     )
-    return ClosedLoopResult(sim, estimates, attitude, scores)
+    return ClosedLoopResult(sim, estimates, attitude, scores, stopped)
