@@ -34,7 +34,6 @@ import numpy as np
 from estwork.cli.options import MAX_SIM_DURATION_S, MIN_SIM_DURATION_S, positive_seconds, seed
 
 if TYPE_CHECKING:
-    from estwork.control.gain_files import ControlGains
     from estwork.filters.tuning import Tuning
     from estwork.sim.params import ScenarioParams
     from estwork.typing import FloatArray
@@ -65,9 +64,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", help="shipped scenario (t3_1_hover, t3_2_wind, t3_3_gust …) or TOML")
     p.add_argument("--filter", default="ekf", help="filter the position loop flies on (ekf, eskf, ukf …)")
     p.add_argument("--oosm", default="reprocess", help="delay strategy: naive, drop, reprocess or horizon")
-    p.add_argument("--config", type=Path, help="filter tuning TOML (default: the shipped C3 simulator tuning)")
     p.add_argument(
-        "--gains", help="controller gain file: shipped name or TOML path (default: the scenario's shipped file)"
+        "--config", type=Path, help="filter tuning TOML (default: the shipped C3 simulator tuning)"
+    )
+    p.add_argument(
+        "--gains",
+        help="controller gain file: shipped name or TOML path (default: the scenario's shipped file)",
     )
     p.add_argument("--on-truth", action="store_true", help="fly the position loop on the true state")
     p.add_argument("--seed", type=seed, help="noise seed (default: the scenario's)")
@@ -115,7 +117,9 @@ def flight_tuning(sc: ScenarioParams, filter_name: str, config: Path | None) -> 
     return tuning
 
 
-def divergence_check(max_rotor_speed_radps: float, dt_s: float) -> Callable[[float, FloatArray, FloatArray], str | None]:
+def divergence_check(
+    max_rotor_speed_radps: float, dt_s: float
+) -> Callable[[float, FloatArray, FloatArray], str | None]:
     """The flight's stop check: non-finite state, far from the reference, rotors saturated too long.
 
     Args:
@@ -216,7 +220,7 @@ def run(args: argparse.Namespace) -> int:
             np.array(tuning.initial.x0, dtype=np.float64) if tuning.initial.x0 else filt.estimate().x,
             np.diag(tuning.initial.p0_var) if tuning.initial.p0_var else filt.estimate().P,
             gate=tuning.gate,
-            strategy_options={k: v for k, v in to_mapping(options).items()},
+            strategy_options=to_mapping(options),
             recorders=(online, innovations, compensated),
         )
         config |= {"filter": args.filter, "oosm": args.oosm, "tuning": to_mapping(tuning)}
@@ -266,7 +270,8 @@ def run(args: argparse.Namespace) -> int:
         save(log, tmp / "log", format="parquet")
         (tmp / "config.toml").write_text(dump_toml(config), encoding="utf-8")
         (tmp / "metrics.json").write_text(
-            json.dumps(result_metrics, indent=1, sort_keys=True, default=_json_default) + "\n", encoding="utf-8"
+            json.dumps(result_metrics, indent=1, sort_keys=True, default=_json_default) + "\n",
+            encoding="utf-8",
         )
         if tuning is not None:
             (tmp / "tuning.toml").write_text(dump_toml(to_mapping(tuning)), encoding="utf-8")
@@ -275,7 +280,8 @@ def run(args: argparse.Namespace) -> int:
             est.innovations.to_parquet(tmp / "innovations.parquet")
             if est.filtered is not None:
                 est.filtered.to_parquet(tmp / "estimates_filtered.parquet")
-            truth_at_estimates(log.truth, est.states.index).to_parquet(tmp / "truth_at_estimates.parquet")
+            if log.truth is not None:
+                truth_at_estimates(log.truth, est.states.index).to_parquet(tmp / "truth_at_estimates.parquet")
     mode = "truth" if args.on_truth else f"{args.filter}/{args.oosm}"
     if result.stopped is not None:
         msg = f"flight {sc.name} on {mode} diverged {result.stopped}; what was flown is in {args.out}"

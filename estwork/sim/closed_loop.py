@@ -241,8 +241,9 @@ def fly(
             else:
                 cmds[k] = cmds[k - 1]
             try:
+                # arrivals at t_k: after the IMU (replay's order)
                 while estimator is not None and pending and pending[0].t_recv_ns <= t_ns:
-                    estimator.push_measurement(pending.pop(0))  # arrivals at t_k: after the IMU (replay's order)
+                    estimator.push_measurement(pending.pop(0))
             except EstworkError as err:
                 stopped, n_flown = f"at {t:.2f} s: estimator: {err}", k
                 break
