@@ -138,7 +138,7 @@ def divergence_check(
             return "the state is not finite"
         err = float(np.linalg.norm(s[0:3] - p_ref_w))
         if err > MAX_POSITION_ERROR_M:
-            return f"position {err:.1f} m from the reference (limit {MAX_POSITION_ERROR_M:g} m)"
+            return f"position {err:.2f} m from the reference (limit {MAX_POSITION_ERROR_M:g} m)"
         saturated[0] = saturated[0] + 1 if np.any(s[13:] >= 0.999 * max_rotor_speed_radps) else 0
         if saturated[0] >= limit:
             return f"rotors saturated for {MAX_SATURATION_S:g} s"
@@ -291,7 +291,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _fmt(v: float | None, unit: str) -> str:
-    return "—" if v is None or not math.isfinite(v) else f"{v:.4f} {unit}"
+    digits = 2 if unit == "s" else 4
+    return "—" if v is None or not math.isfinite(v) else f"{v:.{digits}f} {unit}"
 
 
 def _score_line(m: dict[str, Any], s0: Any) -> str:
