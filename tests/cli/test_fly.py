@@ -174,3 +174,33 @@ def test_bad_input_is_one_line(
     err = capsys.readouterr().err.strip()
     assert code == 1 and len(err.splitlines()) == 1 and needle in err, err
     assert not (tmp_path / "run").exists()
+
+
+def test_the_settling_time_recomputes_from_the_flight(tmp_path: Path) -> None:
+    text = (Path(__file__).parents[2] / "estwork" / "sim" / "scenarios" / "t3_2_wind.toml").read_text()
+    text = text.replace('name = "t3_2_wind"', 'name = "early_wind"').replace(
+        "duration_s = 70.0", "duration_s = 14.0"
+    )
+    text = text.replace("gust_start_s = 40.0", "gust_start_s = 3.0").replace(
+        "gust_force_n = 2.0", "gust_force_n = 4.0"
+    )
+    scenario = tmp_path / "early_wind.toml"
+    scenario.write_text(text)
+    out = tmp_path / "run"
+    assert main(["fly", str(scenario), "--on-truth", "--gains", "t3_2_wind", "-q", "-o", str(out)]) == 0
+    flight = pd.read_parquet(out / "flight.parquet")
+    m = json.loads((out / "metrics.json").read_text())
+    t_s = (flight.index.to_numpy() - flight.index[0]) * 1e-9
+    err = np.linalg.norm(
+        flight[["px", "py", "pz"]].to_numpy() - flight[["ref_px", "ref_py", "ref_pz"]].to_numpy(), axis=1
+    )
+    settled_at = 3.0  # walk back from the end to the last sample outside the 5 cm band
+    for i in range(len(t_s) - 1, -1, -1):
+        if t_s[i] < 3.0:
+            break
+        if err[i] >= 0.05:
+            settled_at = t_s[i + 1]
+            break
+    assert err.max() >= 0.05  # the wind does push it out of the band
+    assert m["settling_time_s"] == pytest.approx(settled_at - 3.0, abs=1e-9)
+    assert "seed_scores" not in m
