@@ -269,8 +269,9 @@ def run(args: argparse.Namespace) -> int:
         flight.to_parquet(tmp / "flight.parquet")
         save(log, tmp / "log", format="parquet")
         (tmp / "config.toml").write_text(dump_toml(config), encoding="utf-8")
+        strict = _strict_json(result_metrics)
         (tmp / "metrics.json").write_text(
-            json.dumps(result_metrics, indent=1, sort_keys=True, default=_json_default) + "\n",
+            json.dumps(strict, indent=1, sort_keys=True, default=_json_default, allow_nan=False) + "\n",
             encoding="utf-8",
         )
         if tuning is not None:
@@ -306,6 +307,17 @@ def _score_line(m: dict[str, Any], s0: Any) -> str:
         seed_v = None if s0 is None else getattr(s0, key)
         parts.append(f"{name} {_fmt(m.get(key), unit)} (seed {_fmt(seed_v, unit)})")
     return ", ".join(parts)
+
+
+def _strict_json(value: object) -> object:
+    """Non-finite floats become None (a settling time never reached, an empty window): strict JSON."""
+    if isinstance(value, dict):
+        return {k: _strict_json(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_strict_json(v) for v in value]
+    if isinstance(value, float | np.floating) and not math.isfinite(float(value)):
+        return None
+    return value
 
 
 def _json_default(obj: object) -> object:
