@@ -1,0 +1,195 @@
+"""Replay speed: µs per IMU step of the filterpy path against the compiled kernels.
+
+    python bench/bench_replay.py [--minutes 60] [--filterpy-seconds 30] [--compile]
+
+On a synthetic log (``estwork.io.synthetic``: 200 Hz IMU, 10 Hz poses delivered 0.1 s
+late), in one process: a bare filterpy ``ExtendedKalmanFilter`` loop of the 9-state
+model (the baseline), ``estwork.replay.replay`` (filterpy backend) on the first
+``--filterpy-seconds`` of the log, and ``estwork.fast.api.run_fast`` on the whole log, for
+``ekf`` × {naive, drop, reprocess} and ``eskf`` × {naive, reprocess}.  Loading and array
+preparation are excluded from both sides; the kernel's time includes its wrapper
+(parameters, allocation).  ``--compile`` also times a cold numba compile in a fresh
+process with an empty cache.  Targets (issue 12): fast ≥ 100× filterpy for ekf +
+reprocess, ≥ 50× for eskf + reprocess, a 1-hour ekf replay under 1 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from estwork.fast.api import FastInputs, run_fast
+from estwork.fast.prepare import inputs_from_log
+from estwork.filters import default_tuning, make_filter
+from estwork.filters.tuning import Tuning
+from estwork.io import Log
+from estwork.io.synthetic import SyntheticSpec, synthetic_log
+from estwork.replay import replay
+from estwork.replay.init import initial_covariance, initial_state, truth_at
+
+CASES = (("ekf", "naive"), ("ekf", "drop"), ("ekf", "reprocess"), ("eskf", "naive"), ("eskf", "reprocess"))
+COLD = """
+import time
+t0 = time.perf_counter()
+from estwork.fast.api import run_fast
+from estwork.io.synthetic import SyntheticSpec, synthetic_log
+from estwork.filters import default_tuning, make_filter
+from estwork.fast.prepare import inputs_from_log
+from estwork.replay.init import initial_covariance, initial_state
+log = synthetic_log(SyntheticSpec(duration_s=2.0))
+t1 = time.perf_counter()
+for name in ("ekf", "eskf"):
+    tuning = default_tuning(name)
+    f = make_filter(name, tuning)
+    t_imu0 = int(log.imu.index[0])
+    x0, P0 = initial_state(f, log, tuning, "truth", t_imu0), initial_covariance(f, tuning)
+    inp = inputs_from_log(log, first=0, x0=x0, P0=P0)
+    for strategy in ("naive", "drop", "reprocess"):
+        run_fast(name, strategy, inp, tuning)
+print(f"{t1 - t0:.2f} {time.perf_counter() - t1:.2f}")
+"""
+
+
+def _tuning(name: str, log: Log) -> Tuning:
+    tuning = default_tuning(name)
+    if log.meta.p_bs is not None:
+        tuning = tuning.with_lever_arm(log.meta.p_bs)
+    if log.meta.q_bs is not None:
+        tuning = replace(tuning, sensor_rotation_xyzw=tuple(log.meta.q_bs))
+    return tuning
+
+
+def _inputs(log: Log, name: str, tuning: Tuning) -> FastInputs:
+    """The kernel's arrays with the engine's ``--init truth`` state and the truth for the NEES."""
+    filt = make_filter(name, tuning)
+    t_imu = log.imu.index.to_numpy()
+    x0 = initial_state(filt, log, tuning, "truth", int(t_imu[0]))
+    P0 = initial_covariance(filt, tuning)
+    truth_p = truth_v = None
+    if log.truth is not None:
+        tr = truth_at(log.truth, t_imu)
+        truth_p, truth_v = np.full((len(t_imu), 3), np.nan), np.full((len(t_imu), 3), np.nan)
+        truth_p[tr["mask"]], truth_v[tr["mask"]] = tr["p"], tr["v"]
+    return inputs_from_log(log, first=0, x0=x0, P0=P0, truth_p=truth_p, truth_v=truth_v)
+
+
+def _slice(log: Log, seconds: float) -> Log:
+    t_end = int(log.imu.index[0]) + round(seconds * 1e9)
+    truth = None if log.truth is None else log.truth[log.truth.index < t_end]
+    return replace(
+        log, imu=log.imu[log.imu.index < t_end], pose=log.pose[log.pose.index < t_end], truth=truth
+    )
+
+
+def _bare_filterpy_us(log: Log) -> float:
+    """µs per step of a bare filterpy EKF loop: F, Q set, predict each step, update at each pose."""
+    from filterpy.kalman import ExtendedKalmanFilter
+
+    kf = ExtendedKalmanFilter(dim_x=9, dim_z=3)
+    dt = 1.0 / 200.0
+    F = np.eye(9)
+    F[0:3, 3:6] = dt * np.eye(3)
+    F[0:3, 6:9] = -0.5 * dt * dt * np.eye(3)
+    F[3:6, 6:9] = -dt * np.eye(3)
+    Q = np.diag([1.6e-10] * 6 + [1.6e-7] * 3)
+    R = 1e-4 * np.eye(3)
+    H = np.zeros((3, 9))
+    H[:, 0:3] = np.eye(3)
+    z = log.pose[["px", "py", "pz"]].to_numpy()
+    n = len(log.imu)
+    every = max(1, n // max(1, len(z)))
+    start = time.perf_counter()
+    for k in range(n):
+        kf.F = F
+        kf.Q = Q
+        kf.predict()
+        if k % every == 0 and k // every < len(z):
+            kf.update(z[k // every].reshape(3, 1), HJacobian=lambda _x: H, Hx=lambda x: H @ x, R=R)
+    return (time.perf_counter() - start) / n * 1e6
+
+
+def _cold_compile() -> str:
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        out = subprocess.run(
+            [sys.executable, "-c", COLD], env=env, capture_output=True, text=True, check=True
+        )
+        imports, cold = out.stdout.split()
+        out = subprocess.run(
+            [sys.executable, "-c", COLD], env=env, capture_output=True, text=True, check=True
+        )
+        _, cached = out.stdout.split()
+    return (
+        f"numba, empty cache: imports {imports} s, compile + first runs of ekf and eskf × 3 strategies "
+        f"{cold} s; the same from the cache: {cached} s"
+    )
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--minutes", type=float, default=60.0, help="synthetic log length [min]")
+    parser.add_argument(
+        "--filterpy-seconds", type=float, default=30.0, help="slice the filterpy path runs [s]"
+    )
+    parser.add_argument("--repeat", type=int, default=3, help="kernel runs; the best counts")
+    parser.add_argument("--compile", action="store_true", help="also time a cold numba compile")
+    args = parser.parse_args()
+    if args.compile:
+        print(_cold_compile())
+    t0 = time.perf_counter()
+    spec = SyntheticSpec(
+        duration_s=args.minutes * 60.0, imu_rate_hz=200.0, pose_rate_hz=10.0, pose_delay_s=0.1
+    )
+    log = synthetic_log(spec, seed=0)
+    short = _slice(log, min(args.filterpy_seconds, args.minutes * 60.0))
+    print(
+        f"log: {args.minutes:g} min, {len(log.imu)} IMU steps at 200 Hz, {len(log.pose)} poses 0.1 s late "
+        f"(made in {time.perf_counter() - t0:.1f} s); filterpy path on the first {len(short.imu)} steps"
+    )
+    bare = _bare_filterpy_us(short)
+    print(f"bare filterpy ExtendedKalmanFilter loop (9 states): {bare:.2f} µs/step")
+    print(
+        f"{'filter':6} {'strategy':10} {'filterpy µs':>12} {'fast µs':>9} {'fast/bare':>10} "
+        f"{'speed-up':>9}  whole log"
+    )
+    worst: dict[str, float] = {}
+    for name, strategy in CASES:
+        tuning = _tuning(name, log)
+        start = time.perf_counter()
+        ref = replay(short, make_filter(name, tuning), strategy, tuning, init="truth")
+        slow_us = (time.perf_counter() - start) / ref.stats["imu_steps"] * 1e6
+        inputs = _inputs(log, name, tuning)
+        run_fast(name, strategy, inputs, tuning)  # compile or load from the cache
+        best = np.inf
+        for _ in range(args.repeat):
+            start = time.perf_counter()
+            result = run_fast(name, strategy, inputs, tuning)
+            best = min(best, time.perf_counter() - start)
+        assert result.status == "ok", result.status
+        fast_us = best / result.counts.imu_steps * 1e6
+        ratio = slow_us / fast_us
+        worst[f"{name}+{strategy}"] = ratio
+        print(
+            f"{name:6} {strategy:10} {slow_us:12.1f} {fast_us:9.3f} {fast_us / bare:10.3f} {ratio:8.0f}x  "
+            f"{best:.3f} s"
+        )
+        if (name, strategy) == ("ekf", "reprocess"):
+            one_hour_s = best * (3600.0 * 200.0) / result.counts.imu_steps
+    ok = worst["ekf+reprocess"] >= 100 and worst["eskf+reprocess"] >= 50 and one_hour_s < 1.0
+    print(
+        f"targets: ekf+reprocess {worst['ekf+reprocess']:.0f}x (>= 100), eskf+reprocess "
+        f"{worst['eskf+reprocess']:.0f}x (>= 50), 1-hour ekf reprocess replay {one_hour_s:.2f} s (< 1): "
+        f"{'met' if ok else 'NOT met'}"
+    )
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,179 @@
+"""The seed EKF (``ekf``) as compiled block-structured steps.
+
+State space: ``x = [p_wb(3), v_wb(3), b_a(3)]``; the attitude ``R_wb`` is an input, taken
+from the IMU's orientation output of the sample that ends the step (``aux``, 3×3).  Same
+equations as :class:`estwork.filters.ekf.SeedEkf` (``seed_propagate``, ``seed_F``,
+``seed_Q`` and filterpy's ``ExtendedKalmanFilter.update``), written on the blocks of
+
+    F = [[I, T I, -½T² R], [0, I, -T R], [0, 0, I]],    H = [I, 0, 0],
+
+so that no product touches an identity or zero block.  ``W`` (≥ 5, 16, 16) and
+``V`` (≥ 1, 16) are scratch.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from estwork.fast.layout import (
+    FP_BA_D2,
+    FP_BA_STEP,
+    FP_GRAVITY,
+    FP_KIN_STEP,
+    FP_P_BS,
+    FP_Q_PP,
+    FP_Q_VV,
+    FP_S2_ACC,
+)
+from estwork.fast.linalg import inverse_into, nis_cholesky, rotmat_into
+from estwork.typing import FloatArray
+
+__all__ = ["EKF_NX", "ekf_predict", "ekf_update"]
+
+EKF_NX = 9
+"""Size of the state and of the covariance."""
+
+
+@njit(cache=True)
+def kinematic_q(dt: float, fp: FloatArray) -> tuple[float, float, float]:
+    """``(Q_pp, Q_pv, Q_vv)`` per axis, as :func:`estwork.filters.models.kinematic_Q`."""
+    if fp[FP_KIN_STEP] != 0.0:
+        return fp[FP_Q_PP], 0.0, fp[FP_Q_VV]
+    s2 = fp[FP_S2_ACC]
+    return s2 * dt**3 / 3, s2 * dt**2 / 2, s2 * dt
+
+
+@njit(cache=True)
+def block_var(step: float, d2: float, dt: float) -> float:
+    """Per-step variance of a random-walk block: the step value, else ``density² dt``."""
+    return d2 * dt if math.isnan(step) else step
+
+
+@njit(cache=True)
+def ekf_predict(
+    x: FloatArray,
+    P: FloatArray,
+    R: FloatArray,
+    q_wb: FloatArray,
+    f_b: FloatArray,
+    dt: float,
+    fp: FloatArray,
+    W: FloatArray,
+) -> None:
+    """Propagate ``x``, ``P`` over ``dt`` [s] with one IMU sample held constant.
+
+    Args:
+        x: State, shape (9,), updated in place.
+        P: Covariance, shape (9, 9), updated in place.
+        R: Attitude input ``R_wb`` (3, 3): set from ``q_wb`` (also when ``dt`` is zero).
+        q_wb: The sample's orientation (x, y, z, w).
+        f_b: The sample's specific force [m/s²], shape (3,).
+        dt: Step [s].
+        fp: Float parameters (:mod:`estwork.fast.layout`).
+        W: Scratch.
+    """
+    rotmat_into(q_wb, R)
+    if dt == 0.0:
+        return  # a sample at the current time only refreshes the attitude input
+    a0, a1, a2 = f_b[0] - x[6], f_b[1] - x[7], f_b[2] - x[8]
+    aw0 = R[0, 0] * a0 + R[0, 1] * a1 + R[0, 2] * a2
+    aw1 = R[1, 0] * a0 + R[1, 1] * a1 + R[1, 2] * a2
+    aw2 = R[2, 0] * a0 + R[2, 1] * a1 + R[2, 2] * a2 - fp[FP_GRAVITY]
+    half = 0.5 * dt * dt
+    # p' = p + T v + ½T² (R (f − b_a) + g);  v' = v + T (R (f − b_a) + g)
+    x[0] = x[0] + dt * x[3] + half * aw0
+    x[1] = x[1] + dt * x[4] + half * aw1
+    x[2] = x[2] + dt * x[5] + half * aw2
+    x[3] = x[3] + dt * aw0
+    x[4] = x[4] + dt * aw1
+    x[5] = x[5] + dt * aw2
+    # P = F P Fᵀ + Q, with C = −½T² R and D = −T R the only non-trivial blocks
+    T = W[0]
+    for c in range(9):
+        for r in range(3):
+            cb = R[r, 0] * P[6, c] + R[r, 1] * P[7, c] + R[r, 2] * P[8, c]
+            T[r, c] = P[r, c] + dt * P[3 + r, c] - half * cb
+            T[3 + r, c] = P[3 + r, c] - dt * cb
+            T[6 + r, c] = P[6 + r, c]
+    for r in range(9):
+        for a in range(3):
+            tb = T[r, 6] * R[a, 0] + T[r, 7] * R[a, 1] + T[r, 8] * R[a, 2]
+            P[r, a] = T[r, a] + dt * T[r, 3 + a] - half * tb
+            P[r, 3 + a] = T[r, 3 + a] - dt * tb
+            P[r, 6 + a] = T[r, 6 + a]
+    q_pp, q_pv, q_vv = kinematic_q(dt, fp)
+    q_bb = block_var(fp[FP_BA_STEP], fp[FP_BA_D2], dt)
+    for a in range(3):
+        P[a, a] += q_pp
+        P[a, 3 + a] += q_pv
+        P[3 + a, a] += q_pv
+        P[3 + a, 3 + a] += q_vv
+        P[6 + a, 6 + a] += q_bb
+
+
+@njit(cache=True)
+def ekf_update(
+    x: FloatArray,
+    P: FloatArray,
+    R: FloatArray,
+    p_ws: FloatArray,
+    r_diag: FloatArray,
+    use_gate: bool,
+    threshold: float,
+    fp: FloatArray,
+    W: FloatArray,
+    V: FloatArray,
+    nu: FloatArray,
+) -> tuple[float, bool, bool]:
+    """Correct with a measured sensor position ``z = p_wb + R_wb p_bs``.
+
+    Args:
+        x: State (9,), updated in place when accepted.
+        P: Covariance (9, 9), updated in place when accepted.
+        R: Attitude input ``R_wb`` of the last predict (3, 3).
+        p_ws: Measured sensor position [m], shape (3,).
+        r_diag: Measurement variances [m²], shape (≥ 3,).
+        use_gate: Whether ``threshold`` bounds the NIS.
+        threshold: NIS bound.
+        fp: Float parameters.
+        W: Scratch.
+        V: Scratch.
+        nu: Out: innovation ν = z − h(x) [m], shape (≥ 3,).
+
+    Returns:
+        ``(nis, accepted, ok)``; ``ok`` is False when S is singular (nothing changed).
+    """
+    for a in range(3):
+        nu[a] = p_ws[a] - (
+            x[a] + R[a, 0] * fp[FP_P_BS] + R[a, 1] * fp[FP_P_BS + 1] + R[a, 2] * fp[FP_P_BS + 2]
+        )
+    S, SI, L, A = W[0], W[1], W[2], W[3]
+    for a in range(3):
+        for b in range(3):
+            S[a, b] = P[a, b]  # S = H P Hᵀ + R
+        S[a, a] += r_diag[a]
+    nis = nis_cholesky(nu, S, 3, L, V[0])
+    if use_gate and nis > threshold:
+        return nis, False, True
+    if not inverse_into(S, 3, SI, L):
+        return nis, False, False
+    K = W[4]  # (9, 3): K = P Hᵀ S⁻¹ = P[:, :3] S⁻¹
+    for r in range(9):
+        for b in range(3):
+            K[r, b] = P[r, 0] * SI[0, b] + P[r, 1] * SI[1, b] + P[r, 2] * SI[2, b]
+    for r in range(9):
+        x[r] += K[r, 0] * nu[0] + K[r, 1] * nu[1] + K[r, 2] * nu[2]  # x = x + K ν
+    # P = (I − K H) P (I − K H)ᵀ + K R Kᵀ; A = (I − K H) P = P − K P[:3, :]
+    for r in range(9):
+        for c in range(9):
+            A[r, c] = P[r, c] - (K[r, 0] * P[0, c] + K[r, 1] * P[1, c] + K[r, 2] * P[2, c])
+    for r in range(9):
+        for c in range(9):
+            ahk = A[r, 0] * K[c, 0] + A[r, 1] * K[c, 1] + A[r, 2] * K[c, 2]
+            krk = (
+                K[r, 0] * r_diag[0] * K[c, 0] + K[r, 1] * r_diag[1] * K[c, 1] + K[r, 2] * r_diag[2] * K[c, 2]
+            )
+            P[r, c] = A[r, c] - ahk + krk
+    return nis, True, True

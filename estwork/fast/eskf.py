@@ -1,0 +1,315 @@
+"""The error-state INS (``eskf``) as compiled block-structured steps.
+
+State space: nominal ``x = [p_wb(3), v_wb(3), q_wb(4), b_a(3), b_g(3)]`` (16) and the
+covariance ``P`` (15×15) of ``δx = [δp, δv, δθ, δb_a, δb_g]``.  Same equations as
+:class:`estwork.filters.eskf.Eskf` (``ins_propagate``, ``ins_F``, ``ins_Q``,
+``position_H_ins``/``pose_H_ins``, filterpy's Joseph update, injection and reset),
+written on the blocks of
+
+    F = [[I, T I, -½T² R[a]×, -½T² R, 0],
+         [0, I,   -T R[a]×,   -T R,   0],
+         [0, 0,   Exp(wT)ᵀ,   0, -J_r(wT) T],
+         [0, 0, 0, I, 0], [0, 0, 0, 0, I]],
+
+and of ``H``, whose only non-zero columns are those of δp and δθ.  Scratch: ``W``
+(≥ 8, 16, 16), ``M`` (≥ 6, 3, 3), ``V`` (≥ 7, 16).
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from estwork.fast.ekf import block_var, kinematic_q
+from estwork.fast.layout import (
+    FP_BA_D2,
+    FP_BA_STEP,
+    FP_BG_D2,
+    FP_BG_STEP,
+    FP_GRAVITY,
+    FP_P_BS,
+    FP_Q_BS,
+    FP_TH_D2,
+    FP_TH_STEP,
+)
+from estwork.fast.linalg import (
+    inverse_into,
+    nis_cholesky,
+    qexp_into,
+    qlog_into,
+    qmul_into,
+    right_jacobian_into,
+    rotmat_into,
+    skew_into,
+)
+from estwork.typing import FloatArray
+
+__all__ = ["ESKF_NP", "ESKF_NX", "eskf_predict", "eskf_update"]
+
+ESKF_NX = 16
+"""Size of the nominal state."""
+ESKF_NP = 15
+"""Size of the error state and of the covariance."""
+
+_COLS = (0, 1, 2, 6, 7, 8)  # the columns of δp and δθ, the only ones H touches
+
+
+@njit(cache=True)
+def _f_left(M: FloatArray, out: FloatArray, dt: float, half: float, B: FloatArray) -> None:
+    """``out = F M`` for the INS transition; ``B`` holds R[a]×, R, Exp(wT)ᵀ, J_r (B[0..3])."""
+    Ra, R, E, J = B[0], B[1], B[2], B[3]
+    for c in range(15):
+        for r in range(3):
+            s_th = Ra[r, 0] * M[6, c] + Ra[r, 1] * M[7, c] + Ra[r, 2] * M[8, c]
+            s_ba = R[r, 0] * M[9, c] + R[r, 1] * M[10, c] + R[r, 2] * M[11, c]
+            out[r, c] = M[r, c] + dt * M[3 + r, c] - half * s_th - half * s_ba
+            out[3 + r, c] = M[3 + r, c] - dt * s_th - dt * s_ba
+            e_th = E[r, 0] * M[6, c] + E[r, 1] * M[7, c] + E[r, 2] * M[8, c]
+            j_bg = J[r, 0] * M[12, c] + J[r, 1] * M[13, c] + J[r, 2] * M[14, c]
+            out[6 + r, c] = e_th - dt * j_bg
+        for r in range(9, 15):
+            out[r, c] = M[r, c]
+
+
+@njit(cache=True)
+def _f_right(M: FloatArray, out: FloatArray, dt: float, half: float, B: FloatArray) -> None:
+    """``out = M Fᵀ`` for the INS transition (the transpose of :func:`_f_left`)."""
+    Ra, R, E, J = B[0], B[1], B[2], B[3]
+    for r in range(15):
+        for a in range(3):
+            s_th = M[r, 6] * Ra[a, 0] + M[r, 7] * Ra[a, 1] + M[r, 8] * Ra[a, 2]
+            s_ba = M[r, 9] * R[a, 0] + M[r, 10] * R[a, 1] + M[r, 11] * R[a, 2]
+            out[r, a] = M[r, a] + dt * M[r, 3 + a] - half * s_th - half * s_ba
+            out[r, 3 + a] = M[r, 3 + a] - dt * s_th - dt * s_ba
+            e_th = M[r, 6] * E[a, 0] + M[r, 7] * E[a, 1] + M[r, 8] * E[a, 2]
+            j_bg = M[r, 12] * J[a, 0] + M[r, 13] * J[a, 1] + M[r, 14] * J[a, 2]
+            out[r, 6 + a] = e_th - dt * j_bg
+        for c in range(9, 15):
+            out[r, c] = M[r, c]
+
+
+@njit(cache=True)
+def eskf_predict(
+    x: FloatArray,
+    P: FloatArray,
+    omega_b: FloatArray,
+    f_b: FloatArray,
+    dt: float,
+    fp: FloatArray,
+    W: FloatArray,
+    M: FloatArray,
+    V: FloatArray,
+) -> None:
+    """Propagate the nominal state and ``P = F P Fᵀ + Q`` over ``dt`` [s].
+
+    Args:
+        x: Nominal state (16,), updated in place.
+        P: Error covariance (15, 15), updated in place.
+        omega_b: Gyro ω_wb_b of the sample [rad/s], shape (3,).
+        f_b: Specific force of the sample [m/s²], shape (3,).
+        dt: Step [s]; zero does nothing.
+        fp: Float parameters.
+        W: Scratch.
+        M: Scratch.
+        V: Scratch.
+    """
+    if dt == 0.0:
+        return
+    R, Ra, E, J, K = M[1], M[0], M[2], M[3], M[4]
+    a, phi, dq, q_new = V[0], V[1], V[2], V[3]
+    rotmat_into(x[6:10], R)
+    for i in range(3):
+        a[i] = f_b[i] - x[10 + i]
+        phi[i] = (omega_b[i] - x[13 + i]) * dt
+    skew_into(a, K)
+    for i in range(3):
+        for j in range(3):
+            Ra[i, j] = R[i, 0] * K[0, j] + R[i, 1] * K[1, j] + R[i, 2] * K[2, j]
+    qexp_into(phi, dq)
+    rotmat_into(dq, K)
+    for i in range(3):
+        for j in range(3):
+            E[i, j] = K[j, i]  # Exp(w T)ᵀ
+    right_jacobian_into(phi, J, K)
+    half = 0.5 * dt * dt
+    # P = F P Fᵀ + Q
+    T = W[0]
+    _f_left(P, T, dt, half, M)
+    _f_right(T, P, dt, half, M)
+    q_pp, q_pv, q_vv = kinematic_q(dt, fp)
+    q_th = block_var(fp[FP_TH_STEP], fp[FP_TH_D2], dt)
+    q_ba = block_var(fp[FP_BA_STEP], fp[FP_BA_D2], dt)
+    q_bg = block_var(fp[FP_BG_STEP], fp[FP_BG_D2], dt)
+    for i in range(3):
+        P[i, i] += q_pp
+        P[i, 3 + i] += q_pv
+        P[3 + i, i] += q_pv
+        P[3 + i, 3 + i] += q_vv
+        P[6 + i, 6 + i] += q_th
+        P[9 + i, 9 + i] += q_ba
+        P[12 + i, 12 + i] += q_bg
+    # nominal: p' = p + T v + ½T² a_w, v' = v + T a_w, q' = q ⊗ Exp(w T), a_w = R (f − b_a) + g
+    for i in range(3):
+        aw = R[i, 0] * a[0] + R[i, 1] * a[1] + R[i, 2] * a[2] - (fp[FP_GRAVITY] if i == 2 else 0.0)
+        x[i] = x[i] + dt * x[3 + i] + half * aw
+        x[3 + i] = x[3 + i] + dt * aw
+    qmul_into(x[6:10], dq, q_new)
+    n = math.sqrt(q_new[0] ** 2 + q_new[1] ** 2 + q_new[2] ** 2 + q_new[3] ** 2)
+    for i in range(4):
+        x[6 + i] = q_new[i] / n
+
+
+@njit(cache=True)
+def eskf_update(
+    x: FloatArray,
+    P: FloatArray,
+    p_ws: FloatArray,
+    q_ws: FloatArray,
+    full: bool,
+    r_diag: FloatArray,
+    use_gate: bool,
+    threshold: float,
+    fp: FloatArray,
+    W: FloatArray,
+    M: FloatArray,
+    V: FloatArray,
+    nu: FloatArray,
+) -> tuple[float, bool, bool]:
+    """Correct with a sensor position (or pose), inject the error state and reset it.
+
+    Args:
+        x: Nominal state (16,), updated in place when accepted.
+        P: Error covariance (15, 15), updated in place when accepted.
+        p_ws: Measured sensor position [m], shape (3,).
+        q_ws: Measured sensor orientation (x, y, z, w), read when ``full``.
+        full: Whether the orientation is measured (6-dim residual).
+        r_diag: Measurement variances [m², rad²], shape (≥ 3,) or (≥ 6,).
+        use_gate: Whether ``threshold`` bounds the NIS.
+        threshold: NIS bound.
+        fp: Float parameters.
+        W: Scratch.
+        M: Scratch.
+        V: Scratch.
+        nu: Out: innovation ν = z ⊖ h(x) [m, rad], shape (≥ 6,).
+
+    Returns:
+        ``(nis, accepted, ok)``; ``ok`` is False when S is singular (nothing changed).
+    """
+    k = 6 if full else 3
+    R, B, Rbs, K3 = M[1], M[0], M[2], M[4]
+    p_bs, q_pred, q_err, dth = V[0], V[1], V[2], V[3]
+    for i in range(3):
+        p_bs[i] = fp[FP_P_BS + i]
+    rotmat_into(x[6:10], R)
+    skew_into(p_bs, K3)
+    for i in range(3):
+        for j in range(3):
+            B[i, j] = -(R[i, 0] * K3[0, j] + R[i, 1] * K3[1, j] + R[i, 2] * K3[2, j])  # ∂h/∂δθ = −R [p_bs]×
+        nu[i] = p_ws[i] - (x[i] + R[i, 0] * p_bs[0] + R[i, 1] * p_bs[1] + R[i, 2] * p_bs[2])
+    Hc = W[7]  # H restricted to the columns of δp, δθ: rows [I, −R[p_bs]×] and [0, R_bsᵀ]
+    for i in range(3):
+        for j in range(3):
+            Hc[i, j] = 1.0 if i == j else 0.0
+            Hc[i, 3 + j] = B[i, j]
+    if full:
+        rotmat_into(fp[FP_Q_BS : FP_Q_BS + 4], Rbs)
+        for i in range(3):
+            for j in range(3):
+                Hc[3 + i, j] = 0.0
+                Hc[3 + i, 3 + j] = Rbs[j, i]
+        qmul_into(x[6:10], fp[FP_Q_BS : FP_Q_BS + 4], q_pred)  # q̂_ws = q_wb ⊗ q_bs
+        q_pred[0], q_pred[1], q_pred[2] = -q_pred[0], -q_pred[1], -q_pred[2]
+        qmul_into(q_pred, q_ws, q_err)
+        qlog_into(q_err, V[4])  # ν_θ = Log(q̂_wsᵀ ⊗ q_ws)
+        for i in range(3):
+            nu[3 + i] = V[4][i]
+    S, SI, L, A, Kg, PHt, AHt = W[0], W[1], W[2], W[3], W[4], W[5], W[6]
+    for r in range(15):  # P Hᵀ
+        for m in range(k):
+            s = 0.0
+            for ll in range(6):
+                s += P[r, _COLS[ll]] * Hc[m, ll]
+            PHt[r, m] = s
+    for m in range(k):  # S = H P Hᵀ + R
+        for n in range(k):
+            s = 0.0
+            for ll in range(6):
+                s += Hc[m, ll] * PHt[_COLS[ll], n]
+            S[m, n] = s
+        S[m, m] += r_diag[m]
+    nis = nis_cholesky(nu, S, k, L, V[5])
+    if use_gate and nis > threshold:
+        return nis, False, True
+    if not inverse_into(S, k, SI, L):
+        return nis, False, False
+    for r in range(15):  # K = P Hᵀ S⁻¹
+        for n in range(k):
+            s = 0.0
+            for m in range(k):
+                s += PHt[r, m] * SI[m, n]
+            Kg[r, n] = s
+    dx = V[6]
+    for r in range(15):  # δx = K ν
+        s = 0.0
+        for m in range(k):
+            s += Kg[r, m] * nu[m]
+        dx[r] = s
+    # P = (I − K H) P (I − K H)ᵀ + K R Kᵀ, with A = (I − K H) P = P − K (H P)
+    HP = W[2]
+    for m in range(k):
+        for c in range(15):
+            s = 0.0
+            for ll in range(6):
+                s += Hc[m, ll] * P[_COLS[ll], c]
+            HP[m, c] = s
+    for r in range(15):
+        for c in range(15):
+            s = 0.0
+            for m in range(k):
+                s += Kg[r, m] * HP[m, c]
+            A[r, c] = P[r, c] - s
+    for r in range(15):
+        for m in range(k):
+            s = 0.0
+            for ll in range(6):
+                s += A[r, _COLS[ll]] * Hc[m, ll]
+            AHt[r, m] = s
+    for r in range(15):
+        for c in range(15):
+            s = 0.0
+            for m in range(k):
+                s += Kg[r, m] * r_diag[m] * Kg[c, m] - AHt[r, m] * Kg[c, m]
+            P[r, c] = A[r, c] + s
+    # x = x̂ ⊞ δx: p, v, biases add; q = q ⊗ Exp(δθ), renormalised
+    for i in range(6):
+        x[i] += dx[i]
+    for i in range(3):
+        dth[i] = dx[6 + i]
+    qexp_into(dth, q_pred)
+    qmul_into(x[6:10], q_pred, q_err)
+    q_norm = math.sqrt(q_err[0] ** 2 + q_err[1] ** 2 + q_err[2] ** 2 + q_err[3] ** 2)
+    for i in range(4):
+        x[6 + i] = q_err[i] / q_norm
+    for i in range(6):
+        x[10 + i] += dx[9 + i]
+    # reset: P = G P Gᵀ with G = I except G_θθ = I − ½[δθ]×
+    G = M[5]
+    skew_into(dth, G)
+    for i in range(3):
+        for j in range(3):
+            G[i, j] = (1.0 if i == j else 0.0) - 0.5 * G[i, j]
+    T = W[0]
+    for c in range(15):
+        for i in range(3):
+            T[i, c] = G[i, 0] * P[6, c] + G[i, 1] * P[7, c] + G[i, 2] * P[8, c]
+    for c in range(15):
+        for i in range(3):
+            P[6 + i, c] = T[i, c]
+    for r in range(15):
+        for i in range(3):
+            T[i, r] = P[r, 6] * G[i, 0] + P[r, 7] * G[i, 1] + P[r, 8] * G[i, 2]
+    for r in range(15):
+        for i in range(3):
+            P[r, 6 + i] = T[i, r]
+    return nis, True, True

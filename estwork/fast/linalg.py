@@ -1,0 +1,235 @@
+"""Small fixed-size linear algebra and rotation helpers for the compiled kernels.
+
+Every function writes into arrays it is given (no allocation in the hot loop) and
+mirrors the numpy helpers of :mod:`estwork.conventions` and filterpy's algebra, so that
+the kernels agree with the reference to rounding.  Quaternions are x, y, z, w.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from estwork.typing import FloatArray
+
+__all__ = [
+    "inverse_into",
+    "lu_quadratic",
+    "nis_cholesky",
+    "qexp_into",
+    "qlog_into",
+    "qmul_into",
+    "right_jacobian_into",
+    "rotmat_into",
+    "skew_into",
+]
+
+
+@njit(cache=True)
+def rotmat_into(q: FloatArray, R: FloatArray) -> None:
+    """``R = R(q)`` of a unit quaternion (x, y, z, w), R of shape (3, 3)."""
+    x, y, z, w = q[0], q[1], q[2], q[3]
+    R[0, 0] = 1 - 2 * (y * y + z * z)
+    R[0, 1] = 2 * (x * y - z * w)
+    R[0, 2] = 2 * (x * z + y * w)
+    R[1, 0] = 2 * (x * y + z * w)
+    R[1, 1] = 1 - 2 * (x * x + z * z)
+    R[1, 2] = 2 * (y * z - x * w)
+    R[2, 0] = 2 * (x * z - y * w)
+    R[2, 1] = 2 * (y * z + x * w)
+    R[2, 2] = 1 - 2 * (x * x + y * y)
+
+
+@njit(cache=True)
+def skew_into(v: FloatArray, K: FloatArray) -> None:
+    """``K = [v]×`` with ``[v]× u = v × u``, shape (3, 3)."""
+    K[0, 0] = 0.0
+    K[0, 1] = -v[2]
+    K[0, 2] = v[1]
+    K[1, 0] = v[2]
+    K[1, 1] = 0.0
+    K[1, 2] = -v[0]
+    K[2, 0] = -v[1]
+    K[2, 1] = v[0]
+    K[2, 2] = 0.0
+
+
+@njit(cache=True)
+def qmul_into(a: FloatArray, b: FloatArray, out: FloatArray) -> None:
+    """Hamilton product ``out = a ⊗ b`` (not canonicalised); ``out`` may not alias a or b."""
+    ax, ay, az, aw = a[0], a[1], a[2], a[3]
+    bx, by, bz, bw = b[0], b[1], b[2], b[3]
+    out[0] = aw * bx + ax * bw + ay * bz - az * by
+    out[1] = aw * by - ax * bz + ay * bw + az * bx
+    out[2] = aw * bz + ax * by - ay * bx + az * bw
+    out[3] = aw * bw - ax * bx - ay * by - az * bz
+
+
+@njit(cache=True)
+def qexp_into(phi: FloatArray, out: FloatArray) -> None:
+    """``out = Exp(φ)`` of a rotation vector [rad], as :func:`estwork.conventions.qexp`."""
+    angle = math.sqrt(phi[0] ** 2 + phi[1] ** 2 + phi[2] ** 2)
+    if angle < 1e-8:
+        half = 0.5 - angle * angle / 48.0
+        out[0] = phi[0] * half
+        out[1] = phi[1] * half
+        out[2] = phi[2] * half
+        out[3] = 1.0 - angle * angle / 8.0
+        return
+    s = math.sin(angle / 2) / angle
+    out[0] = phi[0] * s
+    out[1] = phi[1] * s
+    out[2] = phi[2] * s
+    out[3] = math.cos(angle / 2)
+
+
+@njit(cache=True)
+def qlog_into(q: FloatArray, out: FloatArray) -> None:
+    """``out = Log(q)`` [rad] with angle ≤ π, as :func:`estwork.conventions.qlog`."""
+    x, y, z, w = q[0], q[1], q[2], q[3]
+    if w < 0:
+        x, y, z, w = -x, -y, -z, -w
+    n = math.sqrt(x * x + y * y + z * z)
+    if n < 1e-8:
+        c = (1 - n * n / (3 * w * w)) / max(w, 1e-300)
+        out[0] = 2 * x * c
+        out[1] = 2 * y * c
+        out[2] = 2 * z * c
+        return
+    s = 2.0 * math.atan2(n, w) / n
+    out[0] = x * s
+    out[1] = y * s
+    out[2] = z * s
+
+
+@njit(cache=True)
+def right_jacobian_into(phi: FloatArray, J: FloatArray, K: FloatArray) -> None:
+    """``J = J_r(φ)`` of SO(3), as :func:`estwork.conventions.right_jacobian`; K is scratch (3, 3)."""
+    angle = math.sqrt(phi[0] ** 2 + phi[1] ** 2 + phi[2] ** 2)
+    skew_into(phi, K)
+    if angle < 1e-6:
+        a, b = 0.5, 1.0 / 6.0
+    else:
+        a2 = angle * angle
+        a = (1 - math.cos(angle)) / a2
+        b = (angle - math.sin(angle)) / (a2 * angle)
+    for i in range(3):
+        for j in range(3):
+            kk = K[i, 0] * K[0, j] + K[i, 1] * K[1, j] + K[i, 2] * K[2, j]
+            J[i, j] = (1.0 if i == j else 0.0) - a * K[i, j] + b * kk
+
+
+@njit(cache=True)
+def inverse_into(S: FloatArray, k: int, out: FloatArray, work: FloatArray) -> bool:
+    """``out[:k, :k] = S[:k, :k]⁻¹`` by Gauss-Jordan with partial pivoting.
+
+    Args:
+        S: Matrix, at least (k, k); not modified.
+        k: Size.
+        out: Result, at least (k, k).
+        work: Scratch, at least (k, k).
+
+    Returns:
+        False when a pivot is exactly zero (numpy's ``LinAlgError: Singular matrix``).
+    """
+    for i in range(k):
+        for j in range(k):
+            work[i, j] = S[i, j]
+            out[i, j] = 1.0 if i == j else 0.0
+    for c in range(k):
+        p = c
+        best = abs(work[c, c])
+        for r in range(c + 1, k):
+            if abs(work[r, c]) > best:
+                best = abs(work[r, c])
+                p = r
+        if best == 0.0:
+            return False
+        if p != c:
+            for j in range(k):
+                work[c, j], work[p, j] = work[p, j], work[c, j]
+                out[c, j], out[p, j] = out[p, j], out[c, j]
+        d = 1.0 / work[c, c]
+        for j in range(k):
+            work[c, j] *= d
+            out[c, j] *= d
+        for r in range(k):
+            if r != c:
+                m = work[r, c]
+                if m != 0.0:
+                    for j in range(k):
+                        work[r, j] -= m * work[c, j]
+                        out[r, j] -= m * out[c, j]
+    return True
+
+
+@njit(cache=True)
+def nis_cholesky(nu: FloatArray, S: FloatArray, k: int, L: FloatArray, w: FloatArray) -> float:
+    """``νᵀ S⁻¹ ν`` through a Cholesky solve; inf when S is not positive definite.
+
+    Mirrors :func:`estwork.filters.base.nis_of`.  ``L`` (k, k) and ``w`` (k,) are scratch.
+    """
+    for i in range(k):
+        for j in range(i + 1):
+            s = S[i, j]
+            for m in range(j):
+                s -= L[i, m] * L[j, m]
+            if i == j:
+                if not s > 0.0:
+                    return math.inf
+                L[i, i] = math.sqrt(s)
+            else:
+                L[i, j] = s / L[j, j]
+    total = 0.0
+    for i in range(k):
+        s = nu[i]
+        for m in range(i):
+            s -= L[i, m] * w[m]
+        w[i] = s / L[i, i]
+        total += w[i] * w[i]
+    return total
+
+
+@njit(cache=True)
+def lu_quadratic(A: FloatArray, e: FloatArray, k: int, work: FloatArray, y: FloatArray) -> float:
+    """``eᵀ A⁻¹ e`` by an LU solve with partial pivoting (``np.linalg.solve``); inf if singular.
+
+    Args:
+        A: Matrix, at least (k, k); not modified.
+        e: Vector, at least (k,).
+        k: Size.
+        work: Scratch, at least (k, k).
+        y: Scratch, at least (k,).
+    """
+    for i in range(k):
+        y[i] = e[i]
+        for j in range(k):
+            work[i, j] = A[i, j]
+    for c in range(k):
+        p = c
+        best = abs(work[c, c])
+        for r in range(c + 1, k):
+            if abs(work[r, c]) > best:
+                best = abs(work[r, c])
+                p = r
+        if best == 0.0:
+            return math.inf
+        if p != c:
+            for j in range(k):
+                work[c, j], work[p, j] = work[p, j], work[c, j]
+            y[c], y[p] = y[p], y[c]
+        for r in range(c + 1, k):
+            m = work[r, c] / work[c, c]
+            for j in range(c, k):
+                work[r, j] -= m * work[c, j]
+            y[r] -= m * y[c]
+    total = 0.0
+    for i in range(k - 1, -1, -1):
+        s = y[i]
+        for j in range(i + 1, k):
+            s -= work[i, j] * y[j]
+        y[i] = s / work[i, i]
+    for i in range(k):
+        total += e[i] * y[i]
+    return total

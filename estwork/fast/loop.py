@@ -1,0 +1,711 @@
+"""The replay event loop and the delay strategies, compiled, for either built-in model.
+
+Mirrors :func:`estwork.replay.engine.replay` with :mod:`estwork.oosm.strategies` and
+:class:`estwork.oosm.gate.Gate` step for step: events in arrival order (the caller's
+``np.lexsort((stamp, kind, recv))``), IMU events predict and record the online
+estimate, measurement events go through ``naive``, ``drop`` or ``reprocess``.
+
+``reprocess`` keeps its history as entries in a slot pool (a snapshot ``t, x, P, R``
+per IMU entry; stamp, decision and reset per measurement entry) ordered by an index
+array, so a late measurement inserts an index, not a snapshot.  History older than
+the horizon is freed at every IMU step (the Python strategy frees it in batches; the
+results do not depend on when, since no admissible measurement reaches behind it).
+The caller sizes the pool; an overflow stops with ``STATUS_CAPACITY``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from estwork.fast.ekf import ekf_predict, ekf_update
+from estwork.fast.eskf import eskf_predict, eskf_update
+from estwork.fast.layout import (
+    C_APPLIED,
+    C_DROPPED,
+    C_FAIL_INDEX,
+    C_FAIL_T_NS,
+    C_GATED,
+    C_READMITTED,
+    C_REJECTED,
+    C_REPROCESSED,
+    C_ROWS,
+    C_STATUS,
+    C_STEPS,
+    C_TOO_LATE,
+    FP_GATE_GAP_S,
+    FP_GATE_THR3,
+    FP_GATE_THR6,
+    IP_FIRST,
+    IP_GATE_MAX_REJECTIONS,
+    IP_GATE_ON,
+    IP_HORIZON_NS,
+    IP_MODEL,
+    IP_POSE_ORIENTATION,
+    IP_STRATEGY,
+    IP_TOLERANCE_NS,
+    MODEL_EKF,
+    MODEL_ESKF,
+    STATUS_CAPACITY,
+    STATUS_COV_NEGATIVE,
+    STATUS_COV_NOT_FINITE,
+    STATUS_OK,
+    STATUS_SINGULAR,
+    STATUS_STATE_NOT_FINITE,
+    STRATEGY_DROP,
+    STRATEGY_NAIVE,
+    STRATEGY_REPROCESS,
+)
+from estwork.fast.linalg import lu_quadratic, rotmat_into
+from estwork.typing import BoolArray, FloatArray, IntArray
+
+__all__ = ["run_events"]
+
+ImuArrays = tuple[IntArray, FloatArray, FloatArray, FloatArray]  # t_ns, omega_b, f_b, q_wb
+MeasArrays = tuple[IntArray, IntArray, FloatArray, FloatArray, FloatArray]  # t_ns, t_recv_ns, p_ws, q_ws, R
+Scratch = tuple[FloatArray, FloatArray, FloatArray, FloatArray]  # W, M, V, nu
+Rows = tuple[IntArray, FloatArray, FloatArray, BoolArray]  # meas index, nu, nis, accepted
+History = tuple[IntArray, FloatArray, IntArray, IntArray, IntArray]  # meta, snap, free, order, pending
+Filtered = tuple[FloatArray, FloatArray, BoolArray]  # x, var, done
+Outputs = tuple[FloatArray, FloatArray, FloatArray, BoolArray]  # x, var, nees, done
+Truth = tuple[FloatArray, FloatArray, BoolArray]  # p_wb, v_wb, has truth
+
+# loop state ``st`` (int64)
+_T = 0  # filter time [ns]
+_RUN = 1  # gate: consecutive rejections
+_HAS_LAST = 2  # gate: an update has been seen
+_LAST_NS = 3  # gate: stamp of the last accepted (or first) update [ns]
+_LAST_RESET = 4  # whether the last update released the gate
+_NFREE = 5  # reprocess: free slots
+_O0 = 6  # reprocess: live entries are order[_O0:_O1]
+_O1 = 7
+_NPEND = 8  # reprocess: measurements waiting for the IMU to pass their stamp
+_N_ST = 9
+
+_IMU = 0  # entry kinds
+_MEAS = 1
+
+
+@njit(cache=True)
+def _predict(
+    model: int,
+    x: FloatArray,
+    P: FloatArray,
+    aux: FloatArray,
+    i: int,
+    t_to: int,
+    st: IntArray,
+    imu: ImuArrays,
+    fp: FloatArray,
+    scr: Scratch,
+) -> None:
+    """Predict to ``t_to`` [ns] with IMU sample ``i`` held over the step."""
+    _, omega, f_b, q_wb = imu
+    W, M, V, _ = scr
+    dt = (t_to - st[_T]) * 1e-9
+    if model == MODEL_EKF:
+        ekf_predict(x, P, aux, q_wb[i], f_b[i], dt, fp, W)
+    else:
+        eskf_predict(x, P, omega[i], f_b[i], dt, fp, W, M, V)
+    st[_T] = t_to
+
+
+@njit(cache=True)
+def _write_estimate(
+    model: int,
+    x: FloatArray,
+    P: FloatArray,
+    out_x: FloatArray,
+    out_var: FloatArray,
+    k: int,
+) -> None:
+    """Row ``k`` of the filter's ``estimate()``: state (eskf ``qw ≥ 0``) and variances."""
+    flip = model == MODEL_ESKF and x[9] < 0
+    for i in range(x.shape[0]):
+        out_x[k, i] = -x[i] if flip and 6 <= i < 10 else x[i]
+    for i in range(P.shape[0]):
+        out_var[k, i] = P[i, i]
+
+
+@njit(cache=True)
+def _widen(model: int, x: FloatArray, P: FloatArray, p_ws: FloatArray) -> None:
+    """``widen_covariance``: re-initialise from the estimate with P_pp, P_vv += ν_p²."""
+    if model == MODEL_ESKF:
+        s = 1.0 if x[9] >= 0 else -1.0
+        n = math.sqrt(x[6] ** 2 + x[7] ** 2 + x[8] ** 2 + x[9] ** 2)
+        for i in range(6, 10):
+            x[i] = s * x[i] / n
+    for a in range(3):
+        d = p_ws[a] - x[a]
+        P[a, a] += d * d
+        P[3 + a, 3 + a] += d * d
+
+
+@njit(cache=True)
+def _apply(
+    model: int,
+    j: int,
+    decided: int,
+    reset_in: bool,
+    x: FloatArray,
+    P: FloatArray,
+    aux: FloatArray,
+    st: IntArray,
+    counts: IntArray,
+    ip: IntArray,
+    fp: FloatArray,
+    meas: MeasArrays,
+    scr: Scratch,
+    rows: Rows,
+) -> int:
+    """``Strategy._apply``: the gate, the update, the counts and the innovation row.
+
+    ``decided`` is -1 for a new measurement (gated, counted, recorded), else the earlier
+    decision of a re-run (0: skip, 1: apply without the gate).  Returns -1 when skipped,
+    else whether it was accepted (0/1); a singular S sets ``STATUS_SINGULAR``.
+    """
+    if decided == 0:
+        return -1
+    t_meas, _, p_ws, q_ws, r_diag = meas
+    W, M, V, nu = scr
+    full = model == MODEL_ESKF and ip[IP_POSE_ORIENTATION] != 0
+    k = 6 if full else 3
+    use_gate = False
+    threshold = 0.0
+    reset = reset_in
+    if decided < 0:
+        reset = False
+        if ip[IP_GATE_ON] != 0:
+            stale = st[_HAS_LAST] != 0 and (t_meas[j] - st[_LAST_NS]) * 1e-9 > fp[FP_GATE_GAP_S]
+            if st[_RUN] >= ip[IP_GATE_MAX_REJECTIONS] or (stale and st[_RUN] > 0):
+                counts[C_READMITTED] += 1
+                st[_RUN] = 0
+                reset = True
+            else:
+                use_gate = True
+                threshold = fp[FP_GATE_THR6] if k == 6 else fp[FP_GATE_THR3]
+    if reset:
+        _widen(model, x, P, p_ws[j])
+    st[_LAST_RESET] = 1 if reset else 0
+    if model == MODEL_EKF:
+        nis, accepted, ok = ekf_update(x, P, aux, p_ws[j], r_diag[j], use_gate, threshold, fp, W, V, nu)
+    else:
+        nis, accepted, ok = eskf_update(
+            x, P, p_ws[j], q_ws[j], full, r_diag[j], use_gate, threshold, fp, W, M, V, nu
+        )
+    if not ok:
+        counts[C_STATUS] = STATUS_SINGULAR
+        counts[C_FAIL_T_NS] = st[_T]
+        return -1
+    if decided < 0:
+        if accepted:
+            st[_RUN] = 0
+            st[_LAST_NS] = t_meas[j]
+            st[_HAS_LAST] = 1
+            counts[C_APPLIED] += 1
+        else:
+            st[_RUN] += 1
+            counts[C_REJECTED] += 1
+            if st[_HAS_LAST] == 0:
+                st[_LAST_NS] = t_meas[j]
+                st[_HAS_LAST] = 1
+            counts[C_GATED] += 1
+        row_meas, row_nu, row_nis, row_acc = rows
+        r = counts[C_ROWS]
+        row_meas[r] = j
+        for a in range(k):
+            row_nu[r, a] = nu[a]
+        row_nis[r] = nis
+        row_acc[r] = accepted
+        counts[C_ROWS] = r + 1
+    return 1 if accepted else 0
+
+
+@njit(cache=True)
+def _check(x: FloatArray, P: FloatArray) -> int:
+    """The engine's per-step checks: finite state, finite covariance, no negative variance."""
+    for i in range(x.shape[0]):
+        if not math.isfinite(x[i]):
+            return STATUS_STATE_NOT_FINITE
+    n = P.shape[0]
+    dmax = 0.0
+    for i in range(n):
+        for j in range(n):
+            if not math.isfinite(P[i, j]):
+                return STATUS_COV_NOT_FINITE
+        dmax = max(dmax, abs(P[i, i]))
+    bound = -1e-12 * max(1.0, dmax)
+    for i in range(n):
+        if P[i, i] < bound:
+            return STATUS_COV_NEGATIVE
+    return STATUS_OK
+
+
+@njit(cache=True)
+def _record(
+    model: int,
+    k: int,
+    x: FloatArray,
+    P: FloatArray,
+    truth: Truth,
+    out: Outputs,
+    scr: Scratch,
+) -> None:
+    """Record the online estimate of IMU step ``k`` and its position+velocity NEES."""
+    truth_p, truth_v, has_truth = truth
+    out_x, out_var, out_nees, out_done = out
+    W, _, V, _ = scr
+    _write_estimate(model, x, P, out_x, out_var, k)
+    if has_truth[k]:
+        e = V[7]
+        for a in range(3):
+            e[a] = out_x[k, a] - truth_p[k, a]
+            e[3 + a] = out_x[k, 3 + a] - truth_v[k, a]
+        out_nees[k] = lu_quadratic(P, e, 6, W[0], V[6])
+    out_done[k] = True
+
+
+# --------------------------------------------------------------------------- reprocess history
+# hist = (meta (cap, 7) int64, snap (cap, nx + np² + 9), free (cap,), order (2 cap + 8,), pending (M,))
+_M_T = 0  # entry stamp [ns]
+_M_KIND = 1  # _IMU or _MEAS
+_M_REF = 2  # IMU or measurement index
+_M_HAS_IMU = 3  # an IMU entry with a sample (0 for the initial entry)
+_M_ACC = 4  # measurement entries: -1 undecided, 0 rejected, 1 accepted
+_M_RESET = 5  # measurement entries: the update released the gate
+_M_TCUR = 6  # IMU entries: filter time of the snapshot [ns]
+
+
+@njit(cache=True)
+def _rp_new_slot(
+    kind: int,
+    t: int,
+    ref: int,
+    has_imu: int,
+    accepted: int,
+    reset: int,
+    st: IntArray,
+    hist: History,
+    counts: IntArray,
+) -> int:
+    """A free slot filled with an entry's metadata, or -1 (``STATUS_CAPACITY``)."""
+    meta, free = hist[0], hist[2]
+    if st[_NFREE] == 0:
+        counts[C_STATUS] = STATUS_CAPACITY
+        return -1
+    st[_NFREE] -= 1
+    slot = free[st[_NFREE]]
+    meta[slot, _M_T] = t
+    meta[slot, _M_KIND] = kind
+    meta[slot, _M_REF] = ref
+    meta[slot, _M_HAS_IMU] = has_imu
+    meta[slot, _M_ACC] = accepted
+    meta[slot, _M_RESET] = reset
+    return int(slot)
+
+
+@njit(cache=True)
+def _rp_place(slot: int, pos: int, st: IntArray, hist: History, counts: IntArray) -> int:
+    """Insert ``slot`` at order position ``pos``; returns its position (after compaction) or -1."""
+    order = hist[3]
+    if st[_O1] == order.shape[0]:
+        o0 = st[_O0]
+        if o0 == 0:
+            counts[C_STATUS] = STATUS_CAPACITY
+            return -1
+        for k in range(o0, st[_O1]):
+            order[k - o0] = order[k]
+        st[_O1] -= o0
+        st[_O0] = 0
+        pos -= o0
+    for k in range(st[_O1], pos, -1):
+        order[k] = order[k - 1]
+    order[pos] = slot
+    st[_O1] += 1
+    return pos
+
+
+@njit(cache=True)
+def _rp_snapshot(
+    model: int,
+    slot: int,
+    x: FloatArray,
+    P: FloatArray,
+    aux: FloatArray,
+    st: IntArray,
+    hist: History,
+    filt: Filtered,
+) -> None:
+    """Store the filter in an IMU entry's slot and refresh its delay-compensated estimate."""
+    meta, snap = hist[0], hist[1]
+    nx, n_p = x.shape[0], P.shape[0]
+    for i in range(nx):
+        snap[slot, i] = x[i]
+    k = nx
+    for i in range(n_p):
+        for j in range(n_p):
+            snap[slot, k] = P[i, j]
+            k += 1
+    for i in range(3):
+        for j in range(3):
+            snap[slot, k] = aux[i, j]
+            k += 1
+    meta[slot, _M_TCUR] = st[_T]
+    filt_x, filt_var, filt_done = filt
+    ref = meta[slot, _M_REF]
+    _write_estimate(model, x, P, filt_x, filt_var, ref)
+    filt_done[ref] = True
+
+
+@njit(cache=True)
+def _rp_restore(
+    slot: int,
+    x: FloatArray,
+    P: FloatArray,
+    aux: FloatArray,
+    st: IntArray,
+    hist: History,
+) -> None:
+    """Go back to the snapshot of an IMU entry."""
+    meta, snap = hist[0], hist[1]
+    nx, n_p = x.shape[0], P.shape[0]
+    for i in range(nx):
+        x[i] = snap[slot, i]
+    k = nx
+    for i in range(n_p):
+        for j in range(n_p):
+            P[i, j] = snap[slot, k]
+            k += 1
+    for i in range(3):
+        for j in range(3):
+            aux[i, j] = snap[slot, k]
+            k += 1
+    st[_T] = meta[slot, _M_TCUR]
+
+
+@njit(cache=True)
+def _rp_start(
+    model: int,
+    first: int,
+    x: FloatArray,
+    P: FloatArray,
+    aux: FloatArray,
+    st: IntArray,
+    hist: History,
+    filt: Filtered,
+    counts: IntArray,
+) -> None:
+    """``Reprocess._start``: the initial state as the first restorable entry."""
+    if st[_O1] > st[_O0]:
+        return
+    slot = _rp_new_slot(_IMU, st[_T], first, 0, -1, 0, st, hist, counts)
+    if slot < 0 or _rp_place(slot, st[_O1], st, hist, counts) < 0:
+        return
+    _rp_snapshot(model, slot, x, P, aux, st, hist, filt)
+
+
+@njit(cache=True)
+def _rp_next_imu(start: int, st: IntArray, hist: History) -> int:
+    """IMU index of the first entry at or after order position ``start`` that has a sample."""
+    meta, order = hist[0], hist[3]
+    for k in range(start, st[_O1]):
+        slot = order[k]
+        if meta[slot, _M_KIND] == _IMU and meta[slot, _M_HAS_IMU] != 0:
+            return int(meta[slot, _M_REF])
+    return -1
+
+
+@njit(cache=True)
+def _rp_rerun(
+    model: int,
+    a: int,
+    b: int,
+    x: FloatArray,
+    P: FloatArray,
+    aux: FloatArray,
+    st: IntArray,
+    counts: IntArray,
+    ip: IntArray,
+    fp: FloatArray,
+    imu: ImuArrays,
+    meas: MeasArrays,
+    scr: Scratch,
+    rows: Rows,
+    hist: History,
+    filt: Filtered,
+) -> None:
+    """``Reprocess._rerun``: run entries ``order[a:b]`` again, refreshing snapshots."""
+    t_imu = imu[0]
+    t_meas = meas[0]
+    meta, order = hist[0], hist[3]
+    for k in range(a, b):
+        slot = order[k]
+        if meta[slot, _M_KIND] == _IMU:
+            i = meta[slot, _M_REF]
+            if t_imu[i] > st[_T]:
+                _predict(model, x, P, aux, i, t_imu[i], st, imu, fp, scr)
+                counts[C_REPROCESSED] += 1
+            _rp_snapshot(model, slot, x, P, aux, st, hist, filt)
+        else:
+            j = meta[slot, _M_REF]
+            nxt = _rp_next_imu(k + 1, st, hist)
+            if t_meas[j] > st[_T] and nxt >= 0:
+                _predict(model, x, P, aux, nxt, t_meas[j], st, imu, fp, scr)
+            _apply(
+                model,
+                j,
+                meta[slot, _M_ACC],
+                meta[slot, _M_RESET] != 0,
+                x,
+                P,
+                aux,
+                st,
+                counts,
+                ip,
+                fp,
+                meas,
+                scr,
+                rows,
+            )
+            if counts[C_STATUS] != STATUS_OK:
+                return
+
+
+@njit(cache=True)
+def _rp_on_imu(
+    model: int,
+    i: int,
+    x: FloatArray,
+    P: FloatArray,
+    aux: FloatArray,
+    st: IntArray,
+    counts: IntArray,
+    ip: IntArray,
+    fp: FloatArray,
+    imu: ImuArrays,
+    meas: MeasArrays,
+    scr: Scratch,
+    rows: Rows,
+    hist: History,
+    filt: Filtered,
+) -> None:
+    """``Reprocess.on_imu``: apply pending measurements at their stamps, predict, store."""
+    t_imu = imu[0]
+    t_meas = meas[0]
+    meta, free, order, pending = hist[0], hist[2], hist[3], hist[4]
+    _rp_start(model, ip[IP_FIRST], x, P, aux, st, hist, filt, counts)
+    if counts[C_STATUS] != STATUS_OK:
+        return
+    while st[_NPEND] > 0 and t_meas[pending[0]] <= t_imu[i]:
+        j = pending[0]
+        for k in range(1, st[_NPEND]):
+            pending[k - 1] = pending[k]
+        st[_NPEND] -= 1
+        if t_meas[j] > st[_T]:
+            _predict(model, x, P, aux, i, t_meas[j], st, imu, fp, scr)  # split the step at the stamp
+        accepted = _apply(model, j, -1, False, x, P, aux, st, counts, ip, fp, meas, scr, rows)
+        if counts[C_STATUS] != STATUS_OK:
+            return
+        slot = _rp_new_slot(_MEAS, t_meas[j], j, 0, accepted, 0, st, hist, counts)
+        if slot < 0 or _rp_place(slot, st[_O1], st, hist, counts) < 0:
+            return
+    if t_imu[i] > st[_T]:
+        _predict(model, x, P, aux, i, t_imu[i], st, imu, fp, scr)
+    slot = _rp_new_slot(_IMU, t_imu[i], i, 1, -1, 0, st, hist, counts)
+    if slot < 0 or _rp_place(slot, st[_O1], st, hist, counts) < 0:
+        return
+    _rp_snapshot(model, slot, x, P, aux, st, hist, filt)
+    # free the history behind the horizon, keeping one restorable entry before it
+    limit = st[_T] - ip[IP_HORIZON_NS]
+    cut = st[_O0]
+    for k in range(st[_O0], st[_O1]):
+        if meta[order[k], _M_T] > limit:
+            break
+        if meta[order[k], _M_KIND] == _IMU:
+            cut = k
+    for k in range(st[_O0], cut):
+        free[st[_NFREE]] = order[k]
+        st[_NFREE] += 1
+    st[_O0] = cut
+
+
+@njit(cache=True)
+def _rp_on_measurement(
+    model: int,
+    j: int,
+    x: FloatArray,
+    P: FloatArray,
+    aux: FloatArray,
+    st: IntArray,
+    counts: IntArray,
+    ip: IntArray,
+    fp: FloatArray,
+    imu: ImuArrays,
+    meas: MeasArrays,
+    scr: Scratch,
+    rows: Rows,
+    hist: History,
+    filt: Filtered,
+) -> None:
+    """``Reprocess.on_measurement``: wait, apply now, count as too late, or restore and re-run."""
+    t_meas, recv_meas = meas[0], meas[1]
+    meta, order, pending = hist[0], hist[3], hist[4]
+    _rp_start(model, ip[IP_FIRST], x, P, aux, st, hist, filt, counts)
+    if counts[C_STATUS] != STATUS_OK:
+        return
+    t_z = t_meas[j]
+    if t_z > st[_T]:  # newer than the filter: applied when the IMU passes it, in (stamp, arrival) order
+        n = st[_NPEND]
+        pos = n
+        while pos > 0 and (
+            t_meas[pending[pos - 1]] > t_z
+            or (t_meas[pending[pos - 1]] == t_z and recv_meas[pending[pos - 1]] > recv_meas[j])
+        ):
+            pending[pos] = pending[pos - 1]
+            pos -= 1
+        pending[pos] = j
+        st[_NPEND] = n + 1
+        return
+    if t_z == st[_T]:
+        accepted = _apply(model, j, -1, False, x, P, aux, st, counts, ip, fp, meas, scr, rows)
+        if counts[C_STATUS] != STATUS_OK:
+            return
+        slot = _rp_new_slot(_MEAS, t_z, j, 0, accepted, 0, st, hist, counts)
+        if slot >= 0:
+            _rp_place(slot, st[_O1], st, hist, counts)
+        return
+    if st[_T] - t_z > ip[IP_HORIZON_NS]:
+        counts[C_TOO_LATE] += 1  # older than the horizon: reported, never applied
+        return
+    lo, hi = st[_O0], st[_O1]
+    while lo < hi:  # bisect_right: insert after everything stamped <= t_z
+        mid = (lo + hi) // 2
+        if t_z < meta[order[mid], _M_T]:
+            hi = mid
+        else:
+            lo = mid + 1
+    pos = lo
+    base = -1
+    for k in range(pos - 1, st[_O0] - 1, -1):
+        if meta[order[k], _M_KIND] == _IMU:
+            base = k
+            break
+    if base < 0:
+        counts[C_TOO_LATE] += 1
+        return
+    _rp_restore(order[base], x, P, aux, st, hist)
+    _rp_rerun(model, base + 1, pos, x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist, filt)
+    if counts[C_STATUS] != STATUS_OK:
+        return
+    nxt = _rp_next_imu(pos, st, hist)
+    if t_z > st[_T] and nxt >= 0:
+        _predict(model, x, P, aux, nxt, t_z, st, imu, fp, scr)
+    accepted = _apply(model, j, -1, False, x, P, aux, st, counts, ip, fp, meas, scr, rows)
+    if counts[C_STATUS] != STATUS_OK:
+        return
+    slot = _rp_new_slot(_MEAS, t_z, j, 0, accepted, st[_LAST_RESET], st, hist, counts)
+    if slot < 0:
+        return
+    pos = _rp_place(slot, pos, st, hist, counts)
+    if pos < 0:
+        return
+    _rp_rerun(model, pos + 1, st[_O1], x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist, filt)
+
+
+# --------------------------------------------------------------------------- the loop
+
+
+@njit(cache=True)
+def run_events(
+    ip: IntArray,
+    fp: FloatArray,
+    imu: ImuArrays,
+    meas: MeasArrays,
+    events: tuple[IntArray, IntArray],
+    init: tuple[FloatArray, FloatArray],
+    truth: Truth,
+    out: Outputs,
+    filt: Filtered,
+    rows: Rows,
+    counts: IntArray,
+    capacity: int,
+) -> None:
+    """Replay one log: every event in arrival order through the strategy and the model.
+
+    Args:
+        ip: Integer parameters (:mod:`estwork.fast.layout`), shape (N_IP,).
+        fp: Float parameters, shape (N_FP,).
+        imu: ``(t_ns (N,) int64, omega_b (N, 3), f_b (N, 3), q_wb (N, 4))``.
+        meas: ``(t_ns (M,) int64, t_recv_ns (M,) int64, p_ws (M, 3), q_ws (M, 4), r_diag (M, 6))``.
+        events: ``(kind (E,) int64, index (E,) int64)`` in arrival order; kind 0 IMU, 1 measurement.
+        init: ``(x0 (nx,), P0 (np, np))``.
+        truth: ``(p_wb (N, 3), v_wb (N, 3), has_truth (N,) bool)`` for the NEES.
+        out: ``(x (N, nx), var (N, np), nees (N,), done (N,) bool)``, written per recorded step.
+        filt: ``(x (N, nx), var (N, np), done (N,) bool)``: reprocess's delay-compensated states.
+        rows: ``(meas_index (M,) int64, nu (M, 6), nis (M,), accepted (M,) bool)``, in update order.
+        counts: Counts and status (``C_*``), shape (N_COUNTS,), zeros on entry.
+        capacity: Reprocess history slots.
+    """
+    model = ip[IP_MODEL]
+    strategy = ip[IP_STRATEGY]
+    first = ip[IP_FIRST]
+    t_imu, _, _, q_wb = imu
+    t_meas = meas[0]
+    ev_kind, ev_index = events
+    x = init[0].copy()
+    P = init[1].copy()
+    nx, n_p = x.shape[0], P.shape[0]
+    aux = np.eye(3)
+    scr = (np.zeros((8, 16, 16)), np.zeros((8, 3, 3)), np.zeros((8, 16)), np.zeros(6))
+    cap = capacity if strategy == STRATEGY_REPROCESS else 1
+    hist = (
+        np.zeros((cap, 7), np.int64),
+        np.zeros((cap, nx + n_p * n_p + 9)),
+        np.arange(cap)[::-1].copy(),
+        np.zeros(2 * cap + 8, np.int64),
+        np.zeros(max(1, t_meas.shape[0]), np.int64),
+    )
+    st = np.zeros(_N_ST, np.int64)
+    st[_NFREE] = cap
+    t0 = t_imu[first]
+    st[_T] = t0
+    if model == MODEL_EKF:
+        rotmat_into(q_wb[first], aux)  # the sample at t0 gives the attitude input
+    _record(model, first, x, P, truth, out, scr)
+    for e in range(ev_kind.shape[0]):
+        i = ev_index[e]
+        if ev_kind[e] == 0:
+            if i <= first:
+                continue
+            if strategy == STRATEGY_REPROCESS:
+                _rp_on_imu(model, i, x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist, filt)
+            elif t_imu[i] > st[_T]:
+                _predict(model, x, P, aux, i, t_imu[i], st, imu, fp, scr)
+            if counts[C_STATUS] != STATUS_OK:
+                counts[C_FAIL_INDEX] = i
+                return
+            counts[C_STEPS] += 1
+            status = _check(x, P)
+            if status != STATUS_OK:
+                counts[C_STATUS] = status
+                counts[C_FAIL_INDEX] = i
+                counts[C_FAIL_T_NS] = t_imu[i]
+                return
+            _record(model, i, x, P, truth, out, scr)
+        elif t_meas[i] < t0:
+            counts[C_TOO_LATE] += 1  # stamped before the filter starts
+        else:
+            if strategy == STRATEGY_NAIVE:
+                _apply(model, i, -1, False, x, P, aux, st, counts, ip, fp, meas, scr, rows)
+            elif strategy == STRATEGY_DROP:
+                if st[_T] - t_meas[i] > ip[IP_TOLERANCE_NS]:
+                    counts[C_DROPPED] += 1
+                else:
+                    _apply(model, i, -1, False, x, P, aux, st, counts, ip, fp, meas, scr, rows)
+            else:
+                _rp_on_measurement(model, i, x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist, filt)
+            if counts[C_STATUS] != STATUS_OK:
+                counts[C_FAIL_INDEX] = -1
+                return
