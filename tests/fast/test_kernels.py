@@ -1,0 +1,201 @@
+"""The compiled kernels equal the filterpy replay (states, variances, innovations, counts) to 1e-9."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from estwork.errors import FilterError, OosmError
+from estwork.fast.api import FastInputs, has_kernel, run_fast
+from estwork.fast.frames import to_frames
+from estwork.filters import default_tuning, make_filter
+from estwork.filters.tuning import GateTuning, Tuning
+from estwork.io import Log, load
+from estwork.replay import Estimates, replay
+from tests.fast.helpers import engine_inputs
+
+DATASETS = Path(__file__).resolve().parents[2] / "datasets"
+TOL = 1e-9
+OPTIONS: dict[str, dict[str, float]] = {
+    "naive": {},
+    "drop": {"tolerance_s": 0.05},
+    "reprocess": {"horizon_s": 0.5},
+}
+COUNTS = (
+    "imu_steps",
+    "updates_applied",
+    "updates_gated",
+    "updates_dropped",
+    "updates_too_late",
+    "gate_readmissions",
+    "reprocessed_steps",
+)
+
+
+@cache
+def _dataset(name: str, window_s: tuple[float, float] | None) -> Log:
+    log = load(DATASETS / f"{name}.bag", cache=False)
+    return _slice(log, *window_s) if window_s is not None else log
+
+
+def _slice(log: Log, from_s: float, to_s: float | None = None) -> Log:
+    """The first ``from_s`` seconds of a log, or the span from ``from_s`` to ``to_s``."""
+    t0 = int(log.imu.index[0])
+    t_from, t_to = (
+        (t0, t0 + round(from_s * 1e9)) if to_s is None else (t0 + round(from_s * 1e9), t0 + round(to_s * 1e9))
+    )
+
+    def cut(frame: pd.DataFrame) -> pd.DataFrame:
+        return frame[(frame.index >= t_from) & (frame.index < t_to)]
+
+    truth = None if log.truth is None else cut(log.truth)
+    return replace(log, imu=cut(log.imu), pose=cut(log.pose), truth=truth)
+
+
+def _tuning(name: str, log: Log, **changes: object) -> Tuning:
+    """The filter's default tuning with the log's sensor extrinsics (as ``estwork replay`` sets them)."""
+    tuning = default_tuning(name)
+    if log.meta.p_bs is not None:
+        tuning = tuning.with_lever_arm(log.meta.p_bs)
+    if log.meta.q_bs is not None:
+        tuning = replace(tuning, sensor_rotation_xyzw=tuple(log.meta.q_bs))
+    return replace(tuning, **changes)  # type: ignore[arg-type]
+
+
+def _assert_frames_close(fast: pd.DataFrame, ref: pd.DataFrame, what: str) -> None:
+    assert list(fast.columns) == list(ref.columns), what
+    np.testing.assert_array_equal(fast.index.to_numpy(), ref.index.to_numpy(), err_msg=what)
+    np.testing.assert_allclose(
+        fast.to_numpy(dtype=np.float64), ref.to_numpy(dtype=np.float64), rtol=TOL, atol=TOL, err_msg=what
+    )
+
+
+def _assert_same(name: str, strategy: str, log: Log, tuning: Tuning) -> Estimates:
+    options = OPTIONS[strategy]
+    ref = replay(log, make_filter(name, tuning), strategy, tuning, init="truth", strategy_options=options)
+    inputs = engine_inputs(log, name, tuning, "truth")
+    result = run_fast(name, strategy, inputs, tuning, strategy_options=options)
+    assert result.status == "ok"
+    frames = to_frames(name, inputs, result)
+    _assert_frames_close(frames.states, ref.states, "states")
+    _assert_frames_close(frames.innovations, ref.innovations, "innovations")
+    if ref.filtered is None:
+        assert frames.filtered is None
+    else:
+        assert frames.filtered is not None
+        _assert_frames_close(frames.filtered, ref.filtered, "filtered")
+    assert {k: frames.stats[k] for k in COUNTS} == {k: ref.stats[k] for k in COUNTS}
+    return ref
+
+
+def _jittered(log: Log, seconds: float, seed: int) -> Log:
+    """A slice whose poses arrive 0–0.7 s after capture in random order, with message variances."""
+    log = _slice(log, seconds)
+    rng = np.random.default_rng(seed)
+    pose = log.pose.copy()
+    t = pose.index.to_numpy()
+    pose["t_recv_ns"] = t + rng.integers(0, 700_000_000, len(t))
+    pose["var_px"] = rng.uniform(0.5e-4, 2e-4, len(t))
+    pose["var_py"] = rng.uniform(0.5e-4, 2e-4, len(t))
+    pose["var_pz"] = np.where(rng.random(len(t)) < 0.1, 0.0, 1e-4)  # a zero: the tuning's R instead
+    return replace(log, pose=pose)
+
+
+def _with_outliers(log: Log, seconds: float, seed: int) -> Log:
+    """A slice with position jumps that a gate rejects, then a lasting offset that it must re-admit."""
+    log = _slice(log, seconds)
+    rng = np.random.default_rng(seed)
+    pose = log.pose.copy()
+    p = pose[["px", "py", "pz"]].to_numpy(copy=True)
+    bad = rng.random(len(p)) < 0.08
+    p[bad] += rng.normal(0.0, 0.5, (int(bad.sum()), 3))
+    p[len(p) // 2 :, 0] += 0.3  # the sensor jumps for good: the gate locks out, then re-admits
+    pose[["px", "py", "pz"]] = p
+    t = pose.index.to_numpy()
+    pose["t_recv_ns"] = t + rng.integers(50_000_000, 150_000_000, len(t))
+    return replace(log, pose=pose)
+
+
+@pytest.mark.parametrize("dataset", ["figure8", "t3_3_gust"])
+@pytest.mark.parametrize("strategy", ["naive", "drop", "reprocess"])
+def test_ekf_kernel_equals_the_filterpy_replay_on_the_datasets(strategy: str, dataset: str) -> None:
+    log = _dataset(dataset, (0.0, 30.0) if dataset == "figure8" else (30.0, 60.0))  # the gust: 40–42 s
+    _assert_same("ekf", strategy, log, _tuning("ekf", log))
+
+
+@pytest.mark.parametrize("dataset", ["figure8", "t3_3_gust"])
+@pytest.mark.parametrize("strategy", ["naive", "drop", "reprocess"])
+def test_eskf_kernel_equals_the_filterpy_replay_on_the_datasets(strategy: str, dataset: str) -> None:
+    log = _dataset(dataset, (0.0, 20.0) if dataset == "figure8" else (32.0, 52.0))  # the gust: 40–42 s
+    _assert_same("eskf", strategy, log, _tuning("eskf", log))
+
+
+@pytest.mark.parametrize("name", ["ekf", "eskf"])
+@pytest.mark.parametrize("strategy", ["naive", "drop", "reprocess"])
+def test_kernels_equal_the_filterpy_replay_with_shuffled_arrivals(name: str, strategy: str) -> None:
+    log = _jittered(_dataset("figure8", None), 20.0, seed=7)
+    tuning = _tuning(
+        name, log, measurement=replace(default_tuning(name).measurement, use_message_covariance=True)
+    )
+    ref = _assert_same(name, strategy, log, tuning)
+    if strategy == "reprocess":
+        assert ref.stats["updates_too_late"] > 0  # some arrive beyond the 0.5 s horizon
+        assert ref.stats["reprocessed_steps"] > 0
+
+
+@pytest.mark.parametrize("name", ["ekf", "eskf"])
+@pytest.mark.parametrize("strategy", ["naive", "reprocess"])
+def test_kernels_gate_and_readmit_as_the_filterpy_replay_does(name: str, strategy: str) -> None:
+    log = _with_outliers(_dataset("t3_3_gust", None), 20.0, seed=3)
+    tuning = _tuning(
+        name, log, gate=GateTuning(enabled=True, probability=0.999, max_rejections=4, max_gap_s=0.5)
+    )
+    ref = _assert_same(name, strategy, log, tuning)
+    assert ref.stats["updates_gated"] > 0
+    assert ref.stats["gate_readmissions"] > 0
+
+
+def test_eskf_kernel_takes_position_only_measurements() -> None:
+    log = _slice(_dataset("figure8", None), 15.0)
+    log = replace(log, pose=log.pose.drop(columns=["qx", "qy", "qz", "qw"]))
+    assert not log.pose_has_orientation
+    _assert_same("eskf", "reprocess", log, _tuning("eskf", log))
+
+
+def test_kernel_reports_the_step_where_the_state_stops_being_finite() -> None:
+    log = _slice(_dataset("figure8", None), 5.0)
+    tuning = _tuning("ekf", log)
+    inputs = engine_inputs(log, "ekf", tuning, "truth")
+    f_b = inputs.f_b.copy()
+    f_b[123] = np.nan
+    result = run_fast("ekf", "naive", replace(inputs, f_b=f_b), tuning)
+    assert result.status == "state_not_finite"
+    assert result.fail_index == 123
+    assert result.done[:123].all()
+    assert not result.done[123:].any()
+
+
+def test_kernels_exist_for_the_builtin_pair_only() -> None:
+    assert has_kernel("ekf", "reprocess")
+    assert has_kernel("eskf", "drop")
+    assert not has_kernel("ukf", "naive")
+    assert not has_kernel("ekf", "larsen")
+
+
+def test_kernel_refuses_what_the_python_path_refuses() -> None:
+    log = _slice(_dataset("figure8", None), 2.0)
+    tuning = _tuning("ekf", log)
+    inputs: FastInputs = engine_inputs(log, "ekf", tuning, "truth")
+    with pytest.raises(FilterError, match="orientation"):
+        run_fast("ekf", "naive", replace(inputs, q_wb=None), tuning)
+    with pytest.raises(FilterError, match="no compiled kernel"):
+        run_fast("ukf", "naive", inputs, tuning)
+    with pytest.raises(OosmError, match="horizon"):
+        run_fast("ekf", "reprocess", inputs, tuning, strategy_options={"horizon_s": 0.0})
+    with pytest.raises(TypeError, match="horizon_s"):
+        run_fast("ekf", "drop", inputs, tuning, strategy_options={"horizon_s": 1.0})
