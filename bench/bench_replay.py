@@ -1,16 +1,17 @@
 """Replay speed: µs per IMU step of the filterpy path against the compiled kernels.
 
-    python bench/bench_replay.py [--minutes 60] [--filterpy-seconds 30] [--compile]
+    python bench/bench_replay.py [--minutes 60] [--filterpy-seconds 10] [--repeat 3] [--compile]
 
 On a synthetic log (``estwork.io.synthetic``: 200 Hz IMU, 10 Hz poses delivered 0.1 s
 late), in one process: a bare filterpy ``ExtendedKalmanFilter`` loop of the 9-state
 model (the baseline), ``estwork.replay.replay`` (filterpy backend) on the first
-``--filterpy-seconds`` of the log, and ``estwork.fast.api.run_fast`` on the whole log, for
-``ekf`` × {naive, drop, reprocess} and ``eskf`` × {naive, reprocess}.  Loading and array
-preparation are excluded from both sides; the kernel's time includes its wrapper
-(parameters, allocation).  ``--compile`` also times a cold numba compile in a fresh
-process with an empty cache.  Targets (issue 12): fast ≥ 100× filterpy for ekf +
-reprocess, ≥ 50× for eskf + reprocess, a 1-hour ekf replay under 1 s.
+``--filterpy-seconds`` of the log, and ``estwork.fast.api.run_fast`` on the whole log
+(each the best of ``--repeat`` runs), for ``ekf`` × {naive, drop, reprocess} and
+``eskf`` × {naive, reprocess}.  Loading and array preparation are excluded from both
+sides; the kernel's time includes its wrapper (parameters, allocation).  ``--compile``
+also times a cold numba compile in a fresh process with an empty cache.  Targets
+(issue 12): fast ≥ 100× filterpy for ekf + reprocess, ≥ 50× for eskf + reprocess, a
+1-hour ekf replay under 1 s.
 """
 
 from __future__ import annotations
@@ -153,7 +154,7 @@ def main() -> int:
         f"log: {args.minutes:g} min, {len(log.imu)} IMU steps at 200 Hz, {len(log.pose)} poses 0.1 s late "
         f"(made in {time.perf_counter() - t0:.1f} s); filterpy path on the first {len(short.imu)} steps"
     )
-    bare = _bare_filterpy_us(short)
+    bare = min(_bare_filterpy_us(short) for _ in range(args.repeat))
     print(f"bare filterpy ExtendedKalmanFilter loop (9 states): {bare:.2f} µs/step")
     print(
         f"{'filter':6} {'strategy':10} {'filterpy µs':>12} {'fast µs':>9} {'fast/bare':>10} "
@@ -162,9 +163,12 @@ def main() -> int:
     worst: dict[str, float] = {}
     for name, strategy in CASES:
         tuning = _tuning(name, log)
-        start = time.perf_counter()
-        ref = replay(short, make_filter(name, tuning), strategy, tuning, init="truth")
-        slow_us = (time.perf_counter() - start) / ref.stats["imu_steps"] * 1e6
+        slow = np.inf
+        for _ in range(args.repeat):  # best of: the machine's load varies, the minimum is the cost
+            start = time.perf_counter()
+            ref = replay(short, make_filter(name, tuning), strategy, tuning, init="truth")
+            slow = min(slow, time.perf_counter() - start)
+        slow_us = slow / ref.stats["imu_steps"] * 1e6
         inputs = _inputs(log, name, tuning)
         run_fast(name, strategy, inputs, tuning)  # compile or load from the cache
         best = np.inf

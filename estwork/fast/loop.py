@@ -88,7 +88,7 @@ _IMU = 0  # entry kinds
 _MEAS = 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _predict(
     model: int,
     x: FloatArray,
@@ -112,7 +112,7 @@ def _predict(
     st[_T] = t_to
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _write_estimate(
     model: int,
     x: FloatArray,
@@ -223,19 +223,28 @@ def _apply(
     return 1 if accepted else 0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _check(x: FloatArray, P: FloatArray) -> int:
     """The engine's per-step checks: finite state, finite covariance, no negative variance."""
-    for i in range(x.shape[0]):
-        if not math.isfinite(x[i]):
-            return STATUS_STATE_NOT_FINITE
     n = P.shape[0]
+    total = 0.0
+    for i in range(x.shape[0]):
+        total += x[i]
+    if not math.isfinite(total):  # a sum is finite only when every term is
+        for i in range(x.shape[0]):
+            if not math.isfinite(x[i]):
+                return STATUS_STATE_NOT_FINITE
+    total = 0.0
     dmax = 0.0
     for i in range(n):
         for j in range(n):
-            if not math.isfinite(P[i, j]):
-                return STATUS_COV_NOT_FINITE
+            total += P[i, j]
         dmax = max(dmax, abs(P[i, i]))
+    if not math.isfinite(total):
+        for i in range(n):
+            for j in range(n):
+                if not math.isfinite(P[i, j]):
+                    return STATUS_COV_NOT_FINITE
     bound = -1e-12 * max(1.0, dmax)
     for i in range(n):
         if P[i, i] < bound:
@@ -243,7 +252,7 @@ def _check(x: FloatArray, P: FloatArray) -> int:
     return STATUS_OK
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _record(
     model: int,
     k: int,
@@ -278,7 +287,7 @@ _M_RESET = 5  # measurement entries: the update released the gate
 _M_TCUR = 6  # IMU entries: filter time of the snapshot [ns]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _rp_new_slot(
     kind: int,
     t: int,
@@ -306,7 +315,7 @@ def _rp_new_slot(
     return int(slot)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _rp_place(slot: int, pos: int, st: IntArray, hist: History, counts: IntArray) -> int:
     """Insert ``slot`` at order position ``pos``; returns its position (after compaction) or -1."""
     order = hist[3]
@@ -327,7 +336,7 @@ def _rp_place(slot: int, pos: int, st: IntArray, hist: History, counts: IntArray
     return pos
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _rp_snapshot(
     model: int,
     slot: int,
@@ -359,7 +368,7 @@ def _rp_snapshot(
     filt_done[ref] = True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _rp_restore(
     slot: int,
     x: FloatArray,
@@ -385,7 +394,7 @@ def _rp_restore(
     st[_T] = meta[slot, _M_TCUR]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _rp_start(
     model: int,
     first: int,
@@ -406,7 +415,7 @@ def _rp_start(
     _rp_snapshot(model, slot, x, P, aux, st, hist, filt)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _rp_next_imu(start: int, st: IntArray, hist: History) -> int:
     """IMU index of the first entry at or after order position ``start`` that has a sample."""
     meta, order = hist[0], hist[3]
