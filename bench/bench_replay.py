@@ -4,11 +4,12 @@
 
 On a synthetic log (``estwork.io.synthetic``: 200 Hz IMU, 10 Hz poses delivered 0.1 s
 late), in one process: a bare filterpy ``ExtendedKalmanFilter`` loop of the 9-state
-model (the baseline), ``estwork.replay.replay`` (filterpy backend) on the first
-``--filterpy-seconds`` of the log, and ``estwork.fast.api.run_fast`` on the whole log
+model (the baseline), ``estwork.replay.replay(..., backend="filterpy")`` on the first
+``--filterpy-seconds`` of the log, and ``replay(..., backend="fast")`` on the whole log
 (each the best of ``--repeat`` runs), for ``ekf`` × {naive, drop, reprocess} and
-``eskf`` × {naive, reprocess}.  Loading and array preparation are excluded from both
-sides; the kernel's time includes its wrapper (parameters, allocation).  ``--compile``
+``eskf`` × {naive, reprocess}.  Both sides are timed around the whole ``replay`` call
+(event sorting, filter set-up, the loop, the frames; loading the log excluded), and
+the loop alone (``stats.wall_s``) is printed too.  ``--compile``
 also times a cold numba compile in a fresh process with an empty cache.  Targets
 (issue 12): fast ≥ 100× filterpy for ekf + reprocess, ≥ 50× for eskf + reprocess, a
 1-hour ekf replay under 1 s.
@@ -25,35 +26,25 @@ import time
 from dataclasses import replace
 
 import numpy as np
+from estwork.io.synthetic import SyntheticSpec, synthetic_log
 
-from estwork.fast.api import FastInputs, run_fast
-from estwork.fast.prepare import inputs_from_log
 from estwork.filters import default_tuning, make_filter
 from estwork.filters.tuning import Tuning
 from estwork.io import Log
-from estwork.io.synthetic import SyntheticSpec, synthetic_log
-from estwork.replay import replay
-from estwork.replay.init import initial_covariance, initial_state, truth_at
+from estwork.replay import Estimates, replay
 
 CASES = (("ekf", "naive"), ("ekf", "drop"), ("ekf", "reprocess"), ("eskf", "naive"), ("eskf", "reprocess"))
 COLD = """
 import time
 t0 = time.perf_counter()
-from estwork.fast.api import run_fast
 from estwork.io.synthetic import SyntheticSpec, synthetic_log
-from estwork.filters import default_tuning, make_filter
-from estwork.fast.prepare import inputs_from_log
-from estwork.replay.init import initial_covariance, initial_state
+from estwork.filters import default_tuning
+from estwork.replay import replay
 log = synthetic_log(SyntheticSpec(duration_s=2.0))
 t1 = time.perf_counter()
 for name in ("ekf", "eskf"):
-    tuning = default_tuning(name)
-    f = make_filter(name, tuning)
-    t_imu0 = int(log.imu.index[0])
-    x0, P0 = initial_state(f, log, tuning, "truth", t_imu0), initial_covariance(f, tuning)
-    inp = inputs_from_log(log, first=0, x0=x0, P0=P0)
     for strategy in ("naive", "drop", "reprocess"):
-        run_fast(name, strategy, inp, tuning)
+        replay(log, name, strategy, default_tuning(name), init="truth", backend="fast")
 print(f"{t1 - t0:.2f} {time.perf_counter() - t1:.2f}")
 """
 
@@ -65,20 +56,6 @@ def _tuning(name: str, log: Log) -> Tuning:
     if log.meta.q_bs is not None:
         tuning = replace(tuning, sensor_rotation_xyzw=tuple(log.meta.q_bs))
     return tuning
-
-
-def _inputs(log: Log, name: str, tuning: Tuning) -> FastInputs:
-    """The kernel's arrays with the engine's ``--init truth`` state and the truth for the NEES."""
-    filt = make_filter(name, tuning)
-    t_imu = log.imu.index.to_numpy()
-    x0 = initial_state(filt, log, tuning, "truth", int(t_imu[0]))
-    P0 = initial_covariance(filt, tuning)
-    truth_p = truth_v = None
-    if log.truth is not None:
-        tr = truth_at(log.truth, t_imu)
-        truth_p, truth_v = np.full((len(t_imu), 3), np.nan), np.full((len(t_imu), 3), np.nan)
-        truth_p[tr["mask"]], truth_v[tr["mask"]] = tr["p"], tr["v"]
-    return inputs_from_log(log, first=0, x0=x0, P0=P0, truth_p=truth_p, truth_v=truth_v)
 
 
 def _slice(log: Log, seconds: float) -> Log:
@@ -133,6 +110,19 @@ def _cold_compile() -> str:
     )
 
 
+def _best(
+    log: Log, name: str, strategy: str, tuning: Tuning, backend: str, repeat: int
+) -> tuple[float, Estimates]:
+    """Best wall time [s] of ``repeat`` whole ``replay`` calls, and the last estimates."""
+    best, est = np.inf, None
+    for _ in range(repeat):  # best of: the machine's load varies, the minimum is the cost
+        start = time.perf_counter()
+        est = replay(log, make_filter(name, tuning), strategy, tuning, init="truth", backend=backend)
+        best = min(best, time.perf_counter() - start)
+    assert est is not None
+    return best, est
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=float, default=60.0, help="synthetic log length [min]")
@@ -158,34 +148,25 @@ def main() -> int:
     print(f"bare filterpy ExtendedKalmanFilter loop (9 states): {bare:.2f} µs/step")
     print(
         f"{'filter':6} {'strategy':10} {'filterpy µs':>12} {'fast µs':>9} {'fast/bare':>10} "
-        f"{'speed-up':>9}  whole log"
+        f"{'speed-up':>9} {'fast loop µs':>12}  whole log"
     )
     worst: dict[str, float] = {}
     for name, strategy in CASES:
         tuning = _tuning(name, log)
-        slow = np.inf
-        for _ in range(args.repeat):  # best of: the machine's load varies, the minimum is the cost
-            start = time.perf_counter()
-            ref = replay(short, make_filter(name, tuning), strategy, tuning, init="truth")
-            slow = min(slow, time.perf_counter() - start)
+        slow, ref = _best(short, name, strategy, tuning, "filterpy", args.repeat)
         slow_us = slow / ref.stats["imu_steps"] * 1e6
-        inputs = _inputs(log, name, tuning)
-        run_fast(name, strategy, inputs, tuning)  # compile or load from the cache
-        best = np.inf
-        for _ in range(args.repeat):
-            start = time.perf_counter()
-            result = run_fast(name, strategy, inputs, tuning)
-            best = min(best, time.perf_counter() - start)
-        assert result.status == "ok", result.status
-        fast_us = best / result.counts.imu_steps * 1e6
+        replay(short, make_filter(name, tuning), strategy, tuning, init="truth", backend="fast")  # compile
+        best, est = _best(log, name, strategy, tuning, "fast", args.repeat)
+        fast_us = best / est.stats.imu_steps * 1e6
+        loop_us = est.stats.wall_s / est.stats.imu_steps * 1e6
         ratio = slow_us / fast_us
         worst[f"{name}+{strategy}"] = ratio
         print(
-            f"{name:6} {strategy:10} {slow_us:12.1f} {fast_us:9.3f} {fast_us / bare:10.3f} {ratio:8.0f}x  "
-            f"{best:.3f} s"
+            f"{name:6} {strategy:10} {slow_us:12.1f} {fast_us:9.3f} {fast_us / bare:10.3f} {ratio:8.0f}x "
+            f"{loop_us:12.3f}  {best:.3f} s"
         )
         if (name, strategy) == ("ekf", "reprocess"):
-            one_hour_s = best * (3600.0 * 200.0) / result.counts.imu_steps
+            one_hour_s = best * (3600.0 * 200.0) / est.stats.imu_steps
     ok = worst["ekf+reprocess"] >= 100 and worst["eskf+reprocess"] >= 50 and one_hour_s < 1.0
     print(
         f"targets: ekf+reprocess {worst['ekf+reprocess']:.0f}x (>= 100), eskf+reprocess "

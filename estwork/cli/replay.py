@@ -10,6 +10,9 @@ from estwork.cli.info import add_log_options, load_selected
 
 __all__ = ["add_arguments", "run"]
 
+BACKEND_CHOICES = ("filterpy", "fast", "auto")
+"""``--backend`` values (``estwork.replay.backends.BACKEND_NAMES``, spelled out: no import at start-up)."""
+
 
 def _vector(text: str) -> tuple[float, float, float]:
     try:
@@ -48,6 +51,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="PATH",
         help="also write the online estimate as nav_msgs/Odometry (.bag ROS 1, .mcap, else a ROS 2 folder)",
     )
+    p.add_argument(
+        "--backend",
+        choices=BACKEND_CHOICES,
+        default="filterpy",
+        help="whole-loop backend: filterpy (the reference, default), fast (compiled ekf/eskf × "
+        "naive/drop/reprocess), auto (fast where a kernel runs the replay exactly, else filterpy)",
+    )
     add_log_options(p)
 
 
@@ -63,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     from estwork.io.progress import progress_bar
     from estwork.oosm import pick_options
     from estwork.outputs import check_output
-    from estwork.replay import DEFAULT_BACKEND, DivergenceError, replay
+    from estwork.replay import DivergenceError, replay
     from estwork.replay.rundir import RUN_KIND, write_run
 
     inputs = [Path(args.log)] + [Path(p) for p in (args.config, args.truth) if p and Path(p).exists()]
@@ -98,13 +108,22 @@ def run(args: argparse.Namespace) -> int:
         "pose_topic": log.meta.pose_topic,
         "truth": log.meta.truth_topic,
         "pose_time_offset_s": args.pose_time_offset,
-        "backend": DEFAULT_BACKEND,
+        "backend": args.backend,
         "tuning": to_mapping(tuning),
     }
     total = len(log.imu) + len(log.pose)
     tick, close = progress_bar(total, progress_enabled(args), f"replay {args.filter}/{args.oosm}")
     try:
-        est = replay(log, filt, args.oosm, tuning, init=args.init, strategy_options=options, tick=tick)
+        est = replay(
+            log,
+            filt,
+            args.oosm,
+            tuning,
+            init=args.init,
+            strategy_options=options,
+            tick=tick,
+            backend=args.backend,
+        )
     except DivergenceError as err:
         close()
         kept = with_nees(err.estimates, log.truth)

@@ -18,7 +18,7 @@ import numpy as np
 from estwork.errors import FilterError, OosmError
 from estwork.fast import layout
 from estwork.fast.loop import run_events
-from estwork.filters.common import INS_COV_NAMES, INS_STATE_NAMES, names_for, sensor_extrinsics
+from estwork.filters.common import sensor_extrinsics
 from estwork.filters.tuning import Tuning
 from estwork.typing import BoolArray, FloatArray, IntArray
 
@@ -56,13 +56,13 @@ def has_kernel(filter_name: str, strategy: str) -> bool:
 
 def kernel_names(filter_name: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """``(state_names, cov_names)`` of a kernel's outputs, as the filterpy filter names them."""
-    if filter_name == "ekf":
-        names = names_for("p", "v", "ba")
-        return names, names
-    if filter_name == "eskf":
-        return INS_STATE_NAMES, INS_COV_NAMES
-    msg = f"no compiled kernel for filter {filter_name!r}; kernels exist for {list(FAST_FILTERS)}"
-    raise FilterError(msg)
+    if filter_name not in _MODELS:
+        msg = f"no compiled kernel for filter {filter_name!r}; kernels exist for {list(FAST_FILTERS)}"
+        raise FilterError(msg)
+    from estwork.filters.registry import default_tuning, make_filter  # the layout is the filter's own
+
+    filt = make_filter(filter_name, default_tuning(filter_name))
+    return filt.state_names, filt.cov_names
 
 
 @dataclass(frozen=True, slots=True)
@@ -133,11 +133,14 @@ class FastResult:
         var: Online covariance diagonal per IMU step, shape (N, np).
         nees_pv: Position+velocity NEES against truth, NaN without truth, shape (N,).
         done: Which IMU steps were recorded, shape (N,).
+        pv_cov: Position/velocity covariance per IMU step [m², m²/s, m²/s²], shape (N, 6, 6), when kept.
         filtered_x: ``reprocess``: delay-compensated state per IMU step, shape (N, nx); else None.
         filtered_var: Its covariance diagonal, shape (N, np); else None.
         filtered_done: Which IMU steps have a delay-compensated state, shape (N,); else None.
         innov_index: Measurement index of each update, in the order they were made, shape (R,).
         innov_nu: Innovations ν, NaN-padded to 6 [m, rad], shape (R, 6).
+        innov_var_nu: Diagonal of the innovation covariance S, NaN-padded to 6, shape (R, 6).
+        innov_logdet_s: Natural log of det S (NaN where S was not positive definite), shape (R,).
         innov_nis: NIS of each update, shape (R,).
         innov_accepted: Whether each update was applied (False when gated), shape (R,).
         innov_dim: Residual size (3 or 6).
@@ -153,11 +156,14 @@ class FastResult:
     var: FloatArray
     nees_pv: FloatArray
     done: BoolArray
+    pv_cov: FloatArray | None
     filtered_x: FloatArray | None
     filtered_var: FloatArray | None
     filtered_done: BoolArray | None
     innov_index: IntArray
     innov_nu: FloatArray
+    innov_var_nu: FloatArray
+    innov_logdet_s: FloatArray
     innov_nis: FloatArray
     innov_accepted: BoolArray
     innov_dim: int
@@ -293,6 +299,7 @@ def run_fast(
     tuning: Tuning,
     *,
     strategy_options: Mapping[str, float] | None = None,
+    keep_pv_cov: bool = False,
 ) -> FastResult:
     """Replay prepared arrays through a compiled kernel.
 
@@ -302,6 +309,7 @@ def run_fast(
         inputs: The arrays (initial state and event order as the engine makes them).
         tuning: Process and measurement noise, sensor extrinsics, gravity, gate.
         strategy_options: ``tolerance_s`` (drop, default 0.02) or ``horizon_s`` (reprocess, 2.0).
+        keep_pv_cov: Also return the position/velocity covariance block of every step.
 
     Returns:
         The outputs; ``status`` says whether the filter diverged (the engine raises then).
@@ -373,11 +381,14 @@ def run_fast(
             np.full((n_imu, n_p), np.nan),
             np.full(n_imu, np.nan),
             np.zeros(n_imu, np.bool_),
+            np.full((n_imu if keep_pv_cov else 0, 6, 6), np.nan),
         )
         filt = (np.full((n_f, nx), np.nan), np.full((n_f, n_p), np.nan), np.zeros(n_f, np.bool_))
         rows = (
             np.zeros(n_meas, np.int64),
             np.full((n_meas, 6), np.nan),
+            np.full((n_meas, 6), np.nan),
+            np.full(n_meas, np.nan),
             np.full(n_meas, np.nan),
             np.zeros(n_meas, np.bool_),
         )
@@ -408,13 +419,16 @@ def run_fast(
         var=out[1],
         nees_pv=out[2],
         done=out[3],
+        pv_cov=out[4] if keep_pv_cov else None,
         filtered_x=filt[0] if reprocess else None,
         filtered_var=filt[1] if reprocess else None,
         filtered_done=filt[2] if reprocess else None,
         innov_index=rows[0][:n_rows],
         innov_nu=rows[1][:n_rows],
-        innov_nis=rows[2][:n_rows],
-        innov_accepted=rows[3][:n_rows],
+        innov_var_nu=rows[2][:n_rows],
+        innov_logdet_s=rows[3][:n_rows],
+        innov_nis=rows[4][:n_rows],
+        innov_accepted=rows[5][:n_rows],
         innov_dim=dim,
         counts=FastCounts(*(int(counts[k]) for k in range(len(layout.COUNT_NAMES)))),
         status=layout.STATUS_NAMES[status],

@@ -27,7 +27,7 @@ from estwork.fast.layout import (
     FP_Q_VV,
     FP_S2_ACC,
 )
-from estwork.fast.linalg import inverse_into, nis_cholesky, rotmat_into
+from estwork.fast.linalg import innovation_covariance_out, inverse_into, nis_cholesky, rotmat_into
 from estwork.typing import FloatArray
 
 __all__ = ["EKF_NX", "ekf_predict", "ekf_update"]
@@ -140,7 +140,8 @@ def ekf_update(
         fp: Float parameters.
         W: Scratch.
         V: Scratch.
-        nu: Out: innovation ν = z − h(x) [m], shape (≥ 3,).
+        nu: Out: innovation ν = z − h(x) [m] in ``nu[:3]``, diag S in ``nu[6:9]``, log det S in
+            ``nu[12]``, shape (13,).
 
     Returns:
         ``(nis, accepted, ok)``; ``ok`` is False when S is singular (nothing changed).
@@ -155,6 +156,7 @@ def ekf_update(
             S[a, b] = P[a, b]  # S = H P Hᵀ + R
         S[a, a] += r_diag[a]
     nis = nis_cholesky(nu, S, 3, L, V[0])
+    innovation_covariance_out(S, L, 3, nis, nu)
     if use_gate and nis > threshold:
         return nis, False, True
     if not inverse_into(S, 3, SI, L):

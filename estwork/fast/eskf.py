@@ -34,6 +34,7 @@ from estwork.fast.layout import (
     FP_TH_STEP,
 )
 from estwork.fast.linalg import (
+    innovation_covariance_out,
     inverse_into,
     nis_cholesky,
     qexp_into,
@@ -239,6 +240,7 @@ def eskf_update(
             S[m, n] = s
         S[m, m] += r_diag[m]
     nis = nis_cholesky(nu, S, k, L, V[5])
+    innovation_covariance_out(S, L, k, nis, nu)
     if use_gate and nis > threshold:
         return nis, False, True
     if not inverse_into(S, k, SI, L):

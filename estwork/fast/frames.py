@@ -18,9 +18,9 @@ class FastFrames:
     """What :class:`estwork.replay.Estimates` holds, in the same columns.
 
     Attributes:
-        states: Index IMU ``t_ns``; state columns, ``var_<name>`` and ``nees_pv``.
+        states: Index IMU ``t_ns``; state columns and ``var_<name>`` (``nees_pv`` stays in the result).
         innovations: Index measurement ``t_ns``; ``t_recv_ns``, ``lag_ns``, ``dim``, ``nu_0 … nu_5``,
-            ``nis``, ``accepted``, in update order.
+            ``var_nu_0 … var_nu_5``, ``logdet_S``, ``nis``, ``accepted``, in update order.
         filtered: ``reprocess``: the delay-compensated states (no ``nees_pv``); else None.
         stats: Counts and timing, the engine's keys.
     """
@@ -51,7 +51,6 @@ def to_frames(filter_name: str, inputs: FastInputs, result: FastResult) -> FastF
     done = result.done
     t_imu = np.asarray(inputs.t_imu_ns, dtype=np.int64)
     states = _state_frame(t_imu[done], result.x[done], result.var[done], names, cov_names)
-    states["nees_pv"] = result.nees_pv[done]
     k = result.innov_index
     t_meas = np.asarray(inputs.t_meas_ns, dtype=np.int64)[k]
     t_recv = np.asarray(inputs.t_recv_meas_ns, dtype=np.int64)[k]
@@ -61,6 +60,8 @@ def to_frames(filter_name: str, inputs: FastInputs, result: FastResult) -> FastF
             "lag_ns": t_recv - t_meas,
             "dim": np.full(len(k), result.innov_dim, dtype=np.int64),
             **{f"nu_{j}": result.innov_nu[:, j] for j in range(6)},
+            **{f"var_nu_{j}": result.innov_var_nu[:, j] for j in range(6)},
+            "logdet_S": result.innov_logdet_s,
             "nis": result.innov_nis,
             "accepted": result.innov_accepted,
         },

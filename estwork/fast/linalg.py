@@ -191,6 +191,23 @@ def nis_cholesky(nu: FloatArray, S: FloatArray, k: int, L: FloatArray, w: FloatA
     return total
 
 
+@njit(cache=True, inline="always")
+def innovation_covariance_out(S: FloatArray, L: FloatArray, k: int, nis: float, out: FloatArray) -> None:
+    """``out[6:6+k] = diag S`` and ``out[12] = log det S`` from ``L``, the factor of :func:`nis_cholesky`.
+
+    ``nis`` inf (S not positive definite) leaves no factor: the log determinant is then NaN.
+    """
+    for i in range(k):
+        out[6 + i] = S[i, i]
+    if math.isfinite(nis):
+        total = 0.0
+        for i in range(k):
+            total += math.log(L[i, i])
+        out[12] = 2.0 * total
+    else:
+        out[12] = math.nan
+
+
 @njit(cache=True)
 def lu_quadratic(A: FloatArray, e: FloatArray, k: int, work: FloatArray, y: FloatArray) -> float:
     """``eᵀ A⁻¹ e`` by an LU solve with partial pivoting (``np.linalg.solve``); inf if singular.

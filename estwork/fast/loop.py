@@ -38,6 +38,7 @@ from estwork.fast.layout import (
     FP_GATE_GAP_S,
     FP_GATE_THR3,
     FP_GATE_THR6,
+    FP_P_BS,
     IP_FIRST,
     IP_GATE_MAX_REJECTIONS,
     IP_GATE_ON,
@@ -66,10 +67,11 @@ __all__ = ["run_events"]
 ImuArrays = tuple[IntArray, FloatArray, FloatArray, FloatArray]  # t_ns, omega_b, f_b, q_wb
 MeasArrays = tuple[IntArray, IntArray, FloatArray, FloatArray, FloatArray]  # t_ns, t_recv_ns, p_ws, q_ws, R
 Scratch = tuple[FloatArray, FloatArray, FloatArray, FloatArray]  # W, M, V, nu
-Rows = tuple[IntArray, FloatArray, FloatArray, BoolArray]  # meas index, nu, nis, accepted
+Rows = tuple[IntArray, FloatArray, FloatArray, FloatArray, FloatArray, BoolArray]
+# meas index, nu, diag S, log det S, nis, accepted
 History = tuple[IntArray, FloatArray, IntArray, IntArray, IntArray]  # meta, snap, free, order, pending
 Filtered = tuple[FloatArray, FloatArray, BoolArray]  # x, var, done
-Outputs = tuple[FloatArray, FloatArray, FloatArray, BoolArray]  # x, var, nees, done
+Outputs = tuple[FloatArray, FloatArray, FloatArray, BoolArray, FloatArray]  # x, var, nees, done, pv_cov
 Truth = tuple[FloatArray, FloatArray, BoolArray]  # p_wb, v_wb, has truth
 
 # loop state ``st`` (int64)
@@ -77,7 +79,6 @@ _T = 0  # filter time [ns]
 _RUN = 1  # gate: consecutive rejections
 _HAS_LAST = 2  # gate: an update has been seen
 _LAST_NS = 3  # gate: stamp of the last accepted (or first) update [ns]
-_LAST_RESET = 4  # whether the last update released the gate
 _NFREE = 5  # reprocess: free slots
 _O0 = 6  # reprocess: live entries are order[_O0:_O1]
 _O1 = 7
@@ -130,15 +131,20 @@ def _write_estimate(
 
 
 @njit(cache=True)
-def _widen(model: int, x: FloatArray, P: FloatArray, p_ws: FloatArray) -> None:
-    """``widen_covariance``: re-initialise from the estimate with P_pp, P_vv += ν_p²."""
+def _widen(
+    model: int, x: FloatArray, P: FloatArray, aux: FloatArray, p_ws: FloatArray, fp: FloatArray, R: FloatArray
+) -> None:
+    """``widen_covariance``: P_pp, P_vv += ν², ν = p_ws − (p_wb + R_wb p_bs) (state unchanged).
+
+    ``R_wb`` is the ekf's attitude input ``aux``, or the eskf's nominal attitude (``R`` is scratch).
+    """
     if model == MODEL_ESKF:
-        s = 1.0 if x[9] >= 0 else -1.0
-        n = math.sqrt(x[6] ** 2 + x[7] ** 2 + x[8] ** 2 + x[9] ** 2)
-        for i in range(6, 10):
-            x[i] = s * x[i] / n
+        rotmat_into(x[6:10], R)
+    else:
+        R = aux
     for a in range(3):
-        d = p_ws[a] - x[a]
+        h = x[a] + R[a, 0] * fp[FP_P_BS] + R[a, 1] * fp[FP_P_BS + 1] + R[a, 2] * fp[FP_P_BS + 2]
+        d = p_ws[a] - h
         P[a, a] += d * d
         P[3 + a, 3 + a] += d * d
 
@@ -147,8 +153,7 @@ def _widen(model: int, x: FloatArray, P: FloatArray, p_ws: FloatArray) -> None:
 def _apply(
     model: int,
     j: int,
-    decided: int,
-    reset_in: bool,
+    record: bool,
     x: FloatArray,
     P: FloatArray,
     aux: FloatArray,
@@ -160,35 +165,31 @@ def _apply(
     scr: Scratch,
     rows: Rows,
 ) -> int:
-    """``Strategy._apply``: the gate, the update, the counts and the innovation row.
+    """``Strategy._apply``: the gate, the update, the counts, and (``record``) the innovation row.
 
-    ``decided`` is -1 for a new measurement (gated, counted, recorded), else the earlier
-    decision of a re-run (0: skip, 1: apply without the gate).  Returns -1 when skipped,
-    else whether it was accepted (0/1); a singular S sets ``STATUS_SINGULAR``.
+    Every update is decided by the gate with the filter and gate state as they are now,
+    a re-run one (``record`` False: ``reprocess``) as well; only a new measurement gets
+    an innovation row.  Returns whether it was accepted (0/1), -1 when a singular S set
+    ``STATUS_SINGULAR``.
     """
-    if decided == 0:
-        return -1
     t_meas, _, p_ws, q_ws, r_diag = meas
     W, M, V, nu = scr
     full = model == MODEL_ESKF and ip[IP_POSE_ORIENTATION] != 0
     k = 6 if full else 3
     use_gate = False
     threshold = 0.0
-    reset = reset_in
-    if decided < 0:
-        reset = False
-        if ip[IP_GATE_ON] != 0:
-            stale = st[_HAS_LAST] != 0 and (t_meas[j] - st[_LAST_NS]) * 1e-9 > fp[FP_GATE_GAP_S]
-            if st[_RUN] >= ip[IP_GATE_MAX_REJECTIONS] or (stale and st[_RUN] > 0):
-                counts[C_READMITTED] += 1
-                st[_RUN] = 0
-                reset = True
-            else:
-                use_gate = True
-                threshold = fp[FP_GATE_THR6] if k == 6 else fp[FP_GATE_THR3]
+    reset = False
+    if ip[IP_GATE_ON] != 0:
+        stale = st[_HAS_LAST] != 0 and (t_meas[j] - st[_LAST_NS]) * 1e-9 > fp[FP_GATE_GAP_S]
+        if st[_RUN] >= ip[IP_GATE_MAX_REJECTIONS] or (stale and st[_RUN] > 0):
+            counts[C_READMITTED] += 1
+            st[_RUN] = 0
+            reset = True
+        else:
+            use_gate = True
+            threshold = fp[FP_GATE_THR6] if k == 6 else fp[FP_GATE_THR3]
     if reset:
-        _widen(model, x, P, p_ws[j])
-    st[_LAST_RESET] = 1 if reset else 0
+        _widen(model, x, P, aux, p_ws[j], fp, M[7])
     if model == MODEL_EKF:
         nis, accepted, ok = ekf_update(x, P, aux, p_ws[j], r_diag[j], use_gate, threshold, fp, W, V, nu)
     else:
@@ -199,24 +200,26 @@ def _apply(
         counts[C_STATUS] = STATUS_SINGULAR
         counts[C_FAIL_T_NS] = st[_T]
         return -1
-    if decided < 0:
-        if accepted:
-            st[_RUN] = 0
+    if accepted:
+        st[_RUN] = 0
+        st[_LAST_NS] = t_meas[j]
+        st[_HAS_LAST] = 1
+        counts[C_APPLIED] += 1
+    else:
+        st[_RUN] += 1
+        counts[C_REJECTED] += 1
+        if st[_HAS_LAST] == 0:
             st[_LAST_NS] = t_meas[j]
             st[_HAS_LAST] = 1
-            counts[C_APPLIED] += 1
-        else:
-            st[_RUN] += 1
-            counts[C_REJECTED] += 1
-            if st[_HAS_LAST] == 0:
-                st[_LAST_NS] = t_meas[j]
-                st[_HAS_LAST] = 1
-            counts[C_GATED] += 1
-        row_meas, row_nu, row_nis, row_acc = rows
+        counts[C_GATED] += 1
+    if record:
+        row_meas, row_nu, row_var, row_logdet, row_nis, row_acc = rows
         r = counts[C_ROWS]
         row_meas[r] = j
         for a in range(k):
             row_nu[r, a] = nu[a]
+            row_var[r, a] = nu[6 + a]
+        row_logdet[r] = nu[12]
         row_nis[r] = nis
         row_acc[r] = accepted
         counts[C_ROWS] = r + 1
@@ -264,7 +267,7 @@ def _record(
 ) -> None:
     """Record the online estimate of IMU step ``k`` and its position+velocity NEES."""
     truth_p, truth_v, has_truth = truth
-    out_x, out_var, out_nees, out_done = out
+    out_x, out_var, out_nees, out_done, out_pv = out
     W, _, V, _ = scr
     _write_estimate(model, x, P, out_x, out_var, k)
     if has_truth[k]:
@@ -274,17 +277,25 @@ def _record(
             e[3 + a] = out_x[k, 3 + a] - truth_v[k, a]
         out_nees[k] = lu_quadratic(P, e, 6, W[0], V[6])
     out_done[k] = True
+    if out_pv.shape[0] > 0:
+        for a in range(6):
+            for b in range(6):
+                out_pv[k, a, b] = P[a, b]
 
 
 # --------------------------------------------------------------------------- reprocess history
-# hist = (meta (cap, 7) int64, snap (cap, nx + np² + 9), free (cap,), order (2 cap + 8,), pending (M,))
+# hist = (meta (cap, _N_META) int64, snap (cap, nx + np² + 9), free (cap,), order (2 cap + 8,), pending (M,))
 _M_T = 0  # entry stamp [ns]
 _M_KIND = 1  # _IMU or _MEAS
 _M_REF = 2  # IMU or measurement index
 _M_HAS_IMU = 3  # an IMU entry with a sample (0 for the initial entry)
-_M_ACC = 4  # measurement entries: -1 undecided, 0 rejected, 1 accepted
-_M_RESET = 5  # measurement entries: the update released the gate
+_M_ACC = 4  # measurement entries: the latest decision (0 rejected, 1 accepted)
+_M_RESET = 5  # unused (kept for the column layout)
 _M_TCUR = 6  # IMU entries: filter time of the snapshot [ns]
+_M_GATE = 7  # IMU entries: gate state and decision counts at the snapshot, _N_GATE columns
+_GATE_ST = (_RUN, _HAS_LAST, _LAST_NS)  # loop-state entries of the gate
+_GATE_COUNTS = (C_APPLIED, C_GATED, C_REJECTED, C_READMITTED)  # counts the gate's decisions make
+_N_META = 14
 
 
 @njit(cache=True, inline="always")
@@ -344,10 +355,14 @@ def _rp_snapshot(
     P: FloatArray,
     aux: FloatArray,
     st: IntArray,
+    counts: IntArray,
     hist: History,
     filt: Filtered,
 ) -> None:
-    """Store the filter in an IMU entry's slot and refresh its delay-compensated estimate."""
+    """Store the filter, the gate state and the decision counts in an IMU entry's slot.
+
+    Also refreshes the entry's delay-compensated estimate.
+    """
     meta, snap = hist[0], hist[1]
     nx, n_p = x.shape[0], P.shape[0]
     for i in range(nx):
@@ -362,6 +377,13 @@ def _rp_snapshot(
             snap[slot, k] = aux[i, j]
             k += 1
     meta[slot, _M_TCUR] = st[_T]
+    c = _M_GATE
+    for s_k in _GATE_ST:
+        meta[slot, c] = st[s_k]
+        c += 1
+    for c_k in _GATE_COUNTS:
+        meta[slot, c] = counts[c_k]
+        c += 1
     filt_x, filt_var, filt_done = filt
     ref = meta[slot, _M_REF]
     _write_estimate(model, x, P, filt_x, filt_var, ref)
@@ -375,9 +397,10 @@ def _rp_restore(
     P: FloatArray,
     aux: FloatArray,
     st: IntArray,
+    counts: IntArray,
     hist: History,
 ) -> None:
-    """Go back to the snapshot of an IMU entry."""
+    """Go back to the snapshot of an IMU entry: filter, gate state and decision counts."""
     meta, snap = hist[0], hist[1]
     nx, n_p = x.shape[0], P.shape[0]
     for i in range(nx):
@@ -392,6 +415,13 @@ def _rp_restore(
             aux[i, j] = snap[slot, k]
             k += 1
     st[_T] = meta[slot, _M_TCUR]
+    c = _M_GATE
+    for s_k in _GATE_ST:
+        st[s_k] = meta[slot, c]
+        c += 1
+    for c_k in _GATE_COUNTS:
+        counts[c_k] = meta[slot, c]
+        c += 1
 
 
 @njit(cache=True, inline="always")
@@ -412,7 +442,7 @@ def _rp_start(
     slot = _rp_new_slot(_IMU, st[_T], first, 0, -1, 0, st, hist, counts)
     if slot < 0 or _rp_place(slot, st[_O1], st, hist, counts) < 0:
         return
-    _rp_snapshot(model, slot, x, P, aux, st, hist, filt)
+    _rp_snapshot(model, slot, x, P, aux, st, counts, hist, filt)
 
 
 @njit(cache=True, inline="always")
@@ -456,28 +486,14 @@ def _rp_rerun(
             if t_imu[i] > st[_T]:
                 _predict(model, x, P, aux, i, t_imu[i], st, imu, fp, scr)
                 counts[C_REPROCESSED] += 1
-            _rp_snapshot(model, slot, x, P, aux, st, hist, filt)
+            _rp_snapshot(model, slot, x, P, aux, st, counts, hist, filt)
         else:
             j = meta[slot, _M_REF]
             nxt = _rp_next_imu(k + 1, st, hist)
             if t_meas[j] > st[_T] and nxt >= 0:
                 _predict(model, x, P, aux, nxt, t_meas[j], st, imu, fp, scr)
-            _apply(
-                model,
-                j,
-                meta[slot, _M_ACC],
-                meta[slot, _M_RESET] != 0,
-                x,
-                P,
-                aux,
-                st,
-                counts,
-                ip,
-                fp,
-                meas,
-                scr,
-                rows,
-            )
+            accepted = _apply(model, j, False, x, P, aux, st, counts, ip, fp, meas, scr, rows)
+            meta[slot, _M_ACC] = accepted  # the gate decides again, as stamp order would
             if counts[C_STATUS] != STATUS_OK:
                 return
 
@@ -514,7 +530,7 @@ def _rp_on_imu(
         st[_NPEND] -= 1
         if t_meas[j] > st[_T]:
             _predict(model, x, P, aux, i, t_meas[j], st, imu, fp, scr)  # split the step at the stamp
-        accepted = _apply(model, j, -1, False, x, P, aux, st, counts, ip, fp, meas, scr, rows)
+        accepted = _apply(model, j, True, x, P, aux, st, counts, ip, fp, meas, scr, rows)
         if counts[C_STATUS] != STATUS_OK:
             return
         slot = _rp_new_slot(_MEAS, t_meas[j], j, 0, accepted, 0, st, hist, counts)
@@ -525,7 +541,7 @@ def _rp_on_imu(
     slot = _rp_new_slot(_IMU, t_imu[i], i, 1, -1, 0, st, hist, counts)
     if slot < 0 or _rp_place(slot, st[_O1], st, hist, counts) < 0:
         return
-    _rp_snapshot(model, slot, x, P, aux, st, hist, filt)
+    _rp_snapshot(model, slot, x, P, aux, st, counts, hist, filt)
     # free the history behind the horizon, keeping one restorable entry before it
     limit = st[_T] - ip[IP_HORIZON_NS]
     cut = st[_O0]
@@ -578,7 +594,7 @@ def _rp_on_measurement(
         st[_NPEND] = n + 1
         return
     if t_z == st[_T]:
-        accepted = _apply(model, j, -1, False, x, P, aux, st, counts, ip, fp, meas, scr, rows)
+        accepted = _apply(model, j, True, x, P, aux, st, counts, ip, fp, meas, scr, rows)
         if counts[C_STATUS] != STATUS_OK:
             return
         slot = _rp_new_slot(_MEAS, t_z, j, 0, accepted, 0, st, hist, counts)
@@ -604,17 +620,17 @@ def _rp_on_measurement(
     if base < 0:
         counts[C_TOO_LATE] += 1
         return
-    _rp_restore(order[base], x, P, aux, st, hist)
+    _rp_restore(order[base], x, P, aux, st, counts, hist)
     _rp_rerun(model, base + 1, pos, x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist, filt)
     if counts[C_STATUS] != STATUS_OK:
         return
     nxt = _rp_next_imu(pos, st, hist)
     if t_z > st[_T] and nxt >= 0:
         _predict(model, x, P, aux, nxt, t_z, st, imu, fp, scr)
-    accepted = _apply(model, j, -1, False, x, P, aux, st, counts, ip, fp, meas, scr, rows)
+    accepted = _apply(model, j, True, x, P, aux, st, counts, ip, fp, meas, scr, rows)
     if counts[C_STATUS] != STATUS_OK:
         return
-    slot = _rp_new_slot(_MEAS, t_z, j, 0, accepted, st[_LAST_RESET], st, hist, counts)
+    slot = _rp_new_slot(_MEAS, t_z, j, 0, accepted, 0, st, hist, counts)
     if slot < 0:
         return
     pos = _rp_place(slot, pos, st, hist, counts)
@@ -651,9 +667,11 @@ def run_events(
         events: ``(kind (E,) int64, index (E,) int64)`` in arrival order; kind 0 IMU, 1 measurement.
         init: ``(x0 (nx,), P0 (np, np))``.
         truth: ``(p_wb (N, 3), v_wb (N, 3), has_truth (N,) bool)`` for the NEES.
-        out: ``(x (N, nx), var (N, np), nees (N,), done (N,) bool)``, written per recorded step.
+        out: ``(x (N, nx), var (N, np), nees (N,), done (N,) bool, pv_cov (N, 6, 6) or (0, 6, 6))``,
+            written per recorded step (``pv_cov``: P of the position and velocity rows, when kept).
         filt: ``(x (N, nx), var (N, np), done (N,) bool)``: reprocess's delay-compensated states.
-        rows: ``(meas_index (M,) int64, nu (M, 6), nis (M,), accepted (M,) bool)``, in update order.
+        rows: ``(meas_index (M,) int64, nu (M, 6), var_nu (M, 6), logdet_S (M,), nis (M,), accepted (M,)
+            bool)``, in update order (new measurements only).
         counts: Counts and status (``C_*``), shape (N_COUNTS,), zeros on entry.
         capacity: Reprocess history slots.
     """
@@ -667,10 +685,10 @@ def run_events(
     P = init[1].copy()
     nx, n_p = x.shape[0], P.shape[0]
     aux = np.eye(3)
-    scr = (np.zeros((8, 16, 16)), np.zeros((8, 3, 3)), np.zeros((8, 16)), np.zeros(6))
+    scr = (np.zeros((8, 16, 16)), np.zeros((8, 3, 3)), np.zeros((8, 16)), np.zeros(13))
     cap = capacity if strategy == STRATEGY_REPROCESS else 1
     hist = (
-        np.zeros((cap, 7), np.int64),
+        np.zeros((cap, _N_META), np.int64),
         np.zeros((cap, nx + n_p * n_p + 9)),
         np.arange(cap)[::-1].copy(),
         np.zeros(2 * cap + 8, np.int64),
@@ -707,12 +725,12 @@ def run_events(
             counts[C_TOO_LATE] += 1  # stamped before the filter starts
         else:
             if strategy == STRATEGY_NAIVE:
-                _apply(model, i, -1, False, x, P, aux, st, counts, ip, fp, meas, scr, rows)
+                _apply(model, i, True, x, P, aux, st, counts, ip, fp, meas, scr, rows)
             elif strategy == STRATEGY_DROP:
                 if st[_T] - t_meas[i] > ip[IP_TOLERANCE_NS]:
                     counts[C_DROPPED] += 1
                 else:
-                    _apply(model, i, -1, False, x, P, aux, st, counts, ip, fp, meas, scr, rows)
+                    _apply(model, i, True, x, P, aux, st, counts, ip, fp, meas, scr, rows)
             else:
                 _rp_on_measurement(model, i, x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist, filt)
             if counts[C_STATUS] != STATUS_OK:

@@ -10,6 +10,7 @@ reference layout).
 
 from __future__ import annotations
 
+import importlib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -28,7 +29,18 @@ from estwork.replay.recorders import CompensatedRecorder, InnovationRecorder, On
 from estwork.replay.stats import ReplayStats
 from estwork.replay.stepper import Replayer
 
-__all__ = ["BACKENDS", "DEFAULT_BACKEND", "Backend", "ReplayJob", "register_backend", "run_filterpy"]
+__all__ = [
+    "BACKENDS",
+    "BACKEND_NAMES",
+    "DEFAULT_BACKEND",
+    "PLUGIN_BACKENDS",
+    "Backend",
+    "ReplayJob",
+    "backend_for",
+    "register_backend",
+    "run_auto",
+    "run_filterpy",
+]
 
 TICK_EVERY_EVENTS = 1000
 """Progress is reported every this many events."""
@@ -79,12 +91,59 @@ def register_backend(name: str) -> Callable[[Backend], Backend]:
     return wrap
 
 
+PLUGIN_BACKENDS: dict[str, str] = {"fast": "estwork.fast.backend:run"}
+"""Backends imported on first use, ``name → "module:function"`` (the replay package never
+imports them: ``estwork.fast`` imports the replay, not the other way round)."""
+
+SUPPORTS: dict[str, str] = {"fast": "estwork.fast.backend:supports"}
+"""For ``auto``: ``name → "module:function"`` saying whether that backend runs a job exactly."""
+
+AUTO_ORDER: tuple[str, ...] = ("fast",)
+"""``auto`` takes the first of these that supports the job, else ``filterpy``."""
+
+
+def _resolve(target: str) -> Callable[..., object]:
+    module, _, attr = target.partition(":")
+    fn: Callable[..., object] = getattr(importlib.import_module(module), attr)
+    return fn
+
+
+def backend_names() -> list[str]:
+    """Every backend name ``backend_for`` accepts."""
+    return sorted({*BACKENDS, *PLUGIN_BACKENDS, "auto"})
+
+
 def backend_for(name: str) -> Backend:
-    """The backend ``name``; an unknown name lists the registered ones."""
+    """The backend ``name`` (a plugin is imported now); an unknown name lists the known ones."""
+    if name == "auto":
+        return run_auto
+    if name not in BACKENDS and name in PLUGIN_BACKENDS:
+        BACKENDS[name] = _resolve(PLUGIN_BACKENDS[name])  # type: ignore[assignment]
     if name not in BACKENDS:
-        msg = f"Unknown replay backend {name!r}; choose one of {sorted(BACKENDS)}."
+        msg = f"Unknown replay backend {name!r}; choose one of {backend_names()}."
         raise OosmError(msg)
     return BACKENDS[name]
+
+
+def auto_backend(job: ReplayJob) -> str:
+    """The backend ``auto`` picks for a job: the first of :data:`AUTO_ORDER` that runs it, else filterpy."""
+    for name in AUTO_ORDER:
+        try:
+            supports = _resolve(SUPPORTS[name])
+        except ImportError:  # the plugin's dependencies (numba) are not installed
+            continue
+        if supports(job):
+            return name
+    return DEFAULT_BACKEND
+
+
+def run_auto(job: ReplayJob) -> Estimates:
+    """``auto``: a compiled kernel where one runs the job exactly, else the filterpy loop."""
+    return backend_for(auto_backend(job))(job)
+
+
+BACKEND_NAMES: tuple[str, ...] = ("auto", DEFAULT_BACKEND, *PLUGIN_BACKENDS)
+"""The names the command line offers."""
 
 
 @register_backend(DEFAULT_BACKEND)

@@ -193,3 +193,22 @@ def test_a_diverging_replay_keeps_what_it_estimated(
     m = json.loads((out / "metrics.json").read_text())
     assert "diverged" in m
     assert len(pd.read_parquet(out / "estimates.parquet")) > 10
+
+
+def test_the_backend_flag_is_recorded_and_fast_gives_the_filterpy_metrics(bag: Path, tmp_path: Path) -> None:
+    metrics = {}
+    for backend in ("filterpy", "fast"):
+        out = tmp_path / backend
+        args = ["replay", str(bag), "--filter", "eskf", "--oosm", "reprocess", "--init", "truth"]
+        assert main([*args, "--backend", backend, "-o", str(out), "--quiet"]) == 0
+        config = tomllib.loads((out / "config.toml").read_text())
+        assert config["backend"] == backend
+        metrics[backend] = json.loads((out / "metrics.json").read_text())
+    for key in ("position_rmse_m", "velocity_rmse_mps", "updates_applied", "reprocessed_steps"):
+        assert metrics["fast"][key] == pytest.approx(metrics["filterpy"][key], rel=1e-9, abs=1e-12), key
+
+
+def test_the_default_backend_is_filterpy(bag: Path, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    assert main(["replay", str(bag), "--filter", "ekf", "--oosm", "naive", "-o", str(out), "--quiet"]) == 0
+    assert tomllib.loads((out / "config.toml").read_text())["backend"] == "filterpy"

@@ -9,11 +9,11 @@ from estwork.fast.prepare import inputs_from_log
 from estwork.filters import make_filter
 from estwork.filters.tuning import Tuning
 from estwork.io import Log
-from estwork.replay.init import initial_covariance, initial_state, truth_at
+from estwork.replay.init import initial_covariance, initial_state
 
 
 def engine_inputs(log: Log, filter_name: str, tuning: Tuning, init: str | None) -> FastInputs:
-    """``FastInputs`` with the initial state, start index and truth of ``estwork.replay.replay``."""
+    """``FastInputs`` with the initial state and start index of ``estwork.replay.replay``."""
     filt = make_filter(filter_name, tuning)
     t_imu = log.imu.index.to_numpy()
     first = 0
@@ -22,10 +22,4 @@ def engine_inputs(log: Log, filter_name: str, tuning: Tuning, init: str | None) 
     t0 = int(t_imu[first])
     x0 = initial_state(filt, log, tuning, init, t0)
     P0 = initial_covariance(filt, tuning)
-    truth_p = truth_v = None
-    if log.truth is not None and len(log.truth):
-        tr = truth_at(log.truth, t_imu)
-        truth_p = np.full((len(t_imu), 3), np.nan)
-        truth_v = np.full((len(t_imu), 3), np.nan)
-        truth_p[tr["mask"]], truth_v[tr["mask"]] = tr["p"], tr["v"]
-    return inputs_from_log(log, first=first, x0=x0, P0=P0, truth_p=truth_p, truth_v=truth_v)
+    return inputs_from_log(log, first=first, x0=x0, P0=P0)

@@ -91,8 +91,11 @@ def test_a_registered_backend_runs_the_whole_replay() -> None:
     assert job.inputs.n_imu == len(LOG.imu) and job.inputs.n_meas == len(LOG.pose)
     assert job.filt.name == "ekf" and job.strategy == "naive"
     assert len(est.states) == len(LOG.imu)
-    with pytest.raises(OosmError, match=r"Unknown replay backend 'fast'; choose one of \['filterpy'\]"):
-        replay(LOG, "ekf", "naive", TUNING, backend="fast")
+    # "fast" is a plugin entry now (imported on first use), so an unknown name lists it too
+    with pytest.raises(
+        OosmError, match=r"Unknown replay backend 'nope'; choose one of \['auto', 'fast', 'filterpy'\]"
+    ):
+        replay(LOG, "ekf", "naive", TUNING, backend="nope")
 
 
 def test_stats_are_typed_and_keep_their_metrics_keys() -> None:

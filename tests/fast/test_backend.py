@@ -1,0 +1,171 @@
+"""``replay(..., backend="fast" | "auto")`` equals ``backend="filterpy"`` to 1e-9 through the engine."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from estwork.errors import FilterError, OosmError
+from estwork.filters import default_tuning
+from estwork.filters.tuning import GateTuning, Tuning
+from estwork.io import Log, load
+from estwork.replay import DivergenceError, Estimates, replay
+from estwork.replay.backends import auto_backend, backend_for
+
+DATASETS = Path(__file__).resolve().parents[2] / "datasets"
+TOL = 1e-9
+COUNTS = (
+    "imu_steps",
+    "updates_applied",
+    "updates_gated",
+    "updates_dropped",
+    "updates_too_late",
+    "gate_readmissions",
+    "reprocessed_steps",
+)
+OPTIONS: dict[str, dict[str, float]] = {
+    "naive": {},
+    "drop": {"tolerance_s": 0.05},
+    "reprocess": {"horizon_s": 0.5},
+}
+
+
+def _figure8(seconds: float = 20.0) -> Log:
+    log = load(DATASETS / "figure8.bag", cache=False)
+    t_end = int(log.imu.index[0]) + round(seconds * 1e9)
+
+    def cut(frame: pd.DataFrame) -> pd.DataFrame:
+        return frame[frame.index < t_end]
+
+    return replace(
+        log, imu=cut(log.imu), pose=cut(log.pose), truth=None if log.truth is None else cut(log.truth)
+    )
+
+
+@pytest.fixture(scope="module")
+def figure8() -> Log:
+    return _figure8()
+
+
+def _tuning(name: str, log: Log, **changes: object) -> Tuning:
+    tuning = default_tuning(name)
+    if log.meta.p_bs is not None:
+        tuning = tuning.with_lever_arm(log.meta.p_bs)
+    if log.meta.q_bs is not None:
+        tuning = replace(tuning, sensor_rotation_xyzw=tuple(log.meta.q_bs))
+    return replace(tuning, **changes)  # type: ignore[arg-type]
+
+
+def _close(a: pd.DataFrame, b: pd.DataFrame, what: str) -> None:
+    assert list(a.columns) == list(b.columns), what
+    np.testing.assert_array_equal(a.index.to_numpy(), b.index.to_numpy(), err_msg=what)
+    np.testing.assert_allclose(
+        a.to_numpy(dtype=np.float64), b.to_numpy(dtype=np.float64), rtol=TOL, atol=TOL, err_msg=what
+    )
+
+
+def _assert_same(fast: Estimates, ref: Estimates) -> None:
+    _close(fast.states, ref.states, "states")
+    _close(fast.innovations, ref.innovations, "innovations")
+    assert (fast.filtered is None) == (ref.filtered is None)
+    if fast.filtered is not None and ref.filtered is not None:
+        _close(fast.filtered, ref.filtered, "filtered")
+    assert {k: fast.stats[k] for k in COUNTS} == {k: ref.stats[k] for k in COUNTS}
+    assert (fast.pv_cov is None) == (ref.pv_cov is None)
+    if fast.pv_cov is not None and ref.pv_cov is not None:
+        np.testing.assert_allclose(fast.pv_cov, ref.pv_cov, rtol=TOL, atol=TOL)
+    assert (fast.filter_name, fast.strategy) == (ref.filter_name, ref.strategy)
+
+
+def _both(
+    log: Log, name: str, strategy: str, tuning: Tuning, backend: str = "fast"
+) -> tuple[Estimates, Estimates]:
+    kw = {"init": "truth", "strategy_options": OPTIONS[strategy]}
+    ref = replay(log, name, strategy, tuning, backend="filterpy", **kw)  # type: ignore[arg-type]
+    fast = replay(log, name, strategy, tuning, backend=backend, **kw)  # type: ignore[arg-type]
+    return fast, ref
+
+
+@pytest.mark.parametrize("name", ["ekf", "eskf"])
+@pytest.mark.parametrize("strategy", ["naive", "drop", "reprocess"])
+def test_fast_backend_equals_filterpy_on_figure8(figure8: Log, name: str, strategy: str) -> None:
+    fast, ref = _both(figure8, name, strategy, _tuning(name, figure8))
+    assert ref.stats["updates_applied"] > 0
+    _assert_same(fast, ref)
+
+
+@pytest.mark.parametrize("name", ["ekf", "eskf"])
+def test_fast_backend_equals_filterpy_with_the_gate_and_late_poses(figure8: Log, name: str) -> None:
+    rng = np.random.default_rng(3)
+    pose = figure8.pose.copy()
+    p = pose[["px", "py", "pz"]].to_numpy(copy=True)
+    bad = rng.random(len(p)) < 0.08
+    p[bad] += rng.normal(0.0, 0.5, (int(bad.sum()), 3))
+    p[len(p) // 2 :, 0] += 0.3  # a lasting offset: locked out, then re-admitted
+    pose[["px", "py", "pz"]] = p
+    t = pose.index.to_numpy()
+    pose["t_recv_ns"] = t + rng.integers(50_000_000, 400_000_000, len(t))  # out of order too
+    log = replace(figure8, pose=pose)
+    gate = GateTuning(enabled=True, probability=0.999, max_rejections=4, max_gap_s=0.5)
+    fast, ref = _both(log, name, "reprocess", _tuning(name, log, gate=gate), backend="auto")
+    assert ref.stats["updates_gated"] > 0
+    assert ref.stats["gate_readmissions"] > 0
+    _assert_same(fast, ref)
+
+
+def test_auto_picks_the_kernel_only_where_it_runs_the_replay_exactly(figure8: Log) -> None:
+    from estwork.filters import make_filter
+    from estwork.oosm.registry import strategy_options
+    from estwork.replay.backends import ReplayJob
+    from estwork.replay.inputs import prepare_inputs
+
+    tuning = _tuning("ekf", figure8)
+    inputs = prepare_inputs(figure8)
+
+    def job(name: str, inp: object = inputs) -> ReplayJob:
+        return ReplayJob(inp, make_filter(name, tuning), "naive", strategy_options("naive", {}), tuning)  # type: ignore[arg-type]
+
+    assert auto_backend(job("ekf")) == "fast"
+    assert auto_backend(job("ukf")) == "filterpy"
+    shuffled = replace(inputs, imu_t_recv_ns=inputs.imu_t_recv_ns[::-1].copy())
+    assert auto_backend(job("ekf", shuffled)) == "filterpy"
+    no_q = replace(inputs, q_wb=None)
+    assert auto_backend(job("ekf", no_q)) == "filterpy"
+    assert auto_backend(job("eskf", no_q)) == "fast"
+
+
+def test_auto_falls_back_to_filterpy_for_a_filter_without_kernel(figure8: Log) -> None:
+    log = _figure8(3.0)
+    tuning = _tuning("ekf-nobias", log)
+    ref = replay(log, "ekf-nobias", "naive", tuning, init="truth", backend="filterpy")
+    auto = replay(log, "ekf-nobias", "naive", tuning, init="truth", backend="auto")
+    _assert_same(auto, ref)
+
+
+def test_fast_refuses_a_filter_without_kernel_and_unknown_names_list_the_backends(figure8: Log) -> None:
+    with pytest.raises(FilterError, match="backend fast"):
+        replay(_figure8(2.0), "ukf", "naive", _tuning("ukf", figure8), backend="fast")
+    with pytest.raises(OosmError, match="'auto', 'fast', 'filterpy'"):
+        backend_for("nope")
+
+
+def test_fast_backend_raises_divergence_with_the_estimates_so_far(figure8: Log) -> None:
+    log = _figure8(3.0)
+    imu = log.imu.copy()
+    k = len(imu) // 2
+    imu.iloc[k:, imu.columns.get_loc("ax")] = np.inf
+    log = replace(log, imu=imu)
+    tuning = _tuning("eskf", log)
+    errors = []
+    for backend in ("filterpy", "fast"):
+        with pytest.raises(DivergenceError) as info:
+            replay(log, "eskf", "naive", tuning, init="truth", backend=backend)
+        errors.append(info.value.estimates)
+    ref, fast = errors
+    assert 0 < len(fast.states) < len(log.imu)
+    _close(fast.states, ref.states, "states")
+    _close(fast.innovations, ref.innovations, "innovations")
