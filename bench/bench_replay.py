@@ -26,7 +26,7 @@ import time
 from dataclasses import replace
 
 import numpy as np
-from estwork.io.synthetic import SyntheticSpec, synthetic_log
+from estwork.sim.kinematic import SyntheticSpec, synthetic_log
 
 from estwork.filters import default_tuning, make_filter
 from estwork.filters.tuning import Tuning
@@ -37,7 +37,7 @@ CASES = (("ekf", "naive"), ("ekf", "drop"), ("ekf", "reprocess"), ("eskf", "naiv
 COLD = """
 import time
 t0 = time.perf_counter()
-from estwork.io.synthetic import SyntheticSpec, synthetic_log
+from estwork.sim.kinematic import SyntheticSpec, synthetic_log
 from estwork.filters import default_tuning
 from estwork.replay import replay
 log = synthetic_log(SyntheticSpec(duration_s=2.0))
