@@ -26,12 +26,12 @@ import time
 from dataclasses import replace
 
 import numpy as np
-from estwork.sim.kinematic import SyntheticSpec, synthetic_log
 
 from estwork.filters import default_tuning, make_filter
 from estwork.filters.tuning import Tuning
 from estwork.io import Log
 from estwork.replay import Estimates, replay
+from estwork.sim.kinematic import SyntheticSpec, synthetic_log
 
 CASES = (("ekf", "naive"), ("ekf", "drop"), ("ekf", "reprocess"), ("eskf", "naive"), ("eskf", "reprocess"))
 COLD = """
