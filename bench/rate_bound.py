@@ -32,15 +32,15 @@ def frontier(task: str, rhos: list[float], *, dt_s: float = 0.04, horizon_s: flo
     t = np.arange(n) * dt_s
     f = np.array([wind.force_w(onset + tk) for tk in t]) / m
     window = sc.duration_s - 10.0
-    L = np.tril(np.ones((n, n))) * dt_s  # noqa: N806 - the integration operator
-    M = -g * (L @ L @ L)  # noqa: N806 - ω → x through θ = ∫ω, ẍ = −g θ
+    L = np.tril(np.ones((n, n))) * dt_s
+    M = -g * (L @ L @ L)
     rows = []
     for rho in rhos:
         e2 = w2 = 0.0
         x_axes = []
         for axis in range(2):
             x_d = L @ (L @ f[:, axis])
-            A = np.vstack([np.sqrt(dt_s) * np.eye(n), np.sqrt(rho * dt_s) * M])  # noqa: N806
+            A = np.vstack([np.sqrt(dt_s) * np.eye(n), np.sqrt(rho * dt_s) * M])
             b = np.concatenate([np.zeros(n), -np.sqrt(rho * dt_s) * x_d])
             w = np.linalg.lstsq(A, b, rcond=None)[0]
             x = x_d + M @ w

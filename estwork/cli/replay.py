@@ -16,6 +16,9 @@ if TYPE_CHECKING:
 
 __all__ = ["add_arguments", "resolve_args_tuning", "run"]
 
+BACKEND_CHOICES = ("filterpy", "fast", "auto")
+"""``--backend`` values (``estwork.replay.backends.BACKEND_NAMES``, spelled out: no import at start-up)."""
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of ``replay``."""
@@ -53,6 +56,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         type=Path,
         metavar="PATH",
         help="also write the online estimate as nav_msgs/Odometry (.bag ROS 1, .mcap, else a ROS 2 folder)",
+    )
+    p.add_argument(
+        "--backend",
+        choices=BACKEND_CHOICES,
+        default="filterpy",
+        help="whole-loop backend: filterpy (the reference, default), fast (compiled ekf/eskf × "
+        "naive/drop/reprocess), auto (fast where a kernel runs the replay exactly, else filterpy)",
     )
     add_log_options(p)
     from estwork.cli.calibrate import add_search_options
@@ -98,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
     from estwork.io.progress import progress_bar
     from estwork.oosm import pick_options
     from estwork.outputs import check_output
-    from estwork.replay import DEFAULT_BACKEND, DivergenceError, replay
+    from estwork.replay import DivergenceError, replay
     from estwork.replay.rundir import RUN_KIND, write_run
     from estwork.replay.sources import nest
 
@@ -135,14 +145,23 @@ def run(args: argparse.Namespace) -> int:
         "truth": log.meta.truth_topic,
         "pose_time_offset_s": offset_s,
         **({} if offset_std_s is None else {"pose_time_offset_std_s": offset_std_s}),
-        "backend": DEFAULT_BACKEND,
+        "backend": args.backend,
         "tuning": to_mapping(tuning),
         "provenance": nest(resolved.provenance),
     }
     total = len(log.imu) + len(log.pose)
     tick, close = progress_bar(total, progress_enabled(args), f"replay {args.filter}/{args.oosm}")
     try:
-        est = replay(log, filt, args.oosm, tuning, init=args.init, strategy_options=options, tick=tick)
+        est = replay(
+            log,
+            filt,
+            args.oosm,
+            tuning,
+            init=args.init,
+            strategy_options=options,
+            tick=tick,
+            backend=args.backend,
+        )
     except DivergenceError as err:
         close()
         kept = with_nees(err.estimates, log.truth)
