@@ -1,38 +1,35 @@
 """``estwork demo [-o DIR] [--quick]``: shipped logs through several filters and strategies, then the report.
 
-The demo is a small compare: a list of jobs (log × filter × strategy, default tunings,
-initial state from the truth), each identified by a hash of its inputs and written as a
-run folder ``DIR/jobs/<job_id>/``; ``DIR/results.csv`` (one row per job),
-``DIR/summary.json`` (the three numbers it prints) and ``DIR/report/`` (the report of every
-run).  ``DIR`` is written atomically with a ``compare`` marker.
-
-The jobs run here through :func:`estwork.replay.replay` and
-:func:`estwork.replay.rundir.write_run` (:func:`run_demo_jobs`); once ``estwork.compare``
-is in the tree, that function is the one to replace by ``run_compare(spec, DIR, jobs=N)``.
+The demo is a compare (:func:`estwork.compare.run_compare`) over the shipped logs × ekf, eskf ×
+naive, reprocess, with the tuning of the simulator that made the logs and the initial state from
+the truth.  ``DIR`` is the compare's folder (``jobs/<job_id>/``, ``results.parquet``,
+``results.csv``, ``report/``) plus ``summary.json``: the three numbers the demo prints.
 """
 
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import math
+import shutil
 import statistics
 import sys
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from estwork.compare import CompareSpec, LogSource, ReplayOptions, run_compare
+
 __all__ = [
     "DATASETS",
-    "DemoJob",
+    "FILTERS",
+    "STRATEGIES",
+    "SUMMARY_KEYS",
+    "TUNING",
     "add_arguments",
-    "demo_jobs",
+    "demo_spec",
     "run",
     "run_demo",
-    "run_demo_jobs",
     "summarise",
 ]
 
@@ -45,128 +42,56 @@ TUNING = Path(__file__).resolve().parents[1] / "filters" / "tunings" / "euroc_c3
 """The tuning of every demo job: the noise of the simulator that made the shipped logs."""
 FILTERS = ("ekf", "eskf")
 STRATEGIES = ("naive", "reprocess")
-OOSM_OPTIONS = {"horizon_s": 2.0, "tolerance_s": 0.02}
 SUMMARY_KEYS = ("best_position_rmse_m", "reprocess_gain", "nees_in_band_fraction")
 """Keys of ``summary.json`` that a fresh run must reproduce (wall times are not among them)."""
+SUMMARY = "summary.json"
+_COMMITTED_COPY = {"summary.json", "results.csv", "report"}
+"""What git keeps of a demo folder (``reports/.gitignore``): replaceable with ``--force``."""
 
 
-@dataclass(frozen=True, slots=True)
-class DemoJob:
-    """One replay of the demo.
+def demo_spec(*, quick: bool, datasets: Path = DATASETS, command: str = "estwork demo") -> CompareSpec:
+    """The demo's compare: every shipped log (figure8 alone if ``quick``) × ekf, eskf × naive, reprocess.
 
-    Attributes:
-        log: The log file.
-        filter_name: Registered filter.
-        strategy: Registered delay strategy.
+    Args:
+        quick: Run the figure-eight alone (4 jobs instead of 16).
+        datasets: Folder of the shipped logs.
+        command: The command line, recorded in every run.
+
+    Returns:
+        The spec, with the :data:`TUNING` file and ``init = "truth"``.
     """
-
-    log: Path
-    filter_name: str
-    strategy: str
-
-    @property
-    def job_id(self) -> str:
-        """First 16 hex of a sha256 over the log's bytes, filter, strategy, tuning and options."""
-        from estwork.config import to_mapping
-
-        digest = hashlib.sha256(self.log.read_bytes()).hexdigest()
-        spec = {
-            "log_sha256": digest,
-            "filter": self.filter_name,
-            "oosm": self.strategy,
-            "tuning": to_mapping(demo_tuning()),
-            "options": OOSM_OPTIONS,
-            "init": "truth",
-        }
-        return hashlib.sha256(json.dumps(spec, sort_keys=True, default=str).encode()).hexdigest()[:16]
-
-
-def demo_tuning() -> Any:
-    """The :class:`estwork.filters.Tuning` of the demo (:data:`TUNING`)."""
-    from estwork.filters import load_tuning
-
-    return load_tuning(TUNING)
-
-
-def demo_jobs(*, quick: bool, datasets: Path = DATASETS) -> list[DemoJob]:
-    """The job list: every shipped log (figure8 alone with ``quick``) × ekf, eskf × naive, reprocess."""
     logs = QUICK_LOGS if quick else FULL_LOGS
-    return [DemoJob(datasets / f"{n}.bag", f, s) for n in logs for f in FILTERS for s in STRATEGIES]
-
-
-def _shown(path: Path) -> str:
-    """``path`` relative to the current folder when it lies below it (reports show no home folders)."""
-    try:
-        return str(path.resolve().relative_to(Path.cwd().resolve()))
-    except ValueError:
-        return str(path)
-
-
-def _run_job(job: DemoJob, out: Path, command: str) -> Path:
-    """Replay one job into the run folder ``out`` (what ``estwork replay`` does, defaults throughout)."""
-    from dataclasses import asdict, replace
-
-    from estwork.config import to_mapping
-    from estwork.eval import metrics, with_nees
-    from estwork.eval.metrics import truth_at_estimates
-    from estwork.filters import make_filter
-    from estwork.io import load
-    from estwork.oosm import pick_options
-    from estwork.replay import DEFAULT_BACKEND, replay
-    from estwork.replay.rundir import write_run
-
-    log = load(job.log)
-    tuning = demo_tuning()
-    if log.meta.p_bs is not None:
-        tuning = tuning.with_lever_arm(log.meta.p_bs)
-    if log.meta.q_bs is not None:
-        tuning = replace(tuning, sensor_rotation_xyzw=tuple(log.meta.q_bs))
-    options = pick_options(job.strategy, OOSM_OPTIONS)
-    est = replay(
-        log,
-        make_filter(job.filter_name, tuning),
-        job.strategy,
-        tuning,
-        init="truth",
-        strategy_options=options,
+    return CompareSpec(
+        logs=tuple(LogSource(datasets / f"{name}.bag") for name in logs),
+        filters=FILTERS,
+        strategies=STRATEGIES,
+        configs=(TUNING,),
+        options=ReplayOptions(init="truth"),
+        command=command,
     )
-    est = with_nees(est, log.truth)
-    config = {
-        "command": command,
-        "log": _shown(job.log),
-        "job_id": job.job_id,
-        "filter": job.filter_name,
-        "oosm": job.strategy,
-        "oosm_options": asdict(options),
-        "init": "truth",
-        "imu_topic": log.meta.imu_topic,
-        "pose_topic": log.meta.pose_topic,
-        "truth": log.meta.truth_topic,
-        "backend": DEFAULT_BACKEND,
-        "tuning": to_mapping(tuning),
-    }
-    at = truth_at_estimates(log.truth, est.states.index) if log.truth is not None else None
-    return write_run(out, est, config, metrics(est, log.truth), truth_at=at)
-
-
-def run_demo_jobs(jobs: Sequence[DemoJob], out: Path, *, workers: int, command: str) -> list[Path]:
-    """Run every job into ``out/jobs/<job_id>/`` (in ``workers`` processes); the run folders in job order."""
-    folders = [out / "jobs" / j.job_id for j in jobs]
-    if workers <= 1:
-        return [_run_job(j, f, command) for j, f in zip(jobs, folders, strict=True)]
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        return list(pool.map(_run_job, jobs, folders, [command] * len(jobs)))
 
 
 def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """The three numbers of the demo from its results rows (``log``, ``filter``, ``oosm`` + metrics).
 
+    Args:
+        rows: One mapping per job; ``log`` is the log's path or name (its stem is shown).
+
     Returns:
-        ``best_position_rmse_m`` and ``best_run`` (lowest online position RMSE),
+        ``best_position_rmse_m`` [m] and ``best_run`` (lowest online position RMSE),
         ``reprocess_gain`` (median over log × filter of naive / reprocess online position
-        RMSE), ``nees_in_band_fraction`` (of the best run; 0.95 for a consistent filter).
+        RMSE), ``nees_in_band_fraction`` (of the best run; 0.95 for a consistent filter),
+        ``runs`` (the number of rows).
+
+    Raises:
+        ValueError: No row has a finite ``position_rmse_m``.
     """
-    scored = [r for r in rows if isinstance(r.get("position_rmse_m"), float)]
+    scored = [
+        r for r in rows if isinstance(r.get("position_rmse_m"), float) and math.isfinite(r["position_rmse_m"])
+    ]
+    if not scored:
+        msg = "no demo run has a position RMSE; see the error column of results.csv"
+        raise ValueError(msg)
     best = min(scored, key=lambda r: r["position_rmse_m"])
     gains = []
     for r in scored:
@@ -179,13 +104,35 @@ def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
         ]
         if twin:
             gains.append(r["position_rmse_m"] / twin[0]["position_rmse_m"])
+    nees = best.get("nees_in_band_fraction")
     return {
         "best_position_rmse_m": best["position_rmse_m"],
-        "best_run": f"{best['filter']}/{best['oosm']} on {best['log']}",
+        "best_run": f"{best['filter']}/{best['oosm']} on {Path(str(best['log'])).stem}",
         "reprocess_gain": statistics.median(gains) if gains else math.nan,
-        "nees_in_band_fraction": best.get("nees_in_band_fraction"),
+        "nees_in_band_fraction": nees if isinstance(nees, float) and math.isfinite(nees) else None,
         "runs": len(rows),
     }
+
+
+def _clear(out: Path, spec: CompareSpec, *, force: bool) -> None:
+    """Make room for a fresh demo in ``out``: refused when it exists without ``force``.
+
+    With ``force``, an earlier compare folder is removed, and so is the copy git keeps of one
+    (``summary.json``, ``results.csv``, ``report/`` and nothing else, no marker).
+
+    Raises:
+        OutputError: ``out`` is unusable, exists without ``force``, or is not a demo folder.
+    """
+    from estwork.outputs import check_output, read_marker
+
+    if force and out.is_dir() and not out.is_symlink() and read_marker(out) is None:
+        names = {p.name for p in out.iterdir()}
+        if names and names <= _COMMITTED_COPY and (out / SUMMARY).is_file():
+            shutil.rmtree(out)
+            return
+    check_output(out, inputs=spec.inputs(), force=force, kind="compare")
+    if out.is_dir():
+        shutil.rmtree(out)
 
 
 def run_demo(
@@ -193,34 +140,37 @@ def run_demo(
 ) -> dict[str, Any]:
     """Run the demo into ``out`` and return its summary (with ``report``, the index.html path).
 
+    Args:
+        out: The demo folder.
+        quick: The figure-eight alone (4 jobs).
+        workers: Jobs run at once (local processes).
+        force: Replace an existing demo folder.
+        command: The command line, recorded in every run.
+
+    Returns:
+        The summary (:func:`summarise`) plus ``report``, ``failed`` (job ids) and ``wall_s``.
+
     Raises:
         OutputError: ``out`` is unusable or exists without ``force``.
     """
-    import pandas as pd
+    import time
 
-    from estwork.outputs import atomic_dir, check_output
-    from estwork.replay.rundir import read_run
-    from estwork.report.build import write_report
+    from estwork.outputs import write_atomic_text
 
-    jobs = demo_jobs(quick=quick)
-    check_output(out, inputs=[j.log for j in jobs], force=force, kind="compare")
-    with atomic_dir(out, "compare", marker={"demo": True, "quick": quick}) as tmp:
-        folders = run_demo_jobs(jobs, tmp, workers=workers, command=command)
-        rows = []
-        for job, folder in zip(jobs, folders, strict=True):
-            m = read_run(folder).metrics
-            scalars = {k: v for k, v in m.items() if not isinstance(v, list)}
-            rows.append({"job_id": job.job_id, "status": "done", "log": job.log.stem, **scalars})
-        pd.DataFrame(rows).to_csv(tmp / "results.csv", index=False)
-        summary = summarise(rows)
-        (tmp / "summary.json").write_text(
-            json.dumps(summary, indent=1, sort_keys=True) + "\n", encoding="utf-8"
-        )
-        what = " × ".join(
-            [", ".join(sorted({j.log.stem for j in jobs})), ", ".join(FILTERS), ", ".join(STRATEGIES)]
-        )
-        write_report(folders, tmp / "report", title=f"estwork demo: {what}")
-    return summary | {"report": str(Path(out) / "report" / "index.html")}
+    out = Path(out)
+    spec = demo_spec(quick=quick, command=command)
+    _clear(out, spec, force=force)
+    t0 = time.perf_counter()
+    result = run_compare(spec, out, jobs=workers, progress=sys.stderr.isatty())
+    rows = [{str(k): v for k, v in row.items()} for row in result.results.to_dict("records")]
+    summary = summarise(rows)
+    write_atomic_text(out / SUMMARY, json.dumps(summary, indent=1, sort_keys=True) + "\n")
+    report = result.report if result.report is not None else out / "report" / "index.html"
+    return summary | {
+        "report": str(report),
+        "failed": list(result.failed),
+        "wall_s": time.perf_counter() - t0,
+    }
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -241,16 +191,23 @@ def run(args: argparse.Namespace) -> int:
 
     s = run_demo(args.out, quick=args.quick, workers=args.jobs, force=args.force, command=command_line(args))
     print(f"report: {s['report']}", file=sys.stdout)
-    print(f"best online position RMSE: {s['best_position_rmse_m']:.4f} m ({s['best_run']})", file=sys.stdout)
     print(
-        f"reprocess vs naive: online position RMSE {s['reprocess_gain']:.2f}x lower "
-        "(naive / reprocess, median over log × filter)",
+        f"best online position RMSE: {100 * s['best_position_rmse_m']:.2f} cm ({s['best_run']}, "
+        f"best of {s['runs']} runs)",
+        file=sys.stdout,
+    )
+    print(
+        f"reprocess vs naive: {s['reprocess_gain']:.1f}x lower online position RMSE when late poses "
+        "are fused at their capture time (median over log × filter)",
         file=sys.stdout,
     )
     nees = s["nees_in_band_fraction"]
-    shown = "n/a" if nees is None else f"{nees:.2f}"
+    shown = "n/a" if nees is None else f"{100 * nees:.0f} %"
     print(
-        f"NEES (p, v) inside its 95 % band: {shown} of steps for the best run (0.95 if consistent)",
+        f"NEES (position, velocity) inside its 95 % band: {shown} of steps for the best run "
+        "(about 95 % when the filter's covariance is honest)",
         file=sys.stdout,
     )
+    if s["failed"]:
+        print(f"failed jobs: {', '.join(s['failed'])} (see results.csv)", file=sys.stdout)
     return 0

@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 
 from estwork.cli import main
-from estwork.cli.demo import SUMMARY_KEYS, demo_jobs, summarise
+from estwork.cli.demo import SUMMARY_KEYS, demo_spec, summarise
+from estwork.compare import plan_compare
 from estwork.outputs import is_complete
 
 COMMITTED = Path(__file__).resolve().parents[2] / "reports" / "demo"
@@ -47,10 +48,10 @@ def test_summarise_picks_the_best_run_and_the_median_gain() -> None:
 
 
 def test_job_ids_differ_per_job_and_repeat() -> None:
-    jobs = demo_jobs(quick=True)
+    jobs = plan_compare(demo_spec(quick=True))
     ids = [j.job_id for j in jobs]
     assert len(set(ids)) == len(ids) == 4
-    assert ids == [j.job_id for j in demo_jobs(quick=True)]
+    assert ids == [j.job_id for j in plan_compare(demo_spec(quick=True))]
 
 
 @pytest.fixture(scope="module")
