@@ -36,7 +36,9 @@ __all__ = [
 DATASETS = Path(__file__).resolve().parents[2] / "datasets"
 """The shipped logs (``datasets/manifest.toml``)."""
 
-FULL_LOGS = ("t3_1_hover", "t3_2_wind", "t3_3_gust", "figure8")
+FULL_LOGS = ("figure8", "t3_3_gust")
+"""The demo's logs: the figure-eight, where the pose delay matters, and the Challenge 3 hover in gusts
+(the hover and wind logs, which tell the same as the gust one, are left out to keep it about a minute)."""
 QUICK_LOGS = ("figure8",)
 TUNING = Path(__file__).resolve().parents[1] / "filters" / "tunings" / "euroc_c3_sim.toml"
 """The tuning of every demo job: the noise of the simulator that made the shipped logs."""
@@ -50,10 +52,10 @@ _COMMITTED_COPY = {"summary.json", "results.csv", "report"}
 
 
 def demo_spec(*, quick: bool, datasets: Path = DATASETS, command: str = "estwork demo") -> CompareSpec:
-    """The demo's compare: every shipped log (figure8 alone if ``quick``) × ekf, eskf × naive, reprocess.
+    """The demo's compare: :data:`FULL_LOGS` (figure8 alone if ``quick``) × ekf, eskf × naive, reprocess.
 
     Args:
-        quick: Run the figure-eight alone (4 jobs instead of 16).
+        quick: Run the figure-eight alone (4 jobs instead of 8).
         datasets: Folder of the shipped logs.
         command: The command line, recorded in every run.
 
@@ -179,7 +181,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "-o", "--out", type=Path, default=Path("reports/demo"), help="output folder (default reports/demo)"
     )
     p.add_argument(
-        "--quick", action="store_true", help="figure8 alone instead of four logs (4 runs, the CI size)"
+        "--quick", action="store_true", help="figure8 alone instead of two logs (4 runs, the CI size)"
     )
     p.add_argument("--jobs", type=int, default=2, metavar="N", help="replays in parallel (default 2)")
     p.add_argument("--force", action="store_true", help="replace an existing demo folder")
@@ -196,9 +198,11 @@ def run(args: argparse.Namespace) -> int:
         f"best of {s['runs']} runs)",
         file=sys.stdout,
     )
+    gain = s["reprocess_gain"]
+    change = f"{gain:.1f}x lower" if gain >= 1 else f"{1 / gain:.2f}x higher"
     print(
-        f"reprocess vs naive: {s['reprocess_gain']:.1f}x lower online position RMSE when late poses "
-        "are fused at their capture time (median over log × filter)",
+        f"reprocess vs naive: {change} online position RMSE when late poses are fused at their "
+        "capture time (median over log × filter)",
         file=sys.stdout,
     )
     nees = s["nees_in_band_fraction"]
