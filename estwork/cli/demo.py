@@ -82,7 +82,8 @@ def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     Returns:
         ``best_position_rmse_m`` [m] and ``best_run`` (lowest online position RMSE),
         ``reprocess_gain`` (median over log × filter of naive / reprocess online position
-        RMSE), ``nees_in_band_fraction`` (of the best run; 0.95 for a consistent filter),
+        RMSE), ``reprocess_gain_by_log`` (the same median per log stem),
+        ``nees_in_band_fraction`` (of the best run; 0.95 for a consistent filter),
         ``runs`` (the number of rows).
 
     Raises:
@@ -95,7 +96,8 @@ def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
         msg = "no demo run has a position RMSE; see the error column of results.csv"
         raise ValueError(msg)
     best = min(scored, key=lambda r: r["position_rmse_m"])
-    gains = []
+    gains: list[float] = []
+    by_log: dict[str, list[float]] = {}
     for r in scored:
         if r["oosm"] != "naive":
             continue
@@ -106,11 +108,13 @@ def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
         ]
         if twin:
             gains.append(r["position_rmse_m"] / twin[0]["position_rmse_m"])
+            by_log.setdefault(Path(str(r["log"])).stem, []).append(gains[-1])
     nees = best.get("nees_in_band_fraction")
     return {
         "best_position_rmse_m": best["position_rmse_m"],
         "best_run": f"{best['filter']}/{best['oosm']} on {Path(str(best['log'])).stem}",
         "reprocess_gain": statistics.median(gains) if gains else math.nan,
+        "reprocess_gain_by_log": {k: statistics.median(v) for k, v in sorted(by_log.items())},
         "nees_in_band_fraction": nees if isinstance(nees, float) and math.isfinite(nees) else None,
         "runs": len(rows),
     }
@@ -187,6 +191,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--force", action="store_true", help="replace an existing demo folder")
 
 
+def _change(gain: float) -> str:
+    """``7.6x lower`` for a naive / reprocess RMSE ratio of 7.6, ``1.08x higher`` for 0.93."""
+    return f"{gain:.1f}x lower" if gain >= 1 else f"{1 / gain:.2f}x higher"
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the demo and print where the report is and the three numbers that matter."""
     from estwork.cli import command_line
@@ -198,11 +207,11 @@ def run(args: argparse.Namespace) -> int:
         f"best of {s['runs']} runs)",
         file=sys.stdout,
     )
-    gain = s["reprocess_gain"]
-    change = f"{gain:.1f}x lower" if gain >= 1 else f"{1 / gain:.2f}x higher"
+    per_log = s["reprocess_gain_by_log"]
+    changes = [f"{_change(g)} on {log}" for log, g in per_log.items()]
     print(
-        f"reprocess vs naive: {change} online position RMSE when late poses are fused at their "
-        "capture time (median over log × filter)",
+        f"reprocess vs naive: online position RMSE {'; '.join(changes) or 'n/a'} when late poses are "
+        "fused at their capture time (naive / reprocess, median over filters)",
         file=sys.stdout,
     )
     nees = s["nees_in_band_fraction"]
