@@ -16,7 +16,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from estwork.compare.spec import CompareSpec, GridAxis, GridMode, GridValue, LogSource
+from estwork.compare.spec import CompareSpec, GridAxis, GridMode, GridValue, LogSource, display_path
 from estwork.config import from_mapping, to_mapping
 from estwork.errors import ConfigError
 from estwork.filters.tuning import Tuning
@@ -174,9 +174,9 @@ def expand_jobs(spec: CompareSpec, logs: Sequence[Log]) -> list[Job]:
                 for point in points:
                     tuning = copy.deepcopy(base)
                     params: dict[str, Any] = {
-                        "log": str(source.path),
+                        "log": display_path(source.path),
                         "filter": filter_name,
-                        "config": str(config) if config is not None else "default",
+                        "config": display_path(config) if config is not None else "default",
                     }
                     for axis, value in point:
                         now = _apply(tuning, axis, value, context)

@@ -41,12 +41,22 @@ __all__ = [
     "GridValue",
     "LogSource",
     "ReplayOptions",
+    "display_path",
     "load_grid",
     "parse_grid",
 ]
 
 GridValue = float | int | bool | tuple[float, ...]
 """One value a grid axis takes (a tuple for array-valued tuning keys such as ``lever_arm_m``)."""
+
+
+def display_path(path: Path) -> str:
+    """A path as reports and tables show it: relative to the current folder when it lies below it."""
+    absolute = Path(path).absolute()
+    try:
+        return str(absolute.relative_to(Path.cwd()))
+    except ValueError:
+        return str(absolute)
 
 
 @dataclass(frozen=True, slots=True)

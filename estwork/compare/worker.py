@@ -68,7 +68,7 @@ def _config(job: Job) -> dict[str, Any]:
     return {
         "command": job.command,
         "job_id": job.job_id,
-        "log": str(job.log.path),
+        "log": str(job.params.get("log", job.log.path)),
         "log_sha256": job.log_sha256,
         "filter": job.filter_name,
         "oosm": job.strategy,
@@ -90,7 +90,7 @@ def _write_run(job_dir: Path, job: Job, est: Any, config: dict[str, Any], result
     marker = {
         "filter": job.filter_name,
         "oosm": job.strategy,
-        "log": str(job.log.path),
+        "log": str(job.params.get("log", job.log.path)),
         "job_id": job.job_id,
     }
     with atomic_dir(job_dir, "run", marker=marker) as tmp:
