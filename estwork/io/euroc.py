@@ -238,13 +238,18 @@ _TBS = re.compile(r"T_BS\s*:.*?data\s*:\s*\[([^\]]*)\]", re.DOTALL)
 
 
 def read_t_bs(
-    sensor_yaml: Path,
+    sensor_yaml: Path, *, required: bool = False
 ) -> tuple[tuple[float, float, float], tuple[float, float, float, float]] | None:
     """``T_BS`` of a EuRoC ``sensor.yaml`` as (p_bs [m], q_bs x,y,z,w), or None if absent.
 
-    A file that exists but whose ``T_BS`` cannot be read (missing, not 16 numbers, not a
-    rigid transform) gives a named :class:`DataWarning`: the sensor is then taken at the
-    body origin, which a replay must not do silently.
+    A ``T_BS`` that is there but cannot be read (not 16 numbers, not a rigid transform), or
+    one missing from the ``sensor.yaml`` of the pose stream a replay uses (``required``),
+    gives a named :class:`DataWarning`: the sensor is then taken at the body origin, which a
+    replay must not do silently.
+
+    Args:
+        sensor_yaml: The file.
+        required: The stream's extrinsic matters (the selected pose stream).
     """
     if not sensor_yaml.is_file():
         return None
@@ -262,6 +267,8 @@ def read_t_bs(
         and bool(np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-3))
         and bool(np.allclose(T[3], [0.0, 0.0, 0.0, 1.0]))
     )
+    if T is None and not required and "T_BS" not in sensor_yaml.read_text(errors="replace"):
+        return None
     if T is None or not rigid:
         why = "no T_BS with 16 numbers" if T is None else "T_BS is not a rigid transform"
         msg = (

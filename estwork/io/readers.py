@@ -93,7 +93,7 @@ def read_euroc(path: Path, request: ReadRequest) -> Streams:
             msg = f"EuRoC stream {stream!r} not in {str(root)!r}; it has {present or 'no pose stream'}."
             raise DataError(msg)
         pose = euroc.read_stream(csv, "position" if stream == "leica0" else "pose", where=str(csv))
-        t_bs = euroc.read_t_bs(root / stream / "sensor.yaml")
+        t_bs = euroc.read_t_bs(root / stream / "sensor.yaml", required=True)
         if t_bs is not None:
             p_bs, q_bs = t_bs
     truth = None
