@@ -1,0 +1,68 @@
+"""Bad input to the workbench commands (compare, report, demo, tune, calibrate, fly): one line, nothing touched."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from tests.bad_input.conftest import assert_one_error, sha256_tree
+
+GRIDS = {
+    "unknown.toml": "[process]\nnope_key = [1, 2]\n",
+    "empty.toml": "[measurement]\nposition_std_m = []\n",
+    "nan.toml": "[measurement]\nposition_std_m = [nan]\n",
+}
+
+# (arguments with {bag} / {tmp} placeholders, exit code, words the one error line must hold)
+CASES = [
+    ("compare {bag} --filters nope --oosm naive -o {tmp}/c", 1, ["Unknown filter", "nope"]),
+    ("compare {bag} --filters ekf --oosm nope -o {tmp}/c", 1, ["Unknown delay strategy", "nope"]),
+    ("compare {bag} --filters ekf --oosm naive --grid {tmp}/missing.toml -o {tmp}/c", 1, ["missing.toml"]),
+    ("compare {bag} --filters ekf --oosm naive --grid {tmp}/unknown.toml -o {tmp}/c", 1, ["nope_key"]),
+    ("compare {bag} --filters ekf --oosm naive --grid {tmp}/empty.toml -o {tmp}/c", 1, ["empty", "position_std_m"]),
+    ("compare {bag} --filters ekf --oosm naive --grid {tmp}/nan.toml -o {tmp}/c", 1, ["finite", "nan"]),
+    ("compare {bag} --filters ekf --oosm naive -o {bag}", 1, ["is the input"]),
+    ("compare {tmp}/missing.bag --filters ekf --oosm naive -o {tmp}/c", 1, ["missing.bag", "does not exist"]),
+    ("compare {bag} --filters ekf --oosm naive --jobs 0 -o {tmp}/c", 1, ["at least 1", "0"]),
+    ("compare {bag} --filters ekf --oosm naive -o {tmp}/foreign", 1, ["exists", "--force"]),
+    ("report {tmp}/missing_run -o {tmp}/r", 1, ["missing_run", "does not exist"]),
+    ("report {tmp}/foreign -o {tmp}/r", 1, ["foreign", "missing config.toml"]),
+    ("report {bag} -o {tmp}/r", 1, ["not a folder"]),
+    ("demo -o {tmp}/foreign --force", 1, ["did not write", ".estwork.json"]),
+    ("tune {bag} --filter ekf --oosm naive --params nope -o {tmp}/t", 1, ["--params", "nope"]),
+    ("tune {bag} --filter nope --oosm naive -o {tmp}/t", 1, ["Unknown filter"]),
+    ("tune {tmp}/missing.bag --filter ekf --oosm naive -o {tmp}/t", 1, ["missing.bag", "does not exist"]),
+    ("tune {bag} --filter ekf --oosm naive -o {bag}", 1, ["is the input"]),
+    ("calibrate {tmp}/missing.bag -o {tmp}/k", 1, ["missing.bag", "does not exist"]),
+    ("calibrate {bag} --offset-min 0.2 --offset-max -0.2 -o {tmp}/k", 1, ["range is empty"]),
+    ("fly nope_scenario --filter ekf --oosm reprocess -o {tmp}/f", 1, ["nope_scenario", "shipped scenario"]),
+    ("fly t3_1_hover --filter nope --oosm reprocess -o {tmp}/f", 1, ["Unknown filter"]),
+    ("fly t3_1_hover --filter ekf --oosm nope -o {tmp}/f", 1, ["Unknown delay strategy"]),
+    ("fly t3_1_hover --filter ekf --oosm reprocess --duration nan -o {tmp}/f", 2, ["--duration", "nan"]),
+]
+
+
+@pytest.mark.parametrize(("command", "code", "words"), CASES, ids=[c[0].split(" -o")[0] for c in CASES])
+def test_a_workbench_command_on_bad_input_says_one_line_and_touches_nothing(  # type: ignore[no-untyped-def]
+    cli, tiny_bag: Path, tmp_path: Path, command: str, code: int, words: list[str]
+) -> None:
+    for name, text in GRIDS.items():
+        (tmp_path / name).write_text(text)
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("keep me")
+    before_bag, before_foreign = sha256_tree(tiny_bag), sha256_tree(foreign)
+    args = command.format(bag=tiny_bag, tmp=tmp_path).split()
+    result = cli(*args)
+    if code == 2:  # argparse: the usage line, then one error line naming the option
+        assert result.code == 2, result.err
+        lines = [ln for ln in result.err.splitlines() if ": error:" in ln]
+        assert len(lines) == 1, result.err
+        assert all(w in lines[0] for w in words), lines[0]
+    else:
+        assert_one_error(result, code, *words)
+    assert sha256_tree(tiny_bag) == before_bag
+    assert sha256_tree(foreign) == before_foreign
+    for out in ("c", "r", "t", "k", "f"):
+        assert not (tmp_path / out).exists(), f"{out} was written although the command failed"
