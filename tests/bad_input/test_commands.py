@@ -1,4 +1,4 @@
-"""Bad input to the workbench commands (compare, report, demo, tune, calibrate, fly): one line, nothing touched."""
+"""Bad input to compare, report, demo, tune, calibrate and fly: one line, nothing touched."""
 
 from __future__ import annotations
 
@@ -20,7 +20,11 @@ CASES = [
     ("compare {bag} --filters ekf --oosm nope -o {tmp}/c", 1, ["Unknown delay strategy", "nope"]),
     ("compare {bag} --filters ekf --oosm naive --grid {tmp}/missing.toml -o {tmp}/c", 1, ["missing.toml"]),
     ("compare {bag} --filters ekf --oosm naive --grid {tmp}/unknown.toml -o {tmp}/c", 1, ["nope_key"]),
-    ("compare {bag} --filters ekf --oosm naive --grid {tmp}/empty.toml -o {tmp}/c", 1, ["empty", "position_std_m"]),
+    (
+        "compare {bag} --filters ekf --oosm naive --grid {tmp}/empty.toml -o {tmp}/c",
+        1,
+        ["empty", "position_std_m"],
+    ),
     ("compare {bag} --filters ekf --oosm naive --grid {tmp}/nan.toml -o {tmp}/c", 1, ["finite", "nan"]),
     ("compare {bag} --filters ekf --oosm naive -o {bag}", 1, ["is the input"]),
     ("compare {tmp}/missing.bag --filters ekf --oosm naive -o {tmp}/c", 1, ["missing.bag", "does not exist"]),
