@@ -12,7 +12,7 @@ import copy
 import hashlib
 import json
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -104,20 +104,22 @@ def job_id(
 
 
 def _base_tuning(spec: CompareSpec, config: Path | None, filter_name: str, log: Log) -> Tuning:
-    """The tuning a job starts from: the file (or the filter's default), with the log's extrinsics."""
-    from estwork.filters import default_tuning, load_tuning
+    """The tuning a job starts from, resolved exactly as ``estwork replay`` resolves it.
 
-    tuning = load_tuning(config) if config is not None else default_tuning(filter_name)
+    Highest first: ``--lever-arm`` / ``--gate``, the tuning file, the log's own description of its
+    sensors (``sensor.yaml``, message covariances, extrinsics), the filter's defaults.
+    """
+    from estwork.io.sensors import describe_log
+    from estwork.replay.sources import data_layer, resolve_tuning
+
     opts = spec.options
+    overrides: dict[str, tuple[object, str]] = {}
     if opts.lever_arm_m is not None:
-        tuning = tuning.with_lever_arm(opts.lever_arm_m)
-    elif not tuning.lever_arm_m and log.meta.p_bs is not None:
-        tuning = tuning.with_lever_arm(log.meta.p_bs)
-    if not tuning.sensor_rotation_xyzw and log.meta.q_bs is not None:
-        tuning = replace(tuning, sensor_rotation_xyzw=tuple(log.meta.q_bs))
+        overrides["lever_arm_m"] = ([float(v) for v in opts.lever_arm_m], "cli:--lever-arm")
     if opts.gate:
-        tuning = replace(tuning, gate=replace(tuning.gate, enabled=True))
-    return tuning
+        overrides["gate.enabled"] = (True, "cli:--gate")
+    data = data_layer(describe_log(log), log)
+    return resolve_tuning(filter_name, config=config, data=data, overrides=overrides).tuning
 
 
 def _plain(value: GridValue) -> Any:
