@@ -47,6 +47,8 @@ STRATEGIES = ("naive", "reprocess")
 SUMMARY_KEYS = ("best_position_rmse_m", "reprocess_gain", "nees_in_band_fraction")
 """Keys of ``summary.json`` that a fresh run must reproduce (wall times are not among them)."""
 SUMMARY = "summary.json"
+DEFAULT_OUT = Path("reports/demo")
+"""Where ``estwork demo`` writes by default (the repository keeps a copy there)."""
 _COMMITTED_COPY = {"summary.json", "results.csv", "report"}
 """What git keeps of a demo folder (``reports/.gitignore``): replaceable with ``--force``."""
 
@@ -124,14 +126,17 @@ def _clear(out: Path, spec: CompareSpec, *, force: bool) -> None:
     """Make room for a fresh demo in ``out``: refused when it exists without ``force``.
 
     With ``force``, an earlier compare folder is removed, and so is the copy git keeps of one
-    (``summary.json``, ``results.csv``, ``report/`` and nothing else, no marker).
+    (``summary.json``, ``results.csv``, ``report/`` and nothing else, no marker); that copy at the
+    default ``reports/demo`` is replaced without ``force``, so the README's first command runs in a
+    fresh clone.
 
     Raises:
         OutputError: ``out`` is unusable, exists without ``force``, or is not a demo folder.
     """
     from estwork.outputs import check_output, read_marker
 
-    if force and out.is_dir() and not out.is_symlink() and read_marker(out) is None:
+    committed_default = Path(out).absolute() == DEFAULT_OUT.absolute()  # the repo's copy of the demo
+    if (force or committed_default) and out.is_dir() and not out.is_symlink() and read_marker(out) is None:
         names = {p.name for p in out.iterdir()}
         if names and names <= _COMMITTED_COPY and (out / SUMMARY).is_file():
             shutil.rmtree(out)
@@ -182,7 +187,7 @@ def run_demo(
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of ``demo``."""
     p.add_argument(
-        "-o", "--out", type=Path, default=Path("reports/demo"), help="output folder (default reports/demo)"
+        "-o", "--out", type=Path, default=DEFAULT_OUT, help="output folder (default reports/demo)"
     )
     p.add_argument(
         "--quick", action="store_true", help="figure8 alone instead of two logs (4 runs, the CI size)"
