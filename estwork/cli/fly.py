@@ -153,13 +153,13 @@ def _scores_dict(s: Any) -> dict[str, float | None]:
 
 def run(args: argparse.Namespace) -> int:
     """Fly, score and write the flight folder."""
-    from dataclasses import replace
 
     from estwork.cli import command_line, progress_enabled
+    from estwork.cli.simulate import scenario_from_args
     from estwork.config import dump_toml, to_mapping
     from estwork.control.gain_files import ControlGains, load_gains
     from estwork.control.scores import SEED_SCORES
-    from estwork.errors import ConfigError, EstworkError
+    from estwork.errors import EstworkError
     from estwork.eval import metrics, with_nees
     from estwork.eval.metrics import truth_at_estimates
     from estwork.filters import make_filter, names
@@ -172,7 +172,6 @@ def run(args: argparse.Namespace) -> int:
     from estwork.replay.live import LiveEstimator
     from estwork.replay.recorders import CompensatedRecorder, InnovationRecorder, OnlineRecorder
     from estwork.replay.stats import ReplayStats
-    from estwork.sim import load_scenario
     from estwork.sim.closed_loop import fly
 
     inputs = [Path(p) for p in (args.scenario, args.config, args.gains) if p and Path(p).exists()]
@@ -182,15 +181,7 @@ def run(args: argparse.Namespace) -> int:
             make_filter(args.filter)  # raises with the valid names
         if args.oosm not in STRATEGIES:
             pick_options(args.oosm, {})  # raises with the valid names
-    sc = load_scenario(args.scenario)
-    try:
-        if args.seed is not None:
-            sc = replace(sc, seed=args.seed)
-        if args.duration is not None:
-            sc = replace(sc, duration_s=args.duration)
-    except ValueError as err:
-        msg = f"Invalid option: {err}"
-        raise ConfigError(msg) from None
+    sc = scenario_from_args(args)
     gains_name = args.gains or default_gains(sc.name, None if args.on_truth else f"{args.filter}_{args.oosm}")
     gains = load_gains(gains_name) if gains_name else ControlGains(controller=sc.controller)
     n_imu = round(sc.duration_s * sc.imu.rate_hz)

@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from estwork.cli.options import MAX_SIM_DURATION_S, MIN_SIM_DURATION_S, positive_seconds, seed
 from estwork.cli.sample import is_estwork_log
 from estwork.io.save import SAVE_FORMATS
+
+if TYPE_CHECKING:
+    from estwork.sim.params import ScenarioParams
 
 __all__ = ["add_arguments", "run"]
 
@@ -36,21 +40,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--force", action="store_true", help="replace an existing output")
 
 
-def run(args: argparse.Namespace) -> int:
-    """Simulate and write the log."""
+def scenario_from_args(args: argparse.Namespace) -> ScenarioParams:
+    """The scenario ``args.scenario`` (shipped name or TOML) with ``--seed`` / ``--duration`` applied.
+
+    Raises:
+        ConfigError: The scenario is unknown or an option makes it invalid.
+    """
     from dataclasses import replace
 
-    from estwork.cli import progress_enabled
     from estwork.errors import ConfigError
-    from estwork.io import save
-    from estwork.io.progress import progress_bar
-    from estwork.outputs import check_output
     from estwork.sim import load_scenario
-    from estwork.sim.simulate import simulate
 
-    scenario_file = Path(args.scenario)
-    inputs = [scenario_file] if scenario_file.exists() else []
-    check_output(args.out, inputs=inputs, force=args.force, kind="log", recognise=is_estwork_log)
     sc = load_scenario(args.scenario)
     try:
         if args.seed is not None:
@@ -60,6 +60,22 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as err:
         msg = f"Invalid option: {err}"
         raise ConfigError(msg) from None
+    return sc
+
+
+def run(args: argparse.Namespace) -> int:
+    """Simulate and write the log."""
+
+    from estwork.cli import progress_enabled
+    from estwork.io import save
+    from estwork.io.progress import progress_bar
+    from estwork.outputs import check_output
+    from estwork.sim.simulate import simulate
+
+    scenario_file = Path(args.scenario)
+    inputs = [scenario_file] if scenario_file.exists() else []
+    check_output(args.out, inputs=inputs, force=args.force, kind="log", recognise=is_estwork_log)
+    sc = scenario_from_args(args)
     fmt = args.format or {".bag": "ros1", ".mcap": "mcap"}.get(args.out.suffix, "ros2")
     tick, close = progress_bar(
         round(sc.duration_s * sc.imu.rate_hz), progress_enabled(args), f"simulate {sc.name}"
