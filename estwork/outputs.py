@@ -178,7 +178,7 @@ def _exchange(a: Path, b: Path) -> bool:
     return bool(done == 0)
 
 
-def _replace_dir(tmp: Path, out: Path) -> None:
+def replace_dir(tmp: Path, out: Path) -> None:
     """Put the finished folder ``tmp`` at ``out``, replacing what is there in one step where possible."""
     if not (out.exists() or out.is_symlink()):
         os.rename(tmp, out)
@@ -218,7 +218,7 @@ def atomic_dir(path: Path, kind: str, *, marker: dict[str, Any] | None = None) -
     try:
         yield tmp
         (tmp / MARKER).write_text(_marker_text(kind, marker), encoding="utf-8")
-        _replace_dir(tmp, out)
+        replace_dir(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import shutil
 import statistics
 import sys
@@ -122,10 +123,10 @@ def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
-def _clear(out: Path, spec: CompareSpec, *, force: bool) -> None:
-    """Make room for a fresh demo in ``out``: refused when it exists without ``force``.
+def _check_replaceable(out: Path, spec: CompareSpec, *, force: bool) -> None:
+    """Refuse ``out`` unless a fresh demo may replace it once the new one is finished.
 
-    With ``force``, an earlier compare folder is removed, and so is the copy git keeps of one
+    An earlier compare folder may be replaced with ``force``, and so may the copy git keeps of one
     (``summary.json``, ``results.csv``, ``report/`` and nothing else, no marker); that copy at the
     default ``reports/demo`` is replaced without ``force``, so the README's first command runs in a
     fresh clone.
@@ -139,11 +140,8 @@ def _clear(out: Path, spec: CompareSpec, *, force: bool) -> None:
     if (force or committed_default) and out.is_dir() and not out.is_symlink() and read_marker(out) is None:
         names = {p.name for p in out.iterdir()}
         if names and names <= _COMMITTED_COPY and (out / SUMMARY).is_file():
-            shutil.rmtree(out)
             return
     check_output(out, inputs=spec.inputs(), force=force, kind="compare")
-    if out.is_dir():
-        shutil.rmtree(out)
 
 
 def run_demo(
@@ -164,19 +162,30 @@ def run_demo(
     Raises:
         OutputError: ``out`` is unusable or exists without ``force``.
     """
+    import tempfile
     import time
 
-    from estwork.outputs import write_atomic_text
+    from estwork.outputs import replace_dir, write_atomic_text
 
-    out = Path(out)
+    out = Path(os.path.abspath(out))
     spec = demo_spec(quick=quick, command=command)
-    _clear(out, spec, force=force)
+    _check_replaceable(out, spec, force=force)
+    out.parent.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    result = run_compare(spec, out, jobs=workers, progress=sys.stderr.isatty())
-    rows = [{str(k): v for k, v in row.items()} for row in result.results.to_dict("records")]
-    summary = summarise(rows)
-    write_atomic_text(out / SUMMARY, json.dumps(summary, indent=1, sort_keys=True) + "\n")
-    report = result.report if result.report is not None else out / "report" / "index.html"
+    # the new demo is built beside the old one and swapped in when finished: an interrupted
+    # demo leaves the earlier folder as it was
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    tmp.rmdir()  # a unique name; compare makes the folder itself
+    try:
+        result = run_compare(spec, tmp, jobs=workers, progress=sys.stderr.isatty())
+        rows = [{str(k): v for k, v in row.items()} for row in result.results.to_dict("records")]
+        summary = summarise(rows)
+        write_atomic_text(tmp / SUMMARY, json.dumps(summary, indent=1, sort_keys=True) + "\n")
+        replace_dir(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    report = out / "report" / "index.html"
     return summary | {
         "report": str(report),
         "failed": list(result.failed),

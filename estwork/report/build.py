@@ -345,7 +345,9 @@ def write_report(runs: Sequence[Path], out: Path, *, title: str, force: bool = F
         + "\n".join(html_parts)
         + f"<script>{_SORT_JS}</script></body></html>\n"
     )
-    with atomic_dir(out, REPORT_KIND, marker={"title": title, "runs": [str(p) for p in runs]}) as tmp:
+    # the runs as seen from the report folder, so a folder holding both can move as a whole
+    where = [os.path.relpath(os.path.abspath(p), os.path.abspath(out)) for p in runs]
+    with atomic_dir(out, REPORT_KIND, marker={"title": title, "runs": where}) as tmp:
         (tmp / "figures").mkdir()
         for name, data in sorted(pngs.items()):
             (tmp / "figures" / name).write_bytes(data)

@@ -92,3 +92,37 @@ def test_the_committed_demo_report_matches_a_fresh_quick_run(quick_demo: tuple[P
     report = COMMITTED / "report"
     kept = [*figures, report / "index.md", COMMITTED / "summary.json", COMMITTED / "results.csv"]
     assert figures and sum(p.stat().st_size for p in kept) < 3_000_000  # what git keeps (reports/.gitignore)
+
+
+def test_the_finished_demo_names_its_own_folder_not_the_one_it_was_built_in(
+    quick_demo: tuple[Path, str],
+) -> None:
+    out, _ = quick_demo
+    suffixes = {".json", ".toml", ".csv", ".html", ".md"}
+    texts = [p for p in out.rglob("*") if p.is_file() and p.suffix in suffixes]
+    assert texts
+    for path in texts:
+        assert ".demo.tmp-" not in path.read_text(encoding="utf-8", errors="replace"), path
+    assert not list(out.parent.glob(".demo.tmp-*"))
+
+
+def test_an_interrupted_demo_leaves_the_earlier_folder_as_it_was(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from estwork.cli import demo
+
+    out = tmp_path / "demo"
+    out.mkdir()
+    (out / "summary.json").write_text('{"best_position_rmse_m": 1.0}')
+    (out / "results.csv").write_text("job_id\n")
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+
+    def interrupted(spec: object, folder: Path, **_: object) -> None:
+        (folder / "jobs").mkdir(parents=True)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(demo, "run_compare", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        demo.run_demo(out, quick=True, force=True)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert not list(tmp_path.glob(".demo.tmp-*"))
