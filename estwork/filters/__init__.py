@@ -2,7 +2,15 @@
 
 from __future__ import annotations
 
-from estwork.filters.base import Estimate, Filter, ImuSample, Innovation, Measurement, Snapshot
+from estwork.filters.base import (
+    Estimate,
+    Filter,
+    ImuSample,
+    Innovation,
+    LinearizedFilter,
+    Measurement,
+    Snapshot,
+)
 from estwork.filters.registry import default_tuning, make_filter, names, register_filter
 from estwork.filters.tuning import Tuning, load_tuning
 
@@ -11,6 +19,7 @@ __all__ = [
     "Filter",
     "ImuSample",
     "Innovation",
+    "LinearizedFilter",
     "Measurement",
     "Snapshot",
     "Tuning",

@@ -18,7 +18,16 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from estwork.filters.base import Estimate, ImuSample, Innovation, Measurement, nis_of
+from estwork.filters.base import (
+    Estimate,
+    ImuSample,
+    Innovation,
+    Linearization,
+    Measurement,
+    Transition,
+    nis_of,
+)
+from estwork.filters.common import check_covariance
 from estwork.filters.filter_base import FilterBase
 from estwork.filters.layout import layout_from_names
 from estwork.filters.tuning import Tuning
@@ -73,6 +82,7 @@ class FilterpyAdapter(FilterBase):
         self.name = name  # type: ignore[misc]
         self.needs_orientation = needs_orientation  # type: ignore[misc]
         self._t_ns = None
+        self._transition: Transition | None = None
 
     def initialize(self, x0: FloatArray, P0: FloatArray, t_ns: int) -> None:
         """Set the filterpy object's ``x`` (as a column) and ``P``."""
@@ -86,10 +96,32 @@ class FilterpyAdapter(FilterBase):
         if dt_s == 0.0:
             return
         x = self.kf.x.ravel()
-        F = np.asarray(self._F(x, imu, dt_s))
+        F = np.asarray(self._F(x, imu, dt_s), dtype=np.float64)
+        Q = np.asarray(self._Q(dt_s), dtype=np.float64)
         self.kf.x = np.asarray(self._fx(x, imu, dt_s), dtype=np.float64).reshape(self.n, 1)
-        self.kf.P = F @ self.kf.P @ F.T + np.asarray(self._Q(dt_s))
+        self.kf.P = F @ self.kf.P @ F.T + Q
+        self._transition = Transition(F, Q)
         self._t_ns = imu.t_ns
+
+    def transition(self) -> Transition:
+        """The user's ``F`` and ``Q`` of the last step (identity and zero before any step)."""
+        if self._transition is None:
+            return Transition(np.eye(self.n), np.zeros((self.n, self.n)))
+        return self._transition
+
+    def linearize(self, z: Measurement) -> Linearization:
+        """``ν = zvec(z) − hx(x, z)``, ``H(x, z)`` and ``R(z)`` at the current state."""
+        x = self.kf.x.ravel()
+        nu = np.asarray(self._zvec(z), dtype=np.float64) - np.asarray(self._hx(x, z), dtype=np.float64)
+        return Linearization(nu, np.asarray(self._H(x, z), dtype=np.float64), np.asarray(self._R(z)))
+
+    def correct(self, dx: FloatArray, dP: FloatArray) -> None:
+        """``x = x + δx``, ``P = P − ΔP`` (symmetrised)."""
+        P = np.asarray(self.kf.P, dtype=np.float64) - dP
+        P = 0.5 * (P + P.T)
+        check_covariance(P, self.name, self.t_ns)
+        self.kf.x = self.kf.x + np.asarray(dx, dtype=np.float64).reshape(self.n, 1)
+        self.kf.P = P
 
     def measurement_dim(self, z: Measurement) -> int:
         """Size of the user's measurement vector."""

@@ -10,7 +10,17 @@ import numpy as np
 
 from estwork.typing import FloatArray
 
-__all__ = ["Estimate", "Filter", "ImuSample", "Innovation", "Measurement", "Snapshot"]
+__all__ = [
+    "Estimate",
+    "Filter",
+    "ImuSample",
+    "Innovation",
+    "Linearization",
+    "LinearizedFilter",
+    "Measurement",
+    "Snapshot",
+    "Transition",
+]
 
 
 @dataclass(frozen=True, slots=True)
@@ -150,6 +160,65 @@ class Filter(Protocol):
 
     @property
     def t_ns(self) -> int: ...
+
+
+@dataclass(frozen=True, slots=True)
+class Transition:
+    """The linearised transition of one predict step, ``δx' = F δx + w``, ``w ~ N(0, Q)``.
+
+    Attributes:
+        F: State (error-state) transition Jacobian ∂f/∂x, rows and columns as ``cov_names``,
+            shape (m, m).
+        Q: Process noise of the step, shape (m, m).
+    """
+
+    F: FloatArray
+    Q: FloatArray
+
+
+@dataclass(frozen=True, slots=True)
+class Linearization:
+    """A measurement's residual and Jacobian at the filter's current state, without updating.
+
+    Attributes:
+        nu: Innovation ``ν = z ⊖ h(x)``, shape (k,).
+        H: Jacobian of ``h`` with respect to the (error) state, shape (k, m).
+        R: Measurement covariance, shape (k, k).
+    """
+
+    nu: FloatArray
+    H: FloatArray
+    R: FloatArray
+
+
+@runtime_checkable
+class LinearizedFilter(Filter, Protocol):
+    """A filter whose steps are (or are linearised to) ``F``, ``Q``, ``H``: the EKF family.
+
+    What the one-correction delay strategies (``larsen``, ``retrodict``) ask of a filter:
+    the transition of its last step, a measurement's residual and Jacobian at the current
+    state, and a correction computed outside.  Unscented filters do not provide it.
+    """
+
+    def transition(self) -> Transition:
+        """``F`` and ``Q`` of the last ``predict`` that advanced the time (references; do not modify)."""
+        ...
+
+    def linearize(self, z: Measurement) -> Linearization:
+        """``ν``, ``H``, ``R`` of ``z`` at the current state (the state is not changed)."""
+        ...
+
+    def correct(self, dx: FloatArray, dP: FloatArray) -> None:
+        """Apply a correction computed outside: ``x = x ⊞ δx``, ``P = P − ΔP`` (then any reset).
+
+        Args:
+            dx: Error-state correction, shape (m,).
+            dP: Covariance reduction, shape (m, m).
+
+        Raises:
+            CovarianceError: The corrected covariance is not finite or has a negative variance.
+        """
+        ...
 
 
 def nis_of(nu: FloatArray, S: FloatArray) -> float:

@@ -15,8 +15,16 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from estwork.conventions import gravity_w
-from estwork.filters.base import Estimate, ImuSample, Innovation, Measurement, nis_of
-from estwork.filters.common import attitude_input, measurement_R, sensor_extrinsics
+from estwork.filters.base import (
+    Estimate,
+    ImuSample,
+    Innovation,
+    Linearization,
+    Measurement,
+    Transition,
+    nis_of,
+)
+from estwork.filters.common import attitude_input, check_covariance, measurement_R, sensor_extrinsics
 from estwork.filters.filter_base import FilterBase
 from estwork.filters.layout import ACCEL_BIAS, LEVER_ARM, POSITION, VELOCITY, state_layout
 from estwork.filters.models import seed_F, seed_propagate, seed_Q
@@ -97,11 +105,32 @@ class SeedEkf(FilterBase):
         del z
         return self._h()[0]
 
-    def update(self, z: Measurement, gate: float | None = None) -> Innovation:
-        """Correct with the measured sensor position."""
+    def transition(self) -> Transition:
+        """``F`` and ``Q`` of the last step (the model is linear in ``x`` for the given attitude)."""
+        return Transition(self.kf.F, self.kf.Q)
+
+    def linearize(self, z: Measurement) -> Linearization:
+        """``ν = z − h(x)``, ``H`` and ``R`` of the sensor position at the current state."""
+        return self._residual(z)[1]
+
+    def _residual(self, z: Measurement) -> tuple[FloatArray, Linearization]:
+        """``h(x)`` (3,) and the linearisation of ``z`` at the current state."""
         h, H = self._h()
         R = measurement_R(z, self.tuning, with_orientation=False)
-        nu = z.p_ws - h  # ν = z − h(x)
+        return h, Linearization(z.p_ws - h, H, R)  # ν = z − h(x)
+
+    def correct(self, dx: FloatArray, dP: FloatArray) -> None:
+        """``x = x + δx``, ``P = P − ΔP`` (symmetrised)."""
+        P = self.kf.P - dP
+        P = 0.5 * (P + P.T)
+        check_covariance(P, self.name, self.t_ns)
+        self.kf.x = self.kf.x + np.asarray(dx, dtype=np.float64).reshape(self.n, 1)
+        self.kf.P = P
+
+    def update(self, z: Measurement, gate: float | None = None) -> Innovation:
+        """Correct with the measured sensor position."""
+        h, lin = self._residual(z)
+        nu, H, R = lin.nu, lin.H, lin.R  # ν = z − h(x)
         S = H @ self.kf.P @ H.T + R  # S = H P Hᵀ + R
         nis = nis_of(nu, S)
         if self._rejects(nis, gate):

@@ -22,8 +22,16 @@ from estwork.conventions import (
     quat_multiply_single,
     skew,
 )
-from estwork.filters.base import Estimate, ImuSample, Innovation, Measurement, nis_of
-from estwork.filters.common import INS_COV, INS_STATE, measurement_R, sensor_extrinsics
+from estwork.filters.base import (
+    Estimate,
+    ImuSample,
+    Innovation,
+    Linearization,
+    Measurement,
+    Transition,
+    nis_of,
+)
+from estwork.filters.common import INS_COV, INS_STATE, check_covariance, measurement_R, sensor_extrinsics
 from estwork.filters.filter_base import FilterBase
 from estwork.filters.models import ins_F, ins_propagate, ins_Q, pose_H_ins, position_H_ins
 from estwork.filters.tuning import Tuning
@@ -95,27 +103,47 @@ class Eskf(FilterBase):
         del z
         return position_H_ins(self._x_nom, self._p_bs)[0]
 
-    def update(self, z: Measurement, gate: float | None = None) -> Innovation:
-        """Correct with a position or a full pose, then inject and reset the error state."""
+    def transition(self) -> Transition:
+        """Error-state ``F`` and ``Q`` of the last step (linearised at the nominal state)."""
+        return Transition(self.kf.F, self.kf.Q)
+
+    def linearize(self, z: Measurement) -> Linearization:
+        """``ν = z ⊖ h(x̂)``, the error-state Jacobian ``H`` and ``R`` of a position or a pose."""
         full = z.q_ws is not None
         if full:
             h_p, q_pred, H = pose_H_ins(self._x_nom, self._p_bs, self._q_bs)
         else:
             (h_p, H), q_pred = position_H_ins(self._x_nom, self._p_bs), None
         R = measurement_R(z, self.tuning, with_orientation=full)
-        nu = pose_residual(z, h_p, q_pred)  # ν = z ⊖ h(x̂)
+        return Linearization(pose_residual(z, h_p, q_pred), H, R)  # ν = z ⊖ h(x̂)
+
+    def correct(self, dx: FloatArray, dP: FloatArray) -> None:
+        """``x = x̂ ⊞ δx``, ``P = P − ΔP``, then the reset of the error state."""
+        P = self.kf.P - dP
+        P = 0.5 * (P + P.T)
+        check_covariance(P, self.name, self.t_ns)
+        self.kf.P = P
+        self._inject(np.asarray(dx, dtype=np.float64))
+
+    def _inject(self, dx: FloatArray) -> None:
+        """``x = x̂ ⊞ δx``; ``P = G P Gᵀ`` with the reset Jacobian; δx back to zero."""
+        self._x_nom = inject_error(self._x_nom, dx)
+        G = np.eye(15)  # reset Jacobian: δθ⁺ = (I − ½[δθ]×) δθ
+        G[6:9, 6:9] -= 0.5 * skew(dx[6:9])
+        self.kf.P = G @ self.kf.P @ G.T
+        self.kf.x = np.zeros((15, 1))
+
+    def update(self, z: Measurement, gate: float | None = None) -> Innovation:
+        """Correct with a position or a full pose, then inject and reset the error state."""
+        lin = self.linearize(z)
+        nu, H, R = lin.nu, lin.H, lin.R
         S = H @ self.kf.P @ H.T + R
         nis = nis_of(nu, S)
         if self._rejects(nis, gate):
             return Innovation(z.t_ns, nu, S, nis, accepted=False)
         k = len(nu)
         self.kf.update(nu.reshape(k, 1), HJacobian=lambda _x: H, Hx=lambda _x: np.zeros((k, 1)), R=R)
-        dx = self.kf.x.ravel().copy()
-        self._x_nom = inject_error(self._x_nom, dx)  # x = x̂ ⊞ δx
-        G = np.eye(15)  # reset Jacobian: δθ⁺ = (I − ½[δθ]×) δθ
-        G[6:9, 6:9] -= 0.5 * skew(dx[6:9])
-        self.kf.P = G @ self.kf.P @ G.T
-        self.kf.x = np.zeros((15, 1))
+        self._inject(self.kf.x.ravel().copy())
         return Innovation(z.t_ns, nu, S, nis, accepted=True)
 
     def estimate(self) -> Estimate:

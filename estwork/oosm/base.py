@@ -10,6 +10,7 @@ import numpy as np
 from estwork.filters.base import Estimate, Filter, ImuSample, Innovation, Measurement, Snapshot
 from estwork.filters.layout import POSITION, VELOCITY
 from estwork.oosm.gate import Gate, GateState
+from estwork.typing import FloatArray
 
 __all__ = [
     "Counts",
@@ -19,6 +20,7 @@ __all__ = [
     "StrategyOptions",
     "StrategyState",
     "widen_covariance",
+    "widening",
 ]
 
 
@@ -157,12 +159,20 @@ def widen_covariance(filt: Filter, z: Measurement) -> None:
     the sensor position, ``ν = z.p_ws − h(x)`` through the filter's own measurement
     model (the lever arm included).
     """
-    nu = z.p_ws - filt.predict_position(z)
+    filt.inflate_covariance(widening(filt, z.p_ws - filt.predict_position(z)))
+
+
+def widening(filt: Filter, nu_p: FloatArray) -> FloatArray:
+    """The covariance :func:`widen_covariance` adds for a position innovation ``nu_p`` [m], shape (3,).
+
+    Returns:
+        ``ΔP`` with ``ν²`` on the position and velocity variances, rows as ``cov_names``, shape (m, m).
+    """
     m = len(filt.cov_names)
     dP = np.zeros((m, m))
     rows = np.arange(m)
     for block in (POSITION, VELOCITY):  # velocity: as if the offset built up over a second
         if block in filt.cov_blocks:
             i = rows[filt.cov_blocks[block]]
-            dP[i, i] = nu**2
-    filt.inflate_covariance(dP)
+            dP[i, i] = nu_p**2
+    return dP

@@ -128,7 +128,10 @@ def test_unknown_strategy_lists_the_valid_ones() -> None:
     f = make_filter("eskf", TUNING)
     with pytest.raises(
         OosmError,
-        match=r"Unknown delay strategy 'later'; choose one of \['drop', 'horizon', 'naive', 'reprocess'\]",
+        match=(
+            r"Unknown delay strategy 'later'; choose one of "
+            r"\['drop', 'horizon', 'larsen', 'naive', 'reprocess', 'retrodict'\]"
+        ),
     ):
         make_strategy("later", f, Gate(TUNING.gate))
 
