@@ -5,28 +5,32 @@ a measurement ``y_s`` taken at ``s`` and available at ``k`` is fused at ``k`` th
 gain it would have had at ``s``, carried to ``k`` by the transitions between:
 
     S_s = H_s P_s H_sᵀ + R,        K_s = P_s H_sᵀ S_s⁻¹,        ν_s = y_s ⊖ h(x̂_s),
-    M   = Π_{j=s+1..k} F_j                                   (product of the step Jacobians),
-    x̂_k ← x̂_k ⊞ M K_s ν_s,        P_k ← P_k − M K_s S_s K_sᵀ Mᵀ  (= P_k − M K_s H_s P_s Mᵀ).
+    M*  = Π_{j=s+1..k} (I − K'_j H'_j) F_j        (the factor only where a measurement was fused),
+    x̂_k ← x̂_k ⊞ M* K_s ν_s,        P_k ← P_k − M* K_s S_s K_sᵀ M*ᵀ  (= P_k − M* K_s H_s P_s M*ᵀ).
 
-The paper's ``M* = Π (I − K'_j C'_j) A_j`` also carries the factor ``(I − K' C')`` of every
-measurement fused between ``s`` and ``k``; here ``M = Π F`` (no other measurement inside the
-delay), which is where the method is exact for a linear model.
+Derivation (why it equals reprocessing when no measurement stamped after ``s`` was fused
+before ``y_s`` arrived): for a linear model ``x_{j+1} = F_j x_j + w_j`` the estimate without
+``y_s`` is ``x̂_k = M x̂_s + (inputs)``, ``P_k = M P_s Mᵀ + Q(k,s)`` with ``M = Π F_j``.
+Reprocessing fuses ``y_s`` at ``s`` (``x̂_s⁺ = x̂_s + K_s ν_s``, ``P_s⁺ = P_s − K_s S_s K_sᵀ``)
+and re-predicts with the same ``F_j``, ``Q_j`` and inputs: ``x̂_k⁺ = x̂_k + M K_s ν_s`` and
+``P_k⁺ = M P_s⁺ Mᵀ + Q(k,s) = P_k − M K_s S_s K_sᵀ Mᵀ`` — the lines above.  A measurement
+``y'`` stamped at ``s' > s`` and fused before (it overtook ``y_s``) made
+``x̂_k = F(k,s')[(I − K'H') x̂_{s'} + K'y'] + …``, so ``∂x̂_k/∂x̂_s`` gains the factor
+``(I − K'H')`` at ``s'``: Larsen's ``M*``.  (Its gain is then the one without ``y'``,
+``S_s ≥ cov(ν_s | y')``, so the covariance reduction is smaller than the optimal one and
+``P`` stays positive definite; the result is approximate, not exact, there.)  For the
+``ekf`` family (attitude an input, ``h = p + R p_bs``) the model is exactly linear in
+``x``; for the ``eskf`` the same holds to first order along the trajectory it flew.
 
-Derivation (why it equals reprocessing when no other measurement falls in ``(s, k]``):
-for a linear model ``x_{j+1} = F_j x_j + w_j`` the estimate without ``y_s`` is
-``x̂_k = M x̂_s + (inputs)`` and ``P_k = M P_s Mᵀ + Q(k,s)``.  Reprocessing fuses ``y_s`` at
-``s`` (``x̂_s⁺ = x̂_s + K_s ν_s``, ``P_s⁺ = P_s − K_s S_s K_sᵀ``) and re-predicts with the same
-``F_j``, ``Q_j`` and inputs: ``x̂_k⁺ = M x̂_s⁺ + (inputs) = x̂_k + M K_s ν_s`` and
-``P_k⁺ = M P_s⁺ Mᵀ + Q(k,s) = P_k − M K_s S_s K_sᵀ Mᵀ`` — the two lines above.  For the
-``ekf`` family (attitude an input, ``h = p + R p_bs``) the model is exactly linear in ``x``;
-for the ``eskf`` the same holds to first order along the trajectory the filter flew.
-
-Here ``P_s``, ``x̂_s`` come from the history's snapshot at the stamp (not stored when the
-sensor fires: a replay learns of a measurement only when it arrives) and ``M`` is formed at
-arrival from the stored step Jacobians (the same ``ℓ`` products the paper accumulates step
-by step); see :mod:`estwork.oosm.linearized`.  With other measurements inside the delay the
-state at ``s`` misses the corrections fused later than ``s``, and ``M`` their factors, so the
-result is approximate there (the jitter and two-sensor cases of the study).
+``P_s``, ``x̂_s`` come from the history's snapshot at the stamp (a replay learns of a
+measurement only when it arrives, so nothing is stored when the sensor fires) and ``M*``
+is formed at arrival from the stored step Jacobians (the products the paper accumulates
+step by step); see :mod:`estwork.oosm.linearized`.  So that a later measurement stamped
+inside this one's delay sees a state at its stamp that knows ``y_s`` (the usual case at
+20 Hz with 0.1 s delay), the same correction ``M*(j) K_s ν_s`` (and its covariance) is kept
+with every stored step ``j`` between ``s`` and ``k`` and applied when that step is restored:
+one ``n×n`` product per step, no filter step re-run.  With that, measurements arriving in
+stamp order give exactly the reprocessed filter for a linear model.
 """
 
 from __future__ import annotations
@@ -61,12 +65,21 @@ class Larsen(LinearizedStrategy[LarsenOptions]):
         P_s = at.P if widen is None else at.P + widen
         S = H @ P_s @ H.T + R  # S_s = H P_s Hᵀ + R
         K = solve(S, H @ P_s).T  # K_s = P_s Hᵀ S_s⁻¹
-        M = np.eye(len(P_s))
+        m = len(P_s)
+        M = np.eye(m)
+        for f in at.factors[0]:  # measurements fused already, stamped after s (overtaking ones)
+            M = f @ M
         carried = []
-        for tr in at.transitions:  # M = F_k ⋯ F_{s+1}, and the same correction of every stored step
+        last = len(at.transitions) - 1
+        for j, tr in enumerate(at.transitions):  # M* = Π (I − K' H') F_j, oldest first
             M = tr.F @ M
-            MK = M @ K
-            carried.append((MK @ nu, MK @ S @ MK.T))
-        if not carried:  # stamped now
-            return Correction(nu, S, K @ nu, K @ S @ K.T)
-        return Correction(nu, S, *carried[-1], carried=tuple(carried[:-1]))
+            if j < last:  # the stored state at the end of step j gets the same correction
+                MK = M @ K
+                carried.append((MK @ nu, MK @ S @ MK.T))
+            for f in at.factors[j + 1]:
+                M = f @ M
+        MK = M @ K
+        at_base = (K @ nu, K @ S @ K.T) if at.transitions else None
+        return Correction(
+            nu, S, MK @ nu, MK @ S @ MK.T, tuple(carried), at_base=at_base, factor=np.eye(m) - K @ H
+        )

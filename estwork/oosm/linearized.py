@@ -86,6 +86,7 @@ class _Step:
     dcov: FloatArray | None = None
     late_dx: FloatArray | None = None
     late_dcov: FloatArray | None = None
+    factors: list[tuple[int, FloatArray]] | None = None
 
     def carry(self, dx: FloatArray, dcov: FloatArray) -> None:
         """Add a correction learned after the snapshot (applied to it when it is restored)."""
@@ -103,12 +104,16 @@ class AtStamp:
         transitions: ``F``, ``Q`` of every step from τ to now, oldest first (the first one is
             τ → t_{i+1} when τ falls inside an IMU step).
         corrections: Per transition, the ``(δx, ΔP)`` applied at its end (None: none).
+        factors: The ``(I − K H)`` of measurements fused already whose stamps lie after τ:
+            ``factors[0]`` before the first transition, ``factors[j + 1]`` at the end of
+            transition ``j`` (Larsen's ``M*``), stamp order.
     """
 
     lin: Linearization
     P: FloatArray
     transitions: list[Transition]
     corrections: list[tuple[FloatArray, FloatArray] | None]
+    factors: list[list[FloatArray]]
 
 
 @dataclass(frozen=True, slots=True)
@@ -120,8 +125,12 @@ class Correction:
         S: Its covariance, shape (k, k).
         dx: Correction of the current (error) state, shape (m,).
         dcov: Reduction ``ΔP`` of the current covariance, shape (m, m).
-        carried: Per transition of :class:`AtStamp`, the ``(δx, ΔP)`` of the stored state at its
-            end, kept with that step's snapshot (empty: the history is left as it is).
+        carried: Per transition of :class:`AtStamp` but the last, the ``(δx, ΔP)`` of the stored
+            state at its end, kept with that step's snapshot (empty: the history is left as it is).
+        at_base: The same for the stored state at the stamp itself, when the stamp is an IMU
+            stamp of the history (None: none).
+        factor: ``I − K H`` of this measurement at its stamp, kept for later measurements
+            stamped before it (None: none).
     """
 
     nu: FloatArray
@@ -129,6 +138,8 @@ class Correction:
     dx: FloatArray
     dcov: FloatArray
     carried: tuple[tuple[FloatArray, FloatArray], ...] = ()
+    at_base: tuple[FloatArray, FloatArray] | None = None
+    factor: FloatArray | None = None
 
 
 def solve(A: FloatArray, B: FloatArray) -> FloatArray:
@@ -188,7 +199,7 @@ class LinearizedStrategy(Strategy[OptionsT]):
         base, last = steps[i], len(steps) - 1
         split = z.t_ns > base.t_ns
         if i == last and not split:  # stamped now
-            return AtStamp(filt.linearize(z), filt.estimate().P, [], [])
+            return AtStamp(filt.linearize(z), filt.estimate().P, [], [], [[]])
         filt.restore(base.snapshot)
         if base.late_dx is not None and base.late_dcov is not None:
             filt.correct(base.late_dx, base.late_dcov)
@@ -213,7 +224,9 @@ class LinearizedStrategy(Strategy[OptionsT]):
                 transitions.append(s.transition)
                 corrections.append(None if s.dx is None or s.dcov is None else (s.dx, s.dcov))
         filt.restore(steps[-1].snapshot)  # back to now
-        return AtStamp(lin, P, transitions, corrections)
+        factors = [[f for t_ns, f in base.factors or () if t_ns > z.t_ns]]
+        factors.extend([f for _, f in s.factors or ()] for s in steps[i + 1 :])
+        return AtStamp(lin, P, transitions, corrections, factors)
 
     # ------------------------------------------------------------------ events
 
@@ -275,6 +288,12 @@ class LinearizedStrategy(Strategy[OptionsT]):
             self.counts.applied += 1
             for later, (dx_j, dcov_j) in zip(self._steps[i + 1 : -1], c.carried, strict=False):
                 later.carry(dx_j, dcov_j)  # the last step is now: the filter itself was corrected
+            base = self._steps[i]
+            if c.at_base is not None and base is not step and base.t_ns == z.t_ns:
+                base.carry(*c.at_base)
+            if c.factor is not None:
+                base.factors = [*(base.factors or ()), (z.t_ns, c.factor)]
+                base.factors.sort(key=lambda e: e[0])
         else:
             self.counts.gated += 1
         if accepted or readmit:
