@@ -26,7 +26,7 @@ from estwork.replay.init import initial_covariance, initial_state
 from estwork.replay.inputs import prepare_inputs
 from estwork.replay.recorders import Recorder
 
-__all__ = ["DivergenceError", "Estimates", "replay"]
+__all__ = ["DivergenceError", "Estimates", "prepare_replay", "replay"]
 
 
 def _first_index(log: Log, init: str | None) -> int:
@@ -40,6 +40,47 @@ def _first_index(log: Log, init: str | None) -> int:
         msg = f"{log.meta.source}: the truth starts after the last IMU sample; use --init data"
         raise DataError(msg)
     return first
+
+
+def prepare_replay(
+    log: Log,
+    filt: Filter | str,
+    strategy: str,
+    tuning: Tuning,
+    *,
+    init: str | None = None,
+    strategy_options: Mapping[str, Any] | StrategyOptions | None = None,
+    tick: Callable[[int], None] | None = None,
+    recorders: Sequence[Recorder] = (),
+) -> ReplayJob:
+    """What :func:`replay` hands a backend: the events, the filter started at t0, the options.
+
+    Args and Raises are those of :func:`replay` (without the backend).
+    """
+    f = make_filter(filt, tuning) if isinstance(filt, str) else filt
+    if len(log.imu) < 2:
+        msg = f"{log.meta.source}: a replay needs IMU samples; the log has {len(log.imu)}"
+        raise DataError(msg)
+    if f.needs_orientation and not log.has_orientation:
+        msg = (
+            f"filter {f.name!r} takes the attitude from the IMU's orientation output, and the IMU of "
+            f"{log.meta.source} reports none; use eskf or ukf-eskf, which integrate the gyro"
+        )
+        raise FilterError(msg)
+    if isinstance(strategy_options, StrategyOptions):
+        options = strategy_options
+    else:
+        options = build_options(strategy, strategy_options)
+    inputs = prepare_inputs(log, _first_index(log, init))
+    t0 = inputs.t0_ns
+    f.initialize(initial_state(f, log, tuning, init, t0), initial_covariance(f, tuning), t0)
+    f.predict(inputs.imu_sample(inputs.first))  # the inputs at t0, no step
+    keep_pv_cov = log.truth is not None and len(log.truth) > 0
+    job = ReplayJob(inputs, f, strategy, options, tuning, keep_pv_cov, tuple(recorders), tick)
+    if not len(log.pose):
+        msg = f"{log.meta.source}: the log has no pose measurements; the replay only integrates the IMU"
+        warnings.warn(msg, DataWarning, stacklevel=3)  # the caller of replay
+    return job
 
 
 def replay(
@@ -80,30 +121,11 @@ def replay(
         OosmError: Unknown strategy, option or backend.
         DivergenceError: Non-finite or non-PD covariance; carries the estimates so far.
     """
-    f = make_filter(filt, tuning) if isinstance(filt, str) else filt
-    if len(log.imu) < 2:
-        msg = f"{log.meta.source}: a replay needs IMU samples; the log has {len(log.imu)}"
-        raise DataError(msg)
-    if f.needs_orientation and not log.has_orientation:
-        msg = (
-            f"filter {f.name!r} takes the attitude from the IMU's orientation output, and the IMU of "
-            f"{log.meta.source} reports none; use eskf or ukf-eskf, which integrate the gyro"
-        )
-        raise FilterError(msg)
-    if isinstance(strategy_options, StrategyOptions):
-        options = strategy_options
-    else:
-        options = build_options(strategy, strategy_options)
     run = backend_for(backend)
-    inputs = prepare_inputs(log, _first_index(log, init))
-    t0 = inputs.t0_ns
-    f.initialize(initial_state(f, log, tuning, init, t0), initial_covariance(f, tuning), t0)
-    f.predict(inputs.imu_sample(inputs.first))  # the inputs at t0, no step
-    keep_pv_cov = log.truth is not None and len(log.truth) > 0
-    job = ReplayJob(inputs, f, strategy, options, tuning, keep_pv_cov, tuple(recorders), tick)
-    if not len(log.pose):
-        msg = f"{log.meta.source}: the log has no pose measurements; the replay only integrates the IMU"
-        warnings.warn(msg, DataWarning, stacklevel=2)
+    options = strategy_options
+    job = prepare_replay(
+        log, filt, strategy, tuning, init=init, strategy_options=options, tick=tick, recorders=recorders
+    )
     est = run(job)
     _warn_unused(log, est)
     return est
