@@ -40,8 +40,8 @@ ALLOWED: dict[str, frozenset[str] | None] = {
     "eval": BASE | {"io", "filters", "oosm", "replay"},
     "report": BASE | {"io", "filters", "oosm", "replay", "eval"},
     "fast": BASE | {"io", "filters", "oosm", "replay"},
-    "tune": BASE | {"io", "filters", "oosm", "replay", "eval", "report"},
-    "compare": BASE | {"io", "filters", "oosm", "replay", "eval", "report", "sim"},
+    "tune": BASE | {"io", "filters", "oosm", "replay", "eval", "report", "fast"},
+    "compare": BASE | {"io", "filters", "oosm", "replay", "eval", "report", "sim", "fast"},
     "cli": None,
     "__main__": None,
 }

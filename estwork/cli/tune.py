@@ -1,5 +1,11 @@
 """``estwork tune LOG... --filter F --oosm S [--params a,b] [--config START.toml] -o DIR``.
 
+``--backend fast`` scores the points of each gradient (and of the curvature) in one
+batched kernel pass where the filter has one (``ekf`` with ``naive`` or ``drop``);
+``--executor dask [--scheduler tcp://HOST:8786]`` spreads them over a Dask cluster
+(a ``LocalCluster`` of ``--jobs`` workers when no address is given).  The fit is the
+same either way.
+
 Fits noise values by the innovation likelihood of the replays (no truth used) and
 writes ``DIR/tuning.toml`` (for ``--config``), ``DIR/fit.json``,
 ``DIR/evaluations.csv`` and ``DIR/index.html`` + ``DIR/figures/``.  While it runs,
@@ -54,7 +60,24 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--drop-tolerance", type=float, default=0.02, metavar="S", help="drop: oldest accepted lag [s]"
     )
     p.add_argument("--max-iterations", type=int, default=40, help="optimiser iterations (L-BFGS-B)")
-    p.add_argument("--backend", default="filterpy", help="replay backend (filterpy, or a compiled one)")
+    p.add_argument(
+        "--backend",
+        default="filterpy",
+        help="replay backend (filterpy, fast, auto); fast/auto score each gradient's points in one "
+        "batched kernel pass where the filter has one",
+    )
+    p.add_argument(
+        "--executor",
+        choices=("local", "dask"),
+        default="local",
+        help="where each gradient's points are scored",
+    )
+    p.add_argument(
+        "--scheduler", metavar="ADDR", help="Dask scheduler, tcp://HOST:8786 (default: a LocalCluster)"
+    )
+    p.add_argument(
+        "--jobs", "-j", type=int, default=2, metavar="N", help="LocalCluster workers (--executor dask)"
+    )
     add_log_options(p)
 
 
@@ -83,6 +106,7 @@ def run(args: argparse.Namespace) -> int:
     from estwork.cli import progress_enabled
     from estwork.cli.info import load_selected
     from estwork.cli.replay import resolve_args_tuning
+    from estwork.compare.executor import DaskPool, check_executor
     from estwork.errors import ConfigError
     from estwork.filters import make_filter, names
     from estwork.io.progress import progress_bar
@@ -95,6 +119,7 @@ def run(args: argparse.Namespace) -> int:
     if args.filter not in names():
         make_filter(args.filter)  # raises with the valid names
     params = parse_params(args.params) if args.params else default_params(args.filter)
+    check_executor(args.executor, args.jobs, args.scheduler)
     out = Path(args.out)
     check_output(out, inputs=[Path(p) for p in args.logs], force=args.force, kind="tune")
     logs: list[TuneLog] = []
@@ -131,6 +156,7 @@ def run(args: argparse.Namespace) -> int:
     ident_path.write_text(json.dumps(identity, indent=1) + "\n")
     enabled = progress_enabled(args)
     tick, close = progress_bar(args.max_iterations * (2 * len(params) + 1), enabled, f"tune {args.filter}")
+    pool = DaskPool(args.scheduler, args.jobs) if args.executor == "dask" else None
     objective = Objective(
         logs,
         args.filter,
@@ -141,11 +167,17 @@ def run(args: argparse.Namespace) -> int:
         strategy_options=options,
         backend=args.backend,
         on_eval=lambda _k, _f: tick(1),
+        pool=pool,
     )
     try:
-        result = fit(objective, theta0, max_iterations=args.max_iterations)
+        if pool is None:
+            result = fit(objective, theta0, max_iterations=args.max_iterations)
+        else:
+            with pool:
+                result = fit(objective, theta0, max_iterations=args.max_iterations)
     finally:
         close()
+        objective.pool = None  # the summary's replays below run here
     summary_logs: dict[str, Any] = {}
     nis: dict[str, tuple[Any, Any]] = {}
     for item in logs:
@@ -161,6 +193,7 @@ def run(args: argparse.Namespace) -> int:
         "filter": args.filter,
         "oosm": args.oosm,
         "backend": args.backend,
+        "executor": args.executor,
         "parameters": [
             {
                 "name": n,

@@ -17,13 +17,14 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from types import TracebackType
+from typing import Any, TypeVar
 
 from estwork.compare.jobs import Job
 from estwork.compare.worker import JobOutcome, execute_job
 from estwork.errors import ConfigError
 
-__all__ = ["EXECUTORS", "check_executor", "run_jobs"]
+__all__ = ["EXECUTORS", "DaskPool", "check_executor", "run_jobs"]
 
 EXECUTORS = ("local", "dask")
 """Executor names accepted by :func:`run_jobs` and ``estwork compare --executor``."""
@@ -93,6 +94,77 @@ def _dask(jobs: Sequence[Job], jobs_dir: Path, workers: int, scheduler: str | No
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+_Shared = TypeVar("_Shared")
+_Item = TypeVar("_Item")
+_Out = TypeVar("_Out")
+
+
+class DaskPool:
+    """A ``dask.distributed`` client held open over many rounds of tasks (``estwork tune``'s gradients).
+
+    ``with DaskPool(scheduler, workers) as pool: pool.map(fn, shared, items)`` runs
+    ``fn(shared, item)`` for every item on the cluster, in order; ``shared`` (the logs) is
+    sent to the workers once and kept there.
+
+    Args:
+        scheduler: Address of a running Dask scheduler (``tcp://HOST:8786``), or None for a
+            ``LocalCluster`` of ``workers`` single-threaded processes.
+        workers: LocalCluster workers (ignored with a scheduler).
+    """
+
+    def __init__(self, scheduler: str | None, workers: int) -> None:
+        check_executor("dask", workers, scheduler)
+        self.scheduler = scheduler
+        self.workers = workers
+        self._client: Any = None
+        self._cluster: Any = None
+        self._shared: dict[int, tuple[object, Any]] = {}
+
+    def __enter__(self) -> DaskPool:
+        self._client, self._cluster = _dask_client(self.scheduler, self.workers)
+        return self
+
+    def __exit__(
+        self, kind: type[BaseException] | None, err: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self._shared.clear()
+        if self._client is not None:
+            self._client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+        self._client = self._cluster = None
+
+    @property
+    def n_workers(self) -> int:
+        """Worker threads the cluster has now (at least 1)."""
+        if self._client is None:
+            return 1
+        threads: dict[str, int] = self._client.nthreads()
+        return max(1, sum(threads.values()))
+
+    def map(
+        self, fn: Callable[[_Shared, _Item], _Out], shared: _Shared, items: Sequence[_Item]
+    ) -> list[_Out]:
+        """``[fn(shared, item) for item in items]``, run on the cluster.
+
+        Raises:
+            RuntimeError: The pool is used outside its ``with`` block.
+        """
+        if self._client is None:
+            msg = "DaskPool.map needs the pool opened with 'with DaskPool(...) as pool'"
+            raise RuntimeError(msg)
+        key = id(shared)
+        if key not in self._shared:  # keep the object alive, so that its id is not reused
+            self._shared[key] = (shared, self._client.scatter(shared, broadcast=True))
+        future = self._shared[key][1]
+        futures = [self._client.submit(fn, future, item, pure=False) for item in items]
+        try:
+            out: list[_Out] = self._client.gather(futures)
+        finally:
+            self._client.cancel(futures)
+        return out
 
 
 def check_executor(executor: str, workers: int, scheduler: str | None) -> None:

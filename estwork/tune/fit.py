@@ -86,8 +86,13 @@ def curvature(objective: Objective, theta: FloatArray, step: float) -> tuple[Flo
         The Hessian, shape (n, n), and ``sqrt(diag(H⁻¹))``, shape (n,) (nan when H is not PD).
     """
     n = len(theta)
-    f0 = objective(theta)
     e = np.eye(n) * step
+    points = [theta, *(theta + e[i] for i in range(n)), *(theta - e[i] for i in range(n))]
+    for i in range(n):
+        for j in range(i + 1, n):
+            points += [theta + e[i] + e[j], theta - e[i] - e[j]]
+    objective.evaluate_many(points)  # one batch (or one round on the pool); the rest are cache hits
+    f0 = objective(theta)
     fp = np.array([objective(theta + e[i]) for i in range(n)])
     fm = np.array([objective(theta - e[i]) for i in range(n)])
     H = np.zeros((n, n))  # noqa: N806
@@ -137,11 +142,11 @@ def fit(
     f0 = objective(theta0)
 
     def gradient(theta: FloatArray) -> FloatArray:
-        g = np.zeros_like(theta)
-        for i in range(len(theta)):
-            d = np.zeros_like(theta)
-            d[i] = fd_step
-            g[i] = (objective(theta + d) - objective(theta - d)) / (2.0 * fd_step)
+        # the 2n points of the central differences (and θ itself) are scored in one call
+        steps = np.eye(len(theta)) * fd_step
+        values = objective.evaluate_many([theta, *(theta + steps), *(theta - steps)])
+        n = len(theta)
+        g: FloatArray = (np.asarray(values[1 : n + 1]) - np.asarray(values[n + 1 :])) / (2.0 * fd_step)
         return g
 
     # Scale −log L so that its gradient at the start is of order one: L-BFGS-B's first step is
@@ -168,14 +173,14 @@ def fit(
     f_opt = objective(theta)
     H, std = curvature(objective, theta, hessian_step)  # noqa: N806
     profiles: dict[str, tuple[FloatArray, FloatArray]] = {}
+    offsets = sorted({0.0, hessian_step, -hessian_step, *(PROFILE_OFFSETS if profile else ())})
     for i, name in enumerate(objective.names):
-        offsets = sorted({0.0, hessian_step, -hessian_step, *(PROFILE_OFFSETS if profile else ())})
-        values = []
+        points = []
         for off in offsets:
             d = np.zeros_like(theta)
             d[i] = off
-            values.append(objective(theta + d))
-        profiles[name] = (np.asarray(offsets), np.asarray(values))
+            points.append(theta + d)
+        profiles[name] = (np.asarray(offsets), np.asarray(objective.evaluate_many(points)))
     return TuneResult(
         names=objective.names,
         theta0=theta0,

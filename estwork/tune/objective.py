@@ -6,6 +6,14 @@ it is done, so an interrupted tune loses at most the replay in progress: a new
 :class:`Objective` on the same file reads the rows back into its cache, keyed by the
 parameter vector, and the (deterministic) optimiser runs through them without
 replaying.  A replay that diverges scores :data:`DIVERGED_PENALTY`.
+
+Points come in groups (the 2n points of a central-difference gradient, the points of
+the curvature): :meth:`Objective.evaluate_many` scores a group through
+:func:`evaluate_points`, which with a compiled backend runs every point of a group on
+one log in one batched kernel pass (:mod:`estwork.fast.sweep`, where one exists for the
+filter and strategy), and with a ``pool`` (:class:`estwork.compare.executor.DaskPool`)
+splits the group over the cluster's workers.  Every point's value is the same either
+way (the batched kernel computes each tuning exactly as it does alone).
 """
 
 from __future__ import annotations
@@ -16,7 +24,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -28,7 +36,15 @@ from estwork.replay import DEFAULT_BACKEND, DivergenceError, Estimates, replay
 from estwork.tune.params import apply_params
 from estwork.typing import FloatArray
 
-__all__ = ["DIVERGED_PENALTY", "Objective", "TuneLog"]
+__all__ = [
+    "DIVERGED_PENALTY",
+    "Objective",
+    "PointContext",
+    "PointValue",
+    "PointsPool",
+    "TuneLog",
+    "evaluate_points",
+]
 
 DIVERGED_PENALTY = 1.0e12
 """−log L given to a replay that diverged (finite, so that the optimiser can go on)."""
@@ -52,6 +68,108 @@ class TuneLog:
     tuning: Tuning
 
 
+@dataclass(frozen=True)
+class PointContext:
+    """What scoring a point needs besides the point: sent once to every worker of a pool.
+
+    Attributes:
+        logs: The logs and their base tunings.
+        filter_name: Registered filter.
+        strategy: Registered delay strategy.
+        names: Short names of the fitted parameters.
+        init: ``--init`` of the replays.
+        strategy_options: The strategy's options.
+        backend: Replay backend.
+    """
+
+    logs: tuple[TuneLog, ...]
+    filter_name: str
+    strategy: str
+    names: tuple[str, ...]
+    init: str | None
+    strategy_options: Mapping[str, Any] | StrategyOptions | None
+    backend: str
+
+
+@dataclass(frozen=True, slots=True)
+class PointValue:
+    """The score of one point: ``−Σ log L`` (capped at :data:`DIVERGED_PENALTY`), how it went, its cost."""
+
+    neg_loglik: float
+    status: str
+    wall_s: float
+
+
+class PointsPool(Protocol):
+    """Runs ``fn(shared, item)`` for every item elsewhere (:class:`~estwork.compare.executor.DaskPool`)."""
+
+    @property
+    def n_workers(self) -> int:
+        """Parallel workers."""
+        ...
+
+    def map(
+        self,
+        fn: Callable[[PointContext, list[FloatArray]], list[PointValue]],
+        shared: PointContext,
+        items: Sequence[list[FloatArray]],
+    ) -> list[list[PointValue]]:
+        """``[fn(shared, item) for item in items]``, in order."""
+        ...
+
+
+def _batched(ctx: PointContext, log: TuneLog, tunings: Sequence[Tuning]) -> list[float | None]:
+    """Each tuning's log L from one batched pass, None where it must be replayed alone."""
+    if ctx.backend not in ("fast", "auto") or len(tunings) < 2:
+        return [None] * len(tunings)
+    from estwork.fast.sweep import batch_logliks, can_batch  # numba loads only here
+
+    if not can_batch(ctx.filter_name, ctx.strategy, tunings):
+        return [None] * len(tunings)
+    return batch_logliks(
+        log.log, ctx.filter_name, ctx.strategy, tunings, init=ctx.init, strategy_options=ctx.strategy_options
+    )
+
+
+def evaluate_points(ctx: PointContext, thetas: list[FloatArray]) -> list[PointValue]:
+    """``−Σ_logs log L`` at each of the log-parameter vectors ``thetas`` (each shape (n,)).
+
+    With the ``fast`` or ``auto`` backend the points of one log run in one batched kernel
+    pass where a batched kernel exists; the others (and any point the batch could not run
+    to the end) are replayed one by one.  A replay that diverges, or a likelihood that is not
+    finite, scores :data:`DIVERGED_PENALTY`.
+    """
+    start = time.perf_counter()
+    n = len(thetas)
+    totals = [0.0] * n
+    status = ["ok"] * n
+    for log in ctx.logs:
+        tunings = [apply_params(log.tuning, ctx.names, theta) for theta in thetas]
+        batched = _batched(ctx, log, tunings)
+        for k, tuning in enumerate(tunings):
+            loglik = batched[k]
+            value = math.nan if loglik is None else -loglik
+            if loglik is None:
+                try:
+                    est = replay(
+                        log.log,
+                        ctx.filter_name,
+                        ctx.strategy,
+                        tuning,
+                        init=ctx.init,
+                        strategy_options=ctx.strategy_options,
+                        backend=ctx.backend,
+                    )
+                    value = -innovation_loglik(est.innovations)
+                except DivergenceError:
+                    value, status[k] = DIVERGED_PENALTY, "diverged"
+            if not math.isfinite(value):
+                value, status[k] = DIVERGED_PENALTY, "not finite"
+            totals[k] += value
+    wall_s = (time.perf_counter() - start) / max(n, 1)
+    return [PointValue(min(t, DIVERGED_PENALTY), s, wall_s) for t, s in zip(totals, status, strict=True)]
+
+
 def _key(theta: FloatArray) -> tuple[float, ...]:
     return tuple(round(float(t), _KEY_DECIMALS) for t in theta)
 
@@ -69,6 +187,7 @@ class Objective:
         strategy_options: The strategy's options.
         backend: Replay backend (``filterpy``, or a compiled one).
         on_eval: Called after each new evaluation with its index and ``−log L``.
+        pool: Where groups of points are scored in parallel (a Dask cluster), or None: here.
     """
 
     def __init__(
@@ -83,6 +202,7 @@ class Objective:
         strategy_options: Mapping[str, Any] | StrategyOptions | None = None,
         backend: str = DEFAULT_BACKEND,
         on_eval: Callable[[int, float], None] | None = None,
+        pool: PointsPool | None = None,
     ) -> None:
         self.logs = tuple(logs)
         self.filter_name = filter_name
@@ -92,6 +212,7 @@ class Objective:
         self.strategy_options = strategy_options
         self.backend = backend
         self.on_eval = on_eval
+        self.pool = pool
         self.path = evaluations
         self.cache: dict[tuple[float, ...], float] = {}
         self.rows: list[dict[str, Any]] = []
@@ -161,36 +282,63 @@ class Objective:
             backend=self.backend,
         )
 
-    def __call__(self, theta: FloatArray) -> float:
-        """``−log L`` summed over the logs at the log-parameters ``theta``, shape (n,)."""
-        theta = np.asarray(theta, dtype=np.float64)
-        key = _key(theta)
-        if key in self.cache:
-            return self.cache[key]
-        start = time.perf_counter()
-        total, status = 0.0, "ok"
-        for log in self.logs:
-            try:
-                value = -innovation_loglik(self.run(log, theta).innovations)
-            except DivergenceError:
-                value, status = DIVERGED_PENALTY, "diverged"
-            if not math.isfinite(value):
-                value, status = DIVERGED_PENALTY, "not finite"
-            total += value
-        total = min(total, DIVERGED_PENALTY)
-        wall_s = time.perf_counter() - start
-        self.cache[key] = total
+    @property
+    def context(self) -> PointContext:
+        """What :func:`evaluate_points` needs besides the points."""
+        return PointContext(
+            self.logs,
+            self.filter_name,
+            self.strategy,
+            self.names,
+            self.init,
+            self.strategy_options,
+            self.backend,
+        )
+
+    def _score(self, points: list[FloatArray]) -> list[PointValue]:
+        if self.pool is None or len(points) < 2:
+            return evaluate_points(self.context, points)
+        n_chunks = min(self.pool.n_workers, len(points))
+        chunks = [points[k::n_chunks] for k in range(n_chunks)]
+        scored = self.pool.map(evaluate_points, self.context, chunks)
+        out: list[PointValue] = [PointValue(math.nan, "", 0.0)] * len(points)
+        for k, values in enumerate(scored):
+            out[k::n_chunks] = values
+        return out
+
+    def evaluate_many(self, thetas: Sequence[FloatArray]) -> list[float]:
+        """``−Σ_logs log L`` at each of the log-parameter vectors ``thetas`` (each shape (n,)).
+
+        The points not in the cache are scored together (one batched pass, or spread over the
+        pool) and appended to ``evaluations.csv`` in the order given.
+        """
+        points = [np.asarray(t, dtype=np.float64) for t in thetas]
+        todo: dict[tuple[float, ...], FloatArray] = {}
+        for theta in points:
+            key = _key(theta)
+            if key not in self.cache and key not in todo:
+                todo[key] = theta
+        if todo:
+            for (key, theta), value in zip(todo.items(), self._score(list(todo.values())), strict=True):
+                self._record(key, theta, value)
+        return [self.cache[_key(theta)] for theta in points]
+
+    def _record(self, key: tuple[float, ...], theta: FloatArray, value: PointValue) -> None:
+        self.cache[key] = value.neg_loglik
         self.replayed += 1
         self._append(
             {
                 "eval": len(self.rows),
                 **{f"log_{n}": repr(float(t)) for n, t in zip(self.names, theta, strict=True)},
                 **{n: repr(math.exp(float(t))) for n, t in zip(self.names, theta, strict=True)},
-                "neg_loglik": repr(total),
-                "wall_s": f"{wall_s:.3f}",
-                "status": status,
+                "neg_loglik": repr(value.neg_loglik),
+                "wall_s": f"{value.wall_s:.3f}",
+                "status": value.status,
             }
         )
         if self.on_eval is not None:
-            self.on_eval(len(self.rows), total)
-        return total
+            self.on_eval(len(self.rows), value.neg_loglik)
+
+    def __call__(self, theta: FloatArray) -> float:
+        """``−log L`` summed over the logs at the log-parameters ``theta``, shape (n,)."""
+        return self.evaluate_many([theta])[0]
