@@ -1,4 +1,8 @@
-"""``estwork compare LOG... --filters F,... --oosm S,... -o DIR``: every combination, a table, a report."""
+"""``estwork compare LOG... --filters F,... --oosm S,... -o DIR``: every combination, a table, a report.
+
+``estwork compare RUN... -o DIR`` over flight folders of ``estwork fly`` tabulates their contest
+scores instead (:mod:`estwork.compare.flights`): nothing is flown again.
+"""
 
 from __future__ import annotations
 
@@ -23,9 +27,14 @@ def _names(text: str) -> tuple[str, ...]:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of ``compare``."""
-    p.add_argument("logs", nargs="+", metavar="LOG", help="logs to replay (any format estwork info reads)")
     p.add_argument(
-        "--filters", type=_names, required=True, metavar="F,...", help="filter names, e.g. ekf,ukf,eskf"
+        "logs",
+        nargs="+",
+        metavar="LOG",
+        help="logs to replay (any format estwork info reads), or flight folders of estwork fly to tabulate",
+    )
+    p.add_argument(
+        "--filters", type=_names, metavar="F,...", help="filter names, e.g. ekf,ukf,eskf (needed for logs)"
     )
     p.add_argument(
         "--oosm",
@@ -67,15 +76,44 @@ def _command(args: argparse.Namespace) -> str:
     """The command line, as typed when it was the console script's, else its main parts."""
     if sys.argv[1:2] == ["compare"]:
         return shlex.join(["estwork", *sys.argv[1:]])
-    parts = ["estwork", "compare", *args.logs, "--filters", ",".join(args.filters)]
+    parts = ["estwork", "compare", *args.logs, "--filters", ",".join(args.filters or ())]
     parts += ["--oosm", ",".join(args.oosm), "-o", str(args.out)]
     return shlex.join(parts)
 
 
+def _run_flights(args: argparse.Namespace) -> int:
+    """Tabulate flight folders (a compare folder over flights is rewritten when run again)."""
+    from estwork.compare.flights import FLIGHT_COMPARE_KIND, compare_flights
+    from estwork.outputs import read_marker
+
+    marker = read_marker(args.out) if args.out.is_dir() else None
+    again = marker is not None and marker.get("kind") == FLIGHT_COMPARE_KIND
+    result = compare_flights([Path(p) for p in args.logs], args.out, command=_command(args), force=again)
+    print(f"{args.out}: {len(result.results)} flights; table {args.out / 'results.md'}")
+    print(result.markdown, end="")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
-    """Plan, run (or resume) and tabulate the compare."""
+    """Plan, run (or resume) and tabulate the compare; or tabulate flight folders."""
     from estwork.cli import progress_enabled
     from estwork.compare import CompareSpec, LogSource, ReplayOptions, load_grid, run_compare
+    from estwork.compare.flights import is_flight_folder
+    from estwork.errors import ConfigError
+
+    flights = [is_flight_folder(Path(p)) for p in args.logs]
+    if any(flights):
+        if not all(flights):
+            others = [p for p, f in zip(args.logs, flights, strict=True) if not f]
+            msg = (
+                f"compare takes logs to replay or flight folders to tabulate, not both; not flight folders: "
+                f"{', '.join(others)}"
+            )
+            raise ConfigError(msg)
+        return _run_flights(args)
+    if args.filters is None:
+        msg = "compare needs --filters F,... (e.g. --filters ekf,eskf) to replay logs"
+        raise ConfigError(msg)
 
     sources = tuple(
         LogSource(

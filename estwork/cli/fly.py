@@ -26,31 +26,48 @@ import argparse
 import json
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from estwork.cli.options import MAX_SIM_DURATION_S, MIN_SIM_DURATION_S, positive_seconds, seed
+from estwork.cli.options import (
+    MAX_SIM_DURATION_S,
+    MIN_SIM_DURATION_S,
+    bounded_int,
+    positive_seconds,
+    seed,
+)
 
 if TYPE_CHECKING:
+    from estwork.control.scores import ContestScores
     from estwork.filters.tuning import Tuning
     from estwork.sim.params import ScenarioParams
     from estwork.typing import FloatArray
 
 __all__ = [
+    "FLIGHTS_KIND",
     "FLIGHT_KIND",
     "MAX_POSITION_ERROR_M",
     "MAX_SATURATION_S",
+    "MAX_SEEDS",
     "add_arguments",
     "default_gains",
     "divergence_check",
+    "flight_scenario",
     "flight_tuning",
     "run",
 ]
 
 FLIGHT_KIND = "flight"
 """Marker kind of a flight folder."""
+
+FLIGHTS_KIND = "flights"
+"""Marker kind of a folder of several seeds' flights (``--seeds``)."""
+
+MAX_SEEDS = 100
+"""Most seeds one ``fly --seeds`` takes."""
 
 MAX_POSITION_ERROR_M = 10.0
 """A flight farther than this from its reference [m] has diverged."""
@@ -61,18 +78,37 @@ MAX_SATURATION_S = 1.0
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of ``fly``."""
-    p.add_argument("scenario", help="shipped scenario (t3_1_hover, t3_2_wind, t3_3_gust …) or TOML")
+    p.add_argument(
+        "scenario", nargs="?", help="shipped scenario (t3_1_hover, t3_2_wind, t3_3_gust …) or TOML"
+    )
+    p.add_argument(
+        "--from",
+        dest="from_log",
+        type=Path,
+        metavar="LOG",
+        help="re-fly the scenario (reference, wind, duration, seed) recorded by a flight folder or a "
+        "simulated Log folder, with this estimator in the loop",
+    )
     p.add_argument("--filter", default="ekf", help="filter the position loop flies on (ekf, eskf, ukf …)")
     p.add_argument("--oosm", default="reprocess", help="delay strategy: naive, drop, reprocess or horizon")
     p.add_argument(
         "--config", type=Path, help="filter tuning TOML (default: the shipped C3 simulator tuning)"
     )
     p.add_argument(
+        "--controller",
         "--gains",
+        dest="gains",
+        metavar="C.toml",
         help="controller gain file: shipped name or TOML path (default: the scenario's shipped file)",
     )
     p.add_argument("--on-truth", action="store_true", help="fly the position loop on the true state")
     p.add_argument("--seed", type=seed, help="noise seed (default: the scenario's)")
+    p.add_argument(
+        "--seeds",
+        type=bounded_int("--seeds", 1, MAX_SEEDS),
+        metavar="N",
+        help="fly N seeds (the seed, seed+1, …): RUN/seed-<s>/ each, mean and worst in RUN/metrics.json",
+    )
     p.add_argument(
         "--duration",
         type=positive_seconds(MIN_SIM_DURATION_S, MAX_SIM_DURATION_S),
@@ -101,20 +137,49 @@ def default_gains(scenario: str, estimator: str | None) -> str | None:
 
 
 def flight_tuning(sc: ScenarioParams, filter_name: str, config: Path | None) -> Tuning:
-    """The filter tuning of a flight: ``config`` (or the C3 tuning), lever arm and hover start filled in."""
+    """The filter tuning of a flight: ``config`` (or the C3 tuning), pose mount and hover start filled in.
+
+    The pose mount (lever arm ``p_bs`` and rotation ``q_bs``) is the scenario's where the tuning
+    leaves it empty, as ``replay`` takes it from a simulated log.
+
+    The hover start, where the tuning gives no initial state: the scenario's initial position,
+    zero velocity, identity attitude, the IMU's nominal accelerometer and gyro offsets (and the
+    pose mount as lever arm), with variances 1e-4 (p [m²], v [m²/s²], θ [rad²], b_g [rad²/s²],
+    lever arm [m²]) and 1e-2 (b_a [m²/s⁴]).
+    """
     from dataclasses import replace
     from importlib.resources import files
 
+    from estwork.filters import make_filter
     from estwork.filters.tuning import InitialTuning, load_tuning
+    from estwork.sim.sensors import sensor_rotation
 
     tuning = load_tuning(str(config or files("estwork") / "filters" / "tunings" / "euroc_c3_sim.toml"))
     if not tuning.lever_arm_m:
         tuning = tuning.with_lever_arm(sc.pose.p_bs_m)
-    if not tuning.initial.x0 and filter_name in ("ekf", "ekf-lever", "ukf"):
-        x0 = (*sc.initial_position_m, 0.0, 0.0, 0.0, *sc.imu.accel_offset_mps2)
-        p0 = (1e-4,) * 6 + (1e-2,) * 3
-        tuning = replace(tuning, initial=InitialTuning(x0=x0, p0_var=p0))
-    return tuning
+    if not tuning.sensor_rotation_xyzw:  # the pose mount's rotation q_bs, as replay takes it from the log
+        q_bs = sensor_rotation(sc.pose)
+        tuning = replace(tuning, sensor_rotation_xyzw=tuple(float(v) for v in q_bs))
+    if tuning.initial.x0:
+        return tuning
+    start = {
+        "p": (sc.initial_position_m, 1e-4),
+        "v": ((0.0, 0.0, 0.0), 1e-4),
+        "ba": (sc.imu.accel_offset_mps2, 1e-2),
+        "bg": (sc.imu.gyro_offset_radps, 1e-4),
+        "l": (sc.pose.p_bs_m, 1e-4),
+    }
+    x0: list[float] = []
+    p0: list[float] = []
+    for name in make_filter(filter_name, tuning).state_names:
+        if name in ("qx", "qy", "qz", "qw"):  # nominal attitude; its error δθ has three entries
+            x0.append(1.0 if name == "qw" else 0.0)
+            p0 += [1e-4] if name != "qw" else []
+            continue
+        values, var = start[name[:-1]]
+        x0.append(float(values["xyz".index(name[-1])]))
+        p0.append(var)
+    return replace(tuning, initial=InitialTuning(x0=tuple(x0), p0_var=tuple(p0)))
 
 
 def divergence_check(
@@ -151,43 +216,169 @@ def _scores_dict(s: Any) -> dict[str, float | None]:
     return dict(s.as_dict()) if s is not None else {}
 
 
-def run(args: argparse.Namespace) -> int:
-    """Fly, score and write the flight folder."""
+def flight_scenario(args: argparse.Namespace) -> ScenarioParams:
+    """The scenario to fly: ``SCENARIO`` or the one ``--from LOG`` records, ``--seed``/``--duration`` applied.
 
-    from estwork.cli import command_line, progress_enabled
+    ``LOG`` is a flight folder (its ``scenario.toml``, or the scenario its ``log/`` records) or a
+    log the simulator wrote (:func:`estwork.sim.scenario.scenario_of_log`).
+
+    Raises:
+        ConfigError: Neither or both of SCENARIO and ``--from``; a bad scenario or option.
+        DataError: ``LOG`` does not load or records no scenario.
+    """
     from estwork.cli.simulate import scenario_from_args
-    from estwork.config import dump_toml, to_mapping
-    from estwork.control.gain_files import ControlGains, load_gains
-    from estwork.control.scores import SEED_SCORES
+    from estwork.errors import ConfigError, DataError
+    from estwork.io import load
+    from estwork.outputs import read_marker
+    from estwork.sim import load_scenario
+    from estwork.sim.scenario import scenario_of_log
+
+    if args.from_log is None:
+        if args.scenario is None:
+            msg = "fly needs a SCENARIO (t3_1_hover, t3_2_wind, t3_3_gust or a TOML file) or --from LOG"
+            raise ConfigError(msg)
+        return scenario_from_args(args)
+    if args.scenario is not None:
+        msg = f"give a SCENARIO ({args.scenario!r}) or --from LOG, not both"
+        raise ConfigError(msg)
+    path = Path(args.from_log)
+    if not path.exists():
+        msg = f"--from {str(path)!r}: no such log or flight folder"
+        raise DataError(msg)
+    marker = read_marker(path) if path.is_dir() else None
+    if marker is not None and marker.get("kind") == FLIGHTS_KIND:
+        msg = f"--from {str(path)!r} holds several seeds' flights; give one of its seed-<s> folders"
+        raise DataError(msg)
+    if marker is not None and marker.get("kind") == FLIGHT_KIND:
+        if (path / SCENARIO_FILE).is_file():
+            return scenario_from_args(args, load_scenario(path / SCENARIO_FILE))
+        path = path / "log"
+    return scenario_from_args(args, scenario_of_log(load(path, cache=False), str(args.from_log)))
+
+
+SCENARIO_FILE = "scenario.toml"
+"""The scenario a flight flew, in its folder (read back by ``--from``)."""
+
+
+@dataclass(frozen=True, slots=True)
+class _Flown:
+    """One flight folder written: its metrics (non-finite floats kept) and why it stopped."""
+
+    metrics: dict[str, Any]
+    scores: ContestScores | None
+    stopped: str | None
+
+
+def run(args: argparse.Namespace) -> int:
+    """Fly (one seed or ``--seeds N``), score and write the flight folder."""
+    from dataclasses import replace
+
+    from estwork.config import dump_toml
+    from estwork.control.scores import score_summary
     from estwork.errors import EstworkError
-    from estwork.eval import metrics, with_nees
-    from estwork.eval.metrics import truth_at_estimates
     from estwork.filters import make_filter, names
-    from estwork.io import save
-    from estwork.io.progress import progress_bar
     from estwork.oosm import pick_options
     from estwork.oosm.registry import STRATEGIES
     from estwork.outputs import atomic_dir, check_output
-    from estwork.replay.estimates import Estimates
-    from estwork.replay.live import LiveEstimator
-    from estwork.replay.recorders import CompensatedRecorder, InnovationRecorder, OnlineRecorder
-    from estwork.replay.stats import ReplayStats
-    from estwork.sim.closed_loop import fly
 
-    inputs = [Path(p) for p in (args.scenario, args.config, args.gains) if p and Path(p).exists()]
-    check_output(args.out, inputs=inputs, force=args.force, kind=FLIGHT_KIND)
+    paths = (args.scenario, args.config, args.gains, args.from_log)
+    inputs = [Path(p) for p in paths if p and Path(p).exists()]
+    kind = FLIGHT_KIND if args.seeds is None else FLIGHTS_KIND
+    check_output(args.out, inputs=inputs, force=args.force, kind=kind)
     if not args.on_truth:
         if args.filter not in names():
             make_filter(args.filter)  # raises with the valid names
         if args.oosm not in STRATEGIES:
             pick_options(args.oosm, {})  # raises with the valid names
-    sc = scenario_from_args(args)
+    sc = flight_scenario(args)
     gains_name = args.gains or default_gains(sc.name, None if args.on_truth else f"{args.filter}_{args.oosm}")
+    mode = "truth" if args.on_truth else f"{args.filter}/{args.oosm}"
+    if args.seeds is None:
+        flown = _fly_folder(args, sc, gains_name, args.out)
+        if flown.stopped is not None:
+            msg = f"flight {sc.name} on {mode} diverged {flown.stopped}; what was flown is in {args.out}"
+            raise EstworkError(msg)
+        print(
+            f"{args.out}: {sc.name} on {mode}: {_score_line(flown.metrics, flown.metrics.get('seed_scores'))}"
+        )
+        return 0
+    seeds = [sc.seed + i for i in range(args.seeds)]
+    with atomic_dir(args.out, FLIGHTS_KIND, marker={"scenario": sc.name, "seeds": seeds}) as tmp:
+        flights = {s: _fly_folder(args, replace(sc, seed=s), gains_name, tmp / f"seed-{s}") for s in seeds}
+        summary = score_summary([f.scores for f in flights.values()])
+        diverged = {str(s): f.stopped for s, f in flights.items() if f.stopped is not None}
+        metrics: dict[str, Any] = {
+            "scenario": sc.name,
+            "mode": mode,
+            "seeds": seeds,
+            "scores": summary,
+            **{f"{k}_{stat}": v[stat] for k, v in summary.items() for stat in ("mean", "worst")},
+            "per_seed": {str(s): _scores_dict(f.scores) for s, f in flights.items()},
+        }
+        first = next(iter(flights.values())).metrics
+        if "seed_scores" in first:
+            metrics["seed_scores"] = first["seed_scores"]
+        if diverged:
+            metrics["diverged"] = diverged
+        _write_json(tmp / "metrics.json", metrics)
+        (tmp / "config.toml").write_text(
+            dump_toml({"command": _command(args), "scenario": sc.name, "mode": mode, "seeds": seeds}),
+            encoding="utf-8",
+        )
+    s0 = metrics.get("seed_scores")
+    for stat in ("mean", "worst"):
+        line = {k: v[stat] for k, v in summary.items()}
+        print(f"{args.out}: {sc.name} on {mode}, {len(seeds)} seeds, {stat}: {_score_line(line, s0)}")
+    if diverged:
+        s, why = next(iter(diverged.items()))
+        msg = (
+            f"{len(diverged)} of {len(seeds)} flights of {sc.name} on {mode} diverged "
+            f"(first: seed {s} {why}); what was flown is in {args.out}"
+        )
+        raise EstworkError(msg)
+    return 0
+
+
+def _command(args: argparse.Namespace) -> str:
+    from estwork.cli import command_line
+
+    return command_line(args)
+
+
+def _write_json(path: Path, doc: dict[str, Any]) -> None:
+    path.write_text(
+        json.dumps(_strict_json(doc), indent=1, sort_keys=True, default=_json_default, allow_nan=False)
+        + "\n",
+        encoding="utf-8",
+    )
+
+
+def _fly_folder(args: argparse.Namespace, sc: ScenarioParams, gains_name: str | None, out: Path) -> _Flown:
+    """Fly ``sc`` and write its flight folder at ``out`` (kept, with the cause, when it diverges)."""
+    from estwork.cli import progress_enabled
+    from estwork.config import dump_toml, to_mapping
+    from estwork.control.gain_files import ControlGains, load_gains
+    from estwork.control.scores import SEED_SCORES
+    from estwork.eval import metrics, with_nees
+    from estwork.eval.metrics import truth_at_estimates
+    from estwork.filters import make_filter
+    from estwork.io import save
+    from estwork.io.progress import progress_bar
+    from estwork.oosm import pick_options
+    from estwork.oosm.registry import STRATEGIES
+    from estwork.outputs import atomic_dir
+    from estwork.replay.estimates import Estimates
+    from estwork.replay.live import LiveEstimator
+    from estwork.replay.recorders import CompensatedRecorder, InnovationRecorder, OnlineRecorder
+    from estwork.replay.stats import ReplayStats
+    from estwork.report.flight_page import write_flight_report
+    from estwork.sim.closed_loop import fly
+
     gains = load_gains(gains_name) if gains_name else ControlGains(controller=sc.controller)
     n_imu = round(sc.duration_s * sc.imu.rate_hz)
     dt_ns = round(1e9 / sc.imu.rate_hz)
     config: dict[str, Any] = {
-        "command": command_line(args),
+        "command": _command(args),
         "scenario": sc.name,
         "seed": sc.seed,
         "duration_s": sc.duration_s,
@@ -195,6 +386,8 @@ def run(args: argparse.Namespace) -> int:
         "gains_file": gains_name or "(scenario controller)",
         "gains": to_mapping(gains),
     }
+    if args.from_log is not None:
+        config["from"] = str(args.from_log)
     live: LiveEstimator | None = None
     tuning = None
     if not args.on_truth:
@@ -216,7 +409,7 @@ def run(args: argparse.Namespace) -> int:
         )
         config |= {"filter": args.filter, "oosm": args.oosm, "tuning": to_mapping(tuning)}
     max_w = sc.vehicle.max_rotor_speed_radps
-    tick, close = progress_bar(n_imu, progress_enabled(args), f"fly {sc.name}")
+    tick, close = progress_bar(n_imu, progress_enabled(args), f"fly {sc.name} seed {sc.seed}")
     try:
         result = fly(sc, gains, estimator=live, tick=tick, stop=divergence_check(max_w, 1.0 / sc.imu.rate_hz))
     finally:
@@ -229,6 +422,7 @@ def run(args: argparse.Namespace) -> int:
     if result.stopped is not None:
         result_metrics["diverged"] = result.stopped
     est: Estimates | None = None
+    truth = None
     if live is not None and live.replayer is not None:
         live.replayer.finish()
         c = live.replayer.strategy.counts
@@ -250,21 +444,21 @@ def run(args: argparse.Namespace) -> int:
             compensated.frame() if produces else None,
             online.pv_cov(),
         )
-        est = with_nees(est, log.truth)
-        result_metrics |= {"estimation": metrics(est, log.truth)}
+        truth = (
+            log.truth if log.truth is not None and len(log.truth) >= 2 else None
+        )  # a flight stopped at once
+        est = with_nees(est, truth)
+        result_metrics |= {"estimation": metrics(est, truth)}
     with atomic_dir(
-        args.out,
+        out,
         FLIGHT_KIND,
         marker={"scenario": sc.name, **({"diverged": result.stopped} if result.stopped else {})},
     ) as tmp:
         flight.to_parquet(tmp / "flight.parquet")
         save(log, tmp / "log", format="parquet")
         (tmp / "config.toml").write_text(dump_toml(config), encoding="utf-8")
-        strict = _strict_json(result_metrics)
-        (tmp / "metrics.json").write_text(
-            json.dumps(strict, indent=1, sort_keys=True, default=_json_default, allow_nan=False) + "\n",
-            encoding="utf-8",
-        )
+        (tmp / SCENARIO_FILE).write_text(dump_toml(to_mapping(sc)), encoding="utf-8")
+        _write_json(tmp / "metrics.json", result_metrics)
         if tuning is not None:
             (tmp / "tuning.toml").write_text(dump_toml(to_mapping(tuning)), encoding="utf-8")
         if est is not None:
@@ -272,14 +466,10 @@ def run(args: argparse.Namespace) -> int:
             est.innovations.to_parquet(tmp / "innovations.parquet")
             if est.filtered is not None:
                 est.filtered.to_parquet(tmp / "estimates_filtered.parquet")
-            if log.truth is not None:
-                truth_at_estimates(log.truth, est.states.index).to_parquet(tmp / "truth_at_estimates.parquet")
-    mode = "truth" if args.on_truth else f"{args.filter}/{args.oosm}"
-    if result.stopped is not None:
-        msg = f"flight {sc.name} on {mode} diverged {result.stopped}; what was flown is in {args.out}"
-        raise EstworkError(msg)
-    print(f"{args.out}: {sc.name} on {mode}: {_score_line(result_metrics, s0)}")
-    return 0
+            if truth is not None:
+                truth_at_estimates(truth, est.states.index).to_parquet(tmp / "truth_at_estimates.parquet")
+        write_flight_report(tmp)
+    return _Flown(result_metrics, result.scores, result.stopped)
 
 
 def _fmt(v: float | None, unit: str) -> str:
@@ -287,7 +477,7 @@ def _fmt(v: float | None, unit: str) -> str:
     return "—" if v is None or not math.isfinite(v) else f"{v:.{digits}f} {unit}"
 
 
-def _score_line(m: dict[str, Any], s0: Any) -> str:
+def _score_line(m: dict[str, Any], s0: dict[str, Any] | None) -> str:
     """``position RMS … (seed …), ω RMS … (seed …), settling … (seed …)``."""
     parts = []
     for key, name, unit in (
@@ -295,7 +485,7 @@ def _score_line(m: dict[str, Any], s0: Any) -> str:
         ("angular_velocity_rms_radps", "ω RMS", "rad/s"),
         ("settling_time_s", "settling", "s"),
     ):
-        seed_v = None if s0 is None else getattr(s0, key)
+        seed_v = None if s0 is None else s0.get(key)
         parts.append(f"{name} {_fmt(m.get(key), unit)} (seed {_fmt(seed_v, unit)})")
     return ", ".join(parts)
 

@@ -40,8 +40,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--force", action="store_true", help="replace an existing output")
 
 
-def scenario_from_args(args: argparse.Namespace) -> ScenarioParams:
+def scenario_from_args(args: argparse.Namespace, base: ScenarioParams | None = None) -> ScenarioParams:
     """The scenario ``args.scenario`` (shipped name or TOML) with ``--seed`` / ``--duration`` applied.
+
+    Args:
+        args: Parsed options (``scenario``, ``seed``, ``duration``).
+        base: The scenario to apply the options to instead of ``args.scenario`` (``fly --from``).
 
     Raises:
         ConfigError: The scenario is unknown or an option makes it invalid.
@@ -51,7 +55,7 @@ def scenario_from_args(args: argparse.Namespace) -> ScenarioParams:
     from estwork.errors import ConfigError
     from estwork.sim import load_scenario
 
-    sc = load_scenario(args.scenario)
+    sc = base if base is not None else load_scenario(args.scenario)
     try:
         if args.seed is not None:
             sc = replace(sc, seed=args.seed)

@@ -12,13 +12,15 @@ Times are relative to the first sample (``t_ns[0]`` is the start of the flight).
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from estwork.typing import FloatArray, IntArray
 
-__all__ = ["SEED_SCORES", "ContestScores", "contest_scores", "settling_time"]
+__all__ = ["SEED_SCORES", "ContestScores", "contest_scores", "score_summary", "settling_time"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -129,3 +131,26 @@ def contest_scores(
         float(np.sqrt(np.mean(rate[window] ** 2))),
         settle,
     )
+
+
+def score_summary(per_flight: Sequence[ContestScores | None]) -> dict[str, dict[str, float | None]]:
+    """Mean and worst (largest) of each score over several flights (seeds) of one task.
+
+    Args:
+        per_flight: The scores of each flight; None for a flight stopped before the window.
+
+    Returns:
+        ``{key: {"mean": …, "worst": …}}`` for each key of :meth:`ContestScores.as_dict`.
+        A flight that never settles (``inf``) or has no scores makes that key's mean and
+        worst ``inf``; a key no flight has (settling in still air) gives None for both.
+    """
+    keys = ("position_rms_m", "angular_velocity_rms_radps", "settling_time_s")
+    out: dict[str, dict[str, float | None]] = {}
+    for key in keys:
+        values = [math.inf if s is None else getattr(s, key) for s in per_flight]
+        present = [float(v) for v in values if v is not None]
+        if not present:
+            out[key] = {"mean": None, "worst": None}
+            continue
+        out[key] = {"mean": math.fsum(present) / len(present), "worst": max(present)}
+    return out

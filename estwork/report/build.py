@@ -23,7 +23,7 @@ from estwork.outputs import atomic_dir, check_output
 from estwork.replay.rundir import RunFolder, read_run
 from estwork.report.panels import COMPACT, RenderedFigure, comparison_bars, log_name, run_figures
 
-__all__ = ["COMPARED_METRICS", "REPORT_KIND", "write_report"]
+__all__ = ["COMPARED_METRICS", "PAGE_CSS", "REPORT_KIND", "figure_html", "write_report"]
 
 REPORT_KIND = "report"
 """Marker kind of a report folder."""
@@ -177,6 +177,10 @@ def _shown_path(path: Path, base: Path) -> str:
         return str(path)
 
 
+PAGE_CSS = _CSS
+"""The style sheet of every estwork report page (also the flight report's)."""
+
+
 def _run_section(
     run: RunFolder, prefix: str, anchor: str, *, compact: bool, base: Path
 ) -> tuple[list[str], list[str], dict[str, bytes]]:
@@ -254,6 +258,10 @@ def _figure_html(fig: RenderedFigure, name: str) -> str:
         f'<figure><img src="data:image/png;base64,{data}" alt="{caption}" data-name="{html.escape(name)}">'
         f"<figcaption>{caption}</figcaption></figure>"
     )
+
+
+figure_html = _figure_html
+"""``figure_html(fig, name)``: a ``<figure>`` embedding the PNG, with its caption."""
 
 
 def _comparison(runs: Sequence[RunFolder]) -> tuple[list[str], list[str], dict[str, bytes]]:

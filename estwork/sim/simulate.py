@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from estwork.config import to_mapping
 from estwork.control import Controller, VehicleState, make_controller
 from estwork.conventions import gravity_w
 from estwork.io.log import Log, generated_meta
@@ -20,6 +21,7 @@ from estwork.io.schema import imu_frame, make_frame, pose_frame, truth_frame
 from estwork.sim.dynamics import Firefly, integrate
 from estwork.sim.params import ScenarioParams
 from estwork.sim.reference import reference_at
+from estwork.sim.scenario import SCENARIO_META_KEY
 from estwork.sim.sensors import imu_samples, pose_samples, sensor_rotation
 from estwork.sim.wind import Wind
 from estwork.vehicle.params import hover_rotor_speed
@@ -151,7 +153,7 @@ def _outputs(
         },
         p_bs=(float(p_bs[0]), float(p_bs[1]), float(p_bs[2])),
         q_bs=(float(q_bs[0]), float(q_bs[1]), float(q_bs[2]), float(q_bs[3])),
-        extra={"scenario": sc.name, "seed": sc.seed},
+        extra={"scenario": sc.name, "seed": sc.seed, SCENARIO_META_KEY: to_mapping(sc)},
     )
     flight_cols: dict[str, np.ndarray] = {}
     for name, arr in (("p", p), ("v", v)):

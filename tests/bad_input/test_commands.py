@@ -44,6 +44,11 @@ CASES = [
     ("fly t3_1_hover --filter nope --oosm reprocess -o {tmp}/f", 1, ["Unknown filter"]),
     ("fly t3_1_hover --filter ekf --oosm nope -o {tmp}/f", 1, ["Unknown delay strategy"]),
     ("fly t3_1_hover --filter ekf --oosm reprocess --duration nan -o {tmp}/f", 2, ["--duration", "nan"]),
+    ("fly --from {bag} --on-truth -o {tmp}/f", 1, ["records no scenario", "SCENARIO"]),
+    ("fly t3_1_hover --from {bag} --on-truth -o {tmp}/f", 1, ["not both"]),
+    ("fly --on-truth -o {tmp}/f", 1, ["needs a SCENARIO", "--from"]),
+    ("fly --from {tmp}/missing_log --on-truth -o {tmp}/f", 1, ["missing_log", "no such"]),
+    ("fly t3_1_hover --on-truth --seeds 0 -o {tmp}/f", 2, ["--seeds", "0"]),
 ]
 
 

@@ -15,6 +15,7 @@ from estwork.cli import main
 from estwork.cli.fly import MAX_POSITION_ERROR_M, default_gains, divergence_check
 from estwork.control.gain_files import load_gains
 from estwork.control.scores import SEED_SCORES
+from estwork.report.flight_page import ESTIMATION_FIGURES, FLIGHT_FIGURES
 from estwork.sim import load_scenario
 from estwork.sim.closed_loop import fly
 
@@ -70,6 +71,23 @@ def test_the_flight_folder_holds_the_flight_and_scores_that_recompute(
         assert cfg["gains_file"] == "t3_1_hover_ekf_reprocess"
         assert m["estimation"]["position_rmse_m"] < 0.05
         assert m["estimation"]["updates_applied"] > 140
+
+
+@pytest.mark.parametrize("mode", ["truth", "ekf"])
+def test_the_flight_folder_has_a_report_with_the_scores_and_the_figures(
+    flights: dict[str, Path], mode: str
+) -> None:
+    run = flights[mode]
+    page = (run / "report.html").read_text(encoding="utf-8")
+    assert "<table id=scores>" in page and "position RMS (position_rms_m)" in page
+    m = json.loads((run / "metrics.json").read_text())
+    assert f"{m['position_rms_m']:.4f} m" in page and "0.0270 m" in page  # this flight and the seed's
+    names = {p.name for p in (run / "figures").glob("*.png")}
+    expected = {f"flight_{n}.png" for n in FLIGHT_FIGURES}
+    if mode == "ekf":
+        expected |= {f"flight_{n}.png" for n in ESTIMATION_FIGURES}
+    assert names == expected
+    assert page.count('src="data:image/png;base64,') == len(expected)
 
 
 def test_the_online_estimates_equal_a_replay_of_the_recorded_log(
@@ -204,3 +222,131 @@ def test_the_settling_time_recomputes_from_the_flight(tmp_path: Path) -> None:
     assert err.max() >= 0.05  # the wind does push it out of the band
     assert m["settling_time_s"] == pytest.approx(settled_at - 3.0, abs=1e-9)
     assert "seed_scores" not in m
+
+
+def _early_gust(tmp_path: Path) -> Path:
+    """A 12 s flight with a 4 N gust from 4 s to 5 s (short enough for a test)."""
+    text = (Path(__file__).parents[2] / "estwork" / "sim" / "scenarios" / "t3_3_gust.toml").read_text()
+    text = text.replace('name = "t3_3_gust"', 'name = "early_gust"').replace(
+        "duration_s = 70.0", "duration_s = 12.0"
+    )
+    text = text.replace("gust_start_s = 40.0", "gust_start_s = 4.0").replace(
+        "gust_duration_s = 2.0", "gust_duration_s = 1.0"
+    )
+    scenario = tmp_path / "early_gust.toml"
+    scenario.write_text(text.replace("gust_force_n = 5.0", "gust_force_n = 4.0"))
+    return scenario
+
+
+def test_fly_from_a_flight_reflies_its_reference_and_wind_with_the_estimator_in_the_loop(
+    tmp_path: Path,
+) -> None:
+    first, again, on_est = tmp_path / "first", tmp_path / "again", tmp_path / "on_est"
+    assert main(["fly", str(_early_gust(tmp_path)), "--on-truth", "--seed", "5", "-q", "-o", str(first)]) == 0
+    assert main(["fly", "--from", str(first), "--on-truth", "-q", "-o", str(again)]) == 0
+    a, b = pd.read_parquet(first / "flight.parquet"), pd.read_parquet(again / "flight.parquet")
+    pd.testing.assert_frame_equal(a, b)  # the same scenario and seed on truth: the same flight
+    log = first / "log"  # the recorded log names its scenario too
+    assert (
+        main(["fly", "--from", str(log), "--filter", "ekf", "--oosm", "reprocess", "-q", "-o", str(on_est)])
+        == 0
+    )
+    c = pd.read_parquet(on_est / "flight.parquet")
+    wind_ref = ["ref_px", "ref_py", "ref_pz", "fx", "fy", "fz"]
+    pd.testing.assert_frame_equal(a[wind_ref], c[wind_ref])
+    assert np.abs(c["fx"].to_numpy()).max() > 2.0  # the gust is there
+    assert (on_est / "scenario.toml").read_text() == (first / "scenario.toml").read_text()
+    cfg = tomllib.loads((on_est / "config.toml").read_text())
+    assert cfg["from"] == str(log) and cfg["seed"] == 5 and cfg["filter"] == "ekf"
+    assert not np.array_equal(a[["px", "py"]].to_numpy(), c[["px", "py"]].to_numpy())  # flown on the estimate
+
+
+def test_a_log_naming_only_a_shipped_scenario_reflies_that_scenario_with_its_seed() -> None:
+    from estwork.errors import DataError
+    from estwork.io.log import Log, LogMeta
+    from estwork.sim.scenario import scenario_of_log
+
+    log = Log(pd.DataFrame(), pd.DataFrame(), meta=LogMeta(extra={"scenario": "t3_2_wind", "seed": 7}))
+    sc = scenario_of_log(log, "old.bag")
+    assert sc.name == "t3_2_wind" and sc.seed == 7 and sc.wind == load_scenario("t3_2_wind").wind
+    with pytest.raises(DataError, match="records no scenario"):
+        scenario_of_log(Log(pd.DataFrame(), pd.DataFrame()), "real.bag")
+
+
+def _c3_tuning_with_pose_std(tmp_path: Path, std_m: float) -> Path:
+    text = (Path(__file__).parents[2] / "estwork" / "filters" / "tunings" / "euroc_c3_sim.toml").read_text()
+    assert "position_std_m = 0.01\n" in text
+    path = tmp_path / f"pose_std_{std_m:g}.toml"
+    path.write_text(text.replace("position_std_m = 0.01\n", f"position_std_m = {std_m!r}\n"))
+    return path
+
+
+def test_a_filter_trusting_the_pose_100_times_too_much_flies_worse_and_does_not_crash(
+    flights: dict[str, Path], tmp_path: Path
+) -> None:
+    out = tmp_path / "mistuned"
+    config = _c3_tuning_with_pose_std(tmp_path, 0.001)  # pose variance 100× too small
+    argv = ["fly", "t3_1_hover", "--duration", "15", "--filter", "ekf", "--oosm", "reprocess", "-q"]
+    assert main([*argv, "--config", str(config), "-o", str(out)]) == 0
+    bad = json.loads((out / "metrics.json").read_text())
+    good = json.loads((flights["ekf"] / "metrics.json").read_text())
+    assert "diverged" not in bad
+    assert bad["position_rms_m"] > 1.3 * good["position_rms_m"]
+    assert bad["angular_velocity_rms_radps"] > 1.5 * good["angular_velocity_rms_radps"]
+    assert bad["position_rms_m"] < 0.1  # worse, still a hover
+
+
+def test_a_filter_that_stops_predicting_the_pose_ends_the_flight_with_a_message_and_its_data(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "lost"
+    config = _c3_tuning_with_pose_std(tmp_path, 0.0001)  # pose std 100× too small: NIS ≈ 10⁴ per update
+    argv = ["fly", "t3_1_hover", "--duration", "15", "--filter", "ekf", "--oosm", "reprocess", "-q"]
+    code = main([*argv, "--config", str(config), "-o", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert code == 1 and len(err.splitlines()) == 1, err
+    assert "diverged at " in err and "estimator" in err and "innovations in a row" in err
+    m = json.loads((out / "metrics.json").read_text())
+    assert (
+        m["diverged"].startswith("at ")
+        and (out / "flight.parquet").is_file()
+        and (out / "report.html").is_file()
+    )
+    assert (out / "estimates.parquet").is_file()
+
+
+def test_several_seeds_give_each_flight_and_the_mean_and_worst_of_each_score(tmp_path: Path) -> None:
+    out = tmp_path / "seeds"
+    argv = ["fly", "t3_1_hover", "--on-truth", "--duration", "11", "--seed", "3", "--seeds", "2"]
+    assert main([*argv, "-q", "-o", str(out)]) == 0
+    summary = json.loads((out / "metrics.json").read_text())
+    assert summary["seeds"] == [3, 4] and summary["mode"] == "truth"
+    per = []
+    for s in (3, 4):
+        flight = pd.read_parquet(out / f"seed-{s}" / "flight.parquet")
+        per.append(_recomputed(flight))
+        cfg = tomllib.loads((out / f"seed-{s}" / "config.toml").read_text())
+        assert cfg["seed"] == s
+    assert per[0] != per[1]  # different noise
+    for i, key in enumerate(("position_rms_m", "angular_velocity_rms_radps")):
+        values = [p[i] for p in per]
+        assert summary[f"{key}_mean"] == pytest.approx(np.mean(values), rel=1e-12)
+        assert summary[f"{key}_worst"] == pytest.approx(max(values), rel=1e-12)
+        assert summary["scores"][key]["worst"] == summary[f"{key}_worst"]
+        assert summary["per_seed"]["3"][key] == pytest.approx(values[0], rel=1e-12)
+    assert summary["settling_time_s_mean"] is None  # still air
+
+
+def test_compare_over_flight_folders_tabulates_their_scores(
+    flights: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "table"
+    assert main(["compare", str(flights["ekf"]), str(flights["truth"]), "-o", str(out), "-q"]) == 0
+    table = pd.read_csv(out / "results.csv")
+    assert list(table["loop"]) == ["ekf/reprocess", "truth"]
+    for name, row in zip(("ekf", "truth"), table.itertuples(), strict=True):
+        m = json.loads((flights[name] / "metrics.json").read_text())
+        assert row.position_rms_m == pytest.approx(m["position_rms_m"], rel=1e-12)
+        assert row.angular_velocity_rms_radps == pytest.approx(m["angular_velocity_rms_radps"], rel=1e-12)
+    md = (out / "results.md").read_text()
+    assert "| t3_1_hover | (seed team) | — | 0.0270 | 0.0140 |" in md and md in capsys.readouterr().out
