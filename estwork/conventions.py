@@ -10,7 +10,6 @@ gravity ``G_W = [0, 0, -9.81]`` m/s², as in the EuRoC contest simulator.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
 
 from estwork.typing import FloatArray
 
@@ -93,6 +92,8 @@ def wxyz_to_xyzw(q_wxyz: FloatArray) -> FloatArray:
 # --------------------------------------------------------------------------- batch helpers
 # Arrays of many samples, shape (N, 4) / (N, 3) (a single (4,) / (3,) works too), mostly
 # through SciPy's vectorised Rotation.  Quaternion results are canonicalised to qw >= 0.
+# SciPy is imported inside each helper: ``scipy.spatial`` costs about half a second of
+# start-up, which commands that never rotate a batch (``estwork info``) should not pay.
 
 
 def quat_norm_error(q_xyzw: FloatArray) -> FloatArray:
@@ -131,6 +132,8 @@ def quat_to_rotmat_batch(q_xyzw: FloatArray) -> FloatArray:
     Returns:
         ``R_ab`` with ``v_a = R_ab @ v_b``, shape (3, 3) or (N, 3, 3).
     """
+    from scipy.spatial.transform import Rotation
+
     return np.asarray(Rotation.from_quat(q_xyzw).as_matrix(), dtype=np.float64)
 
 
@@ -143,6 +146,8 @@ def rotmat_to_quat_batch(R_ab: FloatArray) -> FloatArray:  # noqa: N803
     Returns:
         ``q_ab`` as x,y,z,w, shape (4,) or (N, 4).
     """
+    from scipy.spatial.transform import Rotation
+
     return canonical_quat_batch(Rotation.from_matrix(R_ab).as_quat())
 
 
@@ -156,6 +161,8 @@ def quat_multiply_batch(q_ab: FloatArray, q_bc: FloatArray) -> FloatArray:
     Returns:
         ``q_ac``, canonicalised to ``qw >= 0``.
     """
+    from scipy.spatial.transform import Rotation
+
     return canonical_quat_batch((Rotation.from_quat(q_ab) * Rotation.from_quat(q_bc)).as_quat())
 
 
@@ -170,6 +177,8 @@ def rotate_batch(q_ab: FloatArray, v_b: FloatArray, *, inverse: bool = False) ->
     Returns:
         ``v_a`` (or ``v_b`` when ``inverse``), shape (3,) or (N, 3).
     """
+    from scipy.spatial.transform import Rotation
+
     # scipy's Cython kernels refuse read-only buffers (pandas copy-on-write views)
     v = np.array(v_b, dtype=np.float64)
     return np.asarray(
@@ -187,6 +196,8 @@ def quat_exp_batch(dtheta: FloatArray) -> FloatArray:
     Returns:
         Unit quaternions x,y,z,w with ``qw >= 0``, shape (4,) or (N, 4).
     """
+    from scipy.spatial.transform import Rotation
+
     return canonical_quat_batch(Rotation.from_rotvec(dtheta).as_quat())
 
 
@@ -203,6 +214,8 @@ def quat_slerp_batch(t_key_s: FloatArray, q_key_xyzw: FloatArray, t_s: FloatArra
     """
     if not len(t_s):
         return np.empty((0, 4))
+    from scipy.spatial.transform import Rotation, Slerp
+
     q = Slerp(np.asarray(t_key_s, dtype=np.float64), Rotation.from_quat(q_key_xyzw))(t_s).as_quat()
     return canonical_quat_batch(q)
 
@@ -216,6 +229,8 @@ def quat_log_batch(q_xyzw: FloatArray) -> FloatArray:
     Returns:
         Rotation vectors [rad] with angle in [0, π], shape (3,) or (N, 3).
     """
+    from scipy.spatial.transform import Rotation
+
     return np.asarray(Rotation.from_quat(q_xyzw).as_rotvec(), dtype=np.float64)
 
 
@@ -229,6 +244,8 @@ def relative_rotvec_batch(q_wa: FloatArray, q_wb: FloatArray) -> FloatArray:
     Returns:
         ``Log(q_ab)`` [rad], angle in [0, π], in frame a, shape (3,) or (N, 3).
     """
+    from scipy.spatial.transform import Rotation
+
     rel = Rotation.from_quat(q_wa).inv() * Rotation.from_quat(q_wb)
     return np.asarray(rel.as_rotvec(), dtype=np.float64)
 
@@ -242,6 +259,8 @@ def rpy_to_quat_batch(rpy_rad: FloatArray | tuple[float, float, float]) -> Float
     Returns:
         Unit quaternions x,y,z,w with ``qw >= 0``, shape (4,) or (N, 4).
     """
+    from scipy.spatial.transform import Rotation
+
     return canonical_quat_batch(Rotation.from_euler("xyz", rpy_rad).as_quat())
 
 

@@ -8,34 +8,89 @@ import logging
 import shlex
 import sys
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from types import ModuleType
 
 from estwork import __version__
 from estwork.errors import DataWarning, EstworkError, one_line
 
-__all__ = ["main"]
+__all__ = ["COMMANDS", "build_parser", "chosen_command", "main"]
 
-COMMANDS: dict[str, str] = {
-    "info": "streams, types, counts, rates, time span and delays of a log",
-    "sample": "write a small synthetic flight log (IMU, delayed pose, truth) to try estwork on",
-    "replay": "one replay of a log through a filter and a delay strategy, with its metrics",
-    "demo": "the main job end to end: shipped logs through several filters and strategies, then the report",
-    "report": "an estimation report (HTML and Markdown with figures) of one or several run folders",
-    "tune": "fit noise values by the innovation likelihood of the replays; writes tuning.toml for --config",
-    "calibrate": "estimate the pose sensor's clock offset by the innovation likelihood",
-    "simulate": "fly a scenario of the EuRoC Challenge 3 simulator and record IMU, delayed pose and truth",
-    "fly": "a closed-loop flight: the controller on the online estimate (or truth), the contest scores",
-    "compare": "every combination of logs, filters, delay strategies and tunings: a results table, a report",
+COMMANDS: dict[str, tuple[str, str]] = {
+    "info": ("estwork.cli.info", "streams, types, counts, rates, time span and delays of a log"),
+    "sample": (
+        "estwork.cli.sample",
+        "write a small synthetic flight log (IMU, delayed pose, truth) to try estwork on",
+    ),
+    "replay": (
+        "estwork.cli.replay",
+        "one replay of a log through a filter and a delay strategy, with its metrics",
+    ),
+    "demo": (
+        "estwork.cli.demo",
+        "the main job end to end: shipped logs through several filters and strategies, then the report",
+    ),
+    "report": (
+        "estwork.cli.report",
+        "an estimation report (HTML and Markdown with figures) of one or several run folders",
+    ),
+    "tune": (
+        "estwork.cli.tune",
+        "fit noise values by the innovation likelihood of the replays; writes tuning.toml for --config",
+    ),
+    "calibrate": (
+        "estwork.cli.calibrate",
+        "estimate the pose sensor's clock offset by the innovation likelihood",
+    ),
+    "simulate": (
+        "estwork.cli.simulate",
+        "fly a scenario of the EuRoC Challenge 3 simulator and record IMU, delayed pose and truth",
+    ),
+    "fly": (
+        "estwork.cli.fly",
+        "a closed-loop flight: the controller on the online estimate (or truth), the contest scores",
+    ),
+    "compare": (
+        "estwork.cli.compare",
+        "every combination of logs, filters, delay strategies and tunings: a results table, a report",
+    ),
 }
+"""Subcommand name -> (module that implements it, one-line help).
+
+The modules are imported only when their command runs (or its options are asked for), so
+``estwork --help`` imports none of them; each keeps pandas, scipy, matplotlib, filterpy
+and numba inside its ``run``.
+"""
+
+_GLOBAL_FLAGS = frozenset({"--verbose", "-v"})
+"""Options of the top-level parser that come before the command and take no value."""
 
 
 def _module(name: str) -> ModuleType:
-    return importlib.import_module(f"estwork.cli.{name}")
+    return importlib.import_module(COMMANDS[name][0])
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser with every subcommand."""
+def chosen_command(argv: Sequence[str]) -> str | None:
+    """The subcommand an argument list runs (None for ``--help``, ``--version`` or a typo)."""
+    for word in argv:
+        if word in _GLOBAL_FLAGS:
+            continue
+        return word if word in COMMANDS else None
+    return None
+
+
+def build_parser(commands: Iterable[str] | None = None) -> argparse.ArgumentParser:
+    """The argument parser of ``estwork``.
+
+    Args:
+        commands: Subcommands whose options are added (their modules imported); every
+            subcommand when None.  The others are listed with their help only, which is
+            all ``estwork --help`` shows.
+
+    Returns:
+        The parser.
+    """
+    full = set(COMMANDS) if commands is None else set(commands)
     parser = argparse.ArgumentParser(
         prog="estwork",
         description="State-estimation workbench for multirotors.",
@@ -49,10 +104,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for name, help_text in COMMANDS.items():
+    for name, (_, help_text) in COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
-        p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
-        _module(name).add_arguments(p)
+        if name in full:
+            p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
+            _module(name).add_arguments(p)
     return parser
 
 
@@ -90,8 +146,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         reconfigure = getattr(stream, "reconfigure", None)
         if reconfigure is not None:
             reconfigure(errors="backslashreplace")
-    parser = build_parser()
     words = list(sys.argv[1:] if argv is None else argv)
+    command = chosen_command(words)
+    parser = build_parser(() if command is None else (command,))
     args = parser.parse_args(words)
     args.argv = words
     previous = warnings.showwarning

@@ -16,9 +16,10 @@ import statistics
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from estwork.compare import CompareSpec, LogSource, ReplayOptions, run_compare
+if TYPE_CHECKING:
+    from estwork.compare import CompareSpec
 
 __all__ = [
     "DATASETS",
@@ -64,6 +65,8 @@ def demo_spec(*, quick: bool, datasets: Path = DATASETS, command: str = "estwork
     Returns:
         The spec, with the :data:`TUNING` file and ``init = "truth"``.
     """
+    from estwork.compare import CompareSpec, LogSource, ReplayOptions
+
     logs = QUICK_LOGS if quick else FULL_LOGS
     return CompareSpec(
         logs=tuple(LogSource(datasets / f"{name}.bag") for name in logs),
@@ -166,6 +169,7 @@ def run_demo(
     """
     import time
 
+    from estwork.compare import run_compare
     from estwork.outputs import write_atomic_text
 
     out = Path(out)

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import argparse
 import math
+from typing import TYPE_CHECKING
 
 from estwork.cli.options import MAX_TIME_OFFSET_S, finite_float
-from estwork.io.inventory import Inventory, StreamInfo
-from estwork.io.log import Log
+
+if TYPE_CHECKING:
+    from estwork.io.inventory import Inventory, StreamInfo
+    from estwork.io.log import Log
 
 __all__ = [
     "add_arguments",

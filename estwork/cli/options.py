@@ -20,9 +20,7 @@ from __future__ import annotations
 
 import argparse
 import math
-from collections.abc import Callable
-
-from estwork.io.load import MAX_POSE_TIME_OFFSET_S
+from collections.abc import Callable, Collection, Iterator, Sequence
 
 __all__ = [
     "MAX_HORIZON_S",
@@ -34,6 +32,7 @@ __all__ = [
     "MIN_HORIZON_S",
     "MIN_SAMPLE_DURATION_S",
     "MIN_SIM_DURATION_S",
+    "LazyChoices",
     "bounded_int",
     "finite_float",
     "non_negative_seconds",
@@ -43,8 +42,9 @@ __all__ = [
     "vector3",
 ]
 
-MAX_TIME_OFFSET_S = MAX_POSE_TIME_OFFSET_S
-"""Largest ``--pose-time-offset`` magnitude [s] (one week, as ``estwork.io.load`` accepts)."""
+MAX_TIME_OFFSET_S = 7 * 86400.0
+"""Largest ``--pose-time-offset`` magnitude [s]: one week, ``estwork.io.load.MAX_POSE_TIME_OFFSET_S``
+(written out here so that building the parser imports no pandas; tests/cli checks they agree)."""
 MIN_HORIZON_S = 1e-3
 """Shortest reprocess history [s]."""
 MAX_HORIZON_S = 3600.0
@@ -172,3 +172,34 @@ def vector3(
 
     parse.__name__ = "vector"
     return parse
+
+
+class LazyChoices(Collection[str]):
+    """``add_argument(choices=...)`` computed on first use, so building the parser imports nothing heavy.
+
+    argparse asks a choices container only for ``in`` (a given value) and iteration (a
+    bad value's message, ``%(choices)s`` in a help text); give the option a ``metavar``
+    so that usage lines do not list the choices when the parser is built.
+    """
+
+    def __init__(self, compute: Callable[[], Sequence[str]]) -> None:
+        """Store the function that gives the choices (called once, when first needed)."""
+        self._compute = compute
+        self._values: tuple[str, ...] | None = None
+
+    def _get(self) -> tuple[str, ...]:
+        if self._values is None:
+            self._values = tuple(self._compute())
+        return self._values
+
+    def __contains__(self, value: object) -> bool:
+        """Whether ``value`` is one of the choices."""
+        return value in self._get()
+
+    def __iter__(self) -> Iterator[str]:
+        """The choices in order."""
+        return iter(self._get())
+
+    def __len__(self) -> int:
+        """How many choices there are."""
+        return len(self._get())

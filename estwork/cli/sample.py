@@ -5,10 +5,22 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from estwork.cli.options import MAX_SAMPLE_DURATION_S, MIN_SAMPLE_DURATION_S, positive_seconds, seed
-from estwork.io.save import SAVE_FORMATS
+from estwork.cli.options import (
+    MAX_SAMPLE_DURATION_S,
+    MIN_SAMPLE_DURATION_S,
+    LazyChoices,
+    positive_seconds,
+    seed,
+)
 
-__all__ = ["add_arguments", "is_estwork_log", "run"]
+__all__ = ["add_arguments", "is_estwork_log", "run", "save_formats"]
+
+
+def save_formats() -> tuple[str, ...]:
+    """The formats ``--format`` takes: those the format registry can write."""
+    from estwork.io.save import SAVE_FORMATS
+
+    return SAVE_FORMATS
 
 
 def is_estwork_log(path: Path) -> bool:
@@ -17,7 +29,7 @@ def is_estwork_log(path: Path) -> bool:
     from estwork.io.formats import detect_format
 
     try:
-        return detect_format(path) in SAVE_FORMATS
+        return detect_format(path) in save_formats()
     except DataError:
         return False
 
@@ -27,9 +39,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("out", type=Path, help="output path (flight.bag, a folder, or flight.mcap)")
     p.add_argument(
         "--format",
-        choices=SAVE_FORMATS,
+        choices=LazyChoices(save_formats),
         default=None,
-        help="output format (default: ros1 for .bag, mcap for .mcap, else ros2)",
+        metavar="FORMAT",
+        help="output format: %(choices)s (default: ros1 for .bag, mcap for .mcap, else ros2)",
     )
     p.add_argument(
         "--duration",

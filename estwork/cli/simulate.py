@@ -6,9 +6,8 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from estwork.cli.options import MAX_SIM_DURATION_S, MIN_SIM_DURATION_S, positive_seconds, seed
-from estwork.cli.sample import is_estwork_log
-from estwork.io.save import SAVE_FORMATS
+from estwork.cli.options import MAX_SIM_DURATION_S, MIN_SIM_DURATION_S, LazyChoices, positive_seconds, seed
+from estwork.cli.sample import is_estwork_log, save_formats
 
 if TYPE_CHECKING:
     from estwork.sim.params import ScenarioParams
@@ -26,9 +25,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--format",
-        choices=SAVE_FORMATS,
+        choices=LazyChoices(save_formats),
         default=None,
-        help="output format (default: ros1 for .bag, mcap for .mcap, else ros2)",
+        metavar="FORMAT",
+        help="output format: %(choices)s (default: ros1 for .bag, mcap for .mcap, else ros2)",
     )
     p.add_argument("--seed", type=seed, help="noise seed (default: the scenario's)")
     p.add_argument(

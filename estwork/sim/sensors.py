@@ -15,7 +15,6 @@ Pose: the sensor frame ``p_ws = p + R p_bs``, ``q_ws = q ⊗ q_bs`` with white n
 from __future__ import annotations
 
 import numpy as np
-from scipy.signal import lfilter
 
 from estwork.conventions import (
     canonical_quat_batch,
@@ -28,7 +27,14 @@ from estwork.conventions import (
 from estwork.sim.params import ImuParams, PoseSensorParams
 from estwork.typing import FloatArray
 
-__all__ = ["hector_drift", "imu_samples", "pose_samples", "sensor_rotation", "tilt_between"]
+__all__ = [
+    "first_order_recursion",
+    "hector_drift",
+    "imu_samples",
+    "pose_samples",
+    "sensor_rotation",
+    "tilt_between",
+]
 
 
 def hector_drift(n: int, dt_s: float, sigma: float, freq_hz: float, rng: np.random.Generator) -> FloatArray:
@@ -36,8 +42,25 @@ def hector_drift(n: int, dt_s: float, sigma: float, freq_hz: float, rng: np.rand
     if sigma == 0.0 or freq_hz == 0.0:
         return np.zeros((n, 3))
     kick = -dt_s * rng.normal(0.0, np.sqrt(2.0 * freq_hz) * sigma, (n, 3))
-    # drift_k = (1 − dt f) drift_{k−1} + kick_k
-    return lfilter([1.0], [1.0, -(1.0 - dt_s * freq_hz)], kick, axis=0)
+    return first_order_recursion(kick, 1.0 - dt_s * freq_hz)
+
+
+def first_order_recursion(x: FloatArray, decay: float) -> FloatArray:
+    """``y_k = x_k + decay · y_{k−1}`` down the rows, from ``y_{−1} = 0``, shape of ``x`` (N, M).
+
+    The same numbers, bit for bit, as ``scipy.signal.lfilter([1], [1, -decay], x, axis=0)``
+    (whose transposed direct form computes ``1·x_k + decay·y_{k−1}`` in this order), without
+    importing ``scipy.signal`` (over a second of a cold start).  A loop over Python floats:
+    a few milliseconds for the 7 000 samples of a 70 s flight.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    columns = x.T.tolist()
+    for column in columns:
+        y = 0.0
+        for k, x_k in enumerate(column):
+            y = x_k + decay * y
+            column[k] = y
+    return np.ascontiguousarray(np.array(columns, dtype=np.float64).T.reshape(x.shape))
 
 
 def tilt_between(a_b: FloatArray, b_b: FloatArray) -> FloatArray:

@@ -1,0 +1,59 @@
+"""Start-up time of the CLI, as whole processes launched back to back.
+
+    python bench/bench_startup.py [--log datasets/t3_1_hover.bag] [--runs 5]
+
+Each round launches, one after the other, ``python -c "import numpy"`` (the baseline),
+``estwork --help`` and ``estwork info LOG``, and keeps the best of ``--runs`` rounds of
+each.  Prints the wall times and the ratio ``estwork --help`` / ``import numpy``
+(target <= 2x) and the ``info`` wall time (target <= 0.3 s).  ``estwork`` is run as the
+console script does (``from estwork.cli import main``) with this Python, so the numbers
+hold for the checkout on ``PYTHONPATH`` or the installed package.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+CLI = "import sys; from estwork.cli import main; sys.exit(main())"
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def wall_s(argv: list[str]) -> float:
+    """Wall time of one process [s]; raises when it fails."""
+    t0 = time.perf_counter()
+    subprocess.run(argv, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return time.perf_counter() - t0
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--log", type=Path, default=ROOT / "datasets" / "t3_1_hover.bag", help="log for info")
+    parser.add_argument("--runs", type=int, default=5, help="rounds; the best of each is kept")
+    args = parser.parse_args()
+    commands = {
+        "python -c 'import numpy'": [sys.executable, "-c", "import numpy"],
+        "estwork --help": [sys.executable, "-c", CLI, "--help"],
+        f"estwork info {args.log.name}": [sys.executable, "-c", CLI, "info", str(args.log)],
+    }
+    wall_s(commands[f"estwork info {args.log.name}"])  # fills the decode cache, as a second call finds it
+    best = dict.fromkeys(commands, float("inf"))
+    for _ in range(args.runs):
+        for name, argv in commands.items():
+            best[name] = min(best[name], wall_s(argv))
+    for name, t in best.items():
+        print(f"{name:32s} best of {args.runs}: {t:.3f} s")
+    numpy_s, help_s, info_s = best.values()
+    ratio = help_s / numpy_s
+    help_ok = ratio <= 2.0
+    info_ok = info_s <= 0.3
+    print(f"estwork --help / import numpy = {ratio:.2f}x (target <= 2x): {'met' if help_ok else 'NOT met'}")
+    print(f"estwork info = {info_s:.3f} s (target <= 0.3 s): {'met' if info_ok else 'NOT met'}")
+    return 0 if help_ok and info_ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
