@@ -109,6 +109,7 @@ def test_the_finished_demo_names_its_own_folder_not_the_one_it_was_built_in(
 def test_an_interrupted_demo_leaves_the_earlier_folder_as_it_was(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    from estwork import compare
     from estwork.cli import demo
 
     out = tmp_path / "demo"
@@ -121,7 +122,7 @@ def test_an_interrupted_demo_leaves_the_earlier_folder_as_it_was(
         (folder / "jobs").mkdir(parents=True)
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(demo, "run_compare", interrupted)
+    monkeypatch.setattr(compare, "run_compare", interrupted)
     with pytest.raises(KeyboardInterrupt):
         demo.run_demo(out, quick=True, force=True)
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
