@@ -90,7 +90,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "simulated Log folder, with this estimator in the loop",
     )
     p.add_argument("--filter", default="ekf", help="filter the position loop flies on (ekf, eskf, ukf …)")
-    p.add_argument("--oosm", default="reprocess", help="delay strategy: naive, drop, reprocess, horizon, larsen or retrodict")
+    p.add_argument(
+        "--oosm",
+        default="reprocess",
+        help="delay strategy: naive, drop, reprocess, horizon, larsen or retrodict",
+    )
     p.add_argument(
         "--config", type=Path, help="filter tuning TOML (default: the shipped C3 simulator tuning)"
     )
