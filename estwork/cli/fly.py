@@ -63,7 +63,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of ``fly``."""
     p.add_argument("scenario", help="shipped scenario (t3_1_hover, t3_2_wind, t3_3_gust …) or TOML")
     p.add_argument("--filter", default="ekf", help="filter the position loop flies on (ekf, eskf, ukf …)")
-    p.add_argument("--oosm", default="reprocess", help="delay strategy: naive, drop, reprocess, horizon, larsen or retrodict")
+    p.add_argument(
+        "--oosm",
+        default="reprocess",
+        help="delay strategy: naive, drop, reprocess, horizon, larsen or retrodict",
+    )
     p.add_argument(
         "--config", type=Path, help="filter tuning TOML (default: the shipped C3 simulator tuning)"
     )

@@ -26,7 +26,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--filter", required=True, help="filter name (ekf, ukf, ekf-nobias, ekf-lever, eskf, ukf-eskf)"
     )
-    p.add_argument("--oosm", default="reprocess", help="delay strategy: naive, drop, reprocess, horizon, larsen or retrodict")
+    p.add_argument(
+        "--oosm",
+        default="reprocess",
+        help="delay strategy: naive, drop, reprocess, horizon, larsen or retrodict",
+    )
     p.add_argument("--config", type=Path, help="tuning TOML (see estwork.filters.tuning)")
     p.add_argument("-o", "--out", type=Path, required=True, help="run folder to write")
     p.add_argument("--force", action="store_true", help="replace an existing run folder (only a run folder)")
