@@ -4,11 +4,12 @@ Cases: the shipped simulated tasks (``datasets/*.bag``), a fast kinematic trajec
 the fast trajectory with random extra latency per message (messages overtake each
 other), and with dropouts (30 % of the measurements lost).  For each case and
 strategy: online position RMSE [m], mean NEES of the online position/velocity, and
-µs of wall time per IMU step; the last columns compare with ``reprocess``.
+µs per IMU step (wall time, or with ``--clock cpu`` the process's CPU time, which a
+shared machine's load does not inflate); the last columns compare with ``reprocess``.
 
 Usage::
 
-    python bench/study_delays.py [--filter ekf] [--duration 30] [--cases fast,jitter,...]
+    python bench/study_delays.py [--filter ekf] [--duration 30] [--cases fast,jitter,...] [--clock cpu]
 """
 
 from __future__ import annotations
@@ -71,11 +72,13 @@ def main() -> int:
     p.add_argument("--duration", type=float, default=30.0, help="seconds of each log")
     p.add_argument("--cases", default="", help="comma-separated case names (default all)")
     p.add_argument("--strategies", default=",".join(strategy_names()))
+    p.add_argument("--clock", choices=("wall", "cpu"), default="wall", help="what µs/step measures")
     args = p.parse_args()
     chosen = cases(args.duration)
     if args.cases:
         chosen = {k: v for k, v in chosen.items() if k in args.cases.split(",")}
     strategies = args.strategies.split(",")
+    clock = time.process_time if args.clock == "cpu" else time.perf_counter
     print("| case | strategy | pos RMSE [m] | NEES | µs/step | RMSE / reprocess | cost / reprocess |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
     for name, log in chosen.items():
@@ -88,9 +91,9 @@ def main() -> int:
                 tuning = tuning.with_lever_arm(SyntheticSpec().p_bs_m)
             if log.meta.q_bs is not None:
                 tuning = dataclasses.replace(tuning, sensor_rotation_xyzw=tuple(log.meta.q_bs))
-            t = time.perf_counter()
+            t = clock()
             est = replay(log, make_filter(args.filter, tuning), s, tuning, init="truth")
-            wall = time.perf_counter() - t
+            wall = clock() - t
             m = metrics(with_nees(est, log.truth), log.truth)
             rows[s] = (
                 float(m["position_rmse_m"]),

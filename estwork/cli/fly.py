@@ -167,9 +167,10 @@ def run(args: argparse.Namespace) -> int:
     from estwork.eval import metrics, with_nees
     from estwork.eval.metrics import truth_at_estimates
     from estwork.filters import make_filter, names
+    from estwork.filters.tuning import GateTuning
     from estwork.io import save
     from estwork.io.progress import progress_bar
-    from estwork.oosm import pick_options
+    from estwork.oosm import Gate, make_strategy, pick_options
     from estwork.oosm.registry import STRATEGIES
     from estwork.outputs import atomic_dir, check_output
     from estwork.replay.estimates import Estimates
@@ -185,6 +186,8 @@ def run(args: argparse.Namespace) -> int:
             make_filter(args.filter)  # raises with the valid names
         if args.oosm not in STRATEGIES:
             pick_options(args.oosm, {})  # raises with the valid names
+        # a strategy refuses a filter it cannot drive (larsen on a UKF) before anything runs
+        make_strategy(args.oosm, make_filter(args.filter), Gate(GateTuning()))
     sc = scenario_from_args(args)
     gains_name = args.gains or default_gains(sc.name, None if args.on_truth else f"{args.filter}_{args.oosm}")
     gains = load_gains(gains_name) if gains_name else ControlGains(controller=sc.controller)

@@ -43,6 +43,11 @@ CASES = [
     ("fly nope_scenario --filter ekf --oosm reprocess -o {tmp}/f", 1, ["nope_scenario", "shipped scenario"]),
     ("fly t3_1_hover --filter nope --oosm reprocess -o {tmp}/f", 1, ["Unknown filter"]),
     ("fly t3_1_hover --filter ekf --oosm nope -o {tmp}/f", 1, ["Unknown delay strategy"]),
+    (
+        "fly t3_1_hover --filter ukf --oosm larsen -o {tmp}/f",
+        1,
+        ["'larsen' needs a filter with linear", "'ukf'"],
+    ),
     ("fly t3_1_hover --filter ekf --oosm reprocess --duration nan -o {tmp}/f", 2, ["--duration", "nan"]),
 ]
 
