@@ -281,7 +281,8 @@ def run(args: argparse.Namespace) -> int:
     from estwork.control.scores import score_summary
     from estwork.errors import EstworkError
     from estwork.filters import make_filter, names
-    from estwork.oosm import pick_options
+    from estwork.filters.tuning import GateTuning
+    from estwork.oosm import Gate, make_strategy, pick_options
     from estwork.oosm.registry import STRATEGIES
     from estwork.outputs import atomic_dir, check_output
 
@@ -294,6 +295,8 @@ def run(args: argparse.Namespace) -> int:
             make_filter(args.filter)  # raises with the valid names
         if args.oosm not in STRATEGIES:
             pick_options(args.oosm, {})  # raises with the valid names
+        # a strategy refuses a filter it cannot drive (larsen on a UKF) before anything runs
+        make_strategy(args.oosm, make_filter(args.filter), Gate(GateTuning()))
     sc = flight_scenario(args)
     gains_name = args.gains or default_gains(sc.name, None if args.on_truth else f"{args.filter}_{args.oosm}")
     mode = "truth" if args.on_truth else f"{args.filter}/{args.oosm}"
