@@ -2,7 +2,9 @@
 
 Cases: the shipped simulated tasks (``datasets/*.bag``), a fast kinematic trajectory,
 the fast trajectory with random extra latency per message (messages overtake each
-other), and with dropouts (30 % of the measurements lost).  For each case and
+other), with dropouts (30 % of the measurements lost), and ``two_sensors``: the fast
+trajectory seen by a 20 Hz pose 30 ms late and a 5 Hz position (σ 5 cm, its own mount)
+250 ms late, interleaved.  For each case and
 strategy: online position RMSE [m], mean NEES of the online position/velocity, and
 µs of wall time per IMU step; the last columns compare with ``reprocess``.
 
@@ -23,10 +25,13 @@ import numpy as np
 
 from estwork.eval import metrics, with_nees
 from estwork.filters import default_tuning, make_filter
+from estwork.filters.tuning import SensorTuning
 from estwork.io import Log, load
+from estwork.io.log import with_pose_streams
 from estwork.oosm import strategy_names
 from estwork.replay import replay
-from estwork.sim.kinematic import SyntheticSpec, synthetic_log
+from estwork.sim.kinematic import SyntheticSpec, pose_stream_from_truth, synthetic_log
+from estwork.sim.params import PoseSensorParams
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -53,6 +58,33 @@ def _dropouts(log: Log, seed: int, fraction: float = 0.3) -> Log:
     return dataclasses.replace(log, pose=log.pose[keep])
 
 
+GNSS = PoseSensorParams(
+    rate_hz=5.0,
+    delay_s=0.25,
+    position_std_m=0.05,
+    p_bs_m=(-0.1, 0.05, 0.2),
+    rpy_bs_rad=(0.0, 0.0, 0.0),
+    topic="/gnss",
+    position_only=True,
+)
+"""The second sensor of ``two_sensors``: a GNSS-like position."""
+
+
+def _two_sensors(duration_s: float, seed: int) -> Log:
+    spec = SyntheticSpec(duration_s=duration_s, omega_radps=2.0, radius_m=1.5, pose_delay_s=0.03)
+    log = synthetic_log(spec, seed=seed)
+    assert log.truth is not None
+    return with_pose_streams(log, [pose_stream_from_truth(log.truth, GNSS, seed=seed + 1)])
+
+
+def _sensor_tables(log: Log) -> tuple[SensorTuning, ...]:
+    """``[[sensors]]`` tables of the later sensors of a log (their mount and σ as simulated)."""
+    return tuple(
+        SensorTuning(s.topic, lever_arm_m=s.p_bs or (), position_std_m=GNSS.position_std_m)
+        for s in log.extra_poses
+    )
+
+
 def cases(duration_s: float) -> dict[str, Log]:
     """Every case by name."""
     out: dict[str, Log] = {}
@@ -62,6 +94,7 @@ def cases(duration_s: float) -> dict[str, Log]:
     out["fast"] = fast
     out["fast_jitter"] = _jitter(fast, 12)
     out["fast_dropouts"] = _dropouts(fast, 13)
+    out["two_sensors"] = _two_sensors(duration_s, 14)
     return out
 
 
@@ -88,6 +121,8 @@ def main() -> int:
                 tuning = tuning.with_lever_arm(SyntheticSpec().p_bs_m)
             if log.meta.q_bs is not None:
                 tuning = dataclasses.replace(tuning, sensor_rotation_xyzw=tuple(log.meta.q_bs))
+            if log.extra_poses:
+                tuning = dataclasses.replace(tuning, sensors=_sensor_tables(log))
             t = time.perf_counter()
             est = replay(log, make_filter(args.filter, tuning), s, tuning, init="truth")
             wall = time.perf_counter() - t

@@ -26,17 +26,28 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_log_options(p)
 
 
-def add_log_options(p: argparse.ArgumentParser) -> None:
-    """The options that choose streams of a log (shared by the commands that load one)."""
+def add_log_options(p: argparse.ArgumentParser, *, several_poses: bool = False) -> None:
+    """The options that choose streams of a log (shared by the commands that load one).
+
+    With ``several_poses`` (``replay``), ``--pose-topic`` and ``--pose-time-offset`` may be
+    given once per pose sensor (lists in ``args``, None when not given).
+    """
     p.add_argument("--imu-topic", help="IMU topic (found by type when omitted)")
-    p.add_argument("--pose-topic", help="pose topic, or EuRoC stream leica0 / vicon0")
+    p.add_argument(
+        "--pose-topic",
+        action="append" if several_poses else "store",
+        help="pose topic, or EuRoC stream leica0 / vicon0"
+        + ("; repeat it for several pose sensors (the first is the main one)" if several_poses else ""),
+    )
     p.add_argument("--truth", help="truth topic of the same log, or a TUM / EuRoC ground-truth file")
     p.add_argument(
         "--pose-time-offset",
         type=pose_time_offset,
-        default=0.0,
+        action="append" if several_poses else "store",
+        default=None if several_poses else 0.0,
         metavar="S",
-        help="added to every pose stamp [s], for sensors whose clock is off ('auto': estimated, replay only)",
+        help="added to every pose stamp [s], for sensors whose clock is off ('auto': estimated, replay only)"
+        + ("; once per --pose-topic, in the same order" if several_poses else ""),
     )
     p.add_argument("--no-cache", action="store_true", help="decode again instead of using the cache")
 
@@ -49,9 +60,11 @@ def pose_time_offset(text: str) -> float | str:
 
 
 def given_offset_s(args: argparse.Namespace) -> float:
-    """The ``--pose-time-offset`` to apply at load [s] (0 for ``auto``, estimated afterwards)."""
+    """The (first sensor's) ``--pose-time-offset`` at load [s] (0 for ``auto``, estimated afterwards)."""
     value = getattr(args, "pose_time_offset", 0.0)
-    return 0.0 if isinstance(value, str) else float(value)
+    if isinstance(value, list):  # repeatable (replay): the first sensor's
+        value = value[0] if value else 0.0
+    return 0.0 if value is None or isinstance(value, str) else float(value)
 
 
 def _num(value: float, fmt: str) -> str:
@@ -132,6 +145,10 @@ def load_selected(args: argparse.Namespace) -> Log:
     from estwork.cli import progress_enabled
     from estwork.io import load
 
+    if isinstance(args.pose_topic, list) or isinstance(args.pose_time_offset, list):
+        from estwork.cli.sensors import load_sensors_of_args
+
+        return load_sensors_of_args(args)
     return load(
         args.log,
         imu_topic=args.imu_topic,

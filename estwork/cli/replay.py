@@ -31,7 +31,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-o", "--out", type=Path, required=True, help="run folder to write")
     p.add_argument("--force", action="store_true", help="replace an existing run folder (only a run folder)")
     p.add_argument(
-        "--lever-arm", type=vector3("metres"), metavar="X,Y,Z", help="sensor origin in the body p_bs [m]"
+        "--lever-arm",
+        type=vector3("metres"),
+        action="append",
+        metavar="X,Y,Z",
+        help="sensor origin in the body p_bs [m]; once per --pose-topic, in the same order",
     )
     p.add_argument(
         "--init", choices=("truth", "data"), help="initial state from the first truth sample or the data"
@@ -64,7 +68,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="whole-loop backend: filterpy (the reference, default), fast (compiled ekf/eskf × "
         "naive/drop/reprocess), auto (fast where a kernel runs the replay exactly, else filterpy)",
     )
-    add_log_options(p)
+    add_log_options(p, several_poses=True)
     from estwork.cli.calibrate import add_search_options
 
     add_search_options(p)
@@ -73,24 +77,33 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def resolve_args_tuning(args: argparse.Namespace, log: Log) -> ResolvedTuning:
     """The tuning of a run: ``--lever-arm``/``--gate`` > ``--config`` > the log's description > defaults.
 
+    With several pose sensors the i-th ``--lever-arm`` is the i-th ``--pose-topic``'s (the
+    first sets ``lever_arm_m``, later ones their ``[[sensors]]`` tables).
+
     Args:
         args: Parsed options (``filter``, ``config``, ``lever_arm``, ``gate``).
         log: The loaded log (its sensor description and extrinsics).
 
     Returns:
         The tuning and where each of its values came from.
+
+    Raises:
+        ConfigError: ``--lever-arm`` given for some sensors only.
     """
+    from estwork.cli.sensors import apply_sensor_options, lever_arms
     from estwork.io.sensors import describe_log
     from estwork.replay.sources import data_layer, resolve_tuning
 
     overrides: dict[str, tuple[object, str]] = {}
-    if getattr(args, "lever_arm", None) is not None:
-        overrides["lever_arm_m"] = ([float(v) for v in args.lever_arm], "cli:--lever-arm")
+    arms = lever_arms(args)
+    if arms:
+        overrides["lever_arm_m"] = ([float(v) for v in arms[0]], "cli:--lever-arm")
     if getattr(args, "gate", False):
         overrides["gate.enabled"] = (True, "cli:--gate")
-    return resolve_tuning(
+    resolved = resolve_tuning(
         args.filter, config=args.config, data=data_layer(describe_log(log), log), overrides=overrides
     )
+    return apply_sensor_options(args, log, resolved)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -100,6 +113,7 @@ def run(args: argparse.Namespace) -> int:
     from estwork.cli import command_line, progress_enabled
     from estwork.cli.calibrate import calibrated_offset
     from estwork.cli.info import given_offset_s
+    from estwork.cli.sensors import pose_offsets
     from estwork.config import to_mapping
     from estwork.eval import metrics, with_nees
     from estwork.eval.metrics import truth_at_estimates
@@ -120,7 +134,8 @@ def run(args: argparse.Namespace) -> int:
     resolved = resolve_args_tuning(args, log)
     tuning = resolved.tuning
     offset_s, offset_std_s = given_offset_s(args), None
-    if args.pose_time_offset == "auto":  # estimated on a slice, then the whole log replayed with it
+    offsets = pose_offsets(args)  # one per sensor; "auto" only for one
+    if offsets == ["auto"]:  # estimated on a slice, then the whole log replayed with it
         found = calibrated_offset(args, log, tuning)
         log = shift_pose_stamps(log, found.offset_s)
         offset_s, offset_std_s = found.offset_s, found.std_s
@@ -142,6 +157,14 @@ def run(args: argparse.Namespace) -> int:
         "init": args.init or ("config" if tuning.initial.x0 else "data"),
         "imu_topic": log.meta.imu_topic,
         "pose_topic": log.meta.pose_topic,
+        **(
+            {
+                "pose_topics": [p.topic for p in log.pose_streams],
+                "pose_time_offsets_s": [float(v) for v in offsets],
+            }
+            if log.extra_poses
+            else {}
+        ),
         "truth": log.meta.truth_topic,
         "pose_time_offset_s": offset_s,
         **({} if offset_std_s is None else {"pose_time_offset_std_s": offset_std_s}),
@@ -149,7 +172,7 @@ def run(args: argparse.Namespace) -> int:
         "tuning": to_mapping(tuning),
         "provenance": nest(resolved.provenance),
     }
-    total = len(log.imu) + len(log.pose)
+    total = len(log.imu) + sum(len(f) for f in log.poses.values())
     tick, close = progress_bar(total, progress_enabled(args), f"replay {args.filter}/{args.oosm}")
     try:
         est = replay(

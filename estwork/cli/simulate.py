@@ -19,7 +19,8 @@ __all__ = ["add_arguments", "run"]
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of ``simulate``."""
     p.add_argument(
-        "scenario", help="shipped scenario (t3_1_hover, t3_2_wind, t3_3_gust, figure8, step_climb) or TOML"
+        "scenario",
+        help="shipped scenario (t3_1_hover, t3_2_wind, t3_3_gust, figure8, step_climb, two_sensors) or TOML",
     )
     p.add_argument(
         "-o", "--out", type=Path, required=True, help="output bag, bag folder, .mcap or EuRoC folder"
@@ -88,6 +89,11 @@ def run(args: argparse.Namespace) -> int:
     log = result.log
     print(
         f"wrote {path} ({fmt}): {sc.name}, {sc.duration_s:g} s, seed {sc.seed}: {len(log.imu)} IMU samples, "
-        f"{len(log.pose)} poses {sc.pose.delay_s:g} s late, truth"
+        f"{len(log.pose)} poses {sc.pose.delay_s:g} s late, "
+        + "".join(
+            f"{len(e.frame)} on {e.topic} {p.delay_s:g} s late, "
+            for e, p in zip(log.extra_poses, sc.extra_poses, strict=True)
+        )
+        + "truth"
     )
     return 0

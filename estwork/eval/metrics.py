@@ -210,6 +210,25 @@ def _innovation_metrics(inn: pd.DataFrame) -> dict[str, Any]:
     return out
 
 
+def _sensor_metrics(est: Estimates) -> dict[str, Any]:
+    """Per pose sensor, for a replay of several: ``sensor<i>_topic``, ``sensor<i>_updates_applied``,
+    ``sensor<i>_nis_mean`` and ``sensor<i>_nis_in_band_fraction`` (i = 0 for the first ``--pose-topic``)."""
+    inn = est.innovations
+    names = est.sensor_names
+    if len(names) < 2 or "sensor" not in inn.columns:
+        return {}
+    out: dict[str, Any] = {}
+    which = inn["sensor"].to_numpy()
+    for i, name in enumerate(names):
+        rows = inn[which == i]
+        out[f"sensor{i}_topic"] = name
+        out[f"sensor{i}_updates_applied"] = int(rows["accepted"].to_numpy(dtype=bool).sum())
+        mine = _innovation_metrics(rows) if len(rows) else {}
+        out[f"sensor{i}_nis_mean"] = mine.get("nis_mean", float("nan"))
+        out[f"sensor{i}_nis_in_band_fraction"] = mine.get("nis_in_band_fraction", float("nan"))
+    return out
+
+
 def metrics(est: Estimates, truth: pd.DataFrame | None) -> dict[str, Any]:
     """The ``metrics.json`` of a run (units in the key names; truth keys absent without truth).
 
@@ -221,7 +240,8 @@ def metrics(est: Estimates, truth: pd.DataFrame | None) -> dict[str, Any]:
     ``rpe_1s_trans_*_m`` and ``rpe_1s_rot_*_deg``; ``nees_mean`` and
     ``nees_in_band_fraction`` of position+velocity (6 dof, the full covariance block when
     recorded) and ``nees_<block>_*`` per block (``p v th ba bg full``, diagonal
-    variances); ``nis_mean``, ``nis_in_band_fraction``, ``innovation_acf_*`` (whiteness);
+    variances); ``nis_mean``, ``nis_in_band_fraction``, ``innovation_acf_*`` (whiteness), and
+    per pose sensor of a multi-sensor replay ``sensor<i>_nis_mean`` … (:func:`_sensor_metrics`);
     the replay stats (``updates_applied`` … ``wall_s``, ``imu_steps_per_s``).  With
     compensated estimates every truth key has its :func:`filtered_key` twin (their
     ``nees_mean_filtered`` uses the diagonal variances: the compensated states keep no
@@ -245,6 +265,7 @@ def metrics(est: Estimates, truth: pd.DataFrame | None) -> dict[str, Any]:
             twin |= _pv_nees_diagonal(f, at)
         out |= {filtered_key(k): v for k, v in twin.items()}
     out |= _innovation_metrics(est.innovations)
+    out |= _sensor_metrics(est)
     out |= est.stats.as_dict()
     return {k: _finite(v) for k, v in out.items()}
 

@@ -26,11 +26,12 @@ def supports(job: ReplayJob) -> bool:
     """Whether a kernel runs this job exactly as the ``filterpy`` backend would.
 
     A kernel exists for the filter and strategy, the IMU samples arrive in stamp order,
-    the ``ekf`` has an IMU orientation, and no extra recorders watch the loop (a kernel
-    hands results out only at the end).
+    the ``ekf`` has an IMU orientation, no extra recorders watch the loop (a kernel
+    hands results out only at the end), and the measurements need no per-sensor model
+    (one pose sensor, no ``[[sensors]]`` table: a kernel takes h and R from the tuning).
     """
     inputs = job.inputs
-    if not has_kernel(job.filt.name, job.strategy) or job.recorders:
+    if not has_kernel(job.filt.name, job.strategy) or job.recorders or inputs.sensors:
         return False
     if job.filt.name == "ekf" and inputs.q_wb is None:
         return False
@@ -103,6 +104,13 @@ def run(job: ReplayJob) -> Estimates:
         DivergenceError: The state or covariance stopped being finite or positive, or S was
             singular; carries the estimates up to the step before.
     """
+    if job.inputs.sensors:
+        names = [m.name for m in job.inputs.sensors]
+        msg = (
+            f"--backend fast runs one pose sensor modelled by the tuning; {job.inputs.source} is replayed "
+            f"with per-sensor models {names}; use --backend filterpy or auto"
+        )
+        raise FilterError(msg)
     if not supports(job):
         msg = (
             f"--backend fast cannot run {job.filt.name!r} with {job.strategy!r} on {job.inputs.source} "

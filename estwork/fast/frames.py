@@ -20,7 +20,7 @@ class FastFrames:
     Attributes:
         states: Index IMU ``t_ns``; state columns and ``var_<name>`` (``nees_pv`` stays in the result).
         innovations: Index measurement ``t_ns``; ``t_recv_ns``, ``lag_ns``, ``dim``, ``nu_0 … nu_5``,
-            ``var_nu_0 … var_nu_5``, ``logdet_S``, ``nis``, ``accepted``, in update order.
+            ``var_nu_0 … var_nu_5``, ``logdet_S``, ``nis``, ``accepted``, ``sensor`` (0), in update order.
         filtered: ``reprocess``: the delay-compensated states (no ``nees_pv``); else None.
         stats: Counts and timing, the engine's keys.
     """
@@ -64,6 +64,7 @@ def to_frames(filter_name: str, inputs: FastInputs, result: FastResult) -> FastF
             "logdet_S": result.innov_logdet_s,
             "nis": result.innov_nis,
             "accepted": result.innov_accepted,
+            "sensor": np.zeros(len(k), dtype=np.int64),  # a kernel runs one pose sensor
         },
         index=pd.Index(t_meas, name="t_ns"),
     )

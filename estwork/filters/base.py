@@ -10,7 +10,7 @@ import numpy as np
 
 from estwork.typing import FloatArray
 
-__all__ = ["Estimate", "Filter", "ImuSample", "Innovation", "Measurement", "Snapshot"]
+__all__ = ["Estimate", "Filter", "ImuSample", "Innovation", "Measurement", "SensorModel", "Snapshot"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -34,6 +34,33 @@ class ImuSample:
         return ImuSample(t_ns, self.omega_b, self.f_b, self.q_wb)
 
 
+@dataclass(frozen=True, slots=True, eq=False)
+class SensorModel:
+    """The pose sensor a measurement came from: where it sits on the body and how noisy it is.
+
+    A log with several pose sensors gives each measurement its sensor's model
+    (Stone Soup's ``Detection.measurement_model``); filters read ``h``'s extrinsics
+    and ``R`` from it, so every strategy gets the right model through ``update(z)``.
+
+    Attributes:
+        index: Position of the sensor in the replay's sensor list (0 = the first ``--pose-topic``).
+        name: Topic or stream of the sensor.
+        p_bs: Sensor origin in the body frame [m], shape (3,).
+        q_bs: Sensor orientation in the body frame (x, y, z, w), shape (4,).
+        position_std_m: Position noise σ [m] (used when the message carries no covariance).
+        orientation_std_rad: Orientation noise σ [rad].
+        use_message_covariance: Use the message's variances when it carries them.
+    """
+
+    index: int
+    name: str
+    p_bs: FloatArray
+    q_bs: FloatArray
+    position_std_m: float
+    orientation_std_rad: float
+    use_message_covariance: bool = True
+
+
 @dataclass(frozen=True, slots=True)
 class Measurement:
     """A position or pose of the sensor frame ``s`` in the world.
@@ -45,6 +72,8 @@ class Measurement:
         q_ws: Sensor orientation (x, y, z, w), or None for position-only sensors.
         var: Variances from the message ``(var_px, var_py, var_pz[, var_rx, var_ry, var_rz])``
             [m², rad²], or None.
+        sensor: The sensor's model when the log has several pose sensors; None: the
+            filter's tuning describes the (only) sensor.
     """
 
     t_ns: int
@@ -52,6 +81,7 @@ class Measurement:
     p_ws: FloatArray
     q_ws: FloatArray | None = None
     var: FloatArray | None = None
+    sensor: SensorModel | None = None
 
     @property
     def lag_ns(self) -> int:

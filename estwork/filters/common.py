@@ -25,6 +25,7 @@ __all__ = [
     "attitude_input",
     "check_covariance",
     "measurement_R",
+    "measurement_extrinsics",
     "psd_sqrt",
     "sensor_extrinsics",
     "step_s",
@@ -44,19 +45,37 @@ def sensor_extrinsics(tuning: Tuning) -> tuple[FloatArray, FloatArray]:
     return p_bs, q_bs / np.linalg.norm(q_bs)
 
 
+def measurement_extrinsics(
+    z: Measurement, p_bs: FloatArray, q_bs: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """``(p_bs [m], q_bs)`` of the sensor that gave ``z``: its own model's, else the filter's.
+
+    Args:
+        z: The measurement (``z.sensor`` set when the log has several pose sensors).
+        p_bs: The filter's lever arm (from its tuning) [m], shape (3,).
+        q_bs: The filter's sensor rotation (x, y, z, w), shape (4,).
+
+    Returns:
+        The lever arm (3,) and rotation (4,) to predict ``z`` with.
+    """
+    if z.sensor is None:
+        return p_bs, q_bs
+    return z.sensor.p_bs, z.sensor.q_bs
+
+
 def measurement_R(z: Measurement, tuning: Tuning, *, with_orientation: bool) -> FloatArray:
-    """Measurement covariance: the message's variances when present and allowed, else the tuning's."""
+    """Measurement covariance: the message's variances when present and allowed, else the noise σ
+    of the measurement's sensor (``z.sensor``), else the tuning's."""
     m = tuning.measurement
+    sensor = z.sensor
+    use_message = m.use_message_covariance if sensor is None else sensor.use_message_covariance
+    position_std_m = m.position_std_m if sensor is None else sensor.position_std_m
+    orientation_std_rad = m.orientation_std_rad if sensor is None else sensor.orientation_std_rad
     k = 6 if with_orientation else 3
-    if (
-        m.use_message_covariance
-        and z.var is not None
-        and len(z.var) >= k
-        and np.all(np.asarray(z.var[:k]) > 0)
-    ):
+    if use_message and z.var is not None and len(z.var) >= k and np.all(np.asarray(z.var[:k]) > 0):
         return np.diag(np.asarray(z.var[:k], dtype=np.float64))
-    var = [m.position_std_m * m.position_std_m] * 3 + (
-        [m.orientation_std_rad * m.orientation_std_rad] * 3 if with_orientation else []
+    var = [position_std_m * position_std_m] * 3 + (
+        [orientation_std_rad * orientation_std_rad] * 3 if with_orientation else []
     )
     return np.diag(var)
 

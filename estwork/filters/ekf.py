@@ -4,7 +4,8 @@ State space (``ekf``): ``x = [p_wb(3), v_wb(3), b_a(3)]``; ``ekf-nobias`` drops
 ``b_a``; ``ekf-lever`` appends the sensor lever arm ``p_bs(3)``.  The attitude is
 an input, taken from the IMU's orientation output (the contest's pseudo-AHRS), so
 these filters need an IMU that reports one.  Pose measurements use their position:
-``z = p_wb + R_wb p_bs``.
+``z = p_wb + R_wb p_bs``, with the lever arm of the measurement's sensor; ``ekf-lever``'s
+estimated lever arm is that of the first sensor (a second sensor uses its given one).
 """
 
 from __future__ import annotations
@@ -55,7 +56,7 @@ class SeedEkf(FilterBase):
         self.n = len(self.state_names)
         self.kf = _ImuEKF(dim_x=self.n, dim_z=3)
         self.kf.bias = bias
-        self._p_bs, _ = sensor_extrinsics(tuning)
+        self._p_bs, self._q_bs = sensor_extrinsics(tuning)
         self._g_w = gravity_w(tuning.gravity_mps2)
         self._R_wb = np.eye(3)
         self._t_ns = None
@@ -77,13 +78,18 @@ class SeedEkf(FilterBase):
         self.kf.predict(u=(self._R_wb, imu.f_b, dt_s, self._g_w))  # x = f(x, u); P = F P Fᵀ + Q
         self._t_ns = imu.t_ns
 
-    def _h(self) -> tuple[FloatArray, FloatArray]:
-        """``h(x) = p_wb + R_wb p_bs`` (3,) and its Jacobian ``H`` (3, n)."""
+    def _h(self, z: Measurement | None = None) -> tuple[FloatArray, FloatArray]:
+        """``h(x) = p_wb + R_wb p_bs`` (3,) and its Jacobian ``H`` (3, n) for ``z``'s sensor
+        (the tuning's when ``z`` is None or carries no sensor model)."""
         x = self.kf.x.ravel()
-        p_bs = x[self.n - 3 :] if self.lever else self._p_bs
+        sensor = None if z is None else z.sensor
+        estimated = self.lever and (sensor is None or sensor.index == 0)  # the state's p_bs
+        p_bs = self._p_bs if sensor is None else sensor.p_bs
+        if estimated:
+            p_bs = x[self.n - 3 :]
         H = np.zeros((3, self.n))
         H[:, 0:3] = np.eye(3)
-        if self.lever:
+        if estimated:
             H[:, self.n - 3 :] = self._R_wb
         return x[0:3] + self._R_wb @ p_bs, H
 
@@ -94,12 +100,11 @@ class SeedEkf(FilterBase):
 
     def predict_position(self, z: Measurement) -> FloatArray:
         """``h(x) = p_wb + R_wb p_bs``: the sensor position the filter expects [m], shape (3,)."""
-        del z
-        return self._h()[0]
+        return self._h(z)[0]
 
     def update(self, z: Measurement, gate: float | None = None) -> Innovation:
         """Correct with the measured sensor position."""
-        h, H = self._h()
+        h, H = self._h(z)
         R = measurement_R(z, self.tuning, with_orientation=False)
         nu = z.p_ws - h  # ν = z − h(x)
         S = H @ self.kf.P @ H.T + R  # S = H P Hᵀ + R

@@ -23,7 +23,13 @@ from estwork.conventions import (
     skew,
 )
 from estwork.filters.base import Estimate, ImuSample, Innovation, Measurement, nis_of
-from estwork.filters.common import INS_COV, INS_STATE, measurement_R, sensor_extrinsics
+from estwork.filters.common import (
+    INS_COV,
+    INS_STATE,
+    measurement_extrinsics,
+    measurement_R,
+    sensor_extrinsics,
+)
 from estwork.filters.filter_base import FilterBase
 from estwork.filters.models import ins_F, ins_propagate, ins_Q, pose_H_ins, position_H_ins
 from estwork.filters.tuning import Tuning
@@ -92,16 +98,16 @@ class Eskf(FilterBase):
 
     def predict_position(self, z: Measurement) -> FloatArray:
         """``h(x) = p_wb + R_wb p_bs``: the sensor position the filter expects [m], shape (3,)."""
-        del z
-        return position_H_ins(self._x_nom, self._p_bs)[0]
+        return position_H_ins(self._x_nom, measurement_extrinsics(z, self._p_bs, self._q_bs)[0])[0]
 
     def update(self, z: Measurement, gate: float | None = None) -> Innovation:
         """Correct with a position or a full pose, then inject and reset the error state."""
         full = z.q_ws is not None
+        p_bs, q_bs = measurement_extrinsics(z, self._p_bs, self._q_bs)  # z's sensor
         if full:
-            h_p, q_pred, H = pose_H_ins(self._x_nom, self._p_bs, self._q_bs)
+            h_p, q_pred, H = pose_H_ins(self._x_nom, p_bs, q_bs)
         else:
-            (h_p, H), q_pred = position_H_ins(self._x_nom, self._p_bs), None
+            (h_p, H), q_pred = position_H_ins(self._x_nom, p_bs), None
         R = measurement_R(z, self.tuning, with_orientation=full)
         nu = pose_residual(z, h_p, q_pred)  # ν = z ⊖ h(x̂)
         S = H @ self.kf.P @ H.T + R

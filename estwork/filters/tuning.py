@@ -21,7 +21,15 @@ from pathlib import Path
 
 from estwork.config import load_config
 
-__all__ = ["GateTuning", "InitialTuning", "MeasurementTuning", "ProcessTuning", "Tuning", "load_tuning"]
+__all__ = [
+    "GateTuning",
+    "InitialTuning",
+    "MeasurementTuning",
+    "ProcessTuning",
+    "SensorTuning",
+    "Tuning",
+    "load_tuning",
+]
 
 
 def _positive_or_none(name: str, value: float | None) -> None:
@@ -128,6 +136,75 @@ class InitialTuning:
 
 
 @dataclass(frozen=True, slots=True)
+class SensorTuning:
+    """One pose sensor of a log with several (a ``[[sensors]]`` table of the tuning TOML).
+
+    Unset values fall back: the lever arm and rotation to the log's extrinsic for that
+    topic (then zero / identity; for the first sensor, to the top-level ``lever_arm_m``),
+    the noise to ``[measurement]``.
+
+    Attributes:
+        topic: The sensor's topic or EuRoC stream (as given to ``--pose-topic``).
+        lever_arm_m: Sensor origin in the body ``p_bs`` [m]; empty = see above.
+        sensor_rotation_xyzw: Sensor orientation in the body ``q_bs``; empty = see above.
+        position_std_m: Position noise σ [m]; None = ``measurement.position_std_m``.
+        orientation_std_rad: Orientation noise σ [rad]; None = ``measurement.orientation_std_rad``.
+        time_offset_s: Added to this sensor's stamps [s] (on top of ``--pose-time-offset``).
+    """
+
+    topic: str
+    lever_arm_m: tuple[float, ...] = ()
+    sensor_rotation_xyzw: tuple[float, ...] = ()
+    position_std_m: float | None = None
+    orientation_std_rad: float | None = None
+    time_offset_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not self.topic:
+            msg = "a [[sensors]] table needs its topic"
+            raise ValueError(msg)
+        _check_extrinsics(self.lever_arm_m, self.sensor_rotation_xyzw)
+        for name, top in (
+            ("position_std_m", MAX_POSITION_STD_M),
+            ("orientation_std_rad", MAX_ORIENTATION_STD_RAD),
+        ):
+            value = getattr(self, name)
+            if value is not None and not (0 < value <= top):
+                msg = f"sensor {self.topic!r}: {name} must be a finite number in (0, {top:g}], got {value}"
+                raise ValueError(msg)
+        if not (math.isfinite(self.time_offset_s) and abs(self.time_offset_s) <= MAX_SENSOR_TIME_OFFSET_S):
+            msg = (
+                f"sensor {self.topic!r}: time_offset_s must be a finite number within "
+                f"±{MAX_SENSOR_TIME_OFFSET_S:g} s, got {self.time_offset_s}"
+            )
+            raise ValueError(msg)
+
+
+MAX_SENSOR_TIME_OFFSET_S = 7 * 86400.0
+"""Largest ``[[sensors]] time_offset_s`` magnitude [s] (one week, as ``--pose-time-offset``)."""
+
+
+def _check_extrinsics(lever_arm_m: tuple[float, ...], sensor_rotation_xyzw: tuple[float, ...]) -> None:
+    """Refuse a lever arm that is not 3 finite values or a rotation that is not a unit quaternion."""
+    if lever_arm_m and len(lever_arm_m) != 3:
+        msg = f"lever_arm_m needs 3 values, got {len(lever_arm_m)}"
+        raise ValueError(msg)
+    if sensor_rotation_xyzw and len(sensor_rotation_xyzw) != 4:
+        msg = f"sensor_rotation_xyzw needs 4 values, got {len(sensor_rotation_xyzw)}"
+        raise ValueError(msg)
+    _finite("lever_arm_m", lever_arm_m)
+    _finite("sensor_rotation_xyzw", sensor_rotation_xyzw)
+    if sensor_rotation_xyzw:
+        norm = math.sqrt(sum(v * v for v in sensor_rotation_xyzw))
+        if abs(norm - 1.0) > 1e-3:
+            msg = (
+                f"sensor_rotation_xyzw must be a unit quaternion (x, y, z, w), got |q| = {norm:.6g}; "
+                "the identity is [0, 0, 0, 1]"
+            )
+            raise ValueError(msg)
+
+
+@dataclass(frozen=True, slots=True)
 class Tuning:
     """Everything that tunes one filter.
 
@@ -142,6 +219,7 @@ class Tuning:
         ukf_alpha: Spread of the UKF sigma points (Merwe).
         ukf_beta: UKF prior-knowledge parameter.
         ukf_kappa: UKF secondary scaling.
+        sensors: Per-sensor tables of a log with several pose sensors (``[[sensors]]``), by topic.
     """
 
     initial: InitialTuning = field(default_factory=InitialTuning)
@@ -154,24 +232,14 @@ class Tuning:
     ukf_alpha: float = 1e-3
     ukf_beta: float = 2.0
     ukf_kappa: float = 0.0
+    sensors: tuple[SensorTuning, ...] = ()
 
     def __post_init__(self) -> None:
-        if self.lever_arm_m and len(self.lever_arm_m) != 3:
-            msg = f"lever_arm_m needs 3 values, got {len(self.lever_arm_m)}"
+        _check_extrinsics(self.lever_arm_m, self.sensor_rotation_xyzw)
+        topics = [s.topic for s in self.sensors]
+        if len(set(topics)) != len(topics):
+            msg = f"[[sensors]] names a topic twice: {topics}"
             raise ValueError(msg)
-        if self.sensor_rotation_xyzw and len(self.sensor_rotation_xyzw) != 4:
-            msg = f"sensor_rotation_xyzw needs 4 values, got {len(self.sensor_rotation_xyzw)}"
-            raise ValueError(msg)
-        _finite("lever_arm_m", self.lever_arm_m)
-        _finite("sensor_rotation_xyzw", self.sensor_rotation_xyzw)
-        if self.sensor_rotation_xyzw:
-            norm = math.sqrt(sum(v * v for v in self.sensor_rotation_xyzw))
-            if abs(norm - 1.0) > 1e-3:
-                msg = (
-                    f"sensor_rotation_xyzw must be a unit quaternion (x, y, z, w), got |q| = {norm:.6g}; "
-                    "the identity is [0, 0, 0, 1]"
-                )
-                raise ValueError(msg)
         if not (self.gravity_mps2 > 0 and math.isfinite(self.gravity_mps2)):
             msg = f"gravity_mps2 must be a finite number > 0, got {self.gravity_mps2}"
             raise ValueError(msg)
@@ -183,6 +251,10 @@ class Tuning:
     def with_lever_arm(self, p_bs: tuple[float, float, float]) -> Tuning:
         """A copy with the lever arm set."""
         return replace(self, lever_arm_m=tuple(float(v) for v in p_bs))
+
+    def sensor(self, topic: str) -> SensorTuning | None:
+        """The ``[[sensors]]`` table of ``topic``, or None."""
+        return next((s for s in self.sensors if s.topic == topic), None)
 
 
 SEED_EKF = Tuning(

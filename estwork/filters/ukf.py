@@ -12,7 +12,13 @@ from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
 from estwork.conventions import gravity_w
 from estwork.filters.base import Estimate, ImuSample, Innovation, Measurement, nis_of
-from estwork.filters.common import attitude_input, measurement_R, psd_sqrt, sensor_extrinsics
+from estwork.filters.common import (
+    attitude_input,
+    measurement_extrinsics,
+    measurement_R,
+    psd_sqrt,
+    sensor_extrinsics,
+)
 from estwork.filters.filter_base import FilterBase
 from estwork.filters.layout import ACCEL_BIAS, POSITION, VELOCITY, state_layout
 from estwork.filters.models import seed_propagate, seed_Q
@@ -37,7 +43,7 @@ class SeedUkf(FilterBase):
         self._set_layout(layout, layout)
         self.n = 9
         self._g_w = gravity_w(tuning.gravity_mps2)
-        self._p_bs, _ = sensor_extrinsics(tuning)
+        self._p_bs, self._q_bs = sensor_extrinsics(tuning)
         self._R_wb = np.eye(3)
         self._t_ns = None
         points = MerweScaledSigmaPoints(
@@ -57,8 +63,9 @@ class SeedUkf(FilterBase):
         """``x' = f(x, u)`` of the seed model over ``dt`` [s] (filterpy's ``fx`` hook)."""
         return seed_propagate(x, self._R_wb, f_b, dt, self._g_w, bias=True)
 
-    def _hx(self, x: FloatArray) -> FloatArray:
-        return x[0:3] + self._R_wb @ self._p_bs
+    def _hx(self, x: FloatArray, p_bs: FloatArray | None = None) -> FloatArray:
+        """``h(x) = p_wb + R_wb p_bs`` (filterpy's ``hx`` hook; ``p_bs`` of the measurement's sensor)."""
+        return x[0:3] + self._R_wb @ (self._p_bs if p_bs is None else p_bs)
 
     def initialize(self, x0: FloatArray, P0: FloatArray, t_ns: int) -> None:
         """Set ``x``, ``P`` and the time; sigma points are drawn from them."""
@@ -84,14 +91,14 @@ class SeedUkf(FilterBase):
 
     def predict_position(self, z: Measurement) -> FloatArray:
         """``h(x) = p_wb + R_wb p_bs`` at the mean: the sensor position expected [m], shape (3,)."""
-        del z
-        return self._hx(np.asarray(self.ukf.x, dtype=np.float64))
+        p_bs = measurement_extrinsics(z, self._p_bs, self._q_bs)[0]
+        return self._hx(np.asarray(self.ukf.x, dtype=np.float64), p_bs)
 
     def update(self, z: Measurement, gate: float | None = None) -> Innovation:
         """Unscented update with the measured sensor position."""
         R = measurement_R(z, self.tuning, with_orientation=False)
         saved = self.snapshot()
-        self.ukf.update(z.p_ws.copy(), R=R)
+        self.ukf.update(z.p_ws.copy(), R=R, p_bs=measurement_extrinsics(z, self._p_bs, self._q_bs)[0])
         nu, S = self.ukf.y.copy(), self.ukf.S.copy()
         nis = nis_of(nu, S)
         if self._rejects(nis, gate):

@@ -23,7 +23,14 @@ from estwork.conventions import (
     quat_to_rotmat_single,
 )
 from estwork.filters.base import Estimate, ImuSample, Innovation, Measurement, nis_of
-from estwork.filters.common import INS_COV, INS_STATE, measurement_R, psd_sqrt, sensor_extrinsics
+from estwork.filters.common import (
+    INS_COV,
+    INS_STATE,
+    measurement_extrinsics,
+    measurement_R,
+    psd_sqrt,
+    sensor_extrinsics,
+)
 from estwork.filters.filter_base import FilterBase
 from estwork.filters.models import ins_propagate, ins_Q
 from estwork.filters.tuning import Tuning
@@ -82,12 +89,22 @@ class UkfEskf(FilterBase):
         out[9:15] = nom[10:16]
         return out
 
-    def _hx(self, x: FloatArray, q_ws_ref: FloatArray | None = None) -> FloatArray:
+    def _hx(
+        self,
+        x: FloatArray,
+        q_ws_ref: FloatArray | None = None,
+        p_bs: FloatArray | None = None,
+        q_bs: FloatArray | None = None,
+    ) -> FloatArray:
+        """Sensor position (and rotation residual against ``q_ws_ref``) of a sigma point (``hx`` hook).
+
+        ``p_bs``/``q_bs`` are the measurement's sensor extrinsics (the tuning's when None).
+        """
         q = quat_multiply_single(self._q_ref, quat_exp_single(x[6:9]))
-        p_s = x[0:3] + quat_to_rotmat_single(q) @ self._p_bs
+        p_s = x[0:3] + quat_to_rotmat_single(q) @ (self._p_bs if p_bs is None else p_bs)
         if q_ws_ref is None:
             return p_s
-        q_ws = quat_multiply_single(q, self._q_bs)
+        q_ws = quat_multiply_single(q, self._q_bs if q_bs is None else q_bs)
         dtheta = quat_log_single(quat_multiply_single(quat_conjugate_single(q_ws_ref), q_ws))
         return np.concatenate([p_s, dtheta])
 
@@ -126,20 +143,21 @@ class UkfEskf(FilterBase):
 
     def predict_position(self, z: Measurement) -> FloatArray:
         """``h(x) = p_wb + R_wb p_bs`` at the mean: the sensor position expected [m], shape (3,)."""
-        del z
-        return self._hx(np.asarray(self.ukf.x, dtype=np.float64))
+        p_bs = measurement_extrinsics(z, self._p_bs, self._q_bs)[0]
+        return self._hx(np.asarray(self.ukf.x, dtype=np.float64), p_bs=p_bs)
 
     def update(self, z: Measurement, gate: float | None = None) -> Innovation:
         """Unscented update with a position or a pose."""
         R = measurement_R(z, self.tuning, with_orientation=z.q_ws is not None)
         saved = self.snapshot()
+        p_bs, q_bs = measurement_extrinsics(z, self._p_bs, self._q_bs)  # z's sensor
         if z.q_ws is not None:
-            q_ws_ref = quat_multiply_single(self._q_ref, self._q_bs)
+            q_ws_ref = quat_multiply_single(self._q_ref, q_bs)
             dtheta = quat_log_single(quat_multiply_single(quat_conjugate_single(q_ws_ref), z.q_ws))
             zvec = np.concatenate([z.p_ws, dtheta])
-            self.ukf.update(zvec, R=R, q_ws_ref=q_ws_ref)
+            self.ukf.update(zvec, R=R, q_ws_ref=q_ws_ref, p_bs=p_bs, q_bs=q_bs)
         else:
-            self.ukf.update(z.p_ws.copy(), R=R)
+            self.ukf.update(z.p_ws.copy(), R=R, p_bs=p_bs)
         nu, S = np.asarray(self.ukf.y).ravel().copy(), self.ukf.S.copy()
         nis = nis_of(nu, S)
         if self._rejects(nis, gate):

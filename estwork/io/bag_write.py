@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 
 from estwork.conventions import QUAT_COLUMNS, rotate_batch
+from estwork.io.log import PoseStream
 from estwork.io.messages import SPECS
 from estwork.io.rosmsg import encode_bulk
 from estwork.io.schema import POSE_VAR_COLUMNS
@@ -88,7 +89,8 @@ def write_bag(
     REP 105) plus ``Vector3Stamped`` topics ``<truth>/velocity`` (world frame,
     so that velocities read back bit for bit) and, when the truth has biases,
     ``<truth>/bias_accel`` and ``<truth>/bias_gyro``; the sensor extrinsic ``T_bs``,
-    when known, as one ``TransformStamped`` on ``<pose>/extrinsic``.  Log time is
+    when known, as one ``TransformStamped`` on ``<pose>/extrinsic``; further pose sensors
+    (``log.extra_poses``) likewise on their own topics.  Log time is
     ``t_recv_ns`` (truth: ``t_ns``).
 
     Args:
@@ -120,25 +122,11 @@ def write_bag(
         streams.append(
             _Stream(_topic_name(meta.imu_topic, "/imu"), IMU_TYPE, rows, log.imu["t_recv_ns"].to_numpy())
         )
-    if len(log.pose):
-        original = meta.msgtypes.get(meta.pose_topic, "")
-        msgtype = _ros_pose_type(log.pose, original)
-        rows = encode_bulk(
-            SPECS[msgtype].layout,
-            log.pose.index.to_numpy(),
-            _floats(log.pose, msgtype),
-            frame_id=frames.get("pose", world),
-            child_frame_id=frames.get("pose_child", "sensor"),
-            cdr=cdr,
-        )
-        streams.append(
-            _Stream(
-                _topic_name(meta.pose_topic, "/pose"),
-                msgtype,
-                rows,
-                log.pose["t_recv_ns"].to_numpy(),
-            )
-        )
+    extrinsics: list[_Stream] = []
+    for sensor in log.pose_streams:  # the first (log.pose), then any further pose sensors
+        messages, extrinsic = _pose_streams(sensor, frames, world, cdr=cdr)
+        streams.extend(messages)
+        extrinsics.extend(extrinsic)
     if log.truth is not None and len(log.truth):
         topic = meta.truth_topic if meta.truth_topic.startswith("/") else "/ground_truth/odometry"
         t_ns = log.truth.index.to_numpy()
@@ -170,30 +158,49 @@ def write_bag(
                     cdr=cdr,
                 )
                 streams.append(_Stream(f"{topic}/bias_{key}", VECTOR_TYPE, rows, t_ns))
-    if meta.p_bs is not None and len(log.pose):
-        q_bs = meta.q_bs if meta.q_bs is not None else (0.0, 0.0, 0.0, 1.0)
-        rows = encode_bulk(
-            SPECS[EXTRINSIC_TYPE].layout,
-            log.pose.index.to_numpy()[:1],
-            SPECS[EXTRINSIC_TYPE].layout_floats(
-                dict(
-                    zip(
-                        ("px", "py", "pz", *QUAT_COLUMNS),
-                        np.array([[v] for v in (*meta.p_bs, *q_bs)]),
-                        strict=True,
-                    )
-                ),
-                1,
-            ),
-            frame_id=frames.get("imu", "imu"),
-            child_frame_id=frames.get("pose_child", "sensor"),
-            cdr=cdr,
-        )
-        pose_topic = _topic_name(meta.pose_topic, "/pose")
-        streams.append(
-            _Stream(f"{pose_topic}/extrinsic", EXTRINSIC_TYPE, rows, log.pose["t_recv_ns"].to_numpy()[:1])
-        )
+    streams.extend(extrinsics)
     _write_streams(streams, path, storage=storage, typestore=typestore, compress=compress, tick=tick)
+
+
+def _pose_streams(
+    sensor: PoseStream, frames: dict[str, str], world: str, *, cdr: bool
+) -> tuple[list[_Stream], list[_Stream]]:
+    """One pose sensor's messages and, when its extrinsic is known, its ``<topic>/extrinsic``."""
+    pose = sensor.frame
+    if not len(pose):
+        return [], []
+    msgtype = _ros_pose_type(pose, sensor.msgtype)
+    rows = encode_bulk(
+        SPECS[msgtype].layout,
+        pose.index.to_numpy(),
+        _floats(pose, msgtype),
+        frame_id=frames.get("pose", world),
+        child_frame_id=frames.get("pose_child", "sensor"),
+        cdr=cdr,
+    )
+    topic = _topic_name(sensor.topic, "/pose")
+    out = [_Stream(topic, msgtype, rows, pose["t_recv_ns"].to_numpy())]
+    if sensor.p_bs is None:
+        return out, []
+    q_bs = sensor.q_bs if sensor.q_bs is not None else (0.0, 0.0, 0.0, 1.0)
+    rows = encode_bulk(
+        SPECS[EXTRINSIC_TYPE].layout,
+        pose.index.to_numpy()[:1],
+        SPECS[EXTRINSIC_TYPE].layout_floats(
+            dict(
+                zip(
+                    ("px", "py", "pz", *QUAT_COLUMNS),
+                    np.array([[v] for v in (*sensor.p_bs, *q_bs)]),
+                    strict=True,
+                )
+            ),
+            1,
+        ),
+        frame_id=frames.get("imu", "imu"),
+        child_frame_id=frames.get("pose_child", "sensor"),
+        cdr=cdr,
+    )
+    return out, [_Stream(f"{topic}/extrinsic", EXTRINSIC_TYPE, rows, pose["t_recv_ns"].to_numpy()[:1])]
 
 
 def _write_streams(

@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import pandas as pd
 
-__all__ = ["STANDARD_TOPICS", "Log", "LogMeta", "generated_meta"]
+from estwork.errors import DataError
+
+__all__ = ["STANDARD_TOPICS", "Log", "LogMeta", "PoseStream", "generated_meta", "with_pose_streams"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -67,6 +71,33 @@ def generated_meta(source: str, fmt: str, **fields: Any) -> LogMeta:
 
 
 @dataclass(frozen=True, slots=True)
+class PoseStream:
+    """One pose or position sensor's stream, with what the log says about it.
+
+    Attributes:
+        topic: Topic or EuRoC stream.
+        frame: The stream in the ``pose`` schema (index ``t_ns``, ``t_recv_ns``, ``px …``,
+            optional ``qx … qw`` and ``var_*``).
+        msgtype: Message type ("" when unknown).
+        p_bs: Sensor origin in the body [m], or None when the log does not say.
+        q_bs: Sensor orientation in the body (x, y, z, w), or None.
+        time_offset_s: Offset already added to every stamp at load [s].
+    """
+
+    topic: str
+    frame: pd.DataFrame
+    msgtype: str = ""
+    p_bs: tuple[float, float, float] | None = None
+    q_bs: tuple[float, float, float, float] | None = None
+    time_offset_s: float = 0.0
+
+    @property
+    def has_orientation(self) -> bool:
+        """Whether the stream is a full 6-DoF pose (not position only)."""
+        return "qw" in self.frame.columns
+
+
+@dataclass(frozen=True, slots=True)
 class Log:
     """IMU, pose and optional truth streams in the canonical schema (DESIGN §2).
 
@@ -83,12 +114,29 @@ class Log:
         truth: Columns ``px … pz, vx … vz, qx … qw`` of the body, optional
             ``wx wy wz``, ``bax bay baz``, ``bgx bgy bgz``; None when absent.
         meta: Source and frame information.
+        extra_poses: Further pose sensors of the same log, after the first (``pose``,
+            ``meta.pose_topic``); empty for a log with one pose sensor.
     """
 
     imu: pd.DataFrame
     pose: pd.DataFrame
     truth: pd.DataFrame | None = None
     meta: LogMeta = field(default_factory=LogMeta)
+    extra_poses: tuple[PoseStream, ...] = ()
+
+    @property
+    def pose_streams(self) -> tuple[PoseStream, ...]:
+        """Every pose sensor, the first (``pose``) first."""
+        m = self.meta
+        first = PoseStream(
+            m.pose_topic, self.pose, m.msgtypes.get(m.pose_topic, ""), m.p_bs, m.q_bs, m.pose_time_offset_s
+        )
+        return (first, *self.extra_poses)
+
+    @property
+    def poses(self) -> dict[str, pd.DataFrame]:
+        """Every pose sensor's frame by topic, the first first."""
+        return {s.topic: s.frame for s in self.pose_streams}
 
     @property
     def has_orientation(self) -> bool:
@@ -99,3 +147,20 @@ class Log:
     def pose_has_orientation(self) -> bool:
         """Whether the pose stream is a full 6-DoF pose (not position only)."""
         return "qw" in self.pose.columns
+
+
+def with_pose_streams(log: Log, extra: Sequence[PoseStream]) -> Log:
+    """``log`` with further pose sensors (after its own ``pose``); their types join ``meta.msgtypes``.
+
+    Raises:
+        DataError: A sensor's topic is already one of the log's pose sensors.
+    """
+    have = [s.topic for s in log.pose_streams]
+    for stream in extra:
+        if stream.topic in have:
+            msg = f"pose topic {stream.topic!r} is already a sensor of {log.meta.source}; have {have}"
+            raise DataError(msg)
+        have.append(stream.topic)
+    msgtypes = dict(log.meta.msgtypes) | {s.topic: s.msgtype for s in extra if s.msgtype}
+    meta = dataclasses.replace(log.meta, msgtypes=msgtypes)
+    return dataclasses.replace(log, meta=meta, extra_poses=(*log.extra_poses, *extra))

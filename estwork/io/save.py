@@ -12,7 +12,7 @@ from estwork.errors import DataError
 from estwork.io.formats import FORMATS, writable_formats
 from estwork.io.log import Log
 
-__all__ = ["LOG_MARKER", "SAVE_FORMATS", "save"]
+__all__ = ["LOG_MARKER", "MULTI_POSE_FORMATS", "SAVE_FORMATS", "save"]
 
 LOG_MARKER = ".estwork.json"
 """Marker file of a log folder estwork wrote: the name of ``estwork.outputs.MARKER`` (which
@@ -20,6 +20,10 @@ sits above ``io`` in the layers), with ``{"kind": "log", "complete": true}``."""
 
 SAVE_FORMATS: tuple[str, ...] = writable_formats()
 """Formats :func:`save` writes: those of the registry that have a writer."""
+
+
+MULTI_POSE_FORMATS: tuple[str, ...] = ("ros1", "ros2", "mcap")
+"""Formats that write every pose sensor of a log (each on its own topic)."""
 
 
 def save(
@@ -52,12 +56,20 @@ def save(
         The path written.
 
     Raises:
-        DataError: Unknown format, or the output exists and ``overwrite`` is False.
+        DataError: Unknown format, the output exists and ``overwrite`` is False, or the log
+            has several pose sensors and the format keeps one.
     """
     path = Path(path)
     fmt = FORMATS.get(format)
     if fmt is None or fmt.write is None:
         msg = f"Unknown output format {format!r}; choose one of {list(SAVE_FORMATS)}."
+        raise DataError(msg)
+    if log.extra_poses and format not in MULTI_POSE_FORMATS:
+        topics = [s.topic for s in log.pose_streams]
+        msg = (
+            f"the log has {len(topics)} pose sensors {topics} and {format!r} keeps one; write it as one "
+            f"of {list(MULTI_POSE_FORMATS)}"
+        )
         raise DataError(msg)
     exists = path.exists() or path.is_symlink()
     if exists and not overwrite:

@@ -184,6 +184,7 @@ def run_filterpy(job: ReplayJob) -> Estimates:
             job.strategy,
             compensated.frame() if produces else None,
             online.pv_cov(),
+            tuple(m.name for m in inputs.sensors),
         )
 
     stepper.start(first)

@@ -25,6 +25,7 @@ from estwork.replay.estimates import DivergenceError, Estimates
 from estwork.replay.init import initial_covariance, initial_state
 from estwork.replay.inputs import prepare_inputs
 from estwork.replay.recorders import Recorder
+from estwork.replay.sensors import needs_models, sensor_models, sensor_offsets_ns
 
 __all__ = ["DivergenceError", "Estimates", "replay"]
 
@@ -57,6 +58,8 @@ def replay(
     """Replay a log through a filter and a delay strategy.
 
     Events are sorted by arrival (``t_recv_ns``), IMU before measurement on ties.
+    A log with several pose sensors (``log.extra_poses``) interleaves them all, each
+    measurement with its sensor's model (:mod:`estwork.replay.sensors`).
     The filter starts at the first IMU stamp (where the truth starts for ``init="truth"``);
     each later IMU sample predicts to its stamp and records the online estimate; each
     measurement goes through the strategy.
@@ -95,13 +98,19 @@ def replay(
     else:
         options = build_options(strategy, strategy_options)
     run = backend_for(backend)
-    inputs = prepare_inputs(log, _first_index(log, init))
+    multi = needs_models(log, tuning)  # several pose sensors: each measurement carries its model
+    inputs = prepare_inputs(
+        log,
+        _first_index(log, init),
+        sensor_models(log, tuning) if multi else (),
+        sensor_offsets_ns(log, tuning) if multi else (),
+    )
     t0 = inputs.t0_ns
     f.initialize(initial_state(f, log, tuning, init, t0), initial_covariance(f, tuning), t0)
     f.predict(inputs.imu_sample(inputs.first))  # the inputs at t0, no step
     keep_pv_cov = log.truth is not None and len(log.truth) > 0
     job = ReplayJob(inputs, f, strategy, options, tuning, keep_pv_cov, tuple(recorders), tick)
-    if not len(log.pose):
+    if not inputs.n_meas:
         msg = f"{log.meta.source}: the log has no pose measurements; the replay only integrates the IMU"
         warnings.warn(msg, DataWarning, stacklevel=2)
     est = run(job)
@@ -112,11 +121,12 @@ def replay(
 def _warn_unused(log: Log, est: Estimates) -> None:
     """A named warning when measurements arrived but none was ever applied."""
     s = est.stats
-    if s.updates_applied or not len(log.pose):
+    n_meas = sum(len(f) for f in log.poses.values())
+    if s.updates_applied or not n_meas:
         return
-    unused = max(len(log.pose) - s.updates_too_late - s.updates_dropped - s.updates_gated, 0)
+    unused = max(n_meas - s.updates_too_late - s.updates_dropped - s.updates_gated, 0)
     msg = (
-        f"{log.meta.source}: no measurement was ever applied ({len(log.pose)} in the log: "
+        f"{log.meta.source}: no measurement was ever applied ({n_meas} in the log: "
         f"{s.updates_too_late} too late or stamped before the start, {s.updates_dropped} dropped, "
         f"{s.updates_gated} gated, {unused} stamped after the last IMU sample); check the pose "
         "stamps against the IMU's (--pose-time-offset)"

@@ -24,7 +24,8 @@ class Estimates:
             (``estwork.eval.with_nees`` adds ``nees_pv`` against truth.)
         innovations: Index measurement ``t_ns``; ``t_recv_ns``, ``lag_ns``, ``dim``,
             ``nu_0 … nu_5``, ``var_nu_0 … var_nu_5`` (diagonal of S), ``logdet_S``, ``nis``,
-            ``accepted`` (as decided when the measurement arrived).
+            ``accepted`` (as decided when the measurement arrived), ``sensor`` (index into
+            ``sensor_names``).
         stats: Counts and timing.
         filter_name: Filter that ran.
         strategy: Delay strategy that ran.
@@ -34,6 +35,8 @@ class Estimates:
         pv_cov: Covariance of the position and velocity blocks of each row of ``states``
             [m², m²/s, m²/s²], shape (N, 6, 6); None when not recorded (no truth to score
             against, or a filter without those blocks).
+        sensor_names: Topic of each pose sensor (``innovations.sensor`` indexes it); empty
+            for a replay of one sensor modelled by the tuning.
     """
 
     states: pd.DataFrame
@@ -43,6 +46,7 @@ class Estimates:
     strategy: str = ""
     filtered: pd.DataFrame | None = None
     pv_cov: FloatArray | None = None
+    sensor_names: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         stats: ReplayStats | Mapping[str, int | float] = self.stats

@@ -7,8 +7,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from estwork.filters.base import ImuSample, Measurement
+from estwork.filters.base import ImuSample, Measurement, SensorModel
 from estwork.io.log import Log
+from estwork.io.schema import POSE_VAR_COLUMNS
 from estwork.typing import FloatArray
 
 __all__ = ["EVENT_IMU", "EVENT_MEASUREMENT", "ReplayInputs", "prepare_inputs"]
@@ -40,6 +41,10 @@ class ReplayInputs:
         first: Index of the IMU sample the filter starts at.
         event_kind: ``EVENT_IMU`` or ``EVENT_MEASUREMENT`` per event in arrival order, shape (N + M,).
         event_index: Index into the IMU or measurement arrays per event, shape (N + M,).
+        meas_sensor: Index into ``sensors`` of each measurement, shape (M,) (zeros for one sensor).
+        sensors: The measurement model of each pose sensor, attached to every measurement;
+            empty for a log with one sensor and no ``[[sensors]]`` table (the filter's
+            tuning is the model then).  Rows of ``q_ws`` of a position-only sensor are NaN.
     """
 
     source: str
@@ -56,6 +61,8 @@ class ReplayInputs:
     first: int
     event_kind: IntArray
     event_index: IntArray
+    meas_sensor: IntArray | None = None
+    sensors: tuple[SensorModel, ...] = ()
 
     @property
     def t0_ns(self) -> int:
@@ -66,6 +73,11 @@ class ReplayInputs:
     def n_imu(self) -> int:
         """Number of IMU samples."""
         return len(self.imu_t_ns)
+
+    @property
+    def n_sensors(self) -> int:
+        """Number of pose sensors (1 when ``sensors`` is empty)."""
+        return max(len(self.sensors), 1)
 
     @property
     def n_meas(self) -> int:
@@ -80,34 +92,91 @@ class ReplayInputs:
     def measurement(self, j: int) -> Measurement:
         """Measurement ``j``."""
         q, var = self.q_ws, self.meas_var
+        q_j = None if q is None or np.isnan(q[j, 3]) else q[j]  # NaN: a position-only sensor
+        sensor = None
+        if self.sensors:
+            sensor = self.sensors[0 if self.meas_sensor is None else int(self.meas_sensor[j])]
         return Measurement(
             int(self.meas_t_ns[j]),
             int(self.meas_t_recv_ns[j]),
             self.p_ws[j],
-            None if q is None else q[j],
+            q_j,
             None if var is None else var[j],
+            sensor,
         )
 
 
-def prepare_inputs(log: Log, first: int = 0) -> ReplayInputs:
+def _pose_arrays(
+    log: Log, sensors: tuple[SensorModel, ...], offsets_ns: tuple[int, ...]
+) -> tuple[IntArray, IntArray, FloatArray, FloatArray | None, FloatArray | None, IntArray]:
+    """Stamps, arrivals, positions, orientations, variances and sensor index of every pose stream."""
+    frames = [s.frame for s in log.pose_streams] if sensors else [log.pose]
+    var_cols = [c for c in POSE_VAR_COLUMNS if any(c in f.columns for f in frames)]
+    oriented = any("qw" in f.columns for f in frames)
+    t, recv, p, q, var, which = [], [], [], [], [], []
+    for i, f in enumerate(frames):
+        n = len(f)
+        t.append(f.index.to_numpy().astype(np.int64) + (offsets_ns[i] if offsets_ns else 0))
+        recv.append(f["t_recv_ns"].to_numpy().astype(np.int64))
+        p.append(f[["px", "py", "pz"]].to_numpy(dtype=np.float64))
+        q.append(
+            f[["qx", "qy", "qz", "qw"]].to_numpy(dtype=np.float64)
+            if "qw" in f.columns
+            else np.full((n, 4), np.nan)
+        )
+        var.append(
+            np.column_stack(
+                [f[c].to_numpy(dtype=np.float64) if c in f.columns else np.full(n, np.nan) for c in var_cols]
+            )
+            if var_cols
+            else np.zeros((n, 0))
+        )
+        which.append(np.full(n, i, np.int64))
+    return (
+        np.concatenate(t),
+        np.concatenate(recv),
+        np.concatenate(p) if p else np.zeros((0, 3)),
+        np.concatenate(q) if oriented else None,
+        np.concatenate(var) if var_cols else None,
+        np.concatenate(which),
+    )
+
+
+def prepare_inputs(
+    log: Log, first: int = 0, sensors: tuple[SensorModel, ...] = (), offsets_ns: tuple[int, ...] = ()
+) -> ReplayInputs:
     """Arrays of a log's IMU and pose streams and their arrival order.
 
     Events are sorted by arrival (``t_recv_ns``); an IMU sample comes before a
-    measurement on ties, and equal kinds by stamp.
+    measurement on ties, and equal kinds by stamp.  With ``sensors`` (one model per
+    stream of ``log.pose_streams``) the measurements of every pose sensor are
+    interleaved, each carrying its sensor's model.
 
     Args:
         log: A validated log.
         first: Index of the IMU sample the filter starts at.
+        sensors: The measurement models of ``log.pose_streams`` (see
+            :func:`estwork.replay.sensors.sensor_models`), or empty: ``log.pose`` only,
+            modelled by the filter's tuning.
+        offsets_ns: Added to each sensor's stamps [ns] (``[[sensors]] time_offset_s``), one
+            per model, or empty.
 
     Returns:
         The inputs.
+
+    Raises:
+        ValueError: ``sensors`` does not pair with ``log.pose_streams``.
     """
-    imu, pose = log.imu, log.pose
+    if sensors and len(sensors) != len(log.pose_streams):
+        msg = f"{len(sensors)} sensor models for {len(log.pose_streams)} pose streams"
+        raise ValueError(msg)
+    if offsets_ns and len(offsets_ns) != len(sensors):
+        msg = f"{len(offsets_ns)} stamp offsets for {len(sensors)} sensor models"
+        raise ValueError(msg)
+    imu = log.imu
     t_imu = imu.index.to_numpy().astype(np.int64)
     recv_imu = imu["t_recv_ns"].to_numpy().astype(np.int64)
-    t_meas = pose.index.to_numpy().astype(np.int64)
-    recv_meas = pose["t_recv_ns"].to_numpy().astype(np.int64)
-    var_cols = [c for c in ("var_px", "var_py", "var_pz", "var_rx", "var_ry", "var_rz") if c in pose.columns]
+    t_meas, recv_meas, p_ws, q_ws, meas_var, meas_sensor = _pose_arrays(log, sensors, offsets_ns)
     n_imu, n_meas = len(t_imu), len(t_meas)
     recv = np.concatenate([recv_imu, recv_meas])
     kind = np.concatenate([np.full(n_imu, EVENT_IMU, np.int64), np.full(n_meas, EVENT_MEASUREMENT, np.int64)])
@@ -123,10 +192,12 @@ def prepare_inputs(log: Log, first: int = 0) -> ReplayInputs:
         q_wb=imu[["qx", "qy", "qz", "qw"]].to_numpy() if log.has_orientation else None,
         meas_t_ns=t_meas,
         meas_t_recv_ns=recv_meas,
-        p_ws=pose[["px", "py", "pz"]].to_numpy(),
-        q_ws=pose[["qx", "qy", "qz", "qw"]].to_numpy() if log.pose_has_orientation else None,
-        meas_var=pose[var_cols].to_numpy() if var_cols else None,
+        p_ws=p_ws,
+        q_ws=q_ws,
+        meas_var=meas_var,
         first=first,
         event_kind=kind[order],
         event_index=index[order],
+        meas_sensor=meas_sensor,
+        sensors=tuple(sensors),
     )

@@ -120,9 +120,10 @@ class InnovationRecorder:
         self.logdet_S = np.full(n, np.nan)
         self.nis = np.zeros(n)
         self.accepted = np.zeros(n, dtype=bool)
+        self.sensor = np.zeros(n, np.int64)
 
     def _grow(self) -> None:
-        for name in ("t_ns", "t_recv_ns", "dim", "nis", "accepted"):
+        for name in ("t_ns", "t_recv_ns", "dim", "nis", "accepted", "sensor"):
             a = getattr(self, name)
             setattr(self, name, np.concatenate([a, np.zeros_like(a)]))
         for name in ("nu", "var_nu", "logdet_S"):
@@ -146,13 +147,16 @@ class InnovationRecorder:
         self.logdet_S[r] = np.linalg.slogdet(S)[1]  # log det S (natural log)
         self.nis[r] = innovation.nis
         self.accepted[r] = innovation.accepted
+        self.sensor[r] = 0 if z.sensor is None else z.sensor.index
         self.n += 1
 
     def on_compensated(self, estimate: Estimate) -> None:
         """Not kept here."""
 
     def frame(self) -> pd.DataFrame:
-        """Index measurement ``t_ns``; ``t_recv_ns lag_ns dim nu_* var_nu_* logdet_S nis accepted``.
+        """Index measurement ``t_ns``; ``t_recv_ns lag_ns dim nu_* var_nu_* logdet_S nis accepted sensor``.
+
+        ``sensor`` is the index of the measurement's pose sensor (0: the first ``--pose-topic``).
 
         ``var_nu_j`` is the diagonal of the innovation covariance S (NaN past ``dim``),
         ``logdet_S`` the natural log of det S (``np.linalg.slogdet(S)[1]``).
@@ -171,6 +175,7 @@ class InnovationRecorder:
                 "logdet_S": self.logdet_S[:n].copy(),
                 "nis": self.nis[:n].copy(),
                 "accepted": self.accepted[:n].copy(),
+                "sensor": self.sensor[:n].copy(),
             },
             index=pd.Index(self.t_ns[:n].copy(), name="t_ns"),
         )

@@ -28,11 +28,12 @@ from estwork.conventions import (
     quat_multiply_batch,
     rotate_batch,
 )
-from estwork.io.log import Log, generated_meta
+from estwork.io.log import Log, PoseStream, generated_meta
 from estwork.io.schema import imu_frame, make_frame, pose_frame, truth_frame
 from estwork.sim.params import ImuParams, PoseSensorParams
+from estwork.sim.sensors import pose_samples, sensor_rotation
 
-__all__ = ["SyntheticSpec", "poses_from_truth", "synthetic_log"]
+__all__ = ["SyntheticSpec", "pose_stream_from_truth", "poses_from_truth", "synthetic_log"]
 
 _IMU = ImuParams()
 _POSE = PoseSensorParams()
@@ -186,3 +187,36 @@ def poses_from_truth(
         "qw": q[:, 3],
     }
     return make_frame(t[k], cols)
+
+
+def pose_stream_from_truth(truth: pd.DataFrame, sensor: PoseSensorParams, *, seed: int = 0) -> PoseStream:
+    """A further pose sensor of a flight (``Log.extra_poses``), sampled from its truth.
+
+    The sensor sits at ``sensor.p_bs_m`` / ``rpy_bs_rad`` on the body, is sampled at
+    ``rate_hz`` (the truth stamp nearest each tick), gets white noise of its σ, and is
+    delivered ``delay_s`` after capture; ``position_only`` drops the orientation.
+
+    Args:
+        truth: Truth frame (body pose in the world), index ``t_ns``.
+        sensor: The sensor (its ``topic`` names the stream).
+        seed: Noise seed.
+
+    Returns:
+        The stream, with the sensor's extrinsics.
+    """
+    rng = np.random.default_rng(seed)
+    t = truth.index.to_numpy()
+    ticks = np.arange(t[0], t[-1], round(1e9 / sensor.rate_hz), dtype=np.int64)
+    k = np.unique(np.clip(np.searchsorted(t, ticks), 0, len(t) - 1))
+    p_ws, q_ws = pose_samples(
+        sensor, truth[["px", "py", "pz"]].to_numpy()[k], truth[["qx", "qy", "qz", "qw"]].to_numpy()[k], rng
+    )
+    frame = pose_frame(t[k], t[k] + round(sensor.delay_s * 1e9), p_ws, None if sensor.position_only else q_ws)
+    q_bs = sensor_rotation(sensor)
+    return PoseStream(
+        sensor.topic,
+        frame,
+        "geometry_msgs/msg/PointStamped" if sensor.position_only else "geometry_msgs/msg/PoseStamped",
+        (float(sensor.p_bs_m[0]), float(sensor.p_bs_m[1]), float(sensor.p_bs_m[2])),
+        (float(q_bs[0]), float(q_bs[1]), float(q_bs[2]), float(q_bs[3])),
+    )

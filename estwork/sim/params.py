@@ -48,7 +48,11 @@ class ImuParams:
 
 @dataclass(frozen=True, slots=True)
 class PoseSensorParams:
-    """The 6-DoF pose sensor: sensor frame measured, stamped at capture, delivered late."""
+    """The 6-DoF pose sensor: sensor frame measured, stamped at capture, delivered late.
+
+    ``topic`` names a further sensor of ``extra_poses`` (the first is ``/pose``);
+    ``position_only`` makes it a position sensor (``PointStamped``, no orientation).
+    """
 
     rate_hz: float = 10.0
     delay_s: float = 0.1
@@ -56,6 +60,8 @@ class PoseSensorParams:
     orientation_std_rad: float = 0.017
     p_bs_m: tuple[float, float, float] = (0.03, -0.07, 0.1)
     rpy_bs_rad: tuple[float, float, float] = (0.2, -0.1, 0.3)
+    topic: str = ""
+    position_only: bool = False
 
     def __post_init__(self) -> None:
         require_positive(rate_hz=self.rate_hz)
@@ -132,9 +138,17 @@ class ScenarioParams:
     wind: WindParams = field(default_factory=WindParams)
     reference: ReferenceParams = field(default_factory=ReferenceParams)
     controller: ControllerParams = field(default_factory=ControllerParams)
+    extra_poses: tuple[PoseSensorParams, ...] = ()
 
     def __post_init__(self) -> None:
         require_positive(duration_s=self.duration_s, physics_rate_hz=self.physics_rate_hz)
+        topics = ["/pose", *(p.topic for p in self.extra_poses)]
+        if "" in topics or len(set(topics)) != len(topics) or any(not t.startswith("/") for t in topics):
+            msg = (
+                f"each [[extra_poses]] sensor needs its own topic starting with '/' (not /pose), got "
+                f"{topics[1:]}"
+            )
+            raise ValueError(msg)
         if self.physics_rate_hz < 1000.0:
             msg = f"physics_rate_hz must be at least 1000, got {self.physics_rate_hz}"
             raise ValueError(msg)
@@ -142,6 +156,7 @@ class ScenarioParams:
             ("imu.rate_hz", self.imu.rate_hz),
             ("pose.rate_hz", self.pose.rate_hz),
             ("controller.rate_hz", self.controller.rate_hz),
+            *((f"extra_poses[{i}].rate_hz", p.rate_hz) for i, p in enumerate(self.extra_poses)),
         ):
             ratio = self.physics_rate_hz / rate
             if abs(ratio - round(ratio)) > 1e-9:

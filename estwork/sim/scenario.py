@@ -2,8 +2,8 @@
 
 The shipped scenarios live in ``estwork/sim/scenarios/``; ``load_scenario`` takes
 their names (``t3_1_hover``, ``t3_2_wind``, ``t3_3_gust``, ``figure8``,
-``step_climb``) or a path to a user's file.  Unknown keys, missing values and
-impossible values are errors that name the key.
+``step_climb``, ``two_sensors``: two pose sensors) or a path to a user's file.  Unknown
+keys, missing values and impossible values are errors that name the key.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from estwork.sim.params import ScenarioParams
 
 __all__ = ["SHIPPED", "load_scenario", "scenario_path"]
 
-SHIPPED = ("t3_1_hover", "t3_2_wind", "t3_3_gust", "figure8", "step_climb")
+SHIPPED = ("t3_1_hover", "t3_2_wind", "t3_3_gust", "figure8", "step_climb", "two_sensors")
 
 
 def scenario_path(name_or_path: str | Path) -> Path:

@@ -15,7 +15,7 @@ import pandas as pd
 
 from estwork.control import Controller, VehicleState, make_controller
 from estwork.conventions import gravity_w
-from estwork.io.log import Log, generated_meta
+from estwork.io.log import Log, PoseStream, generated_meta, with_pose_streams
 from estwork.io.schema import imu_frame, make_frame, pose_frame, truth_frame
 from estwork.sim.dynamics import Firefly, integrate
 from estwork.sim.params import ScenarioParams
@@ -138,6 +138,7 @@ def _outputs(
     )
     q_bs = sensor_rotation(sc.pose)
     p_bs = sc.pose.p_bs_m
+    extra = tuple(_extra_pose(sc, i, p, q, t_ns, dt) for i in range(len(sc.extra_poses)))
     meta = generated_meta(
         f"estwork.sim:{sc.name}",
         "sim",
@@ -170,4 +171,29 @@ def _outputs(
     for j, c in enumerate(("thrust_n", "roll_cmd", "pitch_cmd", "yaw_rate_cmd")):
         flight_cols[c] = cmds[:, j]
     flight = make_frame(t_ns, flight_cols)
-    return SimResult(Log(imu_frame_, pose_frame_, truth, meta), flight, sc)
+    log = Log(imu_frame_, pose_frame_, truth, meta)
+    return SimResult(with_pose_streams(log, extra) if extra else log, flight, sc)
+
+
+def _extra_pose(
+    sc: ScenarioParams, i: int, p: np.ndarray, q: np.ndarray, t_ns: np.ndarray, dt: float
+) -> PoseStream:
+    """The ``i``-th further pose sensor of the scenario, sampled from the true body poses.
+
+    Its noise has a generator of its own (seeded by the scenario's seed and ``i``), so
+    adding a sensor leaves the IMU and the first sensor's samples as they were.
+    """
+    ps = sc.extra_poses[i]
+    ticks = max(1, round(1.0 / (dt * ps.rate_hz)))
+    k = np.arange(ticks, len(p), ticks)
+    rng = np.random.default_rng(np.random.SeedSequence([sc.seed, 1 + i]))
+    p_ws, q_ws = pose_samples(ps, p[k], q[k], rng)
+    frame = pose_frame(t_ns[k], t_ns[k] + round(ps.delay_s * 1e9), p_ws, None if ps.position_only else q_ws)
+    q_bs = sensor_rotation(ps)
+    return PoseStream(
+        ps.topic,
+        frame,
+        "geometry_msgs/msg/PointStamped" if ps.position_only else "geometry_msgs/msg/PoseStamped",
+        (float(ps.p_bs_m[0]), float(ps.p_bs_m[1]), float(ps.p_bs_m[2])),
+        (float(q_bs[0]), float(q_bs[1]), float(q_bs[2]), float(q_bs[3])),
+    )
