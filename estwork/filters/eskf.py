@@ -31,7 +31,14 @@ from estwork.filters.base import (
     Transition,
     nis_of,
 )
-from estwork.filters.common import INS_COV, INS_STATE, check_covariance, measurement_R, sensor_extrinsics
+from estwork.filters.common import (
+    INS_COV,
+    INS_STATE,
+    check_covariance,
+    measurement_extrinsics,
+    measurement_R,
+    sensor_extrinsics,
+)
 from estwork.filters.filter_base import FilterBase
 from estwork.filters.models import ins_F, ins_propagate, ins_Q, pose_H_ins, position_H_ins
 from estwork.filters.tuning import Tuning
@@ -100,8 +107,7 @@ class Eskf(FilterBase):
 
     def predict_position(self, z: Measurement) -> FloatArray:
         """``h(x) = p_wb + R_wb p_bs``: the sensor position the filter expects [m], shape (3,)."""
-        del z
-        return position_H_ins(self._x_nom, self._p_bs)[0]
+        return position_H_ins(self._x_nom, measurement_extrinsics(z, self._p_bs, self._q_bs)[0])[0]
 
     def transition(self) -> Transition:
         """Error-state ``F`` and ``Q`` of the last step (linearised at the nominal state)."""
@@ -110,10 +116,11 @@ class Eskf(FilterBase):
     def linearize(self, z: Measurement) -> Linearization:
         """``ν = z ⊖ h(x̂)``, the error-state Jacobian ``H`` and ``R`` of a position or a pose."""
         full = z.q_ws is not None
+        p_bs, q_bs = measurement_extrinsics(z, self._p_bs, self._q_bs)  # z's sensor
         if full:
-            h_p, q_pred, H = pose_H_ins(self._x_nom, self._p_bs, self._q_bs)
+            h_p, q_pred, H = pose_H_ins(self._x_nom, p_bs, q_bs)
         else:
-            (h_p, H), q_pred = position_H_ins(self._x_nom, self._p_bs), None
+            (h_p, H), q_pred = position_H_ins(self._x_nom, p_bs), None
         R = measurement_R(z, self.tuning, with_orientation=full)
         return Linearization(pose_residual(z, h_p, q_pred), H, R)  # ν = z ⊖ h(x̂)
 

@@ -2,8 +2,8 @@
 
 The shipped scenarios live in ``estwork/sim/scenarios/``; ``load_scenario`` takes
 their names (``t3_1_hover``, ``t3_2_wind``, ``t3_3_gust``, ``figure8``,
-``step_climb``) or a path to a user's file.  Unknown keys, missing values and
-impossible values are errors that name the key.
+``step_climb``, ``two_sensors``: two pose sensors) or a path to a user's file.  Unknown
+keys, missing values and impossible values are errors that name the key.
 
 A simulated log records its whole scenario in ``meta.extra[SCENARIO_META_KEY]`` (kept by the
 formats that keep metadata: Log folders, a flight's ``log/``); :func:`scenario_of_log` reads
@@ -29,7 +29,7 @@ __all__ = ["SCENARIO_META_KEY", "SHIPPED", "load_scenario", "scenario_of_log", "
 SCENARIO_META_KEY = "scenario_params"
 """Key of ``LogMeta.extra`` holding a simulated log's scenario (the mapping of its TOML)."""
 
-SHIPPED = ("t3_1_hover", "t3_2_wind", "t3_3_gust", "figure8", "step_climb")
+SHIPPED = ("t3_1_hover", "t3_2_wind", "t3_3_gust", "figure8", "step_climb", "two_sensors")
 
 
 def scenario_path(name_or_path: str | Path) -> Path:
