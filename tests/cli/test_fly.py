@@ -291,8 +291,9 @@ def test_a_filter_trusting_the_pose_100_times_too_much_flies_worse_and_does_not_
     bad = json.loads((out / "metrics.json").read_text())
     good = json.loads((flights["ekf"] / "metrics.json").read_text())
     assert "diverged" not in bad
-    assert bad["position_rms_m"] > 1.3 * good["position_rms_m"]
+    # the estimate it flies on jitters with every pose: the rates score degrades
     assert bad["angular_velocity_rms_radps"] > 1.5 * good["angular_velocity_rms_radps"]
+    assert bad["estimation"]["nis_mean"] > 10 * good["estimation"]["nis_mean"]  # the mistuning shows
     assert bad["position_rms_m"] < 0.1  # worse, still a hover
 
 

@@ -77,3 +77,16 @@ def test_seed_scores_are_the_published_figures() -> None:
         "angular_velocity_rms_radps": 0.017,
         "settling_time_s": 5.76,
     }
+
+
+def test_the_summary_of_several_flights_gives_mean_and_worst_and_keeps_a_flight_that_never_settled() -> None:
+    from estwork.control.scores import ContestScores, score_summary
+
+    s = score_summary([ContestScores(0.02, 0.03, 2.0), ContestScores(0.04, 0.01, float("inf"))])
+    assert s["position_rms_m"] == {"mean": pytest.approx(0.03), "worst": 0.04}
+    assert s["angular_velocity_rms_radps"] == {"mean": pytest.approx(0.02), "worst": 0.03}
+    assert s["settling_time_s"] == {"mean": float("inf"), "worst": float("inf")}
+    still = score_summary([ContestScores(0.02, 0.03, None), ContestScores(0.01, 0.03, None)])
+    assert still["settling_time_s"] == {"mean": None, "worst": None}
+    stopped = score_summary([ContestScores(0.02, 0.03, None), None])  # one stopped before the window
+    assert stopped["position_rms_m"]["worst"] == float("inf")
