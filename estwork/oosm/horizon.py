@@ -6,33 +6,25 @@ its stamp and is fused in stamp order (the IMU step that spans the stamp is spli
 as ``reprocess`` does): the delayed filter is exactly the stamp-ordered filter, and
 its states are the delay-compensated output.  ``delay`` starts at ``delay_s`` and
 grows to the largest lag seen (at most ``horizon_s``; older measurements are counted
-too late); a measurement that arrives later than the current delay is fused at the
-filter's time (late, once) and the filter then waits until it runs that far behind.
+too late).  A measurement that arrives later than the current delay (the first one,
+when ``delay_s`` is 0; a new largest lag under jitter) rewinds the filter once to the
+state it kept before the sample that spans the stamp, puts the samples and
+measurements since back into the queue and grows the delay: the delayed filter stays
+the stamp-ordered filter.  Its states are handed out once no rewind can reach them
+(older than the oldest kept state, about ``horizon_s``).
 
-The online estimate is the output predictor's: position, velocity (and attitude,
-when the filter estimates one) integrated with every new IMU sample,
-
-    q ← q ⊗ Exp((ω − b_g)·dt + δθ_corr),   a = R(q)(f − b_a) + g,
-    p ← p + v·dt + ½·a·dt²,   v ← v + a·dt,
-
-with the biases of the delayed filter, and pulled toward the delayed filter by
-PX4's complementary correction (``Ekf::calcOutputStates``; recalled, not verified
-here): when the delayed filter has stepped to ``t_d``, the errors against the
-predictor's stored state at ``t_d`` give
-
-    e_v = v_filter − v_out(t_d),  e_p = p_filter − p_out(t_d),
-    g_v = dt / clamp(tau_vel_s, dt, 10),  g_p = dt / clamp(tau_pos_s, dt, 10),
-    Δv = e_v·g_v + (Σ e_v)·g_v²·0.1,  Δp = e_p·g_p + (Σ e_p)·g_p²·0.1,
-
-(PX4 adds Δp to the stored positions; here each also gets Δv·(t − t_d), the velocity
-change carried through the kinematics)
-
-added to every stored predictor state newer than ``t_d`` and to the current one
-(a PD-like loop tuned for about 5 % overshoot); the attitude error
-``δθ = Log(q_out(t_d)⁻¹ ⊗ q_filter)`` (body frame) is fed into the next steps' delta angles
-as ``δθ_corr = δθ · ½·dt/delay``.  Without an attitude state (``ekf``: the IMU's
-orientation is an input) the predictor takes the sample's orientation.  When the
-delay is zero the filter is at the present and the online estimate is the filter's.
+The online estimate is the output predictor's (:mod:`estwork.oosm.output_predictor`):
+the delayed filter's state carried to the newest IMU sample with the filter's own
+model, and pulled toward the delayed filter, each time that steps, by PX4's
+complementary correction (``Ekf::calcOutputStates``) with the gains
+``g = dt / clamp(τ, dt, 10 s)`` of the time constants ``tau_pos_s`` and ``tau_vel_s``
+(the attitude with the velocity's: its error shows in the velocity; PX4 corrects it
+over twice the delay).  At the defaults (``τ`` below one IMU step: every gain 1) the
+online state is the delayed filter's propagated through the buffered samples, as
+``reprocess`` has it online; PX4's 0.25 s gives a smoother but lagging output.  The
+online covariance is the delayed filter's carried through the model's ``F`` and
+``Q`` over the window.  When the delay is zero the filter is at the present and the
+online estimate is the filter's.
 """
 
 from __future__ import annotations
@@ -40,20 +32,15 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass
 
-import numpy as np
-
-from estwork.conventions import gravity_w, quat_multiply_single, quat_to_rotmat_single
 from estwork.errors import OosmError
 from estwork.filters.base import Estimate, Filter, ImuSample, Measurement
-from estwork.filters.layout import ACCEL_BIAS, ATTITUDE, GYRO_BIAS, POSITION, VELOCITY
-from estwork.oosm.base import Strategy, StrategyOptions, Update
+from estwork.filters.layout import ATTITUDE, POSITION, VELOCITY
+from estwork.oosm.base import Strategy, StrategyOptions, StrategyState, Update
 from estwork.oosm.gate import Gate
+from estwork.oosm.output_predictor import OutputPredictor
 from estwork.oosm.registry import register_strategy
-from estwork.typing import FloatArray
 
 __all__ = ["Horizon", "HorizonOptions"]
-
-_GRAVITY_W = gravity_w()
 
 
 @dataclass(frozen=True, slots=True)
@@ -63,46 +50,37 @@ class HorizonOptions(StrategyOptions):
     Attributes:
         horizon_s: Largest delay the filter may run behind [s]; older measurements are too late.
         delay_s: Delay the filter starts at [s] (it grows to the largest lag seen).
-        tau_vel_s: Time constant of the output predictor's velocity correction [s] (PX4 EKF2_TAU_VEL).
-        tau_pos_s: Time constant of its position correction [s] (PX4 EKF2_TAU_POS).
+        tau_vel_s: Time constant of the output predictor's velocity correction [s] (PX4
+            EKF2_TAU_VEL, 0.25 s there); at most one IMU step: corrected fully each step.
+        tau_pos_s: Time constant of its position correction [s] (PX4 EKF2_TAU_POS, 0.25 s).
     """
 
     horizon_s: float = 0.5
     delay_s: float = 0.0
-    tau_vel_s: float = 0.25
-    tau_pos_s: float = 0.25
+    tau_vel_s: float = 1e-3
+    tau_pos_s: float = 1e-3
 
 
-def _exp(phi: FloatArray) -> FloatArray:
-    """Unit quaternion (x, y, z, w) of the rotation vector ``phi`` [rad]."""
-    angle = float(np.linalg.norm(phi))
-    if angle < 1e-12:
-        return np.array([0.5 * phi[0], 0.5 * phi[1], 0.5 * phi[2], 1.0])
-    axis = phi / angle
-    s = np.sin(0.5 * angle)
-    return np.array([axis[0] * s, axis[1] * s, axis[2] * s, np.cos(0.5 * angle)])
-
-
-def _log(q: FloatArray) -> FloatArray:
-    """Rotation vector [rad] of the unit quaternion ``q`` (x, y, z, w), shortest way."""
-    if q[3] < 0:
-        q = -q
-    v = q[:3]
-    s = float(np.linalg.norm(v))
-    if s < 1e-12:
-        return 2.0 * v
-    out: FloatArray = v * (2.0 * np.arctan2(s, q[3]) / s)
-    return out
+def _gain(dt_s: float, tau_s: float) -> float:
+    """PX4's per-step gain ``dt / clamp(τ, dt, 10 s)`` (1 when ``τ ≤ dt``)."""
+    return dt_s / min(max(tau_s, dt_s), 10.0) if dt_s > 0 else 1.0
 
 
 @dataclass(slots=True)
-class _Output:
-    """One output-predictor state."""
+class _Step:
+    """One IMU step of the delayed filter, kept for a rewind within the horizon.
 
-    t_ns: int
-    p: FloatArray
-    v: FloatArray
-    q: FloatArray | None
+    Attributes:
+        before: Filter, gate and counts before the step.
+        imu: The sample it consumed.
+        fused: The measurements fused during the step.
+        after: The delay-compensated state at the sample's stamp.
+    """
+
+    before: StrategyState
+    imu: ImuSample
+    fused: list[Measurement]
+    after: Estimate
 
 
 @register_strategy("horizon", options=HorizonOptions)
@@ -119,81 +97,15 @@ class Horizon(Strategy[HorizonOptions]):
         if not (options.tau_vel_s > 0 and options.tau_pos_s > 0):
             msg = f"horizon time constants must be positive, got {options}"
             raise OosmError(msg)
-        if POSITION not in filt.blocks or VELOCITY not in filt.blocks:
-            msg = f"horizon's output predictor needs position and velocity states; {filt.name!r} has none"
-            raise OosmError(msg)
         self.horizon_ns = round(options.horizon_s * 1e9)
         self.delay_ns = round(options.delay_s * 1e9)
         self._imu: deque[ImuSample] = deque()
         self._pending: list[Measurement] = []
+        self._steps: deque[_Step] = deque()
         self._final: list[Estimate] = []
-        self._history: deque[_Output] = deque()
+        self._reported: set[int] = set()  # ids of re-queued measurements whose innovation was handed out
         self._now_ns = filt.t_ns
-        self._out = self._from_filter()
-        self._dtheta_corr = np.zeros(3)
-        self._vel_integ = np.zeros(3)
-        self._pos_integ = np.zeros(3)
-
-    # ------------------------------------------------------------------ output predictor
-
-    def _from_filter(self) -> _Output:
-        x = self.filt.estimate().x
-        b = self.filt.blocks
-        q = x[b[ATTITUDE]].copy() if ATTITUDE in b else None
-        return _Output(self.filt.t_ns, x[b[POSITION]].copy(), x[b[VELOCITY]].copy(), q)
-
-    def _predict_output(self, imu: ImuSample) -> None:
-        out = self._out
-        dt_s = (imu.t_ns - out.t_ns) * 1e-9
-        if dt_s <= 0:
-            return
-        x, b = self.filt.estimate().x, self.filt.blocks
-        b_a = x[b[ACCEL_BIAS]] if ACCEL_BIAS in b else np.zeros(3)
-        if out.q is not None:
-            b_g = x[b[GYRO_BIAS]] if GYRO_BIAS in b else np.zeros(3)
-            dq = _exp((imu.omega_b - b_g) * dt_s + self._dtheta_corr)
-            q = quat_multiply_single(out.q, dq)
-            q = q / np.linalg.norm(q)
-        elif imu.q_wb is not None:
-            q = None
-        else:
-            msg = f"horizon: filter {self.filt.name!r} has no attitude state and the IMU gives none"
-            raise OosmError(msg)
-        R_wb = quat_to_rotmat_single(q if q is not None else np.asarray(imu.q_wb))
-        a_w = R_wb @ (imu.f_b - b_a) + _GRAVITY_W
-        p = out.p + out.v * dt_s + 0.5 * a_w * dt_s * dt_s
-        v = out.v + a_w * dt_s
-        self._out = _Output(imu.t_ns, p, v, q)
-        self._history.append(_Output(imu.t_ns, p.copy(), v.copy(), None if q is None else q.copy()))
-
-    def _correct_output(self, dt_s: float) -> None:
-        """PX4's complementary correction after the delayed filter stepped to its time."""
-        t_d = self.filt.t_ns
-        while self._history and self._history[0].t_ns < t_d:
-            self._history.popleft()
-        if not self._history or self._history[0].t_ns != t_d:
-            return
-        ref = self._history[0]
-        x, b = self.filt.estimate().x, self.filt.blocks
-        e_v = x[b[VELOCITY]] - ref.v
-        e_p = x[b[POSITION]] - ref.p
-        o = self.options
-        g_v = dt_s / min(max(o.tau_vel_s, dt_s), 10.0)
-        g_p = dt_s / min(max(o.tau_pos_s, dt_s), 10.0)
-        self._vel_integ += e_v
-        self._pos_integ += e_p
-        dv = e_v * g_v + self._vel_integ * g_v * g_v * 0.1
-        dp = e_p * g_p + self._pos_integ * g_p * g_p * 0.1
-        for h in self._history:  # a velocity change moves the later positions too: Δv·(t − t_d)
-            h.v += dv
-            h.p += dp + dv * ((h.t_ns - t_d) * 1e-9)
-        self._out.v = self._out.v + dv
-        self._out.p = self._out.p + dp + dv * ((self._out.t_ns - t_d) * 1e-9)
-        if ref.q is not None and ATTITUDE in b:
-            q_f = x[b[ATTITUDE]]
-            conj = np.array([-ref.q[0], -ref.q[1], -ref.q[2], ref.q[3]])
-            delay_s = max((self._now_ns - t_d) * 1e-9, dt_s)
-            self._dtheta_corr = _log(quat_multiply_single(conj, q_f)) * (0.5 * dt_s / delay_s)
+        self._out = OutputPredictor(filt)
 
     # ------------------------------------------------------------------ delayed filter
 
@@ -201,40 +113,71 @@ class Horizon(Strategy[HorizonOptions]):
         """Run the filter over the buffered samples up to ``now − delay``, fusing in stamp order."""
         out: list[Update] = []
         limit = self._now_ns - self.delay_ns
+        o = self.options
         while self._imu and self._imu[0].t_ns <= limit:
             imu = self._imu.popleft()
+            before, fused = self._save(), list[Measurement]()
             t_before = self.filt.t_ns
             self._pending.sort(key=lambda z: (z.t_ns, z.t_recv_ns))
             while self._pending and self._pending[0].t_ns < imu.t_ns:
                 z = self._pending.pop(0)
                 if z.t_ns > self.filt.t_ns:
                     self.filt.predict(imu.at(z.t_ns))  # split the step at the stamp
-                out.append((z, self._apply(z).innovation))
+                out.append(self._fuse(z, fused))
             if imu.t_ns > self.filt.t_ns:
                 self.filt.predict(imu)
             # the state at an IMU stamp is the one before measurements of that stamp (as in reprocess)
-            self._final.append(self.filt.estimate())
+            after = self.filt.estimate()
             while self._pending and self._pending[0].t_ns == imu.t_ns:
-                out.append((self._pending[0], self._apply(self._pending.pop(0)).innovation))
-            self._correct_output((imu.t_ns - t_before) * 1e-9)
-        return out
+                out.append(self._fuse(self._pending.pop(0), fused))
+            self._steps.append(_Step(before, imu, fused, after))
+            dt_s = (imu.t_ns - t_before) * 1e-9
+            gain_v = _gain(dt_s, o.tau_vel_s)
+            self._out.correct(_gain(dt_s, o.tau_pos_s), gain_v, gain_v)
+        self._trim()
+        handed = [u for u in out if id(u[0]) not in self._reported]  # a re-run is not handed out again
+        self._reported.difference_update(id(u[0]) for u in out)
+        return handed
+
+    def _fuse(self, z: Measurement, fused: list[Measurement]) -> Update:
+        fused.append(z)
+        return z, self._apply(z).innovation
+
+    def _trim(self) -> None:
+        """Hand out the steps no rewind can reach (the one before the horizon boundary stays)."""
+        boundary = self._now_ns - self.horizon_ns
+        while len(self._steps) > 1 and (self._steps[1].before.filt.t_ns or 0) <= boundary:
+            self._final.append(self._steps.popleft().after)
+
+    def _rewind(self, z: Measurement) -> bool:
+        """Go back to the kept state before the step that spans ``z``'s stamp; False when none is kept."""
+        k = len(self._steps) - 1
+        while k >= 0 and (self._steps[k].before.filt.t_ns or 0) > z.t_ns:
+            k -= 1
+        if k < 0:
+            return False
+        redo = [self._steps[j] for j in range(k, len(self._steps))]
+        for _ in redo:
+            self._steps.pop()
+        self._load(redo[0].before)
+        self._imu.extendleft(reversed([step.imu for step in redo]))
+        again = [m for step in redo for m in step.fused]
+        self._reported.update(id(m) for m in again)
+        self._pending.extend(again)
+        return True
 
     def on_imu(self, imu: ImuSample) -> list[Update]:
         """Step the output predictor to the sample, then the delayed filter up to its horizon."""
         self._now_ns = imu.t_ns
         self._imu.append(imu)
-        self._predict_output(imu)
+        self._out.step(imu)
         out = self._advance()
         if not self._imu:  # the filter is at the present: nothing to predict
-            self._out = self._from_filter()
-            self._history.clear()
-            self._vel_integ[:] = 0.0
-            self._pos_integ[:] = 0.0
-            self._dtheta_corr[:] = 0.0
+            self._out.reset()
         return out
 
     def on_measurement(self, z: Measurement) -> list[Update]:
-        """Wait for the horizon to pass the stamp; a measurement later than the delay grows it."""
+        """Wait for the horizon to pass the stamp; one later than the delay rewinds and grows it."""
         lag_ns = self._now_ns - z.t_ns
         if lag_ns > self.horizon_ns:
             self.counts.too_late += 1
@@ -243,22 +186,30 @@ class Horizon(Strategy[HorizonOptions]):
         if z.t_ns >= self.filt.t_ns:
             self._pending.append(z)
             return []
-        return [(z, self._apply(z).innovation)]  # later than the delay was: fused now, once
+        if not self._rewind(z):
+            return [(z, self._apply(z).innovation)]  # nothing kept that far back: fused now, once
+        self._pending.append(z)
+        out = self._advance()
+        self._out.reset()  # carry the rewound filter to now again, once
+        for sample in self._imu:
+            self._out.step(sample)
+        return out
 
     def estimate(self) -> Estimate:
-        """The output predictor's state (the filter's other states and its covariance) at now."""
+        """The output predictor's state and covariance at now (the filter's other states)."""
         est = self.filt.estimate()
         if not self._imu:
             return est
         x, b = est.x.copy(), self.filt.blocks
-        x[b[POSITION]] = self._out.p
-        x[b[VELOCITY]] = self._out.v
-        if self._out.q is not None and ATTITUDE in b:
-            x[b[ATTITUDE]] = self._out.q
-        return Estimate(self._out.t_ns, x, est.P)
+        p, v, q = self._out.state()
+        x[b[POSITION]] = p
+        x[b[VELOCITY]] = v
+        if q is not None and ATTITUDE in b:
+            x[b[ATTITUDE]] = q if q[3] >= 0 else -q
+        return Estimate(self._out.t_ns, x, self._out.covariance(est.P))
 
     def finalized(self) -> list[Estimate]:
-        """The delayed filter's states since the last call (they no longer change)."""
+        """The delayed filter's states that no rewind can change any more, since the last call."""
         out, self._final = self._final, []
         return out
 
@@ -266,4 +217,6 @@ class Horizon(Strategy[HorizonOptions]):
         """The remaining states; measurements the horizon never reached are counted too late."""
         self.counts.too_late += len(self._pending)
         self._pending = []
+        self._final.extend(step.after for step in self._steps)
+        self._steps.clear()
         return self.finalized()

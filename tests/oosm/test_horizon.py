@@ -2,15 +2,21 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from estwork.errors import OosmError
 from estwork.eval import metrics
 from estwork.filters import Tuning, make_filter
+from estwork.filters.base import ImuSample
+from estwork.filters.layout import ATTITUDE, POSITION, VELOCITY
 from estwork.io import Log
 from estwork.oosm import Gate, HorizonOptions, make_strategy
 from estwork.replay import replay
+from estwork.replay.init import initial_covariance, initial_state
+from estwork.replay.inputs import EVENT_IMU, prepare_inputs
 from estwork.sim.kinematic import SyntheticSpec, synthetic_log
 
 TUNING = Tuning(lever_arm_m=(0.03, -0.07, 0.1))
@@ -79,3 +85,88 @@ def test_bad_options_are_refused() -> None:
         make_strategy("horizon", f, Gate(TUNING.gate), HorizonOptions(delay_s=1.0, horizon_s=0.5))
     with pytest.raises(OosmError, match="time constants"):
         make_strategy("horizon", f, Gate(TUNING.gate), HorizonOptions(tau_vel_s=0.0))
+
+
+def _fixed_bias_tuning(filter_name: str) -> Tuning:
+    """Biases that never change (no random walk, no initial uncertainty): the predictor's samples
+    were integrated with the biases the filter still has."""
+    proc = dataclasses.replace(
+        TUNING.process, accel_bias_rw_mps3_per_rthz=0.0, gyro_bias_rw_radps2_per_rthz=0.0
+    )
+    n = {"ekf": 9, "eskf": 15}[filter_name]
+    p0 = [1e-4] * 3 + [1e-3] * 3 + ([1e-4] * 3 if n == 15 else []) + [0.0] * (n - 6 - (3 if n == 15 else 0))
+    return dataclasses.replace(
+        TUNING, process=proc, initial=dataclasses.replace(TUNING.initial, p0_var=tuple(p0))
+    )
+
+
+@pytest.mark.parametrize("filter_name", ["ekf", "eskf"])
+def test_full_correction_is_the_delayed_filter_propagated_with_its_own_predict(filter_name: str) -> None:
+    # every event of a fast log through horizon by hand; after each IMU sample the online state must be
+    # the delayed filter's state carried through the buffered samples by a copy of the filter itself
+    log = synthetic_log(SyntheticSpec(duration_s=2.0, omega_radps=2.0, radius_m=1.5), seed=3)
+    tuning = _fixed_bias_tuning(filter_name)
+    filt = make_filter(filter_name, tuning)
+    inputs = prepare_inputs(log)
+    t0 = inputs.t0_ns
+    filt.initialize(initial_state(filt, log, tuning, "truth", t0), initial_covariance(filt, tuning), t0)
+    strategy = make_strategy("horizon", filt, Gate(tuning.gate), HorizonOptions(delay_s=0.1))
+    shadow = make_filter(filter_name, tuning)  # the same filter, restored to the delayed one's state
+    shadow.initialize(initial_state(filt, log, tuning, "truth", t0), initial_covariance(filt, tuning), t0)
+    b = filt.blocks
+    seen: list[ImuSample] = []
+    checked = 0
+    worst_p_rel = 0.0
+    for kind, i in zip(inputs.event_kind, inputs.event_index, strict=True):
+        if kind != EVENT_IMU:
+            strategy.on_measurement(inputs.measurement(int(i)))
+            continue
+        imu = inputs.imu_sample(int(i))
+        if imu.t_ns <= t0:
+            continue
+        strategy.on_imu(imu)
+        seen.append(imu)
+        online = strategy.estimate()
+        shadow.restore(filt.snapshot())
+        for sample in seen:
+            if sample.t_ns > shadow.t_ns:
+                shadow.predict(sample)
+        ref = shadow.estimate()
+        assert ref.t_ns == online.t_ns == imu.t_ns
+        for block in (POSITION, VELOCITY) + ((ATTITUDE,) if ATTITUDE in b else ()):
+            np.testing.assert_allclose(online.x[b[block]], ref.x[b[block]], rtol=0, atol=1e-9)
+        scale = np.sqrt(np.outer(np.diag(ref.P), np.diag(ref.P)))
+        worst_p_rel = max(worst_p_rel, float(np.max(np.abs(online.P - ref.P) / np.maximum(scale, 1e-30))))
+        checked += shadow.t_ns > filt.t_ns  # the filter is behind: something was propagated
+        seen = [s for s in seen if s.t_ns > filt.t_ns]
+    assert checked > 0.8 * len(inputs.imu_t_ns)
+    assert strategy.counts.applied > 30
+    # the covariance is carried with F evaluated along the predictor's states as they were then
+    assert worst_p_rel < 1e-2
+
+
+def test_a_measurement_later_than_the_delay_rewinds_so_the_filter_stays_stamp_ordered() -> None:
+    # delay_s 0: the first measurement, and under jitter every new largest lag, arrives later than the
+    # delay; the filter goes back to its stamp instead of fusing it late
+    log = _jittered(LOG, 11)
+    ref = replay(log, make_filter("eskf", TUNING), "reprocess", TUNING, init="truth")
+    est = replay(log, make_filter("eskf", TUNING), "horizon", TUNING, init="truth")
+    assert est.filtered is not None and ref.filtered is not None
+    common = est.filtered.index.intersection(ref.filtered.index)
+    assert len(common) == len(est.filtered) > 0.9 * len(log.imu)
+    np.testing.assert_allclose(
+        est.filtered.loc[common].to_numpy(), ref.filtered.loc[common].to_numpy(), rtol=0, atol=1e-9
+    )
+    # the filter ends one delay (at most 0.16 s here) behind: what it never reached is too late
+    tail = int((log.pose.index > log.imu.index[-1] - 160_000_000).sum())
+    assert est.stats.updates_too_late <= tail
+    assert est.stats.updates_applied + est.stats.updates_too_late == len(log.pose)
+    assert len(est.innovations) == est.stats.updates_applied  # a rerun update is not reported twice
+
+
+def test_online_error_on_a_fast_trajectory_is_within_1_3_of_reprocess() -> None:
+    log = synthetic_log(SyntheticSpec(duration_s=5.0, omega_radps=2.0, radius_m=1.5), seed=11)
+    tuning = Tuning(lever_arm_m=SyntheticSpec().p_bs_m)
+    ref = metrics(replay(log, make_filter("eskf", tuning), "reprocess", tuning, init="truth"), log.truth)
+    est = metrics(replay(log, make_filter("eskf", tuning), "horizon", tuning, init="truth"), log.truth)
+    assert est["position_rmse_m"] <= 1.3 * ref["position_rmse_m"]
