@@ -11,6 +11,20 @@ continuous-time noise model (``gyroscope_noise_density`` [rad/s/√Hz],
 The files are read with a small ``key: value`` parser, since EuRoC's OpenCV-style
 YAML (``%YAML:1.0``) trips strict YAML loaders.
 
+The densities of a ``sensor.yaml`` describe the IMU at rest (a datasheet or an
+Allan-variance fit; EuRoC's file says "static"), and a flying multirotor's IMU sees
+rotor vibration on top.  The established practice (Kalibr's IMU-noise-model wiki:
+inflate the static values for real-world use, commonly tenfold) is applied where the
+values are handed to a filter: :meth:`ImuNoise.for_filter` multiplies the white-noise
+densities of a static description by :data:`STATIC_NOISE_INFLATION` and says so in
+the note that becomes the provenance; the bias random walks are used as given.
+Per-sample covariances that IMU messages carry are used as given.
+
+A pose stream whose ``sensor.yaml`` names a laser tracker or a motion-capture system
+(its ``comment``, as EuRoC's ``leica0`` does: "Leica Nova MS50") but states no noise
+gets the device class's position noise (:data:`TRACKER_POSITION_STD_M`) instead of the
+filter's generic default.
+
 A ``sensor.yaml`` that gives some noise keys and lacks others yields a
 :class:`~estwork.errors.DataWarning` naming the missing keys (the replay goes on
 with the filter's values for those); a negative, zero or non-numeric value is a
@@ -35,6 +49,9 @@ from estwork.io.schema import IMU_VAR_COLUMNS
 
 __all__ = [
     "IMU_NOISE_KEYS",
+    "INFLATED_KEYS",
+    "STATIC_NOISE_INFLATION",
+    "TRACKER_POSITION_STD_M",
     "ImuNoise",
     "SensorDescription",
     "SensorFrame",
@@ -43,6 +60,7 @@ __all__ = [
     "format_description",
     "imu_noise_from_variances",
     "read_imu_noise",
+    "read_tracker_noise",
 ]
 
 IMU_NOISE_KEYS: dict[str, str] = {
@@ -52,6 +70,28 @@ IMU_NOISE_KEYS: dict[str, str] = {
     "accelerometer_random_walk": "accel_bias_rw_mps3_per_rthz",
 }
 """EuRoC ``sensor.yaml`` key → the :class:`~estwork.filters.tuning.ProcessTuning` field it sets."""
+
+STATIC_NOISE_INFLATION = 10.0
+"""Factor on the white-noise densities of a static (datasheet / Allan) IMU description.
+
+Kalibr's IMU-noise-model wiki advises inflating the static values for real use
+(vibration, temperature, unmodelled errors), tenfold being the usual choice; VINS-Mono's
+EuRoC configuration uses 40× (accelerometer) and 24× (gyro) the ADIS16448's datasheet
+densities.  Checked on EuRoC MH_01 (Leica) and V1_01/V1_02: see the README's tune section."""
+
+INFLATED_KEYS: tuple[str, ...] = ("accel_noise_density_mps2_per_rthz", "gyro_noise_density_radps_per_rthz")
+"""The fields :data:`STATIC_NOISE_INFLATION` applies to (the bias random walks are kept)."""
+
+TRACKER_POSITION_STD_M: dict[str, tuple[float, str]] = {
+    "leica": (
+        3.0e-3 / math.sqrt(3.0),
+        "laser tracker default: Leica MS50 tracking-mode distance 3 mm (1σ, ISO 17123-4) along the "
+        "line of sight, angles negligible, ≈ 1.7 mm per axis",
+    ),
+    "vicon": (1.0e-3, "motion-capture default: 1 mm per axis (Vicon-class, sub-mm static)"),
+    "optitrack": (1.0e-3, "motion-capture default: 1 mm per axis (OptiTrack-class, sub-mm static)"),
+}
+"""Word in a pose stream's ``sensor.yaml`` comment → per-axis position noise [m] and why."""
 
 _SCALAR = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*:\s*([^#\n\[]*?)\s*(?:#.*)?$", re.MULTILINE)
 
@@ -65,11 +105,30 @@ class ImuNoise:
             field's units (``*_density_*_per_rthz``, ``*_rw_*``); only the values given.
         source: Where they came from (a file path, or ``imu messages``).
         rate_hz: The nominal sample rate the description states [Hz], or None.
+        static_keys: The fields whose values describe the sensor at rest (a ``sensor.yaml``
+            datasheet or Allan fit), which :meth:`for_filter` inflates.
     """
 
     values: dict[str, float]
     source: str
     rate_hz: float | None = None
+    static_keys: frozenset[str] = frozenset()
+
+    def for_filter(self) -> dict[str, tuple[float, str]]:
+        """The values a filter uses, each with a note on where it came from.
+
+        Returns:
+            Field name → (value in the field's units, note): the static white-noise densities
+            (:data:`INFLATED_KEYS`) times :data:`STATIC_NOISE_INFLATION`, the rest as given.
+        """
+        out: dict[str, tuple[float, str]] = {}
+        for name, value in self.values.items():
+            if name in self.static_keys and name in INFLATED_KEYS:
+                note = f"{self.source} ×{STATIC_NOISE_INFLATION:g} (static density inflated for vibration)"
+                out[name] = (value * STATIC_NOISE_INFLATION, note)
+            else:
+                out[name] = (value, self.source)
+        return out
 
 
 @dataclass(frozen=True, slots=True)
@@ -98,17 +157,25 @@ class SensorDescription:
         frames: Extrinsics by stream.
         pose_position_std_m: Pose-sensor position noise the data states [m], or None.
         pose_source: Where ``pose_position_std_m`` came from ("" when None).
+        tracker_std_m: Pose stream → (per-axis position noise [m], why) for streams whose
+            description names a tracker class (:data:`TRACKER_POSITION_STD_M`) but no noise.
     """
 
     imu: ImuNoise | None = None
     frames: dict[str, SensorFrame] = field(default_factory=dict)
     pose_position_std_m: float | None = None
     pose_source: str = ""
+    tracker_std_m: dict[str, tuple[float, str]] = field(default_factory=dict)
 
     @property
     def empty(self) -> bool:
         """Whether the log describes nothing."""
-        return self.imu is None and not self.frames and self.pose_position_std_m is None
+        return (
+            self.imu is None
+            and not self.frames
+            and self.pose_position_std_m is None
+            and not self.tracker_std_m
+        )
 
 
 def _scalars(text: str) -> dict[str, str]:
@@ -154,7 +221,27 @@ def read_imu_noise(sensor_yaml: Path) -> ImuNoise | None:
             rate = float(raw["rate_hz"])
         except ValueError:
             rate = None
-    return ImuNoise(values, str(sensor_yaml), rate)
+    return ImuNoise(values, str(sensor_yaml), rate, static_keys=frozenset(values))
+
+
+def read_tracker_noise(sensor_yaml: Path) -> tuple[float, str] | None:
+    """The tracker-class position noise of a pose stream's ``sensor.yaml``, or None.
+
+    Args:
+        sensor_yaml: The stream's file; its ``comment`` names the device (EuRoC ``leica0``:
+            "Position measurement from a Leica Nova MS50.").
+
+    Returns:
+        (per-axis position std [m], note naming the file and the reason), or None when the
+        file is absent or names no device of :data:`TRACKER_POSITION_STD_M`.
+    """
+    if not sensor_yaml.is_file():
+        return None
+    comment = _scalars(sensor_yaml.read_text(errors="replace")).get("comment", "").lower()
+    for word, (std_m, why) in TRACKER_POSITION_STD_M.items():
+        if word in comment:
+            return std_m, f"{sensor_yaml}: {why}"
+    return None
 
 
 def describe_euroc(path: Path) -> SensorDescription:
@@ -174,12 +261,16 @@ def describe_euroc(path: Path) -> SensorDescription:
         return SensorDescription()
     imu = read_imu_noise(root / "imu0" / "sensor.yaml")
     frames: dict[str, SensorFrame] = {}
+    trackers: dict[str, tuple[float, str]] = {}
     for stream in ("imu0", *POSE_STREAMS):
         yaml = root / stream / "sensor.yaml"
         t_bs = read_t_bs(yaml)
         if t_bs is not None:
             frames[stream] = SensorFrame(stream, t_bs[0], t_bs[1], str(yaml))
-    return SensorDescription(imu=imu, frames=frames)
+        tracker = read_tracker_noise(yaml) if stream in POSE_STREAMS else None
+        if tracker is not None:
+            trackers[stream] = tracker
+    return SensorDescription(imu=imu, frames=frames, tracker_std_m=trackers)
 
 
 def format_description(desc: SensorDescription) -> str:
@@ -191,8 +282,16 @@ def format_description(desc: SensorDescription) -> str:
         rate = f" at {desc.imu.rate_hz:g} Hz" if desc.imu.rate_hz else ""
         lines.append(f"  imu noise{rate} ({desc.imu.source}):")
         lines.extend(f"    {name} = {value:.6g}" for name, value in desc.imu.values.items())
+        inflated = [n for n in INFLATED_KEYS if n in desc.imu.static_keys and n in desc.imu.values]
+        if inflated:
+            lines.append(
+                f"    (static values: a replay uses the white-noise densities ×{STATIC_NOISE_INFLATION:g} "
+                "for vibration; --config overrides)"
+            )
     if desc.pose_position_std_m is not None:
         lines.append(f"  pose position std {desc.pose_position_std_m:.6g} m ({desc.pose_source})")
+    for stream, (std_m, why) in desc.tracker_std_m.items():
+        lines.append(f"  {stream} position std {std_m:.3g} m (no noise stated; {why.split(': ', 1)[-1]})")
     for frame in desc.frames.values():
         p = ", ".join(f"{v:.6g}" for v in frame.p_bs)
         q = ", ".join(f"{v:.6g}" for v in frame.q_bs)
@@ -218,7 +317,8 @@ def describe_log(log: Log) -> SensorDescription:
     from_messages = imu_noise_from_variances(log.imu, f"{log.meta.imu_topic or 'imu'} messages")
     if from_messages is not None:
         merged = {**(desc.imu.values if desc.imu else {}), **from_messages.values}
-        desc = replace(desc, imu=ImuNoise(merged, from_messages.source, from_messages.rate_hz))
+        static = (desc.imu.static_keys if desc.imu else frozenset()) - frozenset(from_messages.values)
+        desc = replace(desc, imu=ImuNoise(merged, from_messages.source, from_messages.rate_hz, static))
     return desc
 
 

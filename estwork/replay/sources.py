@@ -89,12 +89,17 @@ def data_layer(desc: SensorDescription, log: Log | None = None) -> tuple[dict[st
     values: dict[str, Any] = {}
     sources: dict[str, str] = {}
     if desc.imu is not None:
-        for name, value in desc.imu.values.items():
+        # static (datasheet / Allan) densities come inflated: see estwork.io.sensors
+        for name, (value, note) in desc.imu.for_filter().items():
             values[f"process.{name}"] = value
-            sources[f"process.{name}"] = f"data:{desc.imu.source}"
+            sources[f"process.{name}"] = f"data:{note}"
     if desc.pose_position_std_m is not None:
         values["measurement.position_std_m"] = desc.pose_position_std_m
         sources["measurement.position_std_m"] = f"data:{desc.pose_source}"
+    elif log is not None and log.meta.pose_topic in desc.tracker_std_m:
+        std_m, why = desc.tracker_std_m[log.meta.pose_topic]
+        values["measurement.position_std_m"] = std_m
+        sources["measurement.position_std_m"] = f"data:{why}"
     if log is not None:
         stream = log.meta.pose_topic
         frame = desc.frames.get(stream)

@@ -11,7 +11,13 @@ import pytest
 
 from estwork.errors import DataError, DataWarning
 from estwork.io import Log, load, save
-from estwork.io.sensors import describe_euroc, describe_log, format_description, read_imu_noise
+from estwork.io.sensors import (
+    STATIC_NOISE_INFLATION,
+    describe_euroc,
+    describe_log,
+    format_description,
+    read_imu_noise,
+)
 
 _IMU_YAML = """%YAML:1.0
 sensor_type: imu
@@ -133,3 +139,42 @@ def test_negative_imu_covariances_are_one_clear_error(flight: Log, tmp_path: Pat
     with pytest.raises(DataError, match="linear_acceleration_covariance has a negative") as info:
         load(bag, cache=False)
     assert "\n" not in str(info.value)
+
+
+def test_static_sensor_yaml_densities_reach_the_filter_inflated_and_the_random_walks_as_given(
+    tmp_path: Path,
+) -> None:
+    desc = describe_euroc(_folder(tmp_path, _IMU_YAML))
+    assert desc.imu is not None
+    used = desc.imu.for_filter()
+    assert used["accel_noise_density_mps2_per_rthz"][0] == pytest.approx(2.0e-3 * STATIC_NOISE_INFLATION)
+    assert used["gyro_noise_density_radps_per_rthz"][0] == pytest.approx(1.6968e-4 * STATIC_NOISE_INFLATION)
+    assert used["accel_bias_rw_mps3_per_rthz"][0] == 3.0e-3
+    assert used["gyro_bias_rw_radps2_per_rthz"][0] == 1.9393e-5
+    assert "×10 (static density inflated for vibration)" in used["accel_noise_density_mps2_per_rthz"][1]
+    assert "×" not in used["accel_bias_rw_mps3_per_rthz"][1]
+    assert "white-noise densities ×10" in format_description(desc)
+
+
+def test_imu_message_covariances_reach_the_filter_as_given(flight: Log, tmp_path: Path) -> None:
+    bag = save(_imu_with_variances(flight, 0.0034**2, 0.04**2), tmp_path / "cov.bag", format="ros1")
+    desc = describe_log(load(bag))
+    assert desc.imu is not None
+    used = desc.imu.for_filter()
+    assert {k: v for k, (v, _) in used.items()} == desc.imu.values
+
+
+def test_a_pose_stream_whose_sensor_yaml_names_a_laser_tracker_gets_the_tracker_noise(tmp_path: Path) -> None:
+    folder = _folder(tmp_path, _IMU_YAML)
+    yaml = folder / "mav0" / "leica0" / "sensor.yaml"
+    yaml.write_text("comment: Position measurement from a Leica Nova MS50.\n" + _LEICA_YAML)
+    desc = describe_euroc(folder)
+    std_m, why = desc.tracker_std_m["leica0"]
+    assert std_m == pytest.approx(0.003 / math.sqrt(3.0))
+    assert str(yaml) in why and "laser tracker" in why
+    assert "leica0 position std 0.00173 m" in format_description(desc)
+
+
+def test_a_pose_stream_that_names_no_device_gets_no_tracker_noise(tmp_path: Path) -> None:
+    desc = describe_euroc(_folder(tmp_path, _IMU_YAML))  # _LEICA_YAML has no comment
+    assert desc.tracker_std_m == {}

@@ -10,7 +10,7 @@ from estwork.errors import ConfigError
 from estwork.filters.tuning import SEED_EKF
 from estwork.io import Log
 from estwork.io.log import LogMeta
-from estwork.io.sensors import ImuNoise, SensorDescription
+from estwork.io.sensors import ImuNoise, SensorDescription, describe_euroc
 from estwork.replay.sources import data_layer, resolve_tuning
 
 _DESC = SensorDescription(
@@ -79,3 +79,50 @@ def test_an_unknown_config_key_names_the_file(tmp_path: Path) -> None:
     cfg.write_text("[process]\naccel_noise = 1.0\n")
     with pytest.raises(ConfigError, match=r"Unknown key 'process\.accel_noise'.*bad\.toml"):
         resolve_tuning("eskf", config=cfg)
+
+
+def _euroc_desc(tmp_path: Path) -> SensorDescription:
+    root = tmp_path / "seq" / "mav0"
+    (root / "imu0").mkdir(parents=True)
+    (root / "imu0" / "sensor.yaml").write_text(
+        "gyroscope_noise_density: 1.6968e-04\ngyroscope_random_walk: 1.9393e-05\n"
+        "accelerometer_noise_density: 2.0e-3\naccelerometer_random_walk: 3.0e-3\n"
+    )
+    (root / "leica0").mkdir()
+    (root / "leica0" / "sensor.yaml").write_text("comment: Position measurement from a Leica Nova MS50.\n")
+    for stream in ("imu0", "leica0"):
+        (root / stream / "data.csv").write_text("#timestamp [ns]\n")
+    return describe_euroc(tmp_path / "seq")
+
+
+def test_without_config_static_densities_are_inflated_and_a_tracker_gets_its_noise(
+    flight: Log, tmp_path: Path
+) -> None:
+    r = resolve_tuning("eskf", data=data_layer(_euroc_desc(tmp_path), _log(flight)))
+    assert r.tuning.process.accel_noise_density_mps2_per_rthz == pytest.approx(2.0e-2)
+    assert r.tuning.process.gyro_noise_density_radps_per_rthz == pytest.approx(1.6968e-3)
+    assert r.tuning.process.accel_bias_rw_mps3_per_rthz == 3.0e-3
+    assert r.tuning.measurement.position_std_m == pytest.approx(0.003 / 3**0.5)
+    p = r.provenance
+    assert p["process.accel_noise_density_mps2_per_rthz"].startswith("data:")
+    assert "imu0/sensor.yaml ×10" in p["process.accel_noise_density_mps2_per_rthz"]
+    assert "laser tracker" in p["measurement.position_std_m"]
+
+
+def test_config_beats_the_inflated_densities_and_the_tracker_noise(flight: Log, tmp_path: Path) -> None:
+    cfg = tmp_path / "t.toml"
+    cfg.write_text(
+        "[process]\naccel_noise_density_mps2_per_rthz = 0.004\n[measurement]\nposition_std_m = 0.01\n"
+    )
+    r = resolve_tuning("eskf", config=cfg, data=data_layer(_euroc_desc(tmp_path), _log(flight)))
+    assert r.tuning.process.accel_noise_density_mps2_per_rthz == 0.004
+    assert r.tuning.measurement.position_std_m == 0.01
+    assert r.provenance["measurement.position_std_m"] == f"config:{cfg}"
+    assert r.tuning.process.gyro_noise_density_radps_per_rthz == pytest.approx(1.6968e-3)  # data, inflated
+
+
+def test_the_tracker_noise_is_only_for_the_stream_the_replay_uses(flight: Log, tmp_path: Path) -> None:
+    meta = LogMeta(source="seq", format="euroc", pose_topic="vicon0")
+    log = Log(flight.imu, flight.pose, flight.truth, meta)
+    r = resolve_tuning("eskf", data=data_layer(_euroc_desc(tmp_path), log))
+    assert r.provenance["measurement.position_std_m"] == "default:eskf"
