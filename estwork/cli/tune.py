@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from estwork.cli.info import add_log_options
-from estwork.cli.options import vector3
+from estwork.cli.options import positive_seconds, vector3
 
 __all__ = ["add_arguments", "run"]
 
@@ -54,6 +54,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--drop-tolerance", type=float, default=0.02, metavar="S", help="drop: oldest accepted lag [s]"
     )
     p.add_argument("--max-iterations", type=int, default=40, help="optimiser iterations (L-BFGS-B)")
+    p.add_argument(
+        "--window-s",
+        type=positive_seconds(1.0, 3600.0),
+        metavar="S",
+        help="fit on the S seconds of each log with the most motion (faster; before/after are on it too)",
+    )
     p.add_argument("--backend", default="filterpy", help="replay backend (filterpy, or a compiled one)")
     add_log_options(p)
 
@@ -91,6 +97,7 @@ def run(args: argparse.Namespace) -> int:
     from estwork.tune import Objective, TuneLog, default_params, fit, parse_params
     from estwork.tune.output import tuning_text, write_figures, write_index
     from estwork.tune.params import PARAMETERS, param_values
+    from estwork.tune.window import log_window
 
     if args.filter not in names():
         make_filter(args.filter)  # raises with the valid names
@@ -104,6 +111,8 @@ def run(args: argparse.Namespace) -> int:
         ns.log, ns.gate = path, False
         log = load_selected(ns)
         resolved = resolve_args_tuning(ns, log)
+        if args.window_s is not None:
+            log = log_window(log, args.window_s)
         logs.append(TuneLog(str(path), log, resolved.tuning))
         if i == 0:
             provenance = resolved.provenance
@@ -123,6 +132,7 @@ def run(args: argparse.Namespace) -> int:
         "params": list(params),
         "config": str(args.config) if args.config else None,
         "init": args.init,
+        "window_s": args.window_s,
         "theta0": [float(t) for t in theta0],
     }
     ident_path, evals_path = partial / "inputs.json", partial / "evaluations.csv"
@@ -161,6 +171,7 @@ def run(args: argparse.Namespace) -> int:
         "filter": args.filter,
         "oosm": args.oosm,
         "backend": args.backend,
+        "window_s": args.window_s,
         "parameters": [
             {
                 "name": n,

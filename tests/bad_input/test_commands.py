@@ -38,6 +38,8 @@ CASES = [
     ("tune {bag} --filter nope --oosm naive -o {tmp}/t", 1, ["Unknown filter"]),
     ("tune {tmp}/missing.bag --filter ekf --oosm naive -o {tmp}/t", 1, ["missing.bag", "does not exist"]),
     ("tune {bag} --filter ekf --oosm naive -o {bag}", 1, ["is the input"]),
+    ("tune {bag} --filter ekf --oosm naive --window-s 0 -o {tmp}/t", 2, ["--window-s", "0"]),
+    ("tune {bag} --filter ekf --oosm naive --window-s inf -o {tmp}/t", 2, ["--window-s", "inf"]),
     ("calibrate {tmp}/missing.bag -o {tmp}/k", 1, ["missing.bag", "does not exist"]),
     ("calibrate {bag} --offset-min 0.2 --offset-max -0.2 -o {tmp}/k", 1, ["range is empty"]),
     ("fly nope_scenario --filter ekf --oosm reprocess -o {tmp}/f", 1, ["nope_scenario", "shipped scenario"]),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import math
 from pathlib import Path
 
@@ -16,6 +17,7 @@ from estwork.io import Log, save
 from estwork.outputs import is_complete
 from estwork.sim.kinematic import SyntheticSpec, synthetic_log
 from estwork.tune import Objective, TuneLog, fit, parse_params
+from estwork.tune.window import log_window
 
 _IMU_HZ = 100.0
 _ACCEL_DENSITY = 0.04 * math.sqrt(1.0 / _IMU_HZ)  # per-sample σ 0.04 m/s² at 100 Hz, as a density
@@ -108,3 +110,32 @@ def test_unknown_params_are_one_clear_line(tmp_path: Path, capsys: pytest.Captur
     assert code == 1
     assert err.startswith("estwork: error: --params: unknown parameter 'bogus'")
     assert "\n" not in err
+
+
+def test_the_tune_window_keeps_the_seconds_with_the_most_motion_and_their_truth(flight: Log) -> None:
+    part = log_window(flight, 4.0)
+    t_imu = part.imu.index.to_numpy()
+    assert 3.9 < (t_imu[-1] - t_imu[0]) * 1e-9 <= 4.0
+    assert len(part.imu) < len(flight.imu)
+    t_pose = part.pose.index.to_numpy()
+    assert t_imu[0] <= t_pose[0] and t_pose[-1] <= t_imu[-1]
+    assert part.truth is not None
+    assert part.truth.index[0] <= t_imu[0] and part.truth.index[-1] >= t_imu[-1]
+    assert log_window(flight, 60.0).imu.equals(flight.imu)  # shorter than the window: whole
+
+
+def test_tune_cli_fits_on_a_window_and_records_it(
+    short_log: Log, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bag = save(short_log, tmp_path / "s.bag", format="ros1")
+    out = tmp_path / "tuned"
+    code = main(
+        ["tune", str(bag), "--filter", "ekf", "--oosm", "naive", "--params", "position_std",
+         "--init", "truth", "--max-iterations", "1", "--lever-arm", "0.03,-0.07,0.1",
+         "--window-s", "3", "-o", str(out), "--quiet"]
+    )  # fmt: skip
+    assert code == 0, capsys.readouterr().err
+    summary = json.loads((out / "fit.json").read_text())
+    assert summary["window_s"] == 3.0
+    (run,) = summary["logs"].values()
+    assert run["start"]["loglik"] != 0.0
