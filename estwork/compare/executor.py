@@ -1,8 +1,10 @@
 """Where the jobs of a compare run: local processes, or a Dask cluster (DESIGN §11).
 
-Both executors run :func:`estwork.compare.worker.execute_job` on each job and hand every
-outcome to a callback as it arrives; the jobs write their own folders, so the results do not
-depend on the executor, the number of workers, or the order in which jobs finish.
+Both executors run :func:`estwork.compare.worker.execute_group` on each group of jobs
+(:func:`~estwork.compare.worker.group_jobs`: jobs that differ only in noise share one
+batched kernel pass, the others run alone) and hand every outcome to a callback as it
+arrives; the jobs write their own folders, so the results do not depend on the executor,
+the number of workers, or the order in which jobs finish.
 
 - ``local``: ``workers == 1`` runs the jobs one after the other in this process; more use a
   :class:`concurrent.futures.ProcessPoolExecutor` (spawned processes, so that nothing of this
@@ -21,7 +23,7 @@ from types import TracebackType
 from typing import Any, TypeVar
 
 from estwork.compare.jobs import Job
-from estwork.compare.worker import JobOutcome, execute_job
+from estwork.compare.worker import JobOutcome, execute_group, group_jobs
 from estwork.errors import ConfigError
 
 __all__ = ["EXECUTORS", "DaskPool", "check_executor", "run_jobs"]
@@ -33,21 +35,24 @@ OnDone = Callable[[JobOutcome], None]
 
 
 def _local(jobs: Sequence[Job], jobs_dir: Path, workers: int, on_done: OnDone) -> None:
-    if workers == 1 or len(jobs) <= 1:
-        for job in jobs:
-            on_done(execute_job(job, jobs_dir))
+    groups = group_jobs(jobs)
+    if workers == 1 or len(groups) <= 1:
+        for group in groups:
+            for outcome in execute_group(group, jobs_dir):
+                on_done(outcome)
         return
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     context = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=context)
+    pool = ProcessPoolExecutor(max_workers=min(workers, len(groups)), mp_context=context)
     try:
-        pending = {pool.submit(execute_job, job, jobs_dir) for job in jobs}
+        pending = {pool.submit(execute_group, group, jobs_dir) for group in groups}
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for future in done:
-                on_done(future.result())
+                for outcome in future.result():
+                    on_done(outcome)
     finally:  # Ctrl-C: nothing new starts; the running jobs leave no partial folder
         pool.shutdown(wait=True, cancel_futures=True)
 
@@ -82,12 +87,13 @@ def _dask(jobs: Sequence[Job], jobs_dir: Path, workers: int, scheduler: str | No
     client, cluster = _dask_client(scheduler, workers)
     try:
         futures = [
-            client.submit(execute_job, job, jobs_dir, key=f"estwork-job-{job.job_id}", pure=False)
-            for job in jobs
+            client.submit(execute_group, group, jobs_dir, key=f"estwork-job-{group[0].job_id}", pure=False)
+            for group in group_jobs(jobs)
         ]
         try:
             for future in as_completed(futures):
-                on_done(future.result())
+                for outcome in future.result():
+                    on_done(outcome)
         finally:
             client.cancel(futures)
     finally:

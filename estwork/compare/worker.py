@@ -7,13 +7,20 @@ A job writes its own folder ``JOBS/<job_id>/`` and nothing else:
   job id; an interruption leaves no folder, or the previous one, never a half-written one;
 - failed: the folder holds only ``error.json`` ``{"error": ..., "params": ..., "job_id": ...}``
   and no complete marker, so that a resume runs the job again.
+
+Jobs that differ only in their noise tuning (same log, filter, strategy, options, init, a
+compiled backend) form a group (:func:`group_jobs`) that :func:`execute_group` replays in
+one batched kernel pass (:func:`estwork.fast.sweep.replay_batch`) where a batched kernel
+exists; each job still writes its own folder, with the estimates its own replay gives.
 """
 
 from __future__ import annotations
 
+import copy
 import functools
 import json
 import traceback
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -24,10 +31,18 @@ from estwork.errors import DataError
 from estwork.io.log import Log
 from estwork.outputs import atomic_dir, is_complete, read_marker, write_atomic_text
 
-__all__ = ["ERROR_FILE", "JobOutcome", "execute_job", "is_done"]
+__all__ = ["ERROR_FILE", "MAX_GROUP", "JobOutcome", "execute_group", "execute_job", "group_jobs", "is_done"]
 
 ERROR_FILE = "error.json"
 """What a failed job leaves in its folder."""
+
+MAX_GROUP = 64
+"""Most jobs in one batched group."""
+
+GROUP_BYTES = 1 << 30
+"""Memory the per-tuning outputs of one batched pass may take [bytes]; larger groups are split."""
+
+_BATCH_BACKENDS = ("fast", "auto")
 
 
 @dataclass(frozen=True, slots=True)
@@ -97,6 +112,15 @@ def _write_run(job_dir: Path, job: Job, est: Any, config: dict[str, Any], result
         write_run(tmp, est, config, result)
 
 
+def _finish(job: Job, job_dir: Path, log: Log, est: Any) -> JobOutcome:
+    """Score a job's estimates against the truth and write its run folder."""
+    from estwork.eval import metrics, with_nees
+
+    est = with_nees(est, log.truth)
+    _write_run(job_dir, job, est, _config(job), metrics(est, log.truth))
+    return JobOutcome(job.job_id, "ok")
+
+
 def _run(job: Job, job_dir: Path) -> JobOutcome:
     from estwork.eval import metrics, with_nees
     from estwork.filters import make_filter
@@ -121,9 +145,7 @@ def _run(job: Job, job_dir: Path) -> JobOutcome:
         partial["diverged"] = str(err)
         _write_run(job_dir, job, kept, config, partial)
         return JobOutcome(job.job_id, "diverged", str(err))
-    est = with_nees(est, log.truth)
-    _write_run(job_dir, job, est, config, metrics(est, log.truth))
-    return JobOutcome(job.job_id, "ok")
+    return _finish(job, job_dir, log, est)
 
 
 def execute_job(job: Job, jobs_dir: Path) -> JobOutcome:
@@ -145,13 +167,125 @@ def execute_job(job: Job, jobs_dir: Path) -> JobOutcome:
     try:
         return _run(job, job_dir)
     except Exception as err:  # recorded, the compare goes on
-        text = f"{type(err).__name__}: {err}"
-        doc = {
-            "error": text,
-            "params": job.params,
-            "job_id": job.job_id,
-            "traceback": traceback.format_exc(),
-        }
-        job_dir.mkdir(parents=True, exist_ok=True)
-        write_atomic_text(job_dir / ERROR_FILE, json.dumps(doc, indent=1, sort_keys=True, default=str) + "\n")
-        return JobOutcome(job.job_id, "failed", text)
+        return _failed(job, job_dir, err)
+
+
+def _failed(job: Job, job_dir: Path, err: Exception) -> JobOutcome:
+    """Record a job's error in its folder (no complete marker: a resume runs it again)."""
+    text = f"{type(err).__name__}: {err}"
+    doc = {
+        "error": text,
+        "params": job.params,
+        "job_id": job.job_id,
+        "traceback": traceback.format_exc(),
+    }
+    job_dir.mkdir(parents=True, exist_ok=True)
+    write_atomic_text(job_dir / ERROR_FILE, json.dumps(doc, indent=1, sort_keys=True, default=str) + "\n")
+    return JobOutcome(job.job_id, "failed", text)
+
+
+def _noise_free(tuning: dict[str, Any]) -> str:
+    """A job's tuning without its noise blocks, as canonical JSON (the part a batch shares)."""
+    rest = copy.deepcopy(tuning)
+    rest.pop("process", None)
+    rest.pop("measurement", None)
+    return json.dumps(rest, sort_keys=True, default=str)
+
+
+def _group_key(job: Job) -> tuple[str, ...] | None:
+    """What the jobs of one batched group share, or None for a job that runs alone."""
+    if job.backend not in _BATCH_BACKENDS:
+        return None
+    from estwork.fast.batch_api import has_batch_kernel  # numba loads only for a compiled backend
+
+    if not has_batch_kernel(job.filter_name, job.strategy):
+        return None
+    return (
+        repr(job.log),
+        job.log_sha256,
+        job.filter_name,
+        job.strategy,
+        json.dumps(job.strategy_options, sort_keys=True, default=str),
+        str(job.init),
+        job.backend,
+        _noise_free(job.tuning),
+    )
+
+
+def group_jobs(jobs: Sequence[Job]) -> list[list[Job]]:
+    """The jobs in groups that one batched pass can run (at most :data:`MAX_GROUP`), others alone.
+
+    Groups keep the jobs' order (the first job of each group in order of appearance).
+    """
+    groups: dict[object, list[Job]] = {}
+    for k, job in enumerate(jobs):
+        key = _group_key(job)
+        bucket = groups.setdefault(k if key is None else key, [])
+        if len(bucket) >= MAX_GROUP:
+            bucket = groups.setdefault((key, k), [])
+        bucket.append(job)
+    return list(groups.values())
+
+
+def execute_group(jobs: Sequence[Job], jobs_dir: Path) -> list[JobOutcome]:
+    """Run a group of jobs (:func:`group_jobs`), in one batched pass where it can.
+
+    Every job gets the outcome and the folder that :func:`execute_job` would give it: a job
+    the batch could not run to the end (it diverged) is replayed alone, and a group the
+    batch cannot take at all runs job by job.
+
+    Args:
+        jobs: Jobs that differ only in their noise tuning (or one job).
+        jobs_dir: The compare's ``jobs`` folder.
+
+    Returns:
+        One outcome per job, in the order given.
+    """
+    todo = [j for j in jobs if not is_done(Path(jobs_dir) / j.job_id, j.job_id)]
+    done = {j.job_id: JobOutcome(j.job_id, "ok") for j in jobs if j not in todo}
+    if len(todo) >= 2 and _group_key(todo[0]) is not None:
+        done |= _execute_batched(todo, Path(jobs_dir))
+    return [done[j.job_id] if j.job_id in done else execute_job(j, jobs_dir) for j in jobs]
+
+
+def _execute_batched(jobs: Sequence[Job], jobs_dir: Path) -> dict[str, JobOutcome]:
+    """The outcomes of the jobs one batched pass ran to the end (the rest are left to run alone)."""
+    from estwork.fast.sweep import can_batch, replay_batch
+    from estwork.oosm import strategy_options
+
+    first = jobs[0]
+    try:
+        log = _load(first.log)
+        if log_fingerprint(log) != first.log_sha256:
+            return {}  # execute_job reports it, job by job
+        tunings = [j.resolved_tuning() for j in jobs]
+        if not can_batch(first.filter_name, first.strategy, tunings):
+            return {}
+        options = strategy_options(first.strategy, first.strategy_options)
+    except Exception:  # each job meets the error again alone and records it
+        return {}
+    per_tuning_bytes = 8 * (2 * 9 + 36 + 16) * max(len(log.imu), 1)
+    chunk = max(1, min(len(jobs), GROUP_BYTES // per_tuning_bytes))
+    out: dict[str, JobOutcome] = {}
+    for lo in range(0, len(jobs), chunk):
+        part = list(jobs[lo : lo + chunk])
+        try:
+            estimates = replay_batch(
+                log,
+                first.filter_name,
+                first.strategy,
+                tunings[lo : lo + chunk],
+                init=first.init,
+                strategy_options=options,
+            )
+        except Exception:  # left to the single path, which records it per job
+            continue
+        for job, est in zip(part, estimates, strict=True):
+            if est is None:
+                continue
+            job_dir = jobs_dir / job.job_id
+            try:
+                out[job.job_id] = _finish(job, job_dir, log, est)
+            except Exception as err:  # recorded, the compare goes on
+                out[job.job_id] = _failed(job, job_dir, err)
+    return out
