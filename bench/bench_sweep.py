@@ -17,7 +17,8 @@ late), in one process, each side scoring every tuning by its innovation log-like
   log in one call (best of ``--repeat``).
 
 Every side is timed around the whole call (event sorting, set-up, the loop, the frames;
-making the log excluded).  Per tuning and IMU step costs and the ratios are printed;
+making the log excluded), in wall time and in this process's CPU time (``time.process_time``,
+less sensitive to a loaded machine).  Per tuning and IMU step costs and the ratios are printed;
 target (issue 12): batched ≥ 300× the filterpy loop, per tuning.  The likelihoods of
 the batch are checked against the single runs' (to 1e-9).
 """
@@ -78,14 +79,14 @@ def _slice(log: Log, seconds: float) -> Log:
     )
 
 
-def _loop(log: Log, strategy: str, tunings: list[Tuning], backend: str) -> tuple[float, list[float]]:
-    """Wall time [s] of replaying and scoring each tuning alone, and the log-likelihoods."""
+def _loop(log: Log, strategy: str, tunings: list[Tuning], backend: str) -> tuple[float, float, list[float]]:
+    """Wall and CPU time [s] of replaying and scoring each tuning alone, and the log-likelihoods."""
     values = []
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     for tuning in tunings:
         est = replay(log, "ekf", strategy, tuning, init="truth", backend=backend)
         values.append(innovation_loglik(est.innovations))
-    return time.perf_counter() - start, values
+    return time.perf_counter() - start, time.process_time() - cpu, values
 
 
 def main() -> int:
@@ -115,17 +116,21 @@ def main() -> int:
     replay(short, "ekf", args.strategy, tunings[0], init="truth", backend="fast")
     batch_logliks(short, "ekf", args.strategy, tunings[:2], init="truth")
 
-    slow_s, _ = _loop(short, args.strategy, tunings[: args.filterpy_runs], "filterpy")
+    slow_s, slow_cpu, _ = _loop(short, args.strategy, tunings[: args.filterpy_runs], "filterpy")
     slow_us = slow_s / (args.filterpy_runs * (len(short.imu) - 1)) * 1e6
-    fast_s, fast_ll = _loop(log, args.strategy, tunings[: args.fast_runs], "fast")
+    slow_cpu_us = slow_cpu / (args.filterpy_runs * (len(short.imu) - 1)) * 1e6
+    fast_s, fast_cpu, fast_ll = _loop(log, args.strategy, tunings[: args.fast_runs], "fast")
     fast_us = fast_s / (args.fast_runs * n_steps) * 1e6
-    best = np.inf
+    fast_cpu_us = fast_cpu / (args.fast_runs * n_steps) * 1e6
+    best = best_cpu = np.inf
     values: list[float | None] = []
     for _ in range(args.repeat):
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         values = batch_logliks(log, "ekf", args.strategy, tunings, init="truth")
         best = min(best, time.perf_counter() - start)
+        best_cpu = min(best_cpu, time.process_time() - cpu)
     batch_us = best / (args.tunings * n_steps) * 1e6
+    batch_cpu_us = best_cpu / (args.tunings * n_steps) * 1e6
     ok_values = [v for v in values if v is not None]
     diffs = [
         abs(a - b) / max(1.0, abs(b))
@@ -134,20 +139,29 @@ def main() -> int:
     ]
     print(f"  batched likelihoods equal the single compiled runs' to {max(diffs):.1e} (relative)")
     print(f"  {len(ok_values)} of {args.tunings} tunings ran to the end in the batch")
-    rows = (
-        (
-            f"loop of filterpy replays ({args.filterpy_runs} timed on {len(short.imu) - 1} steps, scaled)",
-            slow_us,
-        ),
-        (f"loop of fast replays ({args.fast_runs} timed, scaled)", fast_us),
-        ("batched kernel, one call", batch_us),
+    filterpy_what = (
+        f"loop of filterpy replays ({args.filterpy_runs} timed on {len(short.imu) - 1} steps, scaled)"
     )
-    print(f"  {'what':70} {'µs/tuning/step':>15} {'sweep [s]':>10} {'vs filterpy':>12}")
-    for what, us in rows:
+    rows = (
+        (filterpy_what, slow_us, slow_cpu_us),
+        (f"loop of fast replays ({args.fast_runs} timed, scaled)", fast_us, fast_cpu_us),
+        ("batched kernel, one call", batch_us, batch_cpu_us),
+    )
+    print(
+        f"  {'what':64} {'µs/tuning/step':>15} {'sweep [s]':>10} {'vs filterpy':>12} {'CPU µs':>9} "
+        f"{'CPU ratio':>10}"
+    )
+    for what, us, cpu_us in rows:
         sweep_s = us * 1e-6 * args.tunings * n_steps
-        print(f"  {what:70} {us:15.4f} {sweep_s:10.2f} {slow_us / us:11.0f}x")
+        print(
+            f"  {what:64} {us:15.4f} {sweep_s:10.2f} {slow_us / us:11.0f}x {cpu_us:9.4f} "
+            f"{slow_cpu_us / cpu_us:9.0f}x"
+        )
     ratio = slow_us / batch_us
-    print(f"  batched vs loop of fast replays: {fast_us / batch_us:.1f}x per tuning")
+    print(
+        f"  batched vs loop of fast replays: {fast_us / batch_us:.1f}x per tuning "
+        f"({fast_cpu_us / batch_cpu_us:.1f}x in CPU time)"
+    )
     print(
         f"target: batched >= {TARGET:.0f}x the filterpy loop per tuning: {ratio:.0f}x, "
         f"{'met' if ratio >= TARGET else 'NOT met'}"

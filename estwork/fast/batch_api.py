@@ -23,10 +23,12 @@ from estwork.fast.api import (
     FastResult,
     _check_inputs,
     _float_params,
+    _history_capacity,
     _strategy_options,
     event_order,
 )
 from estwork.fast.batch import run_batch_events
+from estwork.fast.batch_reprocess import run_batch_reprocess_events
 from estwork.filters.tuning import Tuning
 from estwork.typing import BoolArray, FloatArray, IntArray
 
@@ -41,10 +43,14 @@ __all__ = [
 
 BATCH_FILTERS: tuple[str, ...] = ("ekf",)
 """Filters with a batched kernel."""
-BATCH_STRATEGIES: tuple[str, ...] = ("naive", "drop")
+BATCH_STRATEGIES: tuple[str, ...] = ("naive", "drop", "reprocess")
 """Delay strategies the batched kernel runs."""
 
-_STRATEGIES = {"naive": layout.STRATEGY_NAIVE, "drop": layout.STRATEGY_DROP}
+_STRATEGIES = {
+    "naive": layout.STRATEGY_NAIVE,
+    "drop": layout.STRATEGY_DROP,
+    "reprocess": layout.STRATEGY_REPROCESS,
+}
 
 
 def has_batch_kernel(filter_name: str, strategy: str) -> bool:
@@ -81,6 +87,9 @@ class BatchResult:
         innov_logdet_s: ``record``: log det S, shape (N, n_rows); else None.
         innov_nis: ``record``: NIS, shape (N, n_rows); else None.
         innov_accepted: ``record``: whether each update was applied, shape (N, n_rows); else None.
+        filtered_x: ``record`` and ``reprocess``: delay-compensated states, shape (N, n, 9); else None.
+        filtered_var: Their covariance diagonal, shape (N, n, 9); else None.
+        filtered_done: ``reprocess``: which IMU steps have a delay-compensated state, shape (n,); else None.
     """
 
     loglik: FloatArray
@@ -100,6 +109,9 @@ class BatchResult:
     innov_logdet_s: FloatArray | None = None
     innov_nis: FloatArray | None = None
     innov_accepted: BoolArray | None = None
+    filtered_x: FloatArray | None = None
+    filtered_var: FloatArray | None = None
+    filtered_done: BoolArray | None = None
 
     def result(self, k: int) -> FastResult:
         """Tuning ``k``'s outputs as a single run's :class:`FastResult` (``wall_s`` its 1/N share).
@@ -125,9 +137,9 @@ class BatchResult:
             nees_pv=np.full(self.x.shape[1], np.nan),
             done=self.done,
             pv_cov=None if self.pv_cov is None else self.pv_cov[k],
-            filtered_x=None,
-            filtered_var=None,
-            filtered_done=None,
+            filtered_x=None if self.filtered_x is None else self.filtered_x[k],
+            filtered_var=None if self.filtered_var is None else self.filtered_var[k],
+            filtered_done=self.filtered_done if self.filtered_x is not None else None,
             innov_index=self.innov_index,
             innov_nu=self.innov_nu[k],
             innov_var_nu=self.innov_var_nu[k],
@@ -178,10 +190,10 @@ def run_batch(
 
     Args:
         filter_name: ``ekf``.
-        strategy: ``naive`` or ``drop``.
+        strategy: ``naive``, ``drop`` or ``reprocess``.
         inputs: The arrays (``inputs.x0``, ``inputs.P0`` the initial state of every tuning).
         tunings: N ≥ 1 tunings that differ only in their noise.
-        strategy_options: ``tolerance_s`` (drop, default 0.02).
+        strategy_options: ``tolerance_s`` (drop, default 0.02) or ``horizon_s`` (reprocess, 2.0).
         initial: Per-tuning ``(x0 (N, 9), P0 (N, 9, 9))`` instead of the inputs' own.
         record: Keep every tuning's states and innovation rows (for :meth:`BatchResult.result`).
         keep_pv_cov: With ``record``, also keep the position/velocity covariance of every step.
@@ -191,6 +203,7 @@ def run_batch(
 
     Raises:
         FilterError: No batched kernel for this filter and strategy, or no IMU orientation.
+        OosmError: A non-positive horizon.
         TypeError: An option the strategy does not take.
         ValueError: No tunings, tunings that differ beyond their noise, IMU out of stamp order.
     """
@@ -207,13 +220,14 @@ def run_batch(
         msg = "the tunings of one batch may differ only in their process and measurement noise"
         raise ValueError(msg)
     _check_inputs(filter_name, strategy, inputs)
-    tolerance_ns, _ = _strategy_options(strategy, strategy_options)
+    tolerance_ns, horizon_ns = _strategy_options(strategy, strategy_options)
     n_tun, n_imu, n_meas = len(tunings), len(inputs.t_imu_ns), len(inputs.t_meas_ns)
     base = tunings[0]
     ip = np.zeros(layout.N_IP, np.int64)
     ip[layout.IP_MODEL] = layout.MODEL_EKF
     ip[layout.IP_STRATEGY] = _STRATEGIES[strategy]
     ip[layout.IP_TOLERANCE_NS] = tolerance_ns
+    ip[layout.IP_HORIZON_NS] = horizon_ns
     ip[layout.IP_GATE_ON] = 1 if base.gate.enabled else 0
     ip[layout.IP_GATE_MAX_REJECTIONS] = base.gate.max_rejections
     ip[layout.IP_FIRST] = inputs.first
@@ -248,26 +262,40 @@ def run_batch(
     events = (np.ascontiguousarray(kind, dtype=np.int64), np.ascontiguousarray(index, dtype=np.int64))
     n_rec = n_tun if record else 0
     n_pv = n_tun if record and keep_pv_cov else 0
-    out = (
-        np.full((n_rec, n_imu, 9), np.nan),
-        np.full((n_rec, n_imu, 9), np.nan),
-        np.zeros(n_imu, np.bool_),
-        np.full((n_pv, n_imu if n_pv else 0, 6, 6), np.nan),
-    )
-    rows = (
-        np.zeros(n_meas, np.int64),
-        np.full((n_rec, n_meas, 6), np.nan),
-        np.full((n_rec, n_meas, 6), np.nan),
-        np.full((n_rec, n_meas), np.nan),
-        np.full((n_rec, n_meas), np.nan),
-        np.zeros((n_rec, n_meas), np.bool_),
-    )
-    sums = np.zeros(n_tun)
-    counts = np.zeros(layout.N_COUNTS, np.int64)
-    counts_n = np.zeros((layout.N_COUNTS, n_tun), np.int64)
-    start = time.perf_counter()
-    run_batch_events(ip, fp, _noise(tunings), imu, meas, events, (x0, P0), out, rows, sums, counts, counts_n)
-    wall_s = time.perf_counter() - start
+    reprocess = strategy == "reprocess"
+    capacity = _history_capacity(inputs, horizon_ns) if reprocess else 1
+    noise = _noise(tunings)
+    while True:
+        out = (
+            np.full((n_rec, n_imu, 9), np.nan),
+            np.full((n_rec, n_imu, 9), np.nan),
+            np.zeros(n_imu, np.bool_),
+            np.full((n_pv, n_imu if n_pv else 0, 6, 6), np.nan),
+        )
+        n_f = n_rec if reprocess else 0
+        filt = (np.full((n_f, n_imu, 9), np.nan), np.full((n_f, n_imu, 9), np.nan), np.zeros(n_imu, np.bool_))
+        rows = (
+            np.zeros(n_meas, np.int64),
+            np.full((n_rec, n_meas, 6), np.nan),
+            np.full((n_rec, n_meas, 6), np.nan),
+            np.full((n_rec, n_meas), np.nan),
+            np.full((n_rec, n_meas), np.nan),
+            np.zeros((n_rec, n_meas), np.bool_),
+        )
+        sums = np.zeros(n_tun)
+        counts = np.zeros(layout.N_COUNTS, np.int64)
+        counts_n = np.zeros((layout.N_COUNTS, n_tun), np.int64)
+        start = time.perf_counter()
+        if reprocess:
+            run_batch_reprocess_events(
+                ip, fp, noise, imu, meas, events, (x0, P0), out, filt, rows, sums, counts, counts_n, capacity
+            )
+        else:
+            run_batch_events(ip, fp, noise, imu, meas, events, (x0, P0), out, rows, sums, counts, counts_n)
+        wall_s = time.perf_counter() - start
+        if counts[layout.C_STATUS] != layout.STATUS_CAPACITY:
+            break
+        capacity *= 4  # the bound was wrong for this log: run again with room to spare
     n_rows = int(counts[layout.C_ROWS])
     per: list[FastCounts] = []
     for n in range(n_tun):
@@ -295,4 +323,7 @@ def run_batch(
         innov_logdet_s=rows[3][:, :n_rows] if record else None,
         innov_nis=rows[4][:, :n_rows] if record else None,
         innov_accepted=rows[5][:, :n_rows] if record else None,
+        filtered_x=filt[0] if record and reprocess else None,
+        filtered_var=filt[1] if record and reprocess else None,
+        filtered_done=filt[2] if reprocess else None,
     )

@@ -83,9 +83,11 @@ def test_only_jobs_a_batched_kernel_runs_exactly_are_grouped(short_bag: Path) ->
         jobs = plan_compare(spec)
         return [[j.strategy for j in g] for g in worker.group_jobs(jobs)]
 
-    assert sorted(groups(_spec(short_bag, strategies=("naive", "reprocess")))) == sorted(
-        [["naive"] * len(STDS), *[["reprocess"]] * len(STDS)]
-    )
+    assert sorted(groups(_spec(short_bag, strategies=("naive", "reprocess")))) == [
+        ["naive"] * len(STDS),
+        ["reprocess"] * len(STDS),
+    ]
+    assert all(len(g) == 1 for g in groups(replace(_spec(short_bag), filters=("eskf",))))
     assert all(len(g) == 1 for g in groups(_spec(short_bag, backend="filterpy")))
     other = replace(
         _spec(short_bag), logs=(LogSource(short_bag), LogSource(short_bag, pose_time_offset_s=0.01))

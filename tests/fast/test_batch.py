@@ -21,7 +21,11 @@ from tests.fast.helpers import engine_inputs
 
 DATASETS = Path(__file__).resolve().parents[2] / "datasets"
 TOL = 1e-9
-OPTIONS: dict[str, dict[str, float]] = {"naive": {}, "drop": {"tolerance_s": 0.15}}
+OPTIONS: dict[str, dict[str, float]] = {
+    "naive": {},
+    "drop": {"tolerance_s": 0.15},
+    "reprocess": {"horizon_s": 0.5},
+}
 
 
 @pytest.fixture(scope="module")
@@ -76,6 +80,15 @@ def _assert_result_close(batch: FastResult, single: FastResult) -> None:
     np.testing.assert_allclose(batch.var[done], single.var[done], rtol=TOL, atol=TOL, err_msg="var")
     np.testing.assert_array_equal(batch.innov_index, single.innov_index)
     np.testing.assert_array_equal(batch.innov_accepted, single.innov_accepted)
+    assert (batch.filtered_done is None) == (single.filtered_done is None)
+    if single.filtered_done is not None and single.filtered_x is not None and single.filtered_var is not None:
+        assert batch.filtered_x is not None and batch.filtered_var is not None
+        np.testing.assert_array_equal(batch.filtered_done, single.filtered_done)
+        f_done = single.filtered_done
+        np.testing.assert_allclose(batch.filtered_x[f_done], single.filtered_x[f_done], rtol=TOL, atol=TOL)
+        np.testing.assert_allclose(
+            batch.filtered_var[f_done], single.filtered_var[f_done], rtol=TOL, atol=TOL
+        )
     for what in ("innov_nu", "innov_var_nu", "innov_logdet_s", "innov_nis"):
         np.testing.assert_allclose(
             getattr(batch, what), getattr(single, what), rtol=TOL, atol=TOL, err_msg=what, equal_nan=True
@@ -93,7 +106,7 @@ def _inputs(log: Log, tuning: Tuning) -> FastInputs:
     return engine_inputs(log, "ekf", tuning, "truth")
 
 
-@pytest.mark.parametrize("strategy", ["naive", "drop"])
+@pytest.mark.parametrize("strategy", ["naive", "drop", "reprocess"])
 def test_batched_ekf_equals_a_single_compiled_run_of_every_tuning(figure8: Log, strategy: str) -> None:
     base = _base(figure8)
     tunings = _tunings(base, 6)
@@ -107,14 +120,16 @@ def test_batched_ekf_equals_a_single_compiled_run_of_every_tuning(figure8: Log, 
     assert len(set(np.round(batch.loglik, 6))) == len(tunings)  # the tunings really differ
 
 
-def test_batched_ekf_gates_and_readmits_each_tuning_as_its_single_run(figure8: Log) -> None:
+@pytest.mark.parametrize("strategy", ["naive", "reprocess"])
+def test_batched_ekf_gates_and_readmits_each_tuning_as_its_single_run(figure8: Log, strategy: str) -> None:
     base = _base(figure8, gate=GateTuning(enabled=True, probability=0.5, max_rejections=2, max_gap_s=0.3))
     tunings = _tunings(base, 5, seed=7)
     inputs = _inputs(figure8, base)
-    batch = run_batch("ekf", "naive", inputs, tunings, record=True)
+    opts = OPTIONS[strategy]
+    batch = run_batch("ekf", strategy, inputs, tunings, strategy_options=opts, record=True)
     gated = 0
     for k, tuning in enumerate(tunings):
-        single = run_fast("ekf", "naive", inputs, tuning)
+        single = run_fast("ekf", strategy, inputs, tuning, strategy_options=opts)
         _assert_result_close(batch.result(k), single)
         assert batch.loglik[k] == pytest.approx(_loglik(single), rel=TOL, abs=TOL)
         gated += single.counts.updates_gated
@@ -148,16 +163,21 @@ def test_a_tuning_that_fails_is_marked_and_the_others_are_untouched(figure8: Log
         _assert_result_close(batch.result(k), run_fast("ekf", "naive", inputs, tunings[k]))
 
 
-def test_replay_batch_equals_the_fast_replay_of_every_tuning(figure8: Log) -> None:
+@pytest.mark.parametrize("strategy", ["drop", "reprocess"])
+def test_replay_batch_equals_the_fast_replay_of_every_tuning(figure8: Log, strategy: str) -> None:
     base = _base(figure8)
     tunings = _tunings(base, 3)
-    kw = OPTIONS["drop"]
-    batch = replay_batch(figure8, "ekf", "drop", tunings, init="truth", strategy_options=kw)
-    logliks = batch_logliks(figure8, "ekf", "drop", tunings, init="truth", strategy_options=kw)
+    kw = OPTIONS[strategy]
+    batch = replay_batch(figure8, "ekf", strategy, tunings, init="truth", strategy_options=kw)
+    logliks = batch_logliks(figure8, "ekf", strategy, tunings, init="truth", strategy_options=kw)
     for tuning, est, ll in zip(tunings, batch, logliks, strict=True):
-        ref = replay(figure8, "ekf", "drop", tuning, init="truth", strategy_options=kw, backend="fast")
+        ref = replay(figure8, "ekf", strategy, tuning, init="truth", strategy_options=kw, backend="fast")
         assert est is not None and ll is not None
-        for frame, ref_frame in ((est.states, ref.states), (est.innovations, ref.innovations)):
+        assert (est.filtered is None) == (ref.filtered is None)
+        frames = [(est.states, ref.states), (est.innovations, ref.innovations)]
+        if est.filtered is not None and ref.filtered is not None:
+            frames.append((est.filtered, ref.filtered))
+        for frame, ref_frame in frames:
             assert list(frame.columns) == list(ref_frame.columns)
             np.testing.assert_array_equal(frame.index.to_numpy(), ref_frame.index.to_numpy())
             np.testing.assert_allclose(
@@ -178,7 +198,7 @@ def test_batch_refuses_what_it_cannot_run_exactly(figure8: Log) -> None:
     other = replace(base, gravity_mps2=9.8)
     assert noise_only_differs(base, _tunings(base, 2)[1])
     assert not noise_only_differs(base, other)
-    assert not can_batch("ekf", "reprocess", [base]) and not can_batch("eskf", "naive", [base])
+    assert not can_batch("ekf", "horizon", [base]) and not can_batch("eskf", "naive", [base])
     assert not can_batch("ekf", "naive", [base, other]) and not can_batch("ekf", "naive", [])
     with pytest.raises(FilterError, match="no batched kernel"):
         run_batch("eskf", "naive", inputs, [base])
@@ -187,4 +207,4 @@ def test_batch_refuses_what_it_cannot_run_exactly(figure8: Log) -> None:
     with pytest.raises(ValueError, match="at least one tuning"):
         run_batch("ekf", "naive", inputs, [])
     with pytest.raises(ValueError, match="can_batch"):
-        replay_batch(figure8, "ekf", "reprocess", [base])
+        replay_batch(figure8, "ekf", "larsen", [base])
