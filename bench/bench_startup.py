@@ -4,15 +4,17 @@
 
 Each round launches, one after the other, ``python -c "import numpy"`` (the baseline),
 ``estwork --help`` and ``estwork info LOG``, and keeps the best of ``--runs`` rounds of
-each.  Prints the wall times and the ratio ``estwork --help`` / ``import numpy``
-(target <= 2x) and the ``info`` wall time (target <= 0.3 s).  ``estwork`` is run as the
-console script does (``from estwork.cli import main``) with this Python, so the numbers
-hold for the checkout on ``PYTHONPATH`` or the installed package.
+each.  Prints the wall times (and the children's CPU times, which a loaded machine
+inflates less), the ratio ``estwork --help`` / ``import numpy`` (target <= 2x) and the
+``info`` wall time (target <= 0.3 s).  ``estwork`` is run as the console script does
+(``from estwork.cli import main``) with this Python, so the numbers hold for the checkout
+on ``PYTHONPATH`` or the installed package.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import time
@@ -22,11 +24,15 @@ CLI = "import sys; from estwork.cli import main; sys.exit(main())"
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def wall_s(argv: list[str]) -> float:
-    """Wall time of one process [s]; raises when it fails."""
+def timed(argv: list[str]) -> tuple[float, float]:
+    """Wall and CPU (user + sys of the child) seconds of one process; raises when it fails."""
+    before = os.times()
     t0 = time.perf_counter()
     subprocess.run(argv, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    return time.perf_counter() - t0
+    wall = time.perf_counter() - t0
+    after = os.times()
+    user = after.children_user - before.children_user
+    return wall, user + after.children_system - before.children_system
 
 
 def main() -> int:
@@ -39,15 +45,19 @@ def main() -> int:
         "estwork --help": [sys.executable, "-c", CLI, "--help"],
         f"estwork info {args.log.name}": [sys.executable, "-c", CLI, "info", str(args.log)],
     }
-    wall_s(commands[f"estwork info {args.log.name}"])  # fills the decode cache, as a second call finds it
+    timed(commands[f"estwork info {args.log.name}"])  # fills the decode cache, as a second call finds it
     best = dict.fromkeys(commands, float("inf"))
+    cpu = dict.fromkeys(commands, float("inf"))
     for _ in range(args.runs):
         for name, argv in commands.items():
-            best[name] = min(best[name], wall_s(argv))
+            wall, used = timed(argv)
+            best[name], cpu[name] = min(best[name], wall), min(cpu[name], used)
     for name, t in best.items():
-        print(f"{name:32s} best of {args.runs}: {t:.3f} s")
+        print(f"{name:32s} best of {args.runs}: {t:.3f} s wall, {cpu[name]:.3f} s CPU")
     numpy_s, help_s, info_s = best.values()
     ratio = help_s / numpy_s
+    cpu_ratio = cpu["estwork --help"] / cpu["python -c 'import numpy'"]
+    print(f"CPU-time ratio --help / import numpy = {cpu_ratio:.2f}x (less sensitive to a loaded machine)")
     help_ok = ratio <= 2.0
     info_ok = info_s <= 0.3
     print(f"estwork --help / import numpy = {ratio:.2f}x (target <= 2x): {'met' if help_ok else 'NOT met'}")

@@ -114,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
     from estwork.errors import AmbiguousStreamError
     from estwork.io.inventory import inventory
 
-    inv = inventory(args.log, progress=progress_enabled(args))
+    inv = inventory(args.log, progress=progress_enabled(args), cache=not args.no_cache)
     print(format_inventory(inv))
     try:
         log = load_selected(args)

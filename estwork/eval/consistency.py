@@ -484,6 +484,6 @@ def nees_pv(est: Estimates, truth: pd.DataFrame | None) -> FloatArray:
 
 def with_nees(est: Estimates, truth: pd.DataFrame | None) -> Estimates:
     """The estimates with a ``nees_pv`` column appended to ``states`` (NaN without truth)."""
-    states = est.states.copy()
+    states = est.states.copy(deep=False)  # a new column on a shallow copy: the estimates stay uncopied
     states[NEES_COLUMN] = nees_pv(est, truth)
     return replace(est, states=states)

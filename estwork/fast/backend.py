@@ -83,7 +83,9 @@ def _estimates(job: ReplayJob, inputs: FastInputs, result: FastResult) -> Estima
         imu_steps_per_s=c.imu_steps / result.wall_s if result.wall_s > 0 else float("nan"),
     )
     produces = STRATEGIES[job.strategy].produces_compensated
-    pv_cov = result.pv_cov[result.done] if job.keep_pv_cov and result.pv_cov is not None else None
+    pv_cov = None
+    if job.keep_pv_cov and result.pv_cov is not None:
+        pv_cov = result.pv_cov if bool(result.done.all()) else result.pv_cov[result.done]
     return Estimates(
         frames.states,
         frames.innovations,

@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 
 from estwork.fast.api import FastInputs, FastResult, kernel_names
+from estwork.replay.estimates import state_frame
 
 __all__ = ["FastFrames", "to_frames"]
 
@@ -31,14 +32,6 @@ class FastFrames:
     stats: dict[str, Any]
 
 
-def _state_frame(
-    t_ns: np.ndarray, x: np.ndarray, var: np.ndarray, names: tuple[str, ...], cov_names: tuple[str, ...]
-) -> pd.DataFrame:
-    cols = {n: x[:, j] for j, n in enumerate(names)}
-    cols |= {f"var_{n}": var[:, j] for j, n in enumerate(cov_names)}
-    return pd.DataFrame(cols, index=pd.Index(t_ns, name="t_ns"))
-
-
 def to_frames(filter_name: str, inputs: FastInputs, result: FastResult) -> FastFrames:
     """Frames of a compiled replay, laid out as :func:`estwork.replay.replay` lays out its own.
 
@@ -50,7 +43,7 @@ def to_frames(filter_name: str, inputs: FastInputs, result: FastResult) -> FastF
     names, cov_names = kernel_names(filter_name)
     done = result.done
     t_imu = np.asarray(inputs.t_imu_ns, dtype=np.int64)
-    states = _state_frame(t_imu[done], result.x[done], result.var[done], names, cov_names)
+    states = state_frame(t_imu, result.x, result.var, names, cov_names, done)
     k = result.innov_index
     t_meas = np.asarray(inputs.t_meas_ns, dtype=np.int64)[k]
     t_recv = np.asarray(inputs.t_recv_meas_ns, dtype=np.int64)[k]
@@ -70,9 +63,7 @@ def to_frames(filter_name: str, inputs: FastInputs, result: FastResult) -> FastF
     filtered = None
     if result.filtered_x is not None and result.filtered_var is not None and result.filtered_done is not None:
         f_done = result.filtered_done
-        filtered = _state_frame(
-            t_imu[f_done], result.filtered_x[f_done], result.filtered_var[f_done], names, cov_names
-        )
+        filtered = state_frame(t_imu, result.filtered_x, result.filtered_var, names, cov_names, f_done)
     c = result.counts
     stats: dict[str, Any] = {
         "imu_steps": c.imu_steps,

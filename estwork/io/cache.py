@@ -23,8 +23,10 @@ from estwork.io.table import read_log_dir, write_log_dir
 __all__ = [
     "cache_dir",
     "cache_get",
+    "cache_get_json",
     "cache_key",
     "cache_put",
+    "cache_put_json",
     "content_fingerprint",
     "content_sha256",
 ]
@@ -110,5 +112,26 @@ def cache_put(key: str, log: Log, warnings: list[str]) -> None:
     try:
         root.mkdir(parents=True, exist_ok=True)
         write_log_dir(log, root / key, {"warnings": warnings})
+    except OSError:
+        return
+
+
+def cache_get_json(key: str) -> dict[str, Any] | None:
+    """A small cached document (``estwork info``'s stream list), or None on a miss."""
+    try:
+        doc = json.loads((cache_dir() / f"{key}.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return doc if isinstance(doc, dict) else None
+
+
+def cache_put_json(key: str, doc: dict[str, Any]) -> None:
+    """Store a small document atomically; a cache that cannot be written is skipped silently."""
+    root = cache_dir()
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        tmp = root / f".{key}.{os.getpid()}.json.tmp"
+        tmp.write_text(json.dumps(doc), encoding="utf-8")
+        os.replace(tmp, root / f"{key}.json")
     except OSError:
         return

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import warnings
+from dataclasses import asdict
 from pathlib import Path
 
 from estwork.errors import DataError, DataWarning
+from estwork.io.cache import cache_get_json, cache_key, cache_put_json
+from estwork.io.format import Format, Option
 from estwork.io.formats import detect
 from estwork.io.streaminfo import Inventory, StreamInfo, frame_info
 
@@ -28,12 +31,14 @@ def _loaded_streams(path: Path, fmt: str) -> list[StreamInfo]:
     return streams
 
 
-def inventory(path: str | Path, *, progress: bool = False) -> Inventory:
+def inventory(path: str | Path, *, progress: bool = False, cache: bool = True) -> Inventory:
     """Describe every stream of a log without choosing topics.
 
     Args:
         path: Any log :func:`estwork.io.load` reads.
         progress: Show a progress bar while decoding a bag.
+        cache: Keep the stream list of a bag in the cache of :mod:`estwork.io.cache` (keyed
+            like a load), so that a second ``estwork info`` decodes nothing.
 
     Returns:
         The inventory; warnings met on the way are in ``notes`` (and issued).
@@ -43,6 +48,29 @@ def inventory(path: str | Path, *, progress: bool = False) -> Inventory:
     """
     path = Path(path)
     fmt = detect(path)
+    key = cache_key(path, {"inventory": INVENTORY_VERSION}) if cache and fmt.takes(Option.CACHE) else ""
+    hit = _cached(key) if key else None
+    if hit is not None:
+        streams, notes = hit
+        for note in notes:
+            warnings.warn(note, DataWarning, stacklevel=2)
+        return Inventory(str(path), fmt.name, streams, notes)
+    streams, notes = _read_streams(path, fmt, progress)
+    if key:
+        cache_put_json(key, {"streams": [asdict(s) for s in streams], "notes": list(notes)})
+    return Inventory(str(path), fmt.name, streams, notes)
+
+
+INVENTORY_VERSION = 1
+"""Part of the cache key of an inventory: bump when :class:`StreamInfo` changes."""
+
+
+def _read_streams(path: Path, fmt: Format, progress: bool) -> tuple[tuple[StreamInfo, ...], tuple[str, ...]]:
+    """The streams of ``path`` and the warnings met reading them (issued too).
+
+    Raises:
+        DataError: The input is damaged or holds no stream.
+    """
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", DataWarning)
         streams = fmt.streams(path, progress) if fmt.streams is not None else _loaded_streams(path, fmt.name)
@@ -52,4 +80,17 @@ def inventory(path: str | Path, *, progress: bool = False) -> Inventory:
     if not streams:
         msg = f"{str(path)!r} holds no stream estwork can read."
         raise DataError(msg)
-    return Inventory(str(path), fmt.name, tuple(streams), notes)
+    return tuple(streams), notes
+
+
+def _cached(key: str) -> tuple[tuple[StreamInfo, ...], tuple[str, ...]] | None:
+    """The cached streams and notes of an inventory, or None on a miss or an unreadable entry."""
+    doc = cache_get_json(key)
+    if doc is None:
+        return None
+    try:
+        streams = tuple(StreamInfo(**entry) for entry in doc["streams"])
+        notes = tuple(str(n) for n in doc["notes"])
+    except (KeyError, TypeError):
+        return None
+    return (streams, notes) if streams else None

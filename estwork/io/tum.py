@@ -58,6 +58,10 @@ def read_tum(path: Path, *, where: str) -> pd.DataFrame:
     return make_frame(t_ns, cols)
 
 
+TUM_BLOCK_ROWS = 20_000
+"""Rows :func:`write_tum` formats at a time."""
+
+
 def format_seconds(t_ns: np.ndarray) -> list[str]:
     """Integer nanoseconds as exact decimal seconds (``1403636580.838560000``)."""
     t = np.asarray(t_ns, dtype=np.int64)
@@ -76,9 +80,13 @@ def write_tum(path: Path, t_ns: np.ndarray, p_w: np.ndarray, q_xyzw: np.ndarray)
         p_w: Positions [m], shape (N, 3).
         q_xyzw: Orientations, shape (N, 4).
     """
-    stamps = format_seconds(t_ns)
-    body = np.column_stack([p_w, q_xyzw])
+    t_ns = np.asarray(t_ns)
     with path.open("w") as fh:
         fh.write("# t px py pz qx qy qz qw\n")
-        for s, row in zip(stamps, body.tolist(), strict=False):
-            fh.write(s + " " + " ".join(repr(float(x)) for x in row) + "\n")
+        # in blocks of rows: Python floats of a whole hour at 200 Hz would take ~200 MB at once
+        for start in range(0, len(t_ns), TUM_BLOCK_ROWS):
+            rows = slice(start, start + TUM_BLOCK_ROWS)
+            stamps = format_seconds(t_ns[rows])
+            body = np.column_stack([p_w[rows], q_xyzw[rows]])
+            for s, row in zip(stamps, body.tolist(), strict=False):
+                fh.write(s + " " + " ".join(repr(float(x)) for x in row) + "\n")

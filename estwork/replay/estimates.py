@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
+import numpy as np
 import pandas as pd
+from numpy.typing import NDArray
 
 from estwork.errors import CovarianceError
 from estwork.replay.stats import ReplayStats
 from estwork.typing import FloatArray
 
-__all__ = ["DivergenceError", "Estimates"]
+__all__ = ["DivergenceError", "Estimates", "state_frame"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -56,3 +58,36 @@ class DivergenceError(CovarianceError):
     def __init__(self, message: str, estimates: Estimates) -> None:
         super().__init__(message)
         self.estimates = estimates
+
+
+def state_frame(
+    t_ns: NDArray[np.int64],
+    x: FloatArray,
+    var: FloatArray,
+    state_names: Sequence[str],
+    cov_names: Sequence[str],
+    done: NDArray[np.bool_] | None = None,
+) -> pd.DataFrame:
+    """The ``states`` frame of preallocated per-step arrays, without copying them.
+
+    The frame's columns are views of ``x`` and ``var`` (pandas would otherwise copy a dict
+    of columns into one block, doubling the largest output of a long replay for a moment);
+    rows are selected, which copies, only when some step was not recorded.  Hand the arrays
+    over: write no more into them.
+
+    Args:
+        t_ns: IMU stamps [ns], shape (N,).
+        x: States, shape (N, n).
+        var: Covariance diagonals, shape (N, m).
+        state_names: Names of the n state columns.
+        cov_names: Names of the m covariance entries (columns ``var_<name>``).
+        done: Which steps were recorded, shape (N,); None or all true keeps every row.
+
+    Returns:
+        Index ``t_ns``; the state columns, then ``var_<name>``.
+    """
+    if done is not None and not bool(done.all()):
+        t_ns, x, var = t_ns[done], x[done], var[done]
+    cols = {n: x[:, j] for j, n in enumerate(state_names)}
+    cols |= {f"var_{n}": var[:, j] for j, n in enumerate(cov_names)}
+    return pd.DataFrame(cols, index=pd.Index(t_ns, name="t_ns", copy=False), copy=False)

@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from estwork.filters.base import Estimate, Filter, Innovation, Measurement
 from estwork.filters.layout import POSITION, VELOCITY
+from estwork.replay.estimates import state_frame
 from estwork.typing import FloatArray
 
 __all__ = ["CompensatedRecorder", "InnovationRecorder", "OnlineRecorder", "Recorder"]
@@ -91,15 +92,19 @@ class OnlineRecorder:
         """Not kept here."""
 
     def frame(self) -> pd.DataFrame:
-        """Index IMU ``t_ns`` of the recorded steps; state columns and ``var_<name>``."""
-        d = self.done
-        cols = {n: self.x[d, j] for j, n in enumerate(self.state_names)}
-        cols |= {f"var_{n}": self.var[d, j] for j, n in enumerate(self.cov_names)}
-        return pd.DataFrame(cols, index=pd.Index(self.t_ns[d], name="t_ns"))
+        """Index IMU ``t_ns`` of the recorded steps; state columns and ``var_<name>``.
+
+        The frame shares the recorder's arrays when every step was recorded (no copy of
+        the largest output): ask for it once the replay is over.
+        """
+        t_ns = np.asarray(self.t_ns, dtype=np.int64)
+        return state_frame(t_ns, self.x, self.var, self.state_names, self.cov_names, self.done)
 
     def pv_cov(self) -> FloatArray | None:
         """Position/velocity covariance of the recorded steps, shape (N, 6, 6), or None."""
-        return None if self.pv_cov_rows is None else self.pv_cov_rows[self.done]
+        if self.pv_cov_rows is None:
+            return None
+        return self.pv_cov_rows if bool(self.done.all()) else self.pv_cov_rows[self.done]
 
 
 class InnovationRecorder:

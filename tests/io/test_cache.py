@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import math
 import os
+from dataclasses import astuple, replace
 from pathlib import Path
 
 import pandas as pd
 import pytest
 
 from estwork.errors import DataWarning
-from estwork.io import Log, load, save
+from estwork.io import Inventory, Log, inventory, load, save
 from estwork.io import bag as bagio
 from estwork.io.cache import cache_dir
 
@@ -71,3 +73,32 @@ def test_a_broken_cache_entry_is_a_miss(flight: Log, tmp_path: Path) -> None:
     for entry in cache_dir().iterdir():
         (entry / "imu.parquet").write_bytes(b"garbage")
     assert len(load(bag).imu) == len(flight.imu)
+
+
+def _fields(inv: Inventory) -> list[tuple[object, ...]]:
+    """The streams of an inventory field by field, NaN spelled "nan" so that it compares equal."""
+    return [
+        tuple("nan" if isinstance(v, float) and math.isnan(v) else v for v in astuple(s)) for s in inv.streams
+    ]
+
+
+def test_a_second_inventory_of_a_bag_comes_from_the_cache_and_is_the_same(
+    flight: Log, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    bag = save(flight, tmp_path / "f.bag", format="ros1")
+    first = inventory(bag)
+    _forbid_decoding(monkeypatch)
+    second = inventory(bag)
+    assert _fields(second) == _fields(first)
+    assert (second.path, second.format, second.notes) == (first.path, first.format, first.notes)
+    with pytest.raises(AssertionError, match="decoded again"):
+        inventory(bag, cache=False)
+
+
+def test_an_inventory_is_recomputed_when_the_bag_changes(flight: Log, tmp_path: Path) -> None:
+    bag = save(flight, tmp_path / "f.bag", format="ros1")
+    first = inventory(bag)
+    shorter = replace(flight, imu=flight.imu.iloc[:50])
+    save(shorter, bag, format="ros1", overwrite=True)
+    counts = {s.name: s.count for s in inventory(bag).streams}
+    assert counts["/imu"] == 50 != {s.name: s.count for s in first.streams}["/imu"]
