@@ -1,6 +1,7 @@
 """Replay speed: µs per IMU step of the filterpy path against the compiled kernels.
 
     python bench/bench_replay.py [--minutes 60] [--filterpy-seconds 10] [--repeat 3] [--compile]
+    python bench/bench_replay.py --lean [--seconds 34] [--rounds 5]
 
 On a synthetic log (``estwork.io.synthetic``: 200 Hz IMU, 10 Hz poses delivered 0.1 s
 late), in one process: a bare filterpy ``ExtendedKalmanFilter`` loop of the 9-state
@@ -13,6 +14,14 @@ the loop alone (``stats.wall_s``) is printed too.  ``--compile``
 also times a cold numba compile in a fresh process with an empty cache.  Targets
 (issue 12): fast ≥ 100× filterpy for ekf + reprocess, ≥ 50× for eskf + reprocess, a
 1-hour ekf replay under 1 s.
+
+``--lean`` times the filterpy path alone against the bare loop (issue 12 item 1): on a
+``--seconds`` log (200 Hz IMU, 10 Hz poses 80 ms late, as the issue's), ``--rounds`` rounds
+each running the bare loop and every ``replay(..., backend="filterpy")`` of ekf/eskf ×
+naive/reprocess once, interleaved so that a changing machine load hits all alike; the best
+round of each counts.  Prints µs per IMU step and the ratio to the bare loop (targets:
+ekf + naive ≤ 2×, ekf + reprocess ≤ 4×).  ``--clock cpu`` times this process's CPU time
+instead of the wall clock (the cost on one core when other processes share the machine).
 """
 
 from __future__ import annotations
@@ -23,6 +32,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
@@ -66,7 +76,7 @@ def _slice(log: Log, seconds: float) -> Log:
     )
 
 
-def _bare_filterpy_us(log: Log) -> float:
+def _bare_filterpy_us(log: Log, now: Callable[[], float] = time.perf_counter) -> float:
     """µs per step of a bare filterpy EKF loop: F, Q set, predict each step, update at each pose."""
     from filterpy.kalman import ExtendedKalmanFilter
 
@@ -83,14 +93,14 @@ def _bare_filterpy_us(log: Log) -> float:
     z = log.pose[["px", "py", "pz"]].to_numpy()
     n = len(log.imu)
     every = max(1, n // max(1, len(z)))
-    start = time.perf_counter()
+    start = now()
     for k in range(n):
         kf.F = F
         kf.Q = Q
         kf.predict()
         if k % every == 0 and k // every < len(z):
             kf.update(z[k // every].reshape(3, 1), HJacobian=lambda _x: H, Hx=lambda x: H @ x, R=R)
-    return (time.perf_counter() - start) / n * 1e6
+    return (now() - start) / n * 1e6
 
 
 def _cold_compile() -> str:
@@ -123,8 +133,52 @@ def _best(
     return best, est
 
 
+LEAN_CASES = (("ekf", "naive"), ("ekf", "reprocess"), ("eskf", "naive"), ("eskf", "reprocess"))
+LEAN_TARGETS = {("ekf", "naive"): 2.0, ("ekf", "reprocess"): 4.0}
+
+
+def lean(seconds: float, rounds: int, clock: str = "wall") -> int:
+    """The filterpy path against the bare filterpy loop, interleaved rounds, best of each.
+
+    ``clock``: ``wall`` (``time.perf_counter``) or ``cpu`` (``time.process_time``, this
+    process's CPU time: the cost on one core when other processes share it).
+    """
+    now = time.process_time if clock == "cpu" else time.perf_counter
+    spec = SyntheticSpec(duration_s=seconds, imu_rate_hz=200.0, pose_rate_hz=10.0, pose_delay_s=0.08)
+    log = synthetic_log(spec, seed=0)
+    tunings = {name: _tuning(name, log) for name, _ in LEAN_CASES}
+    best = dict.fromkeys((("bare", ""), *LEAN_CASES), np.inf)
+    steps = len(log.imu) - 1
+    for _ in range(rounds):
+        best["bare", ""] = min(best["bare", ""], _bare_filterpy_us(log, now))
+        for name, strategy in LEAN_CASES:
+            start = now()
+            est = replay(log, make_filter(name, tunings[name]), strategy, tunings[name], init="truth")
+            us = (now() - start) / est.stats.imu_steps * 1e6
+            best[name, strategy] = min(best[name, strategy], us)
+    bare = best["bare", ""]
+    print(
+        f"log: {seconds:g} s, {steps + 1} IMU samples at 200 Hz, {len(log.pose)} poses 80 ms late; "
+        f"best of {rounds} interleaved rounds; whole replay() call, loading excluded; {clock} clock"
+    )
+    print(f"bare filterpy ExtendedKalmanFilter loop (9 states): {bare:.2f} µs/step")
+    print(f"{'filter':6} {'strategy':10} {'µs/step':>9} {'× bare':>7}  target")
+    ok = True
+    for case in LEAN_CASES:
+        ratio = best[case] / bare
+        target = LEAN_TARGETS.get(case)
+        verdict = "" if target is None else f"<= {target:g}: {'met' if ratio <= target else 'NOT met'}"
+        ok &= target is None or ratio <= target
+        print(f"{case[0]:6} {case[1]:10} {best[case]:9.1f} {ratio:7.2f}  {verdict}")
+    return 0 if ok else 1
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--lean", action="store_true", help="only the filterpy path against the bare loop")
+    parser.add_argument("--seconds", type=float, default=34.0, help="--lean: log length [s]")
+    parser.add_argument("--rounds", type=int, default=5, help="--lean: interleaved rounds; the best counts")
+    parser.add_argument("--clock", choices=("wall", "cpu"), default="wall", help="--lean: what is timed")
     parser.add_argument("--minutes", type=float, default=60.0, help="synthetic log length [min]")
     parser.add_argument(
         "--filterpy-seconds", type=float, default=30.0, help="slice the filterpy path runs [s]"
@@ -132,6 +186,8 @@ def main() -> int:
     parser.add_argument("--repeat", type=int, default=3, help="kernel runs; the best counts")
     parser.add_argument("--compile", action="store_true", help="also time a cold numba compile")
     args = parser.parse_args()
+    if args.lean:
+        return lean(args.seconds, args.rounds, args.clock)
     if args.compile:
         print(_cold_compile())
     t0 = time.perf_counter()

@@ -15,26 +15,51 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from estwork.conventions import gravity_w
-from estwork.filters.base import Estimate, ImuSample, Innovation, Measurement, nis_of
+from estwork.filters.base import Estimate, ImuSample, Innovation, Measurement, Snapshot, nis_of
 from estwork.filters.common import attitude_input, measurement_R, sensor_extrinsics
 from estwork.filters.filter_base import FilterBase
 from estwork.filters.layout import ACCEL_BIAS, LEVER_ARM, POSITION, VELOCITY, state_layout
-from estwork.filters.models import seed_F, seed_propagate, seed_Q
+from estwork.filters.models import I3, seed_Q
 from estwork.filters.tuning import Tuning
 from estwork.typing import FloatArray
 
 __all__ = ["SeedEkf"]
 
+_Q_CACHE = 64
+"""Step lengths whose ``Q`` is kept (``reprocess`` splits steps at measurement stamps)."""
+
 
 class _ImuEKF(ExtendedKalmanFilter):  # type: ignore[misc]
-    """filterpy's EKF with the nonlinear IMU model in ``predict_x`` (filterpy #181)."""
+    """filterpy's EKF with the nonlinear IMU model in ``predict_x`` (filterpy #181).
+
+    ``u = (R_wb, f_b, dt_s, g_w)`` as Python floats (``R_wb`` row-major, 9 values): the
+    step of :func:`~estwork.filters.models.seed_propagate` written out on scalars, since
+    the numpy calls of a 3-vector model cost more than its arithmetic.
+    """
 
     bias: bool = True
     x: FloatArray
 
     def predict_x(self, u: Any = 0) -> None:
-        R_wb, f_b, dt_s, g_w = u
-        self.x = seed_propagate(self.x.ravel(), R_wb, f_b, dt_s, g_w, bias=self.bias).reshape(-1, 1)
+        (r00, r01, r02, r10, r11, r12, r20, r21, r22), (f0, f1, f2), dt_s, (g0, g1, g2) = u
+        p0, p1, p2, v0, v1, v2, *rest = self.x.ravel().tolist()
+        if self.bias:
+            f0, f1, f2 = f0 - rest[0], f1 - rest[1], f2 - rest[2]  # a = f − b_a
+        a0 = r00 * f0 + r01 * f1 + r02 * f2 + g0  # a_w = R (f − b_a) + g
+        a1 = r10 * f0 + r11 * f1 + r12 * f2 + g1
+        a2 = r20 * f0 + r21 * f1 + r22 * f2 + g2
+        h = 0.5 * dt_s * dt_s
+        # p' = p + T v + ½T² a_w;  v' = v + T a_w
+        out = [
+            p0 + dt_s * v0 + h * a0,
+            p1 + dt_s * v1 + h * a1,
+            p2 + dt_s * v2 + h * a2,
+            v0 + dt_s * a0,
+            v1 + dt_s * a1,
+            v2 + dt_s * a2,
+            *rest,
+        ]
+        self.x = np.array(out).reshape(-1, 1)
 
 
 class SeedEkf(FilterBase):
@@ -57,8 +82,31 @@ class SeedEkf(FilterBase):
         self.kf.bias = bias
         self._p_bs, _ = sensor_extrinsics(tuning)
         self._g_w = gravity_w(tuning.gravity_mps2)
-        self._R_wb = np.eye(3)
+        self._r: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)  # R_wb row-major
+        self._R: FloatArray | None = None  # R_wb as an array, made when asked for
         self._t_ns = None
+        self._g_list = self._g_w.tolist()
+        self._F = np.eye(self.n)  # F = ∂f/∂x, its constant blocks kept, the rest written per step
+        self._F_flat = self._F.reshape(-1)  # a view: F's entries in row-major order
+        self._F_R = np.array([i * self.n + j for i in range(6) for j in range(6, 9)])  # F[0:6, 6:9]
+        self._F_dt_s = 0.0
+        self._Q: dict[float, FloatArray] = {}
+        self.kf.F = self._F
+        self._H = np.zeros((3, self.n))  # ∂h/∂x without the lever-arm block
+        self._H[:, 0:3] = I3
+        self._R_meas = measurement_R(Measurement(0, 0, np.zeros(3)), tuning, with_orientation=False)
+
+    @property
+    def _R_wb(self) -> FloatArray:
+        """The attitude input ``R_wb`` of the last sample, shape (3, 3)."""
+        if self._R is None:
+            self._R = np.array(self._r).reshape(3, 3)
+        return self._R
+
+    @_R_wb.setter
+    def _R_wb(self, R_wb: FloatArray) -> None:
+        self._R = R_wb
+        self._r = tuple(R_wb.ravel().tolist())
 
     def initialize(self, x0: FloatArray, P0: FloatArray, t_ns: int) -> None:
         """Set ``x``, ``P`` and the time."""
@@ -67,24 +115,60 @@ class SeedEkf(FilterBase):
         self._t_ns = int(t_ns)
 
     def predict(self, imu: ImuSample) -> None:
-        """Propagate to ``imu.t_ns`` with the sample held over the step."""
-        dt_s = self._step_s(imu.t_ns)
-        self._R_wb = attitude_input(imu, self.name)
+        """Propagate to ``imu.t_ns`` with the sample held over the step.
+
+        ``F`` (:func:`~estwork.filters.models.seed_F`) is one array whose attitude-dependent
+        blocks are rewritten in place; ``Q`` (:func:`~estwork.filters.models.seed_Q`) is
+        cached per step length.
+        """
+        t_from = self._t_ns
+        dt_s = (
+            (imu.t_ns - t_from) * 1e-9
+            if t_from is not None and imu.t_ns >= t_from
+            else self._step_s(imu.t_ns)  # raises: not initialised, or backwards
+        )
+        q = imu.q_wb
+        if q is None:
+            q = attitude_input(imu, self.name)  # raises: this filter needs the IMU orientation
+        x, y, z, w = q.tolist()  # R(q) as conventions.quat_to_rotmat_single writes it
+        r = self._r = (
+            1 - 2 * (y * y + z * z),
+            2 * (x * y - z * w),
+            2 * (x * z + y * w),
+            2 * (x * y + z * w),
+            1 - 2 * (x * x + z * z),
+            2 * (y * z - x * w),
+            2 * (x * z - y * w),
+            2 * (y * z + x * w),
+            1 - 2 * (x * x + y * y),
+        )
+        self._R = None
         if dt_s == 0.0:
             return  # a sample at the current time only refreshes the attitude input
-        self.kf.F = seed_F(self.n, self._R_wb, dt_s, bias=self.bias)  # F = ∂f/∂x
-        self.kf.Q = seed_Q(self.n, dt_s, self.tuning.process, bias=self.bias, lever=self.lever)
-        self.kf.predict(u=(self._R_wb, imu.f_b, dt_s, self._g_w))  # x = f(x, u); P = F P Fᵀ + Q
+        if dt_s != self._F_dt_s:
+            self._F[0:3, 3:6] = dt_s * I3
+            self._F_dt_s = dt_s
+        if self.bias:  # F[0:3, 6:9] = −½T² R;  F[3:6, 6:9] = −T R
+            c, d = -0.5 * dt_s * dt_s, -dt_s
+            self._F_flat[self._F_R] = [c * e for e in r] + [d * e for e in r]
+        Q = self._Q.get(dt_s)
+        if Q is None:
+            if len(self._Q) > _Q_CACHE:
+                self._Q.clear()
+            Q = self._Q[dt_s] = seed_Q(self.n, dt_s, self.tuning.process, bias=self.bias, lever=self.lever)
+        self.kf.Q = Q
+        self.kf.predict(u=(r, imu.f_b.tolist(), dt_s, self._g_list))  # x = f(x, u); P = F P Fᵀ + Q
         self._t_ns = imu.t_ns
 
     def _h(self) -> tuple[FloatArray, FloatArray]:
         """``h(x) = p_wb + R_wb p_bs`` (3,) and its Jacobian ``H`` (3, n)."""
         x = self.kf.x.ravel()
         p_bs = x[self.n - 3 :] if self.lever else self._p_bs
-        H = np.zeros((3, self.n))
-        H[:, 0:3] = np.eye(3)
         if self.lever:
+            H = self._H.copy()
             H[:, self.n - 3 :] = self._R_wb
+        else:
+            H = self._H  # constant: [I 0]
         return x[0:3] + self._R_wb @ p_bs, H
 
     def measurement_dim(self, z: Measurement) -> int:
@@ -100,7 +184,10 @@ class SeedEkf(FilterBase):
     def update(self, z: Measurement, gate: float | None = None) -> Innovation:
         """Correct with the measured sensor position."""
         h, H = self._h()
-        R = measurement_R(z, self.tuning, with_orientation=False)
+        if z.var is None or not self.tuning.measurement.use_message_covariance:
+            R = self._R_meas  # the tuning's, the same for every measurement
+        else:
+            R = measurement_R(z, self.tuning, with_orientation=False)
         nu = z.p_ws - h  # ν = z − h(x)
         S = H @ self.kf.P @ H.T + R  # S = H P Hᵀ + R
         nis = nis_of(nu, S)
@@ -113,6 +200,20 @@ class SeedEkf(FilterBase):
     def estimate(self) -> Estimate:
         """Copy of the state."""
         return Estimate(self.t_ns, self.kf.x.ravel().copy(), self.kf.P.copy())
+
+    def estimate_arrays(self) -> tuple[int, FloatArray, FloatArray]:
+        """``(t_ns, x, P)`` without copies (the filter's own arrays)."""
+        return self.t_ns, self.kf.x.ravel(), self.kf.P
+
+    def estimate_from(self, snapshot: Snapshot) -> Estimate:
+        """The estimate at ``snapshot``; shares its arrays, which no restore ever writes."""
+        x, P, _ = snapshot.arrays
+        return Estimate(-1 if snapshot.t_ns is None else snapshot.t_ns, x.ravel(), P)
+
+    def snapshot(self) -> Snapshot:
+        """Copy of everything predict/update change (``R_wb`` made afresh from its values)."""
+        R = np.array(self._r).reshape(3, 3) if self._R is None else self._R.copy()
+        return Snapshot(self._t_ns, (self.kf.x.copy(), self.kf.P.copy(), R))
 
     def _arrays(self) -> tuple[FloatArray, ...]:
         return (self.kf.x, self.kf.P, self._R_wb)

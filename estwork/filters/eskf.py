@@ -22,7 +22,7 @@ from estwork.conventions import (
     quat_multiply_single,
     skew,
 )
-from estwork.filters.base import Estimate, ImuSample, Innovation, Measurement, nis_of
+from estwork.filters.base import Estimate, ImuSample, Innovation, Measurement, Snapshot, nis_of
 from estwork.filters.common import INS_COV, INS_STATE, measurement_R, sensor_extrinsics
 from estwork.filters.filter_base import FilterBase
 from estwork.filters.models import ins_F, ins_propagate, ins_Q, pose_H_ins, position_H_ins
@@ -30,6 +30,9 @@ from estwork.filters.tuning import Tuning
 from estwork.typing import FloatArray
 
 __all__ = ["Eskf", "inject_error"]
+
+_Q_CACHE = 64
+"""Step lengths whose ``Q`` is kept (``reprocess`` splits steps at measurement stamps)."""
 
 
 def inject_error(x_nom: FloatArray, dx: FloatArray) -> FloatArray:
@@ -65,6 +68,7 @@ class Eskf(FilterBase):
         self._g_w = gravity_w(tuning.gravity_mps2)
         self._x_nom = np.zeros(16)
         self._t_ns = None
+        self._Q: dict[float, FloatArray] = {}
 
     def initialize(self, x0: FloatArray, P0: FloatArray, t_ns: int) -> None:
         """Nominal state ``x0`` (16) and error covariance ``P0`` (15×15)."""
@@ -81,7 +85,12 @@ class Eskf(FilterBase):
         if dt_s == 0.0:
             return
         self.kf.F = ins_F(self._x_nom, imu.omega_b, imu.f_b, dt_s)
-        self.kf.Q = ins_Q(dt_s, self.tuning.process)
+        Q = self._Q.get(dt_s)  # Q depends on the step length only: cached
+        if Q is None:
+            if len(self._Q) > _Q_CACHE:
+                self._Q.clear()
+            Q = self._Q[dt_s] = ins_Q(dt_s, self.tuning.process)
+        self.kf.Q = Q
         self.kf.predict()  # δx = F δx = 0; P = F P Fᵀ + Q
         self._x_nom = ins_propagate(self._x_nom, imu.omega_b, imu.f_b, dt_s, self._g_w)
         self._t_ns = imu.t_ns
@@ -124,6 +133,22 @@ class Eskf(FilterBase):
         if x[9] < 0:
             x[6:10] = -x[6:10]
         return Estimate(self.t_ns, x, self.kf.P.copy())
+
+    def estimate_arrays(self) -> tuple[int, FloatArray, FloatArray]:
+        """``(t_ns, x, P)`` of :meth:`estimate`, the filter's own arrays where no sign flip is needed."""
+        x = self._x_nom
+        if x[9] < 0:
+            x = x.copy()
+            x[6:10] = -x[6:10]
+        return self.t_ns, x, self.kf.P
+
+    def estimate_from(self, snapshot: Snapshot) -> Estimate:
+        """The estimate at ``snapshot`` (its covariance shared: no restore ever writes it)."""
+        x_nom, P = snapshot.arrays
+        x = x_nom.copy()
+        if x[9] < 0:
+            x[6:10] = -x[6:10]
+        return Estimate(-1 if snapshot.t_ns is None else snapshot.t_ns, x, P)
 
     def _arrays(self) -> tuple[FloatArray, ...]:
         return (self._x_nom, self.kf.P)

@@ -14,7 +14,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from estwork.filters.base import Snapshot
+from estwork.filters.base import Estimate, Snapshot
 from estwork.filters.common import check_covariance, step_s
 from estwork.filters.layout import Layout
 from estwork.typing import FloatArray
@@ -67,6 +67,16 @@ class FilterBase(ABC):
     @abstractmethod
     def _set_covariance(self, P: FloatArray) -> None:
         """Replace the covariance (and whatever is drawn from it, e.g. sigma points)."""
+
+    @abstractmethod
+    def estimate(self) -> Estimate:
+        """Copy of the state (the Filter protocol's ``estimate``)."""
+
+    def estimate_arrays(self) -> tuple[int, FloatArray, FloatArray]:
+        """``(t_ns, x, P)`` of :meth:`estimate` without the copies: the filter's own arrays where it
+        can (a subclass overrides this); read them before the next step, never write them."""
+        est = self.estimate()
+        return est.t_ns, est.x, est.P
 
     def snapshot(self) -> Snapshot:
         """Copy of everything predict/update change."""

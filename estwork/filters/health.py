@@ -25,6 +25,10 @@ every measurement was gated or too late (3 minutes of a 0.1 rad attitude error r
 and 2 km/s); that case is reported by the replay's "no measurement was ever applied" warning
 and its counts instead.
 
+A batch replay runs these checks on blocks of recorded steps (:meth:`HealthMonitor.check_block`):
+a vectorised screen of the block, then the per-step check on every step the screen flags, in
+order, so the first failing step is named exactly as a per-step check names it.
+
 Positive definiteness (every ``cholesky_every_steps`` = 100 steps): a Cholesky
 factorisation of ``P + ε I`` with ``ε = 1e-9 · max(max diag P, 1e-300)``; failing it means
 ``P`` has an eigenvalue clearly below zero.
@@ -38,6 +42,8 @@ rejects outliers never comes near this).
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,6 +51,7 @@ import numpy as np
 from estwork.errors import FilterDivergedError
 from estwork.filters.base import Estimate, Filter, Innovation
 from estwork.filters.layout import ACCEL_BIAS, GYRO_BIAS, LEVER_ARM, POSITION, VELOCITY
+from estwork.typing import FloatArray
 
 __all__ = ["HealthLimits", "HealthMonitor"]
 
@@ -138,25 +145,34 @@ class HealthMonitor:
             FilterDivergedError: A check failed; the message names filter, step, stamp and check.
         """
         x, P, t_ns = est.x, est.P, est.t_ns
-        if not np.isfinite(x).all():
+        # a finite sum means finite entries (a NaN or an inf makes it NaN or inf); only an
+        # overflowing sum of finite entries needs the entry-wise look
+        if not math.isfinite(x.sum()) and not np.isfinite(x).all():
             what = "the state is not finite"
             raise self._fail(what, step, t_ns)
-        if not np.isfinite(P).all():
+        if not math.isfinite(P.sum()) and not np.isfinite(P).all():
             what = "the covariance is not finite"
             raise self._fail(what, step, t_ns)
         d = P.diagonal()
-        if d.size and d.min() < 0 and d.min() < -1e-12 * max(1.0, float(np.abs(d).max())):
-            i = int(np.argmin(d))
-            what = f"variance {i} is negative ({d[i]:.3g})"
-            raise self._fail(what, step, t_ns)
-        for block, rows, bound, unit in self._magnitudes:
-            v = x[rows]
-            if v @ v > bound * bound:
-                what = f"|{block}| = {float(np.sqrt(v @ v)):.3g} {unit} exceeds {bound:g} {unit}"
+        dl: list[float] = d.tolist()
+        if dl:
+            d_min = min(dl)
+            if d_min < 0 and d_min < -1e-12 * max(1.0, float(np.abs(d).max())):
+                i = int(np.argmin(d))
+                what = f"variance {i} is negative ({d[i]:.3g})"
                 raise self._fail(what, step, t_ns)
+        xl: list[float] = x.tolist()
+        for block, rows, bound, unit in self._magnitudes:
+            ss = sum(c * c for c in xl[rows])
+            if ss > bound * bound * (1.0 - 1e-9):  # near the bound: v·v as numpy sums it decides
+                v = x[rows]
+                if v @ v > bound * bound:
+                    what = f"|{block}| = {float(np.sqrt(v @ v)):.3g} {unit} exceeds {bound:g} {unit}"
+                    raise self._fail(what, step, t_ns)
         for block, rows, bound, unit in self._variances:
-            if d[rows].max() > bound:
-                what = f"{block} variance {float(d[rows].max()):.3g} {unit} exceeds {bound:g} {unit}"
+            top = max(dl[rows])
+            if top > bound:
+                what = f"{block} variance {top:.3g} {unit} exceeds {bound:g} {unit}"
                 raise self._fail(what, step, t_ns)
         every = self.limits.cholesky_every_steps
         if every > 0 and step % every == 0 and d.size:
@@ -166,6 +182,42 @@ class HealthMonitor:
             except np.linalg.LinAlgError:
                 what = "the covariance is not positive definite"
                 raise self._fail(what, step, t_ns) from None
+
+    def check_block(self, steps: Sequence[int], t_ns: Sequence[int], x: FloatArray, P: FloatArray) -> None:
+        """Check a block of recorded online estimates at once, as :meth:`check_estimate` per step would.
+
+        A vectorised screen flags every step that may fail (it errs on the side of flagging:
+        bounds are compared with a relative margin of 1e-9, and every Cholesky step is flagged);
+        :meth:`check_estimate` then runs on the flagged steps in order, so the error raised is the
+        one a per-step check raises at the first failing step.
+
+        Args:
+            steps: Index of the IMU sample of each row, shape (B,).
+            t_ns: Stamp of each row [ns], shape (B,).
+            x: States, shape (B, n).
+            P: Covariances, shape (B, m, m).
+
+        Raises:
+            FilterDivergedError: The first failing step's check failed.
+        """
+        b = len(steps)
+        if b == 0:
+            return
+        flag = ~np.isfinite(x).all(axis=1) | ~np.isfinite(P).reshape(b, -1).all(axis=1)
+        d = np.diagonal(P, axis1=1, axis2=2)
+        if d.shape[1]:
+            scale = np.maximum(1.0, np.abs(d).max(axis=1))
+            flag |= d.min(axis=1) < -1e-12 * scale * (1.0 - 1e-9)
+            for _, rows, bound, _ in self._variances:
+                flag |= d[:, rows].max(axis=1) > bound * (1.0 - 1e-9)
+            every = self.limits.cholesky_every_steps
+            if every > 0:
+                flag |= np.asarray(steps) % every == 0
+        for _, rows, bound, _ in self._magnitudes:
+            v = x[:, rows]
+            flag |= np.einsum("ij,ij->i", v, v) > bound * bound * (1.0 - 1e-9)
+        for r in np.flatnonzero(flag).tolist():
+            self.check_estimate(Estimate(int(t_ns[r]), x[r], P[r]), int(steps[r]))
 
     def check_innovation(self, innovation: Innovation, step: int, t_ns: int) -> None:
         """Count updates whose test ratio exceeds 1; too many in a row is divergence.

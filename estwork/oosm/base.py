@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import ClassVar, Generic, TypeVar
 
@@ -10,6 +11,7 @@ import numpy as np
 from estwork.filters.base import Estimate, Filter, ImuSample, Innovation, Measurement, Snapshot
 from estwork.filters.layout import POSITION, VELOCITY
 from estwork.oosm.gate import Gate, GateState
+from estwork.typing import FloatArray
 
 __all__ = [
     "Counts",
@@ -100,6 +102,11 @@ class Strategy(Generic[OptionsT]):
         self.gate = gate
         self.options = options
         self.counts = Counts()
+        view: Callable[[], tuple[int, FloatArray, FloatArray]] | None = getattr(filt, "estimate_arrays", None)
+        own = type(self).estimate is not Strategy.estimate  # an output predictor of its own
+        self._online: Callable[[], tuple[int, FloatArray, FloatArray]] = (
+            self._estimate_arrays if own or view is None else view
+        )
 
     def on_imu(self, imu: ImuSample) -> list[Update]:
         """Predict to the sample; returns innovations of measurements applied on the way."""
@@ -115,6 +122,18 @@ class Strategy(Generic[OptionsT]):
         """The online estimate after the last event: the filter's, unless the strategy keeps its own
         (``horizon``'s output predictor)."""
         return self.filt.estimate()
+
+    def online_arrays(self) -> tuple[int, FloatArray, FloatArray]:
+        """The online estimate as ``(t_ns, x, P)``, the values of :meth:`estimate` without its copies.
+
+        ``x`` and ``P`` may be the filter's own arrays (its ``estimate_arrays``): read them
+        before the next event, never write them.
+        """
+        return self._online()
+
+    def _estimate_arrays(self) -> tuple[int, FloatArray, FloatArray]:
+        est = self.estimate()
+        return est.t_ns, est.x, est.P
 
     def finalized(self) -> list[Estimate]:
         """Delay-compensated states that can no longer change, oldest first (since the last call)."""

@@ -39,6 +39,7 @@ class Gate:
     _run: int = 0
     _last_accept_ns: int | None = None
     _thresholds: dict[int, float] = field(default_factory=dict)
+    _state: GateState | None = None  # the last snapshot, while nothing changed since
 
     def threshold(self, dim: int, t_ns: int) -> tuple[float | None, bool]:
         """The NIS bound for a ``dim``-dimensional measurement at ``t_ns``.
@@ -49,6 +50,7 @@ class Gate:
         """
         if not self.tuning.enabled:
             return None, False
+        self._state = None
         last = self._last_accept_ns
         stale = last is not None and (t_ns - last) * 1e-9 > self.tuning.max_gap_s
         if self._run >= self.tuning.max_rejections or (stale and self._run > 0):
@@ -61,6 +63,7 @@ class Gate:
 
     def record(self, innovation: Innovation) -> None:
         """Count an update's outcome."""
+        self._state = None
         if innovation.accepted:
             self._run = 0
             self._last_accept_ns = innovation.t_ns
@@ -72,9 +75,12 @@ class Gate:
 
     def snapshot(self) -> GateState:
         """The gate's state, to rewind it with the filter (``reprocess``)."""
-        return GateState(self.rejected, self.readmitted, self._run, self._last_accept_ns)
+        if self._state is None:
+            self._state = GateState(self.rejected, self.readmitted, self._run, self._last_accept_ns)
+        return self._state
 
     def restore(self, state: GateState) -> None:
         """Go back to a :meth:`snapshot`."""
+        self._state = state
         self.rejected, self.readmitted = state.rejected, state.readmitted
         self._run, self._last_accept_ns = state.run, state.last_accept_ns

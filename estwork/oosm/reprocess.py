@@ -13,10 +13,11 @@ the history horizon are counted and not applied.
 from __future__ import annotations
 
 import bisect
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from estwork.errors import OosmError
-from estwork.filters.base import Estimate, Filter, ImuSample, Measurement
+from estwork.filters.base import Estimate, Filter, ImuSample, Measurement, Snapshot
 from estwork.oosm.base import Outcome, Strategy, StrategyOptions, StrategyState, Update
 from estwork.oosm.gate import Gate
 from estwork.oosm.registry import register_strategy
@@ -55,6 +56,10 @@ class _Entry:
     readmitted: bool = False
 
 
+def _stamp(entry: _Entry) -> int:
+    return entry.t_ns
+
+
 @register_strategy("reprocess", options=ReprocessOptions)
 class Reprocess(Strategy[ReprocessOptions]):
     """Exact reprocessing from a bounded snapshot history."""
@@ -63,6 +68,9 @@ class Reprocess(Strategy[ReprocessOptions]):
 
     def __init__(self, filt: Filter, gate: Gate, options: ReprocessOptions) -> None:
         super().__init__(filt, gate, options)
+        # a filter that reads its estimate off a snapshot saves the copies of an estimate per step
+        self._estimate_from: Callable[[Snapshot], Estimate] | None = getattr(filt, "estimate_from", None)
+        self._steps_since_trim = 0
         if not options.horizon_s > 0:
             msg = f"reprocess horizon must be positive, got {options.horizon_s} s"
             raise OosmError(msg)
@@ -75,11 +83,22 @@ class Reprocess(Strategy[ReprocessOptions]):
 
     def _state_entry(self, imu: ImuSample | None) -> _Entry:
         """The entry of an IMU step (None: the start), holding the state after it."""
-        return _Entry(self.filt.t_ns, imu=imu, state=self._save(), estimate=self.filt.estimate())
+        entry = _Entry(self.filt.t_ns, imu=imu)
+        self._refresh(entry)
+        return entry
 
     def _refresh(self, entry: _Entry) -> None:
-        """Store the state after a rerun step in its entry."""
-        entry.state, entry.estimate = self._save(), self.filt.estimate()
+        """Store the state after a (rerun) step in its entry (the estimate read off it later, where
+        the filter can)."""
+        entry.state = self._save()
+        entry.estimate = None if self._estimate_from is not None else self.filt.estimate()
+
+    def _entry_estimate(self, entry: _Entry) -> Estimate | None:
+        """The delay-compensated state of an IMU entry (None for a measurement entry)."""
+        read = self._estimate_from
+        if read is None or entry.estimate is not None or entry.state is None or entry.z is not None:
+            return entry.estimate
+        return read(entry.state.filt)
 
     def _measurement_entry(self, z: Measurement, outcome: Outcome) -> _Entry:
         """The entry of an applied measurement, with its decision."""
@@ -90,7 +109,15 @@ class Reprocess(Strategy[ReprocessOptions]):
             self._entries.append(self._state_entry(None))
 
     def _trim(self) -> None:
-        """Drop history older than the horizon, keeping one restorable entry before it."""
+        """Drop history older than the horizon, keeping one restorable entry before it.
+
+        Looked at every ``_TRIM_BATCH`` steps (the history kept is never less than needed:
+        a measurement within the horizon finds its restorable entry either way).
+        """
+        self._steps_since_trim += 1
+        if self._steps_since_trim < _TRIM_BATCH:
+            return
+        self._steps_since_trim = 0
         limit = self.filt.t_ns - self.horizon_ns
         cut = 0
         for i, e in enumerate(self._entries):
@@ -99,8 +126,11 @@ class Reprocess(Strategy[ReprocessOptions]):
             if e.z is None:
                 cut = i
         if cut > _TRIM_BATCH:
-            self._final.extend(e.estimate for e in self._entries[:cut] if e.estimate is not None)
+            self._final.extend(self._estimates(self._entries[:cut]))
             del self._entries[:cut]
+
+    def _estimates(self, entries: list[_Entry]) -> list[Estimate]:
+        return [e for e in map(self._entry_estimate, entries) if e is not None]
 
     def finalized(self) -> list[Estimate]:
         """States whose window for late measurements has closed, since the last call."""
@@ -110,7 +140,7 @@ class Reprocess(Strategy[ReprocessOptions]):
     def finish(self) -> list[Estimate]:
         """Every state still in the history (the end of a replay)."""
         out = self.finalized()
-        out.extend(e.estimate for e in self._entries if e.estimate is not None)
+        out.extend(self._estimates(self._entries))
         self._entries = []
         return out
 
@@ -120,7 +150,8 @@ class Reprocess(Strategy[ReprocessOptions]):
         """Apply waiting measurements stamped up to ``imu.t_ns`` at their stamps, then predict."""
         self._start()
         out: list[Update] = []
-        self._pending.sort(key=lambda z: (z.t_ns, z.t_recv_ns))
+        if len(self._pending) > 1:
+            self._pending.sort(key=lambda z: (z.t_ns, z.t_recv_ns))
         while self._pending and self._pending[0].t_ns <= imu.t_ns:
             z = self._pending.pop(0)
             if z.t_ns > self.filt.t_ns:
@@ -147,8 +178,7 @@ class Reprocess(Strategy[ReprocessOptions]):
         if self.filt.t_ns - z.t_ns > self.horizon_ns:
             self.counts.too_late += 1  # older than the horizon: reported, never applied
             return []
-        times = [e.t_ns for e in self._entries]
-        j = bisect.bisect_right(times, z.t_ns)  # insert after everything stamped <= t_m
+        j = bisect.bisect_right(self._entries, z.t_ns, key=_stamp)  # after everything stamped <= t_m
         i = next((k for k in range(j - 1, -1, -1) if self._entries[k].z is None), None)
         state = None if i is None else self._entries[i].state
         if i is None or state is None:

@@ -13,12 +13,12 @@ from __future__ import annotations
 import importlib
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from estwork.errors import CovarianceError, OosmError
-from estwork.filters.base import Filter
+from estwork.filters.base import Filter, ImuSample
 from estwork.filters.tuning import Tuning
 from estwork.oosm.base import StrategyOptions
 from estwork.oosm.gate import Gate
@@ -27,7 +27,7 @@ from estwork.replay.estimates import DivergenceError, Estimates
 from estwork.replay.inputs import EVENT_IMU, ReplayInputs
 from estwork.replay.recorders import CompensatedRecorder, InnovationRecorder, OnlineRecorder, Recorder
 from estwork.replay.stats import ReplayStats
-from estwork.replay.stepper import Replayer
+from estwork.replay.stepper import BATCH_CHECK_EVERY, Replayer
 
 __all__ = [
     "BACKENDS",
@@ -148,16 +148,39 @@ BACKEND_NAMES: tuple[str, ...] = ("auto", DEFAULT_BACKEND, *PLUGIN_BACKENDS)
 
 @register_backend(DEFAULT_BACKEND)
 def run_filterpy(job: ReplayJob) -> Estimates:
-    """The Python loop: every event through the strategy and the filter objects, in arrival order."""
+    """The Python loop: every event through the strategy and the filter objects, in arrival order.
+
+    Runs in the stepper's batch mode (health checks and online recording every
+    :data:`~estwork.replay.stepper.BATCH_CHECK_EVERY` steps, vectorised).  When that run fails
+    in any way (a health check, a covariance or linear-algebra error), the replay runs again
+    from the start in live mode, checking every step: that run stops at the failing step
+    itself, with the estimates, counts and message as of that step.  With extra recorders
+    (which must see every result in order, once) the live mode runs from the start.
+    """
+    if job.recorders:
+        return _run(job, check_every=1)
+    start = job.filt.snapshot()
+    try:
+        return _run(job, check_every=BATCH_CHECK_EVERY)
+    except Exception:
+        job.filt.restore(start)
+        return _run(replace(job, tick=None), check_every=1)
+
+
+def _run(job: ReplayJob, *, check_every: int) -> Estimates:
     inputs, filt = job.inputs, job.filt
     gate = Gate(job.tuning.gate)
     strategy = make_strategy(job.strategy, filt, gate, job.options)
     online = OnlineRecorder(filt, inputs.imu_t_ns, keep_pv_cov=job.keep_pv_cov)
     innovations = InnovationRecorder(inputs.n_meas)
     compensated = CompensatedRecorder(filt)
-    stepper = Replayer(filt, strategy, (online, innovations, compensated, *job.recorders))
+    recorders: tuple[Recorder, ...] = (online, innovations, compensated, *job.recorders)
+    stepper = Replayer(filt, strategy, recorders, check_every=check_every)
     first, tick = inputs.first, job.tick
     kinds, indices = inputs.event_kind.tolist(), inputs.event_index.tolist()
+    imu_t_ns = inputs.imu_t_ns.tolist()
+    omega_b, f_b = list(inputs.omega_b), list(inputs.f_b)
+    q_wb = [None] * len(imu_t_ns) if inputs.q_wb is None else list(inputs.q_wb)
     start = time.perf_counter()
 
     def result() -> Estimates:
@@ -187,16 +210,21 @@ def run_filterpy(job: ReplayJob) -> Estimates:
         )
 
     stepper.start(first)
+    push_imu, push_measurement, measurement = stepper.push_imu, stepper.push_measurement, inputs.measurement
     try:
         for n, (kind, i) in enumerate(zip(kinds, indices, strict=True)):
             if kind == EVENT_IMU:
                 if i > first:
-                    stepper.push_imu(inputs.imu_sample(i), i)
+                    push_imu(ImuSample(imu_t_ns[i], omega_b[i], f_b[i], q_wb[i]), i)
             else:
-                stepper.push_measurement(inputs.measurement(i))
+                push_measurement(measurement(i))
             if tick is not None and n % TICK_EVERY_EVENTS == TICK_EVERY_EVENTS - 1:
                 tick(TICK_EVERY_EVENTS)
+        if check_every > 1:
+            stepper.drain()  # the last block's checks, inside the try: a failure re-runs
     except CovarianceError as err:
+        if check_every > 1:
+            raise
         k = max(stepper.last_step, 0)
         msg = (
             f"{err} (step {k + 1} of {inputs.n_imu}); the estimates up to t_ns "
@@ -204,6 +232,8 @@ def run_filterpy(job: ReplayJob) -> Estimates:
         )
         raise DivergenceError(msg, result()) from None
     except np.linalg.LinAlgError as err:
+        if check_every > 1:
+            raise
         k = max(stepper.last_step, 0)
         msg = (
             f"filter {filt.name!r} failed at step {k + 1} (t_ns {int(inputs.imu_t_ns[k])}): {err}; the "

@@ -9,6 +9,7 @@ a closed-loop controller adds its own recorder instead of editing the loop.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -84,6 +85,25 @@ class OnlineRecorder:
             rows = self._pv
             self.pv_cov_rows[k] = P[rows, rows] if isinstance(rows, slice) else P[self._pv_ix]
 
+    def on_online_block(
+        self, steps: Sequence[int], t_ns: Sequence[int], x: FloatArray, P: FloatArray
+    ) -> None:
+        """Store rows ``steps`` at once: ``x`` (B, n), ``P`` (B, m, m), as ``on_online`` per row does."""
+        del t_ns
+        k = np.asarray(steps, dtype=np.intp)
+        if not len(k):
+            return
+        self.x[k] = x
+        self.var[k] = np.diagonal(P, axis1=1, axis2=2)
+        self.done[k] = True
+        self.last = int(k[-1])
+        if self.pv_cov_rows is not None:
+            rows = self._pv
+            if isinstance(rows, slice):
+                self.pv_cov_rows[k] = P[:, rows, rows]
+            elif rows is not None:
+                self.pv_cov_rows[k] = np.stack([p[self._pv_ix] for p in P])
+
     def on_innovation(self, z: Measurement, innovation: Innovation) -> None:
         """Not kept here."""
 
@@ -116,16 +136,15 @@ class InnovationRecorder:
         self.t_recv_ns = np.zeros(n, np.int64)
         self.dim = np.zeros(n, np.int64)
         self.nu = np.full((n, MAX_RESIDUAL_DIM), np.nan)
-        self.var_nu = np.full((n, MAX_RESIDUAL_DIM), np.nan)
-        self.logdet_S = np.full(n, np.nan)
+        self.S = np.zeros((n, MAX_RESIDUAL_DIM, MAX_RESIDUAL_DIM))  # diagonal and log det: in frame()
         self.nis = np.zeros(n)
         self.accepted = np.zeros(n, dtype=bool)
 
     def _grow(self) -> None:
-        for name in ("t_ns", "t_recv_ns", "dim", "nis", "accepted"):
+        for name in ("t_ns", "t_recv_ns", "dim", "nis", "accepted", "S"):
             a = getattr(self, name)
             setattr(self, name, np.concatenate([a, np.zeros_like(a)]))
-        for name in ("nu", "var_nu", "logdet_S"):
+        for name in ("nu",):
             a = getattr(self, name)
             setattr(self, name, np.concatenate([a, np.full_like(a, np.nan)]))
 
@@ -141,9 +160,7 @@ class InnovationRecorder:
         k = len(innovation.nu)
         self.dim[r] = k
         self.nu[r, :k] = innovation.nu
-        S = np.asarray(innovation.S, dtype=np.float64).reshape(k, k)
-        self.var_nu[r, :k] = np.diag(S)
-        self.logdet_S[r] = np.linalg.slogdet(S)[1]  # log det S (natural log)
+        self.S[r, :k, :k] = np.reshape(innovation.S, (k, k))
         self.nis[r] = innovation.nis
         self.accepted[r] = innovation.accepted
         self.n += 1
@@ -161,14 +178,22 @@ class InnovationRecorder:
         log-likelihood, :func:`estwork.eval.likelihood.innovation_loglik`).
         """
         n = self.n
+        var_nu = np.full((n, MAX_RESIDUAL_DIM), np.nan)
+        logdet_S = np.full(n, np.nan)
+        dims = self.dim[:n]
+        for k in np.unique(dims):
+            rows = np.flatnonzero(dims == k)
+            S = self.S[rows, :k, :k]
+            var_nu[rows, :k] = np.diagonal(S, axis1=1, axis2=2)
+            logdet_S[rows] = np.linalg.slogdet(S)[1]  # log det S (natural log)
         return pd.DataFrame(
             {
                 "t_recv_ns": self.t_recv_ns[:n].copy(),
                 "lag_ns": self.t_recv_ns[:n] - self.t_ns[:n],
                 "dim": self.dim[:n].copy(),
                 **{f"nu_{j}": self.nu[:n, j].copy() for j in range(MAX_RESIDUAL_DIM)},
-                **{f"var_nu_{j}": self.var_nu[:n, j].copy() for j in range(MAX_RESIDUAL_DIM)},
-                "logdet_S": self.logdet_S[:n].copy(),
+                **{f"var_nu_{j}": var_nu[:, j] for j in range(MAX_RESIDUAL_DIM)},
+                "logdet_S": logdet_S,
                 "nis": self.nis[:n].copy(),
                 "accepted": self.accepted[:n].copy(),
             },
@@ -204,6 +229,9 @@ class CompensatedRecorder:
         order = np.argsort(t, kind="stable")
         keep = np.concatenate([[True], np.diff(t[order]) > 0]) if len(t) else np.array([], bool)
         pick = order[keep]
-        cols = {n: np.array([final[k].x[j] for k in pick]) for j, n in enumerate(self.state_names)}
-        cols |= {f"var_{n}": np.array([final[k].P[j, j] for k in pick]) for j, n in enumerate(self.cov_names)}
+        n, m = len(self.state_names), len(self.cov_names)
+        x = np.array([final[k].x for k in pick]).reshape(len(pick), n)
+        var = np.array([final[k].P.diagonal() for k in pick]).reshape(len(pick), m)
+        cols = {name: x[:, j] for j, name in enumerate(self.state_names)}
+        cols |= {f"var_{name}": var[:, j] for j, name in enumerate(self.cov_names)}
         return pd.DataFrame(cols, index=pd.Index(t[pick], name="t_ns"))

@@ -1,20 +1,38 @@
 """One replay step at a time: the loop body that ``replay()`` drives over sorted events and
-``fly`` drives live (push an IMU sample, push a measurement, read the current estimate)."""
+``fly`` drives live (push an IMU sample, push a measurement, read the current estimate).
+
+Two ways to watch the filter's health (:mod:`estwork.filters.health`):
+
+- live (``check_every=1``, what a flight needs): every online estimate is checked and handed
+  to the recorders as it is produced;
+- batch (``check_every=N``, what a replay over a recorded log uses): the online states are
+  written into a preallocated block of ``N`` rows, and every ``N`` steps the block is checked
+  at once (:meth:`~estwork.filters.health.HealthMonitor.check_block`, which names the first
+  failing step exactly) and handed to the recorders (``on_online_block`` where a recorder has
+  it, else ``on_online`` per row).  A failure is found up to ``N - 1`` steps late; the replay
+  then runs again in live mode, which stops at the failing step itself with everything as
+  it was then (:func:`estwork.replay.backends.run_filterpy`).
+"""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
+
 from estwork.filters.base import Estimate, Filter, ImuSample, Measurement
 from estwork.filters.health import HealthMonitor
 from estwork.oosm.base import Strategy, Update
 from estwork.replay.recorders import Recorder
 
-__all__ = ["Replayer"]
+__all__ = ["BATCH_CHECK_EVERY", "Replayer"]
 
 FLUSH_EVERY_STEPS = 512
 """Delay-compensated states are handed to the recorders every this many IMU steps."""
+
+BATCH_CHECK_EVERY = 256
+"""Steps per block in batch mode: health checks and recorders see the online states this often."""
 
 
 class Replayer:
@@ -24,17 +42,34 @@ class Replayer:
         filt: The filter, initialised at ``t0_ns`` (it may have taken the inputs at ``t0_ns``).
         strategy: The delay strategy driving ``filt``.
         recorders: Who receives online estimates, innovations and compensated states.
+        check_every: 1: check and record every online estimate as it comes (live);
+            ``N > 1``: in blocks of ``N`` steps (batch; see the module docstring).
     """
 
-    def __init__(self, filt: Filter, strategy: Strategy[Any], recorders: Sequence[Recorder]) -> None:
+    def __init__(
+        self,
+        filt: Filter,
+        strategy: Strategy[Any],
+        recorders: Sequence[Recorder],
+        *,
+        check_every: int = 1,
+    ) -> None:
         self.filt = filt
         self.strategy = strategy
         self.recorders = tuple(recorders)
         self.t0_ns = filt.t_ns
         self.steps = 0
         self._k = -1
-        self._estimate = filt.estimate()
+        first = filt.estimate()
+        self._estimate = first
         self.health = HealthMonitor(filt)
+        self.check_every = max(int(check_every), 1)
+        self._n = 0
+        if self.check_every > 1:
+            self._x = np.empty((self.check_every, len(first.x)))
+            self._P = np.empty((self.check_every, *first.P.shape))
+            self._ks: list[int] = []
+            self._ts: list[int] = []
 
     def start(self, k: int = 0) -> Estimate:
         """Record the initial state as online estimate ``k`` (the IMU sample the filter starts at)."""
@@ -42,7 +77,7 @@ class Replayer:
         self._record(k, est)
         return est
 
-    def push_imu(self, imu: ImuSample, k: int | None = None) -> Estimate:
+    def push_imu(self, imu: ImuSample, k: int | None = None) -> Estimate | None:
         """Predict to ``imu.t_ns`` through the strategy and record the online estimate.
 
         Args:
@@ -50,7 +85,8 @@ class Replayer:
             k: Index of the sample (row of the online recorder); the next one when None.
 
         Returns:
-            The online estimate after the step.
+            The online estimate after the step (live mode); None in batch mode
+            (:meth:`estimate` gives it).
 
         Raises:
             FilterDivergedError: A health check failed (see :mod:`estwork.filters.health`).
@@ -58,9 +94,22 @@ class Replayer:
         k = self._k + 1 if k is None else k
         self._hand(self.strategy.on_imu(imu))
         self.steps += 1
-        est = self.strategy.estimate()
-        self.health.check_estimate(est, k)  # filters/health.py: finite, PD, plausible ranges
-        self._record(k, est)
+        if self.check_every > 1:
+            t_ns, x, P = self.strategy.online_arrays()
+            r = self._n
+            self._x[r] = x
+            self._P[r] = P
+            self._ks.append(k)
+            self._ts.append(t_ns)
+            self._k = k
+            self._n = r + 1
+            if r + 1 == self.check_every:
+                self.drain()
+            est = None
+        else:
+            est = self.strategy.estimate()
+            self.health.check_estimate(est, k)  # filters/health.py: finite, PD, plausible ranges
+            self._record(k, est)
         if self.steps % FLUSH_EVERY_STEPS == 0:
             self.flush()
         return est
@@ -73,13 +122,38 @@ class Replayer:
         self._hand(self.strategy.on_measurement(z))
 
     def estimate(self) -> Estimate:
-        """The current online estimate (what a controller has now)."""
+        """The current online estimate (what a controller has now): the last recorded one."""
+        if self._n:
+            r = self._n - 1
+            return Estimate(self._ts[r], self._x[r].copy(), self._P[r].copy())
         return self._estimate
 
     @property
     def last_step(self) -> int:
         """Index of the last recorded online estimate (-1 before any)."""
         return self._k
+
+    def drain(self) -> None:
+        """Batch mode: check the block of online states recorded since the last drain, hand it on.
+
+        Raises:
+            FilterDivergedError: A health check failed at a step of the block.
+        """
+        n = self._n
+        if not n:
+            return
+        x, P, ks, ts = self._x[:n], self._P[:n], self._ks, self._ts
+        self.health.check_block(ks, ts, x, P)
+        for rec in self.recorders:
+            block = getattr(rec, "on_online_block", None)
+            if block is not None:
+                block(ks, ts, x, P)
+            else:
+                for r in range(n):
+                    rec.on_online(ks[r], ts[r], x[r], P[r])
+        self._estimate = Estimate(ts[-1], x[-1].copy(), P[-1].copy())
+        self._n = 0
+        self._ks, self._ts = [], []
 
     def flush(self) -> None:
         """Hand the compensated states that can no longer change to the recorders."""
@@ -88,7 +162,9 @@ class Replayer:
                 r.on_compensated(est)
 
     def finish(self) -> None:
-        """End of the events: hand every remaining compensated state to the recorders."""
+        """End of the events: hand every remaining online and compensated state to the recorders."""
+        if self.check_every > 1:
+            self.drain()
         for est in self.strategy.finish():
             for r in self.recorders:
                 r.on_compensated(est)
