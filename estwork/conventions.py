@@ -281,6 +281,14 @@ def axis_rotmat_single(axis: str, angle_rad: float) -> FloatArray:
     raise ValueError(msg)
 
 
+def _floats(v: FloatArray) -> list[float]:
+    """The entries of a small vector as Python floats (``float(c)`` of each; ``tolist`` when float64)."""
+    if isinstance(v, np.ndarray) and v.dtype == np.float64:
+        out: list[float] = v.tolist()
+        return out
+    return [float(c) for c in v]
+
+
 def quat_to_rotmat_single(q_xyzw: FloatArray) -> FloatArray:
     """Rotation matrix of one unit quaternion; same result as the batch :func:`quat_to_rotmat_batch`.
 
@@ -290,7 +298,7 @@ def quat_to_rotmat_single(q_xyzw: FloatArray) -> FloatArray:
     Returns:
         ``R_ab`` with ``v_a = R_ab @ v_b``, shape (3, 3).
     """
-    x, y, z, w = (float(c) for c in q_xyzw)
+    x, y, z, w = _floats(q_xyzw)
     return np.array(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
@@ -312,8 +320,8 @@ def quat_multiply_single(a: FloatArray, b: FloatArray) -> FloatArray:
     Returns:
         ``a ⊗ b`` with ``qw >= 0``, shape (4,).
     """
-    ax, ay, az, aw = (float(c) for c in a)
-    bx, by, bz, bw = (float(c) for c in b)
+    ax, ay, az, aw = _floats(a)
+    bx, by, bz, bw = _floats(b)
     x = aw * bx + ax * bw + ay * bz - az * by
     y = aw * by - ax * bz + ay * bw + az * bx
     z = aw * bz + ax * by - ay * bx + az * bw
@@ -368,7 +376,7 @@ def quat_log_single(q: FloatArray) -> FloatArray:
     Returns:
         Rotation vector [rad] with angle in [0, π], shape (3,).
     """
-    x, y, z, w = (float(c) for c in q)
+    x, y, z, w = _floats(q)
     if w < 0:
         x, y, z, w = -x, -y, -z, -w
     n = float(np.sqrt(x * x + y * y + z * z))

@@ -45,6 +45,13 @@ class BacksteppingController:
         self.kr = np.asarray(gains.attitude_gain, dtype=np.float64)
         self.kw = np.asarray(gains.angular_rate_gain, dtype=np.float64)
         self.chi = np.zeros(3)
+        g = gains  # the gain vectors, made once (the gains are frozen)
+        self._c = np.array([g.c_x, g.c_y, g.c_z])
+        self._cd = np.array([g.c_xdot, g.c_ydot, g.c_zdot])
+        self._lam = np.array([g.lambda_x, g.lambda_y, g.lambda_z])
+        self._u_e = 1 - self._c * self._c + self._lam  # u = (1 − c² + λ) e + (c + c_ḋ) ė − c λ χ
+        self._u_edot = self._c + self._cd
+        self._u_chi = self._c * self._lam
 
     def reset(self) -> None:
         """Clear the integrals."""
@@ -53,13 +60,11 @@ class BacksteppingController:
     def command(self, state: VehicleState, ref: Reference, dt_s: float) -> Command:
         """Rotor speeds for one control period."""
         g = self.g
-        c = np.array([g.c_x, g.c_y, g.c_z])
-        cd = np.array([g.c_xdot, g.c_ydot, g.c_zdot])
-        lam = np.array([g.lambda_x, g.lambda_y, g.lambda_z])
+        c, lam = self._c, self._lam
         e = ref.p_w - state.p_wb  # e_i = i_d − i
         self.chi += e * dt_s  # χ_i = ∫ e_i
         e_dot = c * e + ref.v_w + lam * self.chi - state.v_wb  # e_i̇ = c e + i̇_d + λ χ − i̇
-        u = (1 - c * c + lam) * e + (c + cd) * e_dot - c * lam * self.chi
+        u = self._u_e * e + self._u_edot * e_dot - self._u_chi * self.chi
         R = attitude_matrix(state.q_wb)  # noqa: N806
         yaw = yaw_of(R)
         roll = float(np.arctan2(R[2, 1], R[2, 2]))

@@ -28,7 +28,7 @@ from typing import Protocol
 import numpy as np
 import pandas as pd
 
-from estwork.control import VehicleState, make_controller
+from estwork.control import Reference, VehicleState, make_controller
 from estwork.control.gain_files import ControlGains
 from estwork.control.imu_attitude import ImuAttitude
 from estwork.control.input_filter import PositionInputFilter
@@ -209,10 +209,12 @@ def fly(
     pending: list[Measurement] = []
     stopped: str | None = None
     n_flown = n
+    ref_next: Reference | None = None  # the next period's reference, when the stop check made it
     for k in range(n + 1):
         t = k * dt
         t_ns = sc.start_time_ns + k * dt_ns
-        ref = reference_at(sc.reference, t)
+        ref = reference_at(sc.reference, t) if ref_next is None else ref_next
+        ref_next = None
         ref_p[k] = ref.p_w
         if k > 0:
             w_m, f_m, q_ahrs = _imu_sample(states[k - 1], s, k - 1, err, dt, g_w)
@@ -226,8 +228,8 @@ def fly(
             if estimator is not None:
                 try:
                     estimator.push_imu(ImuSample(t_ns, w_m, f_m, q_ahrs))
-                except EstworkError as err:
-                    stopped, n_flown = f"at {t:.2f} s: estimator: {err}", k - 1
+                except EstworkError as exc:
+                    stopped, n_flown = f"at {t:.2f} s: estimator: {exc}", k - 1
                     break
                 est_pv[k] = estimator.estimate().x[:6]  # replay's online estimate at this IMU stamp
             if k % ticks_per_ctrl == 0:
@@ -244,8 +246,8 @@ def fly(
                 # arrivals at t_k: after the IMU (replay's order)
                 while estimator is not None and pending and pending[0].t_recv_ns <= t_ns:
                     estimator.push_measurement(pending.pop(0))
-            except EstworkError as err:
-                stopped, n_flown = f"at {t:.2f} s: estimator: {err}", k
+            except EstworkError as exc:
+                stopped, n_flown = f"at {t:.2f} s: estimator: {exc}", k
                 break
         f_w = wind.force_w(t)
         winds[k] = f_w
@@ -257,10 +259,12 @@ def fly(
         states[k + 1] = s
         if tick is not None and k % 500 == 499:
             tick(500)
-        cause = None if stop is None else stop((k + 1) * dt, s, reference_at(sc.reference, (k + 1) * dt).p_w)
-        if cause is not None:
-            stopped, n_flown = f"at {(k + 1) * dt:.2f} s: {cause}", k + 1
-            break
+        if stop is not None:
+            ref_next = reference_at(sc.reference, (k + 1) * dt)
+            cause = stop((k + 1) * dt, s, ref_next.p_w)
+            if cause is not None:
+                stopped, n_flown = f"at {(k + 1) * dt:.2f} s: {cause}", k + 1
+                break
     if stopped is not None:
         m = n_flown + 1
         states, ref_p, winds, cmds, est_pv, att_log = (
