@@ -101,7 +101,8 @@ def contest_scores(
         omega_b: True body rates ω_wb_b [rad/s], shape (N, 3).
         window_start_s: Start of the RMS window, relative to the first sample [s].
         disturbance_onset_s: Disturbance onset relative to the first sample [s]; ``None``
-            gives no settling time.
+            gives no settling time, and so does an onset after the last sample (a flight
+            that ends before its disturbance starts has nothing to settle from).
         band_m: Settling band [m].
 
     Returns:
@@ -125,7 +126,9 @@ def contest_scores(
         raise ValueError(msg)
     err = np.linalg.norm(p_wb - p_ref, axis=1)
     rate = np.linalg.norm(omega_b, axis=1)
-    settle = None if disturbance_onset_s is None else settling_time(t_s, err, disturbance_onset_s, band_m)
+    onset_s = disturbance_onset_s
+    felt = onset_s is not None and n > 0 and onset_s <= t_s[-1]
+    settle = settling_time(t_s, err, onset_s, band_m) if onset_s is not None and felt else None
     return ContestScores(
         float(np.sqrt(np.mean(err[window] ** 2))),
         float(np.sqrt(np.mean(rate[window] ** 2))),

@@ -53,6 +53,15 @@ def test_excursions_before_the_onset_do_not_count_and_none_after_it_gives_zero()
     assert settling_time(t_s, np.array([1.0, 1.0, 0.0, 0.0, 0.0, 0.0]), 2.0, 0.05) == 0.0
 
 
+def test_a_flight_that_ends_before_its_disturbance_has_no_settling_time() -> None:
+    # a 30 s flight of a scenario whose wind starts at 40 s: no settling time, not "0 s"
+    t_ns, p, p_ref, omega = _flight([0.0, 0.2, 0.0, 0.0], [0.0] * 4)
+    s = contest_scores(t_ns, p, p_ref, omega, window_start_s=0.0, disturbance_onset_s=40.0)
+    assert s.settling_time_s is None
+    at_end = contest_scores(t_ns, p, p_ref, omega, window_start_s=0.0, disturbance_onset_s=3.0)
+    assert at_end.settling_time_s == 0.0
+
+
 def test_a_flight_that_ends_outside_the_band_never_settles() -> None:
     t_s = np.arange(4.0)
     assert settling_time(t_s, np.array([0.0, 0.1, 0.0, 0.1]), 1.0, 0.05) == math.inf
