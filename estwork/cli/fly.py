@@ -9,8 +9,9 @@ Gains: ``--gains`` (a shipped name or a TOML path); by default the scenario's sh
 ``<scenario>_<filter>_<oosm>.toml`` when it exists and the position loop flies on that
 estimator, else ``<scenario>.toml``, else the scenario's own controller table.
 
-Filter tuning: ``--config`` (a tuning TOML), by default the shipped C3-simulator tuning
-(``euroc_c3_sim.toml``); the scenario's pose-mount lever arm and the hover start (initial
+Filter tuning: ``--config`` (a tuning TOML), by default the scenario's shipped flight tuning of
+that filter (``filters/tunings/flight_<scenario>_<filter>.toml``) when there is one, else the
+C3-simulator tuning (``euroc_c3_sim.toml``); the scenario's pose-mount lever arm and the hover start (initial
 position, zero velocity, the IMU's nominal accelerometer offset) fill what the tuning leaves
 empty.  The run writes the resolved tuning as ``tuning.toml``, so
 ``estwork replay RUN/log --filter F --oosm S --config RUN/tuning.toml`` replays the flight.
@@ -53,6 +54,7 @@ __all__ = [
     "MAX_SATURATION_S",
     "MAX_SEEDS",
     "add_arguments",
+    "default_flight_tuning",
     "default_gains",
     "divergence_check",
     "flight_scenario",
@@ -140,8 +142,27 @@ def default_gains(scenario: str, estimator: str | None) -> str | None:
     return next((n for n in names if (shipped / f"{n}.toml").is_file()), None)
 
 
+def default_flight_tuning(scenario: str, filter_name: str) -> str:
+    """The tuning file a flight of ``scenario`` on ``filter_name`` uses without ``--config``.
+
+    A flight tuning trades the estimate's lag for its noise: in closed loop the estimate's
+    10 Hz correction steps go through the position gains into the body rates, so a smoother
+    estimate (less accelerometer noise and bias random walk than the sensor has) can fly
+    better than the replay-consistent tuning.  How each shipped one was chosen is written in it.
+
+    Returns:
+        The path of ``flight_<scenario>_<filter>.toml`` when shipped, else of ``euroc_c3_sim.toml``.
+    """
+    from importlib.resources import files
+
+    shipped = files("estwork") / "filters" / "tunings"
+    own = shipped / f"flight_{scenario}_{filter_name}.toml"
+    return str(own if own.is_file() else shipped / "euroc_c3_sim.toml")
+
+
 def flight_tuning(sc: ScenarioParams, filter_name: str, config: Path | None) -> Tuning:
-    """The filter tuning of a flight: ``config`` (or the C3 tuning), pose mount and hover start filled in.
+    """The filter tuning of a flight: ``config`` (or :func:`default_flight_tuning`), pose mount and
+    hover start filled in.
 
     The pose mount (lever arm ``p_bs`` and rotation ``q_bs``) is the scenario's where the tuning
     leaves it empty, as ``replay`` takes it from a simulated log.
@@ -152,13 +173,12 @@ def flight_tuning(sc: ScenarioParams, filter_name: str, config: Path | None) -> 
     lever arm [m²]) and 1e-2 (b_a [m²/s⁴]).
     """
     from dataclasses import replace
-    from importlib.resources import files
 
     from estwork.filters import make_filter
     from estwork.filters.tuning import InitialTuning, load_tuning
     from estwork.sim.sensors import sensor_rotation
 
-    tuning = load_tuning(str(config or files("estwork") / "filters" / "tunings" / "euroc_c3_sim.toml"))
+    tuning = load_tuning(str(config) if config else default_flight_tuning(sc.name, filter_name))
     if not tuning.lever_arm_m:
         tuning = tuning.with_lever_arm(sc.pose.p_bs_m)
     if not tuning.sensor_rotation_xyzw:  # the pose mount's rotation q_bs, as replay takes it from the log
@@ -393,6 +413,9 @@ def _fly_folder(args: argparse.Namespace, sc: ScenarioParams, gains_name: str | 
         "gains_file": gains_name or "(scenario controller)",
         "gains": to_mapping(gains),
     }
+    if not args.on_truth:
+        shipped = default_flight_tuning(sc.name, args.filter)
+        config["tuning_file"] = str(args.config) if args.config else shipped
     if args.from_log is not None:
         config["from"] = str(args.from_log)
     live: LiveEstimator | None = None

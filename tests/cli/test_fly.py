@@ -12,7 +12,13 @@ import pandas as pd
 import pytest
 
 from estwork.cli import main
-from estwork.cli.fly import MAX_POSITION_ERROR_M, default_gains, divergence_check
+from estwork.cli.fly import (
+    MAX_POSITION_ERROR_M,
+    default_flight_tuning,
+    default_gains,
+    divergence_check,
+    flight_tuning,
+)
 from estwork.control.gain_files import load_gains
 from estwork.control.scores import SEED_SCORES
 from estwork.report.flight_page import ESTIMATION_FIGURES, FLIGHT_FIGURES
@@ -131,6 +137,22 @@ def test_default_gains_prefer_the_estimators_file() -> None:
     assert default_gains("t3_1_hover", "eskf_naive") == "t3_1_hover"
     assert default_gains("t3_1_hover", None) == "t3_1_hover"
     assert default_gains("figure8", None) is None
+
+
+def test_a_task_with_a_shipped_flight_tuning_flies_on_it_and_the_others_on_the_c3_tuning() -> None:
+    from estwork.filters.tuning import load_tuning
+    from estwork.sim import load_scenario
+
+    own = default_flight_tuning("t3_2_wind", "ekf")
+    assert Path(own).name == "flight_t3_2_wind_ekf.toml"
+    assert Path(default_flight_tuning("t3_2_wind", "eskf")).name == "euroc_c3_sim.toml"
+    assert Path(default_flight_tuning("t3_3_gust", "ekf")).name == "euroc_c3_sim.toml"
+    # the flight's tuning is the shipped file's noise, with the scenario's pose mount filled in
+    sc = load_scenario("t3_2_wind")
+    tuning = flight_tuning(sc, "ekf", None)
+    shipped = load_tuning(own)
+    assert tuning.process == shipped.process and tuning.measurement == shipped.measurement
+    assert tuning.lever_arm_m == pytest.approx(sc.pose.p_bs_m)
 
 
 def test_the_divergence_check_names_the_cause() -> None:

@@ -126,9 +126,10 @@ def test_verbose_prints_the_fallback_reason(
         raise BulkDecodeError(msg)
 
     monkeypatch.setattr(bagio, "decode_bulk", refuse)
-    assert main(["info", str(path)]) == 0
+    # --no-cache: a second info of the same bag reads its streams from the cache, decoding nothing
+    assert main(["info", "--no-cache", str(path)]) == 0
     assert "estwork: debug:" not in capsys.readouterr().err
-    assert main(["--verbose", "info", str(path)]) == 0
+    assert main(["--verbose", "info", "--no-cache", str(path)]) == 0
     assert "estwork: debug:" in capsys.readouterr().err
     assert logging.getLogger("estwork.io").level == logging.NOTSET
 
