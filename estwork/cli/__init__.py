@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import re
 import shlex
 import sys
 import warnings
@@ -79,6 +80,24 @@ def chosen_command(argv: Sequence[str]) -> str | None:
     return None
 
 
+_UNSIGNED = r"(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+_NUMBER = rf"[-+]?{_UNSIGNED}"
+
+
+class _Parser(argparse.ArgumentParser):
+    """A subcommand's parser that takes negative numbers as values, not as options.
+
+    argparse reads ``-0.1`` as a value only in its plain decimal form; ``-1e-3`` and the
+    comma lists of ``--lever-arm -0.1,0,0.05`` would otherwise be taken for an unknown
+    option.  No estwork option looks like a number, so every word matching
+    :data:`_NUMBER` (or a comma list of them) after a ``-`` is a value.
+    """
+
+    def __init__(self, *args: object, **kwargs: object) -> None:
+        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+        self._negative_number_matcher = re.compile(rf"^-{_UNSIGNED}(?:,\s*{_NUMBER})*$")
+
+
 def build_parser(commands: Iterable[str] | None = None) -> argparse.ArgumentParser:
     """The argument parser of ``estwork``.
 
@@ -102,7 +121,7 @@ def build_parser(commands: Iterable[str] | None = None) -> argparse.ArgumentPars
         action="store_true",
         help="log why bag decoding falls back to rosbags' per-message deserialize (debug log of estwork.io)",
     )
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     for name, (_, help_text) in COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
