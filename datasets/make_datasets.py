@@ -1,4 +1,4 @@
-"""Regenerate the shipped simulated datasets bit for bit, and their manifest.
+"""Regenerate the shipped simulated datasets and their manifest.
 
     python datasets/make_datasets.py           # write datasets/*.bag and manifest.toml
     python datasets/make_datasets.py --check   # regenerate into a temporary folder and compare
@@ -7,6 +7,11 @@ Each dataset is a shipped scenario flown with its own seed, recorded as a ROS 1 
 with bz2 chunks: ``/imu`` (100 Hz, pseudo-AHRS orientation), ``/pose`` (10 Hz,
 0.1 s late, sensor frame), ``/pose/extrinsic`` (T_bs), ``/ground_truth/odometry`` and
 its velocity and bias topics.
+
+A regeneration with the same library versions gives the same bytes (the manifest's sha256).
+Other versions of numpy's BLAS or of numba's LLVM may round the flight's floats differently
+in the last bits; ``--check`` then compares the decoded streams: the same stamps and values
+within :data:`ROUNDOFF` count as the same data.
 """
 
 from __future__ import annotations
@@ -23,6 +28,33 @@ from estwork.sim.simulate import simulate
 
 HERE = Path(__file__).resolve().parent
 DATASETS = ("t3_1_hover", "t3_2_wind", "t3_3_gust", "figure8")
+ROUNDOFF = 1e-9
+"""Largest difference of any decoded value [SI units] that still counts as roundoff."""
+
+
+def largest_difference(fresh: Path, shipped: Path) -> float:
+    """Largest absolute difference between the decoded streams of two bags of one scenario.
+
+    Returns:
+        ``max |a − b|`` over every value of the IMU, pose and truth frames (0.0 when equal);
+        ``inf`` when their stamps, columns or lengths differ.
+    """
+    import numpy as np
+
+    from estwork.io import load
+
+    a, b = load(fresh, cache=False), load(shipped, cache=False)
+    worst = 0.0
+    for fa, fb in ((a.imu, b.imu), (a.pose, b.pose), (a.truth, b.truth)):
+        if fa is None or fb is None:
+            if fa is not fb:
+                return float("inf")
+            continue
+        if fa.shape != fb.shape or list(fa.columns) != list(fb.columns) or not fa.index.equals(fb.index):
+            return float("inf")
+        diff = np.abs(fa.to_numpy(np.float64) - fb.to_numpy(np.float64))
+        worst = max(worst, float(np.max(diff, initial=0.0)))
+    return worst
 
 
 def generate(name: str, folder: Path) -> tuple[Path, dict[str, object]]:
@@ -70,10 +102,15 @@ def main() -> int:
         ok = True
         with tempfile.TemporaryDirectory() as tmp:
             for name in args.names:
-                _, entry = generate(name, Path(tmp))
-                same = entry["sha256"] == manifest[name]["sha256"]
-                ok &= same
-                print(f"{name}: {'identical' if same else 'DIFFERENT'} ({entry['sha256'][:16]})")
+                path, entry = generate(name, Path(tmp))
+                digest = str(entry["sha256"])
+                if digest == manifest[name]["sha256"]:
+                    print(f"{name}: identical ({digest[:16]})")
+                    continue
+                worst = largest_difference(path, HERE / str(manifest[name]["file"]))
+                ok &= worst <= ROUNDOFF
+                verdict = "equal to roundoff" if worst <= ROUNDOFF else "DIFFERENT"
+                print(f"{name}: {verdict} (max |difference| {worst:.3g}; sha256 {digest[:16]})")
         return 0 if ok else 1
     entries = []
     for name in DATASETS:

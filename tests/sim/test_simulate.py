@@ -169,7 +169,7 @@ def test_simulate_cli_writes_every_format(tmp_path: Path) -> None:
     assert (tmp_path / "c" / "mav0" / "state_groundtruth_estimate0" / "data.csv").is_file()
 
 
-def test_the_shipped_datasets_regenerate_bit_identically() -> None:
+def test_the_shipped_datasets_regenerate_to_roundoff() -> None:
     import hashlib
     import sys
     import tempfile
@@ -189,8 +189,11 @@ def test_the_shipped_datasets_regenerate_bit_identically() -> None:
         assert path.stat().st_size <= 3_000_000
         assert hashlib.sha256(path.read_bytes()).hexdigest() == entry["sha256"]
     with tempfile.TemporaryDirectory() as tmp:
-        _, fresh = make_datasets.generate("t3_3_gust", Path(tmp))
-    assert fresh["sha256"] == manifest["t3_3_gust"]["sha256"]
+        path, fresh = make_datasets.generate("t3_3_gust", Path(tmp))
+        if fresh["sha256"] != manifest["t3_3_gust"]["sha256"]:  # other BLAS/LLVM rounding: same data
+            shipped = root / str(manifest["t3_3_gust"]["file"])
+            assert make_datasets.largest_difference(path, shipped) <= make_datasets.ROUNDOFF
+            assert make_datasets.largest_difference(path, root / "t3_2_wind.bag") > 1e-3  # not the gust
 
 
 class _MotorsOff:
