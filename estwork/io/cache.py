@@ -6,7 +6,11 @@ costs milliseconds even for hour-long bags (the full SHA-256 is computed on the
 first load and kept in ``LogMeta.sha256``).  The cache lives in
 ``$ESTWORK_CACHE_DIR`` (default ``$XDG_CACHE_HOME/estwork`` or
 ``~/.cache/estwork``); each entry is a Log folder written atomically, so an
-interrupted load never leaves a half entry behind.
+interrupted load never leaves a half entry behind.  Small JSON documents (what
+``estwork info`` prints) sit beside the entries under the same kind of key.
+
+Keys and JSON documents need neither pandas nor the decoders (the Parquet entries
+import them when read or written), so that a cached ``estwork info`` starts fast.
 """
 
 from __future__ import annotations
@@ -15,10 +19,10 @@ import hashlib
 import json
 import os
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from estwork.io.log import Log
-from estwork.io.table import read_log_dir, write_log_dir
+if TYPE_CHECKING:
+    from estwork.io.log import Log
 
 __all__ = [
     "cache_dir",
@@ -99,6 +103,8 @@ def cache_get(key: str) -> tuple[Log, list[str]] | None:
     entry = cache_dir() / key
     if not (entry / "meta.json").is_file():
         return None
+    from estwork.io.table import read_log_dir
+
     try:
         log, doc = read_log_dir(entry)
     except Exception:
@@ -108,6 +114,8 @@ def cache_get(key: str) -> tuple[Log, list[str]] | None:
 
 def cache_put(key: str, log: Log, warnings: list[str]) -> None:
     """Store a Log; a cache that cannot be written is skipped silently."""
+    from estwork.io.table import write_log_dir
+
     root = cache_dir()
     try:
         root.mkdir(parents=True, exist_ok=True)
@@ -117,7 +125,7 @@ def cache_put(key: str, log: Log, warnings: list[str]) -> None:
 
 
 def cache_get_json(key: str) -> dict[str, Any] | None:
-    """A small cached document (``estwork info``'s stream list), or None on a miss."""
+    """A small cached document (``estwork info``'s stream list and summary), or None on a miss."""
     try:
         doc = json.loads((cache_dir() / f"{key}.json").read_text(encoding="utf-8"))
     except (OSError, ValueError):

@@ -1,16 +1,22 @@
-"""What a log holds, stream by stream: the data behind ``estwork info``."""
+"""What a log holds, stream by stream: the data behind ``estwork info``.
+
+A cached inventory is found without detecting the format, and so without importing
+pandas or the decoders (the format registry imports them all).
+"""
 
 from __future__ import annotations
 
 import warnings
 from dataclasses import asdict
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from estwork.errors import DataError, DataWarning
 from estwork.io.cache import cache_get_json, cache_key, cache_put_json
-from estwork.io.format import Format, Option
-from estwork.io.formats import detect
 from estwork.io.streaminfo import Inventory, StreamInfo, frame_info
+
+if TYPE_CHECKING:
+    from estwork.io.format import Format
 
 __all__ = ["Inventory", "StreamInfo", "inventory"]
 
@@ -47,22 +53,48 @@ def inventory(path: str | Path, *, progress: bool = False, cache: bool = True) -
         DataError: The input is missing, damaged or no log.
     """
     path = Path(path)
-    fmt = detect(path)
-    key = cache_key(path, {"inventory": INVENTORY_VERSION}) if cache and fmt.takes(Option.CACHE) else ""
+    key = cache_key(path, {"inventory": INVENTORY_VERSION}) if cache and _keyed_before_detection(path) else ""
     hit = _cached(key) if key else None
     if hit is not None:
-        streams, notes = hit
-        for note in notes:
-            warnings.warn(note, DataWarning, stacklevel=2)
-        return Inventory(str(path), fmt.name, streams, notes)
+        return _reissued(hit, str(path))
+    from estwork.io.format import Option
+    from estwork.io.formats import detect
+
+    fmt = detect(path)
+    if not (cache and fmt.takes(Option.CACHE)):
+        key = ""
+    elif not key:
+        key = cache_key(path, {"inventory": INVENTORY_VERSION})
+        hit = _cached(key)
+        if hit is not None:
+            return _reissued(hit, str(path))
     streams, notes = _read_streams(path, fmt, progress)
     if key:
-        cache_put_json(key, {"streams": [asdict(s) for s in streams], "notes": list(notes)})
-    return Inventory(str(path), fmt.name, streams, notes)
+        doc = {"format": fmt.name, "streams": [asdict(s) for s in streams], "notes": list(notes)}
+        cache_put_json(key, doc)
+    return Inventory(str(path), fmt.name, streams, notes, cacheable=fmt.takes(Option.CACHE))
 
 
-INVENTORY_VERSION = 1
-"""Part of the cache key of an inventory: bump when :class:`StreamInfo` changes."""
+INVENTORY_VERSION = 2
+"""Part of the cache key of an inventory: bump when :class:`StreamInfo` or the document changes."""
+
+
+def _keyed_before_detection(path: Path) -> bool:
+    """Whether a cache entry of ``path`` is looked for before its format is detected.
+
+    Files and ROS 2 bag folders (``metadata.yaml``, the first format detection tries)
+    cost little to key: a file's content fingerprint reads at most about 4 MiB.  Other
+    folders (EuRoC, with one file per camera frame) are detected first, and keyed only
+    when their format is cached.
+    """
+    return path.is_file() or (path / "metadata.yaml").is_file()
+
+
+def _reissued(hit: Inventory, path: str) -> Inventory:
+    """A cached inventory under the path as given now, its warnings issued again."""
+    for note in hit.notes:
+        warnings.warn(note, DataWarning, stacklevel=3)
+    return Inventory(path, hit.format, hit.streams, hit.notes, cacheable=True)
 
 
 def _read_streams(path: Path, fmt: Format, progress: bool) -> tuple[tuple[StreamInfo, ...], tuple[str, ...]]:
@@ -83,14 +115,15 @@ def _read_streams(path: Path, fmt: Format, progress: bool) -> tuple[tuple[Stream
     return tuple(streams), notes
 
 
-def _cached(key: str) -> tuple[tuple[StreamInfo, ...], tuple[str, ...]] | None:
-    """The cached streams and notes of an inventory, or None on a miss or an unreadable entry."""
+def _cached(key: str) -> Inventory | None:
+    """The cached inventory (path left empty), or None on a miss or an unreadable entry."""
     doc = cache_get_json(key)
     if doc is None:
         return None
     try:
+        fmt = doc["format"]
         streams = tuple(StreamInfo(**entry) for entry in doc["streams"])
         notes = tuple(str(n) for n in doc["notes"])
     except (KeyError, TypeError):
         return None
-    return (streams, notes) if streams else None
+    return Inventory("", fmt, streams, notes, cacheable=True) if streams and isinstance(fmt, str) else None

@@ -1,12 +1,17 @@
-"""What one stream of a log holds (:class:`StreamInfo`) and all of them (:class:`Inventory`)."""
+"""What one stream of a log holds (:class:`StreamInfo`) and all of them (:class:`Inventory`).
+
+numpy is imported by the functions that compute summaries, so that a cached inventory
+is read back without it.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
-import pandas as pd
+if TYPE_CHECKING:
+    import numpy as np
+    import pandas as pd
 
 __all__ = ["Inventory", "StreamInfo", "frame_info", "stream_summary"]
 
@@ -58,12 +63,15 @@ class Inventory:
         format: Detected format.
         streams: One entry per stream (topic, EuRoC stream or file).
         notes: Warnings met while reading, one line each.
+        cacheable: Whether the format keeps what is read from it in the cache of
+            :mod:`estwork.io.cache` (bags), so that more about it may be cached too.
     """
 
     path: str
     format: str
     streams: tuple[StreamInfo, ...]
     notes: tuple[str, ...] = field(default_factory=tuple)
+    cacheable: bool = False
 
     @property
     def has_truth(self) -> bool:
@@ -81,6 +89,8 @@ def stream_summary(t_ns: np.ndarray[Any, Any], t_recv_ns: np.ndarray[Any, Any] |
     Returns:
         Keyword arguments for :class:`StreamInfo` (only those that could be computed).
     """
+    import numpy as np
+
     t = np.sort(np.asarray(t_ns, dtype=np.int64))
     out: dict[str, Any] = {}
     if len(t):
@@ -97,6 +107,8 @@ def stream_summary(t_ns: np.ndarray[Any, Any], t_recv_ns: np.ndarray[Any, Any] |
 
 def frame_info(name: str, msgtype: str, role: str, frame: pd.DataFrame) -> StreamInfo:
     """The summary of a stream already read into a canonical frame."""
+    import numpy as np
+
     t_recv = frame["t_recv_ns"].to_numpy() if "t_recv_ns" in frame.columns else None
     if t_recv is not None and np.array_equal(t_recv, frame.index.to_numpy()):
         t_recv = None  # the format carries no arrival times: say unknown, not zero delay
