@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import argparse
 import math
-from typing import TYPE_CHECKING
+import warnings
+from collections.abc import Callable
+from typing import TYPE_CHECKING, TypeVar
 
 from estwork.cli.options import MAX_TIME_OFFSET_S, finite_float
+from estwork.errors import DataWarning
 
 if TYPE_CHECKING:
     from estwork.io.inventory import Inventory, StreamInfo
@@ -20,7 +23,10 @@ __all__ = [
     "load_selected",
     "pose_time_offset",
     "run",
+    "summary_key",
 ]
+
+T = TypeVar("T")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -122,25 +128,121 @@ def format_inventory(inv: Inventory) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Print the inventory of ``args.log``."""
+    """Print the inventory of ``args.log``, the streams a replay would use and the sensor description.
+
+    What follows the inventory is kept in the cache beside it (:func:`summary_key`), so
+    that ``info`` on an unchanged log imports neither pandas nor the decoders.
+    """
     from estwork.cli import progress_enabled
-    from estwork.errors import AmbiguousStreamError
     from estwork.io.inventory import inventory
 
     inv = inventory(args.log, progress=progress_enabled(args), cache=not args.no_cache)
     print(format_inventory(inv))
+    key = summary_key(args) if inv.cacheable and not args.no_cache else ""
+    parts = _cached_summary(key) if key else None
+    if parts is not None:
+        for notes, text in parts:
+            for note in notes:
+                warnings.warn(note, DataWarning, stacklevel=2)
+            if text:
+                print(text)
+        return 0
+    notes, (text, log) = _with_warnings(lambda: _selection(args))
+    parts = [(notes, text)]
+    print(text)
+    if log is not None:
+        notes, text = _with_warnings(lambda: _description(log))
+        parts.append((notes, text))
+        if text:
+            print(text)
+    if key:
+        from estwork.io.cache import cache_put_json
+
+        cache_put_json(key, {"parts": [{"warnings": n, "text": t} for n, t in parts]})
+    return 0
+
+
+SUMMARY_VERSION = 1
+"""Part of the cache key of ``info``'s summary: bump when what it prints changes."""
+
+
+def summary_key(args: argparse.Namespace) -> str:
+    """The cache key of what ``info`` prints after the inventory ("" when it is not cached).
+
+    Keyed like the inventory (:func:`estwork.io.cache.cache_key`: path, sizes, mtimes,
+    content fingerprint) and by the stream options; a ``--truth`` file by its own key.
+    A ``--truth`` folder is not keyed (its fingerprint could read a whole EuRoC folder).
+    """
+    from pathlib import Path
+
+    from estwork import __version__
+    from estwork.io.cache import cache_key
+
+    truth_file: str | None = None
+    if args.truth is not None:
+        candidate = Path(args.truth)
+        if candidate.is_dir():
+            return ""
+        if candidate.is_file():
+            truth_file = cache_key(candidate, {"truth": True})
+    options = {
+        "info": SUMMARY_VERSION,
+        "estwork": __version__,
+        "imu_topic": args.imu_topic,
+        "pose_topic": args.pose_topic,
+        "truth": args.truth,
+        "truth_file": truth_file,
+        "pose_time_offset_s": given_offset_s(args),
+    }
+    return cache_key(Path(args.log), options)
+
+
+def _cached_summary(key: str) -> list[tuple[list[str], str]] | None:
+    """The cached (warnings, text) parts of ``info``'s summary, or None on a miss or a bad entry."""
+    from estwork.io.cache import cache_get_json
+
+    doc = cache_get_json(key)
+    if doc is None:
+        return None
+    try:
+        parts = [([str(n) for n in part["warnings"]], str(part["text"])) for part in doc["parts"]]
+    except (KeyError, TypeError):
+        return None
+    return parts or None
+
+
+def _selection(args: argparse.Namespace) -> tuple[str, Log | None]:
+    """The ``selected:`` line and the loaded Log (None when the choice of streams is ambiguous)."""
+    from estwork.errors import AmbiguousStreamError
+
     try:
         log = load_selected(args)
     except AmbiguousStreamError as err:
-        print(f"selected: nothing yet: {err}")
-        return 0
-    print(format_selection(log))
+        return f"selected: nothing yet: {err}", None
+    return format_selection(log), log
+
+
+def _description(log: Log) -> str:
+    """The sensor description of a loaded log ("" when it describes nothing)."""
     from estwork.io.sensors import describe_log, format_description
 
-    described = format_description(describe_log(log))
-    if described:
-        print(described)
-    return 0
+    return format_description(describe_log(log))
+
+
+def _with_warnings(step: Callable[[], T]) -> tuple[list[str], T]:
+    """Run ``step``; its data warnings are issued as they would be and returned, one line each."""
+    pending: list[warnings.WarningMessage] = []
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", DataWarning)
+            try:
+                value = step()
+            finally:
+                pending = list(caught)
+    finally:  # issued again outside, so that callers see them even when the step failed
+        for w in pending:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return [str(w.message) for w in pending if issubclass(w.category, DataWarning)], value
 
 
 def load_selected(args: argparse.Namespace) -> Log:

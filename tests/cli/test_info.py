@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
+import estwork
 from estwork.cli import main
 from estwork.io import Log, save
 
@@ -71,3 +73,107 @@ def test_usage_errors_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit):
         main(["frobnicate"])
     capsys.readouterr()
+
+
+def _described_bag(flight: Log, path: Path) -> Path:
+    """A bag whose IMU messages carry covariances (a sensor description) and whose first pose
+    arrives before its stamp (a data warning)."""
+    imu = flight.imu.copy()
+    for c in ("var_wx", "var_wy", "var_wz"):
+        imu[c] = 0.0034**2
+    for c in ("var_ax", "var_ay", "var_az"):
+        imu[c] = 0.04**2
+    pose = flight.pose.copy()
+    t_recv_ns = pose["t_recv_ns"].to_numpy().copy()
+    t_recv_ns[0] = pose.index[0] - 1
+    pose["t_recv_ns"] = t_recv_ns
+    return save(Log(imu, pose, flight.truth, flight.meta), path, format="ros1")
+
+
+def _info(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[str, str]:
+    assert main(["info", *argv]) == 0
+    captured = capsys.readouterr()
+    return captured.out, captured.err
+
+
+def test_a_warm_info_prints_what_the_cold_one_did_without_loading(
+    flight: Log, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import estwork.cli.info as info_cli
+
+    bag = _described_bag(flight, tmp_path / "f.bag")
+    cold = _info(capsys, str(bag))
+    assert "selected: imu /imu" in cold[0] and "REP 145" in cold[0]  # both parts after the inventory
+    assert "arrive before their stamp" in cold[1]
+
+    def fail(*_a: object, **_k: object) -> None:
+        msg = "the log was loaded again"
+        raise AssertionError(msg)
+
+    monkeypatch.setattr(info_cli, "load_selected", fail)
+    assert _info(capsys, str(bag)) == cold
+    with pytest.raises(AssertionError, match="loaded again"):
+        main(["info", str(bag), "--no-cache"])
+    capsys.readouterr()
+    monkeypatch.undo()
+    assert _info(capsys, str(bag), "--no-cache") == cold  # decoded afresh: the same text
+
+
+def test_info_summary_misses_the_cache_for_a_changed_log_or_other_options(
+    flight: Log, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bag = save(flight, tmp_path / "f.bag", format="ros1")
+    first, _ = _info(capsys, str(bag))
+    shifted, _ = _info(capsys, str(bag), "--pose-time-offset", "0.25")
+    assert "stamps shifted +0.25 s" in shifted and "shifted" not in first
+    assert _info(capsys, str(bag))[0] == first
+    shorter = Log(flight.imu.iloc[:100], flight.pose.iloc[:10], None, flight.meta)
+    save(shorter, bag, format="ros1", overwrite=True)
+    os.utime(bag, ns=(1, 1))
+    changed, _ = _info(capsys, str(bag))
+    assert "(100 samples" in changed and "truth - (0)" in changed
+    assert changed == _info(capsys, str(bag), "--no-cache")[0]
+
+
+def _tum(path: Path, rows: int) -> Path:
+    path.write_text("".join(f"{1.7e9 + 0.01 * k:.2f} 0 0 1 0 0 0 1\n" for k in range(rows)))
+    return path
+
+
+def test_info_summary_follows_a_changed_truth_file(
+    flight: Log, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bag = save(flight, tmp_path / "f.bag", format="ros1")
+    truth = _tum(tmp_path / "gt.txt", 50)
+    assert f"truth {truth} (50)" in _info(capsys, str(bag), "--truth", str(truth))[0]
+    _tum(truth, 70)
+    os.utime(truth, ns=(2, 2))
+    assert f"truth {truth} (70)" in _info(capsys, str(bag), "--truth", str(truth))[0]
+
+
+def _imported(argv: list[str]) -> tuple[str, set[str]]:
+    """Stdout of ``python -X importtime -m estwork ARGV`` and the modules it imported."""
+    env = dict(os.environ)
+    root = str(Path(estwork.__file__).resolve().parents[1])
+    env["PYTHONPATH"] = os.pathsep.join([root, env.get("PYTHONPATH", "")])
+    proc = subprocess.run(
+        [sys.executable, "-X", "importtime", "-m", "estwork", *argv],
+        capture_output=True,
+        text=True,
+        check=True,
+        env=env,
+    )
+    lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("import time:")]
+    names = {ln.rsplit("|", 1)[-1].strip() for ln in lines}
+    return proc.stdout, names
+
+
+def test_a_warm_info_imports_neither_pandas_nor_the_decoders(flight: Log, tmp_path: Path) -> None:
+    bag = _described_bag(flight, tmp_path / "f.bag")
+    cold, cold_names = _imported(["info", str(bag)])
+    assert {"pandas", "estwork.io.bag"} <= cold_names  # the first run decodes
+    warm, warm_names = _imported(["info", str(bag)])
+    assert warm == cold
+    assert not {"pandas", "numpy", "pyarrow", "estwork.io.formats", "estwork.io.bag"} & warm_names
+    again, again_names = _imported(["info", str(bag), "--no-cache"])
+    assert again == cold and {"pandas", "estwork.io.bag"} <= again_names
