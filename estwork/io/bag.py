@@ -441,11 +441,13 @@ def to_truth_frame(td: TopicData, where: str, biases: dict[str, TopicData] | Non
     d = _stamp_sorted(td, where)
     p = spec.values(d, ("px", "py", "pz"))
     q = spec.values(d, QUAT_COLUMNS)
-    w_b = None
-    if spec.has("vx_b", "vy_b", "vz_b", "wx", "wy", "wz"):
+    given = _bias_columns(d, td, where, biases)
+    twist = spec.has("vx_b", "vy_b", "vz_b", "wx", "wy", "wz")
+    if "vx" in given:  # a world-frame velocity topic: no twist to rotate (spares SciPy's import)
+        v_w = np.column_stack([given.pop(f"v{axis}") for axis in "xyz"])
+    elif twist:
         v_b = spec.values(d, ("vx_b", "vy_b", "vz_b"))
         v_w = rotate_batch(q, v_b) if len(q) else np.empty((0, 3))
-        w_b = spec.values(d, ("wx", "wy", "wz"))
     else:
         v_w = differentiate(d.t_ns, p)
     cols: dict[str, FloatArray] = {}
@@ -455,9 +457,30 @@ def to_truth_frame(td: TopicData, where: str, biases: dict[str, TopicData] | Non
         cols[f"v{axis}"] = v_w[:, i]
     for i, name in enumerate(QUAT_COLUMNS):
         cols[name] = q[:, i]
-    if w_b is not None:
+    if twist:
+        w_b = spec.values(d, ("wx", "wy", "wz"))
         for i, axis in enumerate("xyz"):
             cols[f"w{axis}"] = w_b[:, i]
+    cols.update(given)
+    return make_frame(d.t_ns, cols)
+
+
+def _bias_columns(
+    d: Decoded, td: TopicData, where: str, biases: dict[str, TopicData] | None
+) -> dict[str, FloatArray]:
+    """The truth columns of the ``Vector3Stamped`` topics beside a truth topic.
+
+    Args:
+        d: The truth topic, decoded and sorted by stamp.
+        td: The truth topic.
+        where: The log, for warnings.
+        biases: ``velocity`` (world frame), ``accel`` and ``gyro`` topics, or None.
+
+    Returns:
+        ``vx, vy, vz``, ``bax, bay, baz`` and ``bgx, bgy, bgz`` [SI], shape (N,) each, for the
+        topics that share the truth topic's stamps; the others are warned about and left out.
+    """
+    cols: dict[str, FloatArray] = {}
     for key, prefix in (("velocity", "v"), ("accel", "ba"), ("gyro", "bg")):
         if biases and key in biases:
             b = _stamp_sorted(biases[key], where)
@@ -466,10 +489,10 @@ def to_truth_frame(td: TopicData, where: str, biases: dict[str, TopicData] | Non
                     f"{where}: bias topic {biases[key].topic!r} does not share the stamps of "
                     f"{td.topic!r}; the biases are not read.",
                     DataWarning,
-                    stacklevel=2,
+                    stacklevel=3,
                 )
                 continue
             bv = _spec(biases[key]).values(b, ("x", "y", "z"))
             for i, axis in enumerate("xyz"):
                 cols[f"{prefix}{axis}"] = bv[:, i]
-    return make_frame(d.t_ns, cols)
+    return cols
