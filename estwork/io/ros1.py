@@ -5,12 +5,19 @@ hour-long bags that dominates both the load time and the memory.  This reader
 reads the same index records into numpy arrays (12 bytes a message) and hands
 chunk buffers to the bulk decoder.  rosbags stays the reference and the
 fallback for anything unusual.
+
+Decompressed chunks are kept for the rest of the process, up to
+:data:`CHUNK_MEMO_BYTES`, keyed by a digest of their compressed bytes: a bag read
+twice in one command (``estwork info``: the stream list, then the selected streams)
+is decompressed once.
 """
 
 from __future__ import annotations
 
 import bz2
+import hashlib
 import struct
+from collections import OrderedDict
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,7 +27,10 @@ import numpy as np
 
 from estwork.errors import DataError
 
-__all__ = ["Ros1Bag", "Ros1Chunk", "Ros1Connection"]
+__all__ = ["CHUNK_MEMO_BYTES", "Ros1Bag", "Ros1Chunk", "Ros1Connection"]
+
+CHUNK_MEMO_BYTES = 32 << 20
+"""Most decompressed chunk bytes kept per process (the least recently used go first)."""
 
 _MAGIC = b"#ROSBAG V2.0\n"
 _OP_MSGDATA, _OP_BAGHEADER, _OP_INDEX, _OP_CHUNK, _OP_CHUNKINFO, _OP_CONNECTION = 2, 3, 4, 5, 6, 7
@@ -57,6 +67,37 @@ class Ros1Chunk:
     data_size: int
     compression: str
     index: dict[int, np.ndarray]
+
+
+class _ChunkMemo:
+    """Decompressed chunks by (compression, digest of the compressed bytes), least recently used first."""
+
+    def __init__(self, max_bytes: int) -> None:
+        self.max_bytes = max_bytes
+        self._chunks: OrderedDict[tuple[str, bytes], bytes] = OrderedDict()
+        self._bytes = 0
+
+    @staticmethod
+    def key(compression: str, data: bytes) -> tuple[str, bytes]:
+        return compression, hashlib.blake2b(data, digest_size=16).digest()
+
+    def get(self, key: tuple[str, bytes]) -> bytes | None:
+        out = self._chunks.get(key)
+        if out is not None:
+            self._chunks.move_to_end(key)
+        return out
+
+    def put(self, key: tuple[str, bytes], chunk: bytes) -> None:
+        if len(chunk) > self.max_bytes or key in self._chunks:
+            return
+        self._chunks[key] = chunk
+        self._bytes += len(chunk)
+        while self._bytes > self.max_bytes:
+            _, old = self._chunks.popitem(last=False)
+            self._bytes -= len(old)
+
+
+_MEMO = _ChunkMemo(CHUNK_MEMO_BYTES)
 
 
 def _msgtype(name: str) -> str:
@@ -201,13 +242,21 @@ class Ros1Bag:
         data = self.bio.read(chunk.data_size)
         if chunk.compression == "none":
             return data
-        if chunk.compression == "bz2":
+        key = _MEMO.key(chunk.compression, data)
+        out = _MEMO.get(key)
+        if out is None:
+            out = self._decompress(chunk.compression, data)
+            _MEMO.put(key, out)
+        return out
+
+    def _decompress(self, compression: str, data: bytes) -> bytes:
+        if compression == "bz2":
             return bz2.decompress(data)
-        if chunk.compression == "lz4":
+        if compression == "lz4":
             from lz4.frame import decompress
 
             return bytes(decompress(data))
-        msg = f"Bag {self.where!r} uses chunk compression {chunk.compression!r}, which is not supported."
+        msg = f"Bag {self.where!r} uses chunk compression {compression!r}, which is not supported."
         raise DataError(msg)
 
     def iter_chunks(self, conn_ids: Sequence[int]) -> Iterator[tuple[bytes, dict[int, np.ndarray]]]:
