@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import os
 import subprocess
 import sys
@@ -177,3 +178,31 @@ def test_a_warm_info_imports_neither_pandas_nor_the_decoders(flight: Log, tmp_pa
     assert not {"pandas", "numpy", "pyarrow", "estwork.io.formats", "estwork.io.bag"} & warm_names
     again, again_names = _imported(["info", str(bag), "--no-cache"])
     assert again == cold and {"pandas", "estwork.io.bag"} <= again_names
+
+
+def test_an_ambiguous_choice_is_cached_too_and_a_topic_option_resolves_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import estwork.cli.info as info_cli
+    from estwork.io.log import with_pose_streams
+    from estwork.sim.kinematic import SyntheticSpec, pose_stream_from_truth, synthetic_log
+    from estwork.sim.params import PoseSensorParams
+
+    gnss = PoseSensorParams(rate_hz=5.0, delay_s=0.25, position_std_m=0.05, topic="/gnss", position_only=True)
+    log = synthetic_log(SyntheticSpec(duration_s=2.0), seed=5)
+    assert log.truth is not None
+    two = with_pose_streams(log, [pose_stream_from_truth(log.truth, gnss, seed=6)])
+    bag = save(two, tmp_path / "two.bag", format="ros1")
+    cold = _info(capsys, str(bag))
+    assert "selected: nothing yet:" in cold[0] and "--pose-topic" in cold[0]
+    real = info_cli.load_selected
+    calls: list[str | None] = []
+
+    def counted(args: argparse.Namespace) -> Log:
+        calls.append(args.pose_topic)
+        return real(args)
+
+    monkeypatch.setattr(info_cli, "load_selected", counted)
+    assert _info(capsys, str(bag)) == cold and calls == []
+    chosen, _ = _info(capsys, str(bag), "--pose-topic", "/gnss")
+    assert "pose /gnss (10 positions)" in chosen and calls == ["/gnss"]
