@@ -61,8 +61,8 @@ class BacksteppingController:
             g.max_tilt_rad,
             g.yaw_gain,
         )
-        self._pinv = np.ascontiguousarray(self.alloc.pinv)
-        self._n_rotors = self._pinv.shape[0]
+        self.pinv = np.ascontiguousarray(self.alloc.pinv)  # A⁺ as the compiled step reads it
+        self._n_rotors = self.pinv.shape[0]
 
     def reset(self) -> None:
         """Clear the integrals."""
@@ -82,7 +82,7 @@ class BacksteppingController:
             float(dt_s),
             self.chi,
             self.gain_vector,
-            self._pinv,
+            self.pinv,
             self.alloc.inertia,
             self.alloc.w_max_sq,
             w,

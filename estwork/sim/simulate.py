@@ -14,19 +14,23 @@ import numpy as np
 import pandas as pd
 
 from estwork.config import to_mapping
-from estwork.control import Controller, VehicleState, make_controller
+from estwork.control import BacksteppingController, Controller, VehicleState, make_controller
 from estwork.conventions import gravity_w
 from estwork.io.log import Log, PoseStream, generated_meta, with_pose_streams
 from estwork.io.schema import imu_frame, make_frame, pose_frame, truth_frame
 from estwork.sim.dynamics import Firefly, integrate
 from estwork.sim.params import ScenarioParams
-from estwork.sim.reference import reference_at
+from estwork.sim.reference import reference_at, reference_table
 from estwork.sim.scenario import SCENARIO_META_KEY
 from estwork.sim.sensors import imu_samples, pose_samples, sensor_rotation
+from estwork.sim.truth_loop import truth_flight
 from estwork.sim.wind import Wind
 from estwork.vehicle.params import hover_rotor_speed
 
 __all__ = ["SimResult", "simulate"]
+
+_TICK_BLOCK = 500
+"""IMU periods between progress callbacks."""
 
 
 @dataclass(frozen=True)
@@ -87,6 +91,36 @@ def simulate(
     winds = np.empty((n + 1, 3))
     cmds = np.full((n + 1, 4), np.nan)
     w_cmd = s[13:].copy()
+    if type(ctrl) is BacksteppingController:  # the whole flight compiled
+        t_s = np.arange(n + 1, dtype=np.float64) * dt
+        ref_p, ref_v = reference_table(sc.reference, t_s)
+        winds = wind.force_table_w(t_s)
+        for k0 in range(0, n + 1, _TICK_BLOCK):
+            truth_flight(
+                states,
+                cmds,
+                w_cmd,
+                k0,
+                min(k0 + _TICK_BLOCK, n + 1),
+                ticks_per_ctrl,
+                phys_per_tick,
+                dt,
+                ref_p,
+                ref_v,
+                float(sc.reference.yaw_rad),
+                winds,
+                np.asarray(wind.air_velocity_w(0.0), dtype=np.float64),
+                consts,
+                rotors,
+                ctrl.chi,
+                ctrl.gain_vector,
+                ctrl.pinv,
+                ctrl.alloc.inertia,
+                ctrl.alloc.w_max_sq,
+            )
+            if tick is not None and k0 + _TICK_BLOCK <= n:
+                tick(_TICK_BLOCK)
+        return _outputs(sc, states, ref_p, winds, cmds, dt, ticks_per_pose, g_w)
     last = None
     for k in range(n + 1):
         t = k * dt
@@ -106,8 +140,8 @@ def simulate(
             s, w_cmd, f_w, wind.air_velocity_w(t), dt / phys_per_tick, phys_per_tick, consts, rotors
         )
         states[k + 1] = s
-        if tick is not None and k % 500 == 499:
-            tick(500)
+        if tick is not None and k % _TICK_BLOCK == _TICK_BLOCK - 1:
+            tick(_TICK_BLOCK)
     return _outputs(sc, states, ref_p, winds, cmds, dt, ticks_per_pose, g_w)
 
 

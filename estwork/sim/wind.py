@@ -40,6 +40,16 @@ class Wind:
             f = f + self._gust
         return f
 
+    def force_table_w(self, t_s: FloatArray) -> FloatArray:
+        """:meth:`force_w` at each of ``t_s`` (shape (N,)), the same floats; shape (N, 3)."""
+        t_s = np.asarray(t_s, dtype=np.float64)
+        p = self.p
+        f = np.tile(self._mean, (len(t_s), 1))
+        if p.gust_duration_s > 0:
+            gusty = (p.gust_start_s <= t_s) & (t_s < p.gust_start_s + p.gust_duration_s)
+            f[gusty] = self._mean + self._gust
+        return f
+
     def air_velocity_w(self, t_s: float) -> FloatArray:
         """Velocity of the air in the world [m/s], shape (3,)."""
         del t_s
