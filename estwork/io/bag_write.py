@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import struct
 import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -211,7 +212,9 @@ def _write_streams(
     typestore: Any,
     compress: bool,
     tick: Callable[[int], None] | None,
+    bulk: bool = True,
 ) -> None:
+    """Write the streams' messages in arrival order (``bulk``: ROS 1 records made in bulk)."""
     from rosbags.rosbag1 import Writer as Writer1
     from rosbags.rosbag2 import StoragePlugin
     from rosbags.rosbag2 import Writer as Writer2
@@ -242,16 +245,19 @@ def _write_streams(
         order = np.lexsort((which, times))  # arrival order, IMU before pose on ties
         with writer:
             conns = [writer.add_connection(s.topic, s.msgtype, typestore=typestore) for s in streams]
-            write = writer.write
-            done = 0
-            for k in order:
-                i = int(which[k])
-                write(conns[i], int(times[k]), streams[i].rows[row[k]].tobytes())
-                done += 1
-                if tick is not None and done % 10_000 == 0:
-                    tick(10_000)
-            if tick is not None:
-                tick(done % 10_000)
+            if storage == "ros1" and bulk:
+                _write_ros1_messages(writer, [c.id for c in conns], streams, order, which, row, tick)
+            else:
+                write = writer.write
+                done = 0
+                for k in order:
+                    i = int(which[k])
+                    write(conns[i], int(times[k]), streams[i].rows[row[k]].tobytes())
+                    done += 1
+                    if tick is not None and done % 10_000 == 0:
+                        tick(10_000)
+                if tick is not None:
+                    tick(done % 10_000)
         if bare_mcap:
             produced = target / f"{target.name}.mcap"
             os.replace(produced, path)
@@ -259,6 +265,79 @@ def _write_streams(
             os.replace(target, path)
     finally:
         shutil.rmtree(tmpdir, ignore_errors=True)
+
+
+_MSGDATA_OP = 2
+"""The ROS 1 bag record type of a message (``op=0x02``)."""
+
+
+def _ros1_records(stream: _Stream, conn_id: int) -> list[bytes]:
+    """Each message of ``stream`` as a ROS 1 message data record (header, length, data).
+
+    The bytes of rosbags' ``Writer.write``: a header of the fields ``op``, ``conn`` and
+    ``time`` (sec, nsec), each ``uint32 len`` + ``name=value``, then ``uint32 len`` + data.
+    """
+    n, size = stream.rows.shape
+    head = np.frombuffer(
+        struct.pack("<L", 38)
+        + struct.pack("<L", 4) + b"op=" + bytes([_MSGDATA_OP])
+        + struct.pack("<L", 9) + b"conn=" + struct.pack("<L", conn_id)
+        + struct.pack("<L", 13) + b"time=" + bytes(8)
+        + struct.pack("<L", size),
+        dtype=np.uint8,
+    )  # fmt: skip
+    rec = np.empty((n, len(head) + size), dtype=np.uint8)
+    rec[:, : len(head)] = head
+    t_ns = stream.t_log_ns.astype(np.int64)
+    stamp = np.stack([t_ns // 1_000_000_000, t_ns % 1_000_000_000], axis=1).astype("<u4")
+    rec[:, 34:42] = stamp.view(np.uint8).reshape(n, 8)
+    rec[:, len(head) :] = stream.rows
+    width = rec.shape[1]
+    flat = rec.tobytes()
+    return [flat[j * width : (j + 1) * width] for j in range(n)]
+
+
+def _write_ros1_messages(
+    writer: Any,
+    conn_ids: list[int],
+    streams: list[_Stream],
+    order: np.ndarray,
+    which: np.ndarray,
+    row: np.ndarray,
+    tick: Callable[[int], None] | None,
+) -> None:
+    """The messages in ``order`` into an open rosbags ROS 1 ``Writer``, as its ``write`` would.
+
+    Chunks fill and close exactly as there (a chunk is written once its data exceed the
+    writer's ``chunk_threshold``); the index entries and chunk time ranges are the same.
+    """
+    records = [_ros1_records(s, c) for s, c in zip(streams, conn_ids, strict=True)]
+    t_log = [s.t_log_ns.tolist() for s in streams]
+    chunk = writer.chunks[-1]
+    pos = chunk.data.tell()
+    parts: list[bytes] = []
+    threshold = writer.chunk_threshold
+    done = 0
+    for i, j in zip(which[order].tolist(), row[order].tolist(), strict=True):
+        t = t_log[i][j]
+        chunk.connections[conn_ids[i]].append((t, pos))
+        chunk.start = min(t, chunk.start)
+        chunk.end = max(t, chunk.end)
+        rec = records[i][j]
+        parts.append(rec)
+        pos += len(rec)
+        if pos > threshold:
+            chunk.data.write(b"".join(parts))
+            parts = []
+            writer.write_chunk(chunk)
+            chunk = writer.chunks[-1]
+            pos = chunk.data.tell()
+        done += 1
+        if tick is not None and done % 10_000 == 0:
+            tick(10_000)
+    chunk.data.write(b"".join(parts))
+    if tick is not None:
+        tick(done % 10_000)
 
 
 def write_odometry(
