@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import os
 import shutil
 import struct
@@ -17,6 +18,7 @@ import pandas as pd
 from estwork.conventions import QUAT_COLUMNS, rotate_batch
 from estwork.io.log import PoseStream
 from estwork.io.messages import SPECS
+from estwork.io.ros1_defs import ros1_definition
 from estwork.io.rosmsg import encode_bulk
 from estwork.io.schema import POSE_VAR_COLUMNS
 from estwork.typing import FloatArray
@@ -102,10 +104,7 @@ def write_bag(
         compress: Compress chunks (ROS 1: bz2; MCAP: zstd; sqlite3: not supported).
         tick: Progress callback, called with message counts.
     """
-    from rosbags.typesys import Stores, get_typestore
-
     cdr = storage != "ros1"
-    typestore = get_typestore(Stores.ROS2_HUMBLE if cdr else Stores.ROS1_NOETIC)
     meta = log.meta
     frames = meta.frame_ids
     world = frames.get("world", "world")
@@ -160,7 +159,7 @@ def write_bag(
                 )
                 streams.append(_Stream(f"{topic}/bias_{key}", VECTOR_TYPE, rows, t_ns))
     streams.extend(extrinsics)
-    _write_streams(streams, path, storage=storage, typestore=typestore, compress=compress, tick=tick)
+    _write_streams(streams, path, storage=storage, compress=compress, tick=tick)
 
 
 def _pose_streams(
@@ -209,15 +208,12 @@ def _write_streams(
     path: Path,
     *,
     storage: str,
-    typestore: Any,
     compress: bool,
     tick: Callable[[int], None] | None,
     bulk: bool = True,
 ) -> None:
     """Write the streams' messages in arrival order (``bulk``: ROS 1 records made in bulk)."""
     from rosbags.rosbag1 import Writer as Writer1
-    from rosbags.rosbag2 import StoragePlugin
-    from rosbags.rosbag2 import Writer as Writer2
 
     bare_mcap = storage == "mcap" and path.suffix == ".mcap"
     tmpdir = Path(tempfile.mkdtemp(prefix=".estwork-", dir=path.parent))
@@ -228,7 +224,8 @@ def _write_streams(
             if compress:
                 writer.set_compression(Writer1.CompressionFormat.BZ2)
         else:
-            from rosbags.rosbag2 import CompressionFormat, CompressionMode
+            from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin
+            from rosbags.rosbag2 import Writer as Writer2
 
             plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
             writer = Writer2(target, version=9, storage_plugin=plugin)
@@ -244,7 +241,7 @@ def _write_streams(
         row = np.concatenate([np.arange(len(s.t_log_ns)) for s in streams]) if streams else which
         order = np.lexsort((which, times))  # arrival order, IMU before pose on ties
         with writer:
-            conns = [writer.add_connection(s.topic, s.msgtype, typestore=typestore) for s in streams]
+            conns = [_add_connection(writer, s, storage) for s in streams]
             if storage == "ros1" and bulk:
                 _write_ros1_messages(writer, [c.id for c in conns], streams, order, which, row, tick)
             else:
@@ -265,6 +262,22 @@ def _write_streams(
             os.replace(target, path)
     finally:
         shutil.rmtree(tmpdir, ignore_errors=True)
+
+
+def _add_connection(writer: Any, stream: _Stream, storage: str) -> Any:
+    """The stream's connection; ROS 1 types that estwork writes need no type store."""
+    known = ros1_definition(stream.msgtype) if storage == "ros1" else None
+    if known is not None:
+        return writer.add_connection(stream.topic, stream.msgtype, msgdef=known[0], md5sum=known[1])
+    return writer.add_connection(stream.topic, stream.msgtype, typestore=_typestore(storage != "ros1"))
+
+
+@functools.cache
+def _typestore(cdr: bool) -> Any:
+    """rosbags' Humble (CDR) or Noetic type store."""
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_HUMBLE if cdr else Stores.ROS1_NOETIC)
 
 
 _MSGDATA_OP = 2
@@ -364,12 +377,9 @@ def write_odometry(
         frame_id: ``header.frame_id``: the frame of the pose (REP 105 ``odom``/``world``).
         child_frame_id: The frame of the twist (REP 105 ``base_link``).
     """
-    from rosbags.typesys import Stores, get_typestore
-
     cdr = storage != "ros1"
-    typestore = get_typestore(Stores.ROS2_HUMBLE if cdr else Stores.ROS1_NOETIC)
     rows = encode_bulk(
         SPECS[TRUTH_TYPE].layout, t_ns, floats, frame_id=frame_id, child_frame_id=child_frame_id, cdr=cdr
     )
     stream = _Stream(topic, TRUTH_TYPE, rows, np.asarray(t_log_ns, dtype=np.int64))
-    _write_streams([stream], path, storage=storage, typestore=typestore, compress=False, tick=None)
+    _write_streams([stream], path, storage=storage, compress=False, tick=None)
