@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from estwork.conventions import quat_conjugate_single, quat_exp_single, quat_log_single, quat_multiply_single
+from estwork.control.kernels import imu_attitude_step
 from estwork.typing import FloatArray
 
 __all__ = ["ImuAttitude", "ImuAttitudeParams"]
@@ -60,33 +60,26 @@ class ImuAttitude:
         self.b_g = np.zeros(3)
         self.omega_b = np.zeros(3)
         self._started = False
+        self._params = np.array([params.attitude_gain_per_s, params.bias_gain_per_s2, params.rate_cutoff_hz])
 
     def update(self, omega_m_b: FloatArray, q_ahrs_wb: FloatArray, dt_s: float) -> None:
-        """Take one IMU sample.
+        """Take one IMU sample (compiled: :func:`estwork.control.kernels.imu_attitude_step`).
 
         Args:
             omega_m_b: Measured rates [rad/s], shape (3,).
             q_ahrs_wb: The IMU's orientation output (x, y, z, w).
             dt_s: Sample period [s].
         """
-        p = self.p
-        if p.attitude_gain_per_s == 0.0:
-            self.q_wb = np.asarray(q_ahrs_wb, dtype=np.float64)
-            rate = np.asarray(omega_m_b, dtype=np.float64)
-        elif not self._started:
-            self.q_wb = np.asarray(q_ahrs_wb, dtype=np.float64).copy()
-            rate = np.asarray(omega_m_b, dtype=np.float64)
-        else:
-            rate = omega_m_b - self.b_g
-            q = quat_multiply_single(self.q_wb, quat_exp_single(rate * dt_s))  # q ← q ⊗ Exp((ω_m − b̂) dt)
-            # e = Log(q⁻¹ ⊗ q_ahrs)
-            e = quat_log_single(quat_multiply_single(quat_conjugate_single(q), q_ahrs_wb))
-            q = quat_multiply_single(q, quat_exp_single(p.attitude_gain_per_s * dt_s * e))
-            self.q_wb = q / np.linalg.norm(q)
-            self.b_g = self.b_g - p.bias_gain_per_s2 * dt_s * e  # b̂ ← b̂ − k_b dt e
-        if p.rate_cutoff_hz > 0.0 and self._started:
-            a = 1.0 - math.exp(-2.0 * math.pi * p.rate_cutoff_hz * dt_s)
-            self.omega_b = self.omega_b + a * (rate - self.omega_b)  # y ← y + a (x − y)
-        else:
-            self.omega_b = np.array(rate, dtype=np.float64)
+        q_wb, b_g, omega_b = self.q_wb.copy(), self.b_g.copy(), self.omega_b.copy()
+        imu_attitude_step(
+            np.asarray(omega_m_b, dtype=np.float64),
+            np.asarray(q_ahrs_wb, dtype=np.float64),
+            float(dt_s),
+            self._params,
+            self._started,
+            q_wb,
+            b_g,
+            omega_b,
+        )
+        self.q_wb, self.b_g, self.omega_b = q_wb, b_g, omega_b
         self._started = True

@@ -1,120 +1,39 @@
-"""The backstepping controller's step, compiled: position loop, geometric attitude, allocation.
+"""The controllers' compiled steps: backstepping (position, geometric attitude, allocation), IMU prefilter.
 
-One call of :func:`backstepping_step` is one :meth:`BacksteppingController.command
-<estwork.control.backstepping.BacksteppingController.command>` on plain arrays, with the
-numbers of the numpy formulation bit for bit.  That formulation's small matrix products run
-in OpenBLAS, whose kernels round in their own order; the helpers here reproduce it:
-
-- a 3×3 by 3×3 product (``dgemm``) sums each entry with fused multiply-adds in ``k`` order,
-  ``c_ij = fma(a_i2, b_2j, fma(a_i1, b_1j, a_i0 b_0j))`` (:func:`matmul3_into`);
-- a row-major 3×3 matrix times a vector (``dgemv``, transposed kernel) is
-  ``y_i = fma(a_i2, x_2, fma(a_i0, x_0, a_i1 x_1))`` (:func:`matvec3`);
-- a row-major n×4 matrix times a 4-vector pairs the products without fusing,
-  ``y_i = (a_i0 x_0 + a_i2 x_2) + (a_i1 x_1 + a_i3 x_3)`` (:func:`matvec4`);
-- ``np.clip`` is ``min(max(x, lo), hi)`` with numpy's NaN and signed-zero rules (:func:`clip`).
-
-The transcendental functions are the C library's, as numpy's are on these scalar calls.
+:func:`backstepping_step` is one :meth:`BacksteppingController.command
+<estwork.control.backstepping.BacksteppingController.command>` and :func:`imu_attitude_step` one
+:meth:`ImuAttitude.update <estwork.control.imu_attitude.ImuAttitude.update>`, on plain arrays,
+with the floats of their numpy formulation bit for bit (:mod:`estwork.control.numpy_order`).
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
-from llvmlite import ir
-from numba import njit, types
-from numba.extending import intrinsic
+from numba import njit
 
+from estwork.control.numpy_order import (
+    clip,
+    dot,
+    matmul3_into,
+    matvec3,
+    matvec4,
+    qconj_into,
+    qexp_into,
+    qlog_into,
+    qmul_into,
+    rotmat_into,
+)
 from estwork.typing import FloatArray
 
-__all__ = [
-    "GAIN_LAYOUT",
-    "backstepping_step",
-    "clip",
-    "fma",
-    "matmul3_into",
-    "matvec3",
-    "matvec4",
-    "pack_gains",
-    "rotmat_into",
-]
+__all__ = ["GAIN_LAYOUT", "backstepping_step", "imu_attitude_step", "pack_gains"]
 
 GAIN_LAYOUT = (
     "u_e(3) u_edot(3) u_chi(3) c(3) lambda(3) attitude_gain(3) angular_rate_gain(3) "
     "mass_kg gravity_mps2 max_tilt_rad yaw_gain"
 )
 """The entries of the gain vector :func:`backstepping_step` reads, shape (25,)."""
-
-
-def _fma_typing(typingctx: object, a: types.Type, b: types.Type, c: types.Type) -> tuple[object, object]:
-    """``a b + c`` rounded once (LLVM's ``llvm.fma.f64``)."""
-    sig = types.float64(types.float64, types.float64, types.float64)
-
-    def codegen(context: object, builder: ir.IRBuilder, signature: object, args: list[ir.Value]) -> ir.Value:
-        d = ir.DoubleType()
-        fn = builder.module.declare_intrinsic("llvm.fma", [d], ir.FunctionType(d, [d, d, d]))
-        return builder.call(fn, args)
-
-    return sig, codegen
-
-
-_fma: Any = intrinsic(_fma_typing)
-
-
-@njit(cache=True, inline="always")
-def fma(a: float, b: float, c: float) -> float:  # pragma: no cover - compiled
-    """``a b + c`` with one rounding."""
-    return float(_fma(a, b, c))
-
-
-@njit(cache=True, inline="always")
-def clip(x: float, lo: float, hi: float) -> float:  # pragma: no cover - compiled
-    """``np.clip(x, lo, hi)`` of one float: NaN passes, ``clip(-0.0, 0.0, hi)`` is ``+0.0``."""
-    if not (math.isnan(x) or x > lo):
-        x = lo
-    if not (math.isnan(x) or x < hi):
-        x = hi
-    return x
-
-
-@njit(cache=True, inline="always")
-def rotmat_into(q: FloatArray, R: FloatArray) -> None:  # noqa: N803  # pragma: no cover - compiled
-    """``R = R(q)`` of a unit quaternion (x, y, z, w), as ``quat_to_rotmat_single``; R (3, 3)."""
-    x, y, z, w = q[0], q[1], q[2], q[3]
-    R[0, 0] = 1 - 2 * (y * y + z * z)
-    R[0, 1] = 2 * (x * y - z * w)
-    R[0, 2] = 2 * (x * z + y * w)
-    R[1, 0] = 2 * (x * y + z * w)
-    R[1, 1] = 1 - 2 * (x * x + z * z)
-    R[1, 2] = 2 * (y * z - x * w)
-    R[2, 0] = 2 * (x * z - y * w)
-    R[2, 1] = 2 * (y * z + x * w)
-    R[2, 2] = 1 - 2 * (x * x + y * y)
-
-
-@njit(cache=True, inline="always")
-def matmul3_into(A: FloatArray, B: FloatArray, C: FloatArray, trans_a: bool) -> None:  # noqa: N803  # pragma: no cover - compiled
-    """``C = A B`` (or ``Aᵀ B`` with ``trans_a``) rounded as OpenBLAS ``dgemm``; all (3, 3)."""
-    for i in range(3):
-        for j in range(3):
-            if trans_a:
-                a0, a1, a2 = A[0, i], A[1, i], A[2, i]
-            else:
-                a0, a1, a2 = A[i, 0], A[i, 1], A[i, 2]
-            C[i, j] = fma(a2, B[2, j], fma(a1, B[1, j], a0 * B[0, j]))
-
-
-@njit(cache=True, inline="always")
-def matvec3(A: FloatArray, x0: float, x1: float, x2: float, i: int) -> float:  # noqa: N803  # pragma: no cover - compiled
-    """Row ``i`` of ``A x`` for a C-ordered (3, 3) ``A``, rounded as OpenBLAS ``dgemv``."""
-    return float(fma(A[i, 2], x2, fma(A[i, 0], x0, A[i, 1] * x1)))
-
-
-@njit(cache=True, inline="always")
-def matvec4(A: FloatArray, x: FloatArray, i: int) -> float:  # noqa: N803  # pragma: no cover - compiled
-    """Row ``i`` of ``A x`` for a C-ordered (n, 4) ``A``, rounded as OpenBLAS ``dgemv``."""
-    return float((A[i, 0] * x[0] + A[i, 2] * x[2]) + (A[i, 1] * x[1] + A[i, 3] * x[3]))
 
 
 def pack_gains(
@@ -241,3 +160,56 @@ def backstepping_step(
     for i in range(rotor_speeds_radps.shape[0]):  # ω² = A⁺ [J α; T], clipped to [0, ω_max²]
         rotor_speeds_radps[i] = math.sqrt(clip(matvec4(pinv, w2, i), 0.0, w_max_sq))
     return thrust, roll_d, pitch_d, yaw_rate
+
+
+@njit(cache=True)
+def imu_attitude_step(
+    omega_m_b: FloatArray,
+    q_ahrs_wb: FloatArray,
+    dt_s: float,
+    params: FloatArray,
+    started: bool,
+    q_wb: FloatArray,
+    b_g: FloatArray,
+    omega_b: FloatArray,
+) -> None:  # pragma: no cover - compiled
+    """One IMU sample into the attitude loop's complementary filter, in place.
+
+    Args:
+        omega_m_b: Measured rates [rad/s], shape (3,).
+        q_ahrs_wb: The IMU's orientation output (x, y, z, w).
+        dt_s: Sample period [s].
+        params: ``k_q`` [1/s], ``k_b`` [1/s²], ``rate_cutoff_hz``, shape (3,).
+        started: Whether a sample came before.
+        q_wb: Attitude estimate (x, y, z, w); replaced.
+        b_g: Gyro offset estimate [rad/s], shape (3,); replaced.
+        omega_b: Rates for the damping term [rad/s], shape (3,); replaced.
+    """
+    k_q, k_b, cutoff_hz = params[0], params[1], params[2]
+    rate = np.empty(3)
+    if k_q == 0.0 or not started:
+        q_wb[:] = q_ahrs_wb
+        rate[:] = omega_m_b
+    else:
+        for i in range(3):
+            rate[i] = omega_m_b[i] - b_g[i]
+        step, q, q_inv, r = np.empty(4), np.empty(4), np.empty(4), np.empty(4)
+        qexp_into(rate * dt_s, step)
+        qmul_into(q_wb, step, q)  # q ← q ⊗ Exp((ω_m − b̂) dt)
+        qconj_into(q, q_inv)
+        qmul_into(q_inv, q_ahrs_wb, r)
+        e = np.empty(3)
+        qlog_into(r, e)  # e = Log(q⁻¹ ⊗ q_ahrs)
+        qexp_into(k_q * dt_s * e, step)
+        qmul_into(q, step, r)
+        norm = math.sqrt(dot(r, r))
+        for i in range(4):
+            q_wb[i] = r[i] / norm
+        for i in range(3):
+            b_g[i] = b_g[i] - k_b * dt_s * e[i]  # b̂ ← b̂ − k_b dt e
+    if cutoff_hz > 0.0 and started:
+        a = 1.0 - math.exp(-2.0 * math.pi * cutoff_hz * dt_s)
+        for i in range(3):
+            omega_b[i] = omega_b[i] + a * (rate[i] - omega_b[i])  # y ← y + a (x − y)
+    else:
+        omega_b[:] = rate

@@ -20,7 +20,6 @@ The command computed after sample ``k`` drives the rotors over ``[t_k, t_{k+1})`
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
@@ -35,17 +34,16 @@ from estwork.control.input_filter import PositionInputFilter
 from estwork.control.scores import ContestScores, contest_scores
 from estwork.conventions import (
     gravity_w,
-    quat_conjugate_single,
     quat_exp_single,
-    quat_log_single,
     quat_multiply_single,
     quat_to_rotmat_single,
 )
 from estwork.errors import EstworkError
 from estwork.filters.base import Estimate, ImuSample, Measurement
 from estwork.sim.dynamics import Firefly, integrate
+from estwork.sim.imu_synthesis import imu_sample_into
 from estwork.sim.params import ScenarioParams
-from estwork.sim.reference import reference_at
+from estwork.sim.reference import reference_at, reference_table
 from estwork.sim.sensors import hector_drift, sensor_rotation
 from estwork.sim.simulate import SimResult, _outputs
 from estwork.sim.wind import Wind
@@ -117,27 +115,16 @@ class _ImuErrors:
 def _imu_sample(
     s_prev: FloatArray, s: FloatArray, j: int, err: _ImuErrors, dt_s: float, g_w: FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Measured ``(ω_b, f_b, q_ahrs)`` of the period from ``s_prev`` to ``s`` (error row ``j``)."""
-    q_prev, q = s_prev[6:10], s[6:10]
-    f_true = quat_to_rotmat_single(q).T @ ((s[3:6] - s_prev[3:6]) / dt_s - g_w)  # f_b = Rᵀ (Δv/dt − g)
-    # ω_b = Log(q_{k−1}⁻¹ q_k) / dt
-    w_true = quat_log_single(quat_multiply_single(quat_conjugate_single(q_prev), q)) / dt_s
-    f_meas = f_true + err.b_a[j] + err.n_a[j]
-    w_meas = w_true + err.b_g[j] + err.n_g[j]
-    q_ahrs = quat_multiply_single(q, _tilt(f_meas, f_true))
-    return w_meas, f_meas, q_ahrs if q_ahrs[3] >= 0 else -q_ahrs
+    """Measured ``(ω_b, f_b, q_ahrs)`` of the period from ``s_prev`` to ``s`` (error row ``j``).
 
-
-def _tilt(a_b: FloatArray, b_b: FloatArray) -> FloatArray:
-    """The smallest rotation taking direction ``a`` onto ``b`` (one row of ``tilt_between``)."""
-    a = a_b / math.sqrt(a_b @ a_b)
-    b = b_b / math.sqrt(b_b @ b_b)
-    axis = np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
-    s = math.sqrt(axis @ axis)
-    if s <= 1e-15:
-        return np.array([0.0, 0.0, 0.0, 1.0])
-    half = 0.5 * math.atan2(s, float(a @ b))
-    return np.append(axis * (math.sin(half) / s), math.cos(half))
+    ``f_b = Rᵀ (Δv/dt − g)`` and ``ω_b = Log(q_{k−1}⁻¹ q_k) / dt`` plus the errors, and the
+    attitude tilted by the accelerometer error (:func:`estwork.sim.imu_synthesis.imu_sample_into`).
+    """
+    w_meas, f_meas, q_ahrs = np.empty(3), np.empty(3), np.empty(4)
+    imu_sample_into(
+        s_prev, s, err.b_a[j], err.n_a[j], err.b_g[j], err.n_g[j], dt_s, g_w, w_meas, f_meas, q_ahrs
+    )
+    return w_meas, f_meas, q_ahrs
 
 
 def fly(
@@ -209,12 +196,12 @@ def fly(
     pending: list[Measurement] = []
     stopped: str | None = None
     n_flown = n
-    ref_next: Reference | None = None  # the next period's reference, when the stop check made it
+    ref_tab = reference_table(sc.reference, np.arange(n + 1, dtype=np.float64) * dt)
+    yaw_ref = sc.reference.yaw_rad
     for k in range(n + 1):
         t = k * dt
         t_ns = sc.start_time_ns + k * dt_ns
-        ref = reference_at(sc.reference, t) if ref_next is None else ref_next
-        ref_next = None
+        ref = Reference(ref_tab[0][k], ref_tab[1][k], ref_tab[2][k], yaw_ref)
         ref_p[k] = ref.p_w
         if k > 0:
             w_m, f_m, q_ahrs = _imu_sample(states[k - 1], s, k - 1, err, dt, g_w)
@@ -260,8 +247,7 @@ def fly(
         if tick is not None and k % 500 == 499:
             tick(500)
         if stop is not None:
-            ref_next = reference_at(sc.reference, (k + 1) * dt)
-            cause = stop((k + 1) * dt, s, ref_next.p_w)
+            cause = stop((k + 1) * dt, s, ref_tab[0][k + 1])
             if cause is not None:
                 stopped, n_flown = f"at {(k + 1) * dt:.2f} s: {cause}", k + 1
                 break

@@ -68,17 +68,17 @@ def _smoothsteps(x: FloatArray) -> FloatArray:
     return np.asarray(x * x * x * (10 - 15 * x + 6 * x * x), dtype=np.float64)
 
 
-def reference_table(p: ReferenceParams, t_s: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Positions and velocities of :func:`reference_at` at all of ``t_s``, bit for bit.
+def reference_table(p: ReferenceParams, t_s: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Positions, velocities and accelerations of :func:`reference_at` at all of ``t_s``, bit for bit.
 
     Args:
         p: Reference parameters.
         t_s: Times [s], shape (N,).
 
     Returns:
-        ``p_w`` [m] and ``v_w`` [m/s], shapes (N, 3) and (N, 3).
+        ``p_w`` [m], ``v_w`` [m/s] and ``a_w`` [m/s²], each of shape (N, 3).
     """
     h = 1e-3
     t_s = np.asarray(t_s, dtype=np.float64)
     x0, xm, xp = _positions(p, t_s), _positions(p, t_s - h), _positions(p, t_s + h)
-    return x0, (xp - xm) / (2 * h)
+    return x0, (xp - xm) / (2 * h), (xp - 2 * x0 + xm) / (h * h)

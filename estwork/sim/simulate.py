@@ -93,7 +93,7 @@ def simulate(
     w_cmd = s[13:].copy()
     if type(ctrl) is BacksteppingController:  # the whole flight compiled
         t_s = np.arange(n + 1, dtype=np.float64) * dt
-        ref_p, ref_v = reference_table(sc.reference, t_s)
+        ref_p, ref_v, _ = reference_table(sc.reference, t_s)
         winds = wind.force_table_w(t_s)
         for k0 in range(0, n + 1, _TICK_BLOCK):
             truth_flight(

@@ -82,9 +82,10 @@ def test_the_reference_and_wind_tables_equal_their_scalar_forms(name: str) -> No
     variants = [sc.reference, replace(sc.reference, kind="step_climb", period_s=0.7, step_m=0.3)]
     t_s = np.arange(round(sc.duration_s * 100) + 1, dtype=np.float64) * 0.01
     for ref_params in variants:
-        p_w, v_w = reference_table(ref_params, t_s)
+        p_w, v_w, a_w = reference_table(ref_params, t_s)
         want = [reference_at(ref_params, float(t)) for t in t_s]
         np.testing.assert_array_equal(p_w, np.array([r.p_w for r in want]), strict=True)
         np.testing.assert_array_equal(v_w, np.array([r.v_w for r in want]), strict=True)
+        np.testing.assert_array_equal(a_w, np.array([r.a_w for r in want]), strict=True)
     wind = Wind(sc.wind)
     np.testing.assert_array_equal(wind.force_table_w(t_s), np.array([wind.force_w(float(t)) for t in t_s]))
