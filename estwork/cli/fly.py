@@ -220,15 +220,17 @@ def divergence_check(
     """
     saturated = [0]
     limit = round(MAX_SATURATION_S / dt_s)
+    w_sat = 0.999 * max_rotor_speed_radps
 
     def check(t_s: float, s: FloatArray, p_ref_w: FloatArray) -> str | None:
         del t_s
-        if not np.all(np.isfinite(s)):
+        if not np.isfinite(s).all():
             return "the state is not finite"
-        err = float(np.linalg.norm(s[0:3] - p_ref_w))
+        x, y, z = (s[0:3] - p_ref_w).tolist()
+        err = math.sqrt(x * x + y * y + z * z)  # ‖p − p_ref‖, summed as np.linalg.norm sums
         if err > MAX_POSITION_ERROR_M:
             return f"position {err:.2f} m from the reference (limit {MAX_POSITION_ERROR_M:g} m)"
-        saturated[0] = saturated[0] + 1 if np.any(s[13:] >= 0.999 * max_rotor_speed_radps) else 0
+        saturated[0] = saturated[0] + 1 if max(s[13:].tolist()) >= w_sat else 0
         if saturated[0] >= limit:
             return f"rotors saturated for {MAX_SATURATION_S:g} s"
         return None

@@ -188,7 +188,6 @@ def fly(
     states = np.empty((n + 1, 13 + n_rot))
     states[0] = s
     ref_p = np.empty((n + 1, 3))
-    winds = np.empty((n + 1, 3))
     cmds = np.full((n + 1, 4), np.nan)
     est_pv = np.full((n + 1, 6), np.nan)
     att_log = np.full((n + 1, 7), np.nan)
@@ -196,8 +195,12 @@ def fly(
     pending: list[Measurement] = []
     stopped: str | None = None
     n_flown = n
-    ref_tab = reference_table(sc.reference, np.arange(n + 1, dtype=np.float64) * dt)
+    t_tab = np.arange(n + 1, dtype=np.float64) * dt
+    ref_tab = reference_table(sc.reference, t_tab)
     yaw_ref = sc.reference.yaw_rad
+    winds = wind.force_table_w(t_tab)
+    v_air = np.asarray(wind.air_velocity_w(0.0), dtype=np.float64)
+    dt_phys = dt / phys_per_tick
     for k in range(n + 1):
         t = k * dt
         t_ns = sc.start_time_ns + k * dt_ns
@@ -236,13 +239,9 @@ def fly(
             except EstworkError as exc:
                 stopped, n_flown = f"at {t:.2f} s: estimator: {exc}", k
                 break
-        f_w = wind.force_w(t)
-        winds[k] = f_w
         if k == n:
             break
-        s = integrate(
-            s, w_cmd, f_w, wind.air_velocity_w(t), dt / phys_per_tick, phys_per_tick, consts, rotors
-        )
+        s = integrate(s, w_cmd, winds[k], v_air, dt_phys, phys_per_tick, consts, rotors)
         states[k + 1] = s
         if tick is not None and k % 500 == 499:
             tick(500)
