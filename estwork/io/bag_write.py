@@ -322,35 +322,42 @@ def _write_ros1_messages(
     """The messages in ``order`` into an open rosbags ROS 1 ``Writer``, as its ``write`` would.
 
     Chunks fill and close exactly as there (a chunk is written once its data exceed the
-    writer's ``chunk_threshold``); the index entries and chunk time ranges are the same.
+    writer's ``chunk_threshold``); the index entries, their connection order and the chunk
+    time ranges are the same.
     """
     records = [_ros1_records(s, c) for s, c in zip(streams, conn_ids, strict=True)]
-    t_log = [s.t_log_ns.tolist() for s in streams]
-    chunk = writer.chunks[-1]
-    pos = chunk.data.tell()
-    parts: list[bytes] = []
+    which, row = which[order], row[order]
+    t_all = np.concatenate([s.t_log_ns for s in streams]).astype(np.int64)[order]
+    conn = np.asarray(conn_ids, dtype=np.int64)[which]
+    sizes = np.array([len(records[i][0]) for i in range(len(streams))], dtype=np.int64)[which]
+    end = np.cumsum(sizes)  # bytes after each record, counted from the first
     threshold = writer.chunk_threshold
-    done = 0
-    for i, j in zip(which[order].tolist(), row[order].tolist(), strict=True):
-        t = t_log[i][j]
-        chunk.connections[conn_ids[i]].append((t, pos))
-        chunk.start = min(t, chunk.start)
-        chunk.end = max(t, chunk.end)
-        rec = records[i][j]
-        parts.append(rec)
-        pos += len(rec)
-        if pos > threshold:
-            chunk.data.write(b"".join(parts))
-            parts = []
+    first, n = 0, len(order)
+    while first < n:
+        chunk = writer.chunks[-1]
+        base = chunk.data.tell() - (int(end[first - 1]) if first else 0)
+        # the chunk closes after the first record that takes it past the threshold
+        last = min(int(np.searchsorted(end, threshold - base, side="right")), n - 1)
+        part = slice(first, last + 1)
+        pos = base + np.concatenate([[end[first - 1] if first else 0], end[first:last]])
+        c_part, t_part = conn[part], t_all[part]
+        _, seen = np.unique(c_part, return_index=True)
+        for cid in c_part[np.sort(seen)].tolist():  # connections in order of first appearance
+            mine = c_part == cid
+            chunk.connections[cid].extend(zip(t_part[mine].tolist(), pos[mine].tolist(), strict=True))
+        chunk.start = min(int(t_part.min()), chunk.start)
+        chunk.end = max(int(t_part.max()), chunk.end)
+        chunk.data.write(
+            b"".join(records[i][j] for i, j in zip(which[part].tolist(), row[part].tolist(), strict=True))
+        )
+        if chunk.data.tell() > threshold:
             writer.write_chunk(chunk)
-            chunk = writer.chunks[-1]
-            pos = chunk.data.tell()
-        done += 1
-        if tick is not None and done % 10_000 == 0:
-            tick(10_000)
-    chunk.data.write(b"".join(parts))
+        if tick is not None:
+            for _ in range(first // 10_000, (last + 1) // 10_000):
+                tick(10_000)
+        first = last + 1
     if tick is not None:
-        tick(done % 10_000)
+        tick(n % 10_000)
 
 
 def write_odometry(
