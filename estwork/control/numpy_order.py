@@ -13,10 +13,15 @@ differs is made explicit here:
   C-ordered n×4 matrix in pairs, ``(a_i0 x_0 + a_i2 x_2) + (a_i1 x_1 + a_i3 x_3)`` (:func:`matvec4`);
 - a dot product of up to four entries (``ddot``, and ``np.linalg.norm``) sums in order (:func:`dot`);
 - ``np.float64 ** 2`` is the C library's ``pow``, which is not always ``x·x`` (:func:`libm_pow`);
-- ``np.clip`` keeps NaN and turns ``-0.0`` at a zero bound into ``+0.0`` (:func:`clip`).
+- ``np.clip`` keeps NaN, and ``-0.0`` at a zero lower bound (:func:`clip`).
 
 Quaternions are x, y, z, w; the ``q*_into`` helpers mirror the ``*_single`` functions of
 :mod:`estwork.conventions`, canonicalisation included.
+
+The orders are those of numpy's bundled OpenBLAS on x86-64 with AVX2 and FMA (its Haswell
+kernels, which Zen uses too) and of glibc's ``pow``; the tests compare each compiled step
+with its numpy formulation on the machine that runs them, so a BLAS that rounds otherwise
+shows there.
 """
 
 from __future__ import annotations
@@ -70,10 +75,10 @@ def fma(a: float, b: float, c: float) -> float:  # pragma: no cover - compiled
 
 @njit(cache=True, inline="always")
 def clip(x: float, lo: float, hi: float) -> float:  # pragma: no cover - compiled
-    """``np.clip(x, lo, hi)`` of one float: NaN passes, ``clip(-0.0, 0.0, hi)`` is ``+0.0``."""
-    if not (math.isnan(x) or x > lo):
+    """``np.clip(x, lo, hi)`` of one float: NaN passes, ``-0.0`` stays ``-0.0`` at a zero bound."""
+    if x < lo:  # noqa: PLR1730  # comparisons spelled out: NaN and -0.0 as np.clip treats them
         x = lo
-    if not (math.isnan(x) or x < hi):
+    if x > hi:  # noqa: PLR1730
         x = hi
     return x
 
