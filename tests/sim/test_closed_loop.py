@@ -70,7 +70,9 @@ def test_estimator_in_the_loop_equals_a_replay_of_the_flights_log() -> None:
         load_tuning(_c3_tuning()).with_lever_arm(sc.pose.p_bs_m),
         initial=InitialTuning(x0=x0, p0_var=(1e-4,) * 3 + (1e-4,) * 3 + (1e-2,) * 3),
     )
-    est = LiveEstimator(make_filter("ekf", tuning), "reprocess", np.array(x0), np.diag(tuning.initial.p0_var))
+    est = LiveEstimator(
+        make_filter("ekf", tuning), "reprocess", np.array(x0), np.diag(tuning.initial.p0_var)
+    )
     r = fly(sc, load_gains("t3_1_hover"), estimator=est, window_start_s=0.0)
     assert r.estimates is not None
     ref = replay(r.sim.log, make_filter("ekf", tuning), "reprocess", tuning)
