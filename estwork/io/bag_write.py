@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import functools
 import os
 import shutil
+import struct
 import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -16,6 +18,7 @@ import pandas as pd
 from estwork.conventions import QUAT_COLUMNS, rotate_batch
 from estwork.io.log import PoseStream
 from estwork.io.messages import SPECS
+from estwork.io.ros1_defs import ros1_definition
 from estwork.io.rosmsg import encode_bulk
 from estwork.io.schema import POSE_VAR_COLUMNS
 from estwork.typing import FloatArray
@@ -101,10 +104,7 @@ def write_bag(
         compress: Compress chunks (ROS 1: bz2; MCAP: zstd; sqlite3: not supported).
         tick: Progress callback, called with message counts.
     """
-    from rosbags.typesys import Stores, get_typestore
-
     cdr = storage != "ros1"
-    typestore = get_typestore(Stores.ROS2_HUMBLE if cdr else Stores.ROS1_NOETIC)
     meta = log.meta
     frames = meta.frame_ids
     world = frames.get("world", "world")
@@ -159,7 +159,7 @@ def write_bag(
                 )
                 streams.append(_Stream(f"{topic}/bias_{key}", VECTOR_TYPE, rows, t_ns))
     streams.extend(extrinsics)
-    _write_streams(streams, path, storage=storage, typestore=typestore, compress=compress, tick=tick)
+    _write_streams(streams, path, storage=storage, compress=compress, tick=tick)
 
 
 def _pose_streams(
@@ -208,13 +208,12 @@ def _write_streams(
     path: Path,
     *,
     storage: str,
-    typestore: Any,
     compress: bool,
     tick: Callable[[int], None] | None,
+    bulk: bool = True,
 ) -> None:
+    """Write the streams' messages in arrival order (``bulk``: ROS 1 records made in bulk)."""
     from rosbags.rosbag1 import Writer as Writer1
-    from rosbags.rosbag2 import StoragePlugin
-    from rosbags.rosbag2 import Writer as Writer2
 
     bare_mcap = storage == "mcap" and path.suffix == ".mcap"
     tmpdir = Path(tempfile.mkdtemp(prefix=".estwork-", dir=path.parent))
@@ -225,7 +224,8 @@ def _write_streams(
             if compress:
                 writer.set_compression(Writer1.CompressionFormat.BZ2)
         else:
-            from rosbags.rosbag2 import CompressionFormat, CompressionMode
+            from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin
+            from rosbags.rosbag2 import Writer as Writer2
 
             plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
             writer = Writer2(target, version=9, storage_plugin=plugin)
@@ -241,17 +241,20 @@ def _write_streams(
         row = np.concatenate([np.arange(len(s.t_log_ns)) for s in streams]) if streams else which
         order = np.lexsort((which, times))  # arrival order, IMU before pose on ties
         with writer:
-            conns = [writer.add_connection(s.topic, s.msgtype, typestore=typestore) for s in streams]
-            write = writer.write
-            done = 0
-            for k in order:
-                i = int(which[k])
-                write(conns[i], int(times[k]), streams[i].rows[row[k]].tobytes())
-                done += 1
-                if tick is not None and done % 10_000 == 0:
-                    tick(10_000)
-            if tick is not None:
-                tick(done % 10_000)
+            conns = [_add_connection(writer, s, storage) for s in streams]
+            if storage == "ros1" and bulk:
+                _write_ros1_messages(writer, [c.id for c in conns], streams, order, which, row, tick)
+            else:
+                write = writer.write
+                done = 0
+                for k in order:
+                    i = int(which[k])
+                    write(conns[i], int(times[k]), streams[i].rows[row[k]].tobytes())
+                    done += 1
+                    if tick is not None and done % 10_000 == 0:
+                        tick(10_000)
+                if tick is not None:
+                    tick(done % 10_000)
         if bare_mcap:
             produced = target / f"{target.name}.mcap"
             os.replace(produced, path)
@@ -259,6 +262,102 @@ def _write_streams(
             os.replace(target, path)
     finally:
         shutil.rmtree(tmpdir, ignore_errors=True)
+
+
+def _add_connection(writer: Any, stream: _Stream, storage: str) -> Any:
+    """The stream's connection; ROS 1 types that estwork writes need no type store."""
+    known = ros1_definition(stream.msgtype) if storage == "ros1" else None
+    if known is not None:
+        return writer.add_connection(stream.topic, stream.msgtype, msgdef=known[0], md5sum=known[1])
+    return writer.add_connection(stream.topic, stream.msgtype, typestore=_typestore(storage != "ros1"))
+
+
+@functools.cache
+def _typestore(cdr: bool) -> Any:
+    """rosbags' Humble (CDR) or Noetic type store."""
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_HUMBLE if cdr else Stores.ROS1_NOETIC)
+
+
+_MSGDATA_OP = 2
+"""The ROS 1 bag record type of a message (``op=0x02``)."""
+
+
+def _ros1_records(stream: _Stream, conn_id: int) -> list[bytes]:
+    """Each message of ``stream`` as a ROS 1 message data record (header, length, data).
+
+    The bytes of rosbags' ``Writer.write``: a header of the fields ``op``, ``conn`` and
+    ``time`` (sec, nsec), each ``uint32 len`` + ``name=value``, then ``uint32 len`` + data.
+    """
+    n, size = stream.rows.shape
+    head = np.frombuffer(
+        struct.pack("<L", 38)
+        + struct.pack("<L", 4) + b"op=" + bytes([_MSGDATA_OP])
+        + struct.pack("<L", 9) + b"conn=" + struct.pack("<L", conn_id)
+        + struct.pack("<L", 13) + b"time=" + bytes(8)
+        + struct.pack("<L", size),
+        dtype=np.uint8,
+    )  # fmt: skip
+    rec = np.empty((n, len(head) + size), dtype=np.uint8)
+    rec[:, : len(head)] = head
+    t_ns = stream.t_log_ns.astype(np.int64)
+    stamp = np.stack([t_ns // 1_000_000_000, t_ns % 1_000_000_000], axis=1).astype("<u4")
+    rec[:, 34:42] = stamp.view(np.uint8).reshape(n, 8)
+    rec[:, len(head) :] = stream.rows
+    width = rec.shape[1]
+    flat = rec.tobytes()
+    return [flat[j * width : (j + 1) * width] for j in range(n)]
+
+
+def _write_ros1_messages(
+    writer: Any,
+    conn_ids: list[int],
+    streams: list[_Stream],
+    order: np.ndarray,
+    which: np.ndarray,
+    row: np.ndarray,
+    tick: Callable[[int], None] | None,
+) -> None:
+    """The messages in ``order`` into an open rosbags ROS 1 ``Writer``, as its ``write`` would.
+
+    Chunks fill and close exactly as there (a chunk is written once its data exceed the
+    writer's ``chunk_threshold``); the index entries, their connection order and the chunk
+    time ranges are the same.
+    """
+    records = [_ros1_records(s, c) for s, c in zip(streams, conn_ids, strict=True)]
+    which, row = which[order], row[order]
+    t_all = np.concatenate([s.t_log_ns for s in streams]).astype(np.int64)[order]
+    conn = np.asarray(conn_ids, dtype=np.int64)[which]
+    sizes = np.array([len(records[i][0]) for i in range(len(streams))], dtype=np.int64)[which]
+    end = np.cumsum(sizes)  # bytes after each record, counted from the first
+    threshold = writer.chunk_threshold
+    first, n = 0, len(order)
+    while first < n:
+        chunk = writer.chunks[-1]
+        base = chunk.data.tell() - (int(end[first - 1]) if first else 0)
+        # the chunk closes after the first record that takes it past the threshold
+        last = min(int(np.searchsorted(end, threshold - base, side="right")), n - 1)
+        part = slice(first, last + 1)
+        pos = base + np.concatenate([[end[first - 1] if first else 0], end[first:last]])
+        c_part, t_part = conn[part], t_all[part]
+        _, seen = np.unique(c_part, return_index=True)
+        for cid in c_part[np.sort(seen)].tolist():  # connections in order of first appearance
+            mine = c_part == cid
+            chunk.connections[cid].extend(zip(t_part[mine].tolist(), pos[mine].tolist(), strict=True))
+        chunk.start = min(int(t_part.min()), chunk.start)
+        chunk.end = max(int(t_part.max()), chunk.end)
+        chunk.data.write(
+            b"".join(records[i][j] for i, j in zip(which[part].tolist(), row[part].tolist(), strict=True))
+        )
+        if chunk.data.tell() > threshold:
+            writer.write_chunk(chunk)
+        if tick is not None:
+            for _ in range(first // 10_000, (last + 1) // 10_000):
+                tick(10_000)
+        first = last + 1
+    if tick is not None:
+        tick(n % 10_000)
 
 
 def write_odometry(
@@ -285,12 +384,9 @@ def write_odometry(
         frame_id: ``header.frame_id``: the frame of the pose (REP 105 ``odom``/``world``).
         child_frame_id: The frame of the twist (REP 105 ``base_link``).
     """
-    from rosbags.typesys import Stores, get_typestore
-
     cdr = storage != "ros1"
-    typestore = get_typestore(Stores.ROS2_HUMBLE if cdr else Stores.ROS1_NOETIC)
     rows = encode_bulk(
         SPECS[TRUTH_TYPE].layout, t_ns, floats, frame_id=frame_id, child_frame_id=child_frame_id, cdr=cdr
     )
     stream = _Stream(topic, TRUTH_TYPE, rows, np.asarray(t_log_ns, dtype=np.int64))
-    _write_streams([stream], path, storage=storage, typestore=typestore, compress=False, tick=None)
+    _write_streams([stream], path, storage=storage, compress=False, tick=None)
