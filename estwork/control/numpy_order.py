@@ -19,9 +19,10 @@ Quaternions are x, y, z, w; the ``q*_into`` helpers mirror the ``*_single`` func
 :mod:`estwork.conventions`, canonicalisation included.
 
 The orders are those of numpy's bundled OpenBLAS on x86-64 with AVX2 and FMA (its Haswell
-kernels, which Zen uses too) and of glibc's ``pow``; the tests compare each compiled step
-with its numpy formulation on the machine that runs them, so a BLAS that rounds otherwise
-shows there.
+kernels, which Zen uses too) and of glibc's ``pow``.  A BLAS that rounds otherwise (other
+kernels, AVX-512) makes numpy differ from these helpers in the last bits; the compiled code
+stays the same everywhere, and the tests hold it to numpy within 1e-12 per step and 1e-9 over
+a whole flight.
 """
 
 from __future__ import annotations

@@ -1,4 +1,10 @@
-"""The compiled backstepping step against its numpy formulation, bit for bit."""
+"""The compiled backstepping step against its numpy formulation, to roundoff.
+
+The compiled steps follow numpy's evaluation order (see :mod:`estwork.control.numpy_order`), so on
+the machines it was written for they give the same floats; a BLAS or libm that rounds otherwise
+may differ in the last bits, hence the tolerances: :data:`ROUNDOFF` per step, :data:`FLIGHT` over
+a whole flight.
+"""
 
 from __future__ import annotations
 
@@ -15,9 +21,14 @@ from estwork.sim.simulate import simulate
 from estwork.vehicle.params import VehicleParams
 from tests.control.reference_backstepping import NumpyBackstepping
 
+ROUNDOFF = 1e-12
+"""Tolerance of one compiled step against numpy (a few ulp of unit-sized values)."""
+FLIGHT = 1e-9
+"""Tolerance of a whole flight, where roundoff differences may grow."""
+
 
 def _same_command(a: Command, b: Command) -> None:
-    np.testing.assert_array_equal(a.rotor_speeds_radps, b.rotor_speeds_radps, strict=True)
+    np.testing.assert_allclose(a.rotor_speeds_radps, b.rotor_speeds_radps, rtol=ROUNDOFF, atol=ROUNDOFF)
     got = (a.thrust_n, a.roll_rad, a.pitch_rad, a.yaw_rate_radps)
     want = (b.thrust_n, b.roll_rad, b.pitch_rad, b.yaw_rate_radps)
     assert np.array_equal(np.array(got, dtype=np.float64), np.array(want, dtype=np.float64))
@@ -44,10 +55,10 @@ def test_each_step_equals_numpy_on_random_states(spread: float) -> None:
     for _ in range(3000):
         state, ref = _random_state(rng, spread)
         _same_command(fast.command(state, ref, 0.01), ref_ctrl.command(state, ref, 0.01))
-        np.testing.assert_array_equal(fast.chi, ref_ctrl.chi)
+        np.testing.assert_allclose(fast.chi, ref_ctrl.chi, rtol=ROUNDOFF, atol=ROUNDOFF)
     fast.reset()
     ref_ctrl.reset()
-    np.testing.assert_array_equal(fast.chi, np.zeros(3))
+    np.testing.assert_allclose(fast.chi, np.zeros(3), rtol=ROUNDOFF, atol=ROUNDOFF)
 
 
 @pytest.mark.parametrize("name", sorted(SHIPPED))
@@ -56,8 +67,8 @@ def test_a_whole_flight_of_each_scenario_equals_the_numpy_controller(name: str) 
     assert sc.controller.kind == "backstepping"
     fast = simulate(sc)
     slow = simulate(sc, controller=NumpyBackstepping(sc.controller, sc.vehicle))
-    pd.testing.assert_frame_equal(fast.flight, slow.flight, check_exact=True)
-    pd.testing.assert_frame_equal(fast.log.imu, slow.log.imu, check_exact=True)
+    pd.testing.assert_frame_equal(fast.flight, slow.flight, check_exact=False, rtol=FLIGHT, atol=FLIGHT)
+    pd.testing.assert_frame_equal(fast.log.imu, slow.log.imu, check_exact=False, rtol=FLIGHT, atol=FLIGHT)
 
 
 def test_a_closed_loop_flight_equals_the_numpy_controller(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -69,8 +80,10 @@ def test_a_closed_loop_flight_equals_the_numpy_controller(monkeypatch: pytest.Mo
     fast = closed_loop.fly(sc, gains)
     monkeypatch.setattr(closed_loop, "make_controller", NumpyBackstepping)
     slow = closed_loop.fly(sc, gains)
-    pd.testing.assert_frame_equal(fast.sim.flight, slow.sim.flight, check_exact=True)
-    pd.testing.assert_frame_equal(fast.attitude, slow.attitude, check_exact=True)
+    pd.testing.assert_frame_equal(
+        fast.sim.flight, slow.sim.flight, check_exact=False, rtol=FLIGHT, atol=FLIGHT
+    )
+    pd.testing.assert_frame_equal(fast.attitude, slow.attitude, check_exact=False, rtol=FLIGHT, atol=FLIGHT)
 
 
 @pytest.mark.parametrize("name", sorted(SHIPPED))
@@ -84,8 +97,10 @@ def test_the_reference_and_wind_tables_equal_their_scalar_forms(name: str) -> No
     for ref_params in variants:
         p_w, v_w, a_w = reference_table(ref_params, t_s)
         want = [reference_at(ref_params, float(t)) for t in t_s]
-        np.testing.assert_array_equal(p_w, np.array([r.p_w for r in want]), strict=True)
-        np.testing.assert_array_equal(v_w, np.array([r.v_w for r in want]), strict=True)
-        np.testing.assert_array_equal(a_w, np.array([r.a_w for r in want]), strict=True)
+        np.testing.assert_allclose(p_w, np.array([r.p_w for r in want]), rtol=ROUNDOFF, atol=ROUNDOFF)
+        np.testing.assert_allclose(v_w, np.array([r.v_w for r in want]), rtol=ROUNDOFF, atol=ROUNDOFF)
+        np.testing.assert_allclose(a_w, np.array([r.a_w for r in want]), rtol=ROUNDOFF, atol=ROUNDOFF)
     wind = Wind(sc.wind)
-    np.testing.assert_array_equal(wind.force_table_w(t_s), np.array([wind.force_w(float(t)) for t in t_s]))
+    np.testing.assert_allclose(
+        wind.force_table_w(t_s), np.array([wind.force_w(float(t)) for t in t_s]), rtol=ROUNDOFF, atol=ROUNDOFF
+    )

@@ -1,7 +1,15 @@
-"""The closed loop's compiled steps against their numpy formulation, bit for bit."""
+"""The closed loop's compiled steps against their numpy formulation, to roundoff.
+
+The compiled steps follow numpy's evaluation order (see :mod:`estwork.control.numpy_order`), so on
+the machines it was written for they give the same floats; a BLAS or libm that rounds otherwise
+may differ in the last bits, hence the tolerances: :data:`ROUNDOFF` per step, :data:`FLIGHT` over
+a whole flight.
+"""
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -25,6 +33,11 @@ PREFILTERS = [
     ImuAttitudeParams(rate_cutoff_hz=5.0),
 ]
 
+ROUNDOFF = 1e-12
+"""Tolerance of one compiled step against numpy (a few ulp of unit-sized values)."""
+FLIGHT = 1e-9
+"""Tolerance of a whole flight, where roundoff differences may grow."""
+
 
 @pytest.mark.parametrize("params", PREFILTERS)
 def test_the_imu_prefilter_equals_numpy(params: ImuAttitudeParams) -> None:
@@ -40,9 +53,9 @@ def test_the_imu_prefilter_equals_numpy(params: ImuAttitudeParams) -> None:
             q_ahrs = q
         fast.update(omega, q_ahrs, 0.01)
         slow.update(omega, q_ahrs, 0.01)
-        np.testing.assert_array_equal(fast.q_wb, slow.q_wb, strict=True)
-        np.testing.assert_array_equal(fast.b_g, slow.b_g, strict=True)
-        np.testing.assert_array_equal(fast.omega_b, slow.omega_b, strict=True)
+        np.testing.assert_allclose(fast.q_wb, slow.q_wb, rtol=ROUNDOFF, atol=ROUNDOFF)
+        np.testing.assert_allclose(fast.b_g, slow.b_g, rtol=ROUNDOFF, atol=ROUNDOFF)
+        np.testing.assert_allclose(fast.omega_b, slow.omega_b, rtol=ROUNDOFF, atol=ROUNDOFF)
         q = fast.q_wb
 
 
@@ -59,7 +72,7 @@ def test_the_imu_sample_equals_numpy_over_a_flight_and_random_states() -> None:
         got = _imu_sample(s_true[j], s_true[j + 1], j, err, 0.01, g_w)
         want = numpy_imu_sample(s_true[j], s_true[j + 1], j, err, 0.01, g_w)
         for a, b in zip(got, want, strict=True):
-            np.testing.assert_array_equal(a, b, strict=True)
+            np.testing.assert_allclose(a, b, rtol=ROUNDOFF, atol=ROUNDOFF)
     for j in range(n):  # unrelated attitudes, large velocity steps, exact zero-tilt cases
         s0, s1 = rng.normal(0.0, 3.0, 19), rng.normal(0.0, 3.0, 19)
         s0[6:10] /= np.linalg.norm(s0[6:10])
@@ -67,7 +80,7 @@ def test_the_imu_sample_equals_numpy_over_a_flight_and_random_states() -> None:
         got = _imu_sample(s0, s1, j, err, 0.01, g_w)
         want = numpy_imu_sample(s0, s1, j, err, 0.01, g_w)
         for a, b in zip(got, want, strict=True):
-            np.testing.assert_array_equal(a, b, strict=True)
+            np.testing.assert_allclose(a, b, rtol=ROUNDOFF, atol=ROUNDOFF)
 
 
 def _numpy_loop(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -90,7 +103,17 @@ def test_a_closed_loop_flight_equals_the_numpy_loop(
     _numpy_loop(monkeypatch)
     slow = closed_loop.fly(sc, gains, stop=divergence_check(sc.vehicle.max_rotor_speed_radps, 0.01))
     assert fast.stopped == slow.stopped
-    pd.testing.assert_frame_equal(fast.sim.flight, slow.sim.flight, check_exact=True)
-    pd.testing.assert_frame_equal(fast.attitude, slow.attitude, check_exact=True)
-    pd.testing.assert_frame_equal(fast.sim.log.imu, slow.sim.log.imu, check_exact=True)
-    assert fast.scores == slow.scores
+    pd.testing.assert_frame_equal(
+        fast.sim.flight, slow.sim.flight, check_exact=False, rtol=FLIGHT, atol=FLIGHT
+    )
+    pd.testing.assert_frame_equal(fast.attitude, slow.attitude, check_exact=False, rtol=FLIGHT, atol=FLIGHT)
+    pd.testing.assert_frame_equal(
+        fast.sim.log.imu, slow.sim.log.imu, check_exact=False, rtol=FLIGHT, atol=FLIGHT
+    )
+    assert fast.scores is not None and slow.scores is not None
+    for got, want in zip(dataclasses.astuple(fast.scores), dataclasses.astuple(slow.scores), strict=True):
+        assert (
+            got == want
+            if got is None or want is None
+            else math.isclose(got, want, rel_tol=FLIGHT, abs_tol=FLIGHT)
+        )
