@@ -216,7 +216,14 @@ def quat_slerp_batch(t_key_s: FloatArray, q_key_xyzw: FloatArray, t_s: FloatArra
         return np.empty((0, 4))
     from scipy.spatial.transform import Rotation, Slerp
 
-    q = Slerp(np.asarray(t_key_s, dtype=np.float64), Rotation.from_quat(q_key_xyzw))(t_s).as_quat()
+    t_key = np.asarray(t_key_s, dtype=np.float64)
+    t_q = np.asarray(t_s, dtype=np.float64)
+    # Only the keys that bracket the queries: each query interpolates between its two
+    # neighbouring keys alone, so a few stamps of a long key series cost what they need.
+    lo = max(int(np.searchsorted(t_key, t_q.min(), side="left")) - 1, 0)
+    hi = min(max(int(np.searchsorted(t_key, t_q.max(), side="left")) + 1, lo + 2), len(t_key))
+    keys = Rotation.from_quat(np.asarray(q_key_xyzw)[lo:hi])
+    q = Slerp(t_key[lo:hi], keys)(t_q).as_quat()
     return canonical_quat_batch(q)
 
 
