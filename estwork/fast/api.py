@@ -17,7 +17,7 @@ import numpy as np
 
 from estwork.errors import FilterError, OosmError
 from estwork.fast import layout
-from estwork.fast.loop import run_events
+from estwork.fast.loop import history_capacity, run_events
 from estwork.filters.common import sensor_extrinsics
 from estwork.filters.tuning import Tuning
 from estwork.typing import BoolArray, FloatArray, IntArray
@@ -246,18 +246,16 @@ def _float_params(tuning: Tuning, with_gate: bool) -> FloatArray:
 
 def _history_capacity(inputs: FastInputs, horizon_ns: int) -> int:
     """Upper bound of the live reprocess entries: stamps within ``horizon + largest IMU gap``."""
-    t_imu = inputs.t_imu_ns[inputs.first :]
-    gap = int(np.diff(t_imu).max()) if len(t_imu) > 1 else 0
-    window = horizon_ns + gap + 1
-    lo = np.searchsorted(t_imu, t_imu - window, side="left")
-    n_imu = int((np.arange(len(t_imu)) - lo).max()) + 1 if len(t_imu) else 1
-    t_meas = np.sort(inputs.t_meas_ns)
-    n_meas = (
-        int((np.searchsorted(t_meas, t_imu, "right") - np.searchsorted(t_meas, t_imu - window, "left")).max())
-        if len(t_meas) and len(t_imu)
-        else 0
-    )
-    return n_imu + n_meas + 8
+    t_imu = np.ascontiguousarray(inputs.t_imu_ns[inputs.first :], dtype=np.int64)
+    t_meas = np.sort(np.asarray(inputs.t_meas_ns, dtype=np.int64))
+    return history_capacity(t_imu, t_meas, horizon_ns)
+
+
+def _nan_rows(done: BoolArray, *arrays: FloatArray) -> None:
+    """Rows the kernel did not record (``done`` False) set to NaN; the kernel writes every other row."""
+    if not bool(done.all()):
+        for a in arrays:
+            a[~done] = np.nan
 
 
 def _strategy_options(strategy: str, options: Mapping[str, float] | None) -> tuple[int, int]:
@@ -376,14 +374,15 @@ def run_fast(
     capacity = _history_capacity(inputs, horizon_ns) if reprocess else 1
     n_f = n_imu if reprocess else 0
     while True:
+        # the large per-step outputs are written once, by the kernel (NaN rows filled after)
         out = (
-            np.full((n_imu, nx), np.nan),
-            np.full((n_imu, n_p), np.nan),
+            np.empty((n_imu, nx)),
+            np.empty((n_imu, n_p)),
             np.full(n_imu, np.nan),
             np.zeros(n_imu, np.bool_),
-            np.full((n_imu if keep_pv_cov else 0, 6, 6), np.nan),
+            np.empty((n_imu if keep_pv_cov else 0, 6, 6)),
         )
-        filt = (np.full((n_f, nx), np.nan), np.full((n_f, n_p), np.nan), np.zeros(n_f, np.bool_))
+        filt = (np.empty((n_f, nx)), np.empty((n_f, n_p)), np.zeros(n_f, np.bool_))
         rows = (
             np.zeros(n_meas, np.int64),
             np.full((n_meas, 6), np.nan),
@@ -412,6 +411,8 @@ def run_fast(
         if counts[layout.C_STATUS] != layout.STATUS_CAPACITY:
             break
         capacity *= 4  # the bound was wrong for this log: run again with room to spare
+    _nan_rows(out[3], out[0], out[1], *((out[4],) if keep_pv_cov else ()))
+    _nan_rows(filt[2], filt[0], filt[1])
     n_rows = int(counts[layout.C_ROWS])
     status = int(counts[layout.C_STATUS])
     return FastResult(

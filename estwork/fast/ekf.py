@@ -27,7 +27,7 @@ from estwork.fast.layout import (
     FP_Q_VV,
     FP_S2_ACC,
 )
-from estwork.fast.linalg import innovation_covariance_out, inverse_into, nis_cholesky, rotmat_into
+from estwork.fast.linalg import hold, innovation_covariance_out, inverse_into, nis_cholesky, rotmat_into
 from estwork.typing import FloatArray
 
 __all__ = ["EKF_NX", "ekf_predict", "ekf_update"]
@@ -36,7 +36,7 @@ EKF_NX = 9
 """Size of the state and of the covariance."""
 
 
-@njit(cache=True)
+@njit(cache=True, forceinline=True, error_model="numpy")
 def kinematic_q(dt: float, fp: FloatArray) -> tuple[float, float, float]:
     """``(Q_pp, Q_pv, Q_vv)`` per axis, as :func:`estwork.filters.models.kinematic_Q`."""
     if fp[FP_KIN_STEP] != 0.0:
@@ -45,13 +45,13 @@ def kinematic_q(dt: float, fp: FloatArray) -> tuple[float, float, float]:
     return s2 * dt**3 / 3, s2 * dt**2 / 2, s2 * dt
 
 
-@njit(cache=True)
+@njit(cache=True, forceinline=True, error_model="numpy")
 def block_var(step: float, d2: float, dt: float) -> float:
     """Per-step variance of a random-walk block: the step value, else ``density² dt``."""
     return d2 * dt if math.isnan(step) else step
 
 
-@njit(cache=True)
+@njit(cache=True, forceinline=True, error_model="numpy")
 def ekf_predict(
     x: FloatArray,
     P: FloatArray,
@@ -90,19 +90,18 @@ def ekf_predict(
     x[4] = x[4] + dt * aw1
     x[5] = x[5] + dt * aw2
     # P = F P Fᵀ + Q, with C = −½T² R and D = −T R the only non-trivial blocks
-    T = W[0]
     for c in range(9):
         for r in range(3):
             cb = R[r, 0] * P[6, c] + R[r, 1] * P[7, c] + R[r, 2] * P[8, c]
-            T[r, c] = P[r, c] + dt * P[3 + r, c] - half * cb
-            T[3 + r, c] = P[3 + r, c] - dt * cb
-            T[6 + r, c] = P[6 + r, c]
+            W[0, r, c] = P[r, c] + dt * P[3 + r, c] - half * cb
+            W[0, 3 + r, c] = P[3 + r, c] - dt * cb
+            W[0, 6 + r, c] = P[6 + r, c]
     for r in range(9):
         for a in range(3):
-            tb = T[r, 6] * R[a, 0] + T[r, 7] * R[a, 1] + T[r, 8] * R[a, 2]
-            P[r, a] = T[r, a] + dt * T[r, 3 + a] - half * tb
-            P[r, 3 + a] = T[r, 3 + a] - dt * tb
-            P[r, 6 + a] = T[r, 6 + a]
+            tb = W[0, r, 6] * R[a, 0] + W[0, r, 7] * R[a, 1] + W[0, r, 8] * R[a, 2]
+            P[r, a] = W[0, r, a] + dt * W[0, r, 3 + a] - half * tb
+            P[r, 3 + a] = W[0, r, 3 + a] - dt * tb
+            P[r, 6 + a] = W[0, r, 6 + a]
     q_pp, q_pv, q_vv = kinematic_q(dt, fp)
     q_bb = block_var(fp[FP_BA_STEP], fp[FP_BA_D2], dt)
     for a in range(3):
@@ -111,6 +110,7 @@ def ekf_predict(
         P[3 + a, a] += q_pv
         P[3 + a, 3 + a] += q_vv
         P[6 + a, 6 + a] += q_bb
+    hold(x, P, R, q_wb, f_b, fp, W)
 
 
 @njit(cache=True)
@@ -178,4 +178,5 @@ def ekf_update(
                 K[r, 0] * r_diag[0] * K[c, 0] + K[r, 1] * r_diag[1] * K[c, 1] + K[r, 2] * r_diag[2] * K[c, 2]
             )
             P[r, c] = A[r, c] - ahk + krk
+    hold(x, P, R, p_ws, r_diag, fp, W, V, nu, S, SI, L, A, K)
     return nis, True, True

@@ -34,6 +34,7 @@ from estwork.fast.layout import (
     FP_TH_STEP,
 )
 from estwork.fast.linalg import (
+    hold,
     innovation_covariance_out,
     inverse_into,
     nis_cholesky,
@@ -56,41 +57,39 @@ ESKF_NP = 15
 _COLS = (0, 1, 2, 6, 7, 8)  # the columns of δp and δθ, the only ones H touches
 
 
-@njit(cache=True)
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _f_left(M: FloatArray, out: FloatArray, dt: float, half: float, B: FloatArray) -> None:
     """``out = F M`` for the INS transition; ``B`` holds R[a]×, R, Exp(wT)ᵀ, J_r (B[0..3])."""
-    Ra, R, E, J = B[0], B[1], B[2], B[3]
     for c in range(15):
         for r in range(3):
-            s_th = Ra[r, 0] * M[6, c] + Ra[r, 1] * M[7, c] + Ra[r, 2] * M[8, c]
-            s_ba = R[r, 0] * M[9, c] + R[r, 1] * M[10, c] + R[r, 2] * M[11, c]
+            s_th = B[0, r, 0] * M[6, c] + B[0, r, 1] * M[7, c] + B[0, r, 2] * M[8, c]
+            s_ba = B[1, r, 0] * M[9, c] + B[1, r, 1] * M[10, c] + B[1, r, 2] * M[11, c]
             out[r, c] = M[r, c] + dt * M[3 + r, c] - half * s_th - half * s_ba
             out[3 + r, c] = M[3 + r, c] - dt * s_th - dt * s_ba
-            e_th = E[r, 0] * M[6, c] + E[r, 1] * M[7, c] + E[r, 2] * M[8, c]
-            j_bg = J[r, 0] * M[12, c] + J[r, 1] * M[13, c] + J[r, 2] * M[14, c]
+            e_th = B[2, r, 0] * M[6, c] + B[2, r, 1] * M[7, c] + B[2, r, 2] * M[8, c]
+            j_bg = B[3, r, 0] * M[12, c] + B[3, r, 1] * M[13, c] + B[3, r, 2] * M[14, c]
             out[6 + r, c] = e_th - dt * j_bg
         for r in range(9, 15):
             out[r, c] = M[r, c]
 
 
-@njit(cache=True)
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _f_right(M: FloatArray, out: FloatArray, dt: float, half: float, B: FloatArray) -> None:
     """``out = M Fᵀ`` for the INS transition (the transpose of :func:`_f_left`)."""
-    Ra, R, E, J = B[0], B[1], B[2], B[3]
     for r in range(15):
         for a in range(3):
-            s_th = M[r, 6] * Ra[a, 0] + M[r, 7] * Ra[a, 1] + M[r, 8] * Ra[a, 2]
-            s_ba = M[r, 9] * R[a, 0] + M[r, 10] * R[a, 1] + M[r, 11] * R[a, 2]
+            s_th = M[r, 6] * B[0, a, 0] + M[r, 7] * B[0, a, 1] + M[r, 8] * B[0, a, 2]
+            s_ba = M[r, 9] * B[1, a, 0] + M[r, 10] * B[1, a, 1] + M[r, 11] * B[1, a, 2]
             out[r, a] = M[r, a] + dt * M[r, 3 + a] - half * s_th - half * s_ba
             out[r, 3 + a] = M[r, 3 + a] - dt * s_th - dt * s_ba
-            e_th = M[r, 6] * E[a, 0] + M[r, 7] * E[a, 1] + M[r, 8] * E[a, 2]
-            j_bg = M[r, 12] * J[a, 0] + M[r, 13] * J[a, 1] + M[r, 14] * J[a, 2]
+            e_th = M[r, 6] * B[2, a, 0] + M[r, 7] * B[2, a, 1] + M[r, 8] * B[2, a, 2]
+            j_bg = M[r, 12] * B[3, a, 0] + M[r, 13] * B[3, a, 1] + M[r, 14] * B[3, a, 2]
             out[r, 6 + a] = e_th - dt * j_bg
         for c in range(9, 15):
             out[r, c] = M[r, c]
 
 
-@njit(cache=True)
+@njit(cache=True, forceinline=True, error_model="numpy")
 def eskf_predict(
     x: FloatArray,
     P: FloatArray,
@@ -117,27 +116,26 @@ def eskf_predict(
     """
     if dt == 0.0:
         return
-    R, Ra, E, J, K = M[1], M[0], M[2], M[3], M[4]
-    a, phi, dq, q_new = V[0], V[1], V[2], V[3]
-    rotmat_into(x[6:10], R)
+    # M[0] = R [a]×, M[1] = R, M[2] = Exp(φ)ᵀ, M[3] = J_r(φ), M[4] scratch; V[0] = a = f − b_a,
+    # V[1] = φ = (ω − b_g) T, V[2] = Exp(φ), V[3] = q ⊗ Exp(φ); W[0] = F P (indexed, never aliased)
+    rotmat_into(x[6:10], M[1])
     for i in range(3):
-        a[i] = f_b[i] - x[10 + i]
-        phi[i] = (omega_b[i] - x[13 + i]) * dt
-    skew_into(a, K)
-    for i in range(3):
-        for j in range(3):
-            Ra[i, j] = R[i, 0] * K[0, j] + R[i, 1] * K[1, j] + R[i, 2] * K[2, j]
-    qexp_into(phi, dq)
-    rotmat_into(dq, K)
+        V[0, i] = f_b[i] - x[10 + i]
+        V[1, i] = (omega_b[i] - x[13 + i]) * dt
+    skew_into(V[0], M[4])
     for i in range(3):
         for j in range(3):
-            E[i, j] = K[j, i]  # Exp(w T)ᵀ
-    right_jacobian_into(phi, J, K)
+            M[0, i, j] = M[1, i, 0] * M[4, 0, j] + M[1, i, 1] * M[4, 1, j] + M[1, i, 2] * M[4, 2, j]
+    qexp_into(V[1], V[2])
+    rotmat_into(V[2], M[4])
+    for i in range(3):
+        for j in range(3):
+            M[2, i, j] = M[4, j, i]  # Exp(w T)ᵀ
+    right_jacobian_into(V[1], M[3], M[4])
     half = 0.5 * dt * dt
     # P = F P Fᵀ + Q
-    T = W[0]
-    _f_left(P, T, dt, half, M)
-    _f_right(T, P, dt, half, M)
+    _f_left(P, W[0], dt, half, M)
+    _f_right(W[0], P, dt, half, M)
     q_pp, q_pv, q_vv = kinematic_q(dt, fp)
     q_th = block_var(fp[FP_TH_STEP], fp[FP_TH_D2], dt)
     q_ba = block_var(fp[FP_BA_STEP], fp[FP_BA_D2], dt)
@@ -152,13 +150,15 @@ def eskf_predict(
         P[12 + i, 12 + i] += q_bg
     # nominal: p' = p + T v + ½T² a_w, v' = v + T a_w, q' = q ⊗ Exp(w T), a_w = R (f − b_a) + g
     for i in range(3):
-        aw = R[i, 0] * a[0] + R[i, 1] * a[1] + R[i, 2] * a[2] - (fp[FP_GRAVITY] if i == 2 else 0.0)
+        aw = M[1, i, 0] * V[0, 0] + M[1, i, 1] * V[0, 1] + M[1, i, 2] * V[0, 2]
+        aw -= fp[FP_GRAVITY] if i == 2 else 0.0
         x[i] = x[i] + dt * x[3 + i] + half * aw
         x[3 + i] = x[3 + i] + dt * aw
-    qmul_into(x[6:10], dq, q_new)
-    n = math.sqrt(q_new[0] ** 2 + q_new[1] ** 2 + q_new[2] ** 2 + q_new[3] ** 2)
+    qmul_into(x[6:10], V[2], V[3])
+    n = math.sqrt(V[3, 0] ** 2 + V[3, 1] ** 2 + V[3, 2] ** 2 + V[3, 3] ** 2)
     for i in range(4):
-        x[6 + i] = q_new[i] / n
+        x[6 + i] = V[3, i] / n
+    hold(x, P, omega_b, f_b, fp, W, M, V)
 
 
 @njit(cache=True)
@@ -314,4 +314,6 @@ def eskf_update(
     for r in range(15):
         for i in range(3):
             P[r, 6 + i] = T[i, r]
+    hold(x, P, p_ws, q_ws, r_diag, fp, W, M, V, nu, R, B, Rbs, K3, p_bs, q_pred, q_err, dth)
+    hold(S, SI, L, A, Kg, PHt, AHt, Hc, dx, HP, G, T)
     return nis, True, True

@@ -3,6 +3,9 @@
 Every function writes into arrays it is given (no allocation in the hot loop) and
 mirrors the numpy helpers of :mod:`estwork.conventions` and filterpy's algebra, so that
 the kernels agree with the reference to rounding.  Quaternions are x, y, z, w.
+
+Functions that take several arrays end with :func:`hold` of all of them (see there):
+without it each call of a hot helper costs atomic reference counting.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ from numba import njit
 from estwork.typing import FloatArray
 
 __all__ = [
+    "hold",
     "inverse_into",
     "lu_quadratic",
     "nis_cholesky",
@@ -26,7 +30,20 @@ __all__ = [
 ]
 
 
-@njit(cache=True)
+@njit(cache=True, forceinline=True, error_model="numpy")
+def hold(*refs: object) -> None:
+    """Does nothing; keeps the arrays (or tuples of arrays) it is given referenced up to here.
+
+    numba drops each array reference of a function after its last use.  When a
+    function's references die at different places, LLVM's reference-count pruning cannot
+    pair the increment at entry with the decrement, and every call then pays two atomic
+    operations per array (about half the replay kernels' time).  Ending a function with
+    ``hold`` of every array it names makes them all live to the same exits, where the
+    pruning removes the pairs; the call itself compiles to nothing.
+    """
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
 def rotmat_into(q: FloatArray, R: FloatArray) -> None:
     """``R = R(q)`` of a unit quaternion (x, y, z, w), R of shape (3, 3)."""
     x, y, z, w = q[0], q[1], q[2], q[3]
@@ -41,7 +58,7 @@ def rotmat_into(q: FloatArray, R: FloatArray) -> None:
     R[2, 2] = 1 - 2 * (x * x + y * y)
 
 
-@njit(cache=True)
+@njit(cache=True, forceinline=True, error_model="numpy")
 def skew_into(v: FloatArray, K: FloatArray) -> None:
     """``K = [v]×`` with ``[v]× u = v × u``, shape (3, 3)."""
     K[0, 0] = 0.0
@@ -55,7 +72,7 @@ def skew_into(v: FloatArray, K: FloatArray) -> None:
     K[2, 2] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, forceinline=True, error_model="numpy")
 def qmul_into(a: FloatArray, b: FloatArray, out: FloatArray) -> None:
     """Hamilton product ``out = a ⊗ b`` (not canonicalised); ``out`` may not alias a or b."""
     ax, ay, az, aw = a[0], a[1], a[2], a[3]
@@ -66,7 +83,7 @@ def qmul_into(a: FloatArray, b: FloatArray, out: FloatArray) -> None:
     out[3] = aw * bw - ax * bx - ay * by - az * bz
 
 
-@njit(cache=True)
+@njit(cache=True, forceinline=True, error_model="numpy")
 def qexp_into(phi: FloatArray, out: FloatArray) -> None:
     """``out = Exp(φ)`` of a rotation vector [rad], as :func:`estwork.conventions.qexp`."""
     angle = math.sqrt(phi[0] ** 2 + phi[1] ** 2 + phi[2] ** 2)
@@ -103,7 +120,7 @@ def qlog_into(q: FloatArray, out: FloatArray) -> None:
     out[2] = z * s
 
 
-@njit(cache=True)
+@njit(cache=True, forceinline=True, error_model="numpy")
 def right_jacobian_into(phi: FloatArray, J: FloatArray, K: FloatArray) -> None:
     """``J = J_r(φ)`` of SO(3), as :func:`estwork.conventions.right_jacobian`; K is scratch (3, 3)."""
     angle = math.sqrt(phi[0] ** 2 + phi[1] ** 2 + phi[2] ** 2)
@@ -161,6 +178,7 @@ def inverse_into(S: FloatArray, k: int, out: FloatArray, work: FloatArray) -> bo
                     for j in range(k):
                         work[r, j] -= m * work[c, j]
                         out[r, j] -= m * out[c, j]
+    hold(S, out, work)
     return True
 
 
@@ -188,10 +206,11 @@ def nis_cholesky(nu: FloatArray, S: FloatArray, k: int, L: FloatArray, w: FloatA
             s -= L[i, m] * w[m]
         w[i] = s / L[i, i]
         total += w[i] * w[i]
+    hold(nu, S, L, w)
     return total
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def innovation_covariance_out(S: FloatArray, L: FloatArray, k: int, nis: float, out: FloatArray) -> None:
     """``out[6:6+k] = diag S`` and ``out[12] = log det S`` from ``L``, the factor of :func:`nis_cholesky`.
 
@@ -206,9 +225,10 @@ def innovation_covariance_out(S: FloatArray, L: FloatArray, k: int, nis: float, 
         out[12] = 2.0 * total
     else:
         out[12] = math.nan
+    hold(S, L, out)
 
 
-@njit(cache=True)
+@njit(cache=True, forceinline=True, error_model="numpy")
 def lu_quadratic(A: FloatArray, e: FloatArray, k: int, work: FloatArray, y: FloatArray) -> float:
     """``eᵀ A⁻¹ e`` by an LU solve with partial pivoting (``np.linalg.solve``); inf if singular.
 
@@ -249,4 +269,5 @@ def lu_quadratic(A: FloatArray, e: FloatArray, k: int, work: FloatArray, y: Floa
         y[i] = s / work[i, i]
     for i in range(k):
         total += e[i] * y[i]
+    hold(A, e, work, y)
     return total

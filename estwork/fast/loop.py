@@ -59,7 +59,7 @@ from estwork.fast.layout import (
     STRATEGY_NAIVE,
     STRATEGY_REPROCESS,
 )
-from estwork.fast.linalg import lu_quadratic, rotmat_into
+from estwork.fast.linalg import hold, lu_quadratic, rotmat_into
 from estwork.typing import BoolArray, FloatArray, IntArray
 
 __all__ = ["run_events"]
@@ -89,7 +89,7 @@ _IMU = 0  # entry kinds
 _MEAS = 1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _predict(
     model: int,
     x: FloatArray,
@@ -103,17 +103,16 @@ def _predict(
     scr: Scratch,
 ) -> None:
     """Predict to ``t_to`` [ns] with IMU sample ``i`` held over the step."""
-    _, omega, f_b, q_wb = imu
-    W, M, V, _ = scr
     dt = (t_to - st[_T]) * 1e-9
     if model == MODEL_EKF:
-        ekf_predict(x, P, aux, q_wb[i], f_b[i], dt, fp, W)
+        ekf_predict(x, P, aux, imu[3][i], imu[2][i], dt, fp, scr[0])
     else:
-        eskf_predict(x, P, omega[i], f_b[i], dt, fp, W, M, V)
+        eskf_predict(x, P, imu[1][i], imu[2][i], dt, fp, scr[0], scr[1], scr[2])
     st[_T] = t_to
+    hold(x, P, aux, st, imu, fp, scr)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _write_estimate(
     model: int,
     x: FloatArray,
@@ -128,6 +127,7 @@ def _write_estimate(
         out_x[k, i] = -x[i] if flip and 6 <= i < 10 else x[i]
     for i in range(P.shape[0]):
         out_var[k, i] = P[i, i]
+    hold(x, P, out_x, out_var)
 
 
 @njit(cache=True)
@@ -147,6 +147,7 @@ def _widen(
         d = p_ws[a] - h
         P[a, a] += d * d
         P[3 + a, 3 + a] += d * d
+    hold(x, P, aux, p_ws, fp, R)
 
 
 @njit(cache=True)
@@ -172,7 +173,7 @@ def _apply(
     an innovation row.  Returns whether it was accepted (0/1), -1 when a singular S set
     ``STATUS_SINGULAR``.
     """
-    t_meas, _, p_ws, q_ws, r_diag = meas
+    t_meas, p_ws, q_ws, r_diag = meas[0], meas[2], meas[3], meas[4]
     W, M, V, nu = scr
     full = model == MODEL_ESKF and ip[IP_POSE_ORIENTATION] != 0
     k = 6 if full else 3
@@ -212,21 +213,21 @@ def _apply(
             st[_LAST_NS] = t_meas[j]
             st[_HAS_LAST] = 1
         counts[C_GATED] += 1
-    if record:
-        row_meas, row_nu, row_var, row_logdet, row_nis, row_acc = rows
+    if record:  # rows: meas index, nu, diag S, log det S, nis, accepted
         r = counts[C_ROWS]
-        row_meas[r] = j
+        rows[0][r] = j
         for a in range(k):
-            row_nu[r, a] = nu[a]
-            row_var[r, a] = nu[6 + a]
-        row_logdet[r] = nu[12]
-        row_nis[r] = nis
-        row_acc[r] = accepted
+            rows[1][r, a] = nu[a]
+            rows[2][r, a] = nu[6 + a]
+        rows[3][r] = nu[12]
+        rows[4][r] = nis
+        rows[5][r] = accepted
         counts[C_ROWS] = r + 1
+    hold(x, P, aux, st, counts, ip, fp, meas, scr, rows, t_meas, p_ws, q_ws, r_diag, W, M, V, nu)
     return 1 if accepted else 0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _check(x: FloatArray, P: FloatArray) -> int:
     """The engine's per-step checks: finite state, finite covariance, no negative variance."""
     n = P.shape[0]
@@ -252,10 +253,11 @@ def _check(x: FloatArray, P: FloatArray) -> int:
     for i in range(n):
         if P[i, i] < bound:
             return STATUS_COV_NEGATIVE
+    hold(x, P)
     return STATUS_OK
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _record(
     model: int,
     k: int,
@@ -266,25 +268,24 @@ def _record(
     scr: Scratch,
 ) -> None:
     """Record the online estimate of IMU step ``k`` and its position+velocity NEES."""
-    truth_p, truth_v, has_truth = truth
-    out_x, out_var, out_nees, out_done, out_pv = out
-    W, _, V, _ = scr
-    _write_estimate(model, x, P, out_x, out_var, k)
-    if has_truth[k]:
-        e = V[7]
-        for a in range(3):
-            e[a] = out_x[k, a] - truth_p[k, a]
-            e[3 + a] = out_x[k, 3 + a] - truth_v[k, a]
-        out_nees[k] = lu_quadratic(P, e, 6, W[0], V[6])
-    out_done[k] = True
-    if out_pv.shape[0] > 0:
+    _write_estimate(model, x, P, out[0], out[1], k)
+    if truth[2][k]:
+        for a in range(3):  # the error e in V[7]; truth (p, v, has truth), out (x, var, nees, done, pv)
+            scr[2][7, a] = out[0][k, a] - truth[0][k, a]
+            scr[2][7, 3 + a] = out[0][k, 3 + a] - truth[1][k, a]
+        out[2][k] = lu_quadratic(P, scr[2][7], 6, scr[0][0], scr[2][6])
+    out[3][k] = True
+    if out[4].shape[0] > 0:
         for a in range(6):
             for b in range(6):
-                out_pv[k, a, b] = P[a, b]
+                out[4][k, a, b] = P[a, b]
+    hold(x, P, truth, out, scr)
 
 
 # --------------------------------------------------------------------------- reprocess history
-# hist = (meta (cap, _N_META) int64, snap (cap, nx + np² + 9), free (cap,), order (2 cap + 8,), pending (M,))
+# hist = (meta (cap, _N_META) int64, snap (cap, nx + np² + 9), free (cap,), order (2 cap + 8,), pending (M,)),
+# indexed in place (hist[_META][slot, _M_T]): see :func:`estwork.fast.linalg.hold`
+_META, _SNAP, _FREE, _ORDER, _PEND = 0, 1, 2, 3, 4
 _M_T = 0  # entry stamp [ns]
 _M_KIND = 1  # _IMU or _MEAS
 _M_REF = 2  # IMU or measurement index
@@ -298,7 +299,7 @@ _GATE_COUNTS = (C_APPLIED, C_GATED, C_REJECTED, C_READMITTED)  # counts the gate
 _N_META = 14
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _rp_new_slot(
     kind: int,
     t: int,
@@ -311,43 +312,43 @@ def _rp_new_slot(
     counts: IntArray,
 ) -> int:
     """A free slot filled with an entry's metadata, or -1 (``STATUS_CAPACITY``)."""
-    meta, free = hist[0], hist[2]
     if st[_NFREE] == 0:
         counts[C_STATUS] = STATUS_CAPACITY
         return -1
     st[_NFREE] -= 1
-    slot = free[st[_NFREE]]
-    meta[slot, _M_T] = t
-    meta[slot, _M_KIND] = kind
-    meta[slot, _M_REF] = ref
-    meta[slot, _M_HAS_IMU] = has_imu
-    meta[slot, _M_ACC] = accepted
-    meta[slot, _M_RESET] = reset
+    slot = hist[_FREE][st[_NFREE]]
+    hist[_META][slot, _M_T] = t
+    hist[_META][slot, _M_KIND] = kind
+    hist[_META][slot, _M_REF] = ref
+    hist[_META][slot, _M_HAS_IMU] = has_imu
+    hist[_META][slot, _M_ACC] = accepted
+    hist[_META][slot, _M_RESET] = reset
+    hold(st, hist, counts)
     return int(slot)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _rp_place(slot: int, pos: int, st: IntArray, hist: History, counts: IntArray) -> int:
     """Insert ``slot`` at order position ``pos``; returns its position (after compaction) or -1."""
-    order = hist[3]
-    if st[_O1] == order.shape[0]:
+    if st[_O1] == hist[_ORDER].shape[0]:
         o0 = st[_O0]
         if o0 == 0:
             counts[C_STATUS] = STATUS_CAPACITY
             return -1
         for k in range(o0, st[_O1]):
-            order[k - o0] = order[k]
+            hist[_ORDER][k - o0] = hist[_ORDER][k]
         st[_O1] -= o0
         st[_O0] = 0
         pos -= o0
     for k in range(st[_O1], pos, -1):
-        order[k] = order[k - 1]
-    order[pos] = slot
+        hist[_ORDER][k] = hist[_ORDER][k - 1]
+    hist[_ORDER][pos] = slot
     st[_O1] += 1
+    hold(st, hist, counts)
     return pos
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _rp_snapshot(
     model: int,
     slot: int,
@@ -363,34 +364,33 @@ def _rp_snapshot(
 
     Also refreshes the entry's delay-compensated estimate.
     """
-    meta, snap = hist[0], hist[1]
     nx, n_p = x.shape[0], P.shape[0]
     for i in range(nx):
-        snap[slot, i] = x[i]
+        hist[_SNAP][slot, i] = x[i]
     k = nx
     for i in range(n_p):
         for j in range(n_p):
-            snap[slot, k] = P[i, j]
+            hist[_SNAP][slot, k] = P[i, j]
             k += 1
     for i in range(3):
         for j in range(3):
-            snap[slot, k] = aux[i, j]
+            hist[_SNAP][slot, k] = aux[i, j]
             k += 1
-    meta[slot, _M_TCUR] = st[_T]
+    hist[_META][slot, _M_TCUR] = st[_T]
     c = _M_GATE
     for s_k in _GATE_ST:
-        meta[slot, c] = st[s_k]
+        hist[_META][slot, c] = st[s_k]
         c += 1
     for c_k in _GATE_COUNTS:
-        meta[slot, c] = counts[c_k]
+        hist[_META][slot, c] = counts[c_k]
         c += 1
-    filt_x, filt_var, filt_done = filt
-    ref = meta[slot, _M_REF]
-    _write_estimate(model, x, P, filt_x, filt_var, ref)
-    filt_done[ref] = True
+    ref = hist[_META][slot, _M_REF]
+    _write_estimate(model, x, P, filt[0], filt[1], ref)
+    filt[2][ref] = True
+    hold(x, P, aux, st, counts, hist, filt)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _rp_restore(
     slot: int,
     x: FloatArray,
@@ -401,30 +401,30 @@ def _rp_restore(
     hist: History,
 ) -> None:
     """Go back to the snapshot of an IMU entry: filter, gate state and decision counts."""
-    meta, snap = hist[0], hist[1]
     nx, n_p = x.shape[0], P.shape[0]
     for i in range(nx):
-        x[i] = snap[slot, i]
+        x[i] = hist[_SNAP][slot, i]
     k = nx
     for i in range(n_p):
         for j in range(n_p):
-            P[i, j] = snap[slot, k]
+            P[i, j] = hist[_SNAP][slot, k]
             k += 1
     for i in range(3):
         for j in range(3):
-            aux[i, j] = snap[slot, k]
+            aux[i, j] = hist[_SNAP][slot, k]
             k += 1
-    st[_T] = meta[slot, _M_TCUR]
+    st[_T] = hist[_META][slot, _M_TCUR]
     c = _M_GATE
     for s_k in _GATE_ST:
-        st[s_k] = meta[slot, c]
+        st[s_k] = hist[_META][slot, c]
         c += 1
     for c_k in _GATE_COUNTS:
-        counts[c_k] = meta[slot, c]
+        counts[c_k] = hist[_META][slot, c]
         c += 1
+    hold(x, P, aux, st, counts, hist)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _rp_start(
     model: int,
     first: int,
@@ -443,16 +443,17 @@ def _rp_start(
     if slot < 0 or _rp_place(slot, st[_O1], st, hist, counts) < 0:
         return
     _rp_snapshot(model, slot, x, P, aux, st, counts, hist, filt)
+    hold(x, P, aux, st, hist, filt, counts)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _rp_next_imu(start: int, st: IntArray, hist: History) -> int:
     """IMU index of the first entry at or after order position ``start`` that has a sample."""
-    meta, order = hist[0], hist[3]
     for k in range(start, st[_O1]):
-        slot = order[k]
-        if meta[slot, _M_KIND] == _IMU and meta[slot, _M_HAS_IMU] != 0:
-            return int(meta[slot, _M_REF])
+        slot = hist[_ORDER][k]
+        if hist[_META][slot, _M_KIND] == _IMU and hist[_META][slot, _M_HAS_IMU] != 0:
+            return int(hist[_META][slot, _M_REF])
+    hold(st, hist)
     return -1
 
 
@@ -496,10 +497,11 @@ def _rp_rerun(
             meta[slot, _M_ACC] = accepted  # the gate decides again, as stamp order would
             if counts[C_STATUS] != STATUS_OK:
                 return
+    hold(x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist, filt, t_imu, t_meas, meta, order)
 
 
 @njit(cache=True)
-def _rp_on_imu(
+def _rp_on_imu_pending(
     model: int,
     i: int,
     x: FloatArray,
@@ -514,31 +516,44 @@ def _rp_on_imu(
     scr: Scratch,
     rows: Rows,
     hist: History,
-    filt: Filtered,
 ) -> None:
-    """``Reprocess.on_imu``: apply pending measurements at their stamps, predict, store."""
-    t_imu = imu[0]
-    t_meas = meas[0]
-    meta, free, order, pending = hist[0], hist[2], hist[3], hist[4]
-    _rp_start(model, ip[IP_FIRST], x, P, aux, st, hist, filt, counts)
-    if counts[C_STATUS] != STATUS_OK:
-        return
-    while st[_NPEND] > 0 and t_meas[pending[0]] <= t_imu[i]:
-        j = pending[0]
+    """``Reprocess.on_imu``, first part: apply the measurements waiting for IMU sample ``i``'s stamp."""
+    while st[_NPEND] > 0 and meas[0][hist[_PEND][0]] <= imu[0][i]:
+        j = hist[_PEND][0]
         for k in range(1, st[_NPEND]):
-            pending[k - 1] = pending[k]
+            hist[_PEND][k - 1] = hist[_PEND][k]
         st[_NPEND] -= 1
-        if t_meas[j] > st[_T]:
-            _predict(model, x, P, aux, i, t_meas[j], st, imu, fp, scr)  # split the step at the stamp
+        if meas[0][j] > st[_T]:
+            _predict(model, x, P, aux, i, meas[0][j], st, imu, fp, scr)  # split the step at the stamp
         accepted = _apply(model, j, True, x, P, aux, st, counts, ip, fp, meas, scr, rows)
         if counts[C_STATUS] != STATUS_OK:
             return
-        slot = _rp_new_slot(_MEAS, t_meas[j], j, 0, accepted, 0, st, hist, counts)
+        slot = _rp_new_slot(_MEAS, meas[0][j], j, 0, accepted, 0, st, hist, counts)
         if slot < 0 or _rp_place(slot, st[_O1], st, hist, counts) < 0:
             return
-    if t_imu[i] > st[_T]:
-        _predict(model, x, P, aux, i, t_imu[i], st, imu, fp, scr)
-    slot = _rp_new_slot(_IMU, t_imu[i], i, 1, -1, 0, st, hist, counts)
+    hold(x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist)
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def _rp_on_imu(
+    model: int,
+    i: int,
+    x: FloatArray,
+    P: FloatArray,
+    aux: FloatArray,
+    st: IntArray,
+    counts: IntArray,
+    ip: IntArray,
+    fp: FloatArray,
+    imu: ImuArrays,
+    scr: Scratch,
+    hist: History,
+    filt: Filtered,
+) -> None:
+    """``Reprocess.on_imu``, after :func:`_rp_on_imu_pending`: predict, store, free the old history."""
+    if imu[0][i] > st[_T]:
+        _predict(model, x, P, aux, i, imu[0][i], st, imu, fp, scr)
+    slot = _rp_new_slot(_IMU, imu[0][i], i, 1, -1, 0, st, hist, counts)
     if slot < 0 or _rp_place(slot, st[_O1], st, hist, counts) < 0:
         return
     _rp_snapshot(model, slot, x, P, aux, st, counts, hist, filt)
@@ -546,14 +561,15 @@ def _rp_on_imu(
     limit = st[_T] - ip[IP_HORIZON_NS]
     cut = st[_O0]
     for k in range(st[_O0], st[_O1]):
-        if meta[order[k], _M_T] > limit:
+        if hist[_META][hist[_ORDER][k], _M_T] > limit:
             break
-        if meta[order[k], _M_KIND] == _IMU:
+        if hist[_META][hist[_ORDER][k], _M_KIND] == _IMU:
             cut = k
     for k in range(st[_O0], cut):
-        free[st[_NFREE]] = order[k]
+        hist[_FREE][st[_NFREE]] = hist[_ORDER][k]
         st[_NFREE] += 1
     st[_O0] = cut
+    hold(x, P, aux, st, counts, ip, fp, imu, scr, hist, filt)
 
 
 @njit(cache=True)
@@ -637,6 +653,8 @@ def _rp_on_measurement(
     if pos < 0:
         return
     _rp_rerun(model, pos + 1, st[_O1], x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist, filt)
+    hold(x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist, filt)
+    hold(t_meas, recv_meas, meta, order, pending)
 
 
 # --------------------------------------------------------------------------- the loop
@@ -707,7 +725,11 @@ def run_events(
             if i <= first:
                 continue
             if strategy == STRATEGY_REPROCESS:
-                _rp_on_imu(model, i, x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist, filt)
+                _rp_start(model, first, x, P, aux, st, hist, filt, counts)
+                if counts[C_STATUS] == STATUS_OK and st[_NPEND] > 0:
+                    _rp_on_imu_pending(model, i, x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist)
+                if counts[C_STATUS] == STATUS_OK:
+                    _rp_on_imu(model, i, x, P, aux, st, counts, ip, fp, imu, scr, hist, filt)
             elif t_imu[i] > st[_T]:
                 _predict(model, x, P, aux, i, t_imu[i], st, imu, fp, scr)
             if counts[C_STATUS] != STATUS_OK:
@@ -736,3 +758,38 @@ def run_events(
             if counts[C_STATUS] != STATUS_OK:
                 counts[C_FAIL_INDEX] = -1
                 return
+
+
+@njit(cache=True)
+def history_capacity(t_imu: IntArray, t_meas: IntArray, horizon_ns: int) -> int:
+    """Upper bound of the live ``reprocess`` history entries (the pool's size).
+
+    The most IMU stamps, plus the most measurement stamps, that any window of
+    ``horizon + largest IMU gap`` ending at an IMU stamp holds, plus 8.
+
+    Args:
+        t_imu: IMU stamps from the filter's start [ns], increasing, shape (N,).
+        t_meas: Measurement stamps [ns], sorted, shape (M,).
+        horizon_ns: The reprocess horizon [ns].
+    """
+    n = t_imu.shape[0]
+    gap = 0
+    for k in range(1, n):
+        gap = max(gap, t_imu[k] - t_imu[k - 1])
+    window = horizon_ns + gap + 1
+    n_imu = 1 if n == 0 else 0
+    n_meas = 0
+    lo = 0
+    m_lo = 0
+    m_hi = 0
+    for k in range(n):
+        start = t_imu[k] - window
+        while t_imu[lo] < start:
+            lo += 1
+        n_imu = max(n_imu, k - lo + 1)
+        while m_hi < t_meas.shape[0] and t_meas[m_hi] <= t_imu[k]:
+            m_hi += 1
+        while m_lo < t_meas.shape[0] and t_meas[m_lo] < start:
+            m_lo += 1
+        n_meas = max(n_meas, m_hi - m_lo)
+    return n_imu + n_meas + 8
