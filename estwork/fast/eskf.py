@@ -95,19 +95,21 @@ def eskf_predict(
     P: FloatArray,
     omega_b: FloatArray,
     f_b: FloatArray,
+    k: int,
     dt: float,
     fp: FloatArray,
     W: FloatArray,
     M: FloatArray,
     V: FloatArray,
 ) -> None:
-    """Propagate the nominal state and ``P = F P Fᵀ + Q`` over ``dt`` [s].
+    """Propagate the nominal state and ``P = F P Fᵀ + Q`` over ``dt`` [s] with IMU sample ``k``.
 
     Args:
         x: Nominal state (16,), updated in place.
         P: Error covariance (15, 15), updated in place.
-        omega_b: Gyro ω_wb_b of the sample [rad/s], shape (3,).
-        f_b: Specific force of the sample [m/s²], shape (3,).
+        omega_b: Gyro ω_wb_b [rad/s], shape (N, 3).
+        f_b: Specific force [m/s²], shape (N, 3).
+        k: The sample (row of ``omega_b`` and ``f_b``).
         dt: Step [s]; zero does nothing.
         fp: Float parameters.
         W: Scratch.
@@ -120,8 +122,8 @@ def eskf_predict(
     # V[1] = φ = (ω − b_g) T, V[2] = Exp(φ), V[3] = q ⊗ Exp(φ); W[0] = F P (indexed, never aliased)
     rotmat_into(x[6:10], M[1])
     for i in range(3):
-        V[0, i] = f_b[i] - x[10 + i]
-        V[1, i] = (omega_b[i] - x[13 + i]) * dt
+        V[0, i] = f_b[k, i] - x[10 + i]
+        V[1, i] = (omega_b[k, i] - x[13 + i]) * dt
     skew_into(V[0], M[4])
     for i in range(3):
         for j in range(3):

@@ -26,6 +26,7 @@ __all__ = [
     "qmul_into",
     "right_jacobian_into",
     "rotmat_into",
+    "rotmat_row_into",
     "skew_into",
 ]
 
@@ -56,6 +57,22 @@ def rotmat_into(q: FloatArray, R: FloatArray) -> None:
     R[2, 0] = 2 * (x * z - y * w)
     R[2, 1] = 2 * (y * z + x * w)
     R[2, 2] = 1 - 2 * (x * x + y * y)
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def rotmat_row_into(Q: FloatArray, i: int, R: FloatArray) -> None:
+    """``R = R(Q[i])`` of row ``i`` of unit quaternions ``Q`` (N, 4), without a view of the row."""
+    x, y, z, w = Q[i, 0], Q[i, 1], Q[i, 2], Q[i, 3]
+    R[0, 0] = 1 - 2 * (y * y + z * z)
+    R[0, 1] = 2 * (x * y - z * w)
+    R[0, 2] = 2 * (x * z + y * w)
+    R[1, 0] = 2 * (x * y + z * w)
+    R[1, 1] = 1 - 2 * (x * x + z * z)
+    R[1, 2] = 2 * (y * z - x * w)
+    R[2, 0] = 2 * (x * z - y * w)
+    R[2, 1] = 2 * (y * z + x * w)
+    R[2, 2] = 1 - 2 * (x * x + y * y)
+    hold(Q, R)
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")

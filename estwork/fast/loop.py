@@ -103,13 +103,15 @@ def _predict(
     scr: Scratch,
 ) -> None:
     """Predict to ``t_to`` [ns] with IMU sample ``i`` held over the step."""
+    omega, f_b, q_wb = imu[1], imu[2], imu[3]
+    W, M, V = scr[0], scr[1], scr[2]
     dt = (t_to - st[_T]) * 1e-9
     if model == MODEL_EKF:
-        ekf_predict(x, P, aux, imu[3][i], imu[2][i], dt, fp, scr[0])
+        ekf_predict(x, P, aux, q_wb, f_b, i, dt, fp, W)
     else:
-        eskf_predict(x, P, imu[1][i], imu[2][i], dt, fp, scr[0], scr[1], scr[2])
+        eskf_predict(x, P, omega, f_b, i, dt, fp, W, M, V)
     st[_T] = t_to
-    hold(x, P, aux, st, imu, fp, scr)
+    hold(x, P, aux, st, imu, fp, scr, omega, f_b, q_wb, W, M, V)
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
@@ -268,17 +270,21 @@ def _record(
     scr: Scratch,
 ) -> None:
     """Record the online estimate of IMU step ``k`` and its position+velocity NEES."""
-    _write_estimate(model, x, P, out[0], out[1], k)
-    if truth[2][k]:
-        for a in range(3):  # the error e in V[7]; truth (p, v, has truth), out (x, var, nees, done, pv)
-            scr[2][7, a] = out[0][k, a] - truth[0][k, a]
-            scr[2][7, 3 + a] = out[0][k, 3 + a] - truth[1][k, a]
-        out[2][k] = lu_quadratic(P, scr[2][7], 6, scr[0][0], scr[2][6])
-    out[3][k] = True
-    if out[4].shape[0] > 0:
+    truth_p, truth_v, has_truth = truth
+    out_x, out_var, out_nees, out_done, out_pv = out
+    W, V = scr[0], scr[2]
+    _write_estimate(model, x, P, out_x, out_var, k)
+    if has_truth[k]:
+        for a in range(3):  # the error e in V[7]
+            V[7, a] = out_x[k, a] - truth_p[k, a]
+            V[7, 3 + a] = out_x[k, 3 + a] - truth_v[k, a]
+        out_nees[k] = lu_quadratic(P, V[7], 6, W[0], V[6])
+    out_done[k] = True
+    if out_pv.shape[0] > 0:
         for a in range(6):
             for b in range(6):
-                out[4][k, a, b] = P[a, b]
+                out_pv[k, a, b] = P[a, b]
+    hold(truth_p, truth_v, has_truth, out_x, out_var, out_nees, out_done, out_pv, W, V)
     hold(x, P, truth, out, scr)
 
 
@@ -661,6 +667,75 @@ def _rp_on_measurement(
 
 
 @njit(cache=True)
+def _event_loop(
+    ip: IntArray,
+    fp: FloatArray,
+    imu: ImuArrays,
+    meas: MeasArrays,
+    events: tuple[IntArray, IntArray],
+    x: FloatArray,
+    P: FloatArray,
+    aux: FloatArray,
+    scr: Scratch,
+    hist: History,
+    st: IntArray,
+    truth: Truth,
+    out: Outputs,
+    filt: Filtered,
+    rows: Rows,
+    counts: IntArray,
+) -> None:
+    """The events of :func:`run_events` from the first IMU step on, with the filter set up.
+
+    Everything it touches is an argument, indexed in place (see :func:`estwork.fast.linalg.hold`).
+    """
+    model = ip[IP_MODEL]
+    strategy = ip[IP_STRATEGY]
+    first = ip[IP_FIRST]
+    t0 = imu[0][first]
+    for e in range(events[0].shape[0]):
+        i = events[1][e]
+        if events[0][e] == 0:
+            if i <= first:
+                continue
+            if strategy == STRATEGY_REPROCESS:
+                _rp_start(model, first, x, P, aux, st, hist, filt, counts)
+                if counts[C_STATUS] == STATUS_OK and st[_NPEND] > 0:
+                    _rp_on_imu_pending(model, i, x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist)
+                if counts[C_STATUS] == STATUS_OK:
+                    _rp_on_imu(model, i, x, P, aux, st, counts, ip, fp, imu, scr, hist, filt)
+            elif imu[0][i] > st[_T]:
+                _predict(model, x, P, aux, i, imu[0][i], st, imu, fp, scr)
+            if counts[C_STATUS] != STATUS_OK:
+                counts[C_FAIL_INDEX] = i
+                return
+            counts[C_STEPS] += 1
+            status = _check(x, P)
+            if status != STATUS_OK:
+                counts[C_STATUS] = status
+                counts[C_FAIL_INDEX] = i
+                counts[C_FAIL_T_NS] = imu[0][i]
+                return
+            _record(model, i, x, P, truth, out, scr)
+        elif meas[0][i] < t0:
+            counts[C_TOO_LATE] += 1  # stamped before the filter starts
+        else:
+            if strategy == STRATEGY_NAIVE:
+                _apply(model, i, True, x, P, aux, st, counts, ip, fp, meas, scr, rows)
+            elif strategy == STRATEGY_DROP:
+                if st[_T] - meas[0][i] > ip[IP_TOLERANCE_NS]:
+                    counts[C_DROPPED] += 1
+                else:
+                    _apply(model, i, True, x, P, aux, st, counts, ip, fp, meas, scr, rows)
+            else:
+                _rp_on_measurement(model, i, x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist, filt)
+            if counts[C_STATUS] != STATUS_OK:
+                counts[C_FAIL_INDEX] = -1
+                return
+    hold(ip, fp, imu, meas, events, x, P, aux, scr, hist, st, truth, out, filt, rows, counts)
+
+
+@njit(cache=True)
 def run_events(
     ip: IntArray,
     fp: FloatArray,
@@ -698,7 +773,6 @@ def run_events(
     first = ip[IP_FIRST]
     t_imu, _, _, q_wb = imu
     t_meas = meas[0]
-    ev_kind, ev_index = events
     x = init[0].copy()
     P = init[1].copy()
     nx, n_p = x.shape[0], P.shape[0]
@@ -719,45 +793,8 @@ def run_events(
     if model == MODEL_EKF:
         rotmat_into(q_wb[first], aux)  # the sample at t0 gives the attitude input
     _record(model, first, x, P, truth, out, scr)
-    for e in range(ev_kind.shape[0]):
-        i = ev_index[e]
-        if ev_kind[e] == 0:
-            if i <= first:
-                continue
-            if strategy == STRATEGY_REPROCESS:
-                _rp_start(model, first, x, P, aux, st, hist, filt, counts)
-                if counts[C_STATUS] == STATUS_OK and st[_NPEND] > 0:
-                    _rp_on_imu_pending(model, i, x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist)
-                if counts[C_STATUS] == STATUS_OK:
-                    _rp_on_imu(model, i, x, P, aux, st, counts, ip, fp, imu, scr, hist, filt)
-            elif t_imu[i] > st[_T]:
-                _predict(model, x, P, aux, i, t_imu[i], st, imu, fp, scr)
-            if counts[C_STATUS] != STATUS_OK:
-                counts[C_FAIL_INDEX] = i
-                return
-            counts[C_STEPS] += 1
-            status = _check(x, P)
-            if status != STATUS_OK:
-                counts[C_STATUS] = status
-                counts[C_FAIL_INDEX] = i
-                counts[C_FAIL_T_NS] = t_imu[i]
-                return
-            _record(model, i, x, P, truth, out, scr)
-        elif t_meas[i] < t0:
-            counts[C_TOO_LATE] += 1  # stamped before the filter starts
-        else:
-            if strategy == STRATEGY_NAIVE:
-                _apply(model, i, True, x, P, aux, st, counts, ip, fp, meas, scr, rows)
-            elif strategy == STRATEGY_DROP:
-                if st[_T] - t_meas[i] > ip[IP_TOLERANCE_NS]:
-                    counts[C_DROPPED] += 1
-                else:
-                    _apply(model, i, True, x, P, aux, st, counts, ip, fp, meas, scr, rows)
-            else:
-                _rp_on_measurement(model, i, x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist, filt)
-            if counts[C_STATUS] != STATUS_OK:
-                counts[C_FAIL_INDEX] = -1
-                return
+    _event_loop(ip, fp, imu, meas, events, x, P, aux, scr, hist, st, truth, out, filt, rows, counts)
+    hold(x, P, aux, scr, hist, st)
 
 
 @njit(cache=True)
