@@ -1,6 +1,6 @@
 """Replay speed: µs per IMU step of the filterpy path against the compiled kernels.
 
-    python bench/bench_replay.py [--minutes 60] [--filterpy-seconds 10] [--repeat 3] [--compile]
+    python bench/bench_replay.py [--minutes 60] [--filterpy-seconds 10] [--repeat 3] [--compile] [--clock cpu]
     python bench/bench_replay.py --lean [--seconds 34] [--rounds 5]
 
 On a synthetic log (``estwork.io.synthetic``: 200 Hz IMU, 10 Hz poses delivered 0.1 s
@@ -10,7 +10,8 @@ model (the baseline), ``estwork.replay.replay(..., backend="filterpy")`` on the 
 (each the best of ``--repeat`` runs), for ``ekf`` × {naive, drop, reprocess} and
 ``eskf`` × {naive, reprocess}.  Both sides are timed around the whole ``replay`` call
 (event sorting, filter set-up, the loop, the frames; loading the log excluded), and
-the loop alone (``stats.wall_s``) is printed too.  ``--compile``
+the loop alone (``stats.wall_s``, always the wall clock) is printed too.  ``--clock cpu`` times
+the bare loop and the whole calls by this process's CPU time.  ``--compile``
 also times a cold numba compile in a fresh process with an empty cache.  Targets
 (issue 12): fast ≥ 100× filterpy for ekf + reprocess, ≥ 50× for eskf + reprocess, a
 1-hour ekf replay under 1 s.
@@ -121,14 +122,20 @@ def _cold_compile() -> str:
 
 
 def _best(
-    log: Log, name: str, strategy: str, tuning: Tuning, backend: str, repeat: int
+    log: Log,
+    name: str,
+    strategy: str,
+    tuning: Tuning,
+    backend: str,
+    repeat: int,
+    now: Callable[[], float] = time.perf_counter,
 ) -> tuple[float, Estimates]:
-    """Best wall time [s] of ``repeat`` whole ``replay`` calls, and the last estimates."""
+    """Best time [s] (by ``now``) of ``repeat`` whole ``replay`` calls, and the last estimates."""
     best, est = np.inf, None
     for _ in range(repeat):  # best of: the machine's load varies, the minimum is the cost
-        start = time.perf_counter()
+        start = now()
         est = replay(log, make_filter(name, tuning), strategy, tuning, init="truth", backend=backend)
-        best = min(best, time.perf_counter() - start)
+        best = min(best, now() - start)
     assert est is not None
     return best, est
 
@@ -178,7 +185,7 @@ def main() -> int:
     parser.add_argument("--lean", action="store_true", help="only the filterpy path against the bare loop")
     parser.add_argument("--seconds", type=float, default=34.0, help="--lean: log length [s]")
     parser.add_argument("--rounds", type=int, default=5, help="--lean: interleaved rounds; the best counts")
-    parser.add_argument("--clock", choices=("wall", "cpu"), default="wall", help="--lean: what is timed")
+    parser.add_argument("--clock", choices=("wall", "cpu"), default="wall", help="what is timed")
     parser.add_argument("--minutes", type=float, default=60.0, help="synthetic log length [min]")
     parser.add_argument(
         "--filterpy-seconds", type=float, default=30.0, help="slice the filterpy path runs [s]"
@@ -190,6 +197,7 @@ def main() -> int:
         return lean(args.seconds, args.rounds, args.clock)
     if args.compile:
         print(_cold_compile())
+    now = time.process_time if args.clock == "cpu" else time.perf_counter
     t0 = time.perf_counter()
     spec = SyntheticSpec(
         duration_s=args.minutes * 60.0, imu_rate_hz=200.0, pose_rate_hz=10.0, pose_delay_s=0.1
@@ -198,9 +206,10 @@ def main() -> int:
     short = _slice(log, min(args.filterpy_seconds, args.minutes * 60.0))
     print(
         f"log: {args.minutes:g} min, {len(log.imu)} IMU steps at 200 Hz, {len(log.pose)} poses 0.1 s late "
-        f"(made in {time.perf_counter() - t0:.1f} s); filterpy path on the first {len(short.imu)} steps"
+        f"(made in {time.perf_counter() - t0:.1f} s); filterpy path on the first {len(short.imu)} steps; "
+        f"{args.clock} clock"
     )
-    bare = min(_bare_filterpy_us(short) for _ in range(args.repeat))
+    bare = min(_bare_filterpy_us(short, now) for _ in range(args.repeat))
     print(f"bare filterpy ExtendedKalmanFilter loop (9 states): {bare:.2f} µs/step")
     print(
         f"{'filter':6} {'strategy':10} {'filterpy µs':>12} {'fast µs':>9} {'fast/bare':>10} "
@@ -209,10 +218,10 @@ def main() -> int:
     worst: dict[str, float] = {}
     for name, strategy in CASES:
         tuning = _tuning(name, log)
-        slow, ref = _best(short, name, strategy, tuning, "filterpy", args.repeat)
+        slow, ref = _best(short, name, strategy, tuning, "filterpy", args.repeat, now)
         slow_us = slow / ref.stats["imu_steps"] * 1e6
         replay(short, make_filter(name, tuning), strategy, tuning, init="truth", backend="fast")  # compile
-        best, est = _best(log, name, strategy, tuning, "fast", args.repeat)
+        best, est = _best(log, name, strategy, tuning, "fast", args.repeat, now)
         fast_us = best / est.stats.imu_steps * 1e6
         loop_us = est.stats.wall_s / est.stats.imu_steps * 1e6
         ratio = slow_us / fast_us
