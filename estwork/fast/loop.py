@@ -11,6 +11,14 @@ array, so a late measurement inserts an index, not a snapshot.  History older th
 the horizon is freed at every IMU step (the Python strategy frees it in batches; the
 results do not depend on when, since no admissible measurement reaches behind it).
 The caller sizes the pool; an overflow stops with ``STATUS_CAPACITY``.
+
+What runs at every IMU step (predict, check, record, the history's snapshot and
+bookkeeping) is inlined into :func:`_event_loop` (``forceinline``, ``error_model="numpy"``
+so that no division adds a raising exit), takes every array as an argument or a
+tuple item indexed in place, never as a local view, and ends with
+:func:`estwork.fast.linalg.hold`: numba's reference-count pruning then removes the
+atomic increments and decrements that otherwise cost as much as the arithmetic.
+Measurements (updates, re-runs) go through ordinary calls.
 """
 
 from __future__ import annotations
