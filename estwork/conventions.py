@@ -9,6 +9,8 @@ gravity ``G_W = [0, 0, -9.81]`` m/s², as in the EuRoC contest simulator.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from estwork.typing import FloatArray
@@ -17,22 +19,30 @@ __all__ = [
     "GRAVITY_MPS2",
     "G_W",
     "QUAT_COLUMNS",
+    "Mat3f",
+    "Quatf",
+    "Vec3f",
     "axis_rotmat_single",
     "canonical_quat_batch",
     "gravity_w",
     "quat_conjugate_single",
     "quat_exp_batch",
+    "quat_exp_floats",
     "quat_exp_single",
     "quat_log_batch",
+    "quat_log_floats",
     "quat_log_single",
     "quat_multiply_batch",
+    "quat_multiply_floats",
     "quat_multiply_single",
     "quat_norm_error",
     "quat_slerp_batch",
     "quat_to_rotmat_batch",
+    "quat_to_rotmat_floats",
     "quat_to_rotmat_single",
     "relative_rotvec_batch",
     "right_jacobian",
+    "right_jacobian_floats",
     "rotate_batch",
     "rotmat_to_quat_batch",
     "rpy_to_quat_batch",
@@ -415,4 +425,101 @@ def right_jacobian(phi: FloatArray) -> FloatArray:
     return np.asarray(
         np.eye(3) - (1 - np.cos(angle)) / a2 * K + (angle - np.sin(angle)) / (a2 * angle) * K @ K,
         dtype=np.float64,
+    )
+
+
+# --------------------------------------------------------------------------- plain-float helpers
+# The single-sample maps on tuples of Python floats, for per-sample loops that make no array
+# (horizon's output predictor).  Matrices are row-major 9-tuples.  Each agrees with its
+# single-sample twin (tests/test_conventions.py); the product is not canonicalised.
+
+Vec3f = tuple[float, float, float]
+"""A 3-vector as Python floats."""
+
+Quatf = tuple[float, float, float, float]
+"""A quaternion (x, y, z, w) as Python floats."""
+
+Mat3f = tuple[float, float, float, float, float, float, float, float, float]
+"""A 3×3 matrix as Python floats, row-major."""
+
+
+def quat_multiply_floats(a: Quatf, b: Quatf) -> Quatf:
+    """Hamilton product ``a ⊗ b`` (x, y, z, w), not canonicalised (``±`` of :func:`quat_multiply_single`)."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+        aw * bw - ax * bx - ay * by - az * bz,
+    )
+
+
+def quat_to_rotmat_floats(q_xyzw: Quatf) -> Mat3f:
+    """``R_ab`` of a unit quaternion ``q_ab``, row-major (as :func:`quat_to_rotmat_single` writes it)."""
+    x, y, z, w = q_xyzw
+    return (
+        1 - 2 * (y * y + z * z),
+        2 * (x * y - z * w),
+        2 * (x * z + y * w),
+        2 * (x * y + z * w),
+        1 - 2 * (x * x + z * z),
+        2 * (y * z - x * w),
+        2 * (x * z - y * w),
+        2 * (y * z + x * w),
+        1 - 2 * (x * x + y * y),
+    )
+
+
+def quat_exp_floats(phi: Vec3f) -> Quatf:
+    """``Exp(φ)`` of a rotation vector [rad], a unit quaternion with ``qw ≥ 0`` (:func:`quat_exp_single`)."""
+    p0, p1, p2 = phi
+    angle = math.sqrt(p0 * p0 + p1 * p1 + p2 * p2)
+    if angle < 1e-8:
+        half = 0.5 - angle * angle / 48.0  # sin(θ/2)/θ to second order
+        return (p0 * half, p1 * half, p2 * half, 1.0 - angle * angle / 8.0)
+    s = math.sin(angle / 2) / angle
+    c = math.cos(angle / 2)
+    if c < 0.0:  # angle > π: -q is the same rotation with qw >= 0
+        s, c = -s, -c
+    return (p0 * s, p1 * s, p2 * s, c)
+
+
+def quat_log_floats(q: Quatf) -> Vec3f:
+    """``Log(q)`` [rad] of a unit quaternion, angle in [0, π] (:func:`quat_log_single`)."""
+    x, y, z, w = q
+    if w < 0:
+        x, y, z, w = -x, -y, -z, -w
+    n = math.sqrt(x * x + y * y + z * z)
+    if n < 1e-8:
+        k = 2.0 / max(w, 1e-300) * (1 - n * n / (3 * w * w))
+        return (x * k, y * k, z * k)
+    k = 2.0 * math.atan2(n, w) / n
+    return (x * k, y * k, z * k)
+
+
+def right_jacobian_floats(phi: Vec3f) -> Mat3f:
+    """Right Jacobian ``J_r(φ)`` of SO(3), row-major (:func:`right_jacobian`).
+
+    ``J_r = I − α[φ]× + β[φ]×²`` with ``α = (1 − cos θ)/θ²``, ``β = (θ − sin θ)/θ³``
+    (½ and ⅙ below 1e-6 rad).
+    """
+    x, y, z = phi
+    angle = math.sqrt(x * x + y * y + z * z)
+    if angle < 1e-6:
+        a, b = 0.5, 1.0 / 6.0
+    else:
+        a2 = angle * angle
+        a, b = (1 - math.cos(angle)) / a2, (angle - math.sin(angle)) / (a2 * angle)
+    xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z  # [φ]×² = φφᵀ − θ²I
+    return (
+        1 - b * (yy + zz),
+        a * z + b * xy,
+        -a * y + b * xz,
+        -a * z + b * xy,
+        1 - b * (xx + zz),
+        a * x + b * yz,
+        a * y + b * xz,
+        -a * x + b * yz,
+        1 - b * (xx + yy),
     )

@@ -13,14 +13,20 @@ from estwork.conventions import (
     canonical_quat_batch,
     quat_conjugate_single,
     quat_exp_batch,
+    quat_exp_floats,
     quat_exp_single,
     quat_log_batch,
+    quat_log_floats,
     quat_log_single,
     quat_multiply_batch,
+    quat_multiply_floats,
     quat_multiply_single,
     quat_to_rotmat_batch,
+    quat_to_rotmat_floats,
     quat_to_rotmat_single,
     relative_rotvec_batch,
+    right_jacobian,
+    right_jacobian_floats,
     rotate_batch,
     rotmat_to_quat_batch,
     rpy_to_quat_batch,
@@ -128,7 +134,8 @@ def test_canonical_quat_is_unit_with_non_negative_w(q: np.ndarray) -> None:
 
 
 def _unit(q: np.ndarray) -> np.ndarray:
-    return q / np.linalg.norm(q)
+    out: np.ndarray = q / np.linalg.norm(q)
+    return out
 
 
 @given(quats, quats)
@@ -205,3 +212,43 @@ def test_relative_rotation_vector_is_log_of_the_relative_quaternion(q: np.ndarra
             quat_to_rotmat_single(quat_exp_single(expected)),
             atol=1e-9,
         )
+
+
+@given(quats, quats)
+def test_plain_float_product_is_the_per_sample_product_up_to_sign(a: np.ndarray, b: np.ndarray) -> None:
+    a, b = _unit(a), _unit(b)
+    one = np.array(quat_multiply_floats(tuple(a.tolist()), tuple(b.tolist())))
+    np.testing.assert_allclose(one, _hamilton(a, b), atol=1e-12)  # not canonicalised
+    assert _same_rotation(one, quat_multiply_single(a, b), tol=1e-12)
+
+
+@given(quats)
+def test_plain_float_matrix_and_log_equal_the_per_sample_ones(q: np.ndarray) -> None:
+    q = _unit(q)
+    qf = tuple(q.tolist())
+    R = np.array(quat_to_rotmat_floats(qf)).reshape(3, 3)
+    np.testing.assert_allclose(R, quat_to_rotmat_single(q), atol=1e-12)
+    np.testing.assert_allclose(np.array(quat_log_floats(qf)), quat_log_single(q), atol=1e-12)
+
+
+@given(any_rotvecs)
+def test_plain_float_exp_equals_the_per_sample_exp(v: np.ndarray) -> None:
+    one = np.array(quat_exp_floats(tuple(v.tolist())))
+    np.testing.assert_allclose(one, quat_exp_single(v), atol=1e-12)
+    assert one[3] >= 0.0
+
+
+@settings(max_examples=50)
+@given(small_rotvecs, arrays(np.float64, 3, elements=st.floats(-1.0, 1.0, allow_nan=False)))
+def test_plain_float_right_jacobian_maps_a_small_increment_to_the_body_frame(
+    phi: np.ndarray, d: np.ndarray
+) -> None:
+    J = np.array(right_jacobian_floats(tuple(phi.tolist()))).reshape(3, 3)
+    np.testing.assert_allclose(J, right_jacobian(phi), atol=1e-12)
+    # Exp(φ + εd) = Exp(φ) Exp(J_r(φ) εd) to second order in ε
+    eps = 1e-6
+    lhs = quat_exp_single(phi + eps * d)
+    rhs = quat_multiply_single(quat_exp_single(phi), quat_exp_single(J @ (eps * d)))
+    assert _same_rotation(lhs, rhs, tol=1e-10)
+    small = np.array(right_jacobian_floats((1e-8, -2e-8, 3e-8))).reshape(3, 3)
+    np.testing.assert_allclose(small, right_jacobian(np.array([1e-8, -2e-8, 3e-8])), atol=1e-15)

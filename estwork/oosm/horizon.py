@@ -21,7 +21,9 @@ complementary correction (``Ekf::calcOutputStates``) with the gains
 (the attitude with the velocity's: its error shows in the velocity; PX4 corrects it
 over twice the delay).  At the defaults (``τ`` below one IMU step: every gain 1) the
 online state is the delayed filter's propagated through the buffered samples, as
-``reprocess`` has it online; PX4's 0.25 s gives a smoother but lagging output.  The
+``reprocess`` has it online; PX4's 0.25 s gives a smoother but lagging output.  At
+full gain the predictor is corrected only after a step that updated the filter (a
+step that only moved it in time leaves the predictor where it already is).  The
 online covariance is the delayed filter's carried through the model's ``F`` and
 ``Q`` over the window.  When the delay is zero the filter is at the present and the
 online estimate is the filter's.
@@ -30,7 +32,10 @@ online estimate is the filter's.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
+
+import numpy as np
 
 from estwork.errors import OosmError
 from estwork.filters.base import Estimate, Filter, ImuSample, Measurement
@@ -39,6 +44,7 @@ from estwork.oosm.base import Strategy, StrategyOptions, StrategyState, Update
 from estwork.oosm.gate import Gate
 from estwork.oosm.output_predictor import OutputPredictor
 from estwork.oosm.registry import register_strategy
+from estwork.typing import FloatArray
 
 __all__ = ["Horizon", "HorizonOptions"]
 
@@ -106,11 +112,20 @@ class Horizon(Strategy[HorizonOptions]):
         self._reported: set[int] = set()  # ids of re-queued measurements whose innovation was handed out
         self._now_ns = filt.t_ns
         self._out = OutputPredictor(filt)
+        self._moved = False  # the filter was updated outside a step since the predictor's last correction
+        self._x = np.zeros(len(filt.state_names))  # the online state handed out by online_arrays
+        self._view: Callable[[], tuple[int, FloatArray, FloatArray]] | None = getattr(
+            filt, "estimate_arrays", None
+        )
 
     # ------------------------------------------------------------------ delayed filter
 
-    def _advance(self) -> list[Update]:
-        """Run the filter over the buffered samples up to ``now − delay``, fusing in stamp order."""
+    def _advance(self, *, track: bool = True) -> list[Update]:
+        """Run the filter over the buffered samples up to ``now − delay``, fusing in stamp order.
+
+        Args:
+            track: Correct the output predictor after each step (False: it is reset afterwards).
+        """
         out: list[Update] = []
         limit = self._now_ns - self.delay_ns
         o = self.options
@@ -118,9 +133,11 @@ class Horizon(Strategy[HorizonOptions]):
             imu = self._imu.popleft()
             before, fused = self._save(), list[Measurement]()
             t_before = self.filt.t_ns
-            self._pending.sort(key=lambda z: (z.t_ns, z.t_recv_ns))
-            while self._pending and self._pending[0].t_ns < imu.t_ns:
-                z = self._pending.pop(0)
+            pending = self._pending
+            if len(pending) > 1:
+                pending.sort(key=lambda z: (z.t_ns, z.t_recv_ns))
+            while pending and pending[0].t_ns < imu.t_ns:
+                z = pending.pop(0)
                 if z.t_ns > self.filt.t_ns:
                     self.filt.predict(imu.at(z.t_ns))  # split the step at the stamp
                 out.append(self._fuse(z, fused))
@@ -128,12 +145,18 @@ class Horizon(Strategy[HorizonOptions]):
                 self.filt.predict(imu)
             # the state at an IMU stamp is the one before measurements of that stamp (as in reprocess)
             after = self.filt.estimate()
-            while self._pending and self._pending[0].t_ns == imu.t_ns:
-                out.append(self._fuse(self._pending.pop(0), fused))
+            while pending and pending[0].t_ns == imu.t_ns:
+                out.append(self._fuse(pending.pop(0), fused))
             self._steps.append(_Step(before, imu, fused, after))
+            if not track:
+                continue
             dt_s = (imu.t_ns - t_before) * 1e-9
-            gain_v = _gain(dt_s, o.tau_vel_s)
-            self._out.correct(_gain(dt_s, o.tau_pos_s), gain_v, gain_v)
+            gain_p, gain_v = _gain(dt_s, o.tau_pos_s), _gain(dt_s, o.tau_vel_s)
+            if fused or self._moved or gain_p < 1.0 or gain_v < 1.0:
+                self._out.correct(gain_p, gain_v, gain_v)
+                self._moved = False
+            else:  # at full gain a step without an update leaves the predictor where it is
+                self._out.advance()
         self._trim()
         handed = [u for u in out if id(u[0]) not in self._reported]  # a re-run is not handed out again
         self._reported.difference_update(id(u[0]) for u in out)
@@ -187,9 +210,10 @@ class Horizon(Strategy[HorizonOptions]):
             self._pending.append(z)
             return []
         if not self._rewind(z):
+            self._moved = True  # the filter changed between two steps: corrected at the next one
             return [(z, self._apply(z).innovation)]  # nothing kept that far back: fused now, once
         self._pending.append(z)
-        out = self._advance()
+        out = self._advance(track=False)
         self._out.reset()  # carry the rewound filter to now again, once
         for sample in self._imu:
             self._out.step(sample)
@@ -197,16 +221,28 @@ class Horizon(Strategy[HorizonOptions]):
 
     def estimate(self) -> Estimate:
         """The output predictor's state and covariance at now (the filter's other states)."""
-        est = self.filt.estimate()
         if not self._imu:
-            return est
-        x, b = est.x.copy(), self.filt.blocks
+            return self.filt.estimate()
+        t_ns, x, P = self._estimate_arrays()
+        return Estimate(t_ns, x.copy(), P.copy())
+
+    def _estimate_arrays(self) -> tuple[int, FloatArray, FloatArray]:
+        """``(t_ns, x, P)`` of :meth:`estimate`; ``x`` is this strategy's buffer, rewritten every call."""
+        if self._view is None:
+            est = self.filt.estimate()
+            t_ns, x_d, P_d = est.t_ns, est.x, est.P
+        else:
+            t_ns, x_d, P_d = self._view()
+        if not self._imu:
+            return t_ns, x_d, P_d
+        x, b = self._x, self.filt.blocks
+        x[:] = x_d
         p, v, q = self._out.state()
         x[b[POSITION]] = p
         x[b[VELOCITY]] = v
         if q is not None and ATTITUDE in b:
-            x[b[ATTITUDE]] = q if q[3] >= 0 else -q
-        return Estimate(self._out.t_ns, x, self._out.covariance(est.P))
+            x[b[ATTITUDE]] = q if q[3] >= 0 else (-q[0], -q[1], -q[2], -q[3])
+        return self._out.t_ns, x, self._out.covariance(P_d)
 
     def finalized(self) -> list[Estimate]:
         """The delayed filter's states that no rewind can change any more, since the last call."""

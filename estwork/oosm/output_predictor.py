@@ -31,52 +31,149 @@ target.  With every gain 1 (``τ ≤ dt``) the online state is exactly the delay
 filter's state propagated through the buffered samples with the filter's own
 predict — what ``reprocess`` gives online — as long as the biases did not change
 within the window (the samples were integrated with the biases of their time; PX4
-does the same).  PX4's integral terms are left out: they cancel a predictor that
-drifts from the filter, and this one integrates with the filter's model.
+does the same).  At full gain a step of the delayed filter that changed nothing but
+its time needs no correction (the predictor integrated that sample with the same
+model and biases): :class:`~estwork.oosm.horizon.Horizon` corrects only after an
+update, and :meth:`OutputPredictor.advance` just drops what the filter has passed.
+PX4's integral terms are left out: they cancel a predictor that drifts from the
+filter, and this one integrates with the filter's model.
+
+The states and maps are tuples of Python floats (``conventions``' plain-float
+helpers): a step makes no small arrays.
 
 The online covariance is the delayed filter's carried over the window,
 ``P = Φ P_d Φᵀ + Q_w`` with ``(Φ, Q_w)`` the composition of the per-sample ``(F, Q)``
-of the filter's model at the predictor's state, kept by a two-stack sliding window
-(amortised O(1) per sample).  For a filter whose model is not one of the built-in
-families the delayed filter's covariance is reported.
+of the filter's model, each ``F`` evaluated at the predictor's (corrected) state
+when the sample arrived, kept by a two-stack sliding window (amortised O(1) per
+sample): the covariance of the online state if the window's samples were propagated
+with the filter's own linearisation, what the online NEES measures.  For a filter
+whose model is not one of the built-in families the delayed filter's covariance is
+reported.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from collections.abc import Callable
 
 import numpy as np
+from numpy.typing import NDArray
 
 from estwork.conventions import (
+    Mat3f,
+    Quatf,
+    Vec3f,
     gravity_w,
-    quat_conjugate_single,
-    quat_exp_single,
-    quat_log_single,
-    quat_multiply_single,
-    quat_to_rotmat_single,
+    quat_exp_floats,
+    quat_log_floats,
+    quat_multiply_floats,
+    quat_to_rotmat_floats,
+    right_jacobian_floats,
 )
 from estwork.errors import OosmError
 from estwork.filters.base import Filter, ImuSample
 from estwork.filters.layout import ACCEL_BIAS, ATTITUDE, GYRO_BIAS, LEVER_ARM, POSITION, VELOCITY
-from estwork.filters.models import ins_F, ins_Q, seed_F, seed_Q
+from estwork.filters.models import ins_Q, seed_Q
 from estwork.filters.tuning import Tuning
 from estwork.typing import FloatArray
 
-__all__ = ["CovarianceWindow", "OutputPredictor"]
+__all__ = ["CovarianceWindow", "OutputPredictor", "ins_F_floats"]
 
-_I3 = np.eye(3)
-_REBASE_STEPS = 400
-"""Corrections between two re-anchorings of the raw states (keeps ``G`` near identity)."""
+_REBASE_NS = 10_000_000_000
+"""Span of the raw states' time origin after which they are re-anchored [ns] (keeps ``τ`` small)."""
+
+_COMPACT = 64
+"""Raw states the head has passed before they are dropped from the list (amortised)."""
+
+_CACHE = 64
+"""Step lengths whose ``F`` template and ``Q`` are kept (steps split at measurement stamps)."""
+
+_IDENTITY: Mat3f = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+_ZERO: Vec3f = (0.0, 0.0, 0.0)
+_UNIT: Quatf = (0.0, 0.0, 0.0, 1.0)
 
 
-@dataclass(slots=True)
-class _Raw:
-    """One raw predictor state at ``t_ns`` (gravity-free coordinates, see the module docstring)."""
+def _block_index(n: int, blocks: tuple[tuple[int, int], ...]) -> NDArray[np.intp]:
+    """Flat indices of the 3×3 blocks at ``(row, col)`` of an (n, n) array, block after block, row-major."""
+    flat = [(r + i) * n + c + j for r, c in blocks for i in range(3) for j in range(3)]
+    return np.array(flat, dtype=np.intp)
 
-    t_ns: int
-    u: FloatArray
-    r: FloatArray
-    q: FloatArray | None
+
+_INS_BLOCKS = _block_index(15, ((0, 6), (0, 9), (3, 6), (3, 9), (6, 6), (6, 12)))
+"""Where :func:`ins_F_floats` writes: δp←δθ, δp←δb_a, δv←δθ, δv←δb_a, δθ←δθ, δθ←δb_g."""
+
+_SEED_BLOCKS = _block_index(9, ((0, 6), (3, 6)))
+"""The seed's attitude-dependent blocks: δp←δb_a, δv←δb_a (rows of a 9-state layout, prefix of 12)."""
+
+
+def _mat_vec(R: Mat3f, v: Vec3f) -> Vec3f:
+    """``R v`` (row-major ``R``)."""
+    return (
+        R[0] * v[0] + R[1] * v[1] + R[2] * v[2],
+        R[3] * v[0] + R[4] * v[1] + R[5] * v[2],
+        R[6] * v[0] + R[7] * v[1] + R[8] * v[2],
+    )
+
+
+def _mat_mat(A: Mat3f, B: Mat3f) -> Mat3f:
+    """``A B`` (row-major)."""
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = A
+    b0, b1, b2, b3, b4, b5, b6, b7, b8 = B
+    return (
+        a0 * b0 + a1 * b3 + a2 * b6,
+        a0 * b1 + a1 * b4 + a2 * b7,
+        a0 * b2 + a1 * b5 + a2 * b8,
+        a3 * b0 + a4 * b3 + a5 * b6,
+        a3 * b1 + a4 * b4 + a5 * b7,
+        a3 * b2 + a4 * b5 + a5 * b8,
+        a6 * b0 + a7 * b3 + a8 * b6,
+        a6 * b1 + a7 * b4 + a8 * b7,
+        a6 * b2 + a7 * b5 + a8 * b8,
+    )
+
+
+def _unit(q: Quatf) -> Quatf:
+    """``q / |q|``."""
+    k = 1.0 / math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    return (q[0] * k, q[1] * k, q[2] * k, q[3] * k)
+
+
+def ins_F_floats(R_wb: Mat3f, a_b: Vec3f, phi: Vec3f, dq_phi: Quatf, dt_s: float) -> list[float]:
+    """The attitude-dependent entries of :func:`~estwork.filters.models.ins_F`, as plain floats.
+
+    Args:
+        R_wb: Attitude at the step's start, row-major.
+        a_b: Bias-corrected specific force ``f − b_a`` [m/s²].
+        phi: Rotation over the step ``(ω − b_g)·dt`` [rad].
+        dq_phi: ``Exp(phi)`` as a unit quaternion.
+        dt_s: Step [s].
+
+    Returns:
+        54 floats, the blocks ``−½dt² R[a]×``, ``−½dt² R``, ``−dt R[a]×``, ``−dt R``,
+        ``Exp(φ)ᵀ``, ``−dt J_r(φ)`` at the flat indices ``_INS_BLOCKS`` of the (15, 15) ``F``
+        (the rest of ``F`` is ``I`` with ``dt·I`` at δp←δv).
+    """
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = R_wb
+    x, y, z = a_b
+    Ra = (  # R [a]×: row i is R_i × a
+        r1 * z - r2 * y,
+        r2 * x - r0 * z,
+        r0 * y - r1 * x,
+        r4 * z - r5 * y,
+        r5 * x - r3 * z,
+        r3 * y - r4 * x,
+        r7 * z - r8 * y,
+        r8 * x - r6 * z,
+        r6 * y - r7 * x,
+    )
+    e = quat_to_rotmat_floats(dq_phi)
+    c, d = -0.5 * dt_s * dt_s, -dt_s
+    RaR = (*Ra, *R_wb)
+    out = [c * v for v in RaR]
+    out += [d * v for v in RaR]
+    out += (e[0], e[3], e[6], e[1], e[4], e[7], e[2], e[5], e[8])  # Exp(φ)ᵀ
+    out += [d * v for v in right_jacobian_floats(phi)]
+    return out
 
 
 class CovarianceWindow:
@@ -92,8 +189,8 @@ class CovarianceWindow:
         self._dim = dim
         self._front: list[tuple[FloatArray, FloatArray]] = []  # suffix compositions, oldest last
         self._back: list[tuple[FloatArray, FloatArray]] = []  # the steps, oldest first
-        self._back_F = np.eye(dim)
-        self._back_Q = np.zeros((dim, dim))
+        self._back_F: FloatArray | None = None  # None: the identity map (an empty back)
+        self._back_Q: FloatArray | None = None
 
     def __len__(self) -> int:
         return len(self._front) + len(self._back)
@@ -104,17 +201,21 @@ class CovarianceWindow:
         self._clear_back()
 
     def push(self, F: FloatArray, Q: FloatArray) -> None:
-        """Append the newest step ``(F, Q)``, shapes (m, m)."""
+        """Append the newest step ``(F, Q)``, shapes (m, m) (kept by reference: never write them)."""
         self._back.append((F, Q))
-        self._back_F = F @ self._back_F  # later ∘ earlier: Φ = F Φ, Q_w = F Q_w Fᵀ + Q
-        self._back_Q = F @ self._back_Q @ F.T + Q
+        if self._back_F is None or self._back_Q is None:
+            self._back_F, self._back_Q = F, Q
+            return
+        self._back_F = F.dot(self._back_F)  # later ∘ earlier: Φ = F Φ, Q_w = F Q_w Fᵀ + Q
+        self._back_Q = F.dot(self._back_Q).dot(F.T) + Q
 
     def pop(self) -> None:
         """Drop the oldest step."""
-        if not self._front:
-            F_acc, Q_acc = np.eye(self._dim), np.zeros((self._dim, self._dim))
-            for F, Q in reversed(self._back):  # suffix compositions, newest first
-                F_acc, Q_acc = F_acc @ F, F_acc @ Q @ F_acc.T + Q_acc
+        if not self._front and self._back:
+            F_acc, Q_acc = self._back[-1]  # suffix compositions, newest first
+            self._front.append((F_acc, Q_acc))
+            for F, Q in reversed(self._back[:-1]):
+                F_acc, Q_acc = F_acc.dot(F), F_acc.dot(Q).dot(F_acc.T) + Q_acc
                 self._front.append((F_acc, Q_acc))
             self._clear_back()
         if self._front:
@@ -123,16 +224,18 @@ class CovarianceWindow:
     def _clear_back(self) -> None:
         """Empty the back stack."""
         self._back.clear()
-        self._back_F = np.eye(self._dim)
-        self._back_Q = np.zeros((self._dim, self._dim))
+        self._back_F = self._back_Q = None
 
     def propagate(self, P: FloatArray) -> FloatArray:
-        """``Φ P Φᵀ + Q_w`` over the whole window, shape (m, m)."""
+        """``Φ P Φᵀ + Q_w`` over the whole window, symmetrised, shape (m, m) (a new array)."""
         if self._front:
             F_f, Q_f = self._front[-1]
-            P = F_f @ P @ F_f.T + Q_f
-        out: FloatArray = self._back_F @ P @ self._back_F.T + self._back_Q
-        return 0.5 * (out + out.T)
+            P = F_f.dot(P).dot(F_f.T) + Q_f
+        if self._back_F is not None and self._back_Q is not None:
+            P = self._back_F.dot(P).dot(self._back_F.T) + self._back_Q
+        out: FloatArray = P + P.T
+        out *= 0.5
+        return out
 
 
 class OutputPredictor:
@@ -147,46 +250,74 @@ class OutputPredictor:
             msg = f"horizon's output predictor needs position and velocity states; {filt.name!r} has none"
             raise OosmError(msg)
         self.filt = filt
+        view: Callable[[], tuple[int, FloatArray, FloatArray]] | None = getattr(filt, "estimate_arrays", None)
+        self._view = view if view is not None else self._estimate_view
         tuning = getattr(filt, "tuning", None)
         self._tuning = tuning if isinstance(tuning, Tuning) else None
-        self._g_w = gravity_w() if self._tuning is None else gravity_w(self._tuning.gravity_mps2)
-        self._attitude = ATTITUDE in filt.blocks
+        g_w = gravity_w() if self._tuning is None else gravity_w(self._tuning.gravity_mps2)
+        self._g: Vec3f = (float(g_w[0]), float(g_w[1]), float(g_w[2]))
+        b = filt.blocks
+        self._p, self._v = b[POSITION], b[VELOCITY]
+        self._q, self._b_a, self._b_g = b.get(ATTITUDE), b.get(ACCEL_BIAS), b.get(GYRO_BIAS)
         self._family = _model_family(filt) if self._tuning is not None else None
-        self._window = CovarianceWindow(len(filt.cov_names))
-        self._raw: list[_Raw] = []
+        m = len(filt.cov_names)
+        self._m = m
+        self._seed_bias = ACCEL_BIAS in filt.cov_blocks
+        self._seed_lever = LEVER_ARM in filt.cov_blocks
+        self._seed_blocks = _SEED_BLOCKS + (m - 9) * (_SEED_BLOCKS // 9)  # the 9-state indices in (m, m)
+        self._steps: dict[float, tuple[FloatArray, FloatArray]] = {}  # dt → (F template, Q)
+        self._window = CovarianceWindow(m)
+        self._t: list[int] = []  # raw states' stamps [ns]
+        self._s: list[tuple[float, ...]] = []  # raw states (u, r[, q]): 6 or 10 floats
         self._head = 0  # index of the oldest raw state still needed (a list with a moving head)
         self._t_ref_ns = 0
-        self._dq = np.array([0.0, 0.0, 0.0, 1.0])
-        self._dR = _I3.copy()
-        self._c_u = np.zeros(3)
-        self._c_r = np.zeros(3)
-        self._corrections = 0
+        self._dq: Quatf = _UNIT
+        self._dR: Mat3f = _IDENTITY
+        self._c_u: Vec3f = _ZERO
+        self._c_r: Vec3f = _ZERO
         self.reset()
 
     # ------------------------------------------------------------------ coordinates
 
-    def _tau(self, t_ns: int) -> float:
-        return (t_ns - self._t_ref_ns) * 1e-9
+    def _estimate_view(self) -> tuple[int, FloatArray, FloatArray]:
+        est = self.filt.estimate()
+        return est.t_ns, est.x, est.P
 
-    def _to_raw(self, t_ns: int, p: FloatArray, v: FloatArray, q: FloatArray | None) -> _Raw:
-        tau = self._tau(t_ns)
-        return _Raw(t_ns, v - self._g_w * tau, p - 0.5 * self._g_w * tau * tau, q)
+    def _to_raw(self, t_ns: int, p: Vec3f, v: Vec3f, q: Quatf | None) -> tuple[float, ...]:
+        tau = (t_ns - self._t_ref_ns) * 1e-9
+        gx, gy, gz = self._g
+        h = 0.5 * tau * tau
+        raw = (v[0] - gx * tau, v[1] - gy * tau, v[2] - gz * tau, p[0] - gx * h, p[1] - gy * h, p[2] - gz * h)
+        return raw if q is None else raw + q
 
-    def _corrected(self, raw: _Raw) -> tuple[FloatArray, FloatArray, FloatArray | None]:
-        """``G(raw)`` as ``(p, v, q)`` [m, m/s, xyzw]."""
-        tau = self._tau(raw.t_ns)
-        u = self._dR @ raw.u + self._c_u
-        r = self._dR @ raw.r + self._c_u * tau + self._c_r
-        q = None
-        if raw.q is not None:
-            q = quat_multiply_single(self._dq, raw.q)
-            q = q / np.linalg.norm(q)
-        return r + 0.5 * self._g_w * tau * tau, u + self._g_w * tau, q
+    def _corrected(self, t_ns: int, s: tuple[float, ...]) -> tuple[Vec3f, Vec3f, Quatf | None]:
+        """``G(raw)`` as ``(p [m], v [m/s], q (xyzw) or None)``."""
+        tau = (t_ns - self._t_ref_ns) * 1e-9
+        h = 0.5 * tau * tau
+        d0, d1, d2, d3, d4, d5, d6, d7, d8 = self._dR
+        cu0, cu1, cu2 = self._c_u
+        cr0, cr1, cr2 = self._c_r
+        gx, gy, gz = self._g
+        u0, u1, u2, r0, r1, r2 = s[0], s[1], s[2], s[3], s[4], s[5]
+        v = (
+            d0 * u0 + d1 * u1 + d2 * u2 + cu0 + gx * tau,
+            d3 * u0 + d4 * u1 + d5 * u2 + cu1 + gy * tau,
+            d6 * u0 + d7 * u1 + d8 * u2 + cu2 + gz * tau,
+        )
+        p = (
+            d0 * r0 + d1 * r1 + d2 * r2 + cu0 * tau + cr0 + gx * h,
+            d3 * r0 + d4 * r1 + d5 * r2 + cu1 * tau + cr1 + gy * h,
+            d6 * r0 + d7 * r1 + d8 * r2 + cu2 * tau + cr2 + gz * h,
+        )
+        if self._q is None:
+            return p, v, None
+        return p, v, _unit(quat_multiply_floats(self._dq, (s[6], s[7], s[8], s[9])))
 
-    def _filter_pvq(self) -> tuple[FloatArray, FloatArray, FloatArray | None]:
-        x, b = self.filt.estimate().x, self.filt.blocks
-        q = x[b[ATTITUDE]].copy() if self._attitude else None
-        return x[b[POSITION]].copy(), x[b[VELOCITY]].copy(), q
+    def _filter_pvq(self) -> tuple[Vec3f, Vec3f, Quatf | None]:
+        xs = self._view()[1].tolist()
+        p, v = xs[self._p], xs[self._v]
+        q = None if self._q is None else xs[self._q]
+        return (p[0], p[1], p[2]), (v[0], v[1], v[2]), None if q is None else (q[0], q[1], q[2], q[3])
 
     # ------------------------------------------------------------------ public
 
@@ -194,25 +325,20 @@ class OutputPredictor:
         """Start again from the filter's state (the filter is at the present)."""
         t_ns = self.filt.t_ns
         self._t_ref_ns = t_ns
-        self._dq = np.array([0.0, 0.0, 0.0, 1.0])
-        self._dR = _I3.copy()
-        self._c_u = np.zeros(3)
-        self._c_r = np.zeros(3)
-        self._raw = [self._to_raw(t_ns, *self._filter_pvq())]
+        self._dq, self._dR, self._c_u, self._c_r = _UNIT, _IDENTITY, _ZERO, _ZERO
+        self._t = [t_ns]
+        self._s = [self._to_raw(t_ns, *self._filter_pvq())]
         self._head = 0
         self._window.clear()
 
     @property
     def t_ns(self) -> int:
         """Time of the newest predictor state [ns]."""
-        return self._raw[-1].t_ns
+        return self._t[-1]
 
-    def state(self) -> tuple[FloatArray, FloatArray, FloatArray | None]:
-        """The online ``(p_wb [m], v_wb [m/s], q_wb (xyzw) or None)`` at :attr:`t_ns`.
-
-        Shapes (3,), (3,), (4,).
-        """
-        return self._corrected(self._raw[-1])
+    def state(self) -> tuple[Vec3f, Vec3f, Quatf | None]:
+        """The online ``(p_wb [m], v_wb [m/s], q_wb (xyzw, unit) or None)`` at :attr:`t_ns`."""
+        return self._corrected(self._t[-1], self._s[-1])
 
     def covariance(self, P_d: FloatArray) -> FloatArray:
         """The filter's covariance ``P_d`` (at the oldest buffered state) carried to now, shape (m, m)."""
@@ -222,29 +348,88 @@ class OutputPredictor:
 
     def step(self, imu: ImuSample) -> None:
         """Integrate one sample with the filter's model and its current biases."""
-        last = self._raw[-1]
-        dt_s = (imu.t_ns - last.t_ns) * 1e-9
+        dt_s = (imu.t_ns - self._t[-1]) * 1e-9
         if dt_s <= 0:
             return
-        x, b = self.filt.estimate().x, self.filt.blocks
-        b_a = x[b[ACCEL_BIAS]] if ACCEL_BIAS in b else np.zeros(3)
-        b_g = x[b[GYRO_BIAS]] if GYRO_BIAS in b else np.zeros(3)
-        if last.q is not None:
-            R_wb_raw = quat_to_rotmat_single(last.q)
-            q = quat_multiply_single(last.q, quat_exp_single((imu.omega_b - b_g) * dt_s))
-            q = q / np.linalg.norm(q)
-        elif imu.q_wb is not None:
+        s = self._s[-1]
+        xs = self._view()[1].tolist()
+        f0, f1, f2 = imu.f_b.tolist()
+        if self._b_a is not None:
+            b_a = xs[self._b_a]
+            f0, f1, f2 = f0 - b_a[0], f1 - b_a[1], f2 - b_a[2]  # f̄ = f − b_a
+        f_bar = (f0, f1, f2)
+        if self._q is None:
+            if imu.q_wb is None:
+                msg = f"horizon: filter {self.filt.name!r} has no attitude state and the IMU gives none"
+                raise OosmError(msg)
             # the orientation is an input: the corrections never rotate it (δR stays I)
-            R_wb_raw, q = quat_to_rotmat_single(np.asarray(imu.q_wb)), None
-        else:
-            msg = f"horizon: filter {self.filt.name!r} has no attitude state and the IMU gives none"
-            raise OosmError(msg)
-        a_raw = R_wb_raw @ (imu.f_b - b_a)  # a_w − g in raw coordinates
-        r = last.r + last.u * dt_s + 0.5 * a_raw * dt_s * dt_s  # r' = r + u dt + ½ R f̄ dt²
-        u = last.u + a_raw * dt_s  # u' = u + R f̄ dt
-        self._raw.append(_Raw(imu.t_ns, u, r, q))
-        if self._family is not None:
-            self._window.push(*self._transition(last, imu, b_a, b_g, dt_s))
+            x, y, z, w = imu.q_wb.tolist()
+            R_wb = quat_to_rotmat_floats((x, y, z, w))
+            self._append(imu.t_ns, s, R_wb, f_bar, dt_s, ())
+            if self._family == "seed":
+                F, Q = self._step_maps(dt_s)
+                if self._seed_bias:  # F[0:3, 6:9] = −½dt² R;  F[3:6, 6:9] = −dt R
+                    F = F.copy()
+                    c, d = -0.5 * dt_s * dt_s, -dt_s
+                    F.ravel()[self._seed_blocks] = [c * e for e in R_wb] + [d * e for e in R_wb]
+                self._window.push(F, Q)
+            return
+        q = (s[6], s[7], s[8], s[9])
+        w0, w1, w2 = imu.omega_b.tolist()
+        if self._b_g is not None:
+            b_g = xs[self._b_g]
+            w0, w1, w2 = w0 - b_g[0], w1 - b_g[1], w2 - b_g[2]
+        phi = (w0 * dt_s, w1 * dt_s, w2 * dt_s)
+        dq_phi = quat_exp_floats(phi)
+        q_new = _unit(quat_multiply_floats(q, dq_phi))  # q ⊗ Exp((ω − b_g) dt)
+        self._append(imu.t_ns, s, quat_to_rotmat_floats(q), f_bar, dt_s, q_new)
+        if self._family == "ins":
+            # F at the corrected state the step starts from: R(δq ⊗ q)
+            R_wb = quat_to_rotmat_floats(_unit(quat_multiply_floats(self._dq, q)))
+            F0, Q = self._step_maps(dt_s)
+            F = F0.copy()
+            F.ravel()[_INS_BLOCKS] = ins_F_floats(R_wb, f_bar, phi, dq_phi, dt_s)
+            self._window.push(F, Q)
+
+    def _append(
+        self, t_ns: int, s: tuple[float, ...], R_raw: Mat3f, f_bar: Vec3f, dt_s: float, q: tuple[float, ...]
+    ) -> None:
+        """The raw state after ``s`` over a step of ``dt_s`` with ``R f̄`` held, attitude ``q`` after it."""
+        a0, a1, a2 = _mat_vec(R_raw, f_bar)  # a_w − g in raw coordinates
+        u0, u1, u2 = s[0], s[1], s[2]
+        h = 0.5 * dt_s * dt_s
+        self._t.append(t_ns)
+        self._s.append(
+            (
+                u0 + a0 * dt_s,  # u' = u + R f̄ dt
+                u1 + a1 * dt_s,
+                u2 + a2 * dt_s,
+                s[3] + u0 * dt_s + a0 * h,  # r' = r + u dt + ½ R f̄ dt²
+                s[4] + u1 * dt_s + a1 * h,
+                s[5] + u2 * dt_s + a2 * h,
+                *q,
+            )
+        )
+
+    def advance(self) -> bool:
+        """Drop what the delayed filter has passed (the states and window steps before its ``t_ns``).
+
+        Returns:
+            Whether a predictor state at the filter's time is kept (what :meth:`correct` corrects).
+        """
+        t_d = self.filt.t_ns
+        head, last = self._head, len(self._t) - 1
+        while head < last and self._t[head] < t_d:
+            head += 1
+            self._window.pop()
+        if head > _COMPACT:  # drop what the head has passed, now and then
+            del self._t[:head]
+            del self._s[:head]
+            head = 0
+        self._head = head
+        if t_d - self._t_ref_ns > _REBASE_NS:
+            self._rebase()
+        return self._t[self._head] == t_d
 
     def correct(self, gain_p: float, gain_v: float, gain_att: float) -> None:
         """Pull the predictor toward the delayed filter, which has just stepped to its ``t_ns``.
@@ -254,67 +439,67 @@ class OutputPredictor:
             gain_v: Fraction of the velocity error corrected, in (0, 1].
             gain_att: Fraction of the attitude error corrected, in (0, 1].
         """
-        t_d = self.filt.t_ns
-        while self._head < len(self._raw) - 1 and self._raw[self._head].t_ns < t_d:
-            self._head += 1
-            self._window.pop()
-        if self._head > 64:  # drop what the head has passed, now and then
-            del self._raw[: self._head]
-            self._head = 0
-        ref = self._raw[self._head]
-        if ref.t_ns != t_d:
+        if not self.advance():
             return
-        p_o, v_o, q_o = self._corrected(ref)
-        p_f, v_f, q_f = self._filter_pvq()
-        tau = self._tau(t_d)
-        u_o, r_o = v_o - self._g_w * tau, p_o - 0.5 * self._g_w * tau * tau
-        u_t = u_o + gain_v * (v_f - v_o)  # v* = v_o + g_v (v_f − v_o)
-        r_t = r_o + gain_p * (p_f - p_o)  # p* = p_o + g_p (p_f − p_o)
-        dq_c = np.array([0.0, 0.0, 0.0, 1.0])
+        t_d = self._t[self._head]
+        (p0, p1, p2), (v0, v1, v2), q_o = self._corrected(t_d, self._s[self._head])
+        (pf0, pf1, pf2), (vf0, vf1, vf2), q_f = self._filter_pvq()
+        tau = (t_d - self._t_ref_ns) * 1e-9
+        h = 0.5 * tau * tau
+        gx, gy, gz = self._g
+        u_o = (v0 - gx * tau, v1 - gy * tau, v2 - gz * tau)
+        r_o = (p0 - gx * h, p1 - gy * h, p2 - gz * h)
+        u_t = (u_o[0] + gain_v * (vf0 - v0), u_o[1] + gain_v * (vf1 - v1), u_o[2] + gain_v * (vf2 - v2))
+        r_t = (r_o[0] + gain_p * (pf0 - p0), r_o[1] + gain_p * (pf1 - p1), r_o[2] + gain_p * (pf2 - p2))
+        R_c = _IDENTITY
         if q_o is not None and q_f is not None:
-            dtheta_w = quat_log_single(quat_multiply_single(q_f, quat_conjugate_single(q_o)))
-            dq_c = quat_exp_single(gain_att * dtheta_w)  # q* = Exp(g δθ_w) ⊗ q_o
-        R_c = quat_to_rotmat_single(dq_c)
-        c_u = u_t - R_c @ u_o  # the map C sends the corrected state at t_d to the target
-        c_r = r_t - R_c @ r_o - c_u * tau
-        self._dq = quat_multiply_single(dq_c, self._dq)  # G ← C ∘ G
-        self._dq /= np.linalg.norm(self._dq)
-        self._dR = R_c @ self._dR
-        self._c_u = R_c @ self._c_u + c_u
-        self._c_r = R_c @ self._c_r + c_r
-        self._corrections += 1
-        if self._corrections % _REBASE_STEPS == 0:
-            self._rebase()
+            q_o_inv = (-q_o[0], -q_o[1], -q_o[2], q_o[3])
+            t0, t1, t2 = quat_log_floats(quat_multiply_floats(q_f, q_o_inv))
+            dq_c = quat_exp_floats((gain_att * t0, gain_att * t1, gain_att * t2))  # q* = Exp(g δθ_w) ⊗ q_o
+            R_c = quat_to_rotmat_floats(dq_c)
+            self._dq = _unit(quat_multiply_floats(dq_c, self._dq))  # G ← C ∘ G
+            self._dR = _mat_mat(R_c, self._dR)
+        # the map C sends the corrected state at t_d to the target:
+        # c_u = u* − R_c u_o,  c_r = r* − R_c r_o − c_u τ
+        Ru, Rr = _mat_vec(R_c, u_o), _mat_vec(R_c, r_o)
+        c_u = (u_t[0] - Ru[0], u_t[1] - Ru[1], u_t[2] - Ru[2])
+        c_r = (r_t[0] - Rr[0] - c_u[0] * tau, r_t[1] - Rr[1] - c_u[1] * tau, r_t[2] - Rr[2] - c_u[2] * tau)
+        Gu, Gr = _mat_vec(R_c, self._c_u), _mat_vec(R_c, self._c_r)
+        self._c_u = (Gu[0] + c_u[0], Gu[1] + c_u[1], Gu[2] + c_u[2])
+        self._c_r = (Gr[0] + c_r[0], Gr[1] + c_r[1], Gr[2] + c_r[2])
 
     # ------------------------------------------------------------------ internals
 
     def _rebase(self) -> None:
         """Re-anchor: raw := G(raw) with ``t_ref`` at the oldest state, ``G`` := identity."""
-        states = [(raw.t_ns, *self._corrected(raw)) for raw in self._raw[self._head :]]
-        self._t_ref_ns = states[0][0]
-        self._dq = np.array([0.0, 0.0, 0.0, 1.0])
-        self._dR = _I3.copy()
-        self._c_u = np.zeros(3)
-        self._c_r = np.zeros(3)
-        self._raw = [self._to_raw(t, p, v, q) for t, p, v, q in states]
+        head = self._head
+        states = [self._corrected(t, s) for t, s in zip(self._t[head:], self._s[head:], strict=True)]
+        self._t = self._t[head:]
+        self._t_ref_ns = self._t[0]
+        self._dq, self._dR, self._c_u, self._c_r = _UNIT, _IDENTITY, _ZERO, _ZERO
+        self._s = [self._to_raw(t, *pvq) for t, pvq in zip(self._t, states, strict=True)]
         self._head = 0
 
-    def _transition(
-        self, last: _Raw, imu: ImuSample, b_a: FloatArray, b_g: FloatArray, dt_s: float
-    ) -> tuple[FloatArray, FloatArray]:
-        """``(F, Q)`` of the filter's model over one step from the (corrected) state ``last``."""
+    def _step_maps(self, dt_s: float) -> tuple[FloatArray, FloatArray]:
+        """The model's ``F`` without its state-dependent blocks and ``Q`` over a step of ``dt_s``.
+
+        Cached per step length; never write them (a copy is made where blocks are filled in).
+        """
+        maps = self._steps.get(dt_s)
+        if maps is not None:
+            return maps
         assert self._tuning is not None  # only called when the family is known
         proc = self._tuning.process
+        F0 = np.eye(self._m)
+        F0[0:3, 3:6] = dt_s * np.eye(3)  # δp ← δv
         if self._family == "ins":
-            _, _, q = self._corrected(last)
-            assert q is not None  # the INS family has an attitude state
-            x_nom = np.concatenate([np.zeros(6), q, b_a, b_g])
-            return ins_F(x_nom, imu.omega_b, imu.f_b, dt_s), ins_Q(dt_s, proc)
-        n = len(self.filt.cov_names)
-        bias = ACCEL_BIAS in self.filt.cov_blocks
-        lever = LEVER_ARM in self.filt.cov_blocks
-        R_wb = quat_to_rotmat_single(np.asarray(imu.q_wb))
-        return seed_F(n, R_wb, dt_s, bias=bias), seed_Q(n, dt_s, proc, bias=bias, lever=lever)
+            Q = ins_Q(dt_s, proc)
+        else:
+            Q = seed_Q(self._m, dt_s, proc, bias=self._seed_bias, lever=self._seed_lever)
+        if len(self._steps) > _CACHE:
+            self._steps.clear()
+        self._steps[dt_s] = (F0, Q)
+        return F0, Q
 
 
 _INS_COV: tuple[str, ...] = ("px", "py", "pz", "vx", "vy", "vz", "thx", "thy", "thz")
