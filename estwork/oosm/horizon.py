@@ -152,11 +152,11 @@ class Horizon(Strategy[HorizonOptions]):
                 continue
             dt_s = (imu.t_ns - t_before) * 1e-9
             gain_p, gain_v = _gain(dt_s, o.tau_pos_s), _gain(dt_s, o.tau_vel_s)
-            if fused or self._moved or gain_p < 1.0 or gain_v < 1.0:
+            updated = bool(fused) or self._moved
+            self._moved = False
+            self._out.advance(updated=updated)
+            if updated or gain_p < 1.0 or gain_v < 1.0:  # at full gain a bare step needs no correction
                 self._out.correct(gain_p, gain_v, gain_v)
-                self._moved = False
-            else:  # at full gain a step without an update leaves the predictor where it is
-                self._out.advance()
         self._trim()
         handed = [u for u in out if id(u[0]) not in self._reported]  # a re-run is not handed out again
         self._reported.difference_update(id(u[0]) for u in out)

@@ -44,11 +44,19 @@ helpers): a step makes no small arrays.
 The online covariance is the delayed filter's carried over the window,
 ``P = Φ P_d Φᵀ + Q_w`` with ``(Φ, Q_w)`` the composition of the per-sample ``(F, Q)``
 of the filter's model, each ``F`` evaluated at the predictor's (corrected) state
-when the sample arrived, kept by a two-stack sliding window (amortised O(1) per
-sample): the covariance of the online state if the window's samples were propagated
-with the filter's own linearisation, what the online NEES measures.  For a filter
-whose model is not one of the built-in families the delayed filter's covariance is
-reported.
+when the sample arrived: the covariance of the online state if the window's samples
+were propagated with the filter's own linearisation, what the online NEES measures.
+It is carried, not recomposed: each new sample maps it, ``P ← F P Fᵀ + Q``; a step of
+the delayed filter that only predicted leaves it (the filter's own ``F`` for that
+sample differs from the window's only by where it was linearised); a step that
+updated the filter adds the change ``D`` of ``P_d`` beyond the window's prediction,
+carried to now, ``P ← P + Φ D Φᵀ``; and once per window length (INS family; the
+seed family's ``F`` are the filter's exactly, only round-off is cleared, every
+``_ANCHOR_STEPS``) it is propagated afresh from ``P_d`` through the window, so the
+linearisation differences never build up beyond one window.  With the seed family
+this equals ``Φ P_d Φᵀ + Q_w`` to round-off; with the INS family to about 1e-2 of
+the variances (tests/oosm).  For a filter whose model is not one of the built-in
+families the delayed filter's covariance is reported.
 """
 
 from __future__ import annotations
@@ -77,7 +85,7 @@ from estwork.filters.models import ins_Q, seed_Q
 from estwork.filters.tuning import Tuning
 from estwork.typing import FloatArray
 
-__all__ = ["CovarianceWindow", "OutputPredictor", "ins_F_floats"]
+__all__ = ["OutputPredictor", "ins_F_floats"]
 
 _REBASE_NS = 10_000_000_000
 """Span of the raw states' time origin after which they are re-anchored [ns] (keeps ``τ`` small)."""
@@ -87,6 +95,11 @@ _COMPACT = 64
 
 _CACHE = 64
 """Step lengths whose ``F`` template and ``Q`` are kept (steps split at measurement stamps)."""
+
+_ANCHOR_STEPS = 1000
+"""Steps of the delayed filter between two full propagations of its covariance over the window, for the
+seed family (whose ``F`` is the filter's exactly: only round-off to clear); the INS family's every window
+length (its ``F`` are linearised at the predictor's states, which later updates move)."""
 
 _IDENTITY: Mat3f = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 _ZERO: Vec3f = (0.0, 0.0, 0.0)
@@ -176,68 +189,6 @@ def ins_F_floats(R_wb: Mat3f, a_b: Vec3f, phi: Vec3f, dq_phi: Quatf, dt_s: float
     return out
 
 
-class CovarianceWindow:
-    """The composition of the affine covariance maps ``P ↦ F P Fᵀ + Q`` of a sliding window of steps.
-
-    Two stacks (the classic sliding-window aggregation): new steps go onto the back,
-    whose running composition is kept; the oldest leaves from the front, which holds
-    the composition of each of its elements with everything after it in the front.
-    Each step is composed a bounded number of times, and no inverse is taken.
-    """
-
-    def __init__(self, dim: int) -> None:
-        self._dim = dim
-        self._front: list[tuple[FloatArray, FloatArray]] = []  # suffix compositions, oldest last
-        self._back: list[tuple[FloatArray, FloatArray]] = []  # the steps, oldest first
-        self._back_F: FloatArray | None = None  # None: the identity map (an empty back)
-        self._back_Q: FloatArray | None = None
-
-    def __len__(self) -> int:
-        return len(self._front) + len(self._back)
-
-    def clear(self) -> None:
-        """Forget every step."""
-        self._front.clear()
-        self._clear_back()
-
-    def push(self, F: FloatArray, Q: FloatArray) -> None:
-        """Append the newest step ``(F, Q)``, shapes (m, m) (kept by reference: never write them)."""
-        self._back.append((F, Q))
-        if self._back_F is None or self._back_Q is None:
-            self._back_F, self._back_Q = F, Q
-            return
-        self._back_F = F.dot(self._back_F)  # later ∘ earlier: Φ = F Φ, Q_w = F Q_w Fᵀ + Q
-        self._back_Q = F.dot(self._back_Q).dot(F.T) + Q
-
-    def pop(self) -> None:
-        """Drop the oldest step."""
-        if not self._front and self._back:
-            F_acc, Q_acc = self._back[-1]  # suffix compositions, newest first
-            self._front.append((F_acc, Q_acc))
-            for F, Q in reversed(self._back[:-1]):
-                F_acc, Q_acc = F_acc.dot(F), F_acc.dot(Q).dot(F_acc.T) + Q_acc
-                self._front.append((F_acc, Q_acc))
-            self._clear_back()
-        if self._front:
-            self._front.pop()
-
-    def _clear_back(self) -> None:
-        """Empty the back stack."""
-        self._back.clear()
-        self._back_F = self._back_Q = None
-
-    def propagate(self, P: FloatArray) -> FloatArray:
-        """``Φ P Φᵀ + Q_w`` over the whole window, symmetrised, shape (m, m) (a new array)."""
-        if self._front:
-            F_f, Q_f = self._front[-1]
-            P = F_f.dot(P).dot(F_f.T) + Q_f
-        if self._back_F is not None and self._back_Q is not None:
-            P = self._back_F.dot(P).dot(self._back_F.T) + self._back_Q
-        out: FloatArray = P + P.T
-        out *= 0.5
-        return out
-
-
 class OutputPredictor:
     """The delayed filter's state carried to the newest IMU sample (see the module docstring).
 
@@ -266,9 +217,12 @@ class OutputPredictor:
         self._seed_lever = LEVER_ARM in filt.cov_blocks
         self._seed_blocks = _SEED_BLOCKS + (m - 9) * (_SEED_BLOCKS // 9)  # the 9-state indices in (m, m)
         self._steps: dict[float, tuple[FloatArray, FloatArray]] = {}  # dt → (F template, Q)
-        self._window = CovarianceWindow(m)
         self._t: list[int] = []  # raw states' stamps [ns]
         self._s: list[tuple[float, ...]] = []  # raw states (u, r[, q]): 6 or 10 floats
+        self._w: list[tuple[FloatArray, FloatArray] | None] = []  # (F, Q) into each raw state (None: first)
+        self._P: FloatArray | None = None  # the online covariance at the newest state (None: to anchor)
+        self._P_d: FloatArray | None = None  # the delayed filter's covariance when it was last seen
+        self._since_anchor = 0
         self._head = 0  # index of the oldest raw state still needed (a list with a moving head)
         self._t_ref_ns = 0
         self._dq: Quatf = _UNIT
@@ -328,8 +282,10 @@ class OutputPredictor:
         self._dq, self._dR, self._c_u, self._c_r = _UNIT, _IDENTITY, _ZERO, _ZERO
         self._t = [t_ns]
         self._s = [self._to_raw(t_ns, *self._filter_pvq())]
+        self._w = [None]
         self._head = 0
-        self._window.clear()
+        P_d = self._view()[2]
+        self._P, self._P_d, self._since_anchor = P_d.copy(), P_d.copy(), 0
 
     @property
     def t_ns(self) -> int:
@@ -341,10 +297,18 @@ class OutputPredictor:
         return self._corrected(self._t[-1], self._s[-1])
 
     def covariance(self, P_d: FloatArray) -> FloatArray:
-        """The filter's covariance ``P_d`` (at the oldest buffered state) carried to now, shape (m, m)."""
+        """The online covariance at :attr:`t_ns`, shape (m, m) (see the module docstring).
+
+        Args:
+            P_d: The delayed filter's covariance now, shape (m, m) (reported as it is for a
+                filter of no built-in family).
+        """
         if self._family is None:
             return P_d
-        return self._window.propagate(P_d)
+        if self._P is None:
+            self._anchor(P_d, self._head)
+        assert self._P is not None
+        return self._P
 
     def step(self, imu: ImuSample) -> None:
         """Integrate one sample with the filter's model and its current biases."""
@@ -372,7 +336,7 @@ class OutputPredictor:
                     F = F.copy()
                     c, d = -0.5 * dt_s * dt_s, -dt_s
                     F.ravel()[self._seed_blocks] = [c * e for e in R_wb] + [d * e for e in R_wb]
-                self._window.push(F, Q)
+                self._carry(F, Q)
             return
         q = (s[6], s[7], s[8], s[9])
         w0, w1, w2 = imu.omega_b.tolist()
@@ -389,7 +353,7 @@ class OutputPredictor:
             F0, Q = self._step_maps(dt_s)
             F = F0.copy()
             F.ravel()[_INS_BLOCKS] = ins_F_floats(R_wb, f_bar, phi, dq_phi, dt_s)
-            self._window.push(F, Q)
+            self._carry(F, Q)
 
     def _append(
         self, t_ns: int, s: tuple[float, ...], R_raw: Mat3f, f_bar: Vec3f, dt_s: float, q: tuple[float, ...]
@@ -411,8 +375,13 @@ class OutputPredictor:
             )
         )
 
-    def advance(self) -> bool:
-        """Drop what the delayed filter has passed (the states and window steps before its ``t_ns``).
+    def advance(self, *, updated: bool = False) -> bool:
+        """Follow the delayed filter, which has just stepped to its ``t_ns``: drop what it has passed.
+
+        Args:
+            updated: Whether its covariance changed by more than its model's prediction since the
+                last call (an update, a split step, a widening): the online covariance takes the
+                change carried over the window.
 
         Returns:
             Whether a predictor state at the filter's time is kept (what :meth:`correct` corrects).
@@ -421,10 +390,12 @@ class OutputPredictor:
         head, last = self._head, len(self._t) - 1
         while head < last and self._t[head] < t_d:
             head += 1
-            self._window.pop()
+        if self._family is not None:
+            self._follow_covariance(self._head, head, updated)
         if head > _COMPACT:  # drop what the head has passed, now and then
             del self._t[:head]
             del self._s[:head]
+            del self._w[:head]
             head = 0
         self._head = head
         if t_d - self._t_ref_ns > _REBASE_NS:
@@ -432,16 +403,17 @@ class OutputPredictor:
         return self._t[self._head] == t_d
 
     def correct(self, gain_p: float, gain_v: float, gain_att: float) -> None:
-        """Pull the predictor toward the delayed filter, which has just stepped to its ``t_ns``.
+        """Pull the predictor toward the delayed filter, which has just stepped to its ``t_ns``
+        (after :meth:`advance`).
 
         Args:
             gain_p: Fraction of the position error corrected, in (0, 1].
             gain_v: Fraction of the velocity error corrected, in (0, 1].
             gain_att: Fraction of the attitude error corrected, in (0, 1].
         """
-        if not self.advance():
-            return
         t_d = self._t[self._head]
+        if t_d != self.filt.t_ns:  # call after advance(): no state at the filter's time
+            return
         (p0, p1, p2), (v0, v1, v2), q_o = self._corrected(t_d, self._s[self._head])
         (pf0, pf1, pf2), (vf0, vf1, vf2), q_f = self._filter_pvq()
         tau = (t_d - self._t_ref_ns) * 1e-9
@@ -475,6 +447,7 @@ class OutputPredictor:
         head = self._head
         states = [self._corrected(t, s) for t, s in zip(self._t[head:], self._s[head:], strict=True)]
         self._t = self._t[head:]
+        self._w = self._w[head:]
         self._t_ref_ns = self._t[0]
         self._dq, self._dR, self._c_u, self._c_r = _UNIT, _IDENTITY, _ZERO, _ZERO
         self._s = [self._to_raw(t, *pvq) for t, pvq in zip(self._t, states, strict=True)]
@@ -500,6 +473,59 @@ class OutputPredictor:
             self._steps.clear()
         self._steps[dt_s] = (F0, Q)
         return F0, Q
+
+    def _anchor_steps(self, head: int) -> int:
+        """Steps of the delayed filter after which the online covariance is propagated afresh."""
+        return _ANCHOR_STEPS if self._family == "seed" else max(len(self._w) - head - 1, 1)
+
+    def _carry(self, F: FloatArray, Q: FloatArray) -> None:
+        """Keep the step ``(F, Q)`` into the newest state; carry the online covariance through it."""
+        self._w.append((F, Q))
+        if self._P is not None:
+            self._P = F.dot(self._P).dot(F.T) + Q  # P = F P Fᵀ + Q
+
+    def _anchor(self, P_d: FloatArray, head: int) -> None:
+        """The online covariance afresh: ``P_d`` propagated through every step after ``head``."""
+        P = P_d
+        for step in self._w[head + 1 :]:
+            if step is not None:
+                F, Q = step
+                P = F.dot(P).dot(F.T) + Q
+        self._P = 0.5 * (P + P.T)
+        self._since_anchor = 0
+
+    def _follow_covariance(self, old_head: int, head: int, updated: bool) -> None:
+        """The online covariance after the delayed filter passed the steps ``old_head+1 … head``.
+
+        The online covariance is ``Φ P_d Φᵀ + Q_w`` over the window.  When the filter only
+        predicted over the steps it passed, that is unchanged (up to the filter's linearisation
+        at its own states); otherwise the change ``D = P_d − T(P_d,old)`` (``T`` the passed steps'
+        maps) is carried over the rest of the window, ``P += Φ D Φᵀ``.  Now and then
+        it is propagated afresh (:meth:`_anchor_steps`), so what the filter's own linearisation
+        differs by never builds up.
+        """
+        P_d = self._view()[2]
+        self._since_anchor += 1
+        if self._t[head] != self.filt.t_ns:  # no state at the filter's time: start afresh when asked
+            self._P = None
+        elif self._P is None or self._since_anchor >= self._anchor_steps(head):
+            self._anchor(P_d, head)
+        elif updated and self._P_d is not None:
+            T = self._P_d
+            for step in self._w[old_head + 1 : head + 1]:  # what the window predicted for the filter
+                if step is not None:
+                    F, Q = step
+                    T = F.dot(T).dot(F.T) + Q
+            D = P_d - T
+            Phi: FloatArray | None = None
+            for step in self._w[head + 1 :]:
+                if step is not None:
+                    Phi = step[0] if Phi is None else step[0].dot(Phi)
+            if Phi is not None:
+                D = Phi.dot(D).dot(Phi.T)
+            P = self._P + D
+            self._P = 0.5 * (P + P.T)
+        self._P_d = P_d.copy()
 
 
 _INS_COV: tuple[str, ...] = ("px", "py", "pz", "vx", "vy", "vz", "thx", "thy", "thz")

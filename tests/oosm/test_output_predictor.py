@@ -11,7 +11,7 @@ from estwork.filters import Tuning, make_filter
 from estwork.filters.base import ImuSample
 from estwork.filters.models import ins_F
 from estwork.oosm import HorizonOptions, output_predictor
-from estwork.oosm.output_predictor import _INS_BLOCKS, CovarianceWindow, OutputPredictor, ins_F_floats
+from estwork.oosm.output_predictor import _INS_BLOCKS, OutputPredictor, ins_F_floats
 from estwork.replay import replay
 from estwork.sim.kinematic import SyntheticSpec, synthetic_log
 
@@ -37,26 +37,11 @@ def test_the_plain_float_transition_is_the_filter_models(seed: int) -> None:
     np.testing.assert_allclose(quat_exp_floats(phi_f), quat_exp_single(phi), rtol=0, atol=1e-15)
 
 
-def test_the_window_composes_its_steps_in_order_as_steps_come_and_go() -> None:
-    rng = np.random.default_rng(3)
-    steps = [(np.eye(4) + 0.1 * rng.normal(size=(4, 4)), np.diag(rng.uniform(0, 1, 4))) for _ in range(30)]
-    P0 = np.diag([1.0, 2.0, 3.0, 4.0])
-    window = CovarianceWindow(4)
-    first = 0
-    for k, (F, Q) in enumerate(steps):
-        window.push(F, Q)
-        if k % 3 == 2:  # the oldest leaves now and then, as the delayed filter passes it
-            window.pop()
-            first += 1
-        expected = P0
-        for F_j, Q_j in steps[first : k + 1]:
-            expected = F_j @ expected @ F_j.T + Q_j
-        assert len(window) == k + 1 - first
-        np.testing.assert_allclose(window.propagate(P0), expected, rtol=1e-12, atol=1e-12)
-
-
+@pytest.mark.parametrize("anchor_steps", [30, 10_000])
 @pytest.mark.parametrize("filter_name", ["ekf", "eskf"])
-def test_uncorrected_the_online_covariance_is_the_filters_own_propagation(filter_name: str) -> None:
+def test_uncorrected_the_online_covariance_is_the_filters_own_propagation(
+    filter_name: str, anchor_steps: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
     # no measurement: the predictor's states are the filter's own predictions, so its F are the filter's
     # and the window (the delayed filter trailing 25 samples behind) composes exactly what the filter does
     log = synthetic_log(SyntheticSpec(duration_s=1.0, omega_radps=2.0, radius_m=1.5), seed=4)
@@ -78,6 +63,7 @@ def test_uncorrected_the_online_covariance_is_the_filters_own_propagation(filter
     if "qw" in delayed.state_names:
         x0[delayed.state_names.index("qw")] = 1.0
     P0 = np.diag(np.linspace(1e-4, 1e-2, m))
+    monkeypatch.setattr(output_predictor, "_ANCHOR_STEPS", anchor_steps)
     for f in (delayed, ahead):
         f.initialize(x0, P0, samples[0].t_ns)
         f.predict(samples[0])  # the inputs at t0
@@ -107,3 +93,22 @@ def test_re_anchoring_the_raw_coordinates_leaves_the_online_estimate(
     monkeypatch.setattr(output_predictor, "_REBASE_NS", 200_000_000)  # every 0.2 s instead of 10 s
     est = replay(log, filter_name, "horizon", TUNING, init="truth", strategy_options=opts)
     np.testing.assert_allclose(est.states.to_numpy(), ref.states.to_numpy(), rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize(("filter_name", "tol"), [("ekf", 1e-9), ("eskf", 1e-2)])
+def test_the_carried_online_covariance_is_the_delayed_one_propagated_over_the_window(
+    filter_name: str, tol: float, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # carried through updates and anchored now and then vs propagated afresh over the window at every
+    # step: the seed's F are the filter's own (equal to round-off), the INS's linearised where the
+    # predictor was (within 1e-2 of the variances)
+    log = synthetic_log(SyntheticSpec(duration_s=3.0, omega_radps=2.0, radius_m=1.5), seed=8)
+    opts = HorizonOptions(delay_s=0.1)
+    carried = replay(log, filter_name, "horizon", TUNING, init="truth", strategy_options=opts)
+    monkeypatch.setattr(OutputPredictor, "_anchor_steps", lambda self, head: 1)
+    fresh = replay(log, filter_name, "horizon", TUNING, init="truth", strategy_options=opts)
+    var = [c for c in carried.states.columns if c.startswith("var_")]
+    a, b = carried.states[var].to_numpy(), fresh.states[var].to_numpy()
+    assert carried.stats.updates_applied > 50
+    assert np.max(np.abs(a - b) / b) < tol
+    np.testing.assert_allclose(carried.states.drop(columns=var), fresh.states.drop(columns=var), atol=1e-12)
