@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from estwork.errors import OosmError
-from estwork.filters.base import Estimate, Filter, ImuSample, Measurement
+from estwork.filters.base import Estimate, Filter, ImuSample, Measurement, Snapshot
 from estwork.filters.layout import ATTITUDE, POSITION, VELOCITY
 from estwork.oosm.base import Strategy, StrategyOptions, StrategyState, Update
 from estwork.oosm.gate import Gate
@@ -80,13 +80,14 @@ class _Step:
         before: Filter, gate and counts before the step.
         imu: The sample it consumed.
         fused: The measurements fused during the step.
-        after: The delay-compensated state at the sample's stamp.
+        after: The delay-compensated state at the sample's stamp; None: the state the next
+            step starts from (no measurement of that stamp was fused after it).
     """
 
     before: StrategyState
     imu: ImuSample
     fused: list[Measurement]
-    after: Estimate
+    after: Estimate | None
 
 
 @register_strategy("horizon", options=HorizonOptions)
@@ -114,9 +115,14 @@ class Horizon(Strategy[HorizonOptions]):
         self._out = OutputPredictor(filt)
         self._moved = False  # the filter was updated outside a step since the predictor's last correction
         self._x = np.zeros(len(filt.state_names))  # the online state handed out by online_arrays
+        rows, b = np.arange(len(filt.state_names)), filt.blocks
+        self._pv = np.concatenate([rows[b[POSITION]], rows[b[VELOCITY]]])  # where the predictor writes
+        self._pvq = np.concatenate([self._pv, rows[b[ATTITUDE]]]) if ATTITUDE in b else self._pv
         self._view: Callable[[], tuple[int, FloatArray, FloatArray]] | None = getattr(
             filt, "estimate_arrays", None
         )
+        # a filter that reads its estimate off a snapshot saves the copies of an estimate per step
+        self._estimate_from: Callable[[Snapshot], Estimate] | None = getattr(filt, "estimate_from", None)
 
     # ------------------------------------------------------------------ delayed filter
 
@@ -128,36 +134,48 @@ class Horizon(Strategy[HorizonOptions]):
         """
         out: list[Update] = []
         limit = self._now_ns - self.delay_ns
-        o = self.options
-        while self._imu and self._imu[0].t_ns <= limit:
-            imu = self._imu.popleft()
-            before, fused = self._save(), list[Measurement]()
-            t_before = self.filt.t_ns
-            pending = self._pending
+        o, filt, buffered, steps, pending, predictor = (
+            self.options,
+            self.filt,
+            self._imu,
+            self._steps,
+            self._pending,
+            self._out,
+        )
+        while buffered and buffered[0].t_ns <= limit:
+            imu = buffered.popleft()
+            before = self._save()
+            fused: list[Measurement] = []
+            t_before = filt.t_ns
             if len(pending) > 1:
                 pending.sort(key=lambda z: (z.t_ns, z.t_recv_ns))
             while pending and pending[0].t_ns < imu.t_ns:
                 z = pending.pop(0)
-                if z.t_ns > self.filt.t_ns:
-                    self.filt.predict(imu.at(z.t_ns))  # split the step at the stamp
+                if z.t_ns > filt.t_ns:
+                    filt.predict(imu.at(z.t_ns))  # split the step at the stamp
                 out.append(self._fuse(z, fused))
-            if imu.t_ns > self.filt.t_ns:
-                self.filt.predict(imu)
-            # the state at an IMU stamp is the one before measurements of that stamp (as in reprocess)
-            after = self.filt.estimate()
+            if imu.t_ns > filt.t_ns:
+                filt.predict(imu)
+            # the state at an IMU stamp is the one before measurements of that stamp (as in reprocess);
+            # read off the next step's starting snapshot where none is fused here and the filter can
+            after = None
+            if self._estimate_from is None or (pending and pending[0].t_ns == imu.t_ns):
+                after = filt.estimate()
             while pending and pending[0].t_ns == imu.t_ns:
                 out.append(self._fuse(pending.pop(0), fused))
-            self._steps.append(_Step(before, imu, fused, after))
+            steps.append(_Step(before, imu, fused, after))
             if not track:
                 continue
             dt_s = (imu.t_ns - t_before) * 1e-9
             gain_p, gain_v = _gain(dt_s, o.tau_pos_s), _gain(dt_s, o.tau_vel_s)
             updated = bool(fused) or self._moved
             self._moved = False
-            self._out.advance(updated=updated)
+            predictor.advance(updated=updated)
             if updated or gain_p < 1.0 or gain_v < 1.0:  # at full gain a bare step needs no correction
-                self._out.correct(gain_p, gain_v, gain_v)
+                predictor.correct(gain_p, gain_v, gain_v)
         self._trim()
+        if not self._reported:
+            return out
         handed = [u for u in out if id(u[0]) not in self._reported]  # a re-run is not handed out again
         self._reported.difference_update(id(u[0]) for u in out)
         return handed
@@ -169,8 +187,17 @@ class Horizon(Strategy[HorizonOptions]):
     def _trim(self) -> None:
         """Hand out the steps no rewind can reach (the one before the horizon boundary stays)."""
         boundary = self._now_ns - self.horizon_ns
-        while len(self._steps) > 1 and (self._steps[1].before.filt.t_ns or 0) <= boundary:
-            self._final.append(self._steps.popleft().after)
+        steps = self._steps
+        while len(steps) > 1 and (steps[1].before.filt.t_ns or 0) <= boundary:
+            self._final.append(self._after(steps.popleft(), steps[0]))
+
+    def _after(self, step: _Step, following: _Step | None) -> Estimate:
+        """The delay-compensated state of ``step``, whose next step (None: none yet) is ``following``."""
+        if step.after is not None:
+            return step.after
+        if following is None or self._estimate_from is None:
+            return self.filt.estimate()  # the last step: the filter is where it ended
+        return self._estimate_from(following.before.filt)
 
     def _rewind(self, z: Measurement) -> bool:
         """Go back to the kept state before the step that spans ``z``'s stamp; False when none is kept."""
@@ -211,6 +238,8 @@ class Horizon(Strategy[HorizonOptions]):
             return []
         if not self._rewind(z):
             self._moved = True  # the filter changed between two steps: corrected at the next one
+            if self._steps and self._steps[-1].after is None:
+                self._steps[-1].after = self.filt.estimate()  # the state the last step ended in
             return [(z, self._apply(z).innovation)]  # nothing kept that far back: fused now, once
         self._pending.append(z)
         out = self._advance(track=False)
@@ -235,13 +264,13 @@ class Horizon(Strategy[HorizonOptions]):
             t_ns, x_d, P_d = self._view()
         if not self._imu:
             return t_ns, x_d, P_d
-        x, b = self._x, self.filt.blocks
+        x = self._x
         x[:] = x_d
         p, v, q = self._out.state()
-        x[b[POSITION]] = p
-        x[b[VELOCITY]] = v
-        if q is not None and ATTITUDE in b:
-            x[b[ATTITUDE]] = q if q[3] >= 0 else (-q[0], -q[1], -q[2], -q[3])
+        if q is None:
+            x[self._pv] = (*p, *v)
+        else:
+            x[self._pvq] = (*p, *v, *q) if q[3] >= 0 else (*p, *v, -q[0], -q[1], -q[2], -q[3])
         return self._out.t_ns, x, self._out.covariance(P_d)
 
     def finalized(self) -> list[Estimate]:
@@ -253,6 +282,8 @@ class Horizon(Strategy[HorizonOptions]):
         """The remaining states; measurements the horizon never reached are counted too late."""
         self.counts.too_late += len(self._pending)
         self._pending = []
-        self._final.extend(step.after for step in self._steps)
+        steps = list(self._steps)
+        following: list[_Step | None] = [*steps[1:], None]
+        self._final.extend(self._after(step, nxt) for step, nxt in zip(steps, following, strict=True))
         self._steps.clear()
         return self.finalized()

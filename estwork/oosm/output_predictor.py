@@ -50,10 +50,10 @@ It is carried, not recomposed: each new sample maps it, ``P ← F P Fᵀ + Q``; 
 the delayed filter that only predicted leaves it (the filter's own ``F`` for that
 sample differs from the window's only by where it was linearised); a step that
 updated the filter adds the change ``D`` of ``P_d`` beyond the window's prediction,
-carried to now, ``P ← P + Φ D Φᵀ``; and once per window length (INS family; the
+carried to now, ``P ← P + Φ D Φᵀ``; and every two window lengths (INS family; the
 seed family's ``F`` are the filter's exactly, only round-off is cleared, every
 ``_ANCHOR_STEPS``) it is propagated afresh from ``P_d`` through the window, so the
-linearisation differences never build up beyond one window.  With the seed family
+linearisation differences never build up beyond two windows.  With the seed family
 this equals ``Φ P_d Φᵀ + Q_w`` to round-off; with the INS family to about 1e-2 of
 the variances (tests/oosm).  For a filter whose model is not one of the built-in
 families the delayed filter's covariance is reported.
@@ -476,7 +476,7 @@ class OutputPredictor:
 
     def _anchor_steps(self, head: int) -> int:
         """Steps of the delayed filter after which the online covariance is propagated afresh."""
-        return _ANCHOR_STEPS if self._family == "seed" else max(len(self._w) - head - 1, 1)
+        return _ANCHOR_STEPS if self._family == "seed" else max(2 * (len(self._w) - head - 1), 1)
 
     def _carry(self, F: FloatArray, Q: FloatArray) -> None:
         """Keep the step ``(F, Q)`` into the newest state; carry the online covariance through it."""
