@@ -22,8 +22,10 @@ complementary correction (``Ekf::calcOutputStates``) with the gains
 over twice the delay).  At the defaults (``τ`` below one IMU step: every gain 1) the
 online state is the delayed filter's propagated through the buffered samples, as
 ``reprocess`` has it online; PX4's 0.25 s gives a smoother but lagging output.  At
-full gain the predictor is corrected only after a step that updated the filter (a
-step that only moved it in time leaves the predictor where it already is).  The
+full gain the predictor is corrected only after a step that updated the filter: a
+step that only predicted moves the filter along the path the predictor already
+integrated (up to a bias change since that sample was integrated, which the next
+update's correction takes up).  The
 online covariance is the delayed filter's carried through the model's ``F`` and
 ``Q`` over the window.  When the delay is zero the filter is at the present and the
 online estimate is the filter's.

@@ -31,10 +31,11 @@ target.  With every gain 1 (``τ ≤ dt``) the online state is exactly the delay
 filter's state propagated through the buffered samples with the filter's own
 predict — what ``reprocess`` gives online — as long as the biases did not change
 within the window (the samples were integrated with the biases of their time; PX4
-does the same).  At full gain a step of the delayed filter that changed nothing but
-its time needs no correction (the predictor integrated that sample with the same
-model and biases): :class:`~estwork.oosm.horizon.Horizon` corrects only after an
-update, and :meth:`OutputPredictor.advance` just drops what the filter has passed.
+does the same).  At full gain a step of the delayed filter that only predicted needs
+no correction (the predictor integrated that sample with the same model, and with
+the same biases unless an update changed them since):
+:class:`~estwork.oosm.horizon.Horizon` corrects only after an update, and
+:meth:`OutputPredictor.advance` just drops what the filter has passed.
 PX4's integral terms are left out: they cancel a predictor that drifts from the
 filter, and this one integrates with the filter's model.
 
