@@ -6,11 +6,17 @@ import hashlib
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 from estwork.io import Log
 from estwork.sim.kinematic import SyntheticSpec, synthetic_log
 
 SHARED_REAL = Path(__file__).resolve().parents[2] / "shared" / "real"
+
+# Property tests assert behaviour, not speed: on a shared 2-core machine a first call that imports
+# SciPy can take half a second, which Hypothesis's per-example deadline would report as a failure.
+settings.register_profile("estwork", deadline=None)
+settings.load_profile("estwork")
 
 
 @pytest.fixture(autouse=True)
