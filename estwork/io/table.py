@@ -20,6 +20,7 @@ import pandas as pd
 
 from estwork.errors import DataError
 from estwork.io.log import Log, LogMeta
+from estwork.io.parquet import read_frame, write_frame
 
 __all__ = [
     "meta_from_dict",
@@ -62,7 +63,8 @@ def _to_frame(frame: pd.DataFrame, where: str) -> pd.DataFrame:
             except (TypeError, ValueError):
                 msg = f"{where}: column {col!r} is not numeric."
                 raise DataError(msg) from None
-    result = pd.DataFrame(out, index=pd.Index(frame.index.to_numpy(np.int64), name="t_ns"))
+    # copy=False: the columns stay the arrays read (often views), not one block copied from them
+    result = pd.DataFrame(out, index=pd.Index(frame.index.to_numpy(np.int64), name="t_ns"), copy=False)
     return result
 
 
@@ -74,7 +76,7 @@ def read_stream_file(path: Path, fmt: str) -> tuple[str, pd.DataFrame]:
     """
     where = str(path)
     if fmt == "parquet":
-        frame = pd.read_parquet(path)
+        frame = read_frame(path)
     else:
         try:
             frame = pd.read_csv(path, comment=None, dtype={"t_ns": np.int64, "t_recv_ns": np.int64})
@@ -112,10 +114,10 @@ def write_log_dir(log: Log, path: Path, extra_json: dict[str, Any] | None = None
     """Write a Log folder atomically (a temporary sibling renamed into place)."""
     tmp = Path(tempfile.mkdtemp(prefix=".estwork-", dir=path.parent))
     try:
-        log.imu.to_parquet(tmp / "imu.parquet", index=True)
-        log.pose.to_parquet(tmp / "pose.parquet", index=True)
+        write_frame(log.imu, tmp / "imu.parquet")  # indexed by t_ns: the index is a column
+        write_frame(log.pose, tmp / "pose.parquet")
         if log.truth is not None:
-            log.truth.to_parquet(tmp / "truth.parquet", index=True)
+            write_frame(log.truth, tmp / "truth.parquet")
         doc = {"meta": meta_to_dict(log.meta), **(extra_json or {})}
         (tmp / "meta.json").write_text(json.dumps(doc, indent=1, sort_keys=True))
         if path.exists():
@@ -129,9 +131,9 @@ def read_log_dir(path: Path) -> tuple[Log, dict[str, Any]]:
     """Read a Log folder; returns the Log and the whole ``meta.json`` document."""
     try:
         doc = json.loads((path / "meta.json").read_text())
-        imu = pd.read_parquet(path / "imu.parquet")
-        pose = pd.read_parquet(path / "pose.parquet")
-        truth = pd.read_parquet(path / "truth.parquet") if (path / "truth.parquet").exists() else None
+        imu = read_frame(path / "imu.parquet")
+        pose = read_frame(path / "pose.parquet")
+        truth = read_frame(path / "truth.parquet") if (path / "truth.parquet").exists() else None
     except (OSError, ValueError) as err:
         msg = f"{str(path)!r}: cannot read the estwork log folder: {err}"
         raise DataError(msg) from None

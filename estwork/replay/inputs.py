@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -11,6 +12,9 @@ from estwork.filters.base import ImuSample, Measurement, SensorModel
 from estwork.io.log import Log
 from estwork.io.schema import POSE_VAR_COLUMNS
 from estwork.typing import FloatArray
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 __all__ = ["EVENT_IMU", "EVENT_MEASUREMENT", "ReplayInputs", "prepare_inputs"]
 
@@ -142,6 +146,15 @@ def _pose_arrays(
     )
 
 
+def _rows(frame: pd.DataFrame, columns: tuple[str, ...]) -> FloatArray:
+    """Columns of a frame as one C-contiguous float64 array, shape (N, len(columns)), in one copy.
+
+    ``frame[list].to_numpy()`` of a frame's column blocks is column-major, and the compiled
+    backend would copy it once more into row-major order.
+    """
+    return np.column_stack([frame[c].to_numpy(dtype=np.float64) for c in columns])
+
+
 def prepare_inputs(
     log: Log, first: int = 0, sensors: tuple[SensorModel, ...] = (), offsets_ns: tuple[int, ...] = ()
 ) -> ReplayInputs:
@@ -187,9 +200,9 @@ def prepare_inputs(
         source=str(log.meta.source),
         imu_t_ns=t_imu,
         imu_t_recv_ns=recv_imu,
-        omega_b=imu[["wx", "wy", "wz"]].to_numpy(),
-        f_b=imu[["ax", "ay", "az"]].to_numpy(),
-        q_wb=imu[["qx", "qy", "qz", "qw"]].to_numpy() if log.has_orientation else None,
+        omega_b=_rows(imu, ("wx", "wy", "wz")),
+        f_b=_rows(imu, ("ax", "ay", "az")),
+        q_wb=_rows(imu, ("qx", "qy", "qz", "qw")) if log.has_orientation else None,
         meas_t_ns=t_meas,
         meas_t_recv_ns=recv_meas,
         p_ws=p_ws,

@@ -22,6 +22,7 @@ import pandas as pd
 
 from estwork.config import dump_toml, read_toml
 from estwork.errors import ConfigError, DataError
+from estwork.io.parquet import read_frame, write_frame
 from estwork.io.tum import write_tum
 from estwork.outputs import MARKER, atomic_dir, is_complete, read_marker
 from estwork.replay.estimates import Estimates
@@ -78,8 +79,8 @@ def write_run(
     fields = {"filter": est.filter_name, "oosm": est.strategy, "log": str(config.get("log", ""))}
     writes: list[tuple[str, Callable[[Path], object]]] = [
         ("config.toml", lambda p: p.write_text(dump_toml(config), encoding="utf-8")),
-        ("estimates.parquet", est.states.to_parquet),
-        ("innovations.parquet", est.innovations.to_parquet),
+        ("estimates.parquet", lambda p: write_frame(est.states, p)),
+        ("innovations.parquet", lambda p: write_frame(est.innovations, p)),
         ("estimate.tum", lambda p: _tum(p, est.states)),
         (
             "metrics.json",
@@ -89,11 +90,11 @@ def write_run(
     filtered = est.filtered
     if filtered is not None:
         writes += [
-            ("estimates_filtered.parquet", filtered.to_parquet),
+            ("estimates_filtered.parquet", lambda p: write_frame(filtered, p)),
             ("estimate_filtered.tum", lambda p: _tum(p, filtered)),
         ]
     if truth_at is not None:
-        writes.append(("truth_at_estimates.parquet", truth_at.to_parquet))
+        writes.append(("truth_at_estimates.parquet", lambda p: write_frame(truth_at, p)))
     with atomic_dir(out, RUN_KIND, marker=fields | (marker or {})) as tmp:
         for name, write in writes:
             write(tmp / name)
@@ -161,11 +162,11 @@ def read_run(path: Path) -> RunFolder:
     try:
         config = read_toml(path / "config.toml")
         metrics = json.loads((path / "metrics.json").read_text(encoding="utf-8"))
-        states = pd.read_parquet(path / "estimates.parquet")
-        innovations = pd.read_parquet(path / "innovations.parquet")
+        states = read_frame(path / "estimates.parquet")
+        innovations = read_frame(path / "innovations.parquet")
         f_path, t_path = path / "estimates_filtered.parquet", path / "truth_at_estimates.parquet"
-        filtered = pd.read_parquet(f_path) if f_path.is_file() else None
-        truth_at = pd.read_parquet(t_path) if t_path.is_file() else None
+        filtered = read_frame(f_path) if f_path.is_file() else None
+        truth_at = read_frame(t_path) if t_path.is_file() else None
     except (OSError, ValueError, ConfigError) as err:
         msg = f"run folder {shown} has an unreadable file: {err}"
         raise DataError(msg) from err

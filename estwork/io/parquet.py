@@ -1,0 +1,87 @@
+"""Frames to and from Parquet files without a second full copy of the frame in memory.
+
+``DataFrame.to_parquet`` converts the whole frame to an Arrow table before it writes, and
+``pd.read_parquet`` decodes every column of a row group at once into Arrow buffers before it
+converts them: a long replay's outputs or log would be held twice at the peak.
+:func:`write_frame` converts and writes :data:`CHUNK_ROWS` rows at a time (one row group
+each, the same schema and pandas metadata); :func:`read_frame` decodes one column at a time
+and hands the Arrow buffers to pandas without copying where the types allow.  Both give
+back what ``pd.read_parquet`` gives for a file ``DataFrame.to_parquet`` writes.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+__all__ = ["CHUNK_ROWS", "read_frame", "write_frame"]
+
+CHUNK_ROWS = 65_536
+"""Rows converted to Arrow and written at a time (one Parquet row group each)."""
+
+
+def _chunkable(frame: pd.DataFrame) -> bool:
+    """Whether every column and the index have a plain numeric or boolean numpy dtype.
+
+    Only then is each chunk's Arrow schema that of the whole frame (an object column of a
+    chunk could hold only None, a RangeIndex is stored as metadata of its own range).
+    """
+    if isinstance(frame.index, (pd.RangeIndex, pd.MultiIndex)):
+        return False
+    dtypes = [frame.index.dtype, *frame.dtypes]
+    return all(isinstance(d, np.dtype) and d.kind in "biuf" for d in dtypes)
+
+
+def write_frame(frame: pd.DataFrame, path: Path, chunk_rows: int = CHUNK_ROWS) -> None:
+    """Write ``frame`` as ``frame.to_parquet(path)`` would, ``chunk_rows`` rows at a time.
+
+    ``pd.read_parquet(path)`` gives back a frame equal to ``frame`` (index, dtypes and
+    column names included).  Frames with a RangeIndex, a MultiIndex or a non-numeric
+    column, and frames of at most ``chunk_rows`` rows, are written by ``to_parquet``.
+
+    Args:
+        frame: The frame, N rows.
+        path: The file to write (replaced).
+        chunk_rows: Rows per row group, > 0.
+    """
+    if len(frame) <= chunk_rows or not _chunkable(frame):
+        frame.to_parquet(path)
+        return
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    first = pa.Table.from_pandas(frame.iloc[:chunk_rows], preserve_index=True)
+    schema = first.schema
+    with pq.ParquetWriter(path, schema) as writer:
+        writer.write_table(first)
+        del first
+        for start in range(chunk_rows, len(frame), chunk_rows):
+            rows = frame.iloc[start : start + chunk_rows]
+            writer.write_table(pa.Table.from_pandas(rows, schema=schema, preserve_index=True))
+
+
+def read_frame(path: Path) -> pd.DataFrame:
+    """``pd.read_parquet(path)``, decoding one column at a time.
+
+    Args:
+        path: A Parquet file (one written by :func:`write_frame` or ``to_parquet``).
+
+    Returns:
+        The frame, as ``pd.read_parquet`` returns it (its columns may lie in separate blocks).
+
+    Raises:
+        OSError, ValueError: The file cannot be read as Parquet (pyarrow's errors derive
+            from these).
+    """
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    with pq.ParquetFile(path) as pf:
+        schema = pf.schema_arrow
+        columns = [pf.read(columns=[name], use_pandas_metadata=False).column(0) for name in schema.names]
+    table = pa.Table.from_arrays(columns, schema=schema)
+    del columns
+    frame: pd.DataFrame = table.to_pandas(split_blocks=True, self_destruct=True)
+    return frame
