@@ -4,9 +4,10 @@
 ``pd.read_parquet`` decodes every column of a row group at once into Arrow buffers before it
 converts them: a long replay's outputs or log would be held twice at the peak.
 :func:`write_frame` converts and writes :data:`CHUNK_ROWS` rows at a time (one row group
-each, the same schema and pandas metadata); :func:`read_frame` decodes one column at a time
-and hands the Arrow buffers to pandas without copying where the types allow.  Both give
-back what ``pd.read_parquet`` gives for a file ``DataFrame.to_parquet`` writes.
+each, the same schema and pandas metadata, snappy-compressed, no dictionary encoding);
+:func:`read_frame` decodes one column at a time and hands the Arrow buffers to pandas
+without copying where the types allow.  Both give back what ``pd.read_parquet`` gives for
+a file ``DataFrame.to_parquet`` writes.
 """
 
 from __future__ import annotations
@@ -54,7 +55,9 @@ def write_frame(frame: pd.DataFrame, path: Path, chunk_rows: int = CHUNK_ROWS) -
 
     first = pa.Table.from_pandas(frame.iloc[:chunk_rows], preserve_index=True)
     schema = first.schema
-    with pq.ParquetWriter(path, schema) as writer:
+    # no dictionary pages: float columns of states rarely repeat, and a dictionary started
+    # afresh in each row group and abandoned makes the file larger than one to_parquet writes
+    with pq.ParquetWriter(path, schema, use_dictionary=False) as writer:
         writer.write_table(first)
         del first
         for start in range(chunk_rows, len(frame), chunk_rows):
