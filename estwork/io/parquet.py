@@ -65,26 +65,66 @@ def write_frame(frame: pd.DataFrame, path: Path, chunk_rows: int = CHUNK_ROWS) -
             writer.write_table(pa.Table.from_pandas(rows, schema=schema, preserve_index=True))
 
 
+def _plain(field_type: object) -> bool:
+    """Whether an Arrow type is a fixed-width integer, float or boolean."""
+    import pyarrow as pa
+
+    return bool(
+        pa.types.is_integer(field_type) or pa.types.is_floating(field_type) or pa.types.is_boolean(field_type)
+    )
+
+
+def _plain_float(field_type: object) -> bool:
+    """Whether an Arrow type is a float (nulls in it read back as NaN)."""
+    import pyarrow as pa
+
+    return bool(pa.types.is_floating(field_type))
+
+
 def read_frame(path: Path) -> pd.DataFrame:
-    """``pd.read_parquet(path)``, decoding one column at a time.
+    """``pd.read_parquet(path)``, decoding one column at a time into writable numpy arrays.
+
+    Files of integer, float and boolean columns with one index column (what
+    :func:`write_frame` and ``to_parquet`` write for a states or log frame) are read column
+    by column, each Arrow column freed once copied, so that the decoded file is never held
+    twice; any other file is read by ``pd.read_parquet``.
 
     Args:
-        path: A Parquet file (one written by :func:`write_frame` or ``to_parquet``).
+        path: A Parquet file.
 
     Returns:
-        The frame, as ``pd.read_parquet`` returns it (its columns may lie in separate blocks).
+        The frame, equal to what ``pd.read_parquet`` returns (its columns may lie in
+        separate blocks).
 
     Raises:
         OSError, ValueError: The file cannot be read as Parquet (pyarrow's errors derive
             from these).
     """
-    import pyarrow as pa
     import pyarrow.parquet as pq
 
     with pq.ParquetFile(path) as pf:
         schema = pf.schema_arrow
-        columns = [pf.read(columns=[name], use_pandas_metadata=False).column(0) for name in schema.names]
-    table = pa.Table.from_arrays(columns, schema=schema)
-    del columns
-    frame: pd.DataFrame = table.to_pandas(split_blocks=True, self_destruct=True)
-    return frame
+        meta = schema.pandas_metadata or {}
+        index_columns = meta.get("index_columns", [])
+        labels = {c.get("field_name"): c.get("name") for c in meta.get("columns", [])}
+        plain = (
+            len(index_columns) == 1
+            and isinstance(index_columns[0], str)
+            and len(set(schema.names)) == len(schema.names)
+            and all(_plain(f.type) for f in schema)
+            and all(isinstance(labels.get(n), str) for n in schema.names if n != index_columns[0])
+        )
+        arrays: dict[str, np.ndarray] = {}
+        for name in schema.names if plain else ():
+            column = pf.read(columns=[name], use_pandas_metadata=False).column(0)
+            if column.null_count and not _plain_float(column.type):
+                plain = False  # pandas turns such a column into float or object: let it
+                break
+            arrays[name] = np.array(column.to_numpy(zero_copy_only=False))  # a writable copy
+            del column
+    if not plain:
+        frame: pd.DataFrame = pd.read_parquet(path)
+        return frame
+    index_field = index_columns[0]
+    index = pd.Index(arrays.pop(index_field), name=labels.get(index_field, index_field), copy=False)
+    return pd.DataFrame({labels[n]: a for n, a in arrays.items()}, index=index, copy=False)

@@ -50,6 +50,10 @@ def _to_frame(frame: pd.DataFrame, where: str) -> pd.DataFrame:
     if frame.index.dtype != np.int64:
         msg = f"{where}: 't_ns' must hold integer nanoseconds, got {frame.index.dtype}."
         raise DataError(msg)
+    if type(frame.index) is pd.Index and all(
+        d == (np.int64 if c == "t_recv_ns" else np.float64) for c, d in frame.dtypes.items()
+    ):
+        return frame  # already canonical: kept as read, not copied into one block
     out = {}
     for col in frame.columns:
         if col == "t_recv_ns":
@@ -63,8 +67,7 @@ def _to_frame(frame: pd.DataFrame, where: str) -> pd.DataFrame:
             except (TypeError, ValueError):
                 msg = f"{where}: column {col!r} is not numeric."
                 raise DataError(msg) from None
-    # copy=False: the columns stay the arrays read (often views), not one block copied from them
-    result = pd.DataFrame(out, index=pd.Index(frame.index.to_numpy(np.int64), name="t_ns"), copy=False)
+    result = pd.DataFrame(out, index=pd.Index(frame.index.to_numpy(np.int64), name="t_ns"))
     return result
 
 

@@ -79,3 +79,28 @@ def test_read_frame_of_a_damaged_file_raises_value_or_os_error(tmp_path: Path) -
     path.write_bytes(b"not parquet at all")
     with pytest.raises((ValueError, OSError)):
         read_frame(path)
+
+
+def test_read_frame_columns_are_writable(tmp_path: Path) -> None:
+    path = tmp_path / "s.parquet"
+    write_frame(_states(95), path, chunk_rows=10)
+    got = read_frame(path)
+    got.loc[got.index[:3], "px"] = 0.0
+    got.iloc[0:2, 1] = 1.0
+    assert got["px"].iloc[:3].tolist() == [0.0, 0.0, 0.0]
+    assert got["py"].iloc[:2].tolist() == [1.0, 1.0]
+
+
+def test_read_frame_of_nulls_and_missing_index_metadata_equals_read_parquet(tmp_path: Path) -> None:
+    import pyarrow as pa
+
+    table = pa.table({"t_ns": pa.array([1, 2, 3], pa.int64()), "n": pa.array([1, None, 3], pa.int64())})
+    path = tmp_path / "nulls.parquet"
+    pq.write_table(table, path)  # no pandas metadata: a RangeIndex, and an int column with a null
+    pd.testing.assert_frame_equal(read_frame(path), pd.read_parquet(path))
+    frame = pd.DataFrame(
+        {"x": [1.0, np.nan, 3.0], "k": pd.array([1, None, 3], "Int64")},
+        index=pd.Index(np.arange(3, dtype=np.int64), name="t_ns"),
+    )
+    frame.to_parquet(path)
+    pd.testing.assert_frame_equal(read_frame(path), pd.read_parquet(path))
