@@ -29,8 +29,12 @@ def _chunkable(frame: pd.DataFrame) -> bool:
     Only then is each chunk's Arrow schema that of the whole frame (an object column of a
     chunk could hold only None, a RangeIndex is stored as metadata of its own range).
     """
-    if isinstance(frame.index, (pd.RangeIndex, pd.MultiIndex)):
+    if isinstance(frame.index, (pd.RangeIndex, pd.MultiIndex)) or isinstance(frame.columns, pd.MultiIndex):
         return False
+    if not all(isinstance(c, str) for c in frame.columns):
+        return (
+            False  # Arrow names a non-string label by its str(), which a later chunk's schema lookup misses
+        )
     dtypes = [frame.index.dtype, *frame.dtypes]
     return all(isinstance(d, np.dtype) and d.kind in "biuf" for d in dtypes)
 
@@ -74,6 +78,15 @@ def _plain(field_type: object) -> bool:
     )
 
 
+def _numpy_plain(numpy_type: object) -> bool:
+    """Whether pandas metadata's ``numpy_type`` names a plain numpy integer, float or bool
+    (not a nullable extension type such as ``Int64``, which ``pd.read_parquet`` restores)."""
+    try:
+        return isinstance(numpy_type, str) and np.dtype(numpy_type).kind in "biuf"
+    except TypeError:
+        return False
+
+
 def _plain_float(field_type: object) -> bool:
     """Whether an Arrow type is a float (nulls in it read back as NaN)."""
     import pyarrow as pa
@@ -110,6 +123,10 @@ def read_frame(path: Path) -> pd.DataFrame:
         plain = (
             len(index_columns) == 1
             and isinstance(index_columns[0], str)
+            and index_columns[0] in schema.names
+            and all(_numpy_plain(c.get("numpy_type")) for c in meta.get("columns", []))
+            and all(c.get("name") is None for c in meta.get("column_indexes", []))
+            and not meta.get("attributes")
             and len(set(schema.names)) == len(schema.names)
             and all(_plain(f.type) for f in schema)
             and all(isinstance(labels.get(n), str) for n in schema.names if n != index_columns[0])

@@ -104,3 +104,38 @@ def test_read_frame_of_nulls_and_missing_index_metadata_equals_read_parquet(tmp_
     )
     frame.to_parquet(path)
     pd.testing.assert_frame_equal(read_frame(path), pd.read_parquet(path))
+
+
+def test_read_frame_of_files_pandas_restores_otherwise_equals_read_parquet(tmp_path: Path) -> None:
+    """Nullable dtypes without nulls, named column axes, attrs, an index column that was dropped."""
+    import pyarrow as pa
+
+    path = tmp_path / "f.parquet"
+    index = pd.Index(np.arange(4, dtype=np.int64), name="t_ns")
+    frames = [
+        pd.DataFrame(
+            {"k": pd.array([1, 2, 3, 4], "Int64"), "b": pd.array([True] * 4, "boolean")}, index=index
+        ),
+        pd.DataFrame({"x": np.arange(4.0)}, index=index).rename_axis(columns="state"),
+    ]
+    with_attrs = pd.DataFrame({"x": np.arange(4.0)}, index=index)
+    with_attrs.attrs["source"] = "test"
+    for frame in [*frames, with_attrs]:
+        frame.to_parquet(path)
+        got, want = read_frame(path), pd.read_parquet(path)
+        pd.testing.assert_frame_equal(got, want)
+        assert got.attrs == want.attrs
+    table = pa.Table.from_pandas(
+        pd.DataFrame({"x": np.arange(4.0)}, index=pd.Index([0, 1, 4, 9], name="seq"))
+    )
+    pq.write_table(table.select(["x"]), path)  # pandas metadata names an index column the file lacks
+    pd.testing.assert_frame_equal(read_frame(path), pd.read_parquet(path))
+
+
+def test_chunked_write_of_non_string_labels_reads_back(tmp_path: Path) -> None:
+    frame = pd.DataFrame(
+        np.arange(60.0).reshape(30, 2), index=pd.Index(np.arange(30, dtype=np.int64), name="t_ns")
+    )
+    path = tmp_path / "ints.parquet"
+    write_frame(frame, path, chunk_rows=10)
+    pd.testing.assert_frame_equal(pd.read_parquet(path), frame)
