@@ -45,9 +45,8 @@ def hold(*refs: object) -> None:
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
-def rotmat_into(q: FloatArray, R: FloatArray) -> None:
-    """``R = R(q)`` of a unit quaternion (x, y, z, w), R of shape (3, 3)."""
-    x, y, z, w = q[0], q[1], q[2], q[3]
+def _rotmat_of(x: float, y: float, z: float, w: float, R: FloatArray) -> None:
+    """``R = R(q)`` of the unit quaternion ``(x, y, z, w)``, R of shape (3, 3)."""
     R[0, 0] = 1 - 2 * (y * y + z * z)
     R[0, 1] = 2 * (x * y - z * w)
     R[0, 2] = 2 * (x * z + y * w)
@@ -60,18 +59,15 @@ def rotmat_into(q: FloatArray, R: FloatArray) -> None:
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
+def rotmat_into(q: FloatArray, R: FloatArray) -> None:
+    """``R = R(q)`` of a unit quaternion (x, y, z, w), R of shape (3, 3)."""
+    _rotmat_of(q[0], q[1], q[2], q[3], R)
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
 def rotmat_row_into(Q: FloatArray, i: int, R: FloatArray) -> None:
     """``R = R(Q[i])`` of row ``i`` of unit quaternions ``Q`` (N, 4), without a view of the row."""
-    x, y, z, w = Q[i, 0], Q[i, 1], Q[i, 2], Q[i, 3]
-    R[0, 0] = 1 - 2 * (y * y + z * z)
-    R[0, 1] = 2 * (x * y - z * w)
-    R[0, 2] = 2 * (x * z + y * w)
-    R[1, 0] = 2 * (x * y + z * w)
-    R[1, 1] = 1 - 2 * (x * x + z * z)
-    R[1, 2] = 2 * (y * z - x * w)
-    R[2, 0] = 2 * (x * z - y * w)
-    R[2, 1] = 2 * (y * z + x * w)
-    R[2, 2] = 1 - 2 * (x * x + y * y)
+    _rotmat_of(Q[i, 0], Q[i, 1], Q[i, 2], Q[i, 3], R)
     hold(Q, R)
 
 
