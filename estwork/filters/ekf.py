@@ -15,7 +15,7 @@ from typing import Any, ClassVar
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-from estwork.conventions import gravity_w
+from estwork.conventions import gravity_w, quat_to_rotmat_floats
 from estwork.filters.base import (
     Estimate,
     ImuSample,
@@ -140,18 +140,7 @@ class SeedEkf(FilterBase):
         q = imu.q_wb
         if q is None:
             q = attitude_input(imu, self.name)  # raises: this filter needs the IMU orientation
-        x, y, z, w = q.tolist()  # R(q) as conventions.quat_to_rotmat_single writes it
-        r = self._r = (
-            1 - 2 * (y * y + z * z),
-            2 * (x * y - z * w),
-            2 * (x * z + y * w),
-            2 * (x * y + z * w),
-            1 - 2 * (x * x + z * z),
-            2 * (y * z - x * w),
-            2 * (x * z - y * w),
-            2 * (y * z + x * w),
-            1 - 2 * (x * x + y * y),
-        )
+        r = self._r = quat_to_rotmat_floats(q.tolist())  # R_wb row-major, on Python floats
         self._R = None
         if dt_s == 0.0:
             return  # a sample at the current time only refreshes the attitude input
