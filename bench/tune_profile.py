@@ -10,6 +10,7 @@ The README's figure8 paragraph used ``--filter ekf`` and ``--filter eskf`` on
 Usage::
 
     python bench/tune_profile.py LOG... [--filter ekf] [--config estwork/filters/tunings/euroc_c3_sim.toml]
+        [--params accel_noise,accel_bias_rw]
 """
 
 from __future__ import annotations
@@ -32,6 +33,8 @@ FACTORS = {
     "accel_noise": (0.1, 0.3, 0.5, 1.5, 3.0, 10.0),
     "accel_bias_rw": (0.3, 0.5, 0.67, 1.5, 2.0, 3.0),
 }
+OTHER_FACTORS = (0.1, 0.3, 0.5, 1.5, 3.0, 10.0)
+"""Factors of a parameter ``--params`` names that :data:`FACTORS` does not list."""
 
 
 def main() -> None:
@@ -40,6 +43,7 @@ def main() -> None:
     ap.add_argument("logs", nargs="+", type=Path)
     ap.add_argument("--filter", default="ekf")
     ap.add_argument("--config", type=Path, default=Path("estwork/filters/tunings/euroc_c3_sim.toml"))
+    ap.add_argument("--params", default=",".join(FACTORS), help="comma-separated parameters to profile")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
     logs = []
@@ -51,7 +55,7 @@ def main() -> None:
             sensor_rotation_xyzw=log.meta.q_bs or (),
         )
         logs.append(TuneLog(str(path), log, tuning))
-    names = tuple(FACTORS)
+    names = tuple(n.strip() for n in args.params.split(",") if n.strip())
     obj = Objective(
         logs, args.filter, "reprocess", names, init="truth",
         strategy_options=pick_options("reprocess", {"horizon_s": 2.0}), backend="fast",
@@ -59,7 +63,7 @@ def main() -> None:
     theta = np.log(param_values(logs[0].tuning, names))
     f0 = obj(theta)
     for i, name in enumerate(names):
-        for k in FACTORS[name]:
+        for k in FACTORS.get(name, OTHER_FACTORS):
             th = theta.copy()
             th[i] += math.log(k)
             print(f"{args.filter} {name} ×{k:g}: Δ(−log L) = {obj(th) - f0:+.2f} nats", flush=True)
