@@ -38,7 +38,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--params",
         help="comma-separated values to fit: accel_noise, gyro_noise, accel_bias_rw, gyro_bias_rw, "
-        "lever_arm_rw, position_std, orientation_std (or their tuning field names); "
+        "lever_arm_rw, position_std, orientation_std, stamp_jitter (or their tuning field names); "
         "default: the filter's process noise",
     )
     p.add_argument(

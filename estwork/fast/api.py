@@ -89,6 +89,8 @@ class FastInputs:
         event_kind: Arrival-ordered events, 0 IMU / 1 measurement, shape (N + M,), or None to
             compute with :func:`event_order`.
         event_index: Index of each event in its stream, shape (N + M,), or None.
+        stamp_var: Position variance of each measurement from its stamp's jitter [m²],
+            shape (M, 3), added to its R (:func:`estwork.replay.inputs.stamp_variances`), or None.
     """
 
     t_imu_ns: IntArray
@@ -108,6 +110,7 @@ class FastInputs:
     truth_v: FloatArray | None = None
     event_kind: IntArray | None = None
     event_index: IntArray | None = None
+    stamp_var: FloatArray | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -191,7 +194,9 @@ def event_order(
     return kind[order], idx[order]
 
 
-def measurement_variances(var: FloatArray | None, tuning: Tuning, n_meas: int, dim: int) -> FloatArray:
+def measurement_variances(
+    var: FloatArray | None, tuning: Tuning, n_meas: int, dim: int, stamp_var: FloatArray | None = None
+) -> FloatArray:
     """Per-measurement R diagonal, as :func:`estwork.filters.common.measurement_R` chooses it.
 
     Args:
@@ -199,6 +204,7 @@ def measurement_variances(var: FloatArray | None, tuning: Tuning, n_meas: int, d
         tuning: Its ``measurement`` block.
         n_meas: M.
         dim: Residual size, 3 (position) or 6 (pose).
+        stamp_var: Position variances from the stamps' jitter [m²], (M, 3), added; or None.
 
     Returns:
         Variances [m², rad²], shape (M, 6) (columns past ``dim`` unused).
@@ -210,6 +216,8 @@ def measurement_variances(var: FloatArray | None, tuning: Tuning, n_meas: int, d
         own = np.asarray(var[:, :dim], dtype=np.float64)
         ok = np.all(own > 0, axis=1)
         out[ok, :dim] = own[ok]
+    if stamp_var is not None:
+        out[:, :3] += np.asarray(stamp_var, dtype=np.float64)
     return out
 
 
@@ -355,7 +363,7 @@ def run_fast(
         np.ascontiguousarray(inputs.t_recv_meas_ns, dtype=np.int64),
         f64(inputs.p_ws, (n_meas, 3)).reshape(n_meas, 3),
         f64(inputs.q_ws, (n_meas, 4)).reshape(n_meas, 4),
-        measurement_variances(inputs.var, tuning, n_meas, dim),
+        measurement_variances(inputs.var, tuning, n_meas, dim, inputs.stamp_var),
     )
     if inputs.event_kind is None or inputs.event_index is None:
         kind, index = event_order(

@@ -66,6 +66,7 @@ def fast_inputs(job: ReplayJob) -> FastInputs:
         P0=P0,
         event_kind=inputs.event_kind,
         event_index=inputs.event_index,
+        stamp_var=inputs.meas_stamp_var,
     )
 
 

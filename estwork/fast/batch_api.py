@@ -219,6 +219,9 @@ def run_batch(
     if not all(noise_only_differs(tunings[0], t) for t in tunings[1:]):
         msg = "the tunings of one batch may differ only in their process and measurement noise"
         raise ValueError(msg)
+    if inputs.stamp_var is not None or any(t.measurement.stamp_jitter_s > 0 for t in tunings):
+        msg = "a pose stamp jitter gives every measurement its own R; such tunings are replayed one by one"
+        raise ValueError(msg)
     _check_inputs(filter_name, strategy, inputs)
     tolerance_ns, horizon_ns = _strategy_options(strategy, strategy_options)
     n_tun, n_imu, n_meas = len(tunings), len(inputs.t_imu_ns), len(inputs.t_meas_ns)

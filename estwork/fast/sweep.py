@@ -26,10 +26,15 @@ __all__ = ["batch_logliks", "can_batch", "replay_batch"]
 
 
 def can_batch(filter_name: str, strategy: str, tunings: Sequence[Tuning]) -> bool:
-    """Whether one batched pass can run these tunings (a kernel exists; they differ only in noise)."""
+    """Whether one batched pass can run these tunings (a kernel exists; they differ only in noise).
+
+    The batched kernels take one R per tuning, so tunings with a pose stamp jitter
+    (a variance per measurement) are replayed one by one.
+    """
     return (
         len(tunings) > 0
         and has_batch_kernel(filter_name, strategy)
+        and all(t.measurement.stamp_jitter_s == 0 for t in tunings)
         and all(noise_only_differs(tunings[0], t) for t in tunings[1:])
     )
 

@@ -85,6 +85,8 @@ class Measurement:
             [m², rad²], or None.
         sensor: The sensor's model when the log has several pose sensors; None: the
             filter's tuning describes the (only) sensor.
+        stamp_var: Position variance from the stamp's uncertainty, ``σ_t² v²`` per world
+            axis [m²], shape (3,), added to the position block of ``R``; or None.
     """
 
     t_ns: int
@@ -93,6 +95,7 @@ class Measurement:
     q_ws: FloatArray | None = None
     var: FloatArray | None = None
     sensor: SensorModel | None = None
+    stamp_var: FloatArray | None = None
 
     @property
     def lag_ns(self) -> int:

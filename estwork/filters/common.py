@@ -65,7 +65,8 @@ def measurement_extrinsics(
 
 def measurement_R(z: Measurement, tuning: Tuning, *, with_orientation: bool) -> FloatArray:
     """Measurement covariance: the message's variances when present and allowed, else the noise σ
-    of the measurement's sensor (``z.sensor``), else the tuning's."""
+    of the measurement's sensor (``z.sensor``), else the tuning's; plus the stamp's
+    position variance ``z.stamp_var`` when present."""
     m = tuning.measurement
     sensor = z.sensor
     use_message = m.use_message_covariance if sensor is None else sensor.use_message_covariance
@@ -73,10 +74,15 @@ def measurement_R(z: Measurement, tuning: Tuning, *, with_orientation: bool) -> 
     orientation_std_rad = m.orientation_std_rad if sensor is None else sensor.orientation_std_rad
     k = 6 if with_orientation else 3
     if use_message and z.var is not None and len(z.var) >= k and np.all(np.asarray(z.var[:k]) > 0):
-        return np.diag(np.asarray(z.var[:k], dtype=np.float64))
-    var = [position_std_m * position_std_m] * 3 + (
-        [orientation_std_rad * orientation_std_rad] * 3 if with_orientation else []
-    )
+        var = np.asarray(z.var[:k], dtype=np.float64).copy()
+    else:
+        var = np.array(
+            [position_std_m * position_std_m] * 3
+            + ([orientation_std_rad * orientation_std_rad] * 3 if with_orientation else []),
+            dtype=np.float64,
+        )
+    if z.stamp_var is not None:
+        var[:3] += np.asarray(z.stamp_var, dtype=np.float64)
     return np.diag(var)
 
 

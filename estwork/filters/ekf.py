@@ -201,8 +201,9 @@ class SeedEkf(FilterBase):
         return h, Linearization(z.p_ws - h, H, self._R_of(z))  # ν = z − h(x)
 
     def _R_of(self, z: Measurement) -> FloatArray:
-        """``R`` (3, 3) of ``z``: the tuning's, unless its sensor or its message covariance says otherwise."""
-        if z.sensor is None and (z.var is None or not self.tuning.measurement.use_message_covariance):
+        """``R`` (3, 3) of ``z``: the tuning's, unless its sensor, message covariance or stamp differ."""
+        plain = z.var is None or not self.tuning.measurement.use_message_covariance
+        if z.sensor is None and z.stamp_var is None and plain:
             return self._R_meas  # the same for every measurement
         R: FloatArray = measurement_R(z, self.tuning, with_orientation=False)
         return R

@@ -70,17 +70,30 @@ MAX_POSITION_STD_M = 1e6
 """Largest pose position noise [m]: beyond it a measurement carries no information."""
 MAX_ORIENTATION_STD_RAD = 10.0
 """Largest pose orientation noise [rad] (π is already no information)."""
+MAX_STAMP_JITTER_S = 1.0
+"""Largest pose stamp jitter σ [s]."""
 
 
 @dataclass(frozen=True, slots=True)
 class MeasurementTuning:
-    """Pose-sensor noise (used when the message carries no covariance, or when told to)."""
+    """Pose-sensor noise (used when the message carries no covariance, or when told to).
+
+    ``stamp_jitter_s`` is the σ [s] of the error of each pose stamp: a position taken at
+    a stamp off by ``δt`` is off by ``v δt``, so every position measurement's variance
+    gains ``σ_t² v_i²`` per world axis ``i``, with ``v`` the sensor's velocity from its
+    previous measurement (:func:`estwork.replay.inputs.stamp_variances`); 0 turns it off.
+    """
 
     position_std_m: float = 0.01
     orientation_std_rad: float = 0.017
     use_message_covariance: bool = True
+    stamp_jitter_s: float = 0.0
 
     def __post_init__(self) -> None:
+        if not (0 <= self.stamp_jitter_s <= MAX_STAMP_JITTER_S):
+            top, got = MAX_STAMP_JITTER_S, self.stamp_jitter_s
+            msg = f"stamp_jitter_s must be a finite number in [0, {top:g}], got {got}"
+            raise ValueError(msg)
         for name, top in (
             ("position_std_m", MAX_POSITION_STD_M),
             ("orientation_std_rad", MAX_ORIENTATION_STD_RAD),

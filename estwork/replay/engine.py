@@ -23,7 +23,7 @@ from estwork.oosm.registry import strategy_options as build_options
 from estwork.replay.backends import DEFAULT_BACKEND, ReplayJob, backend_for
 from estwork.replay.estimates import DivergenceError, Estimates
 from estwork.replay.init import initial_covariance, initial_state
-from estwork.replay.inputs import prepare_inputs
+from estwork.replay.inputs import prepare_inputs, with_stamp_jitter
 from estwork.replay.recorders import Recorder
 from estwork.replay.sensors import needs_models, sensor_models, sensor_offsets_ns
 
@@ -79,6 +79,7 @@ def prepare_replay(
         sensor_models(log, tuning) if multi else (),
         sensor_offsets_ns(log, tuning) if multi else (),
     )
+    inputs = with_stamp_jitter(inputs, tuning.measurement.stamp_jitter_s)
     t0 = inputs.t0_ns
     f.initialize(initial_state(f, log, tuning, init, t0), initial_covariance(f, tuning), t0)
     f.predict(inputs.imu_sample(inputs.first))  # the inputs at t0, no step

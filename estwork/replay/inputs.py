@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -16,7 +16,15 @@ from estwork.typing import FloatArray
 if TYPE_CHECKING:
     import pandas as pd
 
-__all__ = ["EVENT_IMU", "EVENT_MEASUREMENT", "ReplayInputs", "prepare_inputs"]
+__all__ = [
+    "EVENT_IMU",
+    "EVENT_MEASUREMENT",
+    "STAMP_VELOCITY_BASELINE_S",
+    "ReplayInputs",
+    "prepare_inputs",
+    "stamp_variances",
+    "with_stamp_jitter",
+]
 
 EVENT_IMU = 0
 """``event_kind`` of an IMU sample."""
@@ -49,6 +57,8 @@ class ReplayInputs:
         sensors: The measurement model of each pose sensor, attached to every measurement;
             empty for a log with one sensor and no ``[[sensors]]`` table (the filter's
             tuning is the model then).  Rows of ``q_ws`` of a position-only sensor are NaN.
+        meas_stamp_var: Position variance of each measurement from its stamp's jitter
+            (:func:`stamp_variances`) [m²], shape (M, 3), or None.
     """
 
     source: str
@@ -67,6 +77,7 @@ class ReplayInputs:
     event_index: IntArray
     meas_sensor: IntArray | None = None
     sensors: tuple[SensorModel, ...] = ()
+    meas_stamp_var: FloatArray | None = None
 
     @property
     def t0_ns(self) -> int:
@@ -107,6 +118,7 @@ class ReplayInputs:
             q_j,
             None if var is None else var[j],
             sensor,
+            None if self.meas_stamp_var is None else self.meas_stamp_var[j],
         )
 
 
@@ -214,3 +226,57 @@ def prepare_inputs(
         meas_sensor=meas_sensor,
         sensors=tuple(sensors),
     )
+
+
+STAMP_VELOCITY_BASELINE_S = 0.2
+"""Span [s] over which :func:`stamp_variances` takes a sensor's velocity from its own track."""
+
+
+def stamp_variances(
+    t_ns: IntArray, p_ws: FloatArray, sensor: IntArray | None, stamp_jitter_s: float
+) -> FloatArray:
+    """Position variance of each measurement from the jitter of its stamp, ``σ_t² v_i²``.
+
+    A position taken at a stamp off by ``δt`` (σ ``stamp_jitter_s``) is off by ``v δt``.
+    ``v`` is the sensor's velocity from its own earlier measurements (by stamp), never
+    from ``k`` itself (whose error would then set its own variance): with ``i`` the
+    previous one and ``j`` the latest at least :data:`STAMP_VELOCITY_BASELINE_S` older than
+    ``i`` (else the sensor's first), ``v = (p_i − p_j) / (t_i − t_j)``; the long baseline
+    keeps the jitter of the two positions from dominating ``v``.  0 where there is no such
+    pair (a sensor's first two measurements).  Only the diagonal of ``σ_t² v vᵀ`` is kept.
+
+    Args:
+        t_ns: Measurement stamps [ns], shape (M,).
+        p_ws: Measured sensor positions [m], shape (M, 3).
+        sensor: Sensor index of each measurement, shape (M,), or None (one sensor).
+        stamp_jitter_s: σ_t [s], >= 0.
+
+    Returns:
+        Variances [m²] per world axis, shape (M, 3).
+    """
+    t = np.asarray(t_ns, dtype=np.int64)
+    p = np.asarray(p_ws, dtype=np.float64)
+    which = np.zeros(len(t), np.int64) if sensor is None else np.asarray(sensor, dtype=np.int64)
+    baseline_ns = round(STAMP_VELOCITY_BASELINE_S * 1e9)
+    v = np.zeros((len(t), 3))
+    for s in np.unique(which):
+        rows = np.flatnonzero(which == s)
+        rows = rows[np.argsort(t[rows], kind="stable")]
+        if len(rows) < 2:
+            continue
+        ts = t[rows]
+        prev = np.arange(len(rows) - 1)  # i of rows[1:]
+        back = np.maximum(np.searchsorted(ts, ts[prev] - baseline_ns, side="right") - 1, 0)
+        dt_s = (ts[prev] - ts[back]).astype(np.float64) * 1e-9
+        ok = dt_s > 0
+        v[rows[1:][ok]] = (p[rows[prev[ok]]] - p[rows[back[ok]]]) / dt_s[ok, None]
+    out: FloatArray = stamp_jitter_s * stamp_jitter_s * v * v
+    return out
+
+
+def with_stamp_jitter(inputs: ReplayInputs, stamp_jitter_s: float) -> ReplayInputs:
+    """``inputs`` whose measurements carry the stamp variances of ``stamp_jitter_s`` (unchanged at 0)."""
+    if stamp_jitter_s <= 0:
+        return inputs
+    var = stamp_variances(inputs.meas_t_ns, inputs.p_ws, inputs.meas_sensor, stamp_jitter_s)
+    return replace(inputs, meas_stamp_var=var)

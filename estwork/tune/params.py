@@ -5,7 +5,9 @@ Each parameter is one positive field of the tuning, named by a short name
 The optimiser works on ``θ = log(value)``, so every value stays positive and a step
 of θ is a multiplicative change.  Setting a process density removes the per-step
 variance of its block (which would override it); setting a measurement std turns
-off the message covariances (the fitted value is used instead).
+off the message covariances (the fitted value is used instead).  ``stamp_jitter`` (the
+σ of the pose stamps' error, :class:`~estwork.filters.tuning.MeasurementTuning`) starts
+at 0 in the defaults: give it a positive start with ``--config``.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ PARAMETERS: dict[str, str] = {
     "lever_arm_rw": "process.lever_arm_rw_m_per_rthz",
     "position_std": "measurement.position_std_m",
     "orientation_std": "measurement.orientation_std_rad",
+    "stamp_jitter": "measurement.stamp_jitter_s",
 }
 """Short name → dotted tuning field of every tunable value."""
 
@@ -42,6 +45,10 @@ _DEFAULTS: dict[str, tuple[str, ...]] = {
     "eskf": ("accel_noise", "gyro_noise", "accel_bias_rw", "gyro_bias_rw"),
     "ukf-eskf": ("accel_noise", "gyro_noise", "accel_bias_rw", "gyro_bias_rw"),
 }
+
+
+_STD_FIELDS = frozenset({"position_std_m", "orientation_std_rad"})
+"""Measurement fields whose fitted value replaces the message covariances."""
 
 
 def default_params(filter_name: str) -> tuple[str, ...]:
@@ -112,7 +119,8 @@ def apply_params(tuning: Tuning, names: Sequence[str], theta: FloatArray) -> Tun
                 proc[step] = None
         else:
             meas[field] = value
-            meas["use_message_covariance"] = False
+            if field in _STD_FIELDS:
+                meas["use_message_covariance"] = False
     return replace(
         tuning,
         process=replace(tuning.process, **proc),  # type: ignore[arg-type]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -139,3 +140,46 @@ def test_tune_cli_fits_on_a_window_and_records_it(
     assert summary["window_s"] == 3.0
     (run,) = summary["logs"].values()
     assert run["start"]["loglik"] != 0.0
+
+
+def _late_and_early(log: Log, jitter_s: float, seed: int) -> Log:
+    """The log with each pose taken ``δt ~ N(0, jitter_s²)`` off its stamp (the truth's velocity × δt)."""
+    rng = np.random.default_rng(seed)
+    pose = log.pose.copy()
+    assert log.truth is not None
+    t_truth, t_pose = log.truth.index.to_numpy(), pose.index.to_numpy()
+    dt_s = rng.normal(0.0, jitter_s, len(pose))
+    for axis in "xyz":
+        v = np.interp(t_pose, t_truth, log.truth[f"v{axis}"].to_numpy())
+        pose[f"p{axis}"] = pose[f"p{axis}"].to_numpy() + v * dt_s
+    return replace(log, pose=pose)
+
+
+def test_tune_recovers_a_simulated_pose_stamp_jitter() -> None:
+    jitter_s = 0.02
+    spec = SyntheticSpec(
+        duration_s=20.0,
+        imu_rate_hz=_IMU_HZ,
+        radius_m=2.0,
+        omega_radps=1.0,
+        pose_noise_std_m=0.002,
+        pose_delay_s=0.0,  # naive is then exact
+    )
+    log = _late_and_early(synthetic_log(spec, seed=5), jitter_s, seed=6)
+    start = replace(
+        _start(log, 1.0),
+        measurement=MeasurementTuning(
+            position_std_m=0.002, use_message_covariance=False, stamp_jitter_s=0.005
+        ),
+    )
+    assert parse_params("stamp_jitter") == ("stamp_jitter",)
+    obj = Objective([TuneLog("jittered", log, start)], "ekf", "naive", ("stamp_jitter",), init="truth")
+    result = fit(obj, np.log([0.005]), profile=False, max_iterations=15)
+    assert result.neg_loglik < result.neg_loglik0
+    # within 20 %: the model's velocity (a 0.2 s chord of the noisy track) and its diagonal
+    # R only approximate the rank-one σ_t² v vᵀ of the simulated errors
+    assert result.values[0] / jitter_s == pytest.approx(1.0, rel=0.2)
+    # fitting the jitter keeps the sensor's own noise model (no message covariance switch)
+    fitted = obj.tuning_for(obj.logs[0], result.theta)
+    assert fitted.measurement.position_std_m == 0.002
+    assert fitted.measurement.stamp_jitter_s == pytest.approx(result.values[0])
