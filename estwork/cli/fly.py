@@ -438,6 +438,7 @@ def _fly_folder(args: argparse.Namespace, sc: ScenarioParams, gains_name: str | 
             gate=tuning.gate,
             strategy_options=to_mapping(options),
             recorders=(online, innovations, compensated),
+            stamp_jitter_s=tuning.measurement.stamp_jitter_s,
         )
         config |= {"filter": args.filter, "oosm": args.oosm, "tuning": to_mapping(tuning)}
     max_w = sc.vehicle.max_rotor_speed_radps

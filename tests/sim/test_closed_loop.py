@@ -63,15 +63,22 @@ def test_hover_on_truth_with_the_attitude_loop_on_the_imu_beats_the_seed() -> No
     assert disturbance_onset_s(load_scenario("t3_3_gust")) == 40.0
 
 
-def test_estimator_in_the_loop_equals_a_replay_of_the_flights_log() -> None:
+@pytest.mark.parametrize("stamp_jitter_s", [0.0, 0.5])  # 0.5 s: a hover's cm/s count
+def test_estimator_in_the_loop_equals_a_replay_of_the_flights_log(stamp_jitter_s: float) -> None:
     sc = replace(load_scenario("t3_1_hover"), duration_s=6.0)
     x0 = (*sc.initial_position_m, 0.0, 0.0, 0.0, *sc.imu.accel_offset_mps2)
+    base = load_tuning(_c3_tuning()).with_lever_arm(sc.pose.p_bs_m)
     tuning = replace(
-        load_tuning(_c3_tuning()).with_lever_arm(sc.pose.p_bs_m),
+        base,
         initial=InitialTuning(x0=x0, p0_var=(1e-4,) * 3 + (1e-4,) * 3 + (1e-2,) * 3),
+        measurement=replace(base.measurement, stamp_jitter_s=stamp_jitter_s),
     )
     est = LiveEstimator(
-        make_filter("ekf", tuning), "reprocess", np.array(x0), np.diag(tuning.initial.p0_var)
+        make_filter("ekf", tuning),
+        "reprocess",
+        np.array(x0),
+        np.diag(tuning.initial.p0_var),
+        stamp_jitter_s=stamp_jitter_s,
     )
     r = fly(sc, load_gains("t3_1_hover"), estimator=est, window_start_s=0.0)
     assert r.estimates is not None
@@ -80,6 +87,12 @@ def test_estimator_in_the_loop_equals_a_replay_of_the_flights_log() -> None:
     want = ref.states.loc[r.estimates.index, ["px", "py", "pz", "vx", "vy", "vz"]].to_numpy()
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
     assert ref.stats["updates_applied"] > 40
+    if stamp_jitter_s > 0:  # the jitter changed the estimates (the live path did not ignore it)
+        plain = replay(
+            r.sim.log, make_filter("ekf", base), "reprocess", replace(tuning, measurement=base.measurement)
+        )
+        moved = plain.states.loc[r.estimates.index, ["px", "py", "pz"]].to_numpy()
+        assert np.max(np.abs(moved - want[:, :3])) > 1e-5
     assert r.scores.position_rms_m < 0.05
 
 
