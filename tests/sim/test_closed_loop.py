@@ -57,6 +57,7 @@ def test_the_loop_is_fed_exactly_the_flights_recorded_log() -> None:
 def test_hover_on_truth_with_the_attitude_loop_on_the_imu_beats_the_seed() -> None:
     sc = replace(load_scenario("t3_1_hover"), duration_s=25.0)
     s = fly(sc, load_gains("t3_1_hover")).scores
+    assert s is not None
     assert s.position_rms_m < 0.01
     assert s.angular_velocity_rms_radps < 0.014
     assert s.settling_time_s is None
@@ -93,7 +94,7 @@ def test_estimator_in_the_loop_equals_a_replay_of_the_flights_log(stamp_jitter_s
         )
         moved = plain.states.loc[r.estimates.index, ["px", "py", "pz"]].to_numpy()
         assert np.max(np.abs(moved - want[:, :3])) > 1e-5
-    assert r.scores.position_rms_m < 0.05
+    assert r.scores is not None and r.scores.position_rms_m < 0.05
 
 
 def _c3_tuning() -> str:
