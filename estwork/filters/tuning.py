@@ -80,8 +80,9 @@ class MeasurementTuning:
 
     ``stamp_jitter_s`` is the σ [s] of the error of each pose stamp: a position taken at
     a stamp off by ``δt`` is off by ``v δt``, so every position measurement's variance
-    gains ``σ_t² v_i²`` per world axis ``i``, with ``v`` the sensor's velocity from its
-    previous measurement (:func:`estwork.replay.inputs.stamp_variances`); 0 turns it off.
+    (of every pose sensor) gains ``σ_t² v_i²`` per world axis ``i``, with ``v`` the
+    sensor's velocity from its earlier measurements
+    (:func:`estwork.replay.inputs.stamp_variances`); 0 turns it off.
     """
 
     position_std_m: float = 0.01
