@@ -12,15 +12,17 @@ import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from estwork.errors import FilterError, OosmError
 from estwork.fast import layout
 from estwork.fast.loop import history_capacity, run_events
 from estwork.filters.common import sensor_extrinsics
 from estwork.filters.tuning import Tuning
-from estwork.typing import BoolArray, FloatArray, IntArray
+from estwork.typing import BoolArray, FloatArray, FloatColumns, IntArray
 
 __all__ = [
     "FAST_FILTERS",
@@ -33,6 +35,8 @@ __all__ = [
     "kernel_names",
     "measurement_variances",
     "run_fast",
+    "vector_columns",
+    "vector_rows",
 ]
 
 FAST_FILTERS: tuple[str, ...] = ("ekf", "eskf")
@@ -72,9 +76,11 @@ class FastInputs:
     Attributes:
         t_imu_ns: IMU stamps [ns], strictly increasing, shape (N,).
         t_recv_imu_ns: IMU arrivals [ns], shape (N,); must not decrease (IMU in stamp order).
-        omega_b: Gyro ω_wb_b [rad/s], shape (N, 3).
-        f_b: Specific force [m/s²], shape (N, 3).
-        q_wb: IMU orientation (x, y, z, w), shape (N, 4), or None (``ekf`` needs it).
+        omega_b: Gyro ω_wb_b [rad/s]: the columns ``(wx, wy, wz)``, each (N,), which the kernel
+            reads in place when they are contiguous float64 (a log's columns are); or shape (N, 3).
+        f_b: Specific force [m/s²]: the columns ``(ax, ay, az)``, each (N,); or shape (N, 3).
+        q_wb: IMU orientation: the columns ``(qx, qy, qz, qw)``, each (N,), or shape (N, 4); or
+            None (``ekf`` needs it).
         t_meas_ns: Measurement stamps [ns], shape (M,).
         t_recv_meas_ns: Measurement arrivals [ns], shape (M,).
         p_ws: Measured sensor positions [m], shape (M, 3).
@@ -93,9 +99,9 @@ class FastInputs:
 
     t_imu_ns: IntArray
     t_recv_imu_ns: IntArray
-    omega_b: FloatArray
-    f_b: FloatArray
-    q_wb: FloatArray | None
+    omega_b: FloatColumns | FloatArray
+    f_b: FloatColumns | FloatArray
+    q_wb: FloatColumns | FloatArray | None
     t_meas_ns: IntArray
     t_recv_meas_ns: IntArray
     p_ws: FloatArray
@@ -191,6 +197,52 @@ def event_order(
     return kind[order], idx[order]
 
 
+def _read_only(a: NDArray[Any]) -> NDArray[Any]:
+    """A read-only view of ``a``: the kernel is compiled for read-only inputs, whatever their source."""
+    view = a.view()
+    view.flags.writeable = False
+    return view
+
+
+def vector_columns(vectors: FloatColumns | FloatArray | None, n: int, k: int) -> FloatColumns:
+    """The ``k`` components of ``n`` vectors as the kernel reads them: ``k`` read-only (N,) float64 arrays.
+
+    Args:
+        vectors: ``k`` columns, each (n,) (used in place when contiguous float64, else
+            copied), an (n, k) array (its columns copied), or None (zeros).
+        n: Number of vectors.
+        k: Their size.
+
+    Returns:
+        The columns, C-contiguous and read-only.
+
+    Raises:
+        ValueError: The shapes are not ``k`` columns of ``n`` or (n, k).
+    """
+    if vectors is None:
+        zeros = _read_only(np.zeros(n))
+        return (zeros,) * k
+    if isinstance(vectors, tuple):
+        columns = tuple(np.ascontiguousarray(c, dtype=np.float64) for c in vectors)
+    else:
+        rows = np.asarray(vectors, dtype=np.float64)
+        if rows.ndim != 2 or rows.shape[1] != k:
+            msg = f"expected vectors of shape ({n}, {k}), got {rows.shape}"
+            raise ValueError(msg)
+        columns = tuple(np.ascontiguousarray(rows[:, j]) for j in range(k))
+    if len(columns) != k or any(c.shape != (n,) for c in columns):
+        msg = f"expected {k} columns of shape ({n},), got {[c.shape for c in columns]}"
+        raise ValueError(msg)
+    return tuple(_read_only(c) for c in columns)
+
+
+def vector_rows(vectors: FloatColumns | FloatArray) -> FloatArray:
+    """Vectors given as columns or rows (see :class:`FastInputs`) as one C-contiguous (N, k) float64 array."""
+    if isinstance(vectors, tuple):
+        return np.column_stack([np.asarray(c, dtype=np.float64) for c in vectors])
+    return np.ascontiguousarray(vectors, dtype=np.float64)
+
+
 def measurement_variances(var: FloatArray | None, tuning: Tuning, n_meas: int, dim: int) -> FloatArray:
     """Per-measurement R diagonal, as :func:`estwork.filters.common.measurement_R` chooses it.
 
@@ -246,7 +298,7 @@ def _float_params(tuning: Tuning, with_gate: bool) -> FloatArray:
 
 def _history_capacity(inputs: FastInputs, horizon_ns: int) -> int:
     """Upper bound of the live reprocess entries: stamps within ``horizon + largest IMU gap``."""
-    t_imu = np.ascontiguousarray(inputs.t_imu_ns[inputs.first :], dtype=np.int64)
+    t_imu = _read_only(np.ascontiguousarray(inputs.t_imu_ns[inputs.first :], dtype=np.int64))
     t_meas = np.sort(np.asarray(inputs.t_meas_ns, dtype=np.int64))
     return history_capacity(t_imu, t_meas, horizon_ns)
 
@@ -344,11 +396,11 @@ def run_fast(
     def f64(a: FloatArray | None, shape: tuple[int, int]) -> FloatArray:
         return np.zeros(shape) if a is None else np.ascontiguousarray(a, dtype=np.float64)
 
-    imu = (
-        np.ascontiguousarray(inputs.t_imu_ns, dtype=np.int64),
-        f64(inputs.omega_b, (n_imu, 3)),
-        f64(inputs.f_b, (n_imu, 3)),
-        f64(inputs.q_wb, (n_imu, 4)),
+    imu = (  # the log's columns read in place: no copy of the IMU stream next to the outputs
+        _read_only(np.ascontiguousarray(inputs.t_imu_ns, dtype=np.int64)),
+        vector_columns(inputs.omega_b, n_imu, 3),
+        vector_columns(inputs.f_b, n_imu, 3),
+        vector_columns(inputs.q_wb, n_imu, 4),
     )
     meas = (
         np.ascontiguousarray(inputs.t_meas_ns, dtype=np.int64),
@@ -365,7 +417,7 @@ def run_fast(
         kind, index = inputs.event_kind, inputs.event_index
     events = (np.ascontiguousarray(kind, dtype=np.int64), np.ascontiguousarray(index, dtype=np.int64))
     has_truth = np.zeros(n_imu, dtype=np.bool_)
-    truth_p, truth_v = np.zeros((n_imu, 3)), np.zeros((n_imu, 3))
+    truth_p, truth_v = np.zeros((0, 3)), np.zeros((0, 3))  # read only where has_truth
     if inputs.truth_p is not None and inputs.truth_v is not None:
         truth_p = f64(inputs.truth_p, (n_imu, 3))
         truth_v = f64(inputs.truth_v, (n_imu, 3))

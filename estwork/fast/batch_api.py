@@ -26,6 +26,7 @@ from estwork.fast.api import (
     _history_capacity,
     _strategy_options,
     event_order,
+    vector_rows,
 )
 from estwork.fast.batch import run_batch_events
 from estwork.fast.batch_reprocess import run_batch_reprocess_events
@@ -243,8 +244,8 @@ def run_batch(
         raise FilterError(msg)
     imu = (
         np.ascontiguousarray(inputs.t_imu_ns, dtype=np.int64),
-        np.ascontiguousarray(inputs.f_b, dtype=np.float64),
-        np.ascontiguousarray(inputs.q_wb, dtype=np.float64),
+        vector_rows(inputs.f_b),
+        vector_rows(inputs.q_wb),
     )
     var_msg, var_ok = _message_variances(inputs.var, n_meas)
     meas = (

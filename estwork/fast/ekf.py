@@ -27,8 +27,8 @@ from estwork.fast.layout import (
     FP_Q_VV,
     FP_S2_ACC,
 )
-from estwork.fast.linalg import hold, innovation_covariance_out, inverse_into, nis_cholesky, rotmat_row_into
-from estwork.typing import FloatArray
+from estwork.fast.linalg import hold, innovation_covariance_out, inverse_into, nis_cholesky, rotmat_at_into
+from estwork.typing import FloatArray, FloatColumns
 
 __all__ = ["EKF_NX", "ekf_predict", "ekf_update"]
 
@@ -56,8 +56,8 @@ def ekf_predict(
     x: FloatArray,
     P: FloatArray,
     R: FloatArray,
-    q_wb: FloatArray,
-    f_b: FloatArray,
+    q_wb: FloatColumns,
+    f_b: FloatColumns,
     i: int,
     dt: float,
     fp: FloatArray,
@@ -69,17 +69,17 @@ def ekf_predict(
         x: State, shape (9,), updated in place.
         P: Covariance, shape (9, 9), updated in place.
         R: Attitude input ``R_wb`` (3, 3): set from ``q_wb`` (also when ``dt`` is zero).
-        q_wb: The IMU orientations (x, y, z, w), shape (N, 4).
-        f_b: The specific forces [m/s²], shape (N, 3).
-        i: The sample (row of ``q_wb`` and ``f_b``).
+        q_wb: The IMU orientations, columns (x, y, z, w) of shape (N,).
+        f_b: The specific forces [m/s²], columns (x, y, z) of shape (N,).
+        i: The sample (index into the columns of ``q_wb`` and ``f_b``).
         dt: Step [s].
         fp: Float parameters (:mod:`estwork.fast.layout`).
         W: Scratch.
     """
-    rotmat_row_into(q_wb, i, R)
+    rotmat_at_into(q_wb, i, R)
     if dt == 0.0:
         return  # a sample at the current time only refreshes the attitude input
-    a0, a1, a2 = f_b[i, 0] - x[6], f_b[i, 1] - x[7], f_b[i, 2] - x[8]
+    a0, a1, a2 = f_b[0][i] - x[6], f_b[1][i] - x[7], f_b[2][i] - x[8]
     aw0 = R[0, 0] * a0 + R[0, 1] * a1 + R[0, 2] * a2
     aw1 = R[1, 0] * a0 + R[1, 1] * a1 + R[1, 2] * a2
     aw2 = R[2, 0] * a0 + R[2, 1] * a1 + R[2, 2] * a2 - fp[FP_GRAVITY]

@@ -45,7 +45,7 @@ from estwork.fast.linalg import (
     rotmat_into,
     skew_into,
 )
-from estwork.typing import FloatArray
+from estwork.typing import FloatArray, FloatColumns
 
 __all__ = ["ESKF_NP", "ESKF_NX", "eskf_predict", "eskf_update"]
 
@@ -93,8 +93,8 @@ def _f_right(M: FloatArray, out: FloatArray, dt: float, half: float, B: FloatArr
 def eskf_predict(
     x: FloatArray,
     P: FloatArray,
-    omega_b: FloatArray,
-    f_b: FloatArray,
+    omega_b: FloatColumns,
+    f_b: FloatColumns,
     k: int,
     dt: float,
     fp: FloatArray,
@@ -107,9 +107,9 @@ def eskf_predict(
     Args:
         x: Nominal state (16,), updated in place.
         P: Error covariance (15, 15), updated in place.
-        omega_b: Gyro ω_wb_b [rad/s], shape (N, 3).
-        f_b: Specific force [m/s²], shape (N, 3).
-        k: The sample (row of ``omega_b`` and ``f_b``).
+        omega_b: Gyro ω_wb_b [rad/s], columns (x, y, z) of shape (N,).
+        f_b: Specific force [m/s²], columns (x, y, z) of shape (N,).
+        k: The sample (index into the columns of ``omega_b`` and ``f_b``).
         dt: Step [s]; zero does nothing.
         fp: Float parameters.
         W: Scratch.
@@ -121,9 +121,12 @@ def eskf_predict(
     # M[0] = R [a]×, M[1] = R, M[2] = Exp(φ)ᵀ, M[3] = J_r(φ), M[4] scratch; V[0] = a = f − b_a,
     # V[1] = φ = (ω − b_g) T, V[2] = Exp(φ), V[3] = q ⊗ Exp(φ); W[0] = F P (indexed, never aliased)
     rotmat_into(x[6:10], M[1])
-    for i in range(3):
-        V[0, i] = f_b[k, i] - x[10 + i]
-        V[1, i] = (omega_b[k, i] - x[13 + i]) * dt
+    V[0, 0] = f_b[0][k] - x[10]
+    V[0, 1] = f_b[1][k] - x[11]
+    V[0, 2] = f_b[2][k] - x[12]
+    V[1, 0] = (omega_b[0][k] - x[13]) * dt
+    V[1, 1] = (omega_b[1][k] - x[14]) * dt
+    V[1, 2] = (omega_b[2][k] - x[15]) * dt
     skew_into(V[0], M[4])
     for i in range(3):
         for j in range(3):

@@ -14,7 +14,7 @@ import math
 
 from numba import njit
 
-from estwork.typing import FloatArray
+from estwork.typing import FloatArray, FloatColumns
 
 __all__ = [
     "hold",
@@ -25,8 +25,8 @@ __all__ = [
     "qlog_into",
     "qmul_into",
     "right_jacobian_into",
+    "rotmat_at_into",
     "rotmat_into",
-    "rotmat_row_into",
     "skew_into",
 ]
 
@@ -65,9 +65,9 @@ def rotmat_into(q: FloatArray, R: FloatArray) -> None:
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
-def rotmat_row_into(Q: FloatArray, i: int, R: FloatArray) -> None:
-    """``R = R(Q[i])`` of row ``i`` of unit quaternions ``Q`` (N, 4), without a view of the row."""
-    _rotmat_of(Q[i, 0], Q[i, 1], Q[i, 2], Q[i, 3], R)
+def rotmat_at_into(Q: FloatColumns, i: int, R: FloatArray) -> None:
+    """``R = R(q_i)`` of sample ``i`` of unit quaternions given as columns ``Q = (x, y, z, w)``, each (N,)."""
+    _rotmat_of(Q[0][i], Q[1][i], Q[2][i], Q[3][i], R)
     hold(Q, R)
 
 

@@ -67,12 +67,12 @@ from estwork.fast.layout import (
     STRATEGY_NAIVE,
     STRATEGY_REPROCESS,
 )
-from estwork.fast.linalg import hold, lu_quadratic, rotmat_into
-from estwork.typing import BoolArray, FloatArray, IntArray
+from estwork.fast.linalg import hold, lu_quadratic, rotmat_at_into, rotmat_into
+from estwork.typing import BoolArray, FloatArray, FloatColumns, IntArray
 
 __all__ = ["run_events"]
 
-ImuArrays = tuple[IntArray, FloatArray, FloatArray, FloatArray]  # t_ns, omega_b, f_b, q_wb
+ImuArrays = tuple[IntArray, FloatColumns, FloatColumns, FloatColumns]  # t_ns, omega_b, f_b, q_wb (columns)
 MeasArrays = tuple[IntArray, IntArray, FloatArray, FloatArray, FloatArray]  # t_ns, t_recv_ns, p_ws, q_ws, R
 Scratch = tuple[FloatArray, FloatArray, FloatArray, FloatArray]  # W, M, V, nu
 Rows = tuple[IntArray, FloatArray, FloatArray, FloatArray, FloatArray, BoolArray]
@@ -763,11 +763,13 @@ def run_events(
     Args:
         ip: Integer parameters (:mod:`estwork.fast.layout`), shape (N_IP,).
         fp: Float parameters, shape (N_FP,).
-        imu: ``(t_ns (N,) int64, omega_b (N, 3), f_b (N, 3), q_wb (N, 4))``.
+        imu: ``(t_ns (N,) int64, omega_b, f_b, q_wb)``, the vectors as columns: ``(wx, wy, wz)``,
+            ``(ax, ay, az)`` and ``(qx, qy, qz, qw)``, each (N,) float64, read in place.
         meas: ``(t_ns (M,) int64, t_recv_ns (M,) int64, p_ws (M, 3), q_ws (M, 4), r_diag (M, 6))``.
         events: ``(kind (E,) int64, index (E,) int64)`` in arrival order; kind 0 IMU, 1 measurement.
         init: ``(x0 (nx,), P0 (np, np))``.
-        truth: ``(p_wb (N, 3), v_wb (N, 3), has_truth (N,) bool)`` for the NEES.
+        truth: ``(p_wb (N, 3), v_wb (N, 3), has_truth (N,) bool)`` for the NEES; the positions and
+            velocities are read only where ``has_truth`` (they may be (0, 3) when it is all false).
         out: ``(x (N, nx), var (N, np), nees (N,), done (N,) bool, pv_cov (N, 6, 6) or (0, 6, 6))``,
             written per recorded step (``pv_cov``: P of the position and velocity rows, when kept).
         filt: ``(x (N, nx), var (N, np), done (N,) bool)``: reprocess's delay-compensated states.
@@ -799,7 +801,7 @@ def run_events(
     t0 = t_imu[first]
     st[_T] = t0
     if model == MODEL_EKF:
-        rotmat_into(q_wb[first], aux)  # the sample at t0 gives the attitude input
+        rotmat_at_into(q_wb, first, aux)  # the sample at t0 gives the attitude input
     _record(model, first, x, P, truth, out, scr)
     _event_loop(ip, fp, imu, meas, events, x, P, aux, scr, hist, st, truth, out, filt, rows, counts)
     hold(x, P, aux, scr, hist, st)

@@ -6,6 +6,7 @@ import numpy as np
 
 from estwork.fast.api import FastInputs, event_order
 from estwork.io.log import Log
+from estwork.io.schema import frame_columns
 from estwork.typing import FloatArray
 
 __all__ = ["VAR_COLUMNS", "inputs_from_log"]
@@ -25,6 +26,8 @@ def inputs_from_log(
 ) -> FastInputs:
     """Pack a log's IMU and pose streams with an initial state for :func:`estwork.fast.api.run_fast`.
 
+    The IMU stamps and vectors are the log's own arrays (columns, not copies).
+
     Args:
         log: Validated log.
         first: Index of the IMU sample the filter starts at.
@@ -34,8 +37,8 @@ def inputs_from_log(
         truth_v: Truth velocity at every IMU stamp [m/s], shape (N, 3).
     """
     imu, pose = log.imu, log.pose
-    t_imu = imu.index.to_numpy().astype(np.int64)
-    recv_imu = imu["t_recv_ns"].to_numpy().astype(np.int64)
+    t_imu = np.asarray(imu.index.to_numpy(), dtype=np.int64)
+    recv_imu = np.asarray(imu["t_recv_ns"].to_numpy(), dtype=np.int64)
     t_meas = pose.index.to_numpy().astype(np.int64)
     recv_meas = pose["t_recv_ns"].to_numpy().astype(np.int64)
     var_cols = [c for c in VAR_COLUMNS if c in pose.columns]
@@ -43,9 +46,9 @@ def inputs_from_log(
     return FastInputs(
         t_imu_ns=t_imu,
         t_recv_imu_ns=recv_imu,
-        omega_b=imu[["wx", "wy", "wz"]].to_numpy(dtype=np.float64),
-        f_b=imu[["ax", "ay", "az"]].to_numpy(dtype=np.float64),
-        q_wb=imu[["qx", "qy", "qz", "qw"]].to_numpy(dtype=np.float64) if log.has_orientation else None,
+        omega_b=frame_columns(imu, ("wx", "wy", "wz")),
+        f_b=frame_columns(imu, ("ax", "ay", "az")),
+        q_wb=frame_columns(imu, ("qx", "qy", "qz", "qw")) if log.has_orientation else None,
         t_meas_ns=t_meas,
         t_recv_meas_ns=recv_meas,
         p_ws=pose[["px", "py", "pz"]].to_numpy(dtype=np.float64),

@@ -67,6 +67,18 @@ def write_frame(frame: pd.DataFrame, path: Path, chunk_rows: int = CHUNK_ROWS) -
         for start in range(chunk_rows, len(frame), chunk_rows):
             rows = frame.iloc[start : start + chunk_rows]
             writer.write_table(pa.Table.from_pandas(rows, schema=schema, preserve_index=True))
+    _release_arrow_memory()
+
+
+def _release_arrow_memory() -> None:
+    """Hand the memory Arrow's allocator keeps after a read or write back to the system.
+
+    The allocator holds freed chunk and column buffers for reuse: tens of MB of resident
+    memory after a long file, which nothing else in the process can use.
+    """
+    import pyarrow as pa
+
+    pa.default_memory_pool().release_unused()
 
 
 def _plain(field_type: object) -> bool:
@@ -133,12 +145,14 @@ def read_frame(path: Path) -> pd.DataFrame:
         )
         arrays: dict[str, np.ndarray] = {}
         for name in schema.names if plain else ():
-            column = pf.read(columns=[name], use_pandas_metadata=False).column(0)
+            # one column in the calling thread: decoding threads each keep their own freed buffers
+            column = pf.read(columns=[name], use_pandas_metadata=False, use_threads=False).column(0)
             if column.null_count and not _plain_float(column.type):
                 plain = False  # pandas turns such a column into float or object: let it
                 break
             arrays[name] = np.array(column.to_numpy(zero_copy_only=False))  # a writable copy
             del column
+    _release_arrow_memory()
     if not plain:
         frame: pd.DataFrame = pd.read_parquet(path)
         return frame

@@ -10,6 +10,7 @@ import pandas as pd
 
 from estwork.conventions import QUAT_COLUMNS
 from estwork.errors import DataError, DataWarning, SchemaError
+from estwork.typing import FloatColumns
 
 __all__ = [
     "IMU_COLUMNS",
@@ -24,6 +25,7 @@ __all__ = [
     "TRUTH_OPTIONAL_COLUMNS",
     "empty_imu",
     "empty_pose",
+    "frame_columns",
     "frame_from_block",
     "imu_frame",
     "make_frame",
@@ -82,6 +84,22 @@ def make_frame(t_ns: np.ndarray, columns: dict[str, np.ndarray]) -> pd.DataFrame
         for name, values in columns.items()
     }
     return pd.DataFrame(data, index=index)
+
+
+def frame_columns(frame: pd.DataFrame, names: Sequence[str]) -> FloatColumns:
+    """Columns of a stream frame as float64 arrays, the frame's own data where it is float64.
+
+    A stream's float columns (every one but ``t_recv_ns``) come back as views, without a
+    copy (read-only where pandas makes them so); a column of another dtype is converted.
+
+    Args:
+        frame: A stream frame, N rows.
+        names: The columns, e.g. ``("wx", "wy", "wz")``.
+
+    Returns:
+        One array of shape (N,) per name, in the order of ``names``.
+    """
+    return tuple(frame[c].to_numpy(dtype=np.float64) for c in names)
 
 
 def frame_from_block(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -11,7 +12,7 @@ from estwork.errors import DataError
 from estwork.io.schema import make_frame
 from estwork.io.text import read_numeric_table
 
-__all__ = ["format_seconds", "read_tum", "write_tum"]
+__all__ = ["format_seconds", "read_tum", "write_tum", "write_tum_columns"]
 
 
 def read_tum(path: Path, *, where: str) -> pd.DataFrame:
@@ -80,13 +81,34 @@ def write_tum(path: Path, t_ns: np.ndarray, p_w: np.ndarray, q_xyzw: np.ndarray)
         p_w: Positions [m], shape (N, 3).
         q_xyzw: Orientations, shape (N, 4).
     """
+    p_w, q_xyzw = np.asarray(p_w), np.asarray(q_xyzw)
+    write_tum_columns(path, t_ns, [p_w[:, j] for j in range(3)] + [q_xyzw[:, j] for j in range(4)])
+
+
+def write_tum_columns(path: Path, t_ns: np.ndarray, columns: Sequence[np.ndarray]) -> None:
+    """:func:`write_tum` of the seven columns ``px py pz qx qy qz qw``, each (N,), read in blocks.
+
+    Nothing of the size of the trajectory is allocated: the columns may be a frame's own
+    arrays (or broadcast constants), and only :data:`TUM_BLOCK_ROWS` rows are formatted at a time.
+
+    Args:
+        path: Output file.
+        t_ns: Stamps [ns], shape (N,).
+        columns: Positions [m] then the orientation (x, y, z, w), seven arrays of shape (N,).
+
+    Raises:
+        ValueError: Not seven columns of N values.
+    """
     t_ns = np.asarray(t_ns)
+    if len(columns) != 7 or any(np.shape(c) != t_ns.shape for c in columns):
+        msg = f"write_tum_columns takes 7 columns of shape {t_ns.shape}, got {[np.shape(c) for c in columns]}"
+        raise ValueError(msg)
     with path.open("w") as fh:
         fh.write("# t px py pz qx qy qz qw\n")
         # in blocks of rows: Python floats of a whole hour at 200 Hz would take ~200 MB at once
         for start in range(0, len(t_ns), TUM_BLOCK_ROWS):
             rows = slice(start, start + TUM_BLOCK_ROWS)
             stamps = format_seconds(t_ns[rows])
-            body = np.column_stack([p_w[rows], q_xyzw[rows]])
+            body = np.column_stack([c[rows] for c in columns])
             for s, row in zip(stamps, body.tolist(), strict=False):
                 fh.write(s + " " + " ".join(repr(float(x)) for x in row) + "\n")

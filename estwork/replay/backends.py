@@ -179,8 +179,9 @@ def _run(job: ReplayJob, *, check_every: int) -> Estimates:
     first, tick = inputs.first, job.tick
     kinds, indices = inputs.event_kind.tolist(), inputs.event_index.tolist()
     imu_t_ns = inputs.imu_t_ns.tolist()
-    omega_b, f_b = list(inputs.omega_b), list(inputs.f_b)
-    q_wb = [None] * len(imu_t_ns) if inputs.q_wb is None else list(inputs.q_wb)
+    omega_rows, f_rows, q_rows = inputs.imu_rows()
+    omega_b, f_b = list(omega_rows), list(f_rows)
+    q_wb = [None] * len(imu_t_ns) if q_rows is None else list(q_rows)
     start = time.perf_counter()
 
     def result() -> Estimates:

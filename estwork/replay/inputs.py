@@ -3,18 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from estwork.filters.base import ImuSample, Measurement, SensorModel
 from estwork.io.log import Log
-from estwork.io.schema import POSE_VAR_COLUMNS
-from estwork.typing import FloatArray
-
-if TYPE_CHECKING:
-    import pandas as pd
+from estwork.io.schema import POSE_VAR_COLUMNS, frame_columns
+from estwork.typing import FloatArray, FloatColumns
 
 __all__ = ["EVENT_IMU", "EVENT_MEASUREMENT", "ReplayInputs", "prepare_inputs"]
 
@@ -30,13 +26,16 @@ IntArray = NDArray[np.int64]
 class ReplayInputs:
     """IMU samples, measurements and their order of arrival, as arrays.
 
+    The IMU stamps and vectors are the log's own arrays, not copies (read-only where the
+    log's frame makes them so): a long log's IMU stream is not held twice during a replay.
+
     Attributes:
         source: Where the log came from (for messages).
         imu_t_ns: IMU stamps [ns], shape (N,).
         imu_t_recv_ns: IMU arrival times [ns], shape (N,).
-        omega_b: Gyro ω_wb_b [rad/s], shape (N, 3).
-        f_b: Specific force f_b [m/s²], shape (N, 3).
-        q_wb: IMU orientation output R_wb (x, y, z, w), shape (N, 4), or None.
+        omega_b: Gyro ω_wb_b [rad/s], the columns ``(wx, wy, wz)``, each shape (N,).
+        f_b: Specific force f_b [m/s²], the columns ``(ax, ay, az)``, each shape (N,).
+        q_wb: IMU orientation output R_wb, the columns ``(qx, qy, qz, qw)``, each shape (N,), or None.
         meas_t_ns: Measurement stamps [ns], shape (M,).
         meas_t_recv_ns: Measurement arrival times [ns], shape (M,).
         p_ws: Measured sensor positions [m], shape (M, 3).
@@ -54,9 +53,9 @@ class ReplayInputs:
     source: str
     imu_t_ns: IntArray
     imu_t_recv_ns: IntArray
-    omega_b: FloatArray
-    f_b: FloatArray
-    q_wb: FloatArray | None
+    omega_b: FloatColumns
+    f_b: FloatColumns
+    q_wb: FloatColumns | None
     meas_t_ns: IntArray
     meas_t_recv_ns: IntArray
     p_ws: FloatArray
@@ -89,9 +88,20 @@ class ReplayInputs:
         return len(self.meas_t_ns)
 
     def imu_sample(self, i: int) -> ImuSample:
-        """IMU sample ``i``."""
+        """IMU sample ``i`` (its vectors as arrays of shape (3,) and (4,))."""
         q = self.q_wb
-        return ImuSample(int(self.imu_t_ns[i]), self.omega_b[i], self.f_b[i], None if q is None else q[i])
+        return ImuSample(
+            int(self.imu_t_ns[i]),
+            np.array([c[i] for c in self.omega_b]),
+            np.array([c[i] for c in self.f_b]),
+            None if q is None else np.array([c[i] for c in q]),
+        )
+
+    def imu_rows(self) -> tuple[FloatArray, FloatArray, FloatArray | None]:
+        """``omega_b`` (N, 3), ``f_b`` (N, 3) and ``q_wb`` (N, 4) or None, as new row-major arrays."""
+        q = self.q_wb
+        q_rows = None if q is None else np.column_stack(q)
+        return np.column_stack(self.omega_b), np.column_stack(self.f_b), q_rows
 
     def measurement(self, j: int) -> Measurement:
         """Measurement ``j``."""
@@ -146,15 +156,6 @@ def _pose_arrays(
     )
 
 
-def _rows(frame: pd.DataFrame, columns: tuple[str, ...]) -> FloatArray:
-    """Columns of a frame as one C-contiguous float64 array, shape (N, len(columns)), in one copy.
-
-    ``frame[list].to_numpy()`` of a frame's column blocks is column-major, and the compiled
-    backend would copy it once more into row-major order.
-    """
-    return np.column_stack([frame[c].to_numpy(dtype=np.float64) for c in columns])
-
-
 def prepare_inputs(
     log: Log, first: int = 0, sensors: tuple[SensorModel, ...] = (), offsets_ns: tuple[int, ...] = ()
 ) -> ReplayInputs:
@@ -187,8 +188,8 @@ def prepare_inputs(
         msg = f"{len(offsets_ns)} stamp offsets for {len(sensors)} sensor models"
         raise ValueError(msg)
     imu = log.imu
-    t_imu = imu.index.to_numpy().astype(np.int64)
-    recv_imu = imu["t_recv_ns"].to_numpy().astype(np.int64)
+    t_imu = np.asarray(imu.index.to_numpy(), dtype=np.int64)  # the log's arrays, not copies
+    recv_imu = np.asarray(imu["t_recv_ns"].to_numpy(), dtype=np.int64)
     t_meas, recv_meas, p_ws, q_ws, meas_var, meas_sensor = _pose_arrays(log, sensors, offsets_ns)
     n_imu, n_meas = len(t_imu), len(t_meas)
     recv = np.concatenate([recv_imu, recv_meas])
@@ -200,9 +201,9 @@ def prepare_inputs(
         source=str(log.meta.source),
         imu_t_ns=t_imu,
         imu_t_recv_ns=recv_imu,
-        omega_b=_rows(imu, ("wx", "wy", "wz")),
-        f_b=_rows(imu, ("ax", "ay", "az")),
-        q_wb=_rows(imu, ("qx", "qy", "qz", "qw")) if log.has_orientation else None,
+        omega_b=frame_columns(imu, ("wx", "wy", "wz")),
+        f_b=frame_columns(imu, ("ax", "ay", "az")),
+        q_wb=frame_columns(imu, ("qx", "qy", "qz", "qw")) if log.has_orientation else None,
         meas_t_ns=t_meas,
         meas_t_recv_ns=recv_meas,
         p_ws=p_ws,

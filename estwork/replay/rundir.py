@@ -23,7 +23,7 @@ import pandas as pd
 from estwork.config import dump_toml, read_toml
 from estwork.errors import ConfigError, DataError
 from estwork.io.parquet import read_frame, write_frame
-from estwork.io.tum import write_tum
+from estwork.io.tum import write_tum_columns
 from estwork.outputs import MARKER, atomic_dir, is_complete, read_marker
 from estwork.replay.estimates import Estimates
 
@@ -43,12 +43,17 @@ REQUIRED_FILES: tuple[str, ...] = (
 
 
 def _tum(path: Path, states: pd.DataFrame) -> None:
-    """``t px py pz qx qy qz qw``; identity attitude for filters without one."""
+    """``t px py pz qx qy qz qw``; identity attitude for filters without one.
+
+    Read from the frame's own columns (no copy of the trajectory next to the outputs).
+    """
+    n = len(states)
     if {"qx", "qy", "qz", "qw"} <= set(states.columns):
-        q = states[["qx", "qy", "qz", "qw"]].to_numpy()
+        q = [states[c].to_numpy() for c in ("qx", "qy", "qz", "qw")]
     else:
-        q = np.tile([0.0, 0.0, 0.0, 1.0], (len(states), 1))
-    write_tum(path, states.index.to_numpy(), states[["px", "py", "pz"]].to_numpy(), q)
+        q = [np.broadcast_to(v, (n,)) for v in (0.0, 0.0, 0.0, 1.0)]
+    p = [states[c].to_numpy() for c in ("px", "py", "pz")]
+    write_tum_columns(path, states.index.to_numpy(), p + q)
 
 
 def write_run(

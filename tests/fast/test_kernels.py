@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 
 from estwork.errors import FilterError, OosmError
-from estwork.fast.api import FastInputs, has_kernel, run_fast
+from estwork.fast.api import FastInputs, has_kernel, run_fast, vector_rows
 from estwork.fast.frames import to_frames
 from estwork.filters import default_tuning, make_filter
 from estwork.filters.tuning import GateTuning, Tuning
@@ -171,7 +171,7 @@ def test_kernel_reports_the_step_where_the_state_stops_being_finite() -> None:
     log = _slice(_dataset("figure8", None), 5.0)
     tuning = _tuning("ekf", log)
     inputs = engine_inputs(log, "ekf", tuning, "truth")
-    f_b = inputs.f_b.copy()
+    f_b = vector_rows(inputs.f_b).copy()
     f_b[123] = np.nan
     result = run_fast("ekf", "naive", replace(inputs, f_b=f_b), tuning)
     assert result.status == "state_not_finite"
