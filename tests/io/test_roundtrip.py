@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 
 from estwork.io import Log, load, save
-from estwork.io.tum import read_tum, write_tum
+from estwork.io.tum import read_tum, write_tum, write_tum_columns
 
 CASES = [
     ("ros1", "log.bag"),
@@ -129,6 +129,21 @@ def test_tum_writer_and_reader_keep_stamps_to_the_nanosecond(flight: Log, tmp_pa
     np.testing.assert_allclose(
         back[["vx", "vy"]].to_numpy()[1:-1], truth[["vx", "vy"]].to_numpy()[1:-1], atol=1e-4
     )
+
+
+def test_tum_written_from_columns_is_byte_for_byte_the_tum_of_rows(flight: Log, tmp_path: Path) -> None:
+    truth = flight.truth
+    assert truth is not None
+    t_ns = truth.index.to_numpy()
+    p, q = truth[["px", "py", "pz"]].to_numpy(), truth[["qx", "qy", "qz", "qw"]].to_numpy()
+    write_tum(tmp_path / "rows.tum", t_ns, p, q)
+    columns = [truth[c].to_numpy() for c in ("px", "py", "pz", "qx", "qy", "qz", "qw")]
+    write_tum_columns(tmp_path / "columns.tum", t_ns, columns)
+    assert (tmp_path / "columns.tum").read_bytes() == (tmp_path / "rows.tum").read_bytes()
+    back = read_tum(tmp_path / "columns.tum", where="columns.tum")
+    np.testing.assert_array_equal(back[["px", "py", "pz"]].to_numpy(), p)
+    with pytest.raises(ValueError, match="7 columns"):
+        write_tum_columns(tmp_path / "bad.tum", t_ns, columns[:3])
 
 
 def test_canonical_csv_and_parquet_streams_load(flight: Log, tmp_path: Path) -> None:

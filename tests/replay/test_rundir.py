@@ -178,3 +178,21 @@ def test_force_replaces_a_run_folder_but_nothing_else(
     assert "pass --force" in capsys.readouterr().err
     assert main([*argv, str(target)]) == 0
     assert is_complete(target, "run")
+
+
+def test_tum_of_states_without_attitude_has_the_identity_orientation(tmp_path: Path) -> None:
+    from estwork.replay.rundir import _tum
+
+    t_ns = np.array([10, 20, 30], dtype=np.int64) * 1_000_000_000 + 5
+    states = pd.DataFrame(
+        {"px": [1.0, 2.0, 3.0], "py": [0.5, -0.25, 0.125], "pz": [-1.0, 0.0, 1e-9], "vx": [0.0, 0.0, 0.0]},
+        index=pd.Index(t_ns, name="t_ns"),
+    )
+    _tum(tmp_path / "e.tum", states)
+    lines = (tmp_path / "e.tum").read_text().splitlines()
+    assert lines[0] == "# t px py pz qx qy qz qw"
+    assert lines[1:] == [
+        "10.000000005 1.0 0.5 -1.0 0.0 0.0 0.0 1.0",
+        "20.000000005 2.0 -0.25 0.0 0.0 0.0 0.0 1.0",
+        "30.000000005 3.0 0.125 1e-09 0.0 0.0 0.0 1.0",
+    ]
