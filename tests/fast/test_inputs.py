@@ -61,3 +61,18 @@ def test_kernels_give_the_same_numbers_for_vectors_given_as_columns_or_as_rows(f
     assert a.counts.updates_applied > 0
     for name in ("x", "var", "filtered_x", "innov_nu", "innov_nis"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+
+
+def test_eskf_kernel_without_imu_orientation_equals_the_filterpy_replay() -> None:
+    from estwork.replay import replay
+
+    log = load(DATASETS / "figure8.bag", cache=False)
+    t0 = int(log.imu.index[0])
+    imu = log.imu[log.imu.index < t0 + 3_000_000_000].drop(columns=["qx", "qy", "qz", "qw"])
+    log = replace(log, imu=imu)
+    assert not log.has_orientation
+    tuning = default_tuning("eskf")
+    fast = replay(log, "eskf", "reprocess", tuning, init="data", backend="fast")
+    ref = replay(log, "eskf", "reprocess", tuning, init="data", backend="filterpy")
+    assert fast.stats.updates_applied == ref.stats.updates_applied > 0
+    np.testing.assert_allclose(fast.states.to_numpy(), ref.states.to_numpy(), rtol=0, atol=1e-9)
