@@ -45,7 +45,11 @@ def _options(options: StrategyOptions) -> dict[str, float]:
 
 
 def fast_inputs(job: ReplayJob) -> FastInputs:
-    """The kernel's arrays of a job: the engine's events and the filter's initial state."""
+    """The kernel's arrays of a job: the engine's events and the filter's initial state.
+
+    The IMU stamps and vector columns are the job's (the log's own arrays): nothing of the
+    IMU stream's size is copied for the kernel.
+    """
     inputs = job.inputs
     arrays = job.filt.snapshot().arrays  # (x, P, ...): the state as initialised, not normalised
     x0 = np.asarray(arrays[0], dtype=np.float64).ravel()
