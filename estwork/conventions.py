@@ -10,6 +10,7 @@ gravity ``G_W = [0, 0, -9.81]`` m/s², as in the EuRoC contest simulator.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -100,10 +101,131 @@ def wxyz_to_xyzw(q_wxyz: FloatArray) -> FloatArray:
 
 
 # --------------------------------------------------------------------------- batch helpers
-# Arrays of many samples, shape (N, 4) / (N, 3) (a single (4,) / (3,) works too), mostly
-# through SciPy's vectorised Rotation.  Quaternion results are canonicalised to qw >= 0.
-# SciPy is imported inside each helper: ``scipy.spatial`` costs about half a second of
-# start-up, which commands that never rotate a batch (``estwork info``) should not pay.
+# Arrays of many samples, shape (N, 4) / (N, 3) (a single (4,) / (3,) works too).  Quaternion
+# results are canonicalised to qw >= 0.  Products, rotations, Exp, Log, matrices and
+# roll-pitch-yaw are numpy with libm's sin/cos/atan2 (Python's math) per sample, in the
+# operation order of SciPy's ``Rotation`` (its Cython kernels): the same floats, bit for bit,
+# without importing ``scipy.spatial`` (a few tenths of a second of a cold start, e.g. for
+# ``estwork simulate``).  Matrix input and slerp still go through SciPy, imported inside.
+
+
+def _libm(fn: Callable[[float], float], x: FloatArray) -> FloatArray:
+    """``fn`` (a ``math`` function) on each element: libm's result, as SciPy's kernels get it."""
+    return np.array([fn(v) for v in x.tolist()], dtype=np.float64).reshape(x.shape)
+
+
+def _quat_rows(q_xyzw: FloatArray) -> tuple[FloatArray, bool]:
+    """Quaternions as normalised rows (a copy, shape (N, 4)) and whether a single (4,) was given.
+
+    Raises:
+        ValueError: The shape is not (4,) or (N, 4), or a quaternion has zero norm.
+    """
+    q = np.array(q_xyzw, dtype=np.float64)
+    single = q.ndim == 1
+    if single:
+        q = q[None, :]
+    if q.ndim != 2 or q.shape[1] != 4:
+        msg = f"Expected quaternions of shape (4,) or (N, 4), got {np.shape(q_xyzw)}."
+        raise ValueError(msg)
+    return _normalised(q), single
+
+
+def _normalised(q: FloatArray) -> FloatArray:
+    """Rows of ``q`` (N, 4) divided by their norm ``√(((x² + y²) + z²) + w²)``."""
+    norm = np.sqrt(q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1] + q[:, 2] * q[:, 2] + q[:, 3] * q[:, 3])
+    if not np.all(norm > 0.0):  # zero or NaN
+        msg = "Found quaternions of zero or undefined (NaN) norm."
+        raise ValueError(msg)
+    return q / norm[:, None]
+
+
+def _vec_rows(v: FloatArray) -> tuple[FloatArray, bool]:
+    """Vectors as rows (a copy, shape (N, 3)) and whether a single (3,) was given."""
+    a = np.array(v, dtype=np.float64)
+    single = a.ndim == 1
+    if single:
+        a = a[None, :]
+    if a.ndim != 2 or a.shape[1] != 3:
+        msg = f"Expected vectors of shape (3,) or (N, 3), got {np.shape(v)}."
+        raise ValueError(msg)
+    return a, single
+
+
+def _compose(p: FloatArray, q: FloatArray) -> FloatArray:
+    """Rows of ``p ⊗ q`` (N, 4) from rows (N or 1, 4): ``p_w q_v + q_w p_v + p_v × q_v``."""
+    if len(p) != len(q) and len(p) != 1 and len(q) != 1:
+        msg = f"Cannot compose {len(p)} rotations with {len(q)}."
+        raise ValueError(msg)
+    px, py, pz, pw = p.T
+    qx, qy, qz, qw = q.T
+    out = np.empty((max(len(p), len(q)), 4))
+    out[:, 0] = pw * qx + qw * px + (py * qz - pz * qy)
+    out[:, 1] = pw * qy + qw * py + (pz * qx - px * qz)
+    out[:, 2] = pw * qz + qw * pz + (px * qy - py * qx)
+    out[:, 3] = pw * qw - px * qx - py * qy - pz * qz
+    return out
+
+
+def _matrices(q: FloatArray) -> FloatArray:
+    """Rotation matrices (N, 3, 3) of unit quaternion rows (N, 4)."""
+    x, y, z, w = q.T
+    x2, y2, z2, w2 = x * x, y * y, z * z, w * w
+    xy, zw, xz, yw, yz, xw = x * y, z * w, x * z, y * w, y * z, x * w
+    m = np.empty((len(q), 3, 3))
+    m[:, 0, 0] = x2 - y2 - z2 + w2
+    m[:, 1, 0] = 2 * (xy + zw)
+    m[:, 2, 0] = 2 * (xz - yw)
+    m[:, 0, 1] = 2 * (xy - zw)
+    m[:, 1, 1] = -x2 + y2 - z2 + w2
+    m[:, 2, 1] = 2 * (yz + xw)
+    m[:, 0, 2] = 2 * (xz + yw)
+    m[:, 1, 2] = 2 * (yz - xw)
+    m[:, 2, 2] = -x2 - y2 + z2 + w2
+    return m
+
+
+def _rotvecs(q: FloatArray) -> FloatArray:
+    """Rotation vectors (N, 3) of unit quaternion rows (N, 4), angle in [0, π]."""
+    x, y, z, w = q.T
+    # the sign with w > 0 (ties on w = 0 broken by x, then y, then z)
+    flip = (w < 0) | ((w == 0) & ((x < 0) | ((x == 0) & ((y < 0) | ((y == 0) & (z < 0))))))
+    q = np.where(flip[:, None], q * -1.0, q)
+    x, y, z, w = q.T
+    angle = 2 * _libm2(math.atan2, np.sqrt(x * x + y * y + z * z), w)
+    small = angle <= 1e-3
+    angle2 = angle * angle
+    scale = np.where(small, 2 + angle2 / 12 + 7 * angle2 * angle2 / 2880, 1.0)
+    large = ~small
+    scale[large] = angle[large] / _libm(math.sin, angle[large] / 2)
+    return scale[:, None] * q[:, :3]
+
+
+def _libm2(fn: Callable[[float, float], float], a: FloatArray, b: FloatArray) -> FloatArray:
+    """``fn`` (``math.atan2``) on each pair of elements."""
+    return np.array([fn(u, v) for u, v in zip(a.tolist(), b.tolist(), strict=True)], dtype=np.float64)
+
+
+def _axis_quats(angle_rad: FloatArray, axis: int) -> FloatArray:
+    """Quaternion rows (N, 4) of rotations by ``angle_rad`` (N,) about the unit axis ``axis`` (0 = x)."""
+    q = np.zeros((len(angle_rad), 4))
+    q[:, 3] = _libm(math.cos, angle_rad / 2)
+    q[:, axis] = _libm(math.sin, angle_rad / 2)
+    return q
+
+
+def _from_rotvecs(v: FloatArray) -> FloatArray:
+    """Quaternion rows (N, 4) of rotation vector rows (N, 3), not canonicalised."""
+    x, y, z = v.T
+    angle = np.sqrt(x * x + y * y + z * z)
+    small = angle <= 1e-3
+    angle2 = angle * angle
+    scale = np.where(small, 0.5 - angle2 / 48 + angle2 * angle2 / 3840, 1.0)
+    large = ~small
+    scale[large] = _libm(math.sin, angle[large] / 2) / angle[large]
+    q = np.empty((len(v), 4))
+    q[:, :3] = scale[:, None] * v
+    q[:, 3] = _libm(math.cos, angle / 2)
+    return q
 
 
 def quat_norm_error(q_xyzw: FloatArray) -> FloatArray:
@@ -142,9 +264,9 @@ def quat_to_rotmat_batch(q_xyzw: FloatArray) -> FloatArray:
     Returns:
         ``R_ab`` with ``v_a = R_ab @ v_b``, shape (3, 3) or (N, 3, 3).
     """
-    from scipy.spatial.transform import Rotation
-
-    return np.asarray(Rotation.from_quat(q_xyzw).as_matrix(), dtype=np.float64)
+    q, single = _quat_rows(q_xyzw)
+    m = _matrices(q)
+    return m[0] if single else m
 
 
 def rotmat_to_quat_batch(R_ab: FloatArray) -> FloatArray:  # noqa: N803
@@ -171,9 +293,10 @@ def quat_multiply_batch(q_ab: FloatArray, q_bc: FloatArray) -> FloatArray:
     Returns:
         ``q_ac``, canonicalised to ``qw >= 0``.
     """
-    from scipy.spatial.transform import Rotation
-
-    return canonical_quat_batch((Rotation.from_quat(q_ab) * Rotation.from_quat(q_bc)).as_quat())
+    a, single_a = _quat_rows(q_ab)
+    b, single_b = _quat_rows(q_bc)
+    q_ac = _normalised(_compose(a, b))
+    return canonical_quat_batch(q_ac[0] if single_a and single_b else q_ac)
 
 
 def rotate_batch(q_ab: FloatArray, v_b: FloatArray, *, inverse: bool = False) -> FloatArray:
@@ -187,14 +310,21 @@ def rotate_batch(q_ab: FloatArray, v_b: FloatArray, *, inverse: bool = False) ->
     Returns:
         ``v_a`` (or ``v_b`` when ``inverse``), shape (3,) or (N, 3).
     """
-    from scipy.spatial.transform import Rotation
-
-    # scipy's Cython kernels refuse read-only buffers (pandas copy-on-write views)
-    v = np.array(v_b, dtype=np.float64)
-    return np.asarray(
-        Rotation.from_quat(np.array(q_ab, dtype=np.float64)).apply(v, inverse=inverse),
-        dtype=np.float64,
-    )
+    q, single_q = _quat_rows(q_ab)
+    v, single_v = _vec_rows(v_b)
+    if len(q) != len(v) and len(q) != 1 and len(v) != 1:
+        msg = f"Expected as many rotations as vectors (or a single one), got {len(q)} and {len(v)}."
+        raise ValueError(msg)
+    R_ab = _matrices(q)  # noqa: N806
+    if inverse:
+        R_ab = np.swapaxes(R_ab, -1, -2)  # noqa: N806
+    if len(q) == 1 and len(v) == 1:
+        v_a = np.matmul(R_ab, v[0])
+    elif len(q) == 1:  # one rotation, many vectors: rows out, nothing transposed
+        v_a = np.matmul(R_ab, v, axes=[(-2, -1), (-1, -2), (-1, -2)])[0]
+    else:
+        v_a = np.einsum("ijk,ik->ij", R_ab, v)
+    return np.asarray(v_a[0] if single_q and single_v else v_a, dtype=np.float64)
 
 
 def quat_exp_batch(dtheta: FloatArray) -> FloatArray:
@@ -206,9 +336,9 @@ def quat_exp_batch(dtheta: FloatArray) -> FloatArray:
     Returns:
         Unit quaternions x,y,z,w with ``qw >= 0``, shape (4,) or (N, 4).
     """
-    from scipy.spatial.transform import Rotation
-
-    return canonical_quat_batch(Rotation.from_rotvec(dtheta).as_quat())
+    v, single = _vec_rows(dtheta)
+    q = _from_rotvecs(v)
+    return canonical_quat_batch(q[0] if single else q)
 
 
 def quat_slerp_batch(t_key_s: FloatArray, q_key_xyzw: FloatArray, t_s: FloatArray) -> FloatArray:
@@ -246,9 +376,9 @@ def quat_log_batch(q_xyzw: FloatArray) -> FloatArray:
     Returns:
         Rotation vectors [rad] with angle in [0, π], shape (3,) or (N, 3).
     """
-    from scipy.spatial.transform import Rotation
-
-    return np.asarray(Rotation.from_quat(q_xyzw).as_rotvec(), dtype=np.float64)
+    q, single = _quat_rows(q_xyzw)
+    rotvec = _rotvecs(q)
+    return rotvec[0] if single else rotvec
 
 
 def relative_rotvec_batch(q_wa: FloatArray, q_wb: FloatArray) -> FloatArray:
@@ -261,10 +391,10 @@ def relative_rotvec_batch(q_wa: FloatArray, q_wb: FloatArray) -> FloatArray:
     Returns:
         ``Log(q_ab)`` [rad], angle in [0, π], in frame a, shape (3,) or (N, 3).
     """
-    from scipy.spatial.transform import Rotation
-
-    rel = Rotation.from_quat(q_wa).inv() * Rotation.from_quat(q_wb)
-    return np.asarray(rel.as_rotvec(), dtype=np.float64)
+    a, single_a = _quat_rows(q_wa)
+    b, single_b = _quat_rows(q_wb)
+    rotvec = _rotvecs(_normalised(_compose(a * np.array([-1.0, -1.0, -1.0, 1.0]), b)))
+    return rotvec[0] if single_a and single_b else rotvec
 
 
 def rpy_to_quat_batch(rpy_rad: FloatArray | tuple[float, float, float]) -> FloatArray:
@@ -276,9 +406,11 @@ def rpy_to_quat_batch(rpy_rad: FloatArray | tuple[float, float, float]) -> Float
     Returns:
         Unit quaternions x,y,z,w with ``qw >= 0``, shape (4,) or (N, 4).
     """
-    from scipy.spatial.transform import Rotation
-
-    return canonical_quat_batch(Rotation.from_euler("xyz", rpy_rad).as_quat())
+    rpy, single = _vec_rows(np.asarray(rpy_rad, dtype=np.float64))
+    q = _axis_quats(rpy[:, 0], 0)  # fixed axes: q = q_z(yaw) ⊗ q_y(pitch) ⊗ q_x(roll)
+    q = _compose(_axis_quats(rpy[:, 1], 1), q)
+    q = _compose(_axis_quats(rpy[:, 2], 2), q)
+    return canonical_quat_batch(q[0] if single else q)
 
 
 # --------------------------------------------------------------------------- single-sample helpers
