@@ -40,7 +40,7 @@ def _same_bits(a: np.ndarray, b: np.ndarray) -> None:
 
 def _quats(rng: np.random.Generator) -> np.ndarray:
     """Quaternions of any norm and sign, with w = 0 ties and near-identity ones."""
-    q = rng.normal(size=(N, 4)) * rng.choice([1e-3, 1.0, 7.0], size=(N, 1))
+    q: np.ndarray = rng.normal(size=(N, 4)) * rng.choice([1e-3, 1.0, 7.0], size=(N, 1))
     q[:50, 3] = 0.0  # ties broken by x, then y, then z
     q[25:50, 0] = 0.0
     q[40:50, 1] = 0.0

@@ -23,13 +23,14 @@ ROOT = Path(estwork.__file__).parent
 # STYLE §1: errors, typing, conventions, config <- io, filters, vehicle <- control <- sim;
 # filters <- oosm <- replay <- eval <- report <- cli.  A unit may import only units listed
 # as below it; None means unconstrained (the top).
-BASE = frozenset({"errors", "typing", "conventions", "config", "outputs"})
+BASE = frozenset({"errors", "typing", "conventions", "config", "outputs", "jit"})
 ALLOWED: dict[str, frozenset[str] | None] = {
     "errors": frozenset(),
     "typing": frozenset(),
     "conventions": frozenset({"typing", "errors"}),
     "config": frozenset({"typing", "errors"}),
     "outputs": frozenset({"errors"}),
+    "jit": frozenset(),
     "io": BASE,
     "filters": BASE,
     "vehicle": BASE,

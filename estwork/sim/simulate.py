@@ -18,6 +18,7 @@ from estwork.control import BacksteppingController, Controller, VehicleState, ma
 from estwork.conventions import gravity_w
 from estwork.io.log import Log, PoseStream, generated_meta, with_pose_streams
 from estwork.io.schema import imu_frame, make_frame, pose_frame, truth_frame
+from estwork.jit import start_numba
 from estwork.sim.dynamics import Firefly, integrate
 from estwork.sim.params import ScenarioParams
 from estwork.sim.reference import reference_at, reference_table
@@ -92,6 +93,7 @@ def simulate(
     cmds = np.full((n + 1, 4), np.nan)
     w_cmd = s[13:].copy()
     if type(ctrl) is BacksteppingController:  # the whole flight compiled
+        start_numba()
         t_s = np.arange(n + 1, dtype=np.float64) * dt
         ref_p, ref_v, _ = reference_table(sc.reference, t_s)
         winds = wind.force_table_w(t_s)

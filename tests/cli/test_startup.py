@@ -30,13 +30,13 @@ print(json.dumps(sorted(m for m in {heavy!r} if m in sys.modules)), file=sys.std
 """
 
 
-def _heavy_imports(*argv: str) -> list[str]:
-    """Heavy libraries in ``sys.modules`` after ``estwork ARGV`` in a fresh interpreter."""
+def _heavy_imports(*argv: str, heavy: tuple[str, ...] = HEAVY) -> list[str]:
+    """Those of ``heavy`` in ``sys.modules`` after ``estwork ARGV`` in a fresh interpreter."""
     env = dict(os.environ)
     root = str(Path(estwork.__file__).resolve().parents[1])
     env["PYTHONPATH"] = os.pathsep.join([root, env.get("PYTHONPATH", "")])
     proc = subprocess.run(
-        [sys.executable, "-c", PROBE.format(heavy=HEAVY), *argv],
+        [sys.executable, "-c", PROBE.format(heavy=heavy), *argv],
         capture_output=True,
         text=True,
         check=True,
@@ -53,6 +53,15 @@ def test_estwork_help_imports_none_of_pandas_scipy_matplotlib_filterpy_numba() -
 @pytest.mark.parametrize("command", LIGHT_HELP)
 def test_the_help_of_a_command_imports_no_heavy_library(command: str) -> None:
     assert _heavy_imports(command, "--help") == []
+
+
+def test_simulate_imports_neither_scipy_linalg_nor_scipy_spatial(tmp_path: Path) -> None:
+    """The flight's kernels need no linear algebra, its sensors only estwork.conventions' numpy."""
+    out = tmp_path / "flight.bag"
+    unneeded = ("scipy.linalg", "scipy.spatial", "scipy.signal", "filterpy", "matplotlib")
+    loaded = _heavy_imports("simulate", "t3_2_wind", "--duration", "2", "-o", str(out), "-q", heavy=unneeded)
+    assert out.is_file()
+    assert loaded == []
 
 
 def test_building_every_subcommands_options_imports_no_heavy_library() -> None:
