@@ -170,6 +170,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser(() if command is None else (command,))
     args = parser.parse_args(words)
     args.argv = words
+    args.own_process = argv is None  # the process runs this one command and ends
     previous = warnings.showwarning
     _SEEN.clear()
     io_log = logging.getLogger("estwork.io")

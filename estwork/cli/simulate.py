@@ -70,12 +70,17 @@ def scenario_from_args(args: argparse.Namespace, base: ScenarioParams | None = N
 
 def run(args: argparse.Namespace) -> int:
     """Simulate and write the log."""
+    from estwork.cli.libraries import loading_libraries
 
-    from estwork.cli import progress_enabled
-    from estwork.io import save
-    from estwork.io.progress import progress_bar
-    from estwork.outputs import check_output
-    from estwork.sim.simulate import simulate
+    with loading_libraries(args):
+        from estwork.cli import progress_enabled
+        from estwork.io import save
+        from estwork.io.progress import progress_bar
+        from estwork.jit import start_numba
+        from estwork.outputs import check_output
+        from estwork.sim.simulate import simulate
+
+        start_numba()
 
     scenario_file = Path(args.scenario)
     inputs = [scenario_file] if scenario_file.exists() else []
