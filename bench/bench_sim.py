@@ -3,8 +3,8 @@
     python bench/bench_sim.py [--scenario t3_2_wind] [--runs 3]
 
 1. Whole process (the issue's target, >= 50x): ``estwork simulate SCENARIO -o OUT.bag`` launched
-   ``--runs`` times back to back (Python start, imports, flight, sensors, bag writing), best wall
-   time, and its CPU time (user + sys of the child) which a loaded machine inflates less.
+   ``--runs`` times back to back (Python start, imports, flight, sensors, bag writing): the best
+   wall time, and the best CPU time (user + sys of the child), which a loaded machine inflates less.
 2. In process: the first ``simulate()`` call (JIT cache load) and the best of ``--runs`` warm calls.
 
 Flight seconds per second of wall time are printed for both.
@@ -49,7 +49,7 @@ def main() -> int:
         out = Path(tmp) / "flight.bag"
         argv = [sys.executable, "-c", CLI, "simulate", args.scenario, "-o", str(out), "--force", "--quiet"]
         runs = [process_run(argv) for _ in range(args.runs)]
-    wall, cpu = min(runs)
+    wall, cpu = min(w for w, _ in runs), min(c for _, c in runs)
     rtf = duration_s / wall
     t0 = time.perf_counter()
     simulate(sc)
@@ -63,7 +63,7 @@ def main() -> int:
     verdict = "met" if rtf >= 50 else "NOT met"
     print(
         f"estwork simulate {args.scenario} ({duration_s:g} s), whole process, best of {args.runs}: "
-        f"{wall:.2f} s wall ({cpu:.2f} s CPU) -> real-time factor {rtf:.0f}x "
+        f"{wall:.2f} s wall (best CPU {cpu:.2f} s) -> real-time factor {rtf:.0f}x "
         f"({duration_s / cpu:.0f}x of CPU time); target >= 50x: {verdict}"
     )
     print(
