@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import cast
 
 import pytest
 
@@ -88,7 +90,7 @@ def test_the_command_is_found_after_the_global_flags_and_typos_find_none() -> No
 def test_a_parser_for_one_command_lists_every_command_but_adds_only_its_options() -> None:
     parser = build_parser(["info"])
     sub = next(a for a in parser._actions if a.dest == "command")
-    choices = sub.choices  # type: ignore[attr-defined]
+    choices = cast("dict[str, argparse.ArgumentParser]", sub.choices)
     assert set(choices) == set(COMMANDS)
     info_dests = {a.dest for a in choices["info"]._actions}
     assert {"log", "imu_topic", "quiet"} <= info_dests
