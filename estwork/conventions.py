@@ -109,16 +109,20 @@ def wxyz_to_xyzw(q_wxyz: FloatArray) -> FloatArray:
 # ``estwork simulate``).  Matrix input and slerp still go through SciPy, imported inside.
 
 
-def _libm(fn: Callable[[float], float], x: FloatArray) -> FloatArray:
-    """``fn`` (a ``math`` function) on each element: libm's result, as SciPy's kernels get it."""
-    return np.array([fn(v) for v in x.tolist()], dtype=np.float64).reshape(x.shape)
+def _libm(fn: Callable[..., float], *x: FloatArray) -> FloatArray:
+    """``fn`` (``math.sin``, ``cos``, ``atan2``) on each element of the 1-D arrays ``x``.
+
+    libm's results, as SciPy's Cython kernels get them (numpy's ufuncs may use SIMD
+    implementations of their own, which need not round as libm does), shape (N,).
+    """
+    return np.fromiter(map(fn, *(a.tolist() for a in x)), dtype=np.float64, count=len(x[0]))
 
 
 def _quat_rows(q_xyzw: FloatArray) -> tuple[FloatArray, bool]:
     """Quaternions as normalised rows (a copy, shape (N, 4)) and whether a single (4,) was given.
 
     Raises:
-        ValueError: The shape is not (4,) or (N, 4), or a quaternion has zero norm.
+        ValueError: The shape is not (4,) or (N, 4), or a quaternion's norm is zero or NaN.
     """
     q = np.array(q_xyzw, dtype=np.float64)
     single = q.ndim == 1
@@ -191,18 +195,13 @@ def _rotvecs(q: FloatArray) -> FloatArray:
     flip = (w < 0) | ((w == 0) & ((x < 0) | ((x == 0) & ((y < 0) | ((y == 0) & (z < 0))))))
     q = np.where(flip[:, None], q * -1.0, q)
     x, y, z, w = q.T
-    angle = 2 * _libm2(math.atan2, np.sqrt(x * x + y * y + z * z), w)
+    angle = 2 * _libm(math.atan2, np.sqrt(x * x + y * y + z * z), w)
     small = angle <= 1e-3
     angle2 = angle * angle
     scale = np.where(small, 2 + angle2 / 12 + 7 * angle2 * angle2 / 2880, 1.0)
     large = ~small
     scale[large] = angle[large] / _libm(math.sin, angle[large] / 2)
     return scale[:, None] * q[:, :3]
-
-
-def _libm2(fn: Callable[[float, float], float], a: FloatArray, b: FloatArray) -> FloatArray:
-    """``fn`` (``math.atan2``) on each pair of elements."""
-    return np.array([fn(u, v) for u, v in zip(a.tolist(), b.tolist(), strict=True)], dtype=np.float64)
 
 
 def _axis_quats(angle_rad: FloatArray, axis: int) -> FloatArray:
