@@ -25,13 +25,17 @@ def start_numba() -> None:
     """
     if "numba.np.arraymath" in sys.modules:  # the target is up, or being set up
         return
-    from numba.core.registry import cpu_target
-    from numba.np import linalg
+    try:
+        from numba.core.registry import cpu_target
+        from numba.np import linalg
 
-    ensure_blas = linalg.ensure_blas
+        ensure_blas = linalg.ensure_blas
+        context = cpu_target.target_context
+    except (ImportError, AttributeError):  # a numba laid out otherwise starts at its first call
+        return
     linalg.ensure_blas = _blas_is_present
     try:
-        cpu_target.target_context.refresh()
+        context.refresh()
     finally:
         linalg.ensure_blas = ensure_blas
         arraymath = sys.modules.get("numba.np.arraymath")
