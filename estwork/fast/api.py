@@ -298,6 +298,7 @@ def run_fast(
     *,
     strategy_options: Mapping[str, float] | None = None,
     keep_pv_cov: bool = False,
+    carry_corrections: bool = True,
 ) -> FastResult:
     """Replay prepared arrays through a compiled kernel.
 
@@ -308,6 +309,9 @@ def run_fast(
         tuning: Process and measurement noise, sensor extrinsics, gravity, gate.
         strategy_options: ``tolerance_s`` (drop, default 0.02) or ``horizon_s`` (reprocess, 2.0).
         keep_pv_cov: Also return the position/velocity covariance block of every step.
+        carry_corrections: ``ekf`` + ``reprocess``: carry a late update through the stored steps
+            after it (state by ``F…F δx``, covariance by a rank-3 downdate) where that equals
+            re-running them; False re-runs every step (the same numbers to rounding).
 
     Returns:
         The outputs; ``status`` says whether the filter diverged (the engine raises then).
@@ -339,6 +343,7 @@ def run_fast(
     ip[layout.IP_GATE_MAX_REJECTIONS] = tuning.gate.max_rejections
     ip[layout.IP_FIRST] = inputs.first
     ip[layout.IP_POSE_ORIENTATION] = 1 if full else 0
+    ip[layout.IP_CARRY] = 1 if carry_corrections else 0
     fp = _float_params(tuning, tuning.gate.enabled)
 
     def f64(a: FloatArray | None, shape: tuple[int, int]) -> FloatArray:

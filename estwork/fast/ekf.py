@@ -30,7 +30,7 @@ from estwork.fast.layout import (
 from estwork.fast.linalg import hold, innovation_covariance_out, inverse_into, nis_cholesky, rotmat_row_into
 from estwork.typing import FloatArray
 
-__all__ = ["EKF_NX", "ekf_predict", "ekf_update"]
+__all__ = ["EKF_NX", "ekf_carry_correction", "ekf_predict", "ekf_update"]
 
 EKF_NX = 9
 """Size of the state and of the covariance."""
@@ -113,6 +113,36 @@ def ekf_predict(
         P[3 + a, 3 + a] += q_vv
         P[6 + a, 6 + a] += q_bb
     hold(x, P, R, q_wb, f_b, fp, W)
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def ekf_carry_correction(dx: FloatArray, Y: FloatArray, R: FloatArray, dt: float) -> None:
+    """Carry a correction through one predict step: ``δx ← F δx``, ``Y ← F Y``.
+
+    The seed model is affine in the state and its ``F`` (and ``Q``) depend on the attitude
+    input and the step only, so two runs through the same steps that differ by
+    ``(δx, −Y Yᵀ)`` before a step differ by ``(F δx, −(F Y)(F Y)ᵀ)`` after it.  Here
+    ``F = [[I, T I, −½T² R], [0, I, −T R], [0, 0, I]]``, applied on its blocks.
+
+    Args:
+        dx: State difference, shape (≥ 9,), updated in place.
+        Y: Factor of the covariance difference, shape (≥ 9, ≥ 3), columns 0..2 updated in place.
+        R: Attitude input ``R_wb`` of the step, shape (3, 3).
+        dt: Step [s].
+    """
+    half = 0.5 * dt * dt
+    for c in range(3):
+        y0, y1, y2 = Y[6, c], Y[7, c], Y[8, c]
+        for r in range(3):
+            rb = R[r, 0] * y0 + R[r, 1] * y1 + R[r, 2] * y2
+            Y[r, c] = Y[r, c] + dt * Y[3 + r, c] - half * rb
+            Y[3 + r, c] = Y[3 + r, c] - dt * rb
+    b0, b1, b2 = dx[6], dx[7], dx[8]
+    for r in range(3):
+        rb = R[r, 0] * b0 + R[r, 1] * b1 + R[r, 2] * b2
+        dx[r] = dx[r] + dt * dx[3 + r] - half * rb
+        dx[3 + r] = dx[3 + r] - dt * rb
+    hold(dx, Y, R)
 
 
 @njit(cache=True)

@@ -53,7 +53,8 @@ IP_GATE_ON = 4
 IP_GATE_MAX_REJECTIONS = 5
 IP_FIRST = 6  # index of the IMU sample the filter starts at
 IP_POSE_ORIENTATION = 7  # eskf: measurements carry an orientation (6-dim residual)
-N_IP = 8
+IP_CARRY = 8  # reprocess, ekf: carry a late correction through the stored steps (0: re-run them)
+N_IP = 9
 
 # ----------------------------------------------------------------- counts
 C_STEPS = 0

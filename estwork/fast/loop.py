@@ -28,7 +28,7 @@ import math
 import numpy as np
 from numba import njit
 
-from estwork.fast.ekf import ekf_predict, ekf_update
+from estwork.fast.ekf import ekf_carry_correction, ekf_predict, ekf_update
 from estwork.fast.eskf import eskf_predict, eskf_update
 from estwork.fast.layout import (
     C_APPLIED,
@@ -47,6 +47,7 @@ from estwork.fast.layout import (
     FP_GATE_THR3,
     FP_GATE_THR6,
     FP_P_BS,
+    IP_CARRY,
     IP_FIRST,
     IP_GATE_MAX_REJECTIONS,
     IP_GATE_ON,
@@ -67,7 +68,7 @@ from estwork.fast.layout import (
     STRATEGY_NAIVE,
     STRATEGY_REPROCESS,
 )
-from estwork.fast.linalg import hold, lu_quadratic, rotmat_into
+from estwork.fast.linalg import hold, lu_quadratic, nis_cholesky, rotmat_into
 from estwork.typing import BoolArray, FloatArray, IntArray
 
 __all__ = ["run_events"]
@@ -297,15 +298,17 @@ def _record(
 
 
 # --------------------------------------------------------------------------- reprocess history
-# hist = (meta (cap, _N_META) int64, snap (cap, nx + np² + 9), free (cap,), order (2 cap + 8,), pending (M,)),
-# indexed in place (hist[_META][slot, _M_T]): see :func:`estwork.fast.linalg.hold`
+# hist = (meta (cap, _N_META) int64, snap (cap, nx + np² + 9 [+ 27 ekf]), free (cap,), order (2 cap + 8,),
+# pending (M,)), indexed in place (hist[_META][slot, _M_T]): see :func:`estwork.fast.linalg.hold`.
+# An ekf snapshot row is x (9), P (81, row-major), R_wb (9), then Y (9×3, row-major): with
+# _M_DOWNDATE set, the entry's covariance is P − Y Yᵀ (a carried correction not yet subtracted).
 _META, _SNAP, _FREE, _ORDER, _PEND = 0, 1, 2, 3, 4
 _M_T = 0  # entry stamp [ns]
 _M_KIND = 1  # _IMU or _MEAS
 _M_REF = 2  # IMU or measurement index
 _M_HAS_IMU = 3  # an IMU entry with a sample (0 for the initial entry)
 _M_ACC = 4  # measurement entries: the latest decision (0 rejected, 1 accepted)
-_M_RESET = 5  # unused (kept for the column layout)
+_M_DOWNDATE = 5  # IMU entries: 1 when the stored P still lacks −Y Yᵀ (ekf; see _rp_carry)
 _M_TCUR = 6  # IMU entries: filter time of the snapshot [ns]
 _M_GATE = 7  # IMU entries: gate state and decision counts at the snapshot, _N_GATE columns
 _GATE_ST = (_RUN, _HAS_LAST, _LAST_NS)  # loop-state entries of the gate
@@ -320,12 +323,11 @@ def _rp_new_slot(
     ref: int,
     has_imu: int,
     accepted: int,
-    reset: int,
     st: IntArray,
     hist: History,
     counts: IntArray,
 ) -> int:
-    """A free slot filled with an entry's metadata, or -1 (``STATUS_CAPACITY``)."""
+    """A free slot filled with an entry's metadata (no pending downdate), or -1 (``STATUS_CAPACITY``)."""
     if st[_NFREE] == 0:
         counts[C_STATUS] = STATUS_CAPACITY
         return -1
@@ -336,7 +338,7 @@ def _rp_new_slot(
     hist[_META][slot, _M_REF] = ref
     hist[_META][slot, _M_HAS_IMU] = has_imu
     hist[_META][slot, _M_ACC] = accepted
-    hist[_META][slot, _M_RESET] = reset
+    hist[_META][slot, _M_DOWNDATE] = 0
     hold(st, hist, counts)
     return int(slot)
 
@@ -391,6 +393,7 @@ def _rp_snapshot(
             hist[_SNAP][slot, k] = aux[i, j]
             k += 1
     hist[_META][slot, _M_TCUR] = st[_T]
+    hist[_META][slot, _M_DOWNDATE] = 0
     c = _M_GATE
     for s_k in _GATE_ST:
         hist[_META][slot, c] = st[s_k]
@@ -427,6 +430,13 @@ def _rp_restore(
         for j in range(3):
             aux[i, j] = hist[_SNAP][slot, k]
             k += 1
+    if hist[_META][slot, _M_DOWNDATE] != 0:  # P − Y Yᵀ, Y (n_p, 3) after R_wb
+        for i in range(n_p):
+            for j in range(n_p):
+                yy = 0.0
+                for a in range(3):
+                    yy += hist[_SNAP][slot, k + 3 * i + a] * hist[_SNAP][slot, k + 3 * j + a]
+                P[i, j] -= yy
     st[_T] = hist[_META][slot, _M_TCUR]
     c = _M_GATE
     for s_k in _GATE_ST:
@@ -453,7 +463,7 @@ def _rp_start(
     """``Reprocess._start``: the initial state as the first restorable entry."""
     if st[_O1] > st[_O0]:
         return
-    slot = _rp_new_slot(_IMU, st[_T], first, 0, -1, 0, st, hist, counts)
+    slot = _rp_new_slot(_IMU, st[_T], first, 0, -1, st, hist, counts)
     if slot < 0 or _rp_place(slot, st[_O1], st, hist, counts) < 0:
         return
     _rp_snapshot(model, slot, x, P, aux, st, counts, hist, filt)
@@ -515,6 +525,95 @@ def _rp_rerun(
 
 
 @njit(cache=True)
+def _rp_carry(
+    a: int,
+    b: int,
+    changed: bool,
+    st: IntArray,
+    counts: IntArray,
+    hist: History,
+    filt: Filtered,
+    scr: Scratch,
+) -> None:
+    """The ekf's re-run of the IMU entries ``order[a:b]`` after a correction at ``st[_T]``, carried.
+
+    The seed model is affine in the state with ``F`` and ``Q`` independent of it, so the
+    steps after a correction ``(δx, P⁺ − P = −Y Yᵀ)`` give what a re-run would give when
+    each entry's stored state gets ``F…F δx`` and its covariance ``−(F…F Y)(F…F Y)ᵀ``
+    (:func:`estwork.fast.ekf.ekf_carry_correction`; ``δx`` in ``V[5]``, ``Y`` (9, 3) in
+    ``W[5]``).  The covariance's downdate is kept as the entry's ``Y`` and subtracted when
+    the entry is restored; an entry that already holds one has it subtracted first.
+    ``changed`` False (a gated measurement): the entries only take the gate state and
+    counts.  Each entry counts as a reprocessed step and refreshes its delay-compensated
+    estimate, as in :func:`_rp_rerun`.  The caller restores the last entry afterwards.
+    """
+    W, M, V = scr[0], scr[1], scr[2]
+    meta, snap, order = hist[_META], hist[_SNAP], hist[_ORDER]
+    out_x, out_var = filt[0], filt[1]
+    n = 9
+    o_aux = n + n * n
+    o_y = o_aux + 9
+    t_prev = st[_T]
+    for k in range(a, b):
+        slot = order[k]
+        counts[C_REPROCESSED] += 1
+        if changed:
+            for i in range(3):
+                for j in range(3):
+                    M[6, i, j] = snap[slot, o_aux + 3 * i + j]
+            t_k = meta[slot, _M_TCUR]
+            ekf_carry_correction(V[5], W[5], M[6], (t_k - t_prev) * 1e-9)
+            t_prev = t_k
+            if meta[slot, _M_DOWNDATE] != 0:  # the entry's earlier correction, subtracted now
+                for i in range(n):
+                    for j in range(n):
+                        yy = 0.0
+                        for c in range(3):
+                            yy += snap[slot, o_y + 3 * i + c] * snap[slot, o_y + 3 * j + c]
+                        snap[slot, n + n * i + j] -= yy
+            ref = meta[slot, _M_REF]
+            for i in range(n):
+                snap[slot, i] += V[5, i]
+                out_x[ref, i] = snap[slot, i]
+                yy = 0.0
+                for c in range(3):
+                    snap[slot, o_y + 3 * i + c] = W[5, i, c]
+                    yy += W[5, i, c] * W[5, i, c]
+                out_var[ref, i] = snap[slot, n + n * i + i] - yy
+            meta[slot, _M_DOWNDATE] = 1
+        c = _M_GATE
+        for s_k in _GATE_ST:
+            meta[slot, c] = st[s_k]
+            c += 1
+        for c_k in _GATE_COUNTS:
+            meta[slot, c] = counts[c_k]
+            c += 1
+    hold(st, counts, hist, filt, scr, W, M, V, meta, snap, order, out_x, out_var)
+
+
+@njit(cache=True)
+def _rp_carry_start(x: FloatArray, scr: Scratch) -> bool:
+    """After an accepted ekf update: ``δx = x − V[5]`` (the state before it) in ``V[5]`` and
+    ``Y = K L`` in ``W[5]`` (9, 3), with ``K`` the gain (``W[4]``) and ``L Lᵀ = S`` (``S`` in
+    ``W[0]``), so that ``Y Yᵀ = K S Kᵀ``, what the update took from P.  False when S has no
+    Cholesky factor (then the entries are re-run instead).
+    """
+    W, M, V = scr[0], scr[1], scr[2]
+    L = M[5]
+    if not math.isfinite(nis_cholesky(scr[3], W[0], 3, L, V[4])):  # the update's ν and S
+        return False
+    for i in range(9):
+        V[5, i] = x[i] - V[5, i]
+        for c in range(3):
+            y = 0.0
+            for m in range(c, 3):
+                y += W[4, i, m] * L[m, c]
+            W[5, i, c] = y
+    hold(x, scr, W, M, V, L)
+    return True
+
+
+@njit(cache=True)
 def _rp_on_imu_pending(
     model: int,
     i: int,
@@ -542,7 +641,7 @@ def _rp_on_imu_pending(
         accepted = _apply(model, j, True, x, P, aux, st, counts, ip, fp, meas, scr, rows)
         if counts[C_STATUS] != STATUS_OK:
             return
-        slot = _rp_new_slot(_MEAS, meas[0][j], j, 0, accepted, 0, st, hist, counts)
+        slot = _rp_new_slot(_MEAS, meas[0][j], j, 0, accepted, st, hist, counts)
         if slot < 0 or _rp_place(slot, st[_O1], st, hist, counts) < 0:
             return
     hold(x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist)
@@ -567,7 +666,7 @@ def _rp_on_imu(
     """``Reprocess.on_imu``, after :func:`_rp_on_imu_pending`: predict, store, free the old history."""
     if imu[0][i] > st[_T]:
         _predict(model, x, P, aux, i, imu[0][i], st, imu, fp, scr)
-    slot = _rp_new_slot(_IMU, imu[0][i], i, 1, -1, 0, st, hist, counts)
+    slot = _rp_new_slot(_IMU, imu[0][i], i, 1, -1, st, hist, counts)
     if slot < 0 or _rp_place(slot, st[_O1], st, hist, counts) < 0:
         return
     _rp_snapshot(model, slot, x, P, aux, st, counts, hist, filt)
@@ -627,7 +726,7 @@ def _rp_on_measurement(
         accepted = _apply(model, j, True, x, P, aux, st, counts, ip, fp, meas, scr, rows)
         if counts[C_STATUS] != STATUS_OK:
             return
-        slot = _rp_new_slot(_MEAS, t_z, j, 0, accepted, 0, st, hist, counts)
+        slot = _rp_new_slot(_MEAS, t_z, j, 0, accepted, st, hist, counts)
         if slot >= 0:
             _rp_place(slot, st[_O1], st, hist, counts)
         return
@@ -655,16 +754,35 @@ def _rp_on_measurement(
     if counts[C_STATUS] != STATUS_OK:
         return
     nxt = _rp_next_imu(pos, st, hist)
+    # the ekf carries the correction instead of re-running when the later steps stay those stored:
+    # the update lands on an IMU entry's stamp (no step split at it), no later measurement entry
+    # (its update would change), no gate re-admission (it widens P)
+    carry = model == MODEL_EKF and ip[IP_CARRY] != 0
     if t_z > st[_T] and nxt >= 0:
         _predict(model, x, P, aux, nxt, t_z, st, imu, fp, scr)
+        carry = False
+    for k in range(pos, st[_O1]):
+        if meta[order[k], _M_KIND] != _IMU:
+            carry = False
+    readmitted = counts[C_READMITTED]
+    if carry:
+        for i in range(x.shape[0]):
+            scr[2][5, i] = x[i]  # the state before the update
     accepted = _apply(model, j, True, x, P, aux, st, counts, ip, fp, meas, scr, rows)
     if counts[C_STATUS] != STATUS_OK:
         return
-    slot = _rp_new_slot(_MEAS, t_z, j, 0, accepted, 0, st, hist, counts)
+    carry = carry and counts[C_READMITTED] == readmitted
+    if carry and accepted == 1:
+        carry = _rp_carry_start(x, scr)
+    slot = _rp_new_slot(_MEAS, t_z, j, 0, accepted, st, hist, counts)
     if slot < 0:
         return
     pos = _rp_place(slot, pos, st, hist, counts)
     if pos < 0:
+        return
+    if carry and pos + 1 < st[_O1]:
+        _rp_carry(pos + 1, st[_O1], accepted == 1, st, counts, hist, filt, scr)
+        _rp_restore(order[st[_O1] - 1], x, P, aux, st, counts, hist)
         return
     _rp_rerun(model, pos + 1, st[_O1], x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist, filt)
     hold(x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist, filt)
@@ -789,7 +907,7 @@ def run_events(
     cap = capacity if strategy == STRATEGY_REPROCESS else 1
     hist = (
         np.zeros((cap, _N_META), np.int64),
-        np.zeros((cap, nx + n_p * n_p + 9)),
+        np.zeros((cap, nx + n_p * n_p + 9 + (27 if model == MODEL_EKF else 0))),
         np.arange(cap)[::-1].copy(),
         np.zeros(2 * cap + 8, np.int64),
         np.zeros(max(1, t_meas.shape[0]), np.int64),

@@ -160,6 +160,20 @@ def test_kernels_gate_and_readmit_as_the_filterpy_replay_does(name: str, strateg
     assert ref.stats["gate_readmissions"] > 0
 
 
+@pytest.mark.parametrize("name", ["ekf", "eskf"])
+def test_reprocess_kernels_equal_the_filterpy_replay_with_stamps_between_imu_samples(name: str) -> None:
+    log = _slice(_dataset("figure8", None), 15.0)
+    pose = log.pose.copy()
+    t = pose.index.to_numpy()
+    t = t + np.where(np.arange(len(t)) % 2 == 0, 0, 3_000_000)  # every other pose 3 ms after an IMU stamp
+    pose.index = pd.Index(t, name="t_ns")
+    pose["t_recv_ns"] = t + 120_000_000
+    log = replace(log, pose=pose)
+    assert not np.isin(log.pose.index, log.imu.index).all()
+    ref = _assert_same(name, "reprocess", log, _tuning(name, log))
+    assert ref.stats["reprocessed_steps"] > 0
+
+
 def test_eskf_kernel_takes_position_only_measurements() -> None:
     log = _slice(_dataset("figure8", None), 15.0)
     log = replace(log, pose=log.pose.drop(columns=["qx", "qy", "qz", "qw"]))
