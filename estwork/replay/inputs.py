@@ -16,7 +16,7 @@ from estwork.typing import FloatArray
 if TYPE_CHECKING:
     import pandas as pd
 
-__all__ = ["EVENT_IMU", "EVENT_MEASUREMENT", "ReplayInputs", "prepare_inputs"]
+__all__ = ["EVENT_IMU", "EVENT_MEASUREMENT", "ReplayInputs", "arrival_order", "prepare_inputs"]
 
 EVENT_IMU = 0
 """``event_kind`` of an IMU sample."""
@@ -155,6 +155,43 @@ def _rows(frame: pd.DataFrame, columns: tuple[str, ...]) -> FloatArray:
     return np.column_stack([frame[c].to_numpy(dtype=np.float64) for c in columns])
 
 
+def arrival_order(
+    t_imu_ns: IntArray, recv_imu_ns: IntArray, t_meas_ns: IntArray, recv_meas_ns: IntArray
+) -> tuple[IntArray, IntArray]:
+    """Events sorted by arrival, an IMU sample before a measurement on ties, equal kinds by stamp.
+
+    The order of ``np.lexsort((stamp, kind, recv))`` over the concatenated streams (ties
+    beyond that in input order).  IMU samples that already arrive in stamp order (the
+    usual case) are merged with the sorted measurements instead of sorted again.
+
+    Args:
+        t_imu_ns: IMU stamps [ns], shape (N,).
+        recv_imu_ns: IMU arrivals [ns], shape (N,).
+        t_meas_ns: Measurement stamps [ns], shape (M,).
+        recv_meas_ns: Measurement arrivals [ns], shape (M,).
+
+    Returns:
+        ``(event_kind, event_index)``, each shape (N + M,).
+    """
+    n_imu, n_meas = len(t_imu_ns), len(t_meas_ns)
+    d_recv, d_t = np.diff(recv_imu_ns), np.diff(t_imu_ns)
+    if np.all((d_recv > 0) | ((d_recv == 0) & (d_t > 0))):
+        by_arrival = np.lexsort((t_meas_ns, recv_meas_ns))
+        at = np.searchsorted(recv_imu_ns, recv_meas_ns[by_arrival], side="right") + np.arange(n_meas)
+        kind = np.full(n_imu + n_meas, EVENT_IMU, np.int64)
+        kind[at] = EVENT_MEASUREMENT
+        index = np.empty(n_imu + n_meas, np.int64)
+        index[at] = by_arrival
+        index[kind == EVENT_IMU] = np.arange(n_imu, dtype=np.int64)
+        return kind, index
+    recv = np.concatenate([recv_imu_ns, recv_meas_ns])
+    kind = np.concatenate([np.full(n_imu, EVENT_IMU, np.int64), np.full(n_meas, EVENT_MEASUREMENT, np.int64)])
+    stamp = np.concatenate([t_imu_ns, t_meas_ns])
+    index = np.concatenate([np.arange(n_imu, dtype=np.int64), np.arange(n_meas, dtype=np.int64)])
+    order = np.lexsort((stamp, kind, recv))
+    return kind[order], index[order]
+
+
 def prepare_inputs(
     log: Log, first: int = 0, sensors: tuple[SensorModel, ...] = (), offsets_ns: tuple[int, ...] = ()
 ) -> ReplayInputs:
@@ -190,12 +227,7 @@ def prepare_inputs(
     t_imu = imu.index.to_numpy().astype(np.int64)
     recv_imu = imu["t_recv_ns"].to_numpy().astype(np.int64)
     t_meas, recv_meas, p_ws, q_ws, meas_var, meas_sensor = _pose_arrays(log, sensors, offsets_ns)
-    n_imu, n_meas = len(t_imu), len(t_meas)
-    recv = np.concatenate([recv_imu, recv_meas])
-    kind = np.concatenate([np.full(n_imu, EVENT_IMU, np.int64), np.full(n_meas, EVENT_MEASUREMENT, np.int64)])
-    stamp = np.concatenate([t_imu, t_meas])
-    index = np.concatenate([np.arange(n_imu, dtype=np.int64), np.arange(n_meas, dtype=np.int64)])
-    order = np.lexsort((stamp, kind, recv))
+    kind, index = arrival_order(t_imu, recv_imu, t_meas, recv_meas)
     return ReplayInputs(
         source=str(log.meta.source),
         imu_t_ns=t_imu,
@@ -209,8 +241,8 @@ def prepare_inputs(
         q_ws=q_ws,
         meas_var=meas_var,
         first=first,
-        event_kind=kind[order],
-        event_index=index[order],
+        event_kind=kind,
+        event_index=index,
         meas_sensor=meas_sensor,
         sensors=tuple(sensors),
     )

@@ -52,3 +52,17 @@ def test_stamps_inside_a_long_truth_gap_get_no_truth() -> None:
     gapped = associate_truth(truth, t, max_gap_ns=50_000_000)
     assert gapped.mask.tolist() == [True, True, True, False, False, True, True]
     assert len(gapped.p_wb) == 5
+
+
+def test_a_few_stamps_get_what_the_same_stamps_get_among_all() -> None:
+    rng = np.random.default_rng(2)
+    t_truth = np.cumsum(rng.integers(5, 15, 400)).astype(np.int64) * 1_000_000
+    truth = _truth(t_truth)
+    t_all = np.sort(rng.integers(t_truth[0] - 20_000_000, t_truth[-1] + 20_000_000, 300)).astype(np.int64)
+    every = associate_truth(truth, np.concatenate([t_truth[:1], t_all, t_truth[-1:]]))
+    rows = np.flatnonzero(every.mask[1:-1])  # rows of t_all in the full answer, shifted by the first stamp
+    for k in (0, 7, len(rows) // 2, len(rows) - 1):
+        few = associate_truth(truth, t_all[rows[k] : rows[k] + 1])
+        assert few.mask.tolist() == [True]
+        for name in ("p_wb", "v_wb", "q_wb", "b_a"):
+            np.testing.assert_array_equal(getattr(few, name)[0], getattr(every, name)[k + 1], err_msg=name)
