@@ -158,6 +158,7 @@ def ekf_update(
     W: FloatArray,
     V: FloatArray,
     nu: FloatArray,
+    covariance: bool = True,
 ) -> tuple[float, bool, bool]:
     """Correct with a measured sensor position ``z = p_wb + R_wb p_bs``.
 
@@ -174,6 +175,8 @@ def ekf_update(
         V: Scratch.
         nu: Out: innovation ν = z − h(x) [m] in ``nu[:3]``, diag S in ``nu[6:9]``, log det S in
             ``nu[12]``, shape (13,).
+        covariance: False: the state only; ``P`` is read in its first three columns and left
+            as it was (the caller accounts for ``K S Kᵀ``, with S in ``W[0]``, K (9, 3) in ``W[4]``).
 
     Returns:
         ``(nis, accepted, ok)``; ``ok`` is False when S is singular (nothing changed).
@@ -199,6 +202,8 @@ def ekf_update(
             K[r, b] = P[r, 0] * SI[0, b] + P[r, 1] * SI[1, b] + P[r, 2] * SI[2, b]
     for r in range(9):
         x[r] += K[r, 0] * nu[0] + K[r, 1] * nu[1] + K[r, 2] * nu[2]  # x = x + K ν
+    if not covariance:
+        return nis, True, True
     # P = (I − K H) P (I − K H)ᵀ + K R Kᵀ; A = (I − K H) P = P − K P[:3, :]
     for r in range(9):
         for c in range(9):

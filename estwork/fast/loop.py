@@ -161,6 +161,16 @@ def _widen(
     hold(x, P, aux, p_ws, fp, R)
 
 
+@njit(cache=True, forceinline=True, error_model="numpy")
+def _readmits(j: int, st: IntArray, ip: IntArray, fp: FloatArray, t_meas: IntArray) -> bool:
+    """Whether the gate re-admits measurement ``j`` (it widens P first) in the gate state ``st``."""
+    if ip[IP_GATE_ON] == 0:
+        return False
+    stale = st[_HAS_LAST] != 0 and (t_meas[j] - st[_LAST_NS]) * 1e-9 > fp[FP_GATE_GAP_S]
+    hold(st, ip, fp, t_meas)
+    return bool(st[_RUN] >= ip[IP_GATE_MAX_REJECTIONS] or (stale and st[_RUN] > 0))
+
+
 @njit(cache=True)
 def _apply(
     model: int,
@@ -176,13 +186,15 @@ def _apply(
     meas: MeasArrays,
     scr: Scratch,
     rows: Rows,
+    covariance: bool = True,
 ) -> int:
     """``Strategy._apply``: the gate, the update, the counts, and (``record``) the innovation row.
 
     Every update is decided by the gate with the filter and gate state as they are now,
     a re-run one (``record`` False: ``reprocess``) as well; only a new measurement gets
     an innovation row.  Returns whether it was accepted (0/1), -1 when a singular S set
-    ``STATUS_SINGULAR``.
+    ``STATUS_SINGULAR``.  ``covariance`` False (ekf, no gate re-admission): the update
+    leaves ``P`` as it was (see :func:`estwork.fast.ekf.ekf_update`).
     """
     t_meas, p_ws, q_ws, r_diag = meas[0], meas[2], meas[3], meas[4]
     W, M, V, nu = scr
@@ -192,8 +204,7 @@ def _apply(
     threshold = 0.0
     reset = False
     if ip[IP_GATE_ON] != 0:
-        stale = st[_HAS_LAST] != 0 and (t_meas[j] - st[_LAST_NS]) * 1e-9 > fp[FP_GATE_GAP_S]
-        if st[_RUN] >= ip[IP_GATE_MAX_REJECTIONS] or (stale and st[_RUN] > 0):
+        if _readmits(j, st, ip, fp, t_meas):
             counts[C_READMITTED] += 1
             st[_RUN] = 0
             reset = True
@@ -203,7 +214,9 @@ def _apply(
     if reset:
         _widen(model, x, P, aux, p_ws[j], fp, M[7])
     if model == MODEL_EKF:
-        nis, accepted, ok = ekf_update(x, P, aux, p_ws[j], r_diag[j], use_gate, threshold, fp, W, V, nu)
+        nis, accepted, ok = ekf_update(
+            x, P, aux, p_ws[j], r_diag[j], use_gate, threshold, fp, W, V, nu, covariance
+        )
     else:
         nis, accepted, ok = eskf_update(
             x, P, p_ws[j], q_ws[j], full, r_diag[j], use_gate, threshold, fp, W, M, V, nu
@@ -591,25 +604,110 @@ def _rp_carry(
     hold(st, counts, hist, filt, scr, W, M, V, meta, snap, order, out_x, out_var)
 
 
+@njit(cache=True, forceinline=True, error_model="numpy")
+def _rp_restore_gain(
+    slot: int,
+    x: FloatArray,
+    P: FloatArray,
+    aux: FloatArray,
+    st: IntArray,
+    counts: IntArray,
+    hist: History,
+) -> None:
+    """:func:`_rp_restore` of an ekf entry, of ``P`` only the first three columns (what the gain needs)."""
+    n = 9
+    o_y = n + n * n + 9
+    for i in range(n):
+        x[i] = hist[_SNAP][slot, i]
+        for a in range(3):
+            P[i, a] = hist[_SNAP][slot, n + n * i + a]
+    for i in range(3):
+        for a in range(3):
+            aux[i, a] = hist[_SNAP][slot, n + n * n + 3 * i + a]
+    if hist[_META][slot, _M_DOWNDATE] != 0:
+        for i in range(n):
+            for a in range(3):
+                yy = 0.0
+                for c in range(3):
+                    yy += hist[_SNAP][slot, o_y + 3 * i + c] * hist[_SNAP][slot, o_y + 3 * a + c]
+                P[i, a] -= yy
+    st[_T] = hist[_META][slot, _M_TCUR]
+    c = _M_GATE
+    for s_k in _GATE_ST:
+        st[s_k] = hist[_META][slot, c]
+        c += 1
+    for c_k in _GATE_COUNTS:
+        counts[c_k] = hist[_META][slot, c]
+        c += 1
+    hold(x, P, aux, st, counts, hist)
+
+
 @njit(cache=True)
-def _rp_carry_start(x: FloatArray, scr: Scratch) -> bool:
-    """After an accepted ekf update: ``δx = x − V[5]`` (the state before it) in ``V[5]`` and
-    ``Y = K L`` in ``W[5]`` (9, 3), with ``K`` the gain (``W[4]``) and ``L Lᵀ = S`` (``S`` in
-    ``W[0]``), so that ``Y Yᵀ = K S Kᵀ``, what the update took from P.  False when S has no
-    Cholesky factor (then the entries are re-run instead).
+def _rp_carries(
+    j: int,
+    pos: int,
+    st: IntArray,
+    counts: IntArray,
+    ip: IntArray,
+    fp: FloatArray,
+    meas: MeasArrays,
+    scr: Scratch,
+    rows: Rows,
+    hist: History,
+    filt: Filtered,
+    x: FloatArray,
+    P: FloatArray,
+    aux: FloatArray,
+) -> bool:
+    """The ekf's late measurement ``j`` at the stamp of the IMU entry ``order[pos − 1]``, carried.
+
+    When every later entry is an IMU entry (their steps stay those stored), the gate does
+    not re-admit (that widens P) and S has a Cholesky factor ``L``: the update is made on
+    the entry's state and the first columns of its covariance, its correction
+    ``(δx, −Y Yᵀ)`` with ``Y = K L`` (``Y Yᵀ = K S Kᵀ``, what the update takes from P) is
+    carried through the later entries (:func:`_rp_carry`), and the filter restored from
+    the last.  Returns False, having changed nothing that a restore does not set, when
+    that does not hold; True when done (or when the update stopped the replay).
     """
     W, M, V = scr[0], scr[1], scr[2]
-    L = M[5]
-    if not math.isfinite(nis_cholesky(scr[3], W[0], 3, L, V[4])):  # the update's ν and S
+    meta, order = hist[_META], hist[_ORDER]
+    if pos >= st[_O1]:
+        return False
+    for k in range(pos, st[_O1]):
+        if meta[order[k], _M_KIND] != _IMU:
+            return False
+    _rp_restore_gain(order[pos - 1], x, P, aux, st, counts, hist)
+    if _readmits(j, st, ip, fp, meas[0]):
+        return False
+    S, L = M[4], M[5]
+    for a in range(3):
+        for b in range(3):
+            S[a, b] = P[a, b]  # S = H P Hᵀ + R, as the update forms it
+        S[a, a] += meas[4][j, a]
+    if not math.isfinite(nis_cholesky(scr[3], S, 3, L, V[4])):
         return False
     for i in range(9):
-        V[5, i] = x[i] - V[5, i]
-        for c in range(3):
-            y = 0.0
-            for m in range(c, 3):
-                y += W[4, i, m] * L[m, c]
-            W[5, i, c] = y
-    hold(x, scr, W, M, V, L)
+        V[5, i] = x[i]  # the state before the update
+    accepted = _apply(MODEL_EKF, j, True, x, P, aux, st, counts, ip, fp, meas, scr, rows, False)
+    if counts[C_STATUS] != STATUS_OK:
+        return True
+    if accepted == 1:
+        for i in range(9):
+            V[5, i] = x[i] - V[5, i]  # δx
+            for c in range(3):
+                y = 0.0
+                for m in range(c, 3):
+                    y += W[4, i, m] * L[m, c]  # Y = K L
+                W[5, i, c] = y
+    slot = _rp_new_slot(_MEAS, meas[0][j], j, 0, accepted, st, hist, counts)
+    if slot < 0:
+        return True
+    pos = _rp_place(slot, pos, st, hist, counts)
+    if pos < 0:
+        return True
+    _rp_carry(pos + 1, st[_O1], accepted == 1, st, counts, hist, filt, scr)
+    _rp_restore(order[st[_O1] - 1], x, P, aux, st, counts, hist)
+    hold(st, counts, ip, fp, meas, scr, rows, hist, filt, x, P, aux, W, M, V, meta, order, S, L)
     return True
 
 
@@ -749,40 +847,29 @@ def _rp_on_measurement(
     if base < 0:
         counts[C_TOO_LATE] += 1
         return
+    if (
+        model == MODEL_EKF
+        and ip[IP_CARRY] != 0
+        and base == pos - 1
+        and meta[order[base], _M_T] == t_z
+        and _rp_carries(j, pos, st, counts, ip, fp, meas, scr, rows, hist, filt, x, P, aux)
+    ):
+        return
     _rp_restore(order[base], x, P, aux, st, counts, hist)
     _rp_rerun(model, base + 1, pos, x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist, filt)
     if counts[C_STATUS] != STATUS_OK:
         return
     nxt = _rp_next_imu(pos, st, hist)
-    # the ekf carries the correction instead of re-running when the later steps stay those stored:
-    # the update lands on an IMU entry's stamp (no step split at it), no later measurement entry
-    # (its update would change), no gate re-admission (it widens P)
-    carry = model == MODEL_EKF and ip[IP_CARRY] != 0
     if t_z > st[_T] and nxt >= 0:
         _predict(model, x, P, aux, nxt, t_z, st, imu, fp, scr)
-        carry = False
-    for k in range(pos, st[_O1]):
-        if meta[order[k], _M_KIND] != _IMU:
-            carry = False
-    readmitted = counts[C_READMITTED]
-    if carry:
-        for i in range(x.shape[0]):
-            scr[2][5, i] = x[i]  # the state before the update
     accepted = _apply(model, j, True, x, P, aux, st, counts, ip, fp, meas, scr, rows)
     if counts[C_STATUS] != STATUS_OK:
         return
-    carry = carry and counts[C_READMITTED] == readmitted
-    if carry and accepted == 1:
-        carry = _rp_carry_start(x, scr)
     slot = _rp_new_slot(_MEAS, t_z, j, 0, accepted, st, hist, counts)
     if slot < 0:
         return
     pos = _rp_place(slot, pos, st, hist, counts)
     if pos < 0:
-        return
-    if carry and pos + 1 < st[_O1]:
-        _rp_carry(pos + 1, st[_O1], accepted == 1, st, counts, hist, filt, scr)
-        _rp_restore(order[st[_O1] - 1], x, P, aux, st, counts, hist)
         return
     _rp_rerun(model, pos + 1, st[_O1], x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist, filt)
     hold(x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist, filt)
