@@ -27,7 +27,14 @@ from estwork.fast.layout import (
     FP_Q_VV,
     FP_S2_ACC,
 )
-from estwork.fast.linalg import hold, innovation_covariance_out, inverse_into, nis_cholesky, rotmat_row_into
+from estwork.fast.linalg import (
+    hold,
+    innovation_covariance_out,
+    inverse_into,
+    nis_cholesky,
+    njit_borrowing,
+    rotmat_row_into,
+)
 from estwork.typing import FloatArray
 
 __all__ = ["EKF_NX", "ekf_carry_correction", "ekf_predict", "ekf_update"]
@@ -145,7 +152,7 @@ def ekf_carry_correction(dx: FloatArray, Y: FloatArray, R: FloatArray, dt: float
     hold(dx, Y, R)
 
 
-@njit(cache=True)
+@njit_borrowing
 def ekf_update(
     x: FloatArray,
     P: FloatArray,

@@ -38,6 +38,7 @@ from estwork.fast.linalg import (
     innovation_covariance_out,
     inverse_into,
     nis_cholesky,
+    njit_borrowing,
     qexp_into,
     qlog_into,
     qmul_into,
@@ -163,7 +164,7 @@ def eskf_predict(
     hold(x, P, omega_b, f_b, fp, W, M, V)
 
 
-@njit(cache=True)
+@njit_borrowing
 def eskf_update(
     x: FloatArray,
     P: FloatArray,

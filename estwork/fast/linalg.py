@@ -11,6 +11,8 @@ without it each call of a hot helper costs atomic reference counting.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any, TypeVar, cast
 
 from numba import njit
 
@@ -21,6 +23,7 @@ __all__ = [
     "inverse_into",
     "lu_quadratic",
     "nis_cholesky",
+    "njit_borrowing",
     "qexp_into",
     "qlog_into",
     "qmul_into",
@@ -42,6 +45,21 @@ def hold(*refs: object) -> None:
     ``hold`` of every array it names makes them all live to the same exits, where the
     pruning removes the pairs; the call itself compiles to nothing.
     """
+
+
+_Fn = TypeVar("_Fn", bound=Callable[..., Any])
+_NO_NRT: dict[str, Any] = {"_nrt": False}
+
+
+def njit_borrowing(fn: _Fn) -> _Fn:
+    """``njit(cache=True)`` without reference counting, for a kernel that allocates nothing.
+
+    Every array such a kernel touches (its arguments, tuple items, views of them) belongs
+    to a caller that outlives the call, so the atomic increments and decrements that
+    numba's runtime would emit around each name and view are not needed; compiled
+    without the runtime they are not emitted at all.  Functions inlined into it follow it.
+    """
+    return cast("_Fn", njit(cache=True, **_NO_NRT)(fn))
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
@@ -114,7 +132,7 @@ def qexp_into(phi: FloatArray, out: FloatArray) -> None:
     out[3] = math.cos(angle / 2)
 
 
-@njit(cache=True)
+@njit_borrowing
 def qlog_into(q: FloatArray, out: FloatArray) -> None:
     """``out = Log(q)`` [rad] with angle ≤ π, as :func:`estwork.conventions.qlog`."""
     x, y, z, w = q[0], q[1], q[2], q[3]
@@ -150,7 +168,7 @@ def right_jacobian_into(phi: FloatArray, J: FloatArray, K: FloatArray) -> None:
             J[i, j] = (1.0 if i == j else 0.0) - a * K[i, j] + b * kk
 
 
-@njit(cache=True)
+@njit_borrowing
 def inverse_into(S: FloatArray, k: int, out: FloatArray, work: FloatArray) -> bool:
     """``out[:k, :k] = S[:k, :k]⁻¹`` by Gauss-Jordan with partial pivoting.
 
@@ -195,7 +213,7 @@ def inverse_into(S: FloatArray, k: int, out: FloatArray, work: FloatArray) -> bo
     return True
 
 
-@njit(cache=True)
+@njit_borrowing
 def nis_cholesky(nu: FloatArray, S: FloatArray, k: int, L: FloatArray, w: FloatArray) -> float:
     """``νᵀ S⁻¹ ν`` through a Cholesky solve; inf when S is not positive definite.
 
@@ -223,7 +241,7 @@ def nis_cholesky(nu: FloatArray, S: FloatArray, k: int, L: FloatArray, w: FloatA
     return total
 
 
-@njit(cache=True)
+@njit_borrowing
 def innovation_covariance_out(S: FloatArray, L: FloatArray, k: int, nis: float, out: FloatArray) -> None:
     """``out[6:6+k] = diag S`` and ``out[12] = log det S`` from ``L``, the factor of :func:`nis_cholesky`.
 

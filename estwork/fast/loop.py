@@ -18,7 +18,14 @@ so that no division adds a raising exit), takes every array as an argument or a
 tuple item indexed in place, never as a local view, and ends with
 :func:`estwork.fast.linalg.hold`: numba's reference-count pruning then removes the
 atomic increments and decrements that otherwise cost as much as the arithmetic.
-Measurements (updates, re-runs) go through ordinary calls.
+Measurements (updates, re-runs) go through ordinary calls.  The loop and every function
+it calls allocate nothing and are compiled without reference counting at all
+(:func:`estwork.fast.linalg.njit_borrowing`); only :func:`run_events` allocates.
+
+``reprocess`` on the ekf carries a late update through the history instead of
+re-running it where that is exact (:func:`_rp_carries`): the model is affine in the
+state with ``F`` and ``Q`` independent of it, so every later entry moves by ``F…F δx``
+and its covariance by ``−(F…F Y)(F…F Y)ᵀ``, ``Y Yᵀ = K S Kᵀ``.
 """
 
 from __future__ import annotations
@@ -68,7 +75,7 @@ from estwork.fast.layout import (
     STRATEGY_NAIVE,
     STRATEGY_REPROCESS,
 )
-from estwork.fast.linalg import hold, lu_quadratic, nis_cholesky, rotmat_into
+from estwork.fast.linalg import hold, lu_quadratic, nis_cholesky, njit_borrowing, rotmat_into
 from estwork.typing import BoolArray, FloatArray, IntArray
 
 __all__ = ["run_events"]
@@ -141,7 +148,7 @@ def _write_estimate(
     hold(x, P, out_x, out_var)
 
 
-@njit(cache=True)
+@njit_borrowing
 def _widen(
     model: int, x: FloatArray, P: FloatArray, aux: FloatArray, p_ws: FloatArray, fp: FloatArray, R: FloatArray
 ) -> None:
@@ -171,7 +178,7 @@ def _readmits(j: int, st: IntArray, ip: IntArray, fp: FloatArray, t_meas: IntArr
     return bool(st[_RUN] >= ip[IP_GATE_MAX_REJECTIONS] or (stale and st[_RUN] > 0))
 
 
-@njit(cache=True)
+@njit_borrowing
 def _apply(
     model: int,
     j: int,
@@ -262,12 +269,20 @@ def _check(x: FloatArray, P: FloatArray) -> int:
         for i in range(x.shape[0]):
             if not math.isfinite(x[i]):
                 return STATUS_STATE_NOT_FINITE
-    total = 0.0
+    s0, s1, s2 = 0.0, 0.0, 0.0  # three partial sums: a third of the chain of dependent additions
     dmax = 0.0
     for i in range(n):
-        for j in range(n):
-            total += P[i, j]
+        j = 0
+        while j + 2 < n:
+            s0 += P[i, j]
+            s1 += P[i, j + 1]
+            s2 += P[i, j + 2]
+            j += 3
+        while j < n:
+            s0 += P[i, j]
+            j += 1
         dmax = max(dmax, abs(P[i, i]))
+    total = s0 + s1 + s2
     if not math.isfinite(total):
         for i in range(n):
             for j in range(n):
@@ -494,7 +509,7 @@ def _rp_next_imu(start: int, st: IntArray, hist: History) -> int:
     return -1
 
 
-@njit(cache=True)
+@njit_borrowing
 def _rp_rerun(
     model: int,
     a: int,
@@ -537,7 +552,7 @@ def _rp_rerun(
     hold(x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist, filt, t_imu, t_meas, meta, order)
 
 
-@njit(cache=True)
+@njit_borrowing
 def _rp_carry(
     a: int,
     b: int,
@@ -642,7 +657,7 @@ def _rp_restore_gain(
     hold(x, P, aux, st, counts, hist)
 
 
-@njit(cache=True)
+@njit_borrowing
 def _rp_carries(
     j: int,
     pos: int,
@@ -711,7 +726,7 @@ def _rp_carries(
     return True
 
 
-@njit(cache=True)
+@njit_borrowing
 def _rp_on_imu_pending(
     model: int,
     i: int,
@@ -783,7 +798,7 @@ def _rp_on_imu(
     hold(x, P, aux, st, counts, ip, fp, imu, scr, hist, filt)
 
 
-@njit(cache=True)
+@njit_borrowing
 def _rp_on_measurement(
     model: int,
     j: int,
@@ -879,7 +894,7 @@ def _rp_on_measurement(
 # --------------------------------------------------------------------------- the loop
 
 
-@njit(cache=True)
+@njit_borrowing
 def _event_loop(
     ip: IntArray,
     fp: FloatArray,
