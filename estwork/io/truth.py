@@ -59,12 +59,13 @@ def associate_truth(
         gap = tt[right] - tt[right - 1]
         mask &= on_sample | (tt[np.maximum(right - 1, 0)] == t) | (gap <= max_gap_ns)
     ts = (t[mask] - tt[0]) * 1e-9
-    base = (tt - tt[0]) * 1e-9
+    lo, hi = 0, len(tt)
     if len(ts):  # only the samples that bracket the stamps: each value comes from its two neighbours
         lo = max(int(np.searchsorted(tt, t[mask].min(), side="left")) - 1, 0)
         hi = min(int(np.searchsorted(tt, t[mask].max(), side="right")) + 1, len(tt))
         if hi - lo < len(tt):
-            truth, base = truth.iloc[lo:hi], base[lo:hi]
+            truth = truth.iloc[lo:hi]
+    base = (tt[lo:hi] - tt[0]) * 1e-9  # times from the first truth sample, as for the whole series
 
     def lin(cols: tuple[str, str, str]) -> FloatArray:
         return np.column_stack([np.interp(ts, base, truth[c].to_numpy()) for c in cols])
