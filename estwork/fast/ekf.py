@@ -27,10 +27,17 @@ from estwork.fast.layout import (
     FP_Q_VV,
     FP_S2_ACC,
 )
-from estwork.fast.linalg import hold, innovation_covariance_out, inverse_into, nis_cholesky, rotmat_at_into
+from estwork.fast.linalg import (
+    hold,
+    innovation_covariance_out,
+    inverse_into,
+    nis_cholesky,
+    njit_borrowing,
+    rotmat_at_into,
+)
 from estwork.typing import FloatArray, FloatColumns
 
-__all__ = ["EKF_NX", "ekf_predict", "ekf_update"]
+__all__ = ["EKF_NX", "ekf_carry_correction", "ekf_predict", "ekf_update"]
 
 EKF_NX = 9
 """Size of the state and of the covariance."""
@@ -115,7 +122,37 @@ def ekf_predict(
     hold(x, P, R, q_wb, f_b, fp, W)
 
 
-@njit(cache=True)
+@njit(cache=True, forceinline=True, error_model="numpy")
+def ekf_carry_correction(dx: FloatArray, Y: FloatArray, R: FloatArray, dt: float) -> None:
+    """Carry a correction through one predict step: ``δx ← F δx``, ``Y ← F Y``.
+
+    The seed model is affine in the state and its ``F`` (and ``Q``) depend on the attitude
+    input and the step only, so two runs through the same steps that differ by
+    ``(δx, −Y Yᵀ)`` before a step differ by ``(F δx, −(F Y)(F Y)ᵀ)`` after it.  Here
+    ``F = [[I, T I, −½T² R], [0, I, −T R], [0, 0, I]]``, applied on its blocks.
+
+    Args:
+        dx: State difference, shape (≥ 9,), updated in place.
+        Y: Factor of the covariance difference, shape (≥ 9, ≥ 3), columns 0..2 updated in place.
+        R: Attitude input ``R_wb`` of the step, shape (3, 3).
+        dt: Step [s].
+    """
+    half = 0.5 * dt * dt
+    for c in range(3):
+        y0, y1, y2 = Y[6, c], Y[7, c], Y[8, c]
+        for r in range(3):
+            rb = R[r, 0] * y0 + R[r, 1] * y1 + R[r, 2] * y2
+            Y[r, c] = Y[r, c] + dt * Y[3 + r, c] - half * rb
+            Y[3 + r, c] = Y[3 + r, c] - dt * rb
+    b0, b1, b2 = dx[6], dx[7], dx[8]
+    for r in range(3):
+        rb = R[r, 0] * b0 + R[r, 1] * b1 + R[r, 2] * b2
+        dx[r] = dx[r] + dt * dx[3 + r] - half * rb
+        dx[3 + r] = dx[3 + r] - dt * rb
+    hold(dx, Y, R)
+
+
+@njit_borrowing
 def ekf_update(
     x: FloatArray,
     P: FloatArray,
@@ -128,6 +165,7 @@ def ekf_update(
     W: FloatArray,
     V: FloatArray,
     nu: FloatArray,
+    covariance: bool = True,
 ) -> tuple[float, bool, bool]:
     """Correct with a measured sensor position ``z = p_wb + R_wb p_bs``.
 
@@ -144,6 +182,8 @@ def ekf_update(
         V: Scratch.
         nu: Out: innovation ν = z − h(x) [m] in ``nu[:3]``, diag S in ``nu[6:9]``, log det S in
             ``nu[12]``, shape (13,).
+        covariance: False: the state only; ``P`` is read in its first three columns and left
+            as it was (the caller accounts for ``K S Kᵀ``, with S in ``W[0]``, K (9, 3) in ``W[4]``).
 
     Returns:
         ``(nis, accepted, ok)``; ``ok`` is False when S is singular (nothing changed).
@@ -169,6 +209,8 @@ def ekf_update(
             K[r, b] = P[r, 0] * SI[0, b] + P[r, 1] * SI[1, b] + P[r, 2] * SI[2, b]
     for r in range(9):
         x[r] += K[r, 0] * nu[0] + K[r, 1] * nu[1] + K[r, 2] * nu[2]  # x = x + K ν
+    if not covariance:
+        return nis, True, True
     # P = (I − K H) P (I − K H)ᵀ + K R Kᵀ; A = (I − K H) P = P − K P[:3, :]
     for r in range(9):
         for c in range(9):

@@ -18,7 +18,14 @@ so that no division adds a raising exit), takes every array as an argument or a
 tuple item indexed in place, never as a local view, and ends with
 :func:`estwork.fast.linalg.hold`: numba's reference-count pruning then removes the
 atomic increments and decrements that otherwise cost as much as the arithmetic.
-Measurements (updates, re-runs) go through ordinary calls.
+Measurements (updates, re-runs) go through ordinary calls.  The loop and every function
+it calls allocate nothing and are compiled without reference counting at all
+(:func:`estwork.fast.linalg.njit_borrowing`); only :func:`run_events` allocates.
+
+``reprocess`` on the ekf carries a late update through the history instead of
+re-running it where that is exact (:func:`_rp_carries`): the model is affine in the
+state with ``F`` and ``Q`` independent of it, so every later entry moves by ``F…F δx``
+and its covariance by ``−(F…F Y)(F…F Y)ᵀ``, ``Y Yᵀ = K S Kᵀ``.
 """
 
 from __future__ import annotations
@@ -28,7 +35,7 @@ import math
 import numpy as np
 from numba import njit
 
-from estwork.fast.ekf import ekf_predict, ekf_update
+from estwork.fast.ekf import ekf_carry_correction, ekf_predict, ekf_update
 from estwork.fast.eskf import eskf_predict, eskf_update
 from estwork.fast.layout import (
     C_APPLIED,
@@ -47,6 +54,7 @@ from estwork.fast.layout import (
     FP_GATE_THR3,
     FP_GATE_THR6,
     FP_P_BS,
+    IP_CARRY,
     IP_FIRST,
     IP_GATE_MAX_REJECTIONS,
     IP_GATE_ON,
@@ -67,7 +75,7 @@ from estwork.fast.layout import (
     STRATEGY_NAIVE,
     STRATEGY_REPROCESS,
 )
-from estwork.fast.linalg import hold, lu_quadratic, rotmat_at_into, rotmat_into
+from estwork.fast.linalg import hold, lu_quadratic, nis_cholesky, njit_borrowing, rotmat_at_into, rotmat_into
 from estwork.typing import BoolArray, FloatArray, FloatColumns, IntArray
 
 __all__ = ["run_events"]
@@ -140,7 +148,7 @@ def _write_estimate(
     hold(x, P, out_x, out_var)
 
 
-@njit(cache=True)
+@njit_borrowing
 def _widen(
     model: int, x: FloatArray, P: FloatArray, aux: FloatArray, p_ws: FloatArray, fp: FloatArray, R: FloatArray
 ) -> None:
@@ -160,7 +168,17 @@ def _widen(
     hold(x, P, aux, p_ws, fp, R)
 
 
-@njit(cache=True)
+@njit(cache=True, forceinline=True, error_model="numpy")
+def _readmits(j: int, st: IntArray, ip: IntArray, fp: FloatArray, t_meas: IntArray) -> bool:
+    """Whether the gate re-admits measurement ``j`` (it widens P first) in the gate state ``st``."""
+    if ip[IP_GATE_ON] == 0:
+        return False
+    stale = st[_HAS_LAST] != 0 and (t_meas[j] - st[_LAST_NS]) * 1e-9 > fp[FP_GATE_GAP_S]
+    hold(st, ip, fp, t_meas)
+    return bool(st[_RUN] >= ip[IP_GATE_MAX_REJECTIONS] or (stale and st[_RUN] > 0))
+
+
+@njit_borrowing
 def _apply(
     model: int,
     j: int,
@@ -175,13 +193,15 @@ def _apply(
     meas: MeasArrays,
     scr: Scratch,
     rows: Rows,
+    covariance: bool = True,
 ) -> int:
     """``Strategy._apply``: the gate, the update, the counts, and (``record``) the innovation row.
 
     Every update is decided by the gate with the filter and gate state as they are now,
     a re-run one (``record`` False: ``reprocess``) as well; only a new measurement gets
     an innovation row.  Returns whether it was accepted (0/1), -1 when a singular S set
-    ``STATUS_SINGULAR``.
+    ``STATUS_SINGULAR``.  ``covariance`` False (ekf, no gate re-admission): the update
+    leaves ``P`` as it was (see :func:`estwork.fast.ekf.ekf_update`).
     """
     t_meas, p_ws, q_ws, r_diag = meas[0], meas[2], meas[3], meas[4]
     W, M, V, nu = scr
@@ -191,8 +211,7 @@ def _apply(
     threshold = 0.0
     reset = False
     if ip[IP_GATE_ON] != 0:
-        stale = st[_HAS_LAST] != 0 and (t_meas[j] - st[_LAST_NS]) * 1e-9 > fp[FP_GATE_GAP_S]
-        if st[_RUN] >= ip[IP_GATE_MAX_REJECTIONS] or (stale and st[_RUN] > 0):
+        if _readmits(j, st, ip, fp, t_meas):
             counts[C_READMITTED] += 1
             st[_RUN] = 0
             reset = True
@@ -202,7 +221,9 @@ def _apply(
     if reset:
         _widen(model, x, P, aux, p_ws[j], fp, M[7])
     if model == MODEL_EKF:
-        nis, accepted, ok = ekf_update(x, P, aux, p_ws[j], r_diag[j], use_gate, threshold, fp, W, V, nu)
+        nis, accepted, ok = ekf_update(
+            x, P, aux, p_ws[j], r_diag[j], use_gate, threshold, fp, W, V, nu, covariance
+        )
     else:
         nis, accepted, ok = eskf_update(
             x, P, p_ws[j], q_ws[j], full, r_diag[j], use_gate, threshold, fp, W, M, V, nu
@@ -248,12 +269,20 @@ def _check(x: FloatArray, P: FloatArray) -> int:
         for i in range(x.shape[0]):
             if not math.isfinite(x[i]):
                 return STATUS_STATE_NOT_FINITE
-    total = 0.0
+    s0, s1, s2 = 0.0, 0.0, 0.0  # three partial sums: a third of the chain of dependent additions
     dmax = 0.0
     for i in range(n):
-        for j in range(n):
-            total += P[i, j]
+        j = 0
+        while j + 2 < n:
+            s0 += P[i, j]
+            s1 += P[i, j + 1]
+            s2 += P[i, j + 2]
+            j += 3
+        while j < n:
+            s0 += P[i, j]
+            j += 1
         dmax = max(dmax, abs(P[i, i]))
+    total = s0 + s1 + s2
     if not math.isfinite(total):
         for i in range(n):
             for j in range(n):
@@ -297,15 +326,17 @@ def _record(
 
 
 # --------------------------------------------------------------------------- reprocess history
-# hist = (meta (cap, _N_META) int64, snap (cap, nx + np² + 9), free (cap,), order (2 cap + 8,), pending (M,)),
-# indexed in place (hist[_META][slot, _M_T]): see :func:`estwork.fast.linalg.hold`
+# hist = (meta (cap, _N_META) int64, snap (cap, nx + np² + 9 [+ 27 ekf]), free (cap,), order (2 cap + 8,),
+# pending (M,)), indexed in place (hist[_META][slot, _M_T]): see :func:`estwork.fast.linalg.hold`.
+# An ekf snapshot row is x (9), P (81, row-major), R_wb (9), then Y (9×3, row-major): with
+# _M_DOWNDATE set, the entry's covariance is P − Y Yᵀ (a carried correction not yet subtracted).
 _META, _SNAP, _FREE, _ORDER, _PEND = 0, 1, 2, 3, 4
 _M_T = 0  # entry stamp [ns]
 _M_KIND = 1  # _IMU or _MEAS
 _M_REF = 2  # IMU or measurement index
 _M_HAS_IMU = 3  # an IMU entry with a sample (0 for the initial entry)
 _M_ACC = 4  # measurement entries: the latest decision (0 rejected, 1 accepted)
-_M_RESET = 5  # unused (kept for the column layout)
+_M_DOWNDATE = 5  # IMU entries: 1 when the stored P still lacks −Y Yᵀ (ekf; see _rp_carry)
 _M_TCUR = 6  # IMU entries: filter time of the snapshot [ns]
 _M_GATE = 7  # IMU entries: gate state and decision counts at the snapshot, _N_GATE columns
 _GATE_ST = (_RUN, _HAS_LAST, _LAST_NS)  # loop-state entries of the gate
@@ -320,12 +351,11 @@ def _rp_new_slot(
     ref: int,
     has_imu: int,
     accepted: int,
-    reset: int,
     st: IntArray,
     hist: History,
     counts: IntArray,
 ) -> int:
-    """A free slot filled with an entry's metadata, or -1 (``STATUS_CAPACITY``)."""
+    """A free slot filled with an entry's metadata (no pending downdate), or -1 (``STATUS_CAPACITY``)."""
     if st[_NFREE] == 0:
         counts[C_STATUS] = STATUS_CAPACITY
         return -1
@@ -336,7 +366,7 @@ def _rp_new_slot(
     hist[_META][slot, _M_REF] = ref
     hist[_META][slot, _M_HAS_IMU] = has_imu
     hist[_META][slot, _M_ACC] = accepted
-    hist[_META][slot, _M_RESET] = reset
+    hist[_META][slot, _M_DOWNDATE] = 0
     hold(st, hist, counts)
     return int(slot)
 
@@ -391,6 +421,7 @@ def _rp_snapshot(
             hist[_SNAP][slot, k] = aux[i, j]
             k += 1
     hist[_META][slot, _M_TCUR] = st[_T]
+    hist[_META][slot, _M_DOWNDATE] = 0
     c = _M_GATE
     for s_k in _GATE_ST:
         hist[_META][slot, c] = st[s_k]
@@ -427,6 +458,13 @@ def _rp_restore(
         for j in range(3):
             aux[i, j] = hist[_SNAP][slot, k]
             k += 1
+    if hist[_META][slot, _M_DOWNDATE] != 0:  # P − Y Yᵀ, Y (n_p, 3) after R_wb
+        for i in range(n_p):
+            for j in range(n_p):
+                yy = 0.0
+                for a in range(3):
+                    yy += hist[_SNAP][slot, k + 3 * i + a] * hist[_SNAP][slot, k + 3 * j + a]
+                P[i, j] -= yy
     st[_T] = hist[_META][slot, _M_TCUR]
     c = _M_GATE
     for s_k in _GATE_ST:
@@ -453,7 +491,7 @@ def _rp_start(
     """``Reprocess._start``: the initial state as the first restorable entry."""
     if st[_O1] > st[_O0]:
         return
-    slot = _rp_new_slot(_IMU, st[_T], first, 0, -1, 0, st, hist, counts)
+    slot = _rp_new_slot(_IMU, st[_T], first, 0, -1, st, hist, counts)
     if slot < 0 or _rp_place(slot, st[_O1], st, hist, counts) < 0:
         return
     _rp_snapshot(model, slot, x, P, aux, st, counts, hist, filt)
@@ -471,7 +509,7 @@ def _rp_next_imu(start: int, st: IntArray, hist: History) -> int:
     return -1
 
 
-@njit(cache=True)
+@njit_borrowing
 def _rp_rerun(
     model: int,
     a: int,
@@ -514,7 +552,181 @@ def _rp_rerun(
     hold(x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist, filt, t_imu, t_meas, meta, order)
 
 
-@njit(cache=True)
+@njit_borrowing
+def _rp_carry(
+    a: int,
+    b: int,
+    changed: bool,
+    st: IntArray,
+    counts: IntArray,
+    hist: History,
+    filt: Filtered,
+    scr: Scratch,
+) -> None:
+    """The ekf's re-run of the IMU entries ``order[a:b]`` after a correction at ``st[_T]``, carried.
+
+    The seed model is affine in the state with ``F`` and ``Q`` independent of it, so the
+    steps after a correction ``(δx, P⁺ − P = −Y Yᵀ)`` give what a re-run would give when
+    each entry's stored state gets ``F…F δx`` and its covariance ``−(F…F Y)(F…F Y)ᵀ``
+    (:func:`estwork.fast.ekf.ekf_carry_correction`; ``δx`` in ``V[5]``, ``Y`` (9, 3) in
+    ``W[5]``).  The covariance's downdate is kept as the entry's ``Y`` and subtracted when
+    the entry is restored; an entry that already holds one has it subtracted first.
+    ``changed`` False (a gated measurement): the entries only take the gate state and
+    counts.  Each entry counts as a reprocessed step and refreshes its delay-compensated
+    estimate, as in :func:`_rp_rerun`.  The caller restores the last entry afterwards.
+    """
+    W, M, V = scr[0], scr[1], scr[2]
+    meta, snap, order = hist[_META], hist[_SNAP], hist[_ORDER]
+    out_x, out_var = filt[0], filt[1]
+    n = 9
+    o_aux = n + n * n
+    o_y = o_aux + 9
+    t_prev = st[_T]
+    for k in range(a, b):
+        slot = order[k]
+        counts[C_REPROCESSED] += 1
+        if changed:
+            for i in range(3):
+                for j in range(3):
+                    M[6, i, j] = snap[slot, o_aux + 3 * i + j]
+            t_k = meta[slot, _M_TCUR]
+            ekf_carry_correction(V[5], W[5], M[6], (t_k - t_prev) * 1e-9)
+            t_prev = t_k
+            if meta[slot, _M_DOWNDATE] != 0:  # the entry's earlier correction, subtracted now
+                for i in range(n):
+                    for j in range(n):
+                        yy = 0.0
+                        for c in range(3):
+                            yy += snap[slot, o_y + 3 * i + c] * snap[slot, o_y + 3 * j + c]
+                        snap[slot, n + n * i + j] -= yy
+            ref = meta[slot, _M_REF]
+            for i in range(n):
+                snap[slot, i] += V[5, i]
+                out_x[ref, i] = snap[slot, i]
+                yy = 0.0
+                for c in range(3):
+                    snap[slot, o_y + 3 * i + c] = W[5, i, c]
+                    yy += W[5, i, c] * W[5, i, c]
+                out_var[ref, i] = snap[slot, n + n * i + i] - yy
+            meta[slot, _M_DOWNDATE] = 1
+        c = _M_GATE
+        for s_k in _GATE_ST:
+            meta[slot, c] = st[s_k]
+            c += 1
+        for c_k in _GATE_COUNTS:
+            meta[slot, c] = counts[c_k]
+            c += 1
+    hold(st, counts, hist, filt, scr, W, M, V, meta, snap, order, out_x, out_var)
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def _rp_restore_gain(
+    slot: int,
+    x: FloatArray,
+    P: FloatArray,
+    aux: FloatArray,
+    st: IntArray,
+    counts: IntArray,
+    hist: History,
+) -> None:
+    """:func:`_rp_restore` of an ekf entry, of ``P`` only the first three columns (what the gain needs)."""
+    n = 9
+    o_y = n + n * n + 9
+    for i in range(n):
+        x[i] = hist[_SNAP][slot, i]
+        for a in range(3):
+            P[i, a] = hist[_SNAP][slot, n + n * i + a]
+    for i in range(3):
+        for a in range(3):
+            aux[i, a] = hist[_SNAP][slot, n + n * n + 3 * i + a]
+    if hist[_META][slot, _M_DOWNDATE] != 0:
+        for i in range(n):
+            for a in range(3):
+                yy = 0.0
+                for c in range(3):
+                    yy += hist[_SNAP][slot, o_y + 3 * i + c] * hist[_SNAP][slot, o_y + 3 * a + c]
+                P[i, a] -= yy
+    st[_T] = hist[_META][slot, _M_TCUR]
+    c = _M_GATE
+    for s_k in _GATE_ST:
+        st[s_k] = hist[_META][slot, c]
+        c += 1
+    for c_k in _GATE_COUNTS:
+        counts[c_k] = hist[_META][slot, c]
+        c += 1
+    hold(x, P, aux, st, counts, hist)
+
+
+@njit_borrowing
+def _rp_carries(
+    j: int,
+    pos: int,
+    st: IntArray,
+    counts: IntArray,
+    ip: IntArray,
+    fp: FloatArray,
+    meas: MeasArrays,
+    scr: Scratch,
+    rows: Rows,
+    hist: History,
+    filt: Filtered,
+    x: FloatArray,
+    P: FloatArray,
+    aux: FloatArray,
+) -> bool:
+    """The ekf's late measurement ``j`` at the stamp of the IMU entry ``order[pos − 1]``, carried.
+
+    When every later entry is an IMU entry (their steps stay those stored), the gate does
+    not re-admit (that widens P) and S has a Cholesky factor ``L``: the update is made on
+    the entry's state and the first columns of its covariance, its correction
+    ``(δx, −Y Yᵀ)`` with ``Y = K L`` (``Y Yᵀ = K S Kᵀ``, what the update takes from P) is
+    carried through the later entries (:func:`_rp_carry`), and the filter restored from
+    the last.  Returns False, having changed nothing that a restore does not set, when
+    that does not hold; True when done (or when the update stopped the replay).
+    """
+    W, M, V = scr[0], scr[1], scr[2]
+    meta, order = hist[_META], hist[_ORDER]
+    if pos >= st[_O1]:
+        return False
+    for k in range(pos, st[_O1]):
+        if meta[order[k], _M_KIND] != _IMU:
+            return False
+    _rp_restore_gain(order[pos - 1], x, P, aux, st, counts, hist)
+    if _readmits(j, st, ip, fp, meas[0]):
+        return False
+    S, L = M[4], M[5]
+    for a in range(3):
+        for b in range(3):
+            S[a, b] = P[a, b]  # S = H P Hᵀ + R, as the update forms it
+        S[a, a] += meas[4][j, a]
+    if not math.isfinite(nis_cholesky(scr[3], S, 3, L, V[4])):
+        return False
+    for i in range(9):
+        V[5, i] = x[i]  # the state before the update
+    accepted = _apply(MODEL_EKF, j, True, x, P, aux, st, counts, ip, fp, meas, scr, rows, False)
+    if counts[C_STATUS] != STATUS_OK:
+        return True
+    if accepted == 1:
+        for i in range(9):
+            V[5, i] = x[i] - V[5, i]  # δx
+            for c in range(3):
+                y = 0.0
+                for m in range(c, 3):
+                    y += W[4, i, m] * L[m, c]  # Y = K L
+                W[5, i, c] = y
+    slot = _rp_new_slot(_MEAS, meas[0][j], j, 0, accepted, st, hist, counts)
+    if slot < 0:
+        return True
+    pos = _rp_place(slot, pos, st, hist, counts)
+    if pos < 0:
+        return True
+    _rp_carry(pos + 1, st[_O1], accepted == 1, st, counts, hist, filt, scr)
+    _rp_restore(order[st[_O1] - 1], x, P, aux, st, counts, hist)
+    hold(st, counts, ip, fp, meas, scr, rows, hist, filt, x, P, aux, W, M, V, meta, order, S, L)
+    return True
+
+
+@njit_borrowing
 def _rp_on_imu_pending(
     model: int,
     i: int,
@@ -542,7 +754,7 @@ def _rp_on_imu_pending(
         accepted = _apply(model, j, True, x, P, aux, st, counts, ip, fp, meas, scr, rows)
         if counts[C_STATUS] != STATUS_OK:
             return
-        slot = _rp_new_slot(_MEAS, meas[0][j], j, 0, accepted, 0, st, hist, counts)
+        slot = _rp_new_slot(_MEAS, meas[0][j], j, 0, accepted, st, hist, counts)
         if slot < 0 or _rp_place(slot, st[_O1], st, hist, counts) < 0:
             return
     hold(x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist)
@@ -567,7 +779,7 @@ def _rp_on_imu(
     """``Reprocess.on_imu``, after :func:`_rp_on_imu_pending`: predict, store, free the old history."""
     if imu[0][i] > st[_T]:
         _predict(model, x, P, aux, i, imu[0][i], st, imu, fp, scr)
-    slot = _rp_new_slot(_IMU, imu[0][i], i, 1, -1, 0, st, hist, counts)
+    slot = _rp_new_slot(_IMU, imu[0][i], i, 1, -1, st, hist, counts)
     if slot < 0 or _rp_place(slot, st[_O1], st, hist, counts) < 0:
         return
     _rp_snapshot(model, slot, x, P, aux, st, counts, hist, filt)
@@ -586,7 +798,7 @@ def _rp_on_imu(
     hold(x, P, aux, st, counts, ip, fp, imu, scr, hist, filt)
 
 
-@njit(cache=True)
+@njit_borrowing
 def _rp_on_measurement(
     model: int,
     j: int,
@@ -627,7 +839,7 @@ def _rp_on_measurement(
         accepted = _apply(model, j, True, x, P, aux, st, counts, ip, fp, meas, scr, rows)
         if counts[C_STATUS] != STATUS_OK:
             return
-        slot = _rp_new_slot(_MEAS, t_z, j, 0, accepted, 0, st, hist, counts)
+        slot = _rp_new_slot(_MEAS, t_z, j, 0, accepted, st, hist, counts)
         if slot >= 0:
             _rp_place(slot, st[_O1], st, hist, counts)
         return
@@ -650,6 +862,14 @@ def _rp_on_measurement(
     if base < 0:
         counts[C_TOO_LATE] += 1
         return
+    if (
+        model == MODEL_EKF
+        and ip[IP_CARRY] != 0
+        and base == pos - 1
+        and meta[order[base], _M_T] == t_z
+        and _rp_carries(j, pos, st, counts, ip, fp, meas, scr, rows, hist, filt, x, P, aux)
+    ):
+        return
     _rp_restore(order[base], x, P, aux, st, counts, hist)
     _rp_rerun(model, base + 1, pos, x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist, filt)
     if counts[C_STATUS] != STATUS_OK:
@@ -660,7 +880,7 @@ def _rp_on_measurement(
     accepted = _apply(model, j, True, x, P, aux, st, counts, ip, fp, meas, scr, rows)
     if counts[C_STATUS] != STATUS_OK:
         return
-    slot = _rp_new_slot(_MEAS, t_z, j, 0, accepted, 0, st, hist, counts)
+    slot = _rp_new_slot(_MEAS, t_z, j, 0, accepted, st, hist, counts)
     if slot < 0:
         return
     pos = _rp_place(slot, pos, st, hist, counts)
@@ -674,7 +894,7 @@ def _rp_on_measurement(
 # --------------------------------------------------------------------------- the loop
 
 
-@njit(cache=True)
+@njit_borrowing
 def _event_loop(
     ip: IntArray,
     fp: FloatArray,
@@ -791,7 +1011,7 @@ def run_events(
     cap = capacity if strategy == STRATEGY_REPROCESS else 1
     hist = (
         np.zeros((cap, _N_META), np.int64),
-        np.zeros((cap, nx + n_p * n_p + 9)),
+        np.zeros((cap, nx + n_p * n_p + 9 + (27 if model == MODEL_EKF else 0))),
         np.arange(cap)[::-1].copy(),
         np.zeros(2 * cap + 8, np.int64),
         np.zeros(max(1, t_meas.shape[0]), np.int64),
