@@ -1,14 +1,18 @@
 """Replay speed: µs per IMU step of the filterpy path against the compiled kernels.
 
     python bench/bench_replay.py [--minutes 60] [--filterpy-seconds 10] [--repeat 3] [--compile] [--clock cpu]
+        [--ukf-minutes 5] [--ukf-filterpy-seconds 5]
     python bench/bench_replay.py --lean [--seconds 34] [--rounds 5]
 
 On a synthetic log (``estwork.io.synthetic``: 200 Hz IMU, 10 Hz poses delivered 0.1 s
 late), in one process: a bare filterpy ``ExtendedKalmanFilter`` loop of the 9-state
 model (the baseline), ``estwork.replay.replay(..., backend="filterpy")`` on the first
 ``--filterpy-seconds`` of the log, and ``replay(..., backend="fast")`` on the whole log
-(each the best of ``--repeat`` runs), for ``ekf`` × {naive, drop, reprocess} and
-``eskf`` × {naive, reprocess}.  Both sides are timed around the whole ``replay`` call
+(each the best of ``--repeat`` runs), for ``ekf`` × {naive, drop, reprocess},
+``eskf`` × {naive, reprocess}, and the sigma-point filters ``ukf`` and ``ukf-eskf`` ×
+{naive, reprocess}, whose filterpy path runs on the first ``--ukf-filterpy-seconds`` and
+whose kernel on the first ``--ukf-minutes`` of the log (both are far slower per step).
+Both sides are timed around the whole ``replay`` call
 (event sorting, filter set-up, the loop, the frames; loading the log excluded), and
 the loop alone (``stats.wall_s``, always the wall clock) is printed too.  ``--clock cpu`` times
 the bare loop and the whole calls by this process's CPU time.  ``--compile``
@@ -44,7 +48,19 @@ from estwork.io import Log
 from estwork.replay import Estimates, replay
 from estwork.sim.kinematic import SyntheticSpec, synthetic_log
 
-CASES = (("ekf", "naive"), ("ekf", "drop"), ("ekf", "reprocess"), ("eskf", "naive"), ("eskf", "reprocess"))
+CASES = (
+    ("ekf", "naive"),
+    ("ekf", "drop"),
+    ("ekf", "reprocess"),
+    ("eskf", "naive"),
+    ("eskf", "reprocess"),
+    ("ukf", "naive"),
+    ("ukf", "reprocess"),
+    ("ukf-eskf", "naive"),
+    ("ukf-eskf", "reprocess"),
+)
+SIGMA_POINT = ("ukf", "ukf-eskf")
+"""Filters benchmarked on the shorter slices (``--ukf-filterpy-seconds``, ``--ukf-minutes``)."""
 COLD = """
 import time
 t0 = time.perf_counter()
@@ -56,7 +72,11 @@ t1 = time.perf_counter()
 for name in ("ekf", "eskf"):
     for strategy in ("naive", "drop", "reprocess"):
         replay(log, name, strategy, default_tuning(name), init="truth", backend="fast")
-print(f"{t1 - t0:.2f} {time.perf_counter() - t1:.2f}")
+t2 = time.perf_counter()
+for name in ("ukf", "ukf-eskf"):
+    for strategy in ("naive", "drop", "reprocess"):
+        replay(log, name, strategy, default_tuning(name), init="truth", backend="fast")
+print(f"{t1 - t0:.2f} {t2 - t1:.2f} {time.perf_counter() - t2:.2f}")
 """
 
 
@@ -110,14 +130,15 @@ def _cold_compile() -> str:
         out = subprocess.run(
             [sys.executable, "-c", COLD], env=env, capture_output=True, text=True, check=True
         )
-        imports, cold = out.stdout.split()
+        imports, cold, cold_ukf = out.stdout.split()
         out = subprocess.run(
             [sys.executable, "-c", COLD], env=env, capture_output=True, text=True, check=True
         )
-        _, cached = out.stdout.split()
+        _, cached, cached_ukf = out.stdout.split()
     return (
         f"numba, empty cache: imports {imports} s, compile + first runs of ekf and eskf × 3 strategies "
-        f"{cold} s; the same from the cache: {cached} s"
+        f"{cold} s, then of ukf and ukf-eskf × 3 strategies {cold_ukf} s; the same from the cache: "
+        f"{cached} s and {cached_ukf} s"
     )
 
 
@@ -190,6 +211,10 @@ def main() -> int:
     parser.add_argument(
         "--filterpy-seconds", type=float, default=30.0, help="slice the filterpy path runs [s]"
     )
+    parser.add_argument(
+        "--ukf-filterpy-seconds", type=float, default=5.0, help="slice the filterpy UKFs run [s]"
+    )
+    parser.add_argument("--ukf-minutes", type=float, default=5.0, help="slice the UKF kernels run [min]")
     parser.add_argument("--repeat", type=int, default=3, help="kernel runs; the best counts")
     parser.add_argument("--compile", action="store_true", help="also time a cold numba compile")
     args = parser.parse_args()
@@ -204,30 +229,34 @@ def main() -> int:
     )
     log = synthetic_log(spec, seed=0)
     short = _slice(log, min(args.filterpy_seconds, args.minutes * 60.0))
+    ukf_short = _slice(log, min(args.ukf_filterpy_seconds, args.minutes * 60.0))
+    ukf_log = _slice(log, min(args.ukf_minutes, args.minutes) * 60.0)
     print(
         f"log: {args.minutes:g} min, {len(log.imu)} IMU steps at 200 Hz, {len(log.pose)} poses 0.1 s late "
-        f"(made in {time.perf_counter() - t0:.1f} s); filterpy path on the first {len(short.imu)} steps; "
+        f"(made in {time.perf_counter() - t0:.1f} s); filterpy path on the first {len(short.imu)} steps "
+        f"(ukf, ukf-eskf: {len(ukf_short.imu)} steps, their kernels on {len(ukf_log.imu)}); "
         f"{args.clock} clock"
     )
     bare = min(_bare_filterpy_us(short, now) for _ in range(args.repeat))
     print(f"bare filterpy ExtendedKalmanFilter loop (9 states): {bare:.2f} µs/step")
     print(
-        f"{'filter':6} {'strategy':10} {'filterpy µs':>12} {'fast µs':>9} {'fast/bare':>10} "
+        f"{'filter':8} {'strategy':10} {'filterpy µs':>12} {'fast µs':>9} {'fast/bare':>10} "
         f"{'speed-up':>9} {'fast loop µs':>12}  whole log"
     )
     worst: dict[str, float] = {}
     for name, strategy in CASES:
         tuning = _tuning(name, log)
-        slow, ref = _best(short, name, strategy, tuning, "filterpy", args.repeat, now)
+        head, whole = (ukf_short, ukf_log) if name in SIGMA_POINT else (short, log)
+        slow, ref = _best(head, name, strategy, tuning, "filterpy", args.repeat, now)
         slow_us = slow / ref.stats["imu_steps"] * 1e6
-        replay(short, make_filter(name, tuning), strategy, tuning, init="truth", backend="fast")  # compile
-        best, est = _best(log, name, strategy, tuning, "fast", args.repeat, now)
+        replay(head, make_filter(name, tuning), strategy, tuning, init="truth", backend="fast")  # compile
+        best, est = _best(whole, name, strategy, tuning, "fast", args.repeat, now)
         fast_us = best / est.stats.imu_steps * 1e6
         loop_us = est.stats.wall_s / est.stats.imu_steps * 1e6
         ratio = slow_us / fast_us
         worst[f"{name}+{strategy}"] = ratio
         print(
-            f"{name:6} {strategy:10} {slow_us:12.1f} {fast_us:9.3f} {fast_us / bare:10.3f} {ratio:8.0f}x "
+            f"{name:8} {strategy:10} {slow_us:12.1f} {fast_us:9.3f} {fast_us / bare:10.3f} {ratio:8.0f}x "
             f"{loop_us:12.3f}  {best:.3f} s"
         )
         if (name, strategy) == ("ekf", "reprocess"):

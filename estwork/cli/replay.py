@@ -69,8 +69,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--backend",
         choices=BACKEND_CHOICES,
         default="filterpy",
-        help="whole-loop backend: filterpy (the reference, default), fast (compiled ekf/eskf × "
-        "naive/drop/reprocess), auto (fast where a kernel runs the replay exactly, else filterpy)",
+        help="whole-loop backend: filterpy (the reference, default), fast (compiled ekf/eskf/ukf/"
+        "ukf-eskf × naive/drop/reprocess), auto (fast where a kernel runs the replay exactly, else filterpy)",
     )
     add_log_options(p, several_poses=True)
     from estwork.cli.calibrate import add_search_options

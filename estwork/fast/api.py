@@ -1,7 +1,7 @@
 """Typed entry points of the compiled replay kernels.
 
 :func:`run_fast` replays prepared arrays (:class:`FastInputs`) through the compiled
-``ekf`` or ``eskf`` with ``naive``, ``drop`` or ``reprocess`` and returns plain arrays
+``ekf``, ``eskf``, ``ukf`` or ``ukf-eskf`` with ``naive``, ``drop`` or ``reprocess`` and returns plain arrays
 (:class:`FastResult`); :func:`estwork.fast.frames.to_frames` turns them into the
 engine's frames.  The numbers equal the filterpy replay's to 1e-9.
 """
@@ -18,6 +18,7 @@ import numpy as np
 from estwork.errors import FilterError, OosmError
 from estwork.fast import layout
 from estwork.fast.loop import history_capacity, run_events
+from estwork.fast.sigma import merwe_scale, sigma_workspace
 from estwork.filters.common import sensor_extrinsics
 from estwork.filters.tuning import Tuning
 from estwork.typing import BoolArray, FloatArray, IntArray
@@ -35,12 +36,19 @@ __all__ = [
     "run_fast",
 ]
 
-FAST_FILTERS: tuple[str, ...] = ("ekf", "eskf")
+FAST_FILTERS: tuple[str, ...] = ("ekf", "eskf", "ukf", "ukf-eskf")
 """Filters with a compiled kernel."""
 FAST_STRATEGIES: tuple[str, ...] = ("naive", "drop", "reprocess")
 """Delay strategies the kernels run."""
 
-_MODELS = {"ekf": layout.MODEL_EKF, "eskf": layout.MODEL_ESKF}
+_MODELS = {
+    "ekf": layout.MODEL_EKF,
+    "eskf": layout.MODEL_ESKF,
+    "ukf": layout.MODEL_UKF,
+    "ukf-eskf": layout.MODEL_UKF_ESKF,
+}
+_INS = (layout.MODEL_ESKF, layout.MODEL_UKF_ESKF)  # nominal state with a quaternion at x[6:10]
+_NEEDS_ORIENTATION = ("ekf", "ukf")  # the IMU attitude is an input
 _STRATEGIES = {
     "naive": layout.STRATEGY_NAIVE,
     "drop": layout.STRATEGY_DROP,
@@ -89,6 +97,8 @@ class FastInputs:
         event_kind: Arrival-ordered events, 0 IMU / 1 measurement, shape (N + M,), or None to
             compute with :func:`event_order`.
         event_index: Index of each event in its stream, shape (N + M,), or None.
+        x0_unit: The quaternion of ``x0`` is the filter's own, as ``initialize`` normalised it
+            (taken from an initialised filter): used as it is, not normalised again.
     """
 
     t_imu_ns: IntArray
@@ -108,6 +118,7 @@ class FastInputs:
     truth_v: FloatArray | None = None
     event_kind: IntArray | None = None
     event_index: IntArray | None = None
+    x0_unit: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -279,8 +290,11 @@ def _check_inputs(filter_name: str, strategy: str, inputs: FastInputs) -> None:
             f"{list(FAST_STRATEGIES)}"
         )
         raise FilterError(msg)
-    if filter_name == "ekf" and inputs.q_wb is None:
-        msg = "filter 'ekf' takes the attitude from the IMU's orientation output; these IMU samples have none"
+    if filter_name in _NEEDS_ORIENTATION and inputs.q_wb is None:
+        msg = (
+            f"filter {filter_name!r} takes the attitude from the IMU's orientation output; these IMU samples "
+            "have none"
+        )
         raise FilterError(msg)
     if len(inputs.t_imu_ns) > 1 and np.any(np.diff(inputs.t_recv_imu_ns) < 0):
         msg = "the compiled kernels need IMU samples that arrive in stamp order; use the filterpy backend"
@@ -302,7 +316,7 @@ def run_fast(
     """Replay prepared arrays through a compiled kernel.
 
     Args:
-        filter_name: ``ekf`` or ``eskf``.
+        filter_name: ``ekf``, ``eskf``, ``ukf`` or ``ukf-eskf``.
         strategy: ``naive``, ``drop`` or ``reprocess``.
         inputs: The arrays (initial state and event order as the engine makes them).
         tuning: Process and measurement noise, sensor extrinsics, gravity, gate.
@@ -313,7 +327,7 @@ def run_fast(
         The outputs; ``status`` says whether the filter diverged (the engine raises then).
 
     Raises:
-        FilterError: No kernel for this filter and strategy, or ``ekf`` without IMU orientation.
+        FilterError: No kernel for this filter and strategy, or ``ekf``/``ukf`` without IMU orientation.
         OosmError: A non-positive horizon.
         TypeError: An option the strategy does not take.
         ValueError: IMU samples out of stamp order, or ``first`` out of range.
@@ -322,11 +336,11 @@ def run_fast(
     tolerance_ns, horizon_ns = _strategy_options(strategy, strategy_options)
     model = _MODELS[filter_name]
     n_imu, n_meas = len(inputs.t_imu_ns), len(inputs.t_meas_ns)
-    full = model == layout.MODEL_ESKF and inputs.q_ws is not None
+    full = model in _INS and inputs.q_ws is not None
     dim = 6 if full else 3
     x0 = np.array(inputs.x0, dtype=np.float64)
-    if model == layout.MODEL_ESKF:
-        x0[6:10] /= np.linalg.norm(x0[6:10])  # Eskf.initialize normalises the quaternion
+    if model in _INS and not inputs.x0_unit:
+        x0[6:10] /= np.linalg.norm(x0[6:10])  # initialize normalises the quaternion
     P0 = np.array(inputs.P0, dtype=np.float64)
     nx, n_p = len(x0), P0.shape[0]
 
@@ -340,6 +354,10 @@ def run_fast(
     ip[layout.IP_FIRST] = inputs.first
     ip[layout.IP_POSE_ORIENTATION] = 1 if full else 0
     fp = _float_params(tuning, tuning.gate.enabled)
+    ws = None
+    if model in (layout.MODEL_UKF, layout.MODEL_UKF_ESKF):
+        fp[layout.FP_UKF_SCALE] = merwe_scale(n_p, tuning.ukf_alpha, tuning.ukf_kappa)
+        ws = sigma_workspace(n_p, dim, tuning.ukf_alpha, tuning.ukf_beta, tuning.ukf_kappa)
 
     def f64(a: FloatArray | None, shape: tuple[int, int]) -> FloatArray:
         return np.zeros(shape) if a is None else np.ascontiguousarray(a, dtype=np.float64)
@@ -406,6 +424,7 @@ def run_fast(
             rows,
             counts,
             capacity,
+            ws,
         )
         wall_s = time.perf_counter() - start
         if counts[layout.C_STATUS] != layout.STATUS_CAPACITY:

@@ -26,14 +26,14 @@ def supports(job: ReplayJob) -> bool:
     """Whether a kernel runs this job exactly as the ``filterpy`` backend would.
 
     A kernel exists for the filter and strategy, the IMU samples arrive in stamp order,
-    the ``ekf`` has an IMU orientation, no extra recorders watch the loop (a kernel
+    the ``ekf``/``ukf`` have an IMU orientation, no extra recorders watch the loop (a kernel
     hands results out only at the end), and the measurements need no per-sensor model
     (one pose sensor, no ``[[sensors]]`` table: a kernel takes h and R from the tuning).
     """
     inputs = job.inputs
     if not has_kernel(job.filt.name, job.strategy) or job.recorders or inputs.sensors:
         return False
-    if job.filt.name == "ekf" and inputs.q_wb is None:
+    if job.filt.name in ("ekf", "ukf") and inputs.q_wb is None:
         return False
     return not (inputs.n_imu > 1 and bool(np.any(np.diff(inputs.imu_t_recv_ns) < 0)))
 
@@ -45,11 +45,18 @@ def _options(options: StrategyOptions) -> dict[str, float]:
 
 
 def fast_inputs(job: ReplayJob) -> FastInputs:
-    """The kernel's arrays of a job: the engine's events and the filter's initial state."""
+    """The kernel's arrays of a job: the engine's events and the filter's initial state.
+
+    ``ukf-eskf`` keeps ``[p, v, θ, b_a, b_g]`` and its reference quaternion apart: the kernel's
+    nominal state is put together from them, its quaternion already the filter's unit one.
+    """
     inputs = job.inputs
     arrays = job.filt.snapshot().arrays  # (x, P, ...): the state as initialised, not normalised
     x0 = np.asarray(arrays[0], dtype=np.float64).ravel()
     P0 = np.asarray(arrays[1], dtype=np.float64)
+    unit = job.filt.name == "ukf-eskf"
+    if unit:  # arrays: (x (15), P, sigma points, q_ref)
+        x0 = np.concatenate([x0[0:6], np.asarray(arrays[3], dtype=np.float64), x0[9:15]])
     return FastInputs(
         t_imu_ns=inputs.imu_t_ns,
         t_recv_imu_ns=inputs.imu_t_recv_ns,
@@ -66,6 +73,7 @@ def fast_inputs(job: ReplayJob) -> FastInputs:
         P0=P0,
         event_kind=inputs.event_kind,
         event_index=inputs.event_index,
+        x0_unit=unit,
     )
 
 

@@ -20,6 +20,11 @@ MODEL_EKF = 0
 """The seed EKF: ``x = [p_wb, v_wb, b_a]`` (9), IMU attitude as input."""
 MODEL_ESKF = 1
 """The error-state INS: nominal ``[p_wb, v_wb, q_wb, b_a, b_g]`` (16), error covariance 15×15."""
+MODEL_UKF = 2
+"""The seed model on sigma points: ``x = [p_wb, v_wb, b_a]`` (9), IMU attitude as input."""
+MODEL_UKF_ESKF = 3
+"""The INS on sigma points: nominal ``[p_wb, v_wb, q_wb, b_a, b_g]`` (16), covariance 15×15 of
+``[p, v, θ, b_a, b_g]`` with ``q_wb = q_ref ⊗ Exp(θ)``."""
 
 STRATEGY_NAIVE = 0
 STRATEGY_DROP = 1
@@ -42,7 +47,8 @@ FP_BG_D2 = 17  # gyro-bias random walk density² [(rad/s²)²/Hz]
 FP_GATE_GAP_S = 18  # gate: seconds without an accepted update that release it
 FP_GATE_THR3 = 19  # gate: NIS bound of a 3-dimensional residual
 FP_GATE_THR6 = 20  # gate: NIS bound of a 6-dimensional residual
-N_FP = 21
+FP_UKF_SCALE = 21  # sigma points: λ + n (Merwe), the factor of P under the square root
+N_FP = 22
 
 # ----------------------------------------------------------------- integer parameters ``ip``
 IP_MODEL = 0

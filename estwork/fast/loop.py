@@ -1,4 +1,4 @@
-"""The replay event loop and the delay strategies, compiled, for either built-in model.
+"""The replay event loop and the delay strategies, compiled, for the built-in models.
 
 Mirrors :func:`estwork.replay.engine.replay` with :mod:`estwork.oosm.strategies` and
 :class:`estwork.oosm.gate.Gate` step for step: events in arrival order (the caller's
@@ -19,6 +19,10 @@ tuple item indexed in place, never as a local view, and ends with
 :func:`estwork.fast.linalg.hold`: numba's reference-count pruning then removes the
 atomic increments and decrements that otherwise cost as much as the arithmetic.
 Measurements (updates, re-runs) go through ordinary calls.
+
+The sigma-point filters (``ukf``, ``ukf-eskf``) pass their workspace as ``ws``; the
+``ekf``/``eskf`` pass None, and numba prunes each kind's branches from the other's
+specialisation, so neither compiles (nor loads from the cache) the other's models.
 """
 
 from __future__ import annotations
@@ -57,6 +61,8 @@ from estwork.fast.layout import (
     IP_TOLERANCE_NS,
     MODEL_EKF,
     MODEL_ESKF,
+    MODEL_UKF,
+    MODEL_UKF_ESKF,
     STATUS_CAPACITY,
     STATUS_COV_NEGATIVE,
     STATUS_COV_NOT_FINITE,
@@ -68,6 +74,9 @@ from estwork.fast.layout import (
     STRATEGY_REPROCESS,
 )
 from estwork.fast.linalg import hold, lu_quadratic, rotmat_into
+from estwork.fast.sigma import V3, SigmaWorkspace
+from estwork.fast.ukf import ukf_predict, ukf_update
+from estwork.fast.ukf_eskf import ukf_eskf_predict, ukf_eskf_update
 from estwork.typing import BoolArray, FloatArray, IntArray
 
 __all__ = ["run_events"]
@@ -109,17 +118,32 @@ def _predict(
     imu: ImuArrays,
     fp: FloatArray,
     scr: Scratch,
+    ws: SigmaWorkspace | None,
+    counts: IntArray,
 ) -> None:
-    """Predict to ``t_to`` [ns] with IMU sample ``i`` held over the step."""
+    """Predict to ``t_to`` [ns] with IMU sample ``i`` held over the step.
+
+    ``ws`` is the sigma-point workspace of ``ukf``/``ukf-eskf`` (None for ``ekf``/``eskf``); a
+    covariance without a square root sets ``counts[C_STATUS]``.
+    """
     omega, f_b, q_wb = imu[1], imu[2], imu[3]
     W, M, V = scr[0], scr[1], scr[2]
     dt = (t_to - st[_T]) * 1e-9
-    if model == MODEL_EKF:
-        ekf_predict(x, P, aux, q_wb, f_b, i, dt, fp, W)
+    if ws is None:  # the ekf/eskf specialisation compiles no sigma-point code, and the other way round
+        if model == MODEL_EKF:
+            ekf_predict(x, P, aux, q_wb, f_b, i, dt, fp, W)
+        else:
+            eskf_predict(x, P, omega, f_b, i, dt, fp, W, M, V)
     else:
-        eskf_predict(x, P, omega, f_b, i, dt, fp, W, M, V)
+        if model == MODEL_UKF:
+            status = ukf_predict(x, P, aux, q_wb, f_b, i, dt, fp, ws)
+        else:
+            status = ukf_eskf_predict(x, P, omega, f_b, i, dt, fp, ws)
+        if status != STATUS_OK and counts[C_STATUS] == STATUS_OK:
+            counts[C_STATUS] = status
+            counts[C_FAIL_T_NS] = st[_T]
     st[_T] = t_to
-    hold(x, P, aux, st, imu, fp, scr, omega, f_b, q_wb, W, M, V)
+    hold(x, P, aux, st, imu, fp, scr, ws, counts, omega, f_b, q_wb, W, M, V)
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
@@ -132,7 +156,7 @@ def _write_estimate(
     k: int,
 ) -> None:
     """Row ``k`` of the filter's ``estimate()``: state (eskf ``qw ≥ 0``) and variances."""
-    flip = model == MODEL_ESKF and x[9] < 0
+    flip = (model in (MODEL_ESKF, MODEL_UKF_ESKF)) and x[9] < 0
     for i in range(x.shape[0]):
         out_x[k, i] = -x[i] if flip and 6 <= i < 10 else x[i]
     for i in range(P.shape[0]):
@@ -142,22 +166,41 @@ def _write_estimate(
 
 @njit(cache=True)
 def _widen(
-    model: int, x: FloatArray, P: FloatArray, aux: FloatArray, p_ws: FloatArray, fp: FloatArray, R: FloatArray
+    model: int,
+    x: FloatArray,
+    P: FloatArray,
+    aux: FloatArray,
+    p_ws: FloatArray,
+    fp: FloatArray,
+    R: FloatArray,
+    ws: SigmaWorkspace | None,
 ) -> None:
     """``widen_covariance``: P_pp, P_vv += ν², ν = p_ws − (p_wb + R_wb p_bs) (state unchanged).
 
-    ``R_wb`` is the ekf's attitude input ``aux``, or the eskf's nominal attitude (``R`` is scratch).
+    ``R_wb`` is the attitude input ``aux`` (ekf, ukf), or the nominal attitude (eskf, ukf-eskf;
+    ``R`` is scratch).  The sigma-point filters form ``R_wb p_bs`` as their ``hx`` does (a BLAS
+    product, in their workspace ``ws``): their sums magnify a difference in its rounding.
     """
-    if model == MODEL_ESKF:
+    if model in (MODEL_ESKF, MODEL_UKF_ESKF):
         rotmat_into(x[6:10], R)
     else:
         R = aux
-    for a in range(3):
-        h = x[a] + R[a, 0] * fp[FP_P_BS] + R[a, 1] * fp[FP_P_BS + 1] + R[a, 2] * fp[FP_P_BS + 2]
-        d = p_ws[a] - h
-        P[a, a] += d * d
-        P[3 + a, 3 + a] += d * d
-    hold(x, P, aux, p_ws, fp, R)
+    if ws is None:
+        for a in range(3):
+            h = x[a] + R[a, 0] * fp[FP_P_BS] + R[a, 1] * fp[FP_P_BS + 1] + R[a, 2] * fp[FP_P_BS + 2]
+            d = p_ws[a] - h
+            P[a, a] += d * d
+            P[3 + a, 3 + a] += d * d
+    else:
+        p_bs, r_p = ws[V3][6], ws[V3][7]
+        for a in range(3):
+            p_bs[a] = fp[FP_P_BS + a]
+        np.dot(R, p_bs, r_p)
+        for a in range(3):
+            d = p_ws[a] - (x[a] + r_p[a])
+            P[a, a] += d * d
+            P[3 + a, 3 + a] += d * d
+    hold(x, P, aux, p_ws, fp, R, ws)
 
 
 @njit(cache=True)
@@ -174,6 +217,7 @@ def _apply(
     fp: FloatArray,
     meas: MeasArrays,
     scr: Scratch,
+    ws: SigmaWorkspace | None,
     rows: Rows,
 ) -> int:
     """``Strategy._apply``: the gate, the update, the counts, and (``record``) the innovation row.
@@ -185,7 +229,9 @@ def _apply(
     """
     t_meas, p_ws, q_ws, r_diag = meas[0], meas[2], meas[3], meas[4]
     W, M, V, nu = scr
-    full = model == MODEL_ESKF and ip[IP_POSE_ORIENTATION] != 0
+    if counts[C_STATUS] != STATUS_OK:
+        return -1  # a predict before it failed
+    full = (model in (MODEL_ESKF, MODEL_UKF_ESKF)) and ip[IP_POSE_ORIENTATION] != 0
     k = 6 if full else 3
     use_gate = False
     threshold = 0.0
@@ -200,15 +246,25 @@ def _apply(
             use_gate = True
             threshold = fp[FP_GATE_THR6] if k == 6 else fp[FP_GATE_THR3]
     if reset:
-        _widen(model, x, P, aux, p_ws[j], fp, M[7])
-    if model == MODEL_EKF:
-        nis, accepted, ok = ekf_update(x, P, aux, p_ws[j], r_diag[j], use_gate, threshold, fp, W, V, nu)
+        _widen(model, x, P, aux, p_ws[j], fp, M[7], ws)
+    fail = STATUS_OK
+    if ws is None:
+        if model == MODEL_EKF:
+            nis, accepted, ok = ekf_update(x, P, aux, p_ws[j], r_diag[j], use_gate, threshold, fp, W, V, nu)
+        else:
+            nis, accepted, ok = eskf_update(
+                x, P, p_ws[j], q_ws[j], full, r_diag[j], use_gate, threshold, fp, W, M, V, nu
+            )
+        if not ok:
+            fail = STATUS_SINGULAR
+    elif model == MODEL_UKF:
+        nis, accepted, fail = ukf_update(x, P, aux, p_ws[j], r_diag[j], use_gate, threshold, fp, ws, V[0], nu)
     else:
-        nis, accepted, ok = eskf_update(
-            x, P, p_ws[j], q_ws[j], full, r_diag[j], use_gate, threshold, fp, W, M, V, nu
+        nis, accepted, fail = ukf_eskf_update(
+            x, P, p_ws[j], q_ws[j], full, r_diag[j], use_gate, threshold, fp, ws, V[0], nu
         )
-    if not ok:
-        counts[C_STATUS] = STATUS_SINGULAR
+    if fail != STATUS_OK:
+        counts[C_STATUS] = fail
         counts[C_FAIL_T_NS] = st[_T]
         return -1
     if accepted:
@@ -233,7 +289,7 @@ def _apply(
         rows[4][r] = nis
         rows[5][r] = accepted
         counts[C_ROWS] = r + 1
-    hold(x, P, aux, st, counts, ip, fp, meas, scr, rows, t_meas, p_ws, q_ws, r_diag, W, M, V, nu)
+    hold(x, P, aux, st, counts, ip, fp, meas, scr, ws, rows, t_meas, p_ws, q_ws, r_diag, W, M, V, nu)
     return 1 if accepted else 0
 
 
@@ -486,6 +542,7 @@ def _rp_rerun(
     imu: ImuArrays,
     meas: MeasArrays,
     scr: Scratch,
+    ws: SigmaWorkspace | None,
     rows: Rows,
     hist: History,
     filt: Filtered,
@@ -499,19 +556,19 @@ def _rp_rerun(
         if meta[slot, _M_KIND] == _IMU:
             i = meta[slot, _M_REF]
             if t_imu[i] > st[_T]:
-                _predict(model, x, P, aux, i, t_imu[i], st, imu, fp, scr)
+                _predict(model, x, P, aux, i, t_imu[i], st, imu, fp, scr, ws, counts)
                 counts[C_REPROCESSED] += 1
             _rp_snapshot(model, slot, x, P, aux, st, counts, hist, filt)
         else:
             j = meta[slot, _M_REF]
             nxt = _rp_next_imu(k + 1, st, hist)
             if t_meas[j] > st[_T] and nxt >= 0:
-                _predict(model, x, P, aux, nxt, t_meas[j], st, imu, fp, scr)
-            accepted = _apply(model, j, False, x, P, aux, st, counts, ip, fp, meas, scr, rows)
+                _predict(model, x, P, aux, nxt, t_meas[j], st, imu, fp, scr, ws, counts)
+            accepted = _apply(model, j, False, x, P, aux, st, counts, ip, fp, meas, scr, ws, rows)
             meta[slot, _M_ACC] = accepted  # the gate decides again, as stamp order would
             if counts[C_STATUS] != STATUS_OK:
                 return
-    hold(x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist, filt, t_imu, t_meas, meta, order)
+    hold(x, P, aux, st, counts, ip, fp, imu, meas, scr, ws, rows, hist, filt, t_imu, t_meas, meta, order)
 
 
 @njit(cache=True)
@@ -528,6 +585,7 @@ def _rp_on_imu_pending(
     imu: ImuArrays,
     meas: MeasArrays,
     scr: Scratch,
+    ws: SigmaWorkspace | None,
     rows: Rows,
     hist: History,
 ) -> None:
@@ -538,14 +596,16 @@ def _rp_on_imu_pending(
             hist[_PEND][k - 1] = hist[_PEND][k]
         st[_NPEND] -= 1
         if meas[0][j] > st[_T]:
-            _predict(model, x, P, aux, i, meas[0][j], st, imu, fp, scr)  # split the step at the stamp
-        accepted = _apply(model, j, True, x, P, aux, st, counts, ip, fp, meas, scr, rows)
+            _predict(
+                model, x, P, aux, i, meas[0][j], st, imu, fp, scr, ws, counts
+            )  # split the step at the stamp
+        accepted = _apply(model, j, True, x, P, aux, st, counts, ip, fp, meas, scr, ws, rows)
         if counts[C_STATUS] != STATUS_OK:
             return
         slot = _rp_new_slot(_MEAS, meas[0][j], j, 0, accepted, 0, st, hist, counts)
         if slot < 0 or _rp_place(slot, st[_O1], st, hist, counts) < 0:
             return
-    hold(x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist)
+    hold(x, P, aux, st, counts, ip, fp, imu, meas, scr, ws, rows, hist)
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
@@ -561,12 +621,13 @@ def _rp_on_imu(
     fp: FloatArray,
     imu: ImuArrays,
     scr: Scratch,
+    ws: SigmaWorkspace | None,
     hist: History,
     filt: Filtered,
 ) -> None:
     """``Reprocess.on_imu``, after :func:`_rp_on_imu_pending`: predict, store, free the old history."""
     if imu[0][i] > st[_T]:
-        _predict(model, x, P, aux, i, imu[0][i], st, imu, fp, scr)
+        _predict(model, x, P, aux, i, imu[0][i], st, imu, fp, scr, ws, counts)
     slot = _rp_new_slot(_IMU, imu[0][i], i, 1, -1, 0, st, hist, counts)
     if slot < 0 or _rp_place(slot, st[_O1], st, hist, counts) < 0:
         return
@@ -583,7 +644,7 @@ def _rp_on_imu(
         hist[_FREE][st[_NFREE]] = hist[_ORDER][k]
         st[_NFREE] += 1
     st[_O0] = cut
-    hold(x, P, aux, st, counts, ip, fp, imu, scr, hist, filt)
+    hold(x, P, aux, st, counts, ip, fp, imu, scr, ws, hist, filt)
 
 
 @njit(cache=True)
@@ -600,6 +661,7 @@ def _rp_on_measurement(
     imu: ImuArrays,
     meas: MeasArrays,
     scr: Scratch,
+    ws: SigmaWorkspace | None,
     rows: Rows,
     hist: History,
     filt: Filtered,
@@ -624,7 +686,7 @@ def _rp_on_measurement(
         st[_NPEND] = n + 1
         return
     if t_z == st[_T]:
-        accepted = _apply(model, j, True, x, P, aux, st, counts, ip, fp, meas, scr, rows)
+        accepted = _apply(model, j, True, x, P, aux, st, counts, ip, fp, meas, scr, ws, rows)
         if counts[C_STATUS] != STATUS_OK:
             return
         slot = _rp_new_slot(_MEAS, t_z, j, 0, accepted, 0, st, hist, counts)
@@ -651,13 +713,13 @@ def _rp_on_measurement(
         counts[C_TOO_LATE] += 1
         return
     _rp_restore(order[base], x, P, aux, st, counts, hist)
-    _rp_rerun(model, base + 1, pos, x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist, filt)
+    _rp_rerun(model, base + 1, pos, x, P, aux, st, counts, ip, fp, imu, meas, scr, ws, rows, hist, filt)
     if counts[C_STATUS] != STATUS_OK:
         return
     nxt = _rp_next_imu(pos, st, hist)
     if t_z > st[_T] and nxt >= 0:
-        _predict(model, x, P, aux, nxt, t_z, st, imu, fp, scr)
-    accepted = _apply(model, j, True, x, P, aux, st, counts, ip, fp, meas, scr, rows)
+        _predict(model, x, P, aux, nxt, t_z, st, imu, fp, scr, ws, counts)
+    accepted = _apply(model, j, True, x, P, aux, st, counts, ip, fp, meas, scr, ws, rows)
     if counts[C_STATUS] != STATUS_OK:
         return
     slot = _rp_new_slot(_MEAS, t_z, j, 0, accepted, 0, st, hist, counts)
@@ -666,8 +728,8 @@ def _rp_on_measurement(
     pos = _rp_place(slot, pos, st, hist, counts)
     if pos < 0:
         return
-    _rp_rerun(model, pos + 1, st[_O1], x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist, filt)
-    hold(x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist, filt)
+    _rp_rerun(model, pos + 1, st[_O1], x, P, aux, st, counts, ip, fp, imu, meas, scr, ws, rows, hist, filt)
+    hold(x, P, aux, st, counts, ip, fp, imu, meas, scr, ws, rows, hist, filt)
     hold(t_meas, recv_meas, meta, order, pending)
 
 
@@ -685,6 +747,7 @@ def _event_loop(
     P: FloatArray,
     aux: FloatArray,
     scr: Scratch,
+    ws: SigmaWorkspace | None,
     hist: History,
     st: IntArray,
     truth: Truth,
@@ -709,11 +772,13 @@ def _event_loop(
             if strategy == STRATEGY_REPROCESS:
                 _rp_start(model, first, x, P, aux, st, hist, filt, counts)
                 if counts[C_STATUS] == STATUS_OK and st[_NPEND] > 0:
-                    _rp_on_imu_pending(model, i, x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist)
+                    _rp_on_imu_pending(
+                        model, i, x, P, aux, st, counts, ip, fp, imu, meas, scr, ws, rows, hist
+                    )
                 if counts[C_STATUS] == STATUS_OK:
-                    _rp_on_imu(model, i, x, P, aux, st, counts, ip, fp, imu, scr, hist, filt)
+                    _rp_on_imu(model, i, x, P, aux, st, counts, ip, fp, imu, scr, ws, hist, filt)
             elif imu[0][i] > st[_T]:
-                _predict(model, x, P, aux, i, imu[0][i], st, imu, fp, scr)
+                _predict(model, x, P, aux, i, imu[0][i], st, imu, fp, scr, ws, counts)
             if counts[C_STATUS] != STATUS_OK:
                 counts[C_FAIL_INDEX] = i
                 return
@@ -729,18 +794,20 @@ def _event_loop(
             counts[C_TOO_LATE] += 1  # stamped before the filter starts
         else:
             if strategy == STRATEGY_NAIVE:
-                _apply(model, i, True, x, P, aux, st, counts, ip, fp, meas, scr, rows)
+                _apply(model, i, True, x, P, aux, st, counts, ip, fp, meas, scr, ws, rows)
             elif strategy == STRATEGY_DROP:
                 if st[_T] - meas[0][i] > ip[IP_TOLERANCE_NS]:
                     counts[C_DROPPED] += 1
                 else:
-                    _apply(model, i, True, x, P, aux, st, counts, ip, fp, meas, scr, rows)
+                    _apply(model, i, True, x, P, aux, st, counts, ip, fp, meas, scr, ws, rows)
             else:
-                _rp_on_measurement(model, i, x, P, aux, st, counts, ip, fp, imu, meas, scr, rows, hist, filt)
+                _rp_on_measurement(
+                    model, i, x, P, aux, st, counts, ip, fp, imu, meas, scr, ws, rows, hist, filt
+                )
             if counts[C_STATUS] != STATUS_OK:
                 counts[C_FAIL_INDEX] = -1
                 return
-    hold(ip, fp, imu, meas, events, x, P, aux, scr, hist, st, truth, out, filt, rows, counts)
+    hold(ip, fp, imu, meas, events, x, P, aux, scr, ws, hist, st, truth, out, filt, rows, counts)
 
 
 @njit(cache=True)
@@ -757,6 +824,7 @@ def run_events(
     rows: Rows,
     counts: IntArray,
     capacity: int,
+    ws: SigmaWorkspace | None,
 ) -> None:
     """Replay one log: every event in arrival order through the strategy and the model.
 
@@ -775,6 +843,8 @@ def run_events(
             bool)``, in update order (new measurements only).
         counts: Counts and status (``C_*``), shape (N_COUNTS,), zeros on entry.
         capacity: Reprocess history slots.
+        ws: ``ukf``/``ukf-eskf``: the sigma-point workspace (:func:`estwork.fast.sigma.sigma_workspace`);
+            None for ``ekf``/``eskf``.  Each kind compiles its own specialisation, on first use.
     """
     model = ip[IP_MODEL]
     strategy = ip[IP_STRATEGY]
@@ -798,11 +868,11 @@ def run_events(
     st[_NFREE] = cap
     t0 = t_imu[first]
     st[_T] = t0
-    if model == MODEL_EKF:
+    if model in (MODEL_EKF, MODEL_UKF):
         rotmat_into(q_wb[first], aux)  # the sample at t0 gives the attitude input
     _record(model, first, x, P, truth, out, scr)
-    _event_loop(ip, fp, imu, meas, events, x, P, aux, scr, hist, st, truth, out, filt, rows, counts)
-    hold(x, P, aux, scr, hist, st)
+    _event_loop(ip, fp, imu, meas, events, x, P, aux, scr, ws, hist, st, truth, out, filt, rows, counts)
+    hold(x, P, aux, scr, ws, hist, st)
 
 
 @njit(cache=True)

@@ -51,6 +51,22 @@ def figure8() -> Log:
     return _figure8()
 
 
+FILTERS = ("ekf", "eskf", "ukf", "ukf-eskf")
+SECONDS = {"ekf": 20.0, "eskf": 20.0, "ukf": 12.0, "ukf-eskf": 6.0}
+"""How much of the 20 s figure-eight each filter replays (the filterpy UKFs are slow)."""
+
+
+def _head(log: Log, seconds: float) -> Log:
+    t_end = int(log.imu.index[0]) + round(seconds * 1e9)
+
+    def cut(frame: pd.DataFrame) -> pd.DataFrame:
+        return frame[frame.index < t_end]
+
+    return replace(
+        log, imu=cut(log.imu), pose=cut(log.pose), truth=None if log.truth is None else cut(log.truth)
+    )
+
+
 def _tuning(name: str, log: Log, **changes: object) -> Tuning:
     tuning = default_tuning(name)
     if log.meta.p_bs is not None:
@@ -90,17 +106,19 @@ def _both(
     return fast, ref
 
 
-@pytest.mark.parametrize("name", ["ekf", "eskf"])
+@pytest.mark.parametrize("name", FILTERS)
 @pytest.mark.parametrize("strategy", ["naive", "drop", "reprocess"])
 def test_fast_backend_equals_filterpy_on_figure8(figure8: Log, name: str, strategy: str) -> None:
-    fast, ref = _both(figure8, name, strategy, _tuning(name, figure8))
+    log = _head(figure8, SECONDS[name])
+    fast, ref = _both(log, name, strategy, _tuning(name, log))
     assert ref.stats["updates_applied"] > 0
     _assert_same(fast, ref)
 
 
-@pytest.mark.parametrize("name", ["ekf", "eskf"])
+@pytest.mark.parametrize("name", FILTERS)
 def test_fast_backend_equals_filterpy_with_the_gate_and_late_poses(figure8: Log, name: str) -> None:
     rng = np.random.default_rng(3)
+    figure8 = _head(figure8, SECONDS[name])
     pose = figure8.pose.copy()
     p = pose[["px", "py", "pz"]].to_numpy(copy=True)
     bad = rng.random(len(p)) < 0.08
@@ -130,12 +148,16 @@ def test_auto_picks_the_kernel_only_where_it_runs_the_replay_exactly(figure8: Lo
         return ReplayJob(inp, make_filter(name, tuning), "naive", strategy_options("naive", {}), tuning)  # type: ignore[arg-type]
 
     assert auto_backend(job("ekf")) == "fast"
-    assert auto_backend(job("ukf")) == "filterpy"
+    assert auto_backend(job("ukf")) == "fast"
+    assert auto_backend(job("ukf-eskf")) == "fast"
+    assert auto_backend(job("ekf-nobias")) == "filterpy"
     shuffled = replace(inputs, imu_t_recv_ns=inputs.imu_t_recv_ns[::-1].copy())
     assert auto_backend(job("ekf", shuffled)) == "filterpy"
     no_q = replace(inputs, q_wb=None)
     assert auto_backend(job("ekf", no_q)) == "filterpy"
+    assert auto_backend(job("ukf", no_q)) == "filterpy"
     assert auto_backend(job("eskf", no_q)) == "fast"
+    assert auto_backend(job("ukf-eskf", no_q)) == "fast"
 
 
 def test_auto_falls_back_to_filterpy_for_a_filter_without_kernel(figure8: Log) -> None:
@@ -148,22 +170,23 @@ def test_auto_falls_back_to_filterpy_for_a_filter_without_kernel(figure8: Log) -
 
 def test_fast_refuses_a_filter_without_kernel_and_unknown_names_list_the_backends(figure8: Log) -> None:
     with pytest.raises(FilterError, match="backend fast"):
-        replay(_figure8(2.0), "ukf", "naive", _tuning("ukf", figure8), backend="fast")
+        replay(_figure8(2.0), "ekf-nobias", "naive", _tuning("ekf-nobias", figure8), backend="fast")
     with pytest.raises(OosmError, match="'auto', 'fast', 'filterpy'"):
         backend_for("nope")
 
 
-def test_fast_backend_raises_divergence_with_the_estimates_so_far(figure8: Log) -> None:
-    log = _figure8(3.0)
+@pytest.mark.parametrize("name", ["eskf", "ukf", "ukf-eskf"])
+def test_fast_backend_raises_divergence_with_the_estimates_so_far(figure8: Log, name: str) -> None:
+    log = _head(figure8, 3.0)
     imu = log.imu.copy()
     k = len(imu) // 2
     imu.iloc[k:, imu.columns.get_loc("ax")] = np.inf
     log = replace(log, imu=imu)
-    tuning = _tuning("eskf", log)
+    tuning = _tuning(name, log)
     errors = []
     for backend in ("filterpy", "fast"):
         with pytest.raises(DivergenceError) as info:
-            replay(log, "eskf", "naive", tuning, init="truth", backend=backend)
+            replay(log, name, "naive", tuning, init="truth", backend=backend)
         errors.append(info.value.estimates)
     ref, fast = errors
     assert 0 < len(fast.states) < len(log.imu)

@@ -21,6 +21,15 @@ from tests.fast.helpers import engine_inputs
 
 DATASETS = Path(__file__).resolve().parents[2] / "datasets"
 TOL = 1e-9
+FILTERS = ("ekf", "eskf", "ukf", "ukf-eskf")
+WINDOWS_S: dict[str, dict[str, tuple[float, float]]] = {  # shorter where the filterpy filter is slow
+    "ekf": {"figure8": (0.0, 30.0), "t3_3_gust": (30.0, 60.0)},
+    "eskf": {"figure8": (0.0, 20.0), "t3_3_gust": (32.0, 52.0)},
+    "ukf": {"figure8": (0.0, 15.0), "t3_3_gust": (36.0, 50.0)},
+    "ukf-eskf": {"figure8": (0.0, 6.0), "t3_3_gust": (38.0, 44.0)},
+}
+SLICE_S = {"ekf": 20.0, "eskf": 20.0, "ukf": 12.0, "ukf-eskf": 6.0}
+"""Length of the synthetic-arrival slices per filter [s]."""
 OPTIONS: dict[str, dict[str, float]] = {
     "naive": {},
     "drop": {"tolerance_s": 0.05},
@@ -123,22 +132,16 @@ def _with_outliers(log: Log, seconds: float, seed: int) -> Log:
 
 @pytest.mark.parametrize("dataset", ["figure8", "t3_3_gust"])
 @pytest.mark.parametrize("strategy", ["naive", "drop", "reprocess"])
-def test_ekf_kernel_equals_the_filterpy_replay_on_the_datasets(strategy: str, dataset: str) -> None:
-    log = _dataset(dataset, (0.0, 30.0) if dataset == "figure8" else (30.0, 60.0))  # the gust: 40–42 s
-    _assert_same("ekf", strategy, log, _tuning("ekf", log))
+@pytest.mark.parametrize("name", FILTERS)
+def test_kernels_equal_the_filterpy_replay_on_the_datasets(name: str, strategy: str, dataset: str) -> None:
+    log = _dataset(dataset, WINDOWS_S[name][dataset])  # the gust (40–42 s) inside every window
+    _assert_same(name, strategy, log, _tuning(name, log))
 
 
-@pytest.mark.parametrize("dataset", ["figure8", "t3_3_gust"])
-@pytest.mark.parametrize("strategy", ["naive", "drop", "reprocess"])
-def test_eskf_kernel_equals_the_filterpy_replay_on_the_datasets(strategy: str, dataset: str) -> None:
-    log = _dataset(dataset, (0.0, 20.0) if dataset == "figure8" else (32.0, 52.0))  # the gust: 40–42 s
-    _assert_same("eskf", strategy, log, _tuning("eskf", log))
-
-
-@pytest.mark.parametrize("name", ["ekf", "eskf"])
+@pytest.mark.parametrize("name", FILTERS)
 @pytest.mark.parametrize("strategy", ["naive", "drop", "reprocess"])
 def test_kernels_equal_the_filterpy_replay_with_shuffled_arrivals(name: str, strategy: str) -> None:
-    log = _jittered(_dataset("figure8", None), 20.0, seed=7)
+    log = _jittered(_dataset("figure8", None), SLICE_S[name], seed=7)
     tuning = _tuning(
         name, log, measurement=replace(default_tuning(name).measurement, use_message_covariance=True)
     )
@@ -148,10 +151,10 @@ def test_kernels_equal_the_filterpy_replay_with_shuffled_arrivals(name: str, str
         assert ref.stats["reprocessed_steps"] > 0
 
 
-@pytest.mark.parametrize("name", ["ekf", "eskf"])
+@pytest.mark.parametrize("name", FILTERS)
 @pytest.mark.parametrize("strategy", ["naive", "reprocess"])
 def test_kernels_gate_and_readmit_as_the_filterpy_replay_does(name: str, strategy: str) -> None:
-    log = _with_outliers(_dataset("t3_3_gust", None), 20.0, seed=3)
+    log = _with_outliers(_dataset("t3_3_gust", None), SLICE_S[name], seed=3)
     tuning = _tuning(
         name, log, gate=GateTuning(enabled=True, probability=0.999, max_rejections=4, max_gap_s=0.5)
     )
@@ -160,30 +163,58 @@ def test_kernels_gate_and_readmit_as_the_filterpy_replay_does(name: str, strateg
     assert ref.stats["gate_readmissions"] > 0
 
 
-def test_eskf_kernel_takes_position_only_measurements() -> None:
-    log = _slice(_dataset("figure8", None), 15.0)
+@pytest.mark.parametrize("name", ["eskf", "ukf-eskf"])
+def test_ins_kernels_take_position_only_measurements(name: str) -> None:
+    log = _slice(_dataset("figure8", None), SLICE_S[name])
     log = replace(log, pose=log.pose.drop(columns=["qx", "qy", "qz", "qw"]))
     assert not log.pose_has_orientation
-    _assert_same("eskf", "reprocess", log, _tuning("eskf", log))
+    _assert_same(name, "reprocess", log, _tuning(name, log))
 
 
-def test_kernel_reports_the_step_where_the_state_stops_being_finite() -> None:
+@pytest.mark.parametrize("name", FILTERS)
+def test_kernel_reports_the_step_where_the_state_stops_being_finite(name: str) -> None:
     log = _slice(_dataset("figure8", None), 5.0)
-    tuning = _tuning("ekf", log)
-    inputs = engine_inputs(log, "ekf", tuning, "truth")
+    tuning = _tuning(name, log)
+    inputs = engine_inputs(log, name, tuning, "truth")
     f_b = inputs.f_b.copy()
     f_b[123] = np.nan
-    result = run_fast("ekf", "naive", replace(inputs, f_b=f_b), tuning)
+    result = run_fast(name, "naive", replace(inputs, f_b=f_b), tuning)
     assert result.status == "state_not_finite"
     assert result.fail_index == 123
     assert result.done[:123].all()
     assert not result.done[123:].any()
 
 
-def test_kernels_exist_for_the_builtin_pair_only() -> None:
+@pytest.mark.parametrize("name", ["ukf", "ukf-eskf"])
+def test_sigma_point_kernels_stop_at_a_covariance_without_square_root(name: str) -> None:
+    log = _slice(_dataset("figure8", None), 2.0)
+    tuning = _tuning(name, log)
+    inputs = engine_inputs(log, name, tuning, "truth")
+    P0 = np.eye(inputs.P0.shape[0]) * 1e-4
+    P0[2, 2] = np.nan  # neither a Cholesky factor nor a symmetric root: the first predict stops
+    result = run_fast(name, "naive", replace(inputs, P0=P0), tuning)
+    assert result.status in ("covariance_not_finite", "state_not_finite")
+    assert result.fail_index == inputs.first + 1
+    assert result.done[: inputs.first + 1].all()
+    assert not result.done[inputs.first + 1 :].any()
+
+
+@pytest.mark.parametrize("name", ["ukf", "ukf-eskf"])
+def test_sigma_point_kernels_take_the_symmetric_root_as_filterpy_does(name: str) -> None:
+    log = _slice(_dataset("figure8", None), 3.0)
+    n = 9 if name == "ukf" else 15
+    p0_var = tuple(0.0 if k < 3 else 1e-4 * (1 + k) for k in range(n))  # singular: no Cholesky factor
+    tuning = _tuning(name, log)
+    tuning = replace(tuning, initial=replace(tuning.initial, p0_var=p0_var))
+    _assert_same(name, "naive", log, tuning)
+
+
+def test_kernels_exist_for_the_builtin_models_only() -> None:
     assert has_kernel("ekf", "reprocess")
     assert has_kernel("eskf", "drop")
-    assert not has_kernel("ukf", "naive")
+    assert has_kernel("ukf", "naive")
+    assert has_kernel("ukf-eskf", "reprocess")
+    assert not has_kernel("ekf-lever", "naive")
     assert not has_kernel("ekf", "larsen")
 
 
@@ -193,8 +224,10 @@ def test_kernel_refuses_what_the_python_path_refuses() -> None:
     inputs: FastInputs = engine_inputs(log, "ekf", tuning, "truth")
     with pytest.raises(FilterError, match="orientation"):
         run_fast("ekf", "naive", replace(inputs, q_wb=None), tuning)
+    with pytest.raises(FilterError, match="orientation"):
+        run_fast("ukf", "naive", replace(inputs, q_wb=None), tuning)
     with pytest.raises(FilterError, match="no compiled kernel"):
-        run_fast("ukf", "naive", inputs, tuning)
+        run_fast("ekf-lever", "naive", inputs, tuning)
     with pytest.raises(OosmError, match="horizon"):
         run_fast("ekf", "reprocess", inputs, tuning, strategy_options={"horizon_s": 0.0})
     with pytest.raises(TypeError, match="horizon_s"):
