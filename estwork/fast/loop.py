@@ -21,8 +21,9 @@ atomic increments and decrements that otherwise cost as much as the arithmetic.
 Measurements (updates, re-runs) go through ordinary calls.
 
 The sigma-point filters (``ukf``, ``ukf-eskf``) pass their workspace as ``ws``; the
-``ekf``/``eskf`` pass None, and numba prunes each kind's branches from the other's
-specialisation, so neither compiles (nor loads from the cache) the other's models.
+``ekf``/``eskf`` pass None, and :mod:`estwork.fast.models` resolves predict and update
+by its type, so neither specialisation compiles (nor loads from the cache) the other's
+models.
 """
 
 from __future__ import annotations
@@ -32,8 +33,6 @@ import math
 import numpy as np
 from numba import njit
 
-from estwork.fast.ekf import ekf_predict, ekf_update
-from estwork.fast.eskf import eskf_predict, eskf_update
 from estwork.fast.layout import (
     C_APPLIED,
     C_DROPPED,
@@ -67,16 +66,14 @@ from estwork.fast.layout import (
     STATUS_COV_NEGATIVE,
     STATUS_COV_NOT_FINITE,
     STATUS_OK,
-    STATUS_SINGULAR,
     STATUS_STATE_NOT_FINITE,
     STRATEGY_DROP,
     STRATEGY_NAIVE,
     STRATEGY_REPROCESS,
 )
 from estwork.fast.linalg import hold, lu_quadratic, rotmat_into
-from estwork.fast.sigma import V3, SigmaWorkspace
-from estwork.fast.ukf import ukf_predict, ukf_update
-from estwork.fast.ukf_eskf import ukf_eskf_predict, ukf_eskf_update
+from estwork.fast.models import model_predict, model_update
+from estwork.fast.sigma import V3, PackedWorkspace, unpack
 from estwork.typing import BoolArray, FloatArray, IntArray
 
 __all__ = ["run_events"]
@@ -118,7 +115,7 @@ def _predict(
     imu: ImuArrays,
     fp: FloatArray,
     scr: Scratch,
-    ws: SigmaWorkspace | None,
+    ws: PackedWorkspace | None,
     counts: IntArray,
 ) -> None:
     """Predict to ``t_to`` [ns] with IMU sample ``i`` held over the step.
@@ -126,24 +123,13 @@ def _predict(
     ``ws`` is the sigma-point workspace of ``ukf``/``ukf-eskf`` (None for ``ekf``/``eskf``); a
     covariance without a square root sets ``counts[C_STATUS]``.
     """
-    omega, f_b, q_wb = imu[1], imu[2], imu[3]
-    W, M, V = scr[0], scr[1], scr[2]
     dt = (t_to - st[_T]) * 1e-9
-    if ws is None:  # the ekf/eskf specialisation compiles no sigma-point code, and the other way round
-        if model == MODEL_EKF:
-            ekf_predict(x, P, aux, q_wb, f_b, i, dt, fp, W)
-        else:
-            eskf_predict(x, P, omega, f_b, i, dt, fp, W, M, V)
-    else:
-        if model == MODEL_UKF:
-            status = ukf_predict(x, P, aux, q_wb, f_b, i, dt, fp, ws)
-        else:
-            status = ukf_eskf_predict(x, P, omega, f_b, i, dt, fp, ws)
-        if status != STATUS_OK and counts[C_STATUS] == STATUS_OK:
-            counts[C_STATUS] = status
-            counts[C_FAIL_T_NS] = st[_T]
+    status = model_predict(model, x, P, aux, i, dt, imu, fp, scr, ws)
+    if status != STATUS_OK and counts[C_STATUS] == STATUS_OK:
+        counts[C_STATUS] = status
+        counts[C_FAIL_T_NS] = st[_T]
     st[_T] = t_to
-    hold(x, P, aux, st, imu, fp, scr, ws, counts, omega, f_b, q_wb, W, M, V)
+    hold(x, P, aux, st, imu, fp, scr, ws, counts)
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
@@ -173,7 +159,7 @@ def _widen(
     p_ws: FloatArray,
     fp: FloatArray,
     R: FloatArray,
-    ws: SigmaWorkspace | None,
+    ws: PackedWorkspace | None,
 ) -> None:
     """``widen_covariance``: P_pp, P_vv += ν², ν = p_ws − (p_wb + R_wb p_bs) (state unchanged).
 
@@ -192,7 +178,8 @@ def _widen(
             P[a, a] += d * d
             P[3 + a, 3 + a] += d * d
     else:
-        p_bs, r_p = ws[V3][6], ws[V3][7]
+        v3 = unpack(ws)[V3]
+        p_bs, r_p = v3[6], v3[7]
         for a in range(3):
             p_bs[a] = fp[FP_P_BS + a]
         np.dot(R, p_bs, r_p)
@@ -217,7 +204,7 @@ def _apply(
     fp: FloatArray,
     meas: MeasArrays,
     scr: Scratch,
-    ws: SigmaWorkspace | None,
+    ws: PackedWorkspace | None,
     rows: Rows,
 ) -> int:
     """``Strategy._apply``: the gate, the update, the counts, and (``record``) the innovation row.
@@ -247,22 +234,7 @@ def _apply(
             threshold = fp[FP_GATE_THR6] if k == 6 else fp[FP_GATE_THR3]
     if reset:
         _widen(model, x, P, aux, p_ws[j], fp, M[7], ws)
-    fail = STATUS_OK
-    if ws is None:
-        if model == MODEL_EKF:
-            nis, accepted, ok = ekf_update(x, P, aux, p_ws[j], r_diag[j], use_gate, threshold, fp, W, V, nu)
-        else:
-            nis, accepted, ok = eskf_update(
-                x, P, p_ws[j], q_ws[j], full, r_diag[j], use_gate, threshold, fp, W, M, V, nu
-            )
-        if not ok:
-            fail = STATUS_SINGULAR
-    elif model == MODEL_UKF:
-        nis, accepted, fail = ukf_update(x, P, aux, p_ws[j], r_diag[j], use_gate, threshold, fp, ws, V[0], nu)
-    else:
-        nis, accepted, fail = ukf_eskf_update(
-            x, P, p_ws[j], q_ws[j], full, r_diag[j], use_gate, threshold, fp, ws, V[0], nu
-        )
+    nis, accepted, fail = model_update(model, x, P, aux, j, full, use_gate, threshold, fp, meas, scr, ws)
     if fail != STATUS_OK:
         counts[C_STATUS] = fail
         counts[C_FAIL_T_NS] = st[_T]
@@ -542,7 +514,7 @@ def _rp_rerun(
     imu: ImuArrays,
     meas: MeasArrays,
     scr: Scratch,
-    ws: SigmaWorkspace | None,
+    ws: PackedWorkspace | None,
     rows: Rows,
     hist: History,
     filt: Filtered,
@@ -585,7 +557,7 @@ def _rp_on_imu_pending(
     imu: ImuArrays,
     meas: MeasArrays,
     scr: Scratch,
-    ws: SigmaWorkspace | None,
+    ws: PackedWorkspace | None,
     rows: Rows,
     hist: History,
 ) -> None:
@@ -621,7 +593,7 @@ def _rp_on_imu(
     fp: FloatArray,
     imu: ImuArrays,
     scr: Scratch,
-    ws: SigmaWorkspace | None,
+    ws: PackedWorkspace | None,
     hist: History,
     filt: Filtered,
 ) -> None:
@@ -661,7 +633,7 @@ def _rp_on_measurement(
     imu: ImuArrays,
     meas: MeasArrays,
     scr: Scratch,
-    ws: SigmaWorkspace | None,
+    ws: PackedWorkspace | None,
     rows: Rows,
     hist: History,
     filt: Filtered,
@@ -747,7 +719,7 @@ def _event_loop(
     P: FloatArray,
     aux: FloatArray,
     scr: Scratch,
-    ws: SigmaWorkspace | None,
+    ws: PackedWorkspace | None,
     hist: History,
     st: IntArray,
     truth: Truth,
@@ -824,7 +796,7 @@ def run_events(
     rows: Rows,
     counts: IntArray,
     capacity: int,
-    ws: SigmaWorkspace | None,
+    ws: PackedWorkspace | None,
 ) -> None:
     """Replay one log: every event in arrival order through the strategy and the model.
 

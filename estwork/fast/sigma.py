@@ -10,7 +10,7 @@ The weights are of order ±1e6 (α = 1e-3), so every sum is formed as filterpy f
 it: the means and covariances through ``np.dot`` (BLAS in both), the cross
 covariance point by point, the factor and the inverse through
 :mod:`estwork.fast.lapack`.  Each function works in the arrays of a workspace
-(:func:`sigma_workspace`), indexed in place.
+(:func:`unpack` of :func:`sigma_workspace`), indexed in place.
 """
 
 from __future__ import annotations
@@ -25,19 +25,23 @@ from numpy.typing import NDArray
 from estwork.fast.lapack import cholesky_upper_into, inverse_gesv_into, pivots
 from estwork.fast.layout import STATUS_COV_NOT_FINITE, STATUS_OK, STATUS_SINGULAR
 from estwork.fast.linalg import innovation_covariance_out, nis_cholesky
-from estwork.typing import FloatArray
+from estwork.typing import FloatArray, IntArray
 
 __all__ = [
+    "PackedWorkspace",
     "SigmaWorkspace",
     "merwe_scale",
     "sigma_points",
     "sigma_update",
     "sigma_workspace",
+    "unpack",
     "unscented_moments",
 ]
 
 SigmaWorkspace = tuple[NDArray[Any], ...]
-"""The arrays of :func:`sigma_workspace` (float64, C order; ``IPIV`` LAPACK integers)."""
+"""The views of :func:`unpack` (float64, C order; ``IPIV`` LAPACK integers)."""
+PackedWorkspace = tuple[FloatArray, IntArray]
+"""What :func:`sigma_workspace` makes: one float buffer and the pivots."""
 
 # workspace items: n state size, d measurement size, m = 2n + 1 points
 WM, WC = 0, 1  # weights of the mean and of the covariance, (m,)
@@ -63,10 +67,37 @@ def merwe_scale(n: int, alpha: float, kappa: float) -> float:
     return lambda_ + n
 
 
-def sigma_workspace(n: int, d: int, alpha: float, beta: float, kappa: float) -> SigmaWorkspace:
-    """Arrays for a filter of ``n`` states and ``d`` measured values, with filterpy's Merwe weights.
+def _shapes(n: int, d: int) -> tuple[tuple[int, ...], ...]:
+    """Shapes of the float items of the workspace, in index order (``IPIV`` left out)."""
+    m = 2 * n + 1
+    return (
+        (m,),
+        (m,),
+        *([(m, n)] * 4),
+        (n, n),
+        (n, n),
+        *([(m, d)] * 3),
+        *([(d, d)] * 3),
+        (n, d),
+        (n, d),
+        (d, n),
+        (n, n),
+        (n,),
+        (n,),
+        (d,),
+        (d,),
+        (8, 3),
+        (8, 4),
+        (n, n),
+    )
 
-    The weights are computed as ``MerweScaledSigmaPoints._compute_weights`` computes them.
+
+def sigma_workspace(n: int, d: int, alpha: float, beta: float, kappa: float) -> PackedWorkspace:
+    """Packed arrays for a filter of ``n`` states and ``d`` measured values, with filterpy's Merwe weights.
+
+    The weights are computed as ``MerweScaledSigmaPoints._compute_weights`` computes them.  One
+    float buffer (``[n, d, items…]``) and the pivots travel through the event loop; the models
+    :func:`unpack` them into the views they index.
     """
     m = 2 * n + 1
     lambda_ = alpha**2 * (n + kappa) - n
@@ -75,35 +106,78 @@ def sigma_workspace(n: int, d: int, alpha: float, beta: float, kappa: float) -> 
     Wm = np.full(m, c)
     Wc[0] = lambda_ / (n + lambda_) + (1 - alpha**2 + beta)
     Wm[0] = lambda_ / (n + lambda_)
-    z = np.zeros
+    size = sum(int(np.prod(shape)) for shape in _shapes(n, d)) + 4 * 9
+    buf = np.zeros(2 + size)
+    buf[0], buf[1] = n, d
+    buf[2 : 2 + m] = Wm
+    buf[2 + m : 2 + 2 * m] = Wc
+    return buf, pivots(d)
+
+
+@njit(cache=True)
+def unpack(packed: PackedWorkspace) -> SigmaWorkspace:
+    """The views of a packed workspace, indexed by ``WM`` … ``R33`` (no copy)."""
+    buf = packed[0]
+    n, d = int(buf[0]), int(buf[1])
+    m = 2 * n + 1
+    o = 2
+    wm = buf[o : o + m]
+    o += m
+    wc = buf[o : o + m]
+    o += m
+    mn = buf[o : o + 4 * m * n].reshape((4, m, n))
+    o += 4 * m * n
+    nn = buf[o : o + 2 * n * n].reshape((2, n, n))
+    o += 2 * n * n
+    md = buf[o : o + 3 * m * d].reshape((3, m, d))
+    o += 3 * m * d
+    dd = buf[o : o + 3 * d * d].reshape((3, d, d))
+    o += 3 * d * d
+    nd = buf[o : o + 2 * n * d].reshape((2, n, d))
+    o += 2 * n * d
+    dn = buf[o : o + d * n].reshape((d, n))
+    o += d * n
+    ksk = buf[o : o + n * n].reshape((n, n))
+    o += n * n
+    vn = buf[o : o + 2 * n].reshape((2, n))
+    o += 2 * n
+    vd = buf[o : o + 2 * d].reshape((2, d))
+    o += 2 * d
+    v3 = buf[o : o + 24].reshape((8, 3))
+    o += 24
+    q4 = buf[o : o + 32].reshape((8, 4))
+    o += 32
+    eig = buf[o : o + n * n].reshape((n, n))
+    o += n * n
+    r33 = buf[o : o + 36].reshape((4, 3, 3))
     return (
-        Wm,
-        Wc,
-        z((m, n)),
-        z((m, n)),
-        z((m, n)),
-        z((m, n)),
-        z((n, n)),
-        z((n, n)),
-        z((m, d)),
-        z((m, d)),
-        z((m, d)),
-        z((d, d)),
-        z((d, d)),
-        z((d, d)),
-        z((n, d)),
-        z((n, d)),
-        z((d, n)),
-        z((n, n)),
-        z(n),
-        z(n),
-        z(d),
-        z(d),
-        z((8, 3)),
-        z((8, 4)),
-        z((n, n)),
-        pivots(d),
-        z((4, 3, 3)),
+        wm,
+        wc,
+        mn[0],
+        mn[1],
+        mn[2],
+        mn[3],
+        nn[0],
+        nn[1],
+        md[0],
+        md[1],
+        md[2],
+        dd[0],
+        dd[1],
+        dd[2],
+        nd[0],
+        nd[1],
+        dn,
+        ksk,
+        vn[0],
+        vn[1],
+        vd[0],
+        vd[1],
+        v3,
+        q4,
+        eig,
+        packed[1],
+        r33,
     )
 
 

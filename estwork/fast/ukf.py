@@ -29,9 +29,10 @@ from estwork.fast.sigma import (
     SIG,
     V3,
     XM,
-    SigmaWorkspace,
+    PackedWorkspace,
     sigma_points,
     sigma_update,
+    unpack,
     unscented_moments,
 )
 from estwork.typing import FloatArray
@@ -52,7 +53,7 @@ def ukf_predict(
     i: int,
     dt: float,
     fp: FloatArray,
-    ws: SigmaWorkspace,
+    packed: PackedWorkspace,
 ) -> int:
     """Unscented transform of the seed model over ``dt`` [s] with IMU sample ``i`` held.
 
@@ -65,11 +66,12 @@ def ukf_predict(
         i: The sample.
         dt: Step [s].
         fp: Float parameters.
-        ws: Sigma-point workspace (n = 9).
+        packed: Sigma-point workspace (n = 9).
 
     Returns:
         ``STATUS_OK``, or the status of a covariance without a square root.
     """
+    ws = unpack(packed)
     rotmat_row_into(q_wb, i, R)
     if dt == 0.0:
         return STATUS_OK  # a sample at the current time only refreshes the attitude input
@@ -114,7 +116,7 @@ def ukf_update(
     use_gate: bool,
     threshold: float,
     fp: FloatArray,
-    ws: SigmaWorkspace,
+    packed: PackedWorkspace,
     w: FloatArray,
     nu: FloatArray,
 ) -> tuple[float, bool, int]:
@@ -129,13 +131,14 @@ def ukf_update(
         use_gate: Whether ``threshold`` bounds the NIS.
         threshold: NIS bound.
         fp: Float parameters.
-        ws: Sigma-point workspace (n = 9, d = 3).
+        packed: Sigma-point workspace (n = 9, d = 3).
         w: Scratch, shape (≥ 3,).
         nu: Out: ν, diag S, log det S as :func:`estwork.fast.sigma.sigma_update` writes them.
 
     Returns:
         ``(nis, accepted, status)``.
     """
+    ws = unpack(packed)
     status = sigma_points(x, P, fp[FP_UKF_SCALE], ws)
     if status != STATUS_OK:
         return np.inf, False, status

@@ -43,9 +43,10 @@ from estwork.fast.sigma import (
     SIG,
     V3,
     XM,
-    SigmaWorkspace,
+    PackedWorkspace,
     sigma_points,
     sigma_update,
+    unpack,
     unscented_moments,
 )
 from estwork.typing import FloatArray
@@ -160,7 +161,7 @@ def ukf_eskf_predict(
     k: int,
     dt: float,
     fp: FloatArray,
-    ws: SigmaWorkspace,
+    packed: PackedWorkspace,
 ) -> int:
     """Every sigma point through the INS model over ``dt`` [s], θ' relative to the next reference.
 
@@ -172,11 +173,12 @@ def ukf_eskf_predict(
         k: The sample.
         dt: Step [s]; zero does nothing.
         fp: Float parameters.
-        ws: Sigma-point workspace (n = 15).
+        packed: Sigma-point workspace (n = 15).
 
     Returns:
         ``STATUS_OK``, or the status of a covariance without a square root.
     """
+    ws = unpack(packed)
     if dt == 0.0:
         return STATUS_OK
     q4, v3 = ws[Q4], ws[V3]
@@ -250,7 +252,7 @@ def ukf_eskf_update(
     use_gate: bool,
     threshold: float,
     fp: FloatArray,
-    ws: SigmaWorkspace,
+    packed: PackedWorkspace,
     w: FloatArray,
     nu: FloatArray,
 ) -> tuple[float, bool, int]:
@@ -269,13 +271,14 @@ def ukf_eskf_update(
         use_gate: Whether ``threshold`` bounds the NIS.
         threshold: NIS bound.
         fp: Float parameters.
-        ws: Sigma-point workspace (n = 15).
+        packed: Sigma-point workspace (n = 15).
         w: Scratch, shape (≥ 6,).
         nu: Out: ν, diag S, log det S as :func:`estwork.fast.sigma.sigma_update` writes them.
 
     Returns:
         ``(nis, accepted, status)``.
     """
+    ws = unpack(packed)
     q4, v3 = ws[Q4], ws[V3]
     _chart_mean(x, ws[XM])
     status = sigma_points(ws[XM], P, fp[FP_UKF_SCALE], ws)
