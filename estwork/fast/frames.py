@@ -36,7 +36,7 @@ def to_frames(filter_name: str, inputs: FastInputs, result: FastResult) -> FastF
     """Frames of a compiled replay, laid out as :func:`estwork.replay.replay` lays out its own.
 
     Args:
-        filter_name: ``ekf`` or ``eskf``.
+        filter_name: ``ekf``, ``eskf``, ``ukf`` or ``ukf-eskf``.
         inputs: What the kernel ran on.
         result: What it returned.
     """
