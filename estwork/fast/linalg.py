@@ -24,6 +24,7 @@ __all__ = [
     "lu_quadratic",
     "nis_cholesky",
     "njit_borrowing",
+    "njit_owning",
     "qexp_into",
     "qlog_into",
     "qmul_into",
@@ -49,6 +50,7 @@ def hold(*refs: object) -> None:
 
 _Fn = TypeVar("_Fn", bound=Callable[..., Any])
 _NO_NRT: dict[str, Any] = {"_nrt": False}
+_NRT: dict[str, Any] = {"_nrt": True}
 
 
 def njit_borrowing(fn: _Fn) -> _Fn:
@@ -60,6 +62,16 @@ def njit_borrowing(fn: _Fn) -> _Fn:
     without the runtime they are not emitted at all.  Functions inlined into it follow it.
     """
     return cast("_Fn", njit(cache=True, **_NO_NRT)(fn))
+
+
+def njit_owning(fn: _Fn) -> _Fn:
+    """``njit(cache=True)`` with numba's runtime set explicitly, for a kernel that allocates.
+
+    numba compiles a callee with its caller's runtime setting unless the callee sets its
+    own, so a function that allocates (the sigma-point models: ``np.dot``, ``eigh``) and is
+    reached from a :func:`njit_borrowing` loop must say that it needs the runtime.
+    """
+    return cast("_Fn", njit(cache=True, **_NRT)(fn))
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
