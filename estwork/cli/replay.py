@@ -177,6 +177,14 @@ def run(args: argparse.Namespace) -> int:
         "provenance": nest(resolved.provenance),
     }
     total = len(log.imu) + sum(len(f) for f in log.poses.values())
+    compiled = False
+    if args.backend in ("fast", "auto"):
+        from estwork.cli.kernel_notice import first_use_notice
+        from estwork.fast.api import has_kernel
+
+        compiled = has_kernel(args.filter, args.oosm)
+        if compiled:
+            first_use_notice(args.filter, args.oosm, enabled=progress_enabled(args))
     tick, close = progress_bar(total, progress_enabled(args), f"replay {args.filter}/{args.oosm}")
     try:
         est = replay(
@@ -199,6 +207,10 @@ def run(args: argparse.Namespace) -> int:
         raise
     finally:
         close()
+    if compiled:
+        from estwork.cli.kernel_notice import mark_used
+
+        mark_used(args.filter, args.oosm)
     est = with_nees(est, log.truth)
     result = metrics(est, log.truth)
     at = truth_at_estimates(log.truth, est.states.index) if log.truth is not None and len(log.truth) else None

@@ -212,3 +212,25 @@ def test_the_default_backend_is_filterpy(bag: Path, tmp_path: Path) -> None:
     out = tmp_path / "run"
     assert main(["replay", str(bag), "--filter", "ekf", "--oosm", "naive", "-o", str(out), "--quiet"]) == 0
     assert tomllib.loads((out / "config.toml").read_text())["backend"] == "filterpy"
+
+
+def test_the_first_fast_replay_on_a_terminal_says_that_the_kernel_compiles_once(
+    bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr("estwork.cli.progress_enabled", lambda _args: True)  # as on a terminal
+    args = ["replay", str(bag), "--filter", "ekf", "--oosm", "naive", "--backend", "fast"]
+    assert main([*args, "-o", str(tmp_path / "a")]) == 0
+    first = capsys.readouterr().err
+    assert "first run of the compiled ekf/naive kernel here: numba compiles it now" in first
+    assert main([*args, "-o", str(tmp_path / "b")]) == 0
+    assert "numba compiles" not in capsys.readouterr().err  # said once per machine
+    assert main([*args[:-2], "--backend", "filterpy", "--oosm", "drop", "-o", str(tmp_path / "c")]) == 0
+    assert "numba compiles" not in capsys.readouterr().err  # no kernel runs
+
+
+def test_a_quiet_fast_replay_says_nothing_of_compiling(
+    bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = ["replay", str(bag), "--filter", "eskf", "--oosm", "naive", "--backend", "fast", "--quiet"]
+    assert main([*args, "-o", str(tmp_path / "a")]) == 0
+    assert capsys.readouterr().err == ""
