@@ -8,8 +8,8 @@ the online estimate of ``--filter`` behind ``--oosm`` (the filterpy path, set up
 ``estwork fly`` sets it up: :class:`~estwork.replay.live.LiveEstimator` and the replay's
 recorders), and, for comparison, on truth.  Prints the first run (numba cache load included),
 then the best of ``--repeat`` warm runs as seconds of flight per second, by the wall clock and
-by this process's CPU time (the same unless other processes share the core).  Target
-(issue 11): >= 20x on one core.
+by this process's CPU time (the same unless other processes share the core).  Target:
+>= 20x on one core.
 """
 
 from __future__ import annotations

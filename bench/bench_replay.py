@@ -16,12 +16,12 @@ Both sides are timed around the whole ``replay`` call
 (event sorting, filter set-up, the loop, the frames; loading the log excluded), and
 the loop alone (``stats.wall_s``, always the wall clock) is printed too.  ``--clock cpu`` times
 the bare loop and the whole calls by this process's CPU time.  ``--compile``
-also times a cold numba compile in a fresh process with an empty cache.  Targets
-(issue 12): fast ≥ 100× filterpy for ekf + reprocess, ≥ 50× for eskf + reprocess, a
+also times a cold numba compile in a fresh process with an empty cache.  Targets:
+fast ≥ 100× filterpy for ekf + reprocess, ≥ 50× for eskf + reprocess, a
 1-hour ekf replay under 1 s.
 
-``--lean`` times the filterpy path alone against the bare loop (issue 12 item 1): on a
-``--seconds`` log (200 Hz IMU, 10 Hz poses 80 ms late, as the issue's), ``--rounds`` rounds
+``--lean`` times the filterpy path alone against the bare loop: on a
+``--seconds`` log (200 Hz IMU, 10 Hz poses 80 ms late), ``--rounds`` rounds
 each running the bare loop and every ``replay(..., backend="filterpy")`` of ekf/eskf ×
 naive/reprocess once, interleaved so that a changing machine load hits all alike; the best
 round of each counts.  Prints µs per IMU step and the ratio to the bare loop (targets:

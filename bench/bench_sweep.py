@@ -19,7 +19,7 @@ late), in one process, each side scoring every tuning by its innovation log-like
 Every side is timed around the whole call (event sorting, set-up, the loop, the frames;
 making the log excluded), in wall time and in this process's CPU time (``time.process_time``,
 less sensitive to a loaded machine).  Per tuning and IMU step costs and the ratios are printed;
-target (issue 12): batched ≥ 300× the filterpy loop, per tuning.  The likelihoods of
+target: batched ≥ 300× the filterpy loop, per tuning.  The likelihoods of
 the batch are checked against the single runs' (to 1e-9).
 """
 

@@ -1,4 +1,4 @@
-"""The contest scores of the three tasks, on truth and with the estimator in the loop (issue 11).
+"""The contest scores of the three tasks, on truth and with the estimator in the loop.
 
 Each flight is :func:`estwork.sim.closed_loop.fly` with the task's shipped gain file
 (``estwork/control/gains/<task>.toml``, or ``--gains``): the attitude loop on the IMU, the

@@ -1,4 +1,4 @@
-"""Search controller gains per contest task on the closed loop flown on truth (issue 11).
+"""Search controller gains per contest task on the closed loop flown on truth.
 
 The flight is :func:`estwork.sim.closed_loop.fly` with the position loop on the true
 position/velocity and the attitude loop on the IMU (AHRS orientation + gyro through the

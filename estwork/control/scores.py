@@ -52,7 +52,7 @@ SEED_SCORES: dict[str, ContestScores] = {
     "t3_2_wind": ContestScores(0.031, 0.041, 4.63),
     "t3_3_gust": ContestScores(0.070, 0.017, 5.76),
 }
-"""The seed team's published figures per task (the targets of issue 11)."""
+"""The seed team's published figures per task (the closed loop's targets)."""
 
 
 def settling_time(t_s: FloatArray, error_m: FloatArray, onset_s: float, band_m: float) -> float:
