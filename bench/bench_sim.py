@@ -2,7 +2,7 @@
 
     python bench/bench_sim.py [--scenario t3_2_wind] [--runs 3]
 
-1. Whole process (the issue's target, >= 50x): ``estwork simulate SCENARIO -o OUT.bag`` launched
+1. Whole process (target >= 50x): ``estwork simulate SCENARIO -o OUT.bag`` launched
    ``--runs`` times back to back (Python start, imports, flight, sensors, bag writing): the best
    wall time, and the best CPU time (user + sys of the child), which a loaded machine inflates less.
 2. In process: the first ``simulate()`` call (JIT cache load) and the best of ``--runs`` warm calls.
