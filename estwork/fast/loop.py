@@ -471,6 +471,16 @@ def _rp_snapshot(
             k += 1
     hist[_META][slot, _M_TCUR] = st[_T]
     hist[_META][slot, _M_DOWNDATE] = 0
+    _save_gate(slot, st, counts, hist)
+    ref = hist[_META][slot, _M_REF]
+    _write_estimate(model, x, P, filt[0], filt[1], ref)
+    filt[2][ref] = True
+    hold(x, P, aux, st, counts, hist, filt)
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def _save_gate(slot: int, st: IntArray, counts: IntArray, hist: History) -> None:
+    """Store the gate state and the decision counts in the entry's metadata row."""
     c = _M_GATE
     for s_k in _GATE_ST:
         hist[_META][slot, c] = st[s_k]
@@ -478,10 +488,32 @@ def _rp_snapshot(
     for c_k in _GATE_COUNTS:
         hist[_META][slot, c] = counts[c_k]
         c += 1
-    ref = hist[_META][slot, _M_REF]
-    _write_estimate(model, x, P, filt[0], filt[1], ref)
-    filt[2][ref] = True
-    hold(x, P, aux, st, counts, hist, filt)
+    hold(st, counts, hist)
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def _load_gate(slot: int, st: IntArray, counts: IntArray, hist: History) -> None:
+    """The gate state and the decision counts back from the entry's metadata row."""
+    c = _M_GATE
+    for s_k in _GATE_ST:
+        st[s_k] = hist[_META][slot, c]
+        c += 1
+    for c_k in _GATE_COUNTS:
+        counts[c_k] = hist[_META][slot, c]
+        c += 1
+    hold(st, counts, hist)
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def _downdate(P: FloatArray, hist: History, slot: int, o_y: int, cols: int) -> None:
+    """``P[:, :cols] −= (Y Yᵀ)[:, :cols]`` with the entry's pending ``Y`` (n, 3) stored at ``o_y``."""
+    for i in range(P.shape[0]):
+        for j in range(cols):
+            yy = 0.0
+            for a in range(3):
+                yy += hist[_SNAP][slot, o_y + 3 * i + a] * hist[_SNAP][slot, o_y + 3 * j + a]
+            P[i, j] -= yy
+    hold(P, hist)
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
@@ -508,20 +540,9 @@ def _rp_restore(
             aux[i, j] = hist[_SNAP][slot, k]
             k += 1
     if hist[_META][slot, _M_DOWNDATE] != 0:  # P − Y Yᵀ, Y (n_p, 3) after R_wb
-        for i in range(n_p):
-            for j in range(n_p):
-                yy = 0.0
-                for a in range(3):
-                    yy += hist[_SNAP][slot, k + 3 * i + a] * hist[_SNAP][slot, k + 3 * j + a]
-                P[i, j] -= yy
+        _downdate(P, hist, slot, k, n_p)
     st[_T] = hist[_META][slot, _M_TCUR]
-    c = _M_GATE
-    for s_k in _GATE_ST:
-        st[s_k] = hist[_META][slot, c]
-        c += 1
-    for c_k in _GATE_COUNTS:
-        counts[c_k] = hist[_META][slot, c]
-        c += 1
+    _load_gate(slot, st, counts, hist)
     hold(x, P, aux, st, counts, hist)
 
 
@@ -659,13 +680,7 @@ def _rp_carry(
                     yy += W[5, i, c] * W[5, i, c]
                 out_var[ref, i] = snap[slot, n + n * i + i] - yy
             meta[slot, _M_DOWNDATE] = 1
-        c = _M_GATE
-        for s_k in _GATE_ST:
-            meta[slot, c] = st[s_k]
-            c += 1
-        for c_k in _GATE_COUNTS:
-            meta[slot, c] = counts[c_k]
-            c += 1
+        _save_gate(slot, st, counts, hist)
     hold(st, counts, hist, filt, scr, W, M, V, meta, snap, order, out_x, out_var)
 
 
@@ -690,20 +705,9 @@ def _rp_restore_gain(
         for a in range(3):
             aux[i, a] = hist[_SNAP][slot, n + n * n + 3 * i + a]
     if hist[_META][slot, _M_DOWNDATE] != 0:
-        for i in range(n):
-            for a in range(3):
-                yy = 0.0
-                for c in range(3):
-                    yy += hist[_SNAP][slot, o_y + 3 * i + c] * hist[_SNAP][slot, o_y + 3 * a + c]
-                P[i, a] -= yy
+        _downdate(P, hist, slot, o_y, 3)
     st[_T] = hist[_META][slot, _M_TCUR]
-    c = _M_GATE
-    for s_k in _GATE_ST:
-        st[s_k] = hist[_META][slot, c]
-        c += 1
-    for c_k in _GATE_COUNTS:
-        counts[c_k] = hist[_META][slot, c]
-        c += 1
+    _load_gate(slot, st, counts, hist)
     hold(x, P, aux, st, counts, hist)
 
 
