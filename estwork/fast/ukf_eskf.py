@@ -31,7 +31,7 @@ from estwork.fast.layout import (
     FP_UKF_SCALE,
     STATUS_OK,
 )
-from estwork.fast.linalg import njit_owning, rotmat_into
+from estwork.fast.linalg import njit_owning, qmul_into, rotmat_into
 from estwork.fast.sigma import (
     KY,
     NU,
@@ -56,18 +56,10 @@ __all__ = ["ukf_eskf_predict", "ukf_eskf_update"]
 @njit_owning
 def _qmul(a: FloatArray, b: FloatArray, out: FloatArray) -> None:
     """``out = a ⊗ b`` with ``qw ≥ 0`` (``quat_multiply_single``); ``out`` may not alias a or b."""
-    ax, ay, az, aw = a[0], a[1], a[2], a[3]
-    bx, by, bz, bw = b[0], b[1], b[2], b[3]
-    x = aw * bx + ax * bw + ay * bz - az * by
-    y = aw * by - ax * bz + ay * bw + az * bx
-    z = aw * bz + ax * by - ay * bx + az * bw
-    w = aw * bw - ax * bx - ay * by - az * bz
-    if w < 0.0:
-        x, y, z, w = -x, -y, -z, -w
-    out[0] = x
-    out[1] = y
-    out[2] = z
-    out[3] = w
+    qmul_into(a, b, out)
+    if out[3] < 0.0:
+        for i in range(4):
+            out[i] = -out[i]
 
 
 @njit_owning
