@@ -124,13 +124,7 @@ def _quat_rows(q_xyzw: FloatArray) -> tuple[FloatArray, bool]:
     Raises:
         ValueError: The shape is not (4,) or (N, 4), or a quaternion's norm is zero or NaN.
     """
-    q = np.array(q_xyzw, dtype=np.float64)
-    single = q.ndim == 1
-    if single:
-        q = q[None, :]
-    if q.ndim != 2 or q.shape[1] != 4:
-        msg = f"Expected quaternions of shape (4,) or (N, 4), got {np.shape(q_xyzw)}."
-        raise ValueError(msg)
+    q, single = _rows(q_xyzw, 4, "quaternions")
     return _normalised(q), single
 
 
@@ -145,14 +139,23 @@ def _normalised(q: FloatArray) -> FloatArray:
 
 def _vec_rows(v: FloatArray) -> tuple[FloatArray, bool]:
     """Vectors as rows (a copy, shape (N, 3)) and whether a single (3,) was given."""
-    a = np.array(v, dtype=np.float64)
-    single = a.ndim == 1
+    return _rows(v, 3, "vectors")
+
+
+def _rows(a: FloatArray, k: int, what: str) -> tuple[FloatArray, bool]:
+    """``a`` as rows (a float64 copy, shape (N, k)) and whether a single (k,) was given.
+
+    Raises:
+        ValueError: The shape is not (k,) or (N, k).
+    """
+    rows = np.array(a, dtype=np.float64)
+    single = rows.ndim == 1
     if single:
-        a = a[None, :]
-    if a.ndim != 2 or a.shape[1] != 3:
-        msg = f"Expected vectors of shape (3,) or (N, 3), got {np.shape(v)}."
+        rows = rows[None, :]
+    if rows.ndim != 2 or rows.shape[1] != k:
+        msg = f"Expected {what} of shape ({k},) or (N, {k}), got {np.shape(a)}."
         raise ValueError(msg)
-    return a, single
+    return rows, single
 
 
 def _compose(p: FloatArray, q: FloatArray) -> FloatArray:
