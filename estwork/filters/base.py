@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import ClassVar, Protocol, runtime_checkable
+from typing import Any, ClassVar, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -24,8 +25,7 @@ __all__ = [
 ]
 
 
-@dataclass(frozen=True, slots=True)
-class ImuSample:
+class ImuSample(NamedTuple):
     """One IMU sample, held over the interval that ends at its stamp.
 
     Attributes:
@@ -72,8 +72,7 @@ class SensorModel:
     use_message_covariance: bool = True
 
 
-@dataclass(frozen=True, slots=True)
-class Measurement:
+class Measurement(NamedTuple):
     """A position or pose of the sensor frame ``s`` in the world.
 
     Attributes:
@@ -103,8 +102,7 @@ class Measurement:
         return self.t_recv_ns - self.t_ns
 
 
-@dataclass(frozen=True, slots=True)
-class Innovation:
+class Innovation(NamedTuple):
     """What an update saw.
 
     Attributes:
@@ -122,8 +120,7 @@ class Innovation:
     accepted: bool
 
 
-@dataclass(frozen=True, slots=True)
-class Estimate:
+class Estimate(NamedTuple):
     """A filter's state at one instant (copies).
 
     Attributes:
@@ -137,18 +134,18 @@ class Estimate:
     P: FloatArray
 
 
-@dataclass(frozen=True, slots=True)
-class Snapshot:
+class Snapshot(NamedTuple):
     """Copy of everything ``predict``/``update`` change; only the filter that took it reads it.
 
     Attributes:
         t_ns: Time of the state [ns], None before ``initialize``.
-        arrays: The filter's own arrays (``x``, ``P`` and whatever else its steps change),
-            copies that ``restore`` copies again (a snapshot can be restored many times).
+        arrays: The filter's own state (``x``, ``P`` and whatever else its steps change):
+            copies that ``restore`` copies again (a snapshot can be restored many times), or
+            references where the filter never writes those arrays in place.
     """
 
     t_ns: int | None
-    arrays: tuple[FloatArray, ...]
+    arrays: tuple[Any, ...]
 
 
 @runtime_checkable
@@ -256,10 +253,50 @@ class LinearizedFilter(Filter, Protocol):
 
 
 def nis_of(nu: FloatArray, S: FloatArray) -> float:
-    """``νᵀ S⁻¹ ν`` through a Cholesky solve."""
-    try:
-        L = np.linalg.cholesky(S)
-    except np.linalg.LinAlgError:
-        return float("inf")
-    w = np.linalg.solve(L, nu)
-    return float(w @ w)
+    """``νᵀ S⁻¹ ν`` through a Cholesky solve (inf where ``S`` is not positive definite).
+
+    ``ν`` shape (k,), ``S`` (k, k).  Up to :data:`_SMALL_DIM` rows the factorisation runs on
+    Python floats (a pose residual is 3 or 6 long, where numpy's per-call cost dominates).
+    """
+    k = len(nu)
+    if k > _SMALL_DIM:
+        try:
+            L = np.linalg.cholesky(S)
+        except np.linalg.LinAlgError:
+            return float("inf")
+        u = np.linalg.solve(L, nu)
+        return float(u @ u)
+    s = S.tolist()
+    v = nu.tolist()
+    rows: list[list[float]] = []  # L, row by row
+    total = 0.0
+    for i in range(k):
+        row = s[i]
+        li: list[float] = []
+        for j in range(i):
+            lj = rows[j]
+            acc = row[j]
+            for m in range(j):
+                acc -= li[m] * lj[m]
+            li.append(acc / lj[j])
+        d = row[i]
+        for m in range(i):
+            d -= li[m] * li[m]
+        if not d > 0.0:  # also NaN
+            return float("inf")
+        li.append(math.sqrt(d))
+        rows.append(li)
+    w: list[float] = []  # forward substitution: L w = ν
+    for i in range(k):
+        li = rows[i]
+        acc = v[i]
+        for m in range(i):
+            acc -= li[m] * w[m]
+        wi = acc / li[i]
+        w.append(wi)
+        total += wi * wi
+    return total
+
+
+_SMALL_DIM = 6
+"""Residuals up to this long get :func:`nis_of`'s Python-float Cholesky."""

@@ -77,6 +77,9 @@ class SeedEkf(FilterBase):
 
     name: ClassVar[str] = "ekf"
     needs_orientation: ClassVar[bool] = True
+    fresh_estimate_arrays: ClassVar[bool] = True
+    """``estimate_arrays`` hands out ``x`` and ``P`` that are never written again: filterpy's
+    steps, :meth:`correct` and restores all assign new arrays."""
 
     def __init__(self, tuning: Tuning, *, bias: bool = True, lever: bool = False, name: str = "ekf") -> None:
         self.tuning = tuning
@@ -91,6 +94,7 @@ class SeedEkf(FilterBase):
         self.kf = _ImuEKF(dim_x=self.n, dim_z=3)
         self.kf.bias = bias
         self._p_bs, self._q_bs = sensor_extrinsics(tuning)
+        self._p_bs_list: list[float] = self._p_bs.tolist()
         self._g_w = gravity_w(tuning.gravity_mps2)
         self._r: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)  # R_wb row-major
         self._R: FloatArray | None = None  # R_wb as an array, made when asked for
@@ -100,6 +104,7 @@ class SeedEkf(FilterBase):
         self._F_flat = self._F.reshape(-1)  # a view: F's entries in row-major order
         self._F_R = np.array([i * self.n + j for i in range(6) for j in range(6, 9)])  # F[0:6, 6:9]
         self._F_dt_s = 0.0
+        self._F_c = self._F_d = 0.0  # −½T², −T of the step length in F
         self._Q: dict[float, FloatArray] = {}
         self.kf.F = self._F
         self._H = np.zeros((3, self.n))  # ∂h/∂x without the lever-arm block
@@ -131,11 +136,11 @@ class SeedEkf(FilterBase):
         blocks are rewritten in place; ``Q`` (:func:`~estwork.filters.models.seed_Q`) is
         cached per step length.
         """
-        t_from = self._t_ns
+        t_from, t_ns = self._t_ns, imu.t_ns
         dt_s = (
-            (imu.t_ns - t_from) * 1e-9
-            if t_from is not None and imu.t_ns >= t_from
-            else self._step_s(imu.t_ns)  # raises: not initialised, or backwards
+            (t_ns - t_from) * 1e-9
+            if t_from is not None and t_ns >= t_from
+            else self._step_s(t_ns)  # raises: not initialised, or backwards
         )
         q = imu.q_wb
         if q is None:
@@ -145,34 +150,49 @@ class SeedEkf(FilterBase):
         if dt_s == 0.0:
             return  # a sample at the current time only refreshes the attitude input
         if dt_s != self._F_dt_s:
-            self._F[0:3, 3:6] = dt_s * I3
-            self._F_dt_s = dt_s
+            self._set_step(dt_s)
         if self.bias:  # F[0:3, 6:9] = −½T² R;  F[3:6, 6:9] = −T R
-            c, d = -0.5 * dt_s * dt_s, -dt_s
-            self._F_flat[self._F_R] = [c * e for e in r] + [d * e for e in r]
+            c, d = self._F_c, self._F_d
+            r0, r1, r2, r3, r4, r5, r6, r7, r8 = r
+            self._F_flat[self._F_R] = (
+                c * r0, c * r1, c * r2, c * r3, c * r4, c * r5, c * r6, c * r7, c * r8,
+                d * r0, d * r1, d * r2, d * r3, d * r4, d * r5, d * r6, d * r7, d * r8,
+            )  # fmt: skip
+        self.kf.predict(u=(r, imu.f_b.tolist(), dt_s, self._g_list))  # x = f(x, u); P = F P Fᵀ + Q
+        self._t_ns = t_ns
+
+    def _set_step(self, dt_s: float) -> None:
+        """``F``'s blocks and ``Q`` that depend on the step length only."""
+        self._F[0:3, 3:6] = dt_s * I3
+        self._F_dt_s = dt_s
+        self._F_c, self._F_d = -0.5 * dt_s * dt_s, -dt_s
         Q = self._Q.get(dt_s)
         if Q is None:
             if len(self._Q) > _Q_CACHE:
                 self._Q.clear()
             Q = self._Q[dt_s] = seed_Q(self.n, dt_s, self.tuning.process, bias=self.bias, lever=self.lever)
         self.kf.Q = Q
-        self.kf.predict(u=(r, imu.f_b.tolist(), dt_s, self._g_list))  # x = f(x, u); P = F P Fᵀ + Q
-        self._t_ns = imu.t_ns
 
     def _h(self, z: Measurement | None = None) -> tuple[FloatArray, FloatArray]:
         """``h(x) = p_wb + R_wb p_bs`` (3,) and its Jacobian ``H`` (3, n) for ``z``'s sensor
         (the tuning's when ``z`` is None or carries no sensor model)."""
-        x = self.kf.x.ravel()
         sensor = None if z is None else z.sensor
-        estimated = self.lever and (sensor is None or sensor.index == 0)  # the state's p_bs
-        p_bs = self._p_bs if sensor is None else sensor.p_bs
-        if estimated:
-            p_bs = x[self.n - 3 :]
+        if self.lever and (sensor is None or sensor.index == 0):  # the state's p_bs
+            x = self.kf.x.ravel()
             H = self._H.copy()
             H[:, self.n - 3 :] = self._R_wb
-        else:
-            H = self._H  # constant: [I 0] (a second sensor's lever arm is given, not estimated)
-        return x[0:3] + self._R_wb @ p_bs, H
+            return x[0:3] + self._R_wb @ x[self.n - 3 :], H
+        # a given lever arm: H = [I 0] is constant; h on Python floats (a 3-vector's numpy
+        # calls cost more than its arithmetic)
+        b0, b1, b2 = self._p_bs_list if sensor is None else sensor.p_bs.tolist()
+        r0, r1, r2, r3, r4, r5, r6, r7, r8 = self._r
+        x0, x1, x2 = self.kf.x[0:3, 0].tolist()
+        h = [
+            x0 + (r0 * b0 + r1 * b1 + r2 * b2),
+            x1 + (r3 * b0 + r4 * b1 + r5 * b2),
+            x2 + (r6 * b0 + r7 * b1 + r8 * b2),
+        ]
+        return np.array(h), self._H
 
     def measurement_dim(self, z: Measurement) -> int:
         """Size of the residual ``z`` gives: the position only."""
@@ -221,7 +241,8 @@ class SeedEkf(FilterBase):
         h, H = self._h(z)
         R = self._R_of(z)
         nu = z.p_ws - h  # ν = z − h(x)
-        S = H @ self.kf.P @ H.T + R  # S = H P Hᵀ + R
+        P = self.kf.P
+        S = P[0:3, 0:3] + R if H is self._H else H @ P @ H.T + R  # S = H P Hᵀ + R; H = [I 0]
         nis = nis_of(nu, S)
         if self._rejects(nis, gate):
             return Innovation(z.t_ns, nu, S, nis, accepted=False)
@@ -243,9 +264,18 @@ class SeedEkf(FilterBase):
         return Estimate(-1 if snapshot.t_ns is None else snapshot.t_ns, x.ravel(), P)
 
     def snapshot(self) -> Snapshot:
-        """Copy of everything predict/update change (``R_wb`` made afresh from its values)."""
-        R = np.array(self._r).reshape(3, 3) if self._R is None else self._R.copy()
-        return Snapshot(self._t_ns, (self.kf.x.copy(), self.kf.P.copy(), R))
+        """Everything predict/update change: ``x``, ``P`` and ``R_wb``'s values, by reference.
+
+        No copies are needed: this filter never writes its ``x`` or ``P`` in place (see
+        :attr:`fresh_estimate_arrays`), and ``R_wb`` is kept as a tuple.
+        """
+        return Snapshot(self._t_ns, (self.kf.x, self.kf.P, self._r))
+
+    def restore(self, snapshot: Snapshot) -> None:
+        """Go back to a :meth:`snapshot` (it stays valid for another restore)."""
+        self._t_ns = snapshot.t_ns
+        self.kf.x, self.kf.P, self._r = snapshot.arrays
+        self._R = None
 
     def _arrays(self) -> tuple[FloatArray, ...]:
         return (self.kf.x, self.kf.P, self._R_wb)

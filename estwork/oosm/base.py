@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import ClassVar, Generic, TypeVar
+from typing import ClassVar, Generic, NamedTuple, TypeVar
 
 import numpy as np
 
@@ -53,8 +53,7 @@ class Counts:
     reprocessed_steps: int = 0
 
 
-@dataclass(frozen=True, slots=True)
-class StrategyState:
+class StrategyState(NamedTuple):
     """Everything a rewind must restore: the filter, the gate, and the decision counts."""
 
     filt: Snapshot
@@ -63,8 +62,7 @@ class StrategyState:
     gated: int
 
 
-@dataclass(frozen=True, slots=True)
-class Outcome:
+class Outcome(NamedTuple):
     """One update through the gate.
 
     Attributes:
@@ -105,8 +103,13 @@ class Strategy(Generic[OptionsT]):
         self.counts = Counts()
         view: Callable[[], tuple[int, FloatArray, FloatArray]] | None = getattr(filt, "estimate_arrays", None)
         own = type(self).estimate is not Strategy.estimate  # an output predictor of its own
-        self._online: Callable[[], tuple[int, FloatArray, FloatArray]] = (
+        self.online_view: Callable[[], tuple[int, FloatArray, FloatArray]] = (
             self._estimate_arrays if own or view is None else view
+        )
+        """What :meth:`online_arrays` calls (a loop may call it directly)."""
+        # whether online_arrays hands out arrays nobody writes again (the filter makes new ones)
+        self.online_arrays_fresh: bool = (
+            not own and view is not None and bool(getattr(filt, "fresh_estimate_arrays", False))
         )
 
     def on_imu(self, imu: ImuSample) -> list[Update]:
@@ -128,9 +131,10 @@ class Strategy(Generic[OptionsT]):
         """The online estimate as ``(t_ns, x, P)``, the values of :meth:`estimate` without its copies.
 
         ``x`` and ``P`` may be the filter's own arrays (its ``estimate_arrays``): read them
-        before the next event, never write them.
+        before the next event, never write them; where :attr:`online_arrays_fresh` is set,
+        they stay valid after later events too (the filter never writes them again).
         """
-        return self._online()
+        return self.online_view()
 
     def _estimate_arrays(self) -> tuple[int, FloatArray, FloatArray]:
         est = self.estimate()

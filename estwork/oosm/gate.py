@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 from scipy.stats import chi2
 
@@ -12,8 +13,7 @@ from estwork.filters.tuning import GateTuning
 __all__ = ["Gate", "GateState"]
 
 
-@dataclass(frozen=True, slots=True)
-class GateState:
+class GateState(NamedTuple):
     """What a gate's decisions depend on and what it counted (snapshotted with the filter)."""
 
     rejected: int

@@ -91,7 +91,8 @@ class Reprocess(Strategy[ReprocessOptions]):
         """Store the state after a (rerun) step in its entry (the estimate read off it later, where
         the filter can)."""
         entry.state = self._save()
-        entry.estimate = None if self._estimate_from is not None else self.filt.estimate()
+        if self._estimate_from is None:
+            entry.estimate = self.filt.estimate()
 
     def _entry_estimate(self, entry: _Entry) -> Estimate | None:
         """The delay-compensated state of an IMU entry (None for a measurement entry)."""
@@ -111,12 +112,9 @@ class Reprocess(Strategy[ReprocessOptions]):
     def _trim(self) -> None:
         """Drop history older than the horizon, keeping one restorable entry before it.
 
-        Looked at every ``_TRIM_BATCH`` steps (the history kept is never less than needed:
+        Called every ``_TRIM_BATCH`` steps (the history kept is never less than needed:
         a measurement within the horizon finds its restorable entry either way).
         """
-        self._steps_since_trim += 1
-        if self._steps_since_trim < _TRIM_BATCH:
-            return
         self._steps_since_trim = 0
         limit = self.filt.t_ns - self.horizon_ns
         cut = 0
@@ -148,21 +146,29 @@ class Reprocess(Strategy[ReprocessOptions]):
 
     def on_imu(self, imu: ImuSample) -> list[Update]:
         """Apply waiting measurements stamped up to ``imu.t_ns`` at their stamps, then predict."""
-        self._start()
+        if not self._entries:
+            self._start()
         out: list[Update] = []
-        if len(self._pending) > 1:
-            self._pending.sort(key=lambda z: (z.t_ns, z.t_recv_ns))
-        while self._pending and self._pending[0].t_ns <= imu.t_ns:
-            z = self._pending.pop(0)
-            if z.t_ns > self.filt.t_ns:
-                self.filt.predict(imu.at(z.t_ns))  # split the step at the stamp
-            outcome = self._apply(z)
-            self._entries.append(self._measurement_entry(z, outcome))
-            out.append((z, outcome.innovation))
-        if imu.t_ns > self.filt.t_ns:
-            self.filt.predict(imu)
-        self._entries.append(self._state_entry(imu))
-        self._trim()
+        pending = self._pending
+        if pending:
+            if len(pending) > 1:
+                pending.sort(key=lambda z: (z.t_ns, z.t_recv_ns))
+            while pending and pending[0].t_ns <= imu.t_ns:
+                z = pending.pop(0)
+                if z.t_ns > self.filt.t_ns:
+                    self.filt.predict(imu.at(z.t_ns))  # split the step at the stamp
+                outcome = self._apply(z)
+                self._entries.append(self._measurement_entry(z, outcome))
+                out.append((z, outcome.innovation))
+        filt = self.filt
+        if imu.t_ns > filt.t_ns:
+            filt.predict(imu)
+        entry = _Entry(filt.t_ns, imu=imu)
+        self._refresh(entry)
+        self._entries.append(entry)
+        self._steps_since_trim += 1
+        if self._steps_since_trim >= _TRIM_BATCH:
+            self._trim()
         return out
 
     def on_measurement(self, z: Measurement) -> list[Update]:

@@ -10,7 +10,6 @@ recorded log with the same filter, strategy, tuning and initial state.
 from __future__ import annotations
 
 import bisect
-import dataclasses
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -96,7 +95,7 @@ class LiveEstimator:
         stamps.insert(at, z.t_ns)
         positions.insert(at, np.asarray(z.p_ws, dtype=np.float64))
         var = stamp_variances(np.array(stamps, np.int64), np.array(positions), None, self.stamp_jitter_s)
-        return dataclasses.replace(z, stamp_var=var[at])
+        return z._replace(stamp_var=var[at])
 
     def estimate(self) -> Estimate:
         """The current online estimate (what the controller has now)."""

@@ -157,6 +157,11 @@ class InnovationRecorder:
     def on_online(self, k: int, t_ns: int, x: FloatArray, P: FloatArray) -> None:
         """Not kept here."""
 
+    def on_online_block(
+        self, steps: Sequence[int], t_ns: Sequence[int], x: FloatArray, P: FloatArray
+    ) -> None:
+        """Not kept here."""
+
     def on_innovation(self, z: Measurement, innovation: Innovation) -> None:
         """Store one update."""
         if self.n == len(self.t_ns):
@@ -223,6 +228,11 @@ class CompensatedRecorder:
         self.estimates: list[Estimate] = []
 
     def on_online(self, k: int, t_ns: int, x: FloatArray, P: FloatArray) -> None:
+        """Not kept here."""
+
+    def on_online_block(
+        self, steps: Sequence[int], t_ns: Sequence[int], x: FloatArray, P: FloatArray
+    ) -> None:
         """Not kept here."""
 
     def on_innovation(self, z: Measurement, innovation: Innovation) -> None:

@@ -25,6 +25,7 @@ from estwork.filters.base import Estimate, Filter, ImuSample, Measurement
 from estwork.filters.health import HealthMonitor
 from estwork.oosm.base import Strategy, Update
 from estwork.replay.recorders import Recorder
+from estwork.typing import FloatArray
 
 __all__ = ["BATCH_CHECK_EVERY", "Replayer"]
 
@@ -65,11 +66,18 @@ class Replayer:
         self.health = HealthMonitor(filt)
         self.check_every = max(int(check_every), 1)
         self._n = 0
-        if self.check_every > 1:
+        self._on_imu = strategy.on_imu
+        self._online = strategy.online_view
+        self._batch = self.check_every > 1
+        # fresh online arrays are kept by reference until the block is drained, else copied in
+        self._refs = self._batch and strategy.online_arrays_fresh
+        self._ks: list[int] = []
+        self._ts: list[int] = []
+        self._xs: list[FloatArray] = []
+        self._Ps: list[FloatArray] = []
+        if self._batch and not self._refs:
             self._x = np.empty((self.check_every, len(first.x)))
             self._P = np.empty((self.check_every, *first.P.shape))
-            self._ks: list[int] = []
-            self._ts: list[int] = []
 
     def start(self, k: int = 0) -> Estimate:
         """Record the initial state as online estimate ``k`` (the IMU sample the filter starts at)."""
@@ -92,20 +100,26 @@ class Replayer:
             FilterDivergedError: A health check failed (see :mod:`estwork.filters.health`).
         """
         k = self._k + 1 if k is None else k
-        self._hand(self.strategy.on_imu(imu))
+        updates = self._on_imu(imu)
+        if updates:
+            self._hand(updates)
         self.steps += 1
-        if self.check_every > 1:
-            t_ns, x, P = self.strategy.online_arrays()
+        est = None
+        if self._batch:
+            t_ns, x, P = self._online()
             r = self._n
-            self._x[r] = x
-            self._P[r] = P
+            if self._refs:
+                self._xs.append(x)
+                self._Ps.append(P)
+            else:
+                self._x[r] = x
+                self._P[r] = P
             self._ks.append(k)
             self._ts.append(t_ns)
             self._k = k
             self._n = r + 1
             if r + 1 == self.check_every:
                 self.drain()
-            est = None
         else:
             est = self.strategy.estimate()
             self.health.check_estimate(est, k)  # filters/health.py: finite, PD, plausible ranges
@@ -125,6 +139,8 @@ class Replayer:
         """The current online estimate (what a controller has now): the last recorded one."""
         if self._n:
             r = self._n - 1
+            if self._refs:
+                return Estimate(self._ts[r], self._xs[r].copy(), self._Ps[r].copy())
             return Estimate(self._ts[r], self._x[r].copy(), self._P[r].copy())
         return self._estimate
 
@@ -142,7 +158,12 @@ class Replayer:
         n = self._n
         if not n:
             return
-        x, P, ks, ts = self._x[:n], self._P[:n], self._ks, self._ts
+        ks, ts = self._ks, self._ts
+        if self._refs:
+            x, P = np.array(self._xs), np.array(self._Ps)
+            self._xs, self._Ps = [], []
+        else:
+            x, P = self._x[:n], self._P[:n]
         self.health.check_block(ks, ts, x, P)
         for rec in self.recorders:
             block = getattr(rec, "on_online_block", None)
