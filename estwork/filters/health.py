@@ -187,9 +187,11 @@ class HealthMonitor:
         """Check a block of recorded online estimates at once, as :meth:`check_estimate` per step would.
 
         A vectorised screen flags every step that may fail (it errs on the side of flagging:
-        bounds are compared with a relative margin of 1e-9, and every Cholesky step is flagged);
-        :meth:`check_estimate` then runs on the flagged steps in order, so the error raised is the
-        one a per-step check raises at the first failing step.
+        bounds are compared with a relative margin of 1e-9, and an overflowing sum of finite
+        entries is flagged as if it were not finite); the Cholesky steps of the block are
+        factorised together and all flagged when any fails; :meth:`check_estimate` then runs
+        on the flagged steps in order, so the error raised is the one a per-step check raises
+        at the first failing step.
 
         Args:
             steps: Index of the IMU sample of each row, shape (B,).
@@ -203,19 +205,31 @@ class HealthMonitor:
         b = len(steps)
         if b == 0:
             return
-        flag = ~np.isfinite(x).all(axis=1) | ~np.isfinite(P).reshape(b, -1).all(axis=1)
+        # a finite sum means finite entries (a NaN or an inf makes it NaN or inf)
+        flag = ~np.isfinite(x.sum(axis=1) + P.reshape(b, -1).sum(axis=1))
         d = np.diagonal(P, axis1=1, axis2=2)
-        if d.shape[1]:
-            scale = np.maximum(1.0, np.abs(d).max(axis=1))
+        m = d.shape[1]
+        if m:
+            d_max = d.max(axis=1)
+            scale = np.maximum(1.0, np.maximum(d_max, -d.min(axis=1)))
             flag |= d.min(axis=1) < -1e-12 * scale * (1.0 - 1e-9)
             for _, rows, bound, _ in self._variances:
                 flag |= d[:, rows].max(axis=1) > bound * (1.0 - 1e-9)
             every = self.limits.cholesky_every_steps
             if every > 0:
-                flag |= np.asarray(steps) % every == 0
+                due = np.flatnonzero((np.asarray(steps) % every == 0) & ~flag)
+                if len(due):
+                    Pd = P[due]
+                    eps = 1e-9 * np.maximum(d_max[due], 1e-300)  # as check_estimate's
+                    try:
+                        np.linalg.cholesky((Pd + Pd.transpose(0, 2, 1)) / 2 + eps[:, None, None] * np.eye(m))
+                    except np.linalg.LinAlgError:
+                        flag[due] = True
         for _, rows, bound, _ in self._magnitudes:
             v = x[:, rows]
             flag |= np.einsum("ij,ij->i", v, v) > bound * bound * (1.0 - 1e-9)
+        if not flag.any():
+            return
         for r in np.flatnonzero(flag).tolist():
             self.check_estimate(Estimate(int(t_ns[r]), x[r], P[r]), int(steps[r]))
 

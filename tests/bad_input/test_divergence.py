@@ -121,3 +121,60 @@ def test_a_user_filter_gets_no_ranges_but_still_the_finite_checks() -> None:
     ranged = HealthMonitor(filt, ranges=True)  # type: ignore[arg-type]
     with pytest.raises(FilterDivergedError, match=r"\|position\|"):
         ranged.check_estimate(_estimate(np.full(6, 1e12)), 1)
+
+
+def _block(n: int, steps0: int = 150) -> tuple[list[int], list[int], np.ndarray, np.ndarray]:
+    steps = list(range(steps0, steps0 + n))
+    return steps, [1000 + k for k in steps], np.zeros((n, 9)), np.tile(np.eye(9) * 1e-2, (n, 1, 1))
+
+
+def _per_step_error(
+    monitor: HealthMonitor, steps: list[int], t_ns: list[int], x: np.ndarray, P: np.ndarray
+) -> str:
+    for r, k in enumerate(steps):
+        try:
+            monitor.check_estimate(Estimate(t_ns[r], x[r], P[r]), k)
+        except FilterDivergedError as err:
+            return str(err)
+    return ""
+
+
+@pytest.mark.parametrize(
+    ("row", "what"),
+    [
+        (50, "non_pd"),  # step 200: a Cholesky step
+        (20, "non_pd"),  # step 170: between two Cholesky checks, passes
+        (7, "nan_state"),
+        (90, "negative_variance"),
+        (33, "overflowing_sum"),  # finite entries whose sum overflows: passes (not at a Cholesky step)
+        (120, "position"),
+    ],
+)
+def test_a_block_check_names_what_the_per_step_checks_name(
+    monitor: HealthMonitor, row: int, what: str
+) -> None:
+    steps, t_ns, x, P = _block(256)
+    if what == "non_pd":
+        P[row, 0, 1] = P[row, 1, 0] = 5e-2  # positive diagonal, a negative eigenvalue
+        P[row + 100, 0, 1] = P[row + 100, 1, 0] = 5e-2  # a later Cholesky step fails too
+    elif what == "nan_state":
+        x[row, 4] = np.nan
+        x[row + 3, 0] = 2e7
+    elif what == "negative_variance":
+        P[row, 3, 3] = -1.0
+    elif what == "overflowing_sum":
+        P[row, 0, 1] = P[row, 1, 0] = 1.7e308
+    else:
+        x[row, 0:3] = 1e7
+    want = _per_step_error(monitor, steps, t_ns, x, P)
+    if not want:
+        monitor.check_block(steps, t_ns, x, P)
+        return
+    with pytest.raises(FilterDivergedError) as info:
+        monitor.check_block(steps, t_ns, x, P)
+    assert str(info.value) == want
+
+
+def test_a_healthy_block_passes_and_an_empty_one_is_nothing(monitor: HealthMonitor) -> None:
+    monitor.check_block(*_block(256))
+    monitor.check_block(*_block(0))
