@@ -47,6 +47,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from estwork.errors import FilterDivergedError
 from estwork.filters.base import Estimate, Filter, Innovation
@@ -205,19 +206,20 @@ class HealthMonitor:
         b = len(steps)
         if b == 0:
             return
+        n, m = x.shape[1], P.shape[1]
         # a finite sum means finite entries (a NaN or an inf makes it NaN or inf)
-        flag = ~np.isfinite(x.sum(axis=1) + P.reshape(b, -1).sum(axis=1))
-        d = np.diagonal(P, axis1=1, axis2=2)
-        m = d.shape[1]
-        if m:
-            d_max = d.max(axis=1)
-            scale = np.maximum(1.0, np.maximum(d_max, -d.min(axis=1)))
-            flag |= d.min(axis=1) < -1e-12 * scale * (1.0 - 1e-9)
+        flag = ~np.isfinite(x @ np.ones(n) + P.reshape(b, m * m) @ np.ones(m * m))
+        if m:  # reductions along the block, one row of dT per covariance row
+            dT = np.diagonal(P, axis1=1, axis2=2).T.copy()
+            d_max, d_min = dT.max(axis=0), dT.min(axis=0)
+            scale = np.maximum(1.0, np.maximum(d_max, -d_min))
+            flag |= d_min < -1e-12 * scale * (1.0 - 1e-9)
             for _, rows, bound, _ in self._variances:
-                flag |= d[:, rows].max(axis=1) > bound * (1.0 - 1e-9)
+                flag |= dT[rows].max(axis=0) > bound * (1.0 - 1e-9)
             every = self.limits.cholesky_every_steps
             if every > 0:
-                due = np.flatnonzero((np.asarray(steps) % every == 0) & ~flag)
+                due = _due_rows(steps, every)
+                due = due[~flag[due]]
                 if len(due):
                     Pd = P[due]
                     eps = 1e-9 * np.maximum(d_max[due], 1e-300)  # as check_estimate's
@@ -225,9 +227,11 @@ class HealthMonitor:
                         np.linalg.cholesky((Pd + Pd.transpose(0, 2, 1)) / 2 + eps[:, None, None] * np.eye(m))
                     except np.linalg.LinAlgError:
                         flag[due] = True
-        for _, rows, bound, _ in self._magnitudes:
-            v = x[:, rows]
-            flag |= np.einsum("ij,ij->i", v, v) > bound * bound * (1.0 - 1e-9)
+        if self._magnitudes:
+            xT = x.T.copy()
+            for _, rows, bound, _ in self._magnitudes:
+                v = xT[rows]
+                flag |= (v * v).sum(axis=0) > bound * bound * (1.0 - 1e-9)
         if not flag.any():
             return
         for r in np.flatnonzero(flag).tolist():
@@ -255,3 +259,11 @@ class HealthMonitor:
                 f"(last test ratio {ratio:.3g})"
             )
             raise self._fail(what, step, t_ns)
+
+
+def _due_rows(steps: Sequence[int], every: int) -> NDArray[np.intp]:
+    """Rows of ``steps`` (IMU step indices, shape (B,)) that are multiples of ``every``."""
+    b = len(steps)
+    if steps[-1] - steps[0] == b - 1:  # consecutive steps, the usual block
+        return np.arange((-steps[0]) % every, b, every, dtype=np.intp)
+    return np.flatnonzero(np.asarray(steps) % every == 0)

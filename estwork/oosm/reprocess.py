@@ -128,7 +128,11 @@ class Reprocess(Strategy[ReprocessOptions]):
             del self._entries[:cut]
 
     def _estimates(self, entries: list[_Entry]) -> list[Estimate]:
-        return [e for e in map(self._entry_estimate, entries) if e is not None]
+        read = self._estimate_from
+        if read is None:
+            return [e.estimate for e in entries if e.estimate is not None]
+        # as _entry_estimate per entry: an IMU entry's state read off its snapshot
+        return [read(e.state.filt) for e in entries if e.z is None and e.state is not None]
 
     def finalized(self) -> list[Estimate]:
         """States whose window for late measurements has closed, since the last call."""

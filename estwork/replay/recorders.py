@@ -2,7 +2,9 @@
 
 The loop calls ``on_online`` after every IMU step, ``on_innovation`` after every
 update a strategy made, and ``on_compensated`` with every delay-compensated state a
-strategy hands out.  The built-in recorders preallocate arrays and turn them into
+strategy hands out.  A recorder may also take them in blocks (``on_online_block``,
+``on_compensated_block``, in the same order): the batch loop then calls those instead of
+the per-item methods.  The built-in recorders preallocate arrays and turn them into
 the frames of :class:`~estwork.replay.estimates.Estimates`; a report, a live plot or
 a closed-loop controller adds its own recorder instead of editing the loop.
 """
@@ -111,6 +113,9 @@ class OnlineRecorder:
     def on_compensated(self, estimate: Estimate) -> None:
         """Not kept here."""
 
+    def on_compensated_block(self, estimates: Sequence[Estimate]) -> None:
+        """Not kept here."""
+
     def frame(self) -> pd.DataFrame:
         """Index IMU ``t_ns`` of the recorded steps; state columns and ``var_<name>``.
 
@@ -180,6 +185,9 @@ class InnovationRecorder:
     def on_compensated(self, estimate: Estimate) -> None:
         """Not kept here."""
 
+    def on_compensated_block(self, estimates: Sequence[Estimate]) -> None:
+        """Not kept here."""
+
     def frame(self) -> pd.DataFrame:
         """Index measurement ``t_ns``; ``t_recv_ns lag_ns dim nu_* var_nu_* logdet_S nis accepted sensor``.
 
@@ -241,6 +249,10 @@ class CompensatedRecorder:
     def on_compensated(self, estimate: Estimate) -> None:
         """Keep one state."""
         self.estimates.append(estimate)
+
+    def on_compensated_block(self, estimates: Sequence[Estimate]) -> None:
+        """Keep several states, oldest first (as ``on_compensated`` per state does)."""
+        self.estimates.extend(estimates)
 
     def frame(self) -> pd.DataFrame:
         """Index ``t_ns`` (sorted, unique); state columns and ``var_<name>``."""

@@ -178,17 +178,25 @@ class Replayer:
 
     def flush(self) -> None:
         """Hand the compensated states that can no longer change to the recorders."""
-        for est in self.strategy.finalized():
-            for r in self.recorders:
-                r.on_compensated(est)
+        self._hand_compensated(self.strategy.finalized())
 
     def finish(self) -> None:
         """End of the events: hand every remaining online and compensated state to the recorders."""
         if self.check_every > 1:
             self.drain()
-        for est in self.strategy.finish():
-            for r in self.recorders:
-                r.on_compensated(est)
+        self._hand_compensated(self.strategy.finish())
+
+    def _hand_compensated(self, estimates: list[Estimate]) -> None:
+        """Compensated states to every recorder, as a list where it takes one (``on_compensated_block``)."""
+        if not estimates:
+            return
+        for rec in self.recorders:
+            block = getattr(rec, "on_compensated_block", None)
+            if block is not None:
+                block(estimates)
+            else:
+                for est in estimates:
+                    rec.on_compensated(est)
 
     def _record(self, k: int, est: Estimate) -> None:
         self._k, self._estimate = k, est

@@ -178,3 +178,14 @@ def test_a_block_check_names_what_the_per_step_checks_name(
 def test_a_healthy_block_passes_and_an_empty_one_is_nothing(monitor: HealthMonitor) -> None:
     monitor.check_block(*_block(256))
     monitor.check_block(*_block(0))
+
+
+def test_a_block_with_a_gap_in_its_steps_finds_the_cholesky_step_after_it(monitor: HealthMonitor) -> None:
+    steps, t_ns, x, P = _block(256)
+    steps = [k if r < 100 else k + 7 for r, k in enumerate(steps)]  # row 143 is step 300
+    P[143, 0, 1] = P[143, 1, 0] = 5e-2
+    want = _per_step_error(monitor, steps, t_ns, x, P)
+    assert "not positive definite" in want
+    with pytest.raises(FilterDivergedError) as info:
+        monitor.check_block(steps, t_ns, x, P)
+    assert str(info.value) == want
