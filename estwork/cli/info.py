@@ -162,7 +162,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-SUMMARY_VERSION = 1
+SUMMARY_VERSION = 2
 """Part of the cache key of ``info``'s summary: bump when what it prints changes."""
 
 

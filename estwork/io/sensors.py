@@ -23,7 +23,15 @@ Per-sample covariances that IMU messages carry are used as given.
 A pose stream whose ``sensor.yaml`` names a laser tracker or a motion-capture system
 (its ``comment``, as EuRoC's ``leica0`` does: "Leica Nova MS50") but states no noise
 gets the device class's position noise (:data:`TRACKER_POSITION_STD_M`) instead of the
-filter's generic default.
+filter's generic default.  A laser tracker's positions are also not stamped by
+the IMU's clock: a total station measures on its own and hands each position to the
+logging computer, which stamps it on arrival, so when within its period a sample was
+taken is unknown.  Such a stream, when its stamps show it (their period scatters by
+more than a sampling clock's would, :data:`CLOCK_PERIOD_SPREAD_S`), gets the stamp
+jitter of a sample instant uniform over one period, σ_t = T/√12
+(:func:`arrival_stamp_jitter`; :class:`~estwork.filters.tuning.MeasurementTuning`'s
+``stamp_jitter_s`` turns it into a position variance σ_t² v²).  The mean of that
+uniform error, T/2, is part of the stream's clock offset (``--pose-time-offset``).
 
 A ``sensor.yaml`` that gives some noise keys and lacks others yields a
 :class:`~estwork.errors.DataWarning` naming the missing keys (the replay goes on
@@ -46,8 +54,11 @@ from estwork.errors import DataError, DataWarning
 from estwork.io.euroc import POSE_STREAMS, euroc_root, read_t_bs
 from estwork.io.log import Log
 from estwork.io.schema import IMU_VAR_COLUMNS
+from estwork.typing import IntArray
 
 __all__ = [
+    "ARRIVAL_STAMPED_TRACKERS",
+    "CLOCK_PERIOD_SPREAD_S",
     "IMU_NOISE_KEYS",
     "INFLATED_KEYS",
     "STATIC_NOISE_INFLATION",
@@ -55,11 +66,13 @@ __all__ = [
     "ImuNoise",
     "SensorDescription",
     "SensorFrame",
+    "arrival_stamp_jitter",
     "describe_euroc",
     "describe_log",
     "format_description",
     "imu_noise_from_variances",
     "read_imu_noise",
+    "read_tracker_class",
     "read_tracker_noise",
 ]
 
@@ -92,6 +105,25 @@ TRACKER_POSITION_STD_M: dict[str, tuple[float, str]] = {
     "optitrack": (1.0e-3, "motion-capture default: 1 mm per axis (OptiTrack-class, sub-mm static)"),
 }
 """Word in a pose stream's ``sensor.yaml`` comment → per-axis position noise [m] and why."""
+
+ARRIVAL_STAMPED_TRACKERS: frozenset[str] = frozenset({"leica"})
+"""Tracker classes (words of :data:`TRACKER_POSITION_STD_M`) whose positions are stamped on arrival.
+
+A total station (Leica MS50) tracks the prism on its own and sends each position over its
+link to the logging computer, which stamps it when it arrives: nothing ties the instant of
+the measurement to the IMU's clock, and the sensor description states no stamp accuracy.
+EuRoC MH_01's ``leica0`` stamps show it: 1 ms resolution, periods scattered over 44–54 ms
+around a median of 51 ms (not the nominal 50 ms), a sixth of them longer than 1.5 periods
+(missed samples).  Motion-capture
+systems are left out: their frames are exposed by one strobe-synchronised camera clock, so
+the instant of a frame is known within its transport latency, a constant offset."""
+
+CLOCK_PERIOD_SPREAD_S = 0.5e-3
+"""Largest standard deviation [s] of the periods of a stream stamped by a sampling clock.
+
+A crystal clock's own jitter is microseconds; stamps rounded to 1 ms add an error uniform
+over 1 ms to each stamp, so a period (the difference of two) scatters by 1 ms/√6 = 0.41 ms.
+A wider scatter means the stamps were taken on arrival."""
 
 _SCALAR = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*:\s*([^#\n\[]*?)\s*(?:#.*)?$", re.MULTILINE)
 
@@ -159,6 +191,10 @@ class SensorDescription:
         pose_source: Where ``pose_position_std_m`` came from ("" when None).
         tracker_std_m: Pose stream → (per-axis position noise [m], why) for streams whose
             description names a tracker class (:data:`TRACKER_POSITION_STD_M`) but no noise.
+        tracker_class: Pose stream → the tracker class its description names (a key of
+            :data:`TRACKER_POSITION_STD_M`).
+        stamp_jitter_s: Pose stream → (stamp error σ_t [s], why) for an arrival-stamped
+            tracker stream of the loaded log (:func:`arrival_stamp_jitter`).
     """
 
     imu: ImuNoise | None = None
@@ -166,6 +202,8 @@ class SensorDescription:
     pose_position_std_m: float | None = None
     pose_source: str = ""
     tracker_std_m: dict[str, tuple[float, str]] = field(default_factory=dict)
+    tracker_class: dict[str, str] = field(default_factory=dict)
+    stamp_jitter_s: dict[str, tuple[float, str]] = field(default_factory=dict)
 
     @property
     def empty(self) -> bool:
@@ -175,6 +213,7 @@ class SensorDescription:
             and not self.frames
             and self.pose_position_std_m is None
             and not self.tracker_std_m
+            and not self.stamp_jitter_s
         )
 
 
@@ -224,24 +263,66 @@ def read_imu_noise(sensor_yaml: Path) -> ImuNoise | None:
     return ImuNoise(values, str(sensor_yaml), rate, static_keys=frozenset(values))
 
 
-def read_tracker_noise(sensor_yaml: Path) -> tuple[float, str] | None:
-    """The tracker-class position noise of a pose stream's ``sensor.yaml``, or None.
+def read_tracker_class(sensor_yaml: Path) -> str | None:
+    """The tracker class a pose stream's ``sensor.yaml`` names, or None.
 
     Args:
         sensor_yaml: The stream's file; its ``comment`` names the device (EuRoC ``leica0``:
             "Position measurement from a Leica Nova MS50.").
 
     Returns:
-        (per-axis position std [m], note naming the file and the reason), or None when the
-        file is absent or names no device of :data:`TRACKER_POSITION_STD_M`.
+        The first key of :data:`TRACKER_POSITION_STD_M` found in the comment, or None when
+        the file is absent or names none.
     """
     if not sensor_yaml.is_file():
         return None
     comment = _scalars(sensor_yaml.read_text(errors="replace")).get("comment", "").lower()
-    for word, (std_m, why) in TRACKER_POSITION_STD_M.items():
-        if word in comment:
-            return std_m, f"{sensor_yaml}: {why}"
-    return None
+    return next((word for word in TRACKER_POSITION_STD_M if word in comment), None)
+
+
+def read_tracker_noise(sensor_yaml: Path) -> tuple[float, str] | None:
+    """The tracker-class position noise of a pose stream's ``sensor.yaml``, or None.
+
+    Args:
+        sensor_yaml: The stream's file (see :func:`read_tracker_class`).
+
+    Returns:
+        (per-axis position std [m], note naming the file and the reason), or None when the
+        file is absent or names no device of :data:`TRACKER_POSITION_STD_M`.
+    """
+    word = read_tracker_class(sensor_yaml)
+    if word is None:
+        return None
+    std_m, why = TRACKER_POSITION_STD_M[word]
+    return std_m, f"{sensor_yaml}: {why}"
+
+
+def arrival_stamp_jitter(t_ns: IntArray) -> tuple[float, float, float] | None:
+    """The stamp error of a stream stamped on arrival, σ_t = T/√12, or None for clocked stamps.
+
+    When the instant a sample was taken is known only to lie within one period ``T`` before
+    its stamp, the stamp's error is uniform over ``T``: mean ``T/2`` (a constant, part of the
+    stream's clock offset) and standard deviation ``T/√12``.  ``T`` is the median period.
+    The periods within 1.5 ``T`` (missing samples left out) scatter by ``spread``; a stream
+    whose spread is at most :data:`CLOCK_PERIOD_SPREAD_S` is stamped by a sampling clock and
+    gets None.
+
+    Args:
+        t_ns: The stream's stamps [ns], increasing, shape (N,).
+
+    Returns:
+        (σ_t [s], T [s], spread [s]), or None (clocked stamps, or fewer than 3 stamps).
+    """
+    t = np.asarray(t_ns, dtype=np.int64)
+    if len(t) < 3:
+        return None
+    dt_s = np.diff(t).astype(np.float64) * 1e-9
+    period_s = float(np.median(dt_s))
+    regular = dt_s[dt_s < 1.5 * period_s]
+    spread_s = float(np.std(regular)) if len(regular) > 1 else 0.0
+    if not (period_s > 0 and spread_s > CLOCK_PERIOD_SPREAD_S):
+        return None
+    return period_s / math.sqrt(12.0), period_s, spread_s
 
 
 def describe_euroc(path: Path) -> SensorDescription:
@@ -262,15 +343,18 @@ def describe_euroc(path: Path) -> SensorDescription:
     imu = read_imu_noise(root / "imu0" / "sensor.yaml")
     frames: dict[str, SensorFrame] = {}
     trackers: dict[str, tuple[float, str]] = {}
+    classes: dict[str, str] = {}
     for stream in ("imu0", *POSE_STREAMS):
         yaml = root / stream / "sensor.yaml"
         t_bs = read_t_bs(yaml)
         if t_bs is not None:
             frames[stream] = SensorFrame(stream, t_bs[0], t_bs[1], str(yaml))
-        tracker = read_tracker_noise(yaml) if stream in POSE_STREAMS else None
-        if tracker is not None:
+        word = read_tracker_class(yaml) if stream in POSE_STREAMS else None
+        tracker = read_tracker_noise(yaml) if word is not None else None
+        if word is not None and tracker is not None:
             trackers[stream] = tracker
-    return SensorDescription(imu=imu, frames=frames, tracker_std_m=trackers)
+            classes[stream] = word
+    return SensorDescription(imu=imu, frames=frames, tracker_std_m=trackers, tracker_class=classes)
 
 
 def format_description(desc: SensorDescription) -> str:
@@ -292,6 +376,9 @@ def format_description(desc: SensorDescription) -> str:
         lines.append(f"  pose position std {desc.pose_position_std_m:.6g} m ({desc.pose_source})")
     for stream, (std_m, why) in desc.tracker_std_m.items():
         lines.append(f"  {stream} position std {std_m:.3g} m (no noise stated; {why.split(': ', 1)[-1]})")
+    for stream, (jitter_s, why) in desc.stamp_jitter_s.items():
+        reason = why.split(": ", 1)[-1]
+        lines.append(f"  {stream} stamp jitter {1e3 * jitter_s:.3g} ms (no stamp accuracy stated; {reason})")
     for frame in desc.frames.values():
         p = ", ".join(f"{v:.6g}" for v in frame.p_bs)
         q = ", ".join(f"{v:.6g}" for v in frame.q_bs)
@@ -314,12 +401,32 @@ def describe_log(log: Log) -> SensorDescription:
     desc = SensorDescription()
     if log.meta.format == "euroc" and log.meta.source:
         desc = describe_euroc(Path(log.meta.source))
+        desc = replace(desc, stamp_jitter_s=_tracker_stamp_jitter(desc, log))
     from_messages = imu_noise_from_variances(log.imu, f"{log.meta.imu_topic or 'imu'} messages")
     if from_messages is not None:
         merged = {**(desc.imu.values if desc.imu else {}), **from_messages.values}
         static = (desc.imu.static_keys if desc.imu else frozenset()) - frozenset(from_messages.values)
         desc = replace(desc, imu=ImuNoise(merged, from_messages.source, from_messages.rate_hz, static))
     return desc
+
+
+def _tracker_stamp_jitter(desc: SensorDescription, log: Log) -> dict[str, tuple[float, str]]:
+    """The stamp jitter of the log's pose stream when it is an arrival-stamped tracker's."""
+    stream = log.meta.pose_topic
+    word = desc.tracker_class.get(stream or "")
+    if stream is None or word not in ARRIVAL_STAMPED_TRACKERS:
+        return {}
+    found = arrival_stamp_jitter(log.pose.index.to_numpy())
+    if found is None:
+        return {}
+    jitter_s, period_s, spread_s = found
+    yaml = desc.tracker_std_m[stream][1].split(": ", 1)[0]
+    why = (
+        f"{yaml} and the {stream} stamps: laser tracker stamped on arrival (period spread "
+        f"{1e3 * spread_s:.2g} ms > {1e3 * CLOCK_PERIOD_SPREAD_S:g} ms of a sampling clock), sample "
+        f"instant uniform over its median period T = {1e3 * period_s:.1f} ms: σ_t = T/√12"
+    )
+    return {stream: (jitter_s, why)}
 
 
 def imu_noise_from_variances(imu: pd.DataFrame, source: str) -> ImuNoise | None:

@@ -100,6 +100,10 @@ def data_layer(desc: SensorDescription, log: Log | None = None) -> tuple[dict[st
         std_m, why = desc.tracker_std_m[log.meta.pose_topic]
         values["measurement.position_std_m"] = std_m
         sources["measurement.position_std_m"] = f"data:{why}"
+    if log is not None and log.meta.pose_topic in desc.stamp_jitter_s:
+        jitter_s, why = desc.stamp_jitter_s[log.meta.pose_topic]
+        values["measurement.stamp_jitter_s"] = jitter_s
+        sources["measurement.stamp_jitter_s"] = f"data:{why}"
     if log is not None:
         stream = log.meta.pose_topic
         frame = desc.frames.get(stream)
