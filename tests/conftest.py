@@ -5,10 +5,12 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
+import numpy as np
+import pandas as pd
 import pytest
 from hypothesis import settings
 
-from estwork.io import Log
+from estwork.io import Log, save
 from estwork.sim.kinematic import SyntheticSpec, synthetic_log
 
 SHARED_REAL = Path(__file__).resolve().parents[2] / "shared" / "real"
@@ -68,3 +70,29 @@ def exploding_filter() -> object:
         H=lambda x, z: np.hstack([np.eye(3), np.zeros((3, 3))]),
         R=lambda z: np.eye(3),
     )
+
+
+ARRIVAL_PERIODS_MS = (50, 50, 47, 53)
+"""Periods [ms] of an arrival-stamped 20 Hz stream, repeated: median 50 ms, spread √4.5 ms."""
+
+
+def period_stamps(periods_ms: list[int], t0_ns: int = 1_700_000_000_000_000_000) -> np.ndarray:
+    """Stamps [ns] from ``t0_ns`` with the given periods [ms], shape (len(periods_ms) + 1,)."""
+    return t0_ns + np.concatenate([[0], np.cumsum(np.asarray(periods_ms, np.int64) * 1_000_000)])
+
+
+def leica_folder(flight: Log, path: Path, periods_ms: list[int], comment: str | None) -> Path:
+    """A EuRoC folder at ``path``: ``flight``'s IMU and truth, and its positions as a ``leica0``
+    stream stamped at ``periods_ms`` (arriving 10 ms late), whose ``sensor.yaml`` carries
+    ``comment`` (none when None)."""
+    t_ns = period_stamps(periods_ms, int(flight.pose.index[0]))
+    rows = flight.pose.iloc[: len(t_ns)]
+    pose = pd.DataFrame(
+        {"t_recv_ns": t_ns + 10_000_000, **{c: rows[c].to_numpy() for c in ("px", "py", "pz")}},
+        index=pd.Index(t_ns, name="t_ns"),
+    )
+    folder = save(Log(flight.imu, pose, flight.truth, flight.meta), path, format="euroc")
+    yaml = folder / "mav0" / "leica0" / "sensor.yaml"
+    if comment is not None:
+        yaml.write_text(f"comment: {comment}\n" + yaml.read_text())
+    return folder

@@ -13,6 +13,7 @@ import pytest
 import estwork
 from estwork.cli import main
 from estwork.io import Log, save
+from tests.conftest import ARRIVAL_PERIODS_MS, leica_folder
 
 
 def test_info_table_lists_streams_counts_rates_and_delays(
@@ -41,6 +42,17 @@ def test_info_on_euroc_reports_unknown_delays_and_lever_arm(
     out = capsys.readouterr().out
     assert "vicon0" in out and "state_groundtruth_estimate0" in out
     assert "p_bs = [0.03, -0.07, 0.1] m" in out
+
+
+def test_info_on_an_arrival_stamped_leica_prints_its_stamp_jitter_and_why(
+    flight: Log, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    folder = leica_folder(flight, tmp_path / "e", list(ARRIVAL_PERIODS_MS) * 40, "Leica Nova MS50")
+    assert main(["info", str(folder)]) == 0
+    out = capsys.readouterr().out
+    assert "leica0 position std 0.00173 m" in out
+    line = next(ln for ln in out.splitlines() if "leica0 stamp jitter" in ln)
+    assert "14.4 ms" in line and "stamped on arrival" in line and "T = 50.0 ms" in line
 
 
 def test_console_script_is_quiet_when_piped(flight: Log, tmp_path: Path) -> None:

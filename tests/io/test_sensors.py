@@ -12,12 +12,15 @@ import pytest
 from estwork.errors import DataError, DataWarning
 from estwork.io import Log, load, save
 from estwork.io.sensors import (
+    CLOCK_PERIOD_SPREAD_S,
     STATIC_NOISE_INFLATION,
+    arrival_stamp_jitter,
     describe_euroc,
     describe_log,
     format_description,
     read_imu_noise,
 )
+from tests.conftest import ARRIVAL_PERIODS_MS, leica_folder, period_stamps
 
 _IMU_YAML = """%YAML:1.0
 sensor_type: imu
@@ -178,3 +181,56 @@ def test_a_pose_stream_whose_sensor_yaml_names_a_laser_tracker_gets_the_tracker_
 def test_a_pose_stream_that_names_no_device_gets_no_tracker_noise(tmp_path: Path) -> None:
     desc = describe_euroc(_folder(tmp_path, _IMU_YAML))  # _LEICA_YAML has no comment
     assert desc.tracker_std_m == {}
+
+
+def test_arrival_stamps_get_the_jitter_of_an_instant_uniform_over_the_median_period() -> None:
+    periods = list(ARRIVAL_PERIODS_MS) * 50 + [100] * 20  # 20 missed samples: not part of the spread
+    found = arrival_stamp_jitter(period_stamps(periods))
+    assert found is not None
+    jitter_s, period_s, spread_s = found
+    assert period_s == pytest.approx(0.050)
+    # a uniform error over [0, T] has variance T²/12
+    assert jitter_s == pytest.approx(math.sqrt(0.050**2 / 12.0), rel=1e-12)
+    assert jitter_s == pytest.approx(0.0144338, rel=1e-5)
+    assert spread_s == pytest.approx(math.sqrt((0 + 0 + 3**2 + 3**2) / 4) * 1e-3, rel=1e-9)
+
+
+def test_stamps_of_a_sampling_clock_give_no_stamp_jitter() -> None:
+    assert arrival_stamp_jitter(period_stamps([50] * 200)) is None
+    # a 30 Hz clock stamped to 1 ms: periods 33, 33, 34 ms (spread 0.47 ms) are still a clock's
+    t_ns = (np.arange(300) * 1_000_000_000 // 30) // 1_000_000 * 1_000_000
+    assert float(np.std(np.diff(t_ns))) * 1e-9 < CLOCK_PERIOD_SPREAD_S
+    assert arrival_stamp_jitter(t_ns.astype(np.int64)) is None
+    assert arrival_stamp_jitter(period_stamps([50])) is None  # too few stamps to tell
+
+
+def test_an_arrival_stamped_laser_tracker_stream_gets_its_stamp_jitter_and_info_says_why(
+    flight: Log, tmp_path: Path
+) -> None:
+    periods = list(ARRIVAL_PERIODS_MS) * 40
+    log = load(
+        leica_folder(flight, tmp_path / "seq", periods, "Position measurement from a Leica Nova MS50.")
+    )
+    assert log.meta.pose_topic == "leica0"
+    desc = describe_log(log)
+    jitter_s, why = desc.stamp_jitter_s["leica0"]
+    assert jitter_s == pytest.approx(0.050 / math.sqrt(12.0))
+    assert "leica0/sensor.yaml" in why and "stamped on arrival" in why and "T = 50.0 ms" in why
+    assert "leica0 stamp jitter 14.4 ms (no stamp accuracy stated" in format_description(desc)
+
+
+@pytest.mark.parametrize(
+    ("periods", "comment"),
+    [
+        ([50] * 160, "Position measurement from a Leica Nova MS50."),  # clocked stamps
+        (list(ARRIVAL_PERIODS_MS) * 40, "Vicon motion capture."),  # not a laser tracker
+        (list(ARRIVAL_PERIODS_MS) * 40, None),  # names no device
+    ],
+    ids=["leica-clocked", "vicon", "unnamed"],
+)
+def test_a_clocked_or_non_tracker_stream_gets_no_stamp_jitter(
+    flight: Log, tmp_path: Path, periods: list[int], comment: str | None
+) -> None:
+    desc = describe_log(load(leica_folder(flight, tmp_path / "seq", periods, comment)))
+    assert desc.stamp_jitter_s == {}
+    assert "stamp jitter" not in format_description(desc)

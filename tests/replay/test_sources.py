@@ -2,16 +2,19 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import pytest
 
 from estwork.errors import ConfigError
+from estwork.filters.registry import default_tuning
 from estwork.filters.tuning import SEED_EKF
-from estwork.io import Log
+from estwork.io import Log, load
 from estwork.io.log import LogMeta
-from estwork.io.sensors import ImuNoise, SensorDescription, describe_euroc
+from estwork.io.sensors import ImuNoise, SensorDescription, describe_euroc, describe_log
 from estwork.replay.sources import data_layer, resolve_tuning
+from tests.conftest import ARRIVAL_PERIODS_MS, leica_folder
 
 _DESC = SensorDescription(
     imu=ImuNoise(
@@ -126,3 +129,34 @@ def test_the_tracker_noise_is_only_for_the_stream_the_replay_uses(flight: Log, t
     log = Log(flight.imu, flight.pose, flight.truth, meta)
     r = resolve_tuning("eskf", data=data_layer(_euroc_desc(tmp_path), log))
     assert r.provenance["measurement.position_std_m"] == "default:eskf"
+
+
+_MS50 = "Position measurement from a Leica Nova MS50."
+
+
+def test_without_config_an_arrival_stamped_tracker_gets_the_period_stamp_jitter_and_says_why(
+    flight: Log, tmp_path: Path
+) -> None:
+    log = load(leica_folder(flight, tmp_path / "seq", list(ARRIVAL_PERIODS_MS) * 40, _MS50))
+    r = resolve_tuning("eskf", data=data_layer(describe_log(log), log))
+    assert r.tuning.measurement.stamp_jitter_s == pytest.approx(0.050 / math.sqrt(12.0))
+    assert r.tuning.measurement.position_std_m == pytest.approx(0.003 / math.sqrt(3.0))
+    source = r.provenance["measurement.stamp_jitter_s"]
+    assert source.startswith("data:") and "leica0/sensor.yaml" in source and "σ_t = T/√12" in source
+
+
+def test_a_log_without_a_tracker_class_keeps_the_filter_defaults(flight: Log, tmp_path: Path) -> None:
+    log = load(leica_folder(flight, tmp_path / "seq", list(ARRIVAL_PERIODS_MS) * 40, None))
+    r = resolve_tuning("eskf", data=data_layer(describe_log(log), log))
+    assert r.tuning.measurement == default_tuning("eskf").measurement
+    assert r.provenance["measurement.stamp_jitter_s"] == "default:eskf"
+    assert r.provenance["measurement.position_std_m"] == "default:eskf"
+
+
+def test_config_beats_the_tracker_stamp_jitter(flight: Log, tmp_path: Path) -> None:
+    log = load(leica_folder(flight, tmp_path / "seq", list(ARRIVAL_PERIODS_MS) * 40, _MS50))
+    cfg = tmp_path / "t.toml"
+    cfg.write_text("[measurement]\nstamp_jitter_s = 0.0\n")
+    r = resolve_tuning("eskf", config=cfg, data=data_layer(describe_log(log), log))
+    assert r.tuning.measurement.stamp_jitter_s == 0.0
+    assert r.provenance["measurement.stamp_jitter_s"] == f"config:{cfg}"
