@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import json
+import sys
 import warnings
 from dataclasses import replace
 from importlib.resources import files
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from estwork.cli import main
@@ -17,6 +19,11 @@ from estwork.filters import load_tuning, make_filter
 from estwork.io import Log, load, read_truth_file
 from estwork.replay import replay
 from estwork.sim.kinematic import poses_from_truth
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
 
 pytestmark = [pytest.mark.real, pytest.mark.slow]
 TUNING = Path(str(files("estwork") / "filters" / "tunings" / "euroc_adis16448.toml"))
@@ -95,3 +102,21 @@ def test_mh01_strict_gate_without_clock_offset_recovers_instead_of_running_away(
     assert m["position_rmse_m"] < 0.5
     locked, _ = results["never releasing"]
     assert locked["position_rmse_m"] > 10 * m["position_rmse_m"]
+
+
+def test_mh01_without_config_meets_10_mm_with_the_leica_stamp_jitter(real: Path, tmp_path: Path) -> None:
+    mh01 = real / "euroc_MH_01_easy"
+    out = tmp_path / "mh01_noconf"
+    args = ["replay", str(mh01), "--filter", "eskf", "--oosm", "reprocess", "--pose-time-offset", "-0.135"]
+    args += ["--truth", str(mh01 / "ov_data/euroc_mav/MH_01_easy.txt"), "--init", "truth"]
+    args += ["--backend", "fast"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DataWarning)
+        assert main([*args, "-o", str(out), "-q"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["position_rmse_m"] <= 0.010
+    config = tomllib.loads((out / "config.toml").read_text())
+    stamps_ns = np.loadtxt(mh01 / "mav0/leica0/data.csv", delimiter=",", usecols=0, dtype=np.int64)
+    period_s = float(np.median(np.diff(stamps_ns))) * 1e-9
+    assert config["tuning"]["measurement"]["stamp_jitter_s"] == pytest.approx(period_s / np.sqrt(12.0))
+    assert config["provenance"]["measurement"]["stamp_jitter_s"].startswith("data:")
