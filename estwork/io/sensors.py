@@ -114,9 +114,9 @@ link to the logging computer, which stamps it when it arrives: nothing ties the 
 the measurement to the IMU's clock, and the sensor description states no stamp accuracy.
 EuRoC MH_01's ``leica0`` stamps show it: 1 ms resolution, periods scattered over 44–54 ms
 around a median of 51 ms (not the nominal 50 ms), a sixth of them longer than 1.5 periods
-(missed samples).  Motion-capture
-systems are left out: their frames are exposed by one strobe-synchronised camera clock, so
-the instant of a frame is known within its transport latency, a constant offset."""
+(missed samples).  Motion-capture systems are left out: their frames are exposed by one
+strobe-synchronised camera clock, so the instant of a frame is known within its transport
+latency, a constant offset."""
 
 CLOCK_PERIOD_SPREAD_S = 0.5e-3
 """Largest standard deviation [s] of the periods of a stream stamped by a sampling clock.
@@ -350,9 +350,9 @@ def describe_euroc(path: Path) -> SensorDescription:
         if t_bs is not None:
             frames[stream] = SensorFrame(stream, t_bs[0], t_bs[1], str(yaml))
         word = read_tracker_class(yaml) if stream in POSE_STREAMS else None
-        tracker = read_tracker_noise(yaml) if word is not None else None
-        if word is not None and tracker is not None:
-            trackers[stream] = tracker
+        if word is not None:
+            std_m, why = TRACKER_POSITION_STD_M[word]
+            trackers[stream] = (std_m, f"{yaml}: {why}")
             classes[stream] = word
     return SensorDescription(imu=imu, frames=frames, tracker_std_m=trackers, tracker_class=classes)
 
@@ -393,7 +393,8 @@ def describe_log(log: Log) -> SensorDescription:
         log: The log (``meta.format`` and ``meta.source`` say where to look).
 
     Returns:
-        The description.
+        The description; for an arrival-stamped tracker stream (:data:`ARRIVAL_STAMPED_TRACKERS`)
+        its stamp jitter from the log's pose stamps (:func:`arrival_stamp_jitter`).
 
     Raises:
         DataError: A ``sensor.yaml`` noise value is not a positive number.
