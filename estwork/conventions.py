@@ -40,6 +40,7 @@ __all__ = [
     "quat_slerp_batch",
     "quat_to_rotmat_batch",
     "quat_to_rotmat_floats",
+    "quat_to_rotmat_rows",
     "quat_to_rotmat_single",
     "relative_rotvec_batch",
     "right_jacobian",
@@ -610,6 +611,30 @@ def quat_to_rotmat_floats(q_xyzw: Quatf) -> Mat3f:
         2 * (y * z + x * w),
         1 - 2 * (x * x + y * y),
     )
+
+
+def quat_to_rotmat_rows(q_xyzw: FloatArray) -> FloatArray:
+    """:func:`quat_to_rotmat_floats` of every row at once: the same operations, the same bits.
+
+    Args:
+        q_xyzw: Quaternions ``q_ab`` (x, y, z, w), shape (N, 4) (used as given, not normalised).
+
+    Returns:
+        ``R_ab`` of each row, row-major, shape (N, 9).
+    """
+    q = np.asarray(q_xyzw, dtype=np.float64)
+    x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    out = np.empty((len(q), 9))
+    out[:, 0] = 1 - 2 * (y * y + z * z)
+    out[:, 1] = 2 * (x * y - z * w)
+    out[:, 2] = 2 * (x * z + y * w)
+    out[:, 3] = 2 * (x * y + z * w)
+    out[:, 4] = 1 - 2 * (x * x + z * z)
+    out[:, 5] = 2 * (y * z - x * w)
+    out[:, 6] = 2 * (x * z - y * w)
+    out[:, 7] = 2 * (y * z + x * w)
+    out[:, 8] = 1 - 2 * (x * x + y * y)
+    return out
 
 
 def quat_exp_floats(phi: Vec3f) -> Quatf:

@@ -23,6 +23,7 @@ from estwork.conventions import (
     quat_multiply_single,
     quat_to_rotmat_batch,
     quat_to_rotmat_floats,
+    quat_to_rotmat_rows,
     quat_to_rotmat_single,
     relative_rotvec_batch,
     right_jacobian,
@@ -229,6 +230,16 @@ def test_plain_float_matrix_and_log_equal_the_per_sample_ones(q: np.ndarray) -> 
     R = np.array(quat_to_rotmat_floats(qf)).reshape(3, 3)
     np.testing.assert_allclose(R, quat_to_rotmat_single(q), atol=1e-12)
     np.testing.assert_allclose(np.array(quat_log_floats(qf)), quat_log_single(q), atol=1e-12)
+
+
+def test_matrix_rows_are_the_plain_float_matrices_bit_for_bit() -> None:
+    # elementwise IEEE operations in the same order: the replay's precomputed attitude input
+    # must not move a filterpy state by a single bit (quaternions deliberately not unit)
+    q = np.random.default_rng(3).normal(size=(500, 4))
+    rows = quat_to_rotmat_rows(q)
+    assert rows.shape == (500, 9)
+    for row, qi in zip(rows, q, strict=True):
+        assert row.tolist() == list(quat_to_rotmat_floats(tuple(qi.tolist())))
 
 
 @given(any_rotvecs)

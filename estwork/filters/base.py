@@ -33,16 +33,20 @@ class ImuSample(NamedTuple):
         omega_b: Gyro ω_wb_b [rad/s], shape (3,).
         f_b: Specific force f_b [m/s²], shape (3,).
         q_wb: Orientation R_wb reported by the IMU (x, y, z, w), or None.
+        R_wb: The same orientation as a rotation matrix, row-major, shape (9,), where the
+            replay computed it for every sample at once
+            (:func:`~estwork.conventions.quat_to_rotmat_rows` of ``q_wb``), or None.
     """
 
     t_ns: int
     omega_b: FloatArray
     f_b: FloatArray
     q_wb: FloatArray | None = None
+    R_wb: FloatArray | None = None
 
     def at(self, t_ns: int) -> ImuSample:
         """The same sample restamped (to split a step at a measurement stamp)."""
-        return ImuSample(t_ns, self.omega_b, self.f_b, self.q_wb)
+        return ImuSample(t_ns, self.omega_b, self.f_b, self.q_wb, self.R_wb)
 
 
 @dataclass(frozen=True, slots=True, eq=False)

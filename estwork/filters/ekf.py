@@ -10,6 +10,7 @@ estimated lever arm is that of the first sensor (a second sensor uses its given 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import numpy as np
@@ -77,6 +78,8 @@ class SeedEkf(FilterBase):
 
     name: ClassVar[str] = "ekf"
     needs_orientation: ClassVar[bool] = True
+    attitude_matrix_input: ClassVar[bool] = True
+    """``predict`` takes the attitude input from ``ImuSample.R_wb`` where the replay gives it."""
     fresh_estimate_arrays: ClassVar[bool] = True
     """``estimate_arrays`` hands out ``x`` and ``P`` that are never written again: filterpy's
     steps, :meth:`correct` and restores all assign new arrays."""
@@ -96,13 +99,15 @@ class SeedEkf(FilterBase):
         self._p_bs, self._q_bs = sensor_extrinsics(tuning)
         self._p_bs_list: list[float] = self._p_bs.tolist()
         self._g_w = gravity_w(tuning.gravity_mps2)
-        self._r: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)  # R_wb row-major
+        self._r: Sequence[float] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)  # R_wb, row-major
         self._R: FloatArray | None = None  # R_wb as an array, made when asked for
         self._t_ns = None
         self._g_list = self._g_w.tolist()
         self._F = np.eye(self.n)  # F = ∂f/∂x, its constant blocks kept, the rest written per step
-        self._F_flat = self._F.reshape(-1)  # a view: F's entries in row-major order
-        self._F_R = np.array([i * self.n + j for i in range(6) for j in range(6, 9)])  # F[0:6, 6:9]
+        # F's buffer as flat doubles: one entry written through a memoryview costs a fraction of
+        # a numpy element or fancy-index assignment, and predict writes 18 of them per step
+        self._F_mem = memoryview(self._F.data).cast("B").cast("d")
+        self._F_R = tuple(i * self.n + j for i in range(6) for j in range(6, 9))  # F[0:6, 6:9]
         self._F_dt_s = 0.0
         self._F_c = self._F_d = 0.0  # −½T², −T of the step length in F
         self._Q: dict[float, FloatArray] = {}
@@ -142,22 +147,41 @@ class SeedEkf(FilterBase):
             if t_from is not None and t_ns >= t_from
             else self._step_s(t_ns)  # raises: not initialised, or backwards
         )
-        q = imu.q_wb
-        if q is None:
-            q = attitude_input(imu, self.name)  # raises: this filter needs the IMU orientation
-        r = self._r = quat_to_rotmat_floats(q.tolist())  # R_wb row-major, on Python floats
+        R_wb = imu.R_wb
+        if R_wb is not None:
+            r = self._r = R_wb.tolist()  # R_wb row-major, on Python floats
+        else:
+            q = imu.q_wb
+            if q is None:
+                q = attitude_input(imu, self.name)  # raises: this filter needs the IMU orientation
+            r = self._r = quat_to_rotmat_floats(q.tolist())  # the same values, made here
         self._R = None
         if dt_s == 0.0:
             return  # a sample at the current time only refreshes the attitude input
         if dt_s != self._F_dt_s:
             self._set_step(dt_s)
         if self.bias:  # F[0:3, 6:9] = −½T² R;  F[3:6, 6:9] = −T R
-            c, d = self._F_c, self._F_d
+            c, d, m = self._F_c, self._F_d, self._F_mem
             r0, r1, r2, r3, r4, r5, r6, r7, r8 = r
-            self._F_flat[self._F_R] = (
-                c * r0, c * r1, c * r2, c * r3, c * r4, c * r5, c * r6, c * r7, c * r8,
-                d * r0, d * r1, d * r2, d * r3, d * r4, d * r5, d * r6, d * r7, d * r8,
-            )  # fmt: skip
+            i0, i1, i2, i3, i4, i5, i6, i7, i8, j0, j1, j2, j3, j4, j5, j6, j7, j8 = self._F_R
+            m[i0] = c * r0
+            m[i1] = c * r1
+            m[i2] = c * r2
+            m[i3] = c * r3
+            m[i4] = c * r4
+            m[i5] = c * r5
+            m[i6] = c * r6
+            m[i7] = c * r7
+            m[i8] = c * r8
+            m[j0] = d * r0
+            m[j1] = d * r1
+            m[j2] = d * r2
+            m[j3] = d * r3
+            m[j4] = d * r4
+            m[j5] = d * r5
+            m[j6] = d * r6
+            m[j7] = d * r7
+            m[j8] = d * r8
         self.kf.predict(u=(r, imu.f_b.tolist(), dt_s, self._g_list))  # x = f(x, u); P = F P Fᵀ + Q
         self._t_ns = t_ns
 

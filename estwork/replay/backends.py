@@ -17,6 +17,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from estwork.conventions import quat_to_rotmat_rows
 from estwork.errors import CovarianceError, OosmError
 from estwork.filters.base import Filter, ImuSample
 from estwork.filters.tuning import Tuning
@@ -167,6 +168,11 @@ def run_filterpy(job: ReplayJob) -> Estimates:
         return _run(replace(job, tick=None), check_every=1)
 
 
+def _matrix_input(filt: Filter) -> bool:
+    """Whether ``filt`` reads the IMU's orientation as ``ImuSample.R_wb`` when it is given."""
+    return bool(getattr(filt, "attitude_matrix_input", False))
+
+
 def _run(job: ReplayJob, *, check_every: int) -> Estimates:
     inputs, filt = job.inputs, job.filt
     gate = Gate(job.tuning.gate)
@@ -182,6 +188,9 @@ def _run(job: ReplayJob, *, check_every: int) -> Estimates:
     omega_rows, f_rows, q_rows = inputs.imu_rows()
     omega_b, f_b = list(omega_rows), list(f_rows)
     q_wb = [None] * len(imu_t_ns) if q_rows is None else list(q_rows)
+    # a filter that reads the attitude input as a matrix gets every sample's at once
+    R_rows = quat_to_rotmat_rows(q_rows) if q_rows is not None and _matrix_input(filt) else None
+    R_wb = [None] * len(imu_t_ns) if R_rows is None else list(R_rows)
     start = time.perf_counter()
 
     def result() -> Estimates:
@@ -217,7 +226,7 @@ def _run(job: ReplayJob, *, check_every: int) -> Estimates:
         for n, (kind, i) in enumerate(zip(kinds, indices, strict=True)):
             if kind == EVENT_IMU:
                 if i > first:
-                    push_imu(ImuSample(imu_t_ns[i], omega_b[i], f_b[i], q_wb[i]), i)
+                    push_imu(ImuSample(imu_t_ns[i], omega_b[i], f_b[i], q_wb[i], R_wb[i]), i)
             else:
                 push_measurement(measurement(i))
             if tick is not None and n % TICK_EVERY_EVENTS == TICK_EVERY_EVENTS - 1:
