@@ -133,31 +133,18 @@ class OnlineRecorder:
 
 
 class InnovationRecorder:
-    """Preallocated innovations (grown when a strategy makes more updates than expected).
+    """Innovations as they come, put into columns by :meth:`frame`.
 
     Args:
-        capacity: Expected number of updates (the number of measurements).
+        capacity: Expected number of updates (the number of measurements; a hint only).
     """
 
     def __init__(self, capacity: int) -> None:
-        n = max(int(capacity), 1)
+        del capacity  # rows are appended: a replay may make more updates than measurements
         self.n = 0
-        self.t_ns = np.zeros(n, np.int64)
-        self.t_recv_ns = np.zeros(n, np.int64)
-        self.dim = np.zeros(n, np.int64)
-        self.nu = np.full((n, MAX_RESIDUAL_DIM), np.nan)
-        self.S = np.zeros((n, MAX_RESIDUAL_DIM, MAX_RESIDUAL_DIM))  # diagonal and log det: in frame()
-        self.nis = np.zeros(n)
-        self.accepted = np.zeros(n, dtype=bool)
-        self.sensor = np.zeros(n, np.int64)
-
-    def _grow(self) -> None:
-        for name in ("t_ns", "t_recv_ns", "dim", "nis", "accepted", "sensor", "S"):
-            a = getattr(self, name)
-            setattr(self, name, np.concatenate([a, np.zeros_like(a)]))
-        for name in ("nu",):
-            a = getattr(self, name)
-            setattr(self, name, np.concatenate([a, np.full_like(a, np.nan)]))
+        self._rows: list[tuple[int, int, int, float, bool, int]] = []  # t, t_recv, dim, nis, accepted, sensor
+        self._nu: list[FloatArray] = []
+        self._S: list[FloatArray] = []
 
     def on_online(self, k: int, t_ns: int, x: FloatArray, P: FloatArray) -> None:
         """Not kept here."""
@@ -168,18 +155,12 @@ class InnovationRecorder:
         """Not kept here."""
 
     def on_innovation(self, z: Measurement, innovation: Innovation) -> None:
-        """Store one update."""
-        if self.n == len(self.t_ns):
-            self._grow()
-        r = self.n
-        self.t_ns[r], self.t_recv_ns[r] = z.t_ns, z.t_recv_ns
-        k = len(innovation.nu)
-        self.dim[r] = k
-        self.nu[r, :k] = innovation.nu
-        self.S[r, :k, :k] = np.reshape(innovation.S, (k, k))
-        self.nis[r] = innovation.nis
-        self.accepted[r] = innovation.accepted
-        self.sensor[r] = 0 if z.sensor is None else z.sensor.index
+        """Store one update (copies of its ``ν`` and ``S``)."""
+        sensor = 0 if z.sensor is None else z.sensor.index
+        nu = innovation.nu
+        self._rows.append((z.t_ns, z.t_recv_ns, len(nu), innovation.nis, innovation.accepted, sensor))
+        self._nu.append(np.array(nu, dtype=np.float64))
+        self._S.append(np.array(innovation.S, dtype=np.float64))
         self.n += 1
 
     def on_compensated(self, estimate: Estimate) -> None:
@@ -200,27 +181,32 @@ class InnovationRecorder:
         log-likelihood, :func:`estwork.eval.likelihood.innovation_loglik`).
         """
         n = self.n
+        ints = np.array([(r[0], r[1], r[2], r[5]) for r in self._rows], dtype=np.int64).reshape(n, 4)
+        t_ns, t_recv_ns, dims, sensor = ints.T
+        nis = np.array([r[3] for r in self._rows], dtype=np.float64)
+        accepted = np.array([r[4] for r in self._rows], dtype=bool)
+        nu = np.full((n, MAX_RESIDUAL_DIM), np.nan)
         var_nu = np.full((n, MAX_RESIDUAL_DIM), np.nan)
         logdet_S = np.full(n, np.nan)
-        dims = self.dim[:n]
-        for k in np.unique(dims):
+        for k in np.unique(dims).tolist():
             rows = np.flatnonzero(dims == k)
-            S = self.S[rows, :k, :k]
+            nu[rows, :k] = np.array([self._nu[r] for r in rows.tolist()]).reshape(len(rows), k)
+            S = np.array([self._S[r] for r in rows.tolist()]).reshape(len(rows), k, k)
             var_nu[rows, :k] = np.diagonal(S, axis1=1, axis2=2)
             logdet_S[rows] = np.linalg.slogdet(S)[1]  # log det S (natural log)
         return pd.DataFrame(
             {
-                "t_recv_ns": self.t_recv_ns[:n].copy(),
-                "lag_ns": self.t_recv_ns[:n] - self.t_ns[:n],
-                "dim": self.dim[:n].copy(),
-                **{f"nu_{j}": self.nu[:n, j].copy() for j in range(MAX_RESIDUAL_DIM)},
-                **{f"var_nu_{j}": var_nu[:, j] for j in range(MAX_RESIDUAL_DIM)},
+                "t_recv_ns": t_recv_ns.copy(),
+                "lag_ns": t_recv_ns - t_ns,
+                "dim": dims.copy(),
+                **{f"nu_{j}": nu[:, j].copy() for j in range(MAX_RESIDUAL_DIM)},
+                **{f"var_nu_{j}": var_nu[:, j].copy() for j in range(MAX_RESIDUAL_DIM)},
                 "logdet_S": logdet_S,
-                "nis": self.nis[:n].copy(),
-                "accepted": self.accepted[:n].copy(),
-                "sensor": self.sensor[:n].copy(),
+                "nis": nis,
+                "accepted": accepted,
+                "sensor": sensor.copy(),
             },
-            index=pd.Index(self.t_ns[:n].copy(), name="t_ns"),
+            index=pd.Index(t_ns.copy(), name="t_ns"),
         )
 
 

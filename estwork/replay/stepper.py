@@ -67,6 +67,9 @@ class Replayer:
         self.check_every = max(int(check_every), 1)
         self._n = 0
         self._on_imu = strategy.on_imu
+        # a strategy whose IMU step only predicts the filter (naive, drop): called without it
+        self._plain = type(strategy).on_imu is Strategy.on_imu
+        self._predict = filt.predict
         self._online = strategy.online_view
         self._batch = self.check_every > 1
         # fresh online arrays are kept by reference until the block is drained, else copied in
@@ -100,9 +103,13 @@ class Replayer:
             FilterDivergedError: A health check failed (see :mod:`estwork.filters.health`).
         """
         k = self._k + 1 if k is None else k
-        updates = self._on_imu(imu)
-        if updates:
-            self._hand(updates)
+        if self._plain:
+            if imu.t_ns > self.filt.t_ns:
+                self._predict(imu)
+        else:
+            updates = self._on_imu(imu)
+            if updates:
+                self._hand(updates)
         self.steps += 1
         est = None
         if self._batch:
