@@ -264,6 +264,7 @@ class HealthMonitor:
 def _due_rows(steps: Sequence[int], every: int) -> NDArray[np.intp]:
     """Rows of ``steps`` (IMU step indices, shape (B,)) that are multiples of ``every``."""
     b = len(steps)
-    if steps[-1] - steps[0] == b - 1:  # consecutive steps, the usual block
-        return np.arange((-steps[0]) % every, b, every, dtype=np.intp)
+    first = steps[0]
+    if steps[-1] - first == b - 1 and list(steps) == list(range(first, first + b)):  # the usual block
+        return np.arange((-first) % every, b, every, dtype=np.intp)
     return np.flatnonzero(np.asarray(steps) % every == 0)

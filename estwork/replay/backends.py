@@ -221,14 +221,15 @@ def _run(job: ReplayJob, *, check_every: int) -> Estimates:
         )
 
     stepper.start(first)
-    push_imu, push_measurement, measurement = stepper.push_imu, stepper.push_measurement, inputs.measurement
+    push_imu, push_measurement = stepper.push_imu, stepper.push_measurement
+    measurement = inputs.measurements()
     try:
         for n, (kind, i) in enumerate(zip(kinds, indices, strict=True)):
             if kind == EVENT_IMU:
                 if i > first:
                     push_imu(ImuSample(imu_t_ns[i], omega_b[i], f_b[i], q_wb[i], R_wb[i]), i)
             else:
-                push_measurement(measurement(i))
+                push_measurement(measurement[i])
             if tick is not None and n % TICK_EVERY_EVENTS == TICK_EVERY_EVENTS - 1:
                 tick(TICK_EVERY_EVENTS)
         if check_every > 1:

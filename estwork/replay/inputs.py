@@ -133,6 +133,35 @@ class ReplayInputs:
         )
 
 
+    def measurements(self) -> list[Measurement]:
+        """Every measurement, as :meth:`measurement` makes each (built in one pass)."""
+        m = self.n_meas
+        q, var, stamp_var = self.q_ws, self.meas_var, self.meas_stamp_var
+        oriented = [False] * m if q is None else (~np.isnan(q[:, 3])).tolist()  # NaN: position only
+        if self.sensors:
+            which = [0] * m if self.meas_sensor is None else self.meas_sensor.tolist()
+            sensors: list[SensorModel | None] = [self.sensors[k] for k in which]
+        else:
+            sensors = [None] * m
+        none: list[None] = [None] * m
+        q_rows = none if q is None else list(q)
+        var_rows = none if var is None else list(var)
+        stamp_rows = none if stamp_var is None else list(stamp_var)
+        return [
+            Measurement(t, recv, p, q_j if has_q else None, v, sensor, sv)
+            for t, recv, p, q_j, has_q, v, sensor, sv in zip(
+                self.meas_t_ns.tolist(),
+                self.meas_t_recv_ns.tolist(),
+                list(self.p_ws),
+                q_rows,
+                oriented,
+                var_rows,
+                sensors,
+                stamp_rows,
+                strict=True,
+            )
+        ]
+
 def _pose_arrays(
     log: Log, sensors: tuple[SensorModel, ...], offsets_ns: tuple[int, ...]
 ) -> tuple[IntArray, IntArray, FloatArray, FloatArray | None, FloatArray | None, IntArray]:

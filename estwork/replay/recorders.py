@@ -93,13 +93,19 @@ class OnlineRecorder:
     ) -> None:
         """Store rows ``steps`` at once: ``x`` (B, n), ``P`` (B, m, m), as ``on_online`` per row does."""
         del t_ns
-        k = np.asarray(steps, dtype=np.intp)
-        if not len(k):
+        b = len(steps)
+        if not b:
             return
+        first, last = int(steps[0]), int(steps[-1])
+        consecutive = last - first == b - 1 and list(steps) == list(range(first, last + 1))
+        # consecutive steps (the usual block): a slice, no fancy indexing
+        k: slice | NDArray[np.intp] = (
+            slice(first, last + 1) if consecutive else np.asarray(steps, dtype=np.intp)
+        )
         self.x[k] = x
         self.var[k] = np.diagonal(P, axis1=1, axis2=2)
         self.done[k] = True
-        self.last = int(k[-1])
+        self.last = last
         if self.pv_cov_rows is not None:
             rows = self._pv
             if isinstance(rows, slice):

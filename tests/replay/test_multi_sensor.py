@@ -103,6 +103,23 @@ def test_inputs_interleave_both_sensors_with_their_models() -> None:
     assert single.sensors == () and single.measurement(0).sensor is None
 
 
+def test_all_measurements_at_once_are_each_measurement_of_both_sensors() -> None:
+    inputs = prepare_inputs(TWO, 0, sensor_models(TWO, TUNING))
+    inputs = dataclasses.replace(inputs, meas_stamp_var=np.arange(3.0 * inputs.n_meas).reshape(-1, 3))
+    every = inputs.measurements()
+    assert len(every) == inputs.n_meas
+    for j, z in enumerate(every):
+        one = inputs.measurement(j)
+        assert (z.t_ns, z.t_recv_ns, z.sensor) == (one.t_ns, one.t_recv_ns, one.sensor)
+        assert type(z.t_ns) is int and type(z.t_recv_ns) is int
+        pairs = ((z.p_ws, one.p_ws), (z.q_ws, one.q_ws), (z.var, one.var), (z.stamp_var, one.stamp_var))
+        for got, want in pairs:
+            assert (got is None) == (want is None)
+            if want is not None:
+                np.testing.assert_array_equal(got, want)
+    assert any(z.q_ws is None for z in every) and any(z.q_ws is not None for z in every)
+
+
 def test_a_second_sensor_without_a_table_takes_the_logs_extrinsic() -> None:
     models = sensor_models(TWO, Tuning(lever_arm_m=P_BS_A))
     np.testing.assert_allclose(models[1].p_bs, P_BS_B)  # from the stream's p_bs
