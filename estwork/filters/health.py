@@ -250,7 +250,7 @@ class HealthMonitor:
         """
         dim = max(len(innovation.nu), 1)
         nis = float(innovation.nis)
-        ratio = nis / (self.limits.gate_sigma**2 * dim) if np.isfinite(nis) else np.inf
+        ratio = nis / (self.limits.gate_sigma**2 * dim) if math.isfinite(nis) else math.inf
         # a gated (rejected) update means the gate works: only accepted failures in a row count
         self._failed = self._failed + 1 if innovation.accepted and ratio > 1.0 else 0
         if self._failed >= self.limits.max_failed_innovations:
