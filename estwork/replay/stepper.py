@@ -32,7 +32,7 @@ __all__ = ["BATCH_CHECK_EVERY", "Replayer"]
 FLUSH_EVERY_STEPS = 512
 """Delay-compensated states are handed to the recorders every this many IMU steps."""
 
-BATCH_CHECK_EVERY = 256
+BATCH_CHECK_EVERY = 1024
 """Steps per block in batch mode: health checks and recorders see the online states this often."""
 
 
@@ -167,7 +167,10 @@ class Replayer:
             return
         ks, ts = self._ks, self._ts
         if self._refs:
-            x, P = np.array(self._xs), np.array(self._Ps)
+            # one concatenation (a fraction of np.array's cost on a list of small arrays)
+            P0 = self._Ps[0]
+            x = np.concatenate(self._xs).reshape(n, -1)
+            P = np.concatenate(self._Ps).reshape(n, *P0.shape)
             self._xs, self._Ps = [], []
         else:
             x, P = self._x[:n], self._P[:n]
