@@ -257,7 +257,7 @@ class LinearizedFilter(Filter, Protocol):
 
 
 def nis_of(nu: FloatArray, S: FloatArray) -> float:
-    """``νᵀ S⁻¹ ν`` through a Cholesky solve (inf where ``S`` is not positive definite).
+    """``νᵀ S⁻¹ ν`` through a Cholesky solve (inf where ``S`` is not positive definite, NaN where it has NaN).
 
     ``ν`` shape (k,), ``S`` (k, k).  Up to :data:`_SMALL_DIM` rows the factorisation runs on
     Python floats (a pose residual is 3 or 6 long, where numpy's per-call cost dominates).
@@ -286,8 +286,8 @@ def nis_of(nu: FloatArray, S: FloatArray) -> float:
         d = row[i]
         for m in range(i):
             d -= li[m] * li[m]
-        if not d > 0.0:  # also NaN
-            return float("inf")
+        if not d > 0.0:
+            return math.nan if math.isnan(d) else math.inf  # NaN propagates, as numpy's factorisation lets it
         li.append(math.sqrt(d))
         rows.append(li)
     w: list[float] = []  # forward substitution: L w = ν

@@ -263,8 +263,8 @@ class SeedEkf(FilterBase):
     def update(self, z: Measurement, gate: float | None = None) -> Innovation:
         """Correct with the measured sensor position.
 
-        Without a gate the NIS is read off filterpy's own ``S`` and ``S⁻¹`` after the update
-        (the Cholesky route of :func:`nis_of` where that is not a finite non-negative number).
+        Without a gate, ``ν``, ``S`` and the NIS are filterpy's own (its ``y`` and ``S``), read after
+        the update.
         """
         h, H = self._h(z)
         R = self._R_of(z)
@@ -274,10 +274,7 @@ class SeedEkf(FilterBase):
             kf.update(z.p_ws.reshape(3, 1), HJacobian=lambda _x: H, Hx=lambda _x: h.reshape(3, 1), R=R)
             nu_post: FloatArray = kf.y.ravel()  # ν = z − h(x), as filterpy formed it
             S_post: FloatArray = kf.S
-            nis = float(nu_post @ kf.SI @ nu_post)
-            if not nis >= 0.0:
-                nis = nis_of(nu_post, S_post)
-            return Innovation(z.t_ns, nu_post, S_post, nis, accepted=True)
+            return Innovation(z.t_ns, nu_post, S_post, nis_of(nu_post, S_post), accepted=True)
         nu = z.p_ws - h  # ν = z − h(x)
         P = self.kf.P
         S = P[0:3, 0:3] + R if H is self._H else H @ P @ H.T + R  # S = H P Hᵀ + R; H = [I 0]

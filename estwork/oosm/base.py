@@ -102,11 +102,18 @@ class Strategy(Generic[OptionsT]):
         self.options = options
         self.counts = Counts()
         view: Callable[[], tuple[int, FloatArray, FloatArray]] | None = getattr(filt, "estimate_arrays", None)
-        own = type(self).estimate is not Strategy.estimate  # an output predictor of its own
-        self.online_view: Callable[[], tuple[int, FloatArray, FloatArray]] = (
+        cls = type(self)
+        own = cls.estimate is not Strategy.estimate  # an output predictor of its own
+        # a subclass that overrides online_arrays (or its arrays) is asked through it, never bypassed
+        custom = cls.online_arrays is not Strategy.online_arrays
+        own = own or custom or cls._estimate_arrays is not Strategy._estimate_arrays
+        self._online_default: Callable[[], tuple[int, FloatArray, FloatArray]] = (
             self._estimate_arrays if own or view is None else view
         )
-        """What :meth:`online_arrays` calls (a loop may call it directly)."""
+        self.online_view: Callable[[], tuple[int, FloatArray, FloatArray]] = (
+            self.online_arrays if custom else self._online_default
+        )
+        """What :meth:`online_arrays` returns, to call directly (a loop's step)."""
         # whether online_arrays hands out arrays nobody writes again (the filter makes new ones)
         self.online_arrays_fresh: bool = (
             not own and view is not None and bool(getattr(filt, "fresh_estimate_arrays", False))
@@ -134,7 +141,7 @@ class Strategy(Generic[OptionsT]):
         before the next event, never write them; where :attr:`online_arrays_fresh` is set,
         they stay valid after later events too (the filter never writes them again).
         """
-        return self.online_view()
+        return self._online_default()
 
     def _estimate_arrays(self) -> tuple[int, FloatArray, FloatArray]:
         est = self.estimate()

@@ -171,7 +171,6 @@ class Replayer:
             P0 = self._Ps[0]
             x = np.concatenate(self._xs).reshape(n, -1)
             P = np.concatenate(self._Ps).reshape(n, *P0.shape)
-            self._xs, self._Ps = [], []
         else:
             x, P = self._x[:n], self._P[:n]
         self.health.check_block(ks, ts, x, P)
@@ -184,7 +183,7 @@ class Replayer:
                     rec.on_online(ks[r], ts[r], x[r], P[r])
         self._estimate = Estimate(ts[-1], x[-1].copy(), P[-1].copy())
         self._n = 0
-        self._ks, self._ts = [], []
+        self._ks, self._ts, self._xs, self._Ps = [], [], [], []
 
     def flush(self) -> None:
         """Hand the compensated states that can no longer change to the recorders."""
