@@ -132,7 +132,6 @@ class ReplayInputs:
             None if self.meas_stamp_var is None else self.meas_stamp_var[j],
         )
 
-
     def measurements(self) -> list[Measurement]:
         """Every measurement, as :meth:`measurement` makes each (built in one pass)."""
         m = self.n_meas
@@ -161,6 +160,7 @@ class ReplayInputs:
                 strict=True,
             )
         ]
+
 
 def _pose_arrays(
     log: Log, sensors: tuple[SensorModel, ...], offsets_ns: tuple[int, ...]
