@@ -81,8 +81,8 @@ class SeedEkf(FilterBase):
     attitude_matrix_input: ClassVar[bool] = True
     """``predict`` takes the attitude input from ``ImuSample.R_wb`` where the replay gives it."""
     fresh_estimate_arrays: ClassVar[bool] = True
-    """``estimate_arrays`` hands out ``x`` and ``P`` that are never written again: filterpy's
-    steps, :meth:`correct` and restores all assign new arrays."""
+    """``x`` and ``P`` are never written in place: filterpy's steps, :meth:`correct` and
+    restores all assign new arrays."""
 
     def __init__(self, tuning: Tuning, *, bias: bool = True, lever: bool = False, name: str = "ekf") -> None:
         self.tuning = tuning
@@ -122,11 +122,6 @@ class SeedEkf(FilterBase):
         if self._R is None:
             self._R = np.array(self._r).reshape(3, 3)
         return self._R
-
-    @_R_wb.setter
-    def _R_wb(self, R_wb: FloatArray) -> None:
-        self._R = R_wb
-        self._r = tuple(R_wb.ravel().tolist())
 
     def initialize(self, x0: FloatArray, P0: FloatArray, t_ns: int) -> None:
         """Set ``x``, ``P`` and the time."""
@@ -297,25 +292,13 @@ class SeedEkf(FilterBase):
         x, P, _ = snapshot.arrays
         return Estimate(-1 if snapshot.t_ns is None else snapshot.t_ns, x.ravel(), P)
 
-    def snapshot(self) -> Snapshot:
-        """Everything predict/update change: ``x``, ``P`` and ``R_wb``'s values, by reference.
+    def _arrays(self) -> tuple[Any, ...]:
+        """``x``, ``P`` and ``R_wb``'s values (a tuple, never written): none is written in place."""
+        return (self.kf.x, self.kf.P, self._r)
 
-        No copies are needed: this filter never writes its ``x`` or ``P`` in place (see
-        :attr:`fresh_estimate_arrays`), and ``R_wb`` is kept as a tuple.
-        """
-        return Snapshot(self._t_ns, (self.kf.x, self.kf.P, self._r))
-
-    def restore(self, snapshot: Snapshot) -> None:
-        """Go back to a :meth:`snapshot` (it stays valid for another restore)."""
-        self._t_ns = snapshot.t_ns
-        self.kf.x, self.kf.P, self._r = snapshot.arrays
+    def _load(self, arrays: tuple[Any, ...]) -> None:
+        self.kf.x, self.kf.P, self._r = arrays
         self._R = None
-
-    def _arrays(self) -> tuple[FloatArray, ...]:
-        return (self.kf.x, self.kf.P, self._R_wb)
-
-    def _load(self, arrays: tuple[FloatArray, ...]) -> None:
-        self.kf.x, self.kf.P, self._R_wb = arrays
 
     def _covariance(self) -> FloatArray:
         P: FloatArray = self.kf.P

@@ -27,6 +27,10 @@ class FilterBase(ABC):
 
     name: ClassVar[str] = ""
     needs_orientation: ClassVar[bool] = False
+    fresh_estimate_arrays: ClassVar[bool] = False
+    """Set by a filter that never writes the arrays of :meth:`_arrays` in place (each step
+    assigns new ones): its :meth:`estimate_arrays` stay valid after later steps, and its
+    snapshots hold references instead of copies."""
     state_names: tuple[str, ...]
     cov_names: tuple[str, ...]
     blocks: Mapping[str, slice]
@@ -79,13 +83,17 @@ class FilterBase(ABC):
         return est.t_ns, est.x, est.P
 
     def snapshot(self) -> Snapshot:
-        """Copy of everything predict/update change."""
-        return Snapshot(self._t_ns, tuple([a.copy() for a in self._arrays()]))
+        """Everything predict/update change: copies, or references where :attr:`fresh_estimate_arrays`."""
+        arrays = self._arrays()
+        return Snapshot(
+            self._t_ns, arrays if self.fresh_estimate_arrays else tuple([a.copy() for a in arrays])
+        )
 
     def restore(self, snapshot: Snapshot) -> None:
         """Go back to a snapshot (it stays valid for another restore)."""
         self._t_ns = snapshot.t_ns
-        self._load(tuple([a.copy() for a in snapshot.arrays]))
+        arrays = snapshot.arrays
+        self._load(arrays if self.fresh_estimate_arrays else tuple([a.copy() for a in arrays]))
 
     def inflate_covariance(self, dP: FloatArray) -> None:
         """``P = P + dP``; the state and its time stay.
