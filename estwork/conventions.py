@@ -552,9 +552,9 @@ def quat_log_single(q: FloatArray) -> FloatArray:
         x, y, z, w = -x, -y, -z, -w
     n = float(np.sqrt(x * x + y * y + z * z))
     if n < 1e-8:
-        return np.array([2 * x, 2 * y, 2 * z]) / max(w, 1e-300) * (1 - n * n / (3 * w * w))
+        return np.array([2 * x, 2 * y, 2 * z], dtype=np.float64) / max(w, 1e-300) * (1 - n * n / (3 * w * w))
     angle = 2.0 * float(np.arctan2(n, w))
-    return np.array([x, y, z]) * (angle / n)
+    return np.array([x, y, z], dtype=np.float64) * (angle / n)
 
 
 def right_jacobian(phi: FloatArray) -> FloatArray:

@@ -169,7 +169,7 @@ def plot_trajectory(
         label: Legend label of the estimate (its filter name picks the colour).
         color: Override of the colour.
     """
-    if view not in ("xy", "xz", "yz"):
+    if str(view) not in ("xy", "xz", "yz"):  # a caller without type checking may pass any string
         msg = f"view must be 'xy', 'xz' or 'yz'; got {view!r}"
         raise ValueError(msg)
     a, b = view[0], view[1]
