@@ -9,7 +9,7 @@ sensor at ``p_bs``, ``q_bs`` correct it.
 
 from __future__ import annotations
 
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
@@ -41,7 +41,7 @@ from estwork.filters.common import (
     sensor_extrinsics,
 )
 from estwork.filters.filter_base import FilterBase
-from estwork.filters.models import ins_F, ins_propagate, ins_Q, pose_H_ins, position_H_ins
+from estwork.filters.models import ins_Q, ins_step_into, pose_H_ins, position_H_ins
 from estwork.filters.tuning import Tuning
 from estwork.typing import FloatArray
 
@@ -70,6 +70,13 @@ def pose_residual(z: Measurement, h_p: FloatArray, q_ws_pred: FloatArray | None)
     return np.concatenate([nu_p, dtheta])
 
 
+class _ErrorStateEKF(ExtendedKalmanFilter):  # type: ignore[misc]
+    """filterpy's EKF on the error state, which is zero after every reset: ``δx = F δx`` stays 0."""
+
+    def predict_x(self, u: Any = 0) -> None:
+        """``δx = F δx = 0``: nothing to compute (the nominal state is propagated by the filter)."""
+
+
 class Eskf(FilterBase):
     """15-state error-state INS filter."""
 
@@ -79,9 +86,13 @@ class Eskf(FilterBase):
     def __init__(self, tuning: Tuning) -> None:
         self.tuning = tuning
         self._set_layout(INS_STATE, INS_COV)
-        self.kf = ExtendedKalmanFilter(dim_x=15, dim_z=3)
+        self.kf = _ErrorStateEKF(dim_x=15, dim_z=3)
         self._p_bs, self._q_bs = sensor_extrinsics(tuning)
         self._g_w = gravity_w(tuning.gravity_mps2)
+        self._g_list: list[float] = self._g_w.tolist()
+        self._F = np.eye(15)  # F = ∂f/∂δx: its constant entries kept, the rest written per step
+        self._F_mem = memoryview(self._F.data).cast("B").cast("d")  # F's buffer as flat doubles
+        self.kf.F = self._F
         self._x_nom = np.zeros(16)
         self._t_ns = None
         self._Q: dict[float, FloatArray] = {}
@@ -96,11 +107,20 @@ class Eskf(FilterBase):
         self._t_ns = int(t_ns)
 
     def predict(self, imu: ImuSample) -> None:
-        """Propagate the nominal state; ``P = F P Fᵀ + Q`` on the error state."""
-        dt_s = self._step_s(imu.t_ns)
+        """Propagate the nominal state; ``P = F P Fᵀ + Q`` on the error state.
+
+        The nominal step and ``F`` come from :func:`~estwork.filters.models.ins_step_into`
+        (``F`` rewritten in place); ``Q`` is cached per step length.
+        """
+        t_from, t_ns = self._t_ns, imu.t_ns
+        dt_s = (
+            (t_ns - t_from) * 1e-9
+            if t_from is not None and t_ns >= t_from
+            else self._step_s(t_ns)  # raises: not initialised, or backwards
+        )
         if dt_s == 0.0:
             return
-        self.kf.F = ins_F(self._x_nom, imu.omega_b, imu.f_b, dt_s)
+        x_next = ins_step_into(self._x_nom, imu.omega_b, imu.f_b, dt_s, self._g_list, self._F_mem)
         Q = self._Q.get(dt_s)  # Q depends on the step length only: cached
         if Q is None:
             if len(self._Q) > _Q_CACHE:
@@ -108,8 +128,8 @@ class Eskf(FilterBase):
             Q = self._Q[dt_s] = ins_Q(dt_s, self.tuning.process)
         self.kf.Q = Q
         self.kf.predict()  # δx = F δx = 0; P = F P Fᵀ + Q
-        self._x_nom = ins_propagate(self._x_nom, imu.omega_b, imu.f_b, dt_s, self._g_w)
-        self._t_ns = imu.t_ns
+        self._x_nom = x_next
+        self._t_ns = t_ns
 
     def measurement_dim(self, z: Measurement) -> int:
         """Size of the residual ``z`` gives: 6 for a pose, 3 for a position."""
@@ -120,8 +140,12 @@ class Eskf(FilterBase):
         return position_H_ins(self._x_nom, measurement_extrinsics(z, self._p_bs, self._q_bs)[0])[0]
 
     def transition(self) -> Transition:
-        """Error-state ``F`` and ``Q`` of the last step (linearised at the nominal state)."""
-        return Transition(self.kf.F, self.kf.Q)
+        """Error-state ``F`` and ``Q`` of the last step (linearised at the nominal state).
+
+        ``F`` is a copy (the filter rewrites its own in place every step); ``Q`` is shared with
+        the per-step-length cache, which never writes an array it handed out.
+        """
+        return Transition(self.kf.F.copy(), self.kf.Q)
 
     def linearize(self, z: Measurement) -> Linearization:
         """``ν = z ⊖ h(x̂)``, the error-state Jacobian ``H`` and ``R`` of a position or a pose."""

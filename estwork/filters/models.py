@@ -14,6 +14,9 @@ Error state of the INS filters: ``δx = [δp, δv, δθ, δb_a, δb_g]`` with
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
+
 import numpy as np
 
 from estwork.conventions import (
@@ -30,6 +33,7 @@ __all__ = [
     "ins_F",
     "ins_Q",
     "ins_propagate",
+    "ins_step_into",
     "kinematic_Q",
     "pose_H_ins",
     "position_H_ins",
@@ -157,6 +161,161 @@ def ins_F(x_nom: FloatArray, omega_b: FloatArray, f_b: FloatArray, dt_s: float) 
     F[6:9, 6:9] = quat_to_rotmat_single(quat_exp_single(phi)).T
     F[6:9, 12:15] = -right_jacobian(phi) * dt_s
     return F
+
+
+_F15 = 15
+_F_DT = tuple(i * _F15 + 3 + i for i in range(3))  # F[0:3, 3:6] diagonal
+_F_P_TH = tuple(i * _F15 + 6 + j for i in range(3) for j in range(3))  # F[0:3, 6:9]
+_F_P_BA = tuple(i * _F15 + 9 + j for i in range(3) for j in range(3))  # F[0:3, 9:12]
+_F_V_TH = tuple((3 + i) * _F15 + 6 + j for i in range(3) for j in range(3))  # F[3:6, 6:9]
+_F_V_BA = tuple((3 + i) * _F15 + 9 + j for i in range(3) for j in range(3))  # F[3:6, 9:12]
+_F_TH_TH = tuple((6 + i) * _F15 + 6 + j for i in range(3) for j in range(3))  # F[6:9, 6:9]
+_F_TH_BG = tuple((6 + i) * _F15 + 12 + j for i in range(3) for j in range(3))  # F[6:9, 12:15]
+
+
+def ins_step_into(
+    x_nom: FloatArray,
+    omega_b: FloatArray,
+    f_b: FloatArray,
+    dt_s: float,
+    g_w: Sequence[float],
+    F_flat: memoryview[float],
+) -> FloatArray:
+    """:func:`ins_propagate` and :func:`ins_F` in one pass on Python floats.
+
+    The INS step costs more in numpy calls on 3-vectors than in arithmetic, so it is
+    written out on scalars; it agrees with the two reference functions to rounding
+    (``tests/filters/test_models.py``).
+
+    Args:
+        x_nom: Nominal state ``[p, v, q, b_a, b_g]``, shape (16,).
+        omega_b: Gyro sample [rad/s], shape (3,).
+        f_b: Specific force [m/s²], shape (3,).
+        dt_s: Step [s].
+        g_w: Gravity [m/s²], 3 values.
+        F_flat: The 225 entries of a 15×15 ``F`` (row-major: its buffer cast to doubles)
+            whose constant entries are already those of :func:`ins_F` (identity diagonal, zeros);
+            the entries that depend on the state and the step are written.
+
+    Returns:
+        The propagated nominal state, shape (16,).
+    """
+    px, py, pz, vx, vy, vz, qx, qy, qz, qw, bax, bay, baz, bgx, bgy, bgz = x_nom.tolist()
+    wx, wy, wz = omega_b.tolist()
+    fx, fy, fz = f_b.tolist()
+    gx, gy, gz = g_w
+    r = (  # R_wb(q), row-major
+        1 - 2 * (qy * qy + qz * qz),
+        2 * (qx * qy - qz * qw),
+        2 * (qx * qz + qy * qw),
+        2 * (qx * qy + qz * qw),
+        1 - 2 * (qx * qx + qz * qz),
+        2 * (qy * qz - qx * qw),
+        2 * (qx * qz - qy * qw),
+        2 * (qy * qz + qx * qw),
+        1 - 2 * (qx * qx + qy * qy),
+    )
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
+    ax, ay, az = fx - bax, fy - bay, fz - baz  # a = f − b_a
+    awx = r00 * ax + r01 * ay + r02 * az + gx  # a_w = R a + g
+    awy = r10 * ax + r11 * ay + r12 * az + gy
+    awz = r20 * ax + r21 * ay + r22 * az + gz
+    h = 0.5 * dt_s * dt_s
+    # φ = (ω − b_g) dt and Exp(φ), as quat_exp_single
+    phx, phy, phz = (wx - bgx) * dt_s, (wy - bgy) * dt_s, (wz - bgz) * dt_s
+    s2 = phx * phx + phy * phy + phz * phz
+    angle = math.sqrt(s2)
+    if angle < 1e-8:
+        k = 0.5 - s2 / 48.0
+        ex, ey, ez, ew = phx * k, phy * k, phz * k, 1.0 - s2 / 8.0
+    else:
+        k, ew = math.sin(angle / 2) / angle, math.cos(angle / 2)
+        if ew < 0.0:
+            k, ew = -k, -ew
+        ex, ey, ez = phx * k, phy * k, phz * k
+    # q' = q ⊗ Exp(φ) with qw ≥ 0, normalised
+    nx = qw * ex + qx * ew + qy * ez - qz * ey
+    ny = qw * ey - qx * ez + qy * ew + qz * ex
+    nz = qw * ez + qx * ey - qy * ex + qz * ew
+    nw = qw * ew - qx * ex - qy * ey - qz * ez
+    norm = math.sqrt(nx * nx + ny * ny + nz * nz + nw * nw)
+    if nw < 0.0:
+        norm = -norm
+    out = np.array(
+        [
+            px + dt_s * vx + h * awx,
+            py + dt_s * vy + h * awy,
+            pz + dt_s * vz + h * awz,
+            vx + dt_s * awx,
+            vy + dt_s * awy,
+            vz + dt_s * awz,
+            nx / norm,
+            ny / norm,
+            nz / norm,
+            nw / norm,
+            bax,
+            bay,
+            baz,
+            bgx,
+            bgy,
+            bgz,
+        ]
+    )
+    # F: δp' = δp + T δv − ½T² R[a]× δθ − ½T² R δb_a;  δv' = δv − T R[a]× δθ − T R δb_a
+    ra = (  # R [a]×, row-major
+        r01 * az - r02 * ay,
+        r02 * ax - r00 * az,
+        r00 * ay - r01 * ax,
+        r11 * az - r12 * ay,
+        r12 * ax - r10 * az,
+        r10 * ay - r11 * ax,
+        r21 * az - r22 * ay,
+        r22 * ax - r20 * az,
+        r20 * ay - r21 * ax,
+    )
+    for i in _F_DT:
+        F_flat[i] = dt_s
+    for i, v in zip(_F_P_TH, ra, strict=True):
+        F_flat[i] = -h * v
+    for i, v in zip(_F_P_BA, r, strict=True):
+        F_flat[i] = -h * v
+    for i, v in zip(_F_V_TH, ra, strict=True):
+        F_flat[i] = -dt_s * v
+    for i, v in zip(_F_V_BA, r, strict=True):
+        F_flat[i] = -dt_s * v
+    # δθ' = Exp(φ)ᵀ δθ − J_r(φ) T δb_g
+    e_t = (  # Exp(φ)ᵀ as a rotation matrix, row-major
+        1 - 2 * (ey * ey + ez * ez),
+        2 * (ex * ey + ez * ew),
+        2 * (ex * ez - ey * ew),
+        2 * (ex * ey - ez * ew),
+        1 - 2 * (ex * ex + ez * ez),
+        2 * (ey * ez + ex * ew),
+        2 * (ex * ez + ey * ew),
+        2 * (ey * ez - ex * ew),
+        1 - 2 * (ex * ex + ey * ey),
+    )
+    for i, v in zip(_F_TH_TH, e_t, strict=True):
+        F_flat[i] = v
+    # J_r(φ) = I − α [φ]× + β [φ]×², [φ]×² = φφᵀ − |φ|² I (right_jacobian)
+    if angle < 1e-6:
+        al, be = 0.5, 1.0 / 6.0
+    else:
+        al, be = (1 - math.cos(angle)) / s2, (angle - math.sin(angle)) / (s2 * angle)
+    jr = (
+        1 + be * (phx * phx - s2),
+        al * phz + be * phx * phy,
+        -al * phy + be * phx * phz,
+        -al * phz + be * phx * phy,
+        1 + be * (phy * phy - s2),
+        al * phx + be * phy * phz,
+        al * phy + be * phx * phz,
+        -al * phx + be * phy * phz,
+        1 + be * (phz * phz - s2),
+    )
+    for i, v in zip(_F_TH_BG, jr, strict=True):
+        F_flat[i] = -dt_s * v
+    return out
 
 
 def ins_Q(dt_s: float, proc: ProcessTuning) -> FloatArray:

@@ -119,6 +119,17 @@ class Strategy(Generic[OptionsT]):
             not own and view is not None and bool(getattr(filt, "fresh_estimate_arrays", False))
         )
 
+    @classmethod
+    def stamp_order_within_s(cls, options: OptionsT) -> float | None:
+        """The largest arrival delay [s] up to which this strategy's innovations are exactly
+        those of processing every measurement at its stamp, for measurements that arrive in
+        stamp order; None where they depend on when measurements arrive.
+
+        Such a log can then be scored on a replay with every measurement arriving at its
+        stamp, which reruns nothing (``estwork tune``).
+        """
+        return None
+
     def on_imu(self, imu: ImuSample) -> list[Update]:
         """Predict to the sample; returns innovations of measurements applied on the way."""
         if imu.t_ns > self.filt.t_ns:

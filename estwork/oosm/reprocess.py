@@ -79,6 +79,14 @@ class Reprocess(Strategy[ReprocessOptions]):
         self._pending: list[Measurement] = []
         self._final: list[Estimate] = []
 
+    @classmethod
+    def stamp_order_within_s(cls, options: ReprocessOptions) -> float | None:
+        """Up to the horizon a late measurement is applied at its stamp, with every earlier
+        stamp already in (they arrived before it), and everything after it rerun: its innovation
+        is that of stamp order (a measurement that overtakes an earlier-stamped one is recorded
+        with the innovation of its first application, before the rerun)."""
+        return options.horizon_s
+
     # ------------------------------------------------------------------ history entries (one way each)
 
     def _state_entry(self, imu: ImuSample | None) -> _Entry:

@@ -13,12 +13,15 @@ the curvature): :meth:`Objective.evaluate_many` scores a group through
 one log in one batched kernel pass (:mod:`estwork.fast.sweep`, where one exists for the
 filter and strategy), and with a ``pool`` (:class:`estwork.compare.executor.DaskPool`)
 splits the group over the cluster's workers.  Every point's value is the same either
-way (the batched kernel computes each tuning exactly as it does alone).
+way (the batched kernel computes each tuning exactly as it does alone).  Points are
+scored on :func:`~estwork.tune.stamp_order.on_time_log` of each log: the same
+innovations, without the reruns of late measurements where the strategy allows it.
 """
 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -34,6 +37,7 @@ from estwork.io.log import Log
 from estwork.oosm.base import StrategyOptions
 from estwork.replay import DEFAULT_BACKEND, DivergenceError, Estimates, replay
 from estwork.tune.params import apply_params
+from estwork.tune.stamp_order import on_time_log
 from estwork.typing import FloatArray
 
 __all__ = [
@@ -214,6 +218,12 @@ class Objective:
         self.on_eval = on_eval
         self.pool = pool
         self.path = evaluations
+        # the points are scored on the logs with their measurements on time where that changes no
+        # innovation (reprocess: nothing to rerun); run() replays the logs as recorded
+        self.scored_logs = tuple(
+            dataclasses.replace(item, log=on_time_log(item.log, strategy, strategy_options))
+            for item in self.logs
+        )
         self.cache: dict[tuple[float, ...], float] = {}
         self.rows: list[dict[str, Any]] = []
         self.replayed = 0
@@ -286,7 +296,7 @@ class Objective:
     def context(self) -> PointContext:
         """What :func:`evaluate_points` needs besides the points."""
         return PointContext(
-            self.logs,
+            self.scored_logs,
             self.filter_name,
             self.strategy,
             self.names,

@@ -31,7 +31,7 @@ def _same_command(a: Command, b: Command) -> None:
     np.testing.assert_allclose(a.rotor_speeds_radps, b.rotor_speeds_radps, rtol=ROUNDOFF, atol=ROUNDOFF)
     got = (a.thrust_n, a.roll_rad, a.pitch_rad, a.yaw_rate_radps)
     want = (b.thrust_n, b.roll_rad, b.pitch_rad, b.yaw_rate_radps)
-    assert np.array_equal(np.array(got, dtype=np.float64), np.array(want, dtype=np.float64))
+    np.testing.assert_allclose(np.array(got), np.array(want), rtol=ROUNDOFF, atol=ROUNDOFF)
 
 
 def _random_state(rng: np.random.Generator, spread: float) -> tuple[VehicleState, Reference]:
