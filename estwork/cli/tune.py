@@ -165,7 +165,7 @@ def run(args: argparse.Namespace) -> int:
         evals_path.unlink(missing_ok=True)  # another tune's evaluations: start over
     ident_path.write_text(json.dumps(identity, indent=1) + "\n")
     enabled = progress_enabled(args)
-    tick, close = progress_bar(args.max_iterations * (2 * len(params) + 1), enabled, f"tune {args.filter}")
+    tick, close = progress_bar(args.max_iterations * (len(params) + 1), enabled, f"tune {args.filter}")
     pool = DaskPool(args.scheduler, args.jobs) if args.executor == "dask" else None
     objective = Objective(
         logs,

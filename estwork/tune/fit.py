@@ -1,14 +1,17 @@
 """The fit: a bounded optimiser over log-parameters, then the curvature at the optimum.
 
-``θ = log(value)`` is searched by L-BFGS-B (central finite differences of the
-replay likelihood, which is smooth in the noise values) within ``bounds_decades``
-decades of the start.  The uncertainty of each fitted value comes from the
-curvature: ``H`` = the numerical Hessian of ``−log L`` in θ at the optimum
-(second differences with step ``hessian_step``), ``cov(θ) ≈ H⁻¹`` (the inverse
-observed information), ``std(θ_i) = sqrt((H⁻¹)_ii)``, reported as the
-multiplicative factor ``exp(std)`` (the value is known to within ×/÷ that factor
-at one sigma).  The same evaluations give the profile of log L along each
-parameter around the optimum for the report.
+``θ = log(value)`` is searched by L-BFGS-B within ``bounds_decades`` decades of the
+start, with forward finite differences of the replay likelihood for the gradient:
+the likelihood is smooth in the noise values and a replay is deterministic, so a
+small step ``h`` (1e-5 nepers) leaves a bias of about ``(h/2) ∂²(−log L)/∂θ²`` (on
+MH_01 a tenth of the optimiser's gradient tolerance of 0.05 nats per neper) and a
+roundoff far below it, at n + 1 replays per gradient instead of central
+differences' 2n + 1.  The uncertainty of each fitted value comes from the curvature:
+``H`` = the numerical Hessian of ``−log L`` in θ at the optimum (second differences
+with step ``hessian_step``), ``cov(θ) ≈ H⁻¹`` (the inverse observed information),
+``std(θ_i) = sqrt((H⁻¹)_ii)``, reported as the multiplicative factor ``exp(std)``
+(the value is known to within ×/÷ that factor at one sigma).  The same evaluations
+give the profile of log L along each parameter around the optimum for the report.
 """
 
 from __future__ import annotations
@@ -118,7 +121,7 @@ def fit(
     *,
     bounds_decades: float = 3.0,
     max_iterations: int = 60,
-    fd_step: float = 1e-3,
+    fd_step: float = 1e-5,
     hessian_step: float = 0.1,
     profile: bool = True,
 ) -> TuneResult:
@@ -129,7 +132,7 @@ def fit(
         theta0: Start log-values, shape (n,).
         bounds_decades: Search within ×/÷ ``10**bounds_decades`` of the start.
         max_iterations: L-BFGS-B iteration limit.
-        fd_step: Central finite-difference step of the gradient [nepers].
+        fd_step: Forward finite-difference step of the gradient [nepers].
         hessian_step: Step of the curvature's second differences [nepers].
         profile: Also evaluate the profile points (:data:`PROFILE_OFFSETS`) for the report.
 
@@ -142,11 +145,10 @@ def fit(
     f0 = objective(theta0)
 
     def gradient(theta: FloatArray) -> FloatArray:
-        # the 2n points of the central differences (and θ itself) are scored in one call
+        # the n points of the forward differences (and θ itself) are scored in one call
         steps = np.eye(len(theta)) * fd_step
-        values = objective.evaluate_many([theta, *(theta + steps), *(theta - steps)])
-        n = len(theta)
-        g: FloatArray = (np.asarray(values[1 : n + 1]) - np.asarray(values[n + 1 :])) / (2.0 * fd_step)
+        values = objective.evaluate_many([theta, *(theta + steps)])
+        g: FloatArray = (np.asarray(values[1:]) - values[0]) / fd_step
         return g
 
     # Scale −log L so that its gradient at the start is of order one: L-BFGS-B's first step is

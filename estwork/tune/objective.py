@@ -7,7 +7,7 @@ it is done, so an interrupted tune loses at most the replay in progress: a new
 parameter vector, and the (deterministic) optimiser runs through them without
 replaying.  A replay that diverges scores :data:`DIVERGED_PENALTY`.
 
-Points come in groups (the 2n points of a central-difference gradient, the points of
+Points come in groups (the n points of a forward-difference gradient, the points of
 the curvature): :meth:`Objective.evaluate_many` scores a group through
 :func:`evaluate_points`, which with a compiled backend runs every point of a group on
 one log in one batched kernel pass (:mod:`estwork.fast.sweep`, where one exists for the
@@ -308,7 +308,8 @@ class Objective:
     def _score(self, points: list[FloatArray]) -> list[PointValue]:
         if self.pool is None or len(points) < 2:
             return evaluate_points(self.context, points)
-        n_chunks = min(self.pool.n_workers, len(points))
+        # two points or more per chunk: a chunk's points are batched as the local pass batches them
+        n_chunks = max(min(self.pool.n_workers, len(points) // 2), 1)
         chunks = [points[k::n_chunks] for k in range(n_chunks)]
         scored = self.pool.map(evaluate_points, self.context, chunks)
         out: list[PointValue] = [PointValue(math.nan, "", 0.0)] * len(points)

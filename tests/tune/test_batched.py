@@ -107,3 +107,4 @@ def test_tune_cli_runs_on_a_dask_scheduler_and_says_so(
     summary = json.loads((out / "fit.json").read_text())
     assert summary["executor"] == "dask" and summary["backend"] == "fast"
     assert math.isfinite(summary["fit"]["neg_loglik"])
+
