@@ -121,9 +121,10 @@ class Strategy(Generic[OptionsT]):
 
     @classmethod
     def stamp_order_within_s(cls, options: OptionsT) -> float | None:
-        """The largest arrival delay [s] up to which this strategy's innovations are exactly
-        those of processing every measurement at its stamp, for measurements that arrive in
-        stamp order; None where they depend on when measurements arrive.
+        """How far [s] behind the filter's time (its newest IMU stamp) a measurement may arrive
+        with this strategy's innovations still exactly those of processing every measurement at
+        its stamp, for measurements that arrive in stamp order; None where they depend on when
+        measurements arrive.
 
         Such a log can then be scored on a replay with every measurement arriving at its
         stamp, which reruns nothing (``estwork tune``).

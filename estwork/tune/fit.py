@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import minimize
 
-from estwork.tune.objective import Objective
+from estwork.tune.objective import DIVERGED_PENALTY, Objective
 from estwork.typing import FloatArray
 
 __all__ = ["PROFILE_OFFSETS", "TuneResult", "curvature", "fit"]
@@ -72,6 +72,11 @@ class TuneResult:
     def factor(self) -> FloatArray:
         """One-sigma multiplicative uncertainty ``exp(std θ)`` of each value, shape (n,)."""
         return np.exp(self.std_theta)
+
+
+def _usable(value: float) -> bool:
+    """Whether an objective value is a likelihood (not the divergence penalty, not nan)."""
+    return math.isfinite(value) and value < DIVERGED_PENALTY
 
 
 def curvature(objective: Objective, theta: FloatArray, step: float) -> tuple[FloatArray, FloatArray]:
@@ -144,17 +149,29 @@ def fit(
     bounds = [(t - span, t + span) for t in theta0]
     f0 = objective(theta0)
 
+    upper = np.array([hi for _, hi in bounds])
+
     def gradient(theta: FloatArray) -> FloatArray:
-        # the n points of the forward differences (and θ itself) are scored in one call
+        # the n points of the forward differences (and θ itself) are scored in one call; a
+        # component whose forward point lies past the upper bound, or diverged (or left the
+        # tuning's valid range), takes the backward difference instead
         steps = np.eye(len(theta)) * fd_step
         values = objective.evaluate_many([theta, *(theta + steps)])
-        g: FloatArray = (np.asarray(values[1:]) - values[0]) / fd_step
+        f_theta, forward = values[0], np.asarray(values[1:])
+        g: FloatArray = (forward - f_theta) / fd_step
+        back = [i for i in range(len(theta)) if theta[i] + fd_step > upper[i] or not _usable(forward[i])]
+        if back and _usable(f_theta):
+            backward = objective.evaluate_many([theta - steps[i] for i in back])
+            for i, value in zip(back, backward, strict=True):
+                g[i] = (f_theta - value) / fd_step
         return g
 
     # Scale −log L so that its gradient at the start is of order one: L-BFGS-B's first step is
-    # 1/|g| long, and a raw gradient of 1e5 nats/neper would send it straight to the bounds.
+    # 1/|g| long, and a raw gradient of 1e5 nats/neper would send it straight to the bounds
+    # (components still scored against a penalty on both sides do not set the scale).
     g0 = gradient(theta0)
-    scale = max(float(np.max(np.abs(g0))), 1.0)
+    finite = np.abs(g0[np.isfinite(g0) & (np.abs(g0) * fd_step < 0.5 * DIVERGED_PENALTY)])
+    scale = max(float(finite.max()) if finite.size else 1.0, 1.0)
 
     def scaled(theta: FloatArray) -> float:
         return objective(theta) / scale

@@ -31,6 +31,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from estwork.errors import ConfigError
 from estwork.eval.likelihood import innovation_loglik
 from estwork.filters.tuning import Tuning
 from estwork.io.log import Log
@@ -148,10 +149,20 @@ def evaluate_points(ctx: PointContext, thetas: list[FloatArray]) -> list[PointVa
     totals = [0.0] * n
     status = ["ok"] * n
     for log in ctx.logs:
-        tunings = [apply_params(log.tuning, ctx.names, theta) for theta in thetas]
-        batched = _batched(ctx, log, tunings)
+        tunings: list[Tuning | None] = []
+        for k, theta in enumerate(thetas):
+            try:
+                tunings.append(apply_params(log.tuning, ctx.names, theta))
+            except (ConfigError, ValueError):
+                tunings.append(None)  # beyond the range a tuning accepts (a jitter over 1 s)
+                status[k] = "out of range"
+        valid = [t for t in tunings if t is not None]
+        scores = iter(_batched(ctx, log, valid))
         for k, tuning in enumerate(tunings):
-            loglik = batched[k]
+            if tuning is None:
+                totals[k] += DIVERGED_PENALTY
+                continue
+            loglik = next(scores)
             value = math.nan if loglik is None else -loglik
             if loglik is None:
                 try:
@@ -221,7 +232,7 @@ class Objective:
         # the points are scored on the logs with their measurements on time where that changes no
         # innovation (reprocess: nothing to rerun); run() replays the logs as recorded
         self.scored_logs = tuple(
-            dataclasses.replace(item, log=on_time_log(item.log, strategy, strategy_options))
+            dataclasses.replace(item, log=on_time_log(item.log, item.tuning, strategy, strategy_options))
             for item in self.logs
         )
         self.cache: dict[tuple[float, ...], float] = {}
@@ -308,8 +319,10 @@ class Objective:
     def _score(self, points: list[FloatArray]) -> list[PointValue]:
         if self.pool is None or len(points) < 2:
             return evaluate_points(self.context, points)
-        # two points or more per chunk: a chunk's points are batched as the local pass batches them
-        n_chunks = max(min(self.pool.n_workers, len(points) // 2), 1)
+        n_chunks = min(self.pool.n_workers, len(points))
+        if self.backend in ("fast", "auto"):
+            # two points or more per chunk: a chunk's points are batched as the local pass batches them
+            n_chunks = max(min(n_chunks, len(points) // 2), 1)
         chunks = [points[k::n_chunks] for k in range(n_chunks)]
         scored = self.pool.map(evaluate_points, self.context, chunks)
         out: list[PointValue] = [PointValue(math.nan, "", 0.0)] * len(points)

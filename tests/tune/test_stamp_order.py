@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from estwork.eval.likelihood import innovation_loglik
-from estwork.filters.tuning import MeasurementTuning, ProcessTuning, Tuning
+from estwork.filters.tuning import MeasurementTuning, ProcessTuning, SensorTuning, Tuning
 from estwork.io import Log
 from estwork.io.log import PoseStream
 from estwork.replay import replay
@@ -61,14 +61,14 @@ def test_reprocess_is_scored_on_time_with_the_likelihood_of_the_late_replay(
     assert late.stats["reprocessed_steps"] > 0
     on_time = replay(scored, filter_name, "reprocess", obj.tuning_for(obj.logs[0], theta), init="truth")
     assert on_time.stats["reprocessed_steps"] == 0
-    assert obj(theta) == pytest.approx(-innovation_loglik(late.innovations), rel=1e-12)
+    assert obj(theta) == -innovation_loglik(late.innovations)  # bit for bit on the filterpy path
     # the summary's replays keep the log as recorded (online states are those of the late arrivals)
     assert obj.run(obj.logs[0], theta).stats["reprocessed_steps"] == late.stats["reprocessed_steps"]
 
 
 def test_measurements_that_overtake_keep_the_log_and_its_likelihood(late_log: Log) -> None:
     log = _overtaking(late_log)
-    assert on_time_log(log, "reprocess", None) is log
+    assert on_time_log(log, _tuning(log), "reprocess", None) is log
     obj = Objective([TuneLog("late", log, _tuning(log))], "ekf", "reprocess", NAMES, init="truth")
     theta = np.log([0.02, 0.005])
     late = replay(log, "ekf", "reprocess", obj.tuning_for(obj.logs[0], theta), init="truth")
@@ -77,20 +77,52 @@ def test_measurements_that_overtake_keep_the_log_and_its_likelihood(late_log: Lo
 
 def test_strategies_that_depend_on_arrival_keep_the_log(late_log: Log) -> None:
     for name in ("naive", "drop", "larsen", "retrodict", "horizon"):
-        assert on_time_log(late_log, name, None) is late_log
+        assert on_time_log(late_log, _tuning(late_log), name, None) is late_log
 
 
 def test_a_delay_beyond_the_horizon_keeps_the_log(late_log: Log) -> None:
-    assert on_time_log(late_log, "reprocess", {"horizon_s": 0.12}) is late_log  # delays 0.10–0.14 s
-    assert on_time_log(late_log, "reprocess", {"horizon_s": 0.3}) is not late_log
+    assert (
+        on_time_log(late_log, _tuning(late_log), "reprocess", {"horizon_s": 0.12}) is late_log
+    )  # delays 0.10–0.14 s
+    assert on_time_log(late_log, _tuning(late_log), "reprocess", {"horizon_s": 0.3}) is not late_log
 
 
 def test_one_stamp_on_two_sensors_keeps_the_log(late_log: Log) -> None:
     twin = PoseStream("/mocap", late_log.pose.iloc[::3].copy())  # shares stamps with the first sensor
     log = replace(late_log, extra_poses=(twin,))
-    assert on_time_log(log, "reprocess", None) is log
+    assert on_time_log(log, _tuning(log), "reprocess", None) is log
     shifted = twin.frame.copy()
     shifted.index = shifted.index + 1_000_000  # 1 ms later, and so its arrivals: all distinct
     shifted["t_recv_ns"] = shifted["t_recv_ns"] + 1_000_000
-    on_time = on_time_log(replace(late_log, extra_poses=(replace(twin, frame=shifted),)), "reprocess", None)
+    two = replace(late_log, extra_poses=(replace(twin, frame=shifted),))
+    on_time = on_time_log(two, _tuning(two), "reprocess", None)
     assert all((s.frame["t_recv_ns"] == s.frame.index).all() for s in on_time.pose_streams)
+
+
+def _compare(log: Log, tuning: Tuning, options: dict[str, float]) -> tuple[bool, float, float]:
+    """Whether the log is scored on time, and the reprocess likelihoods of it as recorded and as scored."""
+    scored = on_time_log(log, tuning, "reprocess", options)
+    late = replay(log, "ekf", "reprocess", tuning, init="truth", strategy_options=options)
+    used = replay(scored, "ekf", "reprocess", tuning, init="truth", strategy_options=options)
+    return scored is not log, innovation_loglik(late.innovations), innovation_loglik(used.innovations)
+
+
+def test_imu_delivered_before_its_stamps_counts_against_the_horizon(late_log: Log) -> None:
+    """The filter runs at its newest IMU stamp: IMU arriving 50 ms early makes poses 0.1 s late
+    at arrival 0.15 s behind it, beyond a 0.12 s horizon (too late as recorded, not on time)."""
+    imu = late_log.imu.copy()
+    imu["t_recv_ns"] = imu.index.to_numpy() - 50_000_000
+    log = replace(late_log, imu=imu)
+    converted, as_recorded, scored = _compare(log, _tuning(log), {"horizon_s": 0.2})
+    assert converted and scored == as_recorded
+    converted, as_recorded, scored = _compare(log, _tuning(log), {"horizon_s": 0.12})
+    assert not converted and scored == as_recorded
+
+
+def test_a_sensor_stamp_offset_is_part_of_the_delay(late_log: Log) -> None:
+    topic = late_log.meta.pose_topic
+    tuning = replace(_tuning(late_log), sensors=(SensorTuning(topic=topic, time_offset_s=-0.05),))
+    converted, as_recorded, scored = _compare(late_log, tuning, {"horizon_s": 0.12})
+    assert not converted and scored == as_recorded  # 0.15–0.19 s behind: beyond the horizon
+    converted, as_recorded, scored = _compare(late_log, tuning, {"horizon_s": 0.3})
+    assert converted and scored == as_recorded
