@@ -213,6 +213,7 @@ def run(args: argparse.Namespace) -> int:
                 "fitted": float(v),
                 "log_std": float(s),
                 "factor": float(f),
+                "at_bound": result.bound_of(n),
             }
             for n, t0, v, s, f in zip(
                 params, result.theta0, result.values, result.std_theta, result.factor, strict=True
@@ -241,6 +242,14 @@ def run(args: argparse.Namespace) -> int:
         figures = write_figures(tmp, result, nis)
         write_index(tmp, summary, [tmp / "figures" / p.name for p in figures])
     shutil.rmtree(partial, ignore_errors=True)
+    for n in params:
+        side = result.bound_of(n)
+        if side:
+            print(
+                f"estwork: warning: tune: {n} ended on the {side} bound of its search "
+                f"(×/÷ 1000 its start); the likelihood may rise beyond it: start it closer with --config",
+                file=sys.stderr,
+            )
     parts = [
         f"{PARAMETERS[n].split('.')[1]} {v:.4g} (x/÷ {f:.3g})"
         for n, v, f in zip(params, result.values, result.factor, strict=True)

@@ -61,6 +61,7 @@ def tuning_text(tuning: Tuning, provenance: Mapping[str, str], result: TuneResul
 _STYLE = (
     "body{font-family:sans-serif;max-width:1100px;margin:2em auto}"
     "td,th{padding:2px 8px;border-bottom:1px solid #ccc}"
+    "img{max-width:100%;height:auto}"
 )
 
 
@@ -87,15 +88,25 @@ def write_figures(out: Path, result: TuneResult, nis: Mapping[str, tuple[Any, An
     figs = out / "figures"
     figs.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []
+    from matplotlib.ticker import NullFormatter
+
     n = len(result.names)
-    fig, axes = plt.subplots(1, n, figsize=(3.2 * n, 3.0), squeeze=False)
-    for ax, name, theta in zip(axes[0], result.names, result.theta, strict=True):
+    cols = min(n, 3)  # three profiles a row: the page stays within its width
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols, 2.9 * rows), squeeze=False)
+    for ax in axes.flat[n:]:
+        ax.set_visible(False)
+    for ax, name, theta in zip(axes.flat, result.names, result.theta, strict=False):
         offsets, neg = result.profile.get(name, (np.zeros(1), np.array([result.neg_loglik])))
-        values = np.exp(theta + offsets)
-        ax.plot(values, -(neg - result.neg_loglik), "o-", ms=3)
-        ax.axvline(math.exp(theta), color="k", lw=0.8)
+        factors = np.exp(offsets)  # the value over the fitted one
+        ax.plot(factors, -(neg - result.neg_loglik), "o-", ms=3)
+        ax.axvline(1.0, color="k", lw=0.8)
         ax.set_xscale("log")
-        ax.set_xlabel(PARAMETERS[name].split(".")[1], fontsize=7)
+        ticks = [math.exp(o) for o in (-1.0, -0.5, 0.0, 0.5, 1.0)]
+        ax.set_xticks(ticks, [f"×{f:.2g}" for f in ticks])
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.set_title(f"{name}: fitted {math.exp(theta):.3g}", fontsize=8)
+        ax.set_xlabel(f"{PARAMETERS[name].split('.')[1]} / fitted", fontsize=7)
         ax.set_ylabel("log L − log L(opt) [nats]", fontsize=7)
         ax.tick_params(labelsize=7)
     fig.tight_layout()
@@ -133,9 +144,11 @@ def _table(rows: Sequence[Sequence[str]]) -> str:
 
 def write_index(out: Path, summary: Mapping[str, Any], figures: Sequence[Path]) -> Path:
     """``index.html`` (figures embedded) from the ``fit.json`` summary."""
-    params = [["parameter", "start", "fitted", "×/÷ (1σ)"]]
+    params = [["parameter", "start", "fitted", "×/÷ (1σ)", "note"]]
     for p in summary["parameters"]:
-        params.append([p["field"], f"{p['start']:.4g}", f"{p['fitted']:.4g}", f"{p['factor']:.3g}"])
+        side = p.get("at_bound", "")
+        note = f"on the {side} bound of the search (×/÷ 1000 the start): no optimum" if side else ""
+        params.append([p["field"], f"{p['start']:.4g}", f"{p['fitted']:.4g}", f"{p['factor']:.3g}", note])
     logs = [["log", "what", "start", "fitted"]]
     for label, runs in summary["logs"].items():
         for key in ("loglik", "nis_mean", "position_rmse_m", "nees_in_band_fraction"):

@@ -81,3 +81,11 @@ def test_forward_differences_of_a_replay_agree_with_central_ones(h: float) -> No
         [(objective(theta + 1e-3 * e[i]) - objective(theta - 1e-3 * e[i])) / 2e-3 for i in range(2)]
     )
     np.testing.assert_allclose(forward, central, rtol=1e-3)
+
+
+def test_a_fit_that_ends_on_its_search_bound_says_so() -> None:
+    objective = _Quadratic(wall=math.inf)
+    theta0 = np.array([-1.0 - 4.0 * math.log(10.0), 0.0])  # the optimum of θ₀ lies a decade past the bound
+    result = fit(cast(Objective, objective), theta0, bounds_decades=3.0, profile=False)
+    assert result.bound_of("a") == "upper" and result.bound_of("b") == ""
+    assert result.theta[0] == pytest.approx(theta0[0] + 3.0 * math.log(10.0))
