@@ -6,7 +6,10 @@ the likelihood is smooth in the noise values and a replay is deterministic, so a
 small step ``h`` (1e-5 nepers) leaves a bias of about ``(h/2) ∂²(−log L)/∂θ²`` (on
 MH_01 a tenth of the optimiser's gradient tolerance of 0.05 nats per neper) and a
 roundoff far below it, at n + 1 replays per gradient instead of central
-differences' 2n + 1.  The uncertainty of each fitted value comes from the curvature:
+differences' 2n + 1.  The search runs on log-parameters scaled by the square root of the
+curvature of ``−log L`` at the start (:func:`_preconditioner`, 2n evaluations; the scales
+kept within a factor :data:`PRECONDITION_RATIO`), so that one parameter's steep start does
+not set the step for all.  The uncertainty of each fitted value comes from the curvature:
 ``H`` = the numerical Hessian of ``−log L`` in θ at the optimum (second differences
 with step ``hessian_step``), ``cov(θ) ≈ H⁻¹`` (the inverse observed information),
 ``std(θ_i) = sqrt((H⁻¹)_ii)``, reported as the multiplicative factor ``exp(std)``
@@ -83,6 +86,34 @@ class TuneResult:
     def factor(self) -> FloatArray:
         """One-sigma multiplicative uncertainty ``exp(std θ)`` of each value, shape (n,)."""
         return np.exp(self.std_theta)
+
+
+PRECONDITION_RATIO = 10.0
+"""Largest ratio between the preconditioner's scales: a start far from the optimum has
+curvatures that say little about the optimum's, so they only reshape the search within a decade."""
+
+
+def _preconditioner(objective: Objective, theta0: FloatArray, f0: float, step: float) -> FloatArray:
+    """Scale of each log-parameter for the search, shape (n,).
+
+    ``s_i = sqrt(∂²(−log L)/∂θ_i²)`` at the start (second differences of ``step``), divided by
+    the largest and floored at ``1 / PRECONDITION_RATIO``; a direction whose curvature is not
+    positive or whose points diverged gets the floor.  The optimiser then sees every parameter
+    with about the same curvature (a diagonal Newton scaling), instead of one gradient scale
+    that the steepest parameter sets.
+    """
+    n = len(theta0)
+    e = np.eye(n) * step
+    values = np.asarray(objective.evaluate_many([*(theta0 + e), *(theta0 - e)]))
+    plus, minus = values[:n], values[n:]
+    d = (plus - 2.0 * f0 + minus) / step**2
+    ok = np.isfinite(d) & (d > 0) & (plus < DIVERGED_PENALTY) & (minus < DIVERGED_PENALTY)
+    root = np.sqrt(np.where(ok, d, 0.0))
+    top = float(root.max()) if _usable(f0) else 0.0
+    if not top > 0:
+        return np.ones(n)
+    out: FloatArray = np.clip(root / top, 1.0 / PRECONDITION_RATIO, None)
+    return out
 
 
 def _usable(value: float) -> bool:
@@ -181,25 +212,30 @@ def fit(
     # 1/|g| long, and a raw gradient of 1e5 nats/neper would send it straight to the bounds
     # (components still scored against a penalty on both sides do not set the scale).
     g0 = gradient(theta0)
-    finite = np.abs(g0[np.isfinite(g0) & (np.abs(g0) * fd_step < 0.5 * DIVERGED_PENALTY)])
-    scale = max(float(finite.max()) if finite.size else 1.0, 1.0)
+    g0 = np.where(np.abs(g0) * fd_step < 0.5 * DIVERGED_PENALTY, g0, np.nan)
 
-    def scaled(theta: FloatArray) -> float:
-        return objective(theta) / scale
+    # L-BFGS-B runs on y = s ⊙ (θ − θ₀), s from the curvature at the start (_preconditioner)
+    s = _preconditioner(objective, theta0, f0, hessian_step)
+    scale = max(float(np.max(np.abs(g0[np.isfinite(g0)] / s[np.isfinite(g0)]), initial=1.0)), 1.0)
 
-    def scaled_gradient(theta: FloatArray) -> FloatArray:
-        return gradient(theta) / scale
+    def scaled(y: FloatArray) -> float:
+        return objective(theta0 + y / s) / scale
+
+    def scaled_gradient(y: FloatArray) -> FloatArray:
+        g: FloatArray = gradient(theta0 + y / s) / s / scale
+        return g
 
     res = minimize(
         scaled,
-        theta0,
+        np.zeros_like(theta0),
         jac=scaled_gradient,
         method="L-BFGS-B",
-        bounds=bounds,
+        bounds=[(-span * s_i, span * s_i) for s_i in s],
         # stop when an iteration gains less than ~1e-3 nats, or the gradient is below 0.05 nats/neper
         options={"maxiter": max_iterations, "ftol": 1e-3 / max(abs(f0), 1.0), "gtol": 0.05 / scale},
     )
-    theta = np.asarray(res.x, dtype=np.float64)
+    theta = np.asarray(theta0 + res.x / s, dtype=np.float64)
+    theta = np.clip(theta, [lo for lo, _ in bounds], upper)  # y / s may round past a bound
     f_opt = objective(theta)
     H, std = curvature(objective, theta, hessian_step)  # noqa: N806
     profiles: dict[str, tuple[FloatArray, FloatArray]] = {}
