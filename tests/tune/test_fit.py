@@ -89,3 +89,17 @@ def test_a_fit_that_ends_on_its_search_bound_says_so() -> None:
     result = fit(cast(Objective, objective), theta0, bounds_decades=3.0, profile=False)
     assert result.bound_of("a") == "upper" and result.bound_of("b") == ""
     assert result.theta[0] == pytest.approx(theta0[0] + 3.0 * math.log(10.0))
+
+
+def test_the_search_is_scaled_by_the_start_curvature_within_a_decade() -> None:
+    from estwork.tune.fit import PRECONDITION_RATIO, _preconditioner
+
+    objective = _Quadratic(wall=math.inf)  # curvatures 400 and 25
+    theta0 = np.zeros(2)
+    s = _preconditioner(cast(Objective, objective), theta0, objective(theta0), 0.1)
+    np.testing.assert_allclose(s, [1.0, math.sqrt(25.0 / 400.0)], rtol=1e-9)
+    objective.c = np.array([1e6, 1.0])
+    s = _preconditioner(cast(Objective, objective), theta0, objective(theta0), 0.1)
+    np.testing.assert_allclose(s, [1.0, 1.0 / PRECONDITION_RATIO])
+    objective.wall = -1.0  # every point diverges: no scaling
+    np.testing.assert_array_equal(_preconditioner(cast(Objective, objective), theta0, 0.0, 0.1), [1.0, 1.0])
