@@ -106,6 +106,7 @@ def run(args: argparse.Namespace) -> int:
     import json
     import math
     import shutil
+    import warnings
 
     import numpy as np
 
@@ -113,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
     from estwork.cli.info import load_selected
     from estwork.cli.replay import resolve_args_tuning
     from estwork.compare.executor import DaskPool, check_executor
-    from estwork.errors import ConfigError
+    from estwork.errors import ConfigError, DataWarning
     from estwork.filters import make_filter, names
     from estwork.io.progress import progress_bar
     from estwork.oosm import pick_options
@@ -245,11 +246,11 @@ def run(args: argparse.Namespace) -> int:
     for n in params:
         side = result.bound_of(n)
         if side:
-            print(
-                f"estwork: warning: tune: {n} ended on the {side} bound of its search "
-                f"(×/÷ 1000 its start); the likelihood may rise beyond it: start it closer with --config",
-                file=sys.stderr,
+            msg = (
+                f"tune: {n} ended on the {side} bound of its search (×/÷ 1000 its start); "
+                "the likelihood may rise beyond it: start it closer with --config"
             )
+            warnings.warn(msg, DataWarning, stacklevel=1)
     parts = [
         f"{PARAMETERS[n].split('.')[1]} {v:.4g} (x/÷ {f:.3g})"
         for n, v, f in zip(params, result.values, result.factor, strict=True)

@@ -89,9 +89,9 @@ class Eskf(FilterBase):
         self.kf = _ErrorStateEKF(dim_x=15, dim_z=3)
         self._p_bs, self._q_bs = sensor_extrinsics(tuning)
         self._g_w = gravity_w(tuning.gravity_mps2)
-        self._g_list: list[float] = self._g_w.tolist()
+        g0, g1, g2 = self._g_w.tolist()
+        self._g_floats = (g0, g1, g2)
         self._F = np.eye(15)  # F = ∂f/∂δx: its constant entries kept, the rest written per step
-        self._F_mem = memoryview(self._F.data).cast("B").cast("d")  # F's buffer as flat doubles
         self.kf.F = self._F
         self._x_nom = np.zeros(16)
         self._t_ns = None
@@ -120,7 +120,7 @@ class Eskf(FilterBase):
         )
         if dt_s == 0.0:
             return
-        x_next = ins_step_into(self._x_nom, imu.omega_b, imu.f_b, dt_s, self._g_list, self._F_mem)
+        x_next = ins_step_into(self._x_nom, imu.omega_b, imu.f_b, dt_s, self._g_floats, self._F)
         Q = self._Q.get(dt_s)  # Q depends on the step length only: cached
         if Q is None:
             if len(self._Q) > _Q_CACHE:

@@ -15,22 +15,32 @@ Error state of the INS filters: ``δx = [δp, δv, δθ, δb_a, δb_g]`` with
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import NDArray
 
 from estwork.conventions import (
+    Mat3f,
+    Quatf,
+    Vec3f,
+    quat_exp_floats,
     quat_exp_single,
+    quat_multiply_floats,
     quat_multiply_single,
+    quat_to_rotmat_floats,
     quat_to_rotmat_single,
     right_jacobian,
+    right_jacobian_floats,
     skew,
 )
 from estwork.filters.tuning import ProcessTuning
 from estwork.typing import FloatArray
 
 __all__ = [
+    "INS_F_BLOCKS",
+    "block_index",
     "ins_F",
+    "ins_F_floats",
     "ins_Q",
     "ins_propagate",
     "ins_step_into",
@@ -163,14 +173,55 @@ def ins_F(x_nom: FloatArray, omega_b: FloatArray, f_b: FloatArray, dt_s: float) 
     return F
 
 
-_F15 = 15
-_F_DT = tuple(i * _F15 + 3 + i for i in range(3))  # F[0:3, 3:6] diagonal
-_F_P_TH = tuple(i * _F15 + 6 + j for i in range(3) for j in range(3))  # F[0:3, 6:9]
-_F_P_BA = tuple(i * _F15 + 9 + j for i in range(3) for j in range(3))  # F[0:3, 9:12]
-_F_V_TH = tuple((3 + i) * _F15 + 6 + j for i in range(3) for j in range(3))  # F[3:6, 6:9]
-_F_V_BA = tuple((3 + i) * _F15 + 9 + j for i in range(3) for j in range(3))  # F[3:6, 9:12]
-_F_TH_TH = tuple((6 + i) * _F15 + 6 + j for i in range(3) for j in range(3))  # F[6:9, 6:9]
-_F_TH_BG = tuple((6 + i) * _F15 + 12 + j for i in range(3) for j in range(3))  # F[6:9, 12:15]
+def block_index(n: int, blocks: tuple[tuple[int, int], ...]) -> NDArray[np.intp]:
+    """Flat indices of the 3×3 blocks at ``(row, col)`` of an (n, n) array, block after block, row-major."""
+    flat = [(r + i) * n + c + j for r, c in blocks for i in range(3) for j in range(3)]
+    return np.array(flat, dtype=np.intp)
+
+
+INS_F_BLOCKS = block_index(15, ((0, 6), (0, 9), (3, 6), (3, 9), (6, 6), (6, 12)))
+"""Where :func:`ins_F_floats` writes: δp←δθ, δp←δb_a, δv←δθ, δv←δb_a, δθ←δθ, δθ←δb_g."""
+
+_INS_F_DT = np.array([3, 19, 35], dtype=np.intp)
+"""The diagonal of F's δp←δv block (flat indices of the (15, 15) ``F``), ``dt·I``."""
+
+
+def ins_F_floats(R_wb: Mat3f, a_b: Vec3f, phi: Vec3f, dq_phi: Quatf, dt_s: float) -> list[float]:
+    """The attitude-dependent entries of :func:`ins_F`, as plain floats.
+
+    Args:
+        R_wb: Attitude at the step's start, row-major.
+        a_b: Bias-corrected specific force ``f − b_a`` [m/s²].
+        phi: Rotation over the step ``(ω − b_g)·dt`` [rad].
+        dq_phi: ``Exp(phi)`` as a unit quaternion.
+        dt_s: Step [s].
+
+    Returns:
+        54 floats, the blocks ``−½dt² R[a]×``, ``−½dt² R``, ``−dt R[a]×``, ``−dt R``,
+        ``Exp(φ)ᵀ``, ``−dt J_r(φ)`` at the flat indices :data:`INS_F_BLOCKS` of the (15, 15) ``F``
+        (the rest of ``F`` is ``I`` with ``dt·I`` at δp←δv).
+    """
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = R_wb
+    x, y, z = a_b
+    Ra = (  # R [a]×: row i is R_i × a
+        r1 * z - r2 * y,
+        r2 * x - r0 * z,
+        r0 * y - r1 * x,
+        r4 * z - r5 * y,
+        r5 * x - r3 * z,
+        r3 * y - r4 * x,
+        r7 * z - r8 * y,
+        r8 * x - r6 * z,
+        r6 * y - r7 * x,
+    )
+    e = quat_to_rotmat_floats(dq_phi)
+    c, d = -0.5 * dt_s * dt_s, -dt_s
+    RaR = (*Ra, *R_wb)
+    out = [c * v for v in RaR]
+    out += [d * v for v in RaR]
+    out += (e[0], e[3], e[6], e[1], e[4], e[7], e[2], e[5], e[8])  # Exp(φ)ᵀ
+    out += [d * v for v in right_jacobian_floats(phi)]
+    return out
 
 
 def ins_step_into(
@@ -178,24 +229,24 @@ def ins_step_into(
     omega_b: FloatArray,
     f_b: FloatArray,
     dt_s: float,
-    g_w: Sequence[float],
-    F_flat: memoryview[float],
+    g_w: Vec3f,
+    F: FloatArray,
 ) -> FloatArray:
     """:func:`ins_propagate` and :func:`ins_F` in one pass on Python floats.
 
-    The INS step costs more in numpy calls on 3-vectors than in arithmetic, so it is
-    written out on scalars; it agrees with the two reference functions to rounding
-    (``tests/filters/test_models.py``).
+    The INS step costs more in numpy calls on 3-vectors than in arithmetic, so it runs on
+    the plain-float maps of :mod:`estwork.conventions` and :func:`ins_F_floats`; it agrees
+    with the two reference functions to rounding (``tests/filters/test_models.py``).
 
     Args:
         x_nom: Nominal state ``[p, v, q, b_a, b_g]``, shape (16,).
         omega_b: Gyro sample [rad/s], shape (3,).
         f_b: Specific force [m/s²], shape (3,).
         dt_s: Step [s].
-        g_w: Gravity [m/s²], 3 values.
-        F_flat: The 225 entries of a 15×15 ``F`` (row-major: its buffer cast to doubles)
-            whose constant entries are already those of :func:`ins_F` (identity diagonal, zeros);
-            the entries that depend on the state and the step are written.
+        g_w: Gravity [m/s²].
+        F: A C-contiguous (15, 15) ``F`` whose constant entries are already those of
+            :func:`ins_F` (identity diagonal, zeros); the entries that depend on the state and
+            the step are written.
 
     Returns:
         The propagated nominal state, shape (16,).
@@ -203,45 +254,23 @@ def ins_step_into(
     px, py, pz, vx, vy, vz, qx, qy, qz, qw, bax, bay, baz, bgx, bgy, bgz = x_nom.tolist()
     wx, wy, wz = omega_b.tolist()
     fx, fy, fz = f_b.tolist()
-    gx, gy, gz = g_w
-    r = (  # R_wb(q), row-major
-        1 - 2 * (qy * qy + qz * qz),
-        2 * (qx * qy - qz * qw),
-        2 * (qx * qz + qy * qw),
-        2 * (qx * qy + qz * qw),
-        1 - 2 * (qx * qx + qz * qz),
-        2 * (qy * qz - qx * qw),
-        2 * (qx * qz - qy * qw),
-        2 * (qy * qz + qx * qw),
-        1 - 2 * (qx * qx + qy * qy),
-    )
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
-    ax, ay, az = fx - bax, fy - bay, fz - baz  # a = f − b_a
-    awx = r00 * ax + r01 * ay + r02 * az + gx  # a_w = R a + g
-    awy = r10 * ax + r11 * ay + r12 * az + gy
-    awz = r20 * ax + r21 * ay + r22 * az + gz
+    q: Quatf = (qx, qy, qz, qw)
+    R = quat_to_rotmat_floats(q)
+    a: Vec3f = (fx - bax, fy - bay, fz - baz)  # a = f − b_a
+    awx = R[0] * a[0] + R[1] * a[1] + R[2] * a[2] + g_w[0]  # a_w = R a + g
+    awy = R[3] * a[0] + R[4] * a[1] + R[5] * a[2] + g_w[1]
+    awz = R[6] * a[0] + R[7] * a[1] + R[8] * a[2] + g_w[2]
     h = 0.5 * dt_s * dt_s
-    # φ = (ω − b_g) dt and Exp(φ), as quat_exp_single
-    phx, phy, phz = (wx - bgx) * dt_s, (wy - bgy) * dt_s, (wz - bgz) * dt_s
-    s2 = phx * phx + phy * phy + phz * phz
-    angle = math.sqrt(s2)
-    if angle < 1e-8:
-        k = 0.5 - s2 / 48.0
-        ex, ey, ez, ew = phx * k, phy * k, phz * k, 1.0 - s2 / 8.0
-    else:
-        k, ew = math.sin(angle / 2) / angle, math.cos(angle / 2)
-        if ew < 0.0:
-            k, ew = -k, -ew
-        ex, ey, ez = phx * k, phy * k, phz * k
-    # q' = q ⊗ Exp(φ) with qw ≥ 0, normalised
-    nx = qw * ex + qx * ew + qy * ez - qz * ey
-    ny = qw * ey - qx * ez + qy * ew + qz * ex
-    nz = qw * ez + qx * ey - qy * ex + qz * ew
-    nw = qw * ew - qx * ex - qy * ey - qz * ez
-    norm = math.sqrt(nx * nx + ny * ny + nz * nz + nw * nw)
+    phi: Vec3f = ((wx - bgx) * dt_s, (wy - bgy) * dt_s, (wz - bgz) * dt_s)  # φ = (ω − b_g) dt
+    dq = quat_exp_floats(phi)
+    nx, ny, nz, nw = quat_multiply_floats(q, dq)  # q' = q ⊗ Exp(φ) with qw ≥ 0, normalised
+    k = 1.0 / math.sqrt(nx * nx + ny * ny + nz * nz + nw * nw)
     if nw < 0.0:
-        norm = -norm
-    out = np.array(
+        k = -k
+    flat = F.ravel()  # a view of a contiguous F
+    flat[INS_F_BLOCKS] = ins_F_floats(R, a, phi, dq, dt_s)
+    flat[_INS_F_DT] = dt_s
+    return np.array(
         [
             px + dt_s * vx + h * awx,
             py + dt_s * vy + h * awy,
@@ -249,10 +278,10 @@ def ins_step_into(
             vx + dt_s * awx,
             vy + dt_s * awy,
             vz + dt_s * awz,
-            nx / norm,
-            ny / norm,
-            nz / norm,
-            nw / norm,
+            nx * k,
+            ny * k,
+            nz * k,
+            nw * k,
             bax,
             bay,
             baz,
@@ -261,61 +290,6 @@ def ins_step_into(
             bgz,
         ]
     )
-    # F: δp' = δp + T δv − ½T² R[a]× δθ − ½T² R δb_a;  δv' = δv − T R[a]× δθ − T R δb_a
-    ra = (  # R [a]×, row-major
-        r01 * az - r02 * ay,
-        r02 * ax - r00 * az,
-        r00 * ay - r01 * ax,
-        r11 * az - r12 * ay,
-        r12 * ax - r10 * az,
-        r10 * ay - r11 * ax,
-        r21 * az - r22 * ay,
-        r22 * ax - r20 * az,
-        r20 * ay - r21 * ax,
-    )
-    for i in _F_DT:
-        F_flat[i] = dt_s
-    for i, v in zip(_F_P_TH, ra, strict=True):
-        F_flat[i] = -h * v
-    for i, v in zip(_F_P_BA, r, strict=True):
-        F_flat[i] = -h * v
-    for i, v in zip(_F_V_TH, ra, strict=True):
-        F_flat[i] = -dt_s * v
-    for i, v in zip(_F_V_BA, r, strict=True):
-        F_flat[i] = -dt_s * v
-    # δθ' = Exp(φ)ᵀ δθ − J_r(φ) T δb_g
-    e_t = (  # Exp(φ)ᵀ as a rotation matrix, row-major
-        1 - 2 * (ey * ey + ez * ez),
-        2 * (ex * ey + ez * ew),
-        2 * (ex * ez - ey * ew),
-        2 * (ex * ey - ez * ew),
-        1 - 2 * (ex * ex + ez * ez),
-        2 * (ey * ez + ex * ew),
-        2 * (ex * ez + ey * ew),
-        2 * (ey * ez - ex * ew),
-        1 - 2 * (ex * ex + ey * ey),
-    )
-    for i, v in zip(_F_TH_TH, e_t, strict=True):
-        F_flat[i] = v
-    # J_r(φ) = I − α [φ]× + β [φ]×², [φ]×² = φφᵀ − |φ|² I (right_jacobian)
-    if angle < 1e-6:
-        al, be = 0.5, 1.0 / 6.0
-    else:
-        al, be = (1 - math.cos(angle)) / s2, (angle - math.sin(angle)) / (s2 * angle)
-    jr = (
-        1 + be * (phx * phx - s2),
-        al * phz + be * phx * phy,
-        -al * phy + be * phx * phz,
-        -al * phz + be * phx * phy,
-        1 + be * (phy * phy - s2),
-        al * phx + be * phy * phz,
-        al * phy + be * phx * phz,
-        -al * phx + be * phy * phz,
-        1 + be * (phz * phz - s2),
-    )
-    for i, v in zip(_F_TH_BG, jr, strict=True):
-        F_flat[i] = -dt_s * v
-    return out
 
 
 def ins_Q(dt_s: float, proc: ProcessTuning) -> FloatArray:

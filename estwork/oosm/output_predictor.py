@@ -66,7 +66,6 @@ import math
 from collections.abc import Callable
 
 import numpy as np
-from numpy.typing import NDArray
 
 from estwork.conventions import (
     Mat3f,
@@ -77,16 +76,15 @@ from estwork.conventions import (
     quat_log_floats,
     quat_multiply_floats,
     quat_to_rotmat_floats,
-    right_jacobian_floats,
 )
 from estwork.errors import OosmError
 from estwork.filters.base import Filter, ImuSample
 from estwork.filters.layout import ACCEL_BIAS, ATTITUDE, GYRO_BIAS, LEVER_ARM, POSITION, VELOCITY
-from estwork.filters.models import ins_Q, seed_Q
+from estwork.filters.models import INS_F_BLOCKS, block_index, ins_F_floats, ins_Q, seed_Q
 from estwork.filters.tuning import Tuning
 from estwork.typing import FloatArray
 
-__all__ = ["OutputPredictor", "ins_F_floats"]
+__all__ = ["OutputPredictor"]
 
 _REBASE_NS = 10_000_000_000
 """Span of the raw states' time origin after which they are re-anchored [ns] (keeps ``τ`` small)."""
@@ -107,16 +105,7 @@ _ZERO: Vec3f = (0.0, 0.0, 0.0)
 _UNIT: Quatf = (0.0, 0.0, 0.0, 1.0)
 
 
-def _block_index(n: int, blocks: tuple[tuple[int, int], ...]) -> NDArray[np.intp]:
-    """Flat indices of the 3×3 blocks at ``(row, col)`` of an (n, n) array, block after block, row-major."""
-    flat = [(r + i) * n + c + j for r, c in blocks for i in range(3) for j in range(3)]
-    return np.array(flat, dtype=np.intp)
-
-
-_INS_BLOCKS = _block_index(15, ((0, 6), (0, 9), (3, 6), (3, 9), (6, 6), (6, 12)))
-"""Where :func:`ins_F_floats` writes: δp←δθ, δp←δb_a, δv←δθ, δv←δb_a, δθ←δθ, δθ←δb_g."""
-
-_SEED_BLOCKS = _block_index(9, ((0, 6), (3, 6)))
+_SEED_BLOCKS = block_index(9, ((0, 6), (3, 6)))
 """The seed's attitude-dependent blocks: δp←δb_a, δv←δb_a (rows of a 9-state layout, prefix of 12)."""
 
 
@@ -150,44 +139,6 @@ def _unit(q: Quatf) -> Quatf:
     """``q / |q|``."""
     k = 1.0 / math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     return (q[0] * k, q[1] * k, q[2] * k, q[3] * k)
-
-
-def ins_F_floats(R_wb: Mat3f, a_b: Vec3f, phi: Vec3f, dq_phi: Quatf, dt_s: float) -> list[float]:
-    """The attitude-dependent entries of :func:`~estwork.filters.models.ins_F`, as plain floats.
-
-    Args:
-        R_wb: Attitude at the step's start, row-major.
-        a_b: Bias-corrected specific force ``f − b_a`` [m/s²].
-        phi: Rotation over the step ``(ω − b_g)·dt`` [rad].
-        dq_phi: ``Exp(phi)`` as a unit quaternion.
-        dt_s: Step [s].
-
-    Returns:
-        54 floats, the blocks ``−½dt² R[a]×``, ``−½dt² R``, ``−dt R[a]×``, ``−dt R``,
-        ``Exp(φ)ᵀ``, ``−dt J_r(φ)`` at the flat indices ``_INS_BLOCKS`` of the (15, 15) ``F``
-        (the rest of ``F`` is ``I`` with ``dt·I`` at δp←δv).
-    """
-    r0, r1, r2, r3, r4, r5, r6, r7, r8 = R_wb
-    x, y, z = a_b
-    Ra = (  # R [a]×: row i is R_i × a
-        r1 * z - r2 * y,
-        r2 * x - r0 * z,
-        r0 * y - r1 * x,
-        r4 * z - r5 * y,
-        r5 * x - r3 * z,
-        r3 * y - r4 * x,
-        r7 * z - r8 * y,
-        r8 * x - r6 * z,
-        r6 * y - r7 * x,
-    )
-    e = quat_to_rotmat_floats(dq_phi)
-    c, d = -0.5 * dt_s * dt_s, -dt_s
-    RaR = (*Ra, *R_wb)
-    out = [c * v for v in RaR]
-    out += [d * v for v in RaR]
-    out += (e[0], e[3], e[6], e[1], e[4], e[7], e[2], e[5], e[8])  # Exp(φ)ᵀ
-    out += [d * v for v in right_jacobian_floats(phi)]
-    return out
 
 
 class OutputPredictor:
@@ -353,7 +304,7 @@ class OutputPredictor:
             R_wb = quat_to_rotmat_floats(_unit(quat_multiply_floats(self._dq, q)))
             F0, Q = self._step_maps(dt_s)
             F = F0.copy()
-            F.ravel()[_INS_BLOCKS] = ins_F_floats(R_wb, f_bar, phi, dq_phi, dt_s)
+            F.ravel()[INS_F_BLOCKS] = ins_F_floats(R_wb, f_bar, phi, dq_phi, dt_s)
             self._carry(F, Q)
 
     def _append(

@@ -9,9 +9,9 @@ import pytest
 from estwork.conventions import quat_exp_floats, quat_exp_single, quat_to_rotmat_floats
 from estwork.filters import Tuning, make_filter
 from estwork.filters.base import ImuSample
-from estwork.filters.models import ins_F
+from estwork.filters.models import INS_F_BLOCKS, ins_F, ins_F_floats
 from estwork.oosm import HorizonOptions, output_predictor
-from estwork.oosm.output_predictor import _INS_BLOCKS, OutputPredictor, ins_F_floats
+from estwork.oosm.output_predictor import OutputPredictor
 from estwork.replay import replay
 from estwork.sim.kinematic import SyntheticSpec, synthetic_log
 
@@ -32,7 +32,7 @@ def test_the_plain_float_transition_is_the_filter_models(seed: int) -> None:
     F = np.eye(15)
     F[0:3, 3:6] = dt_s * np.eye(3)
     a_f = (float(a_b[0]), float(a_b[1]), float(a_b[2]))
-    F.ravel()[_INS_BLOCKS] = ins_F_floats(R_wb, a_f, phi_f, quat_exp_floats(phi_f), dt_s)
+    F.ravel()[INS_F_BLOCKS] = ins_F_floats(R_wb, a_f, phi_f, quat_exp_floats(phi_f), dt_s)
     np.testing.assert_allclose(F, ins_F(x_nom, omega_b, f_b, dt_s), rtol=0, atol=1e-14)
     np.testing.assert_allclose(quat_exp_floats(phi_f), quat_exp_single(phi), rtol=0, atol=1e-15)
 
