@@ -34,12 +34,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--filter", required=True, help="filter name (ekf, ukf, ekf-nobias, ekf-lever, eskf, ukf-eskf)"
     )
-    p.add_argument("--oosm", default="reprocess", help="delay strategy: naive, drop or reprocess")
+    p.add_argument(
+        "--oosm", default="reprocess", help="delay strategy: naive, drop, reprocess, horizon, larsen or retrodict"
+    )
     p.add_argument(
         "--params",
         help="comma-separated values to fit: accel_noise, gyro_noise, accel_bias_rw, gyro_bias_rw, "
         "lever_arm_rw, position_std, orientation_std, stamp_jitter (or their tuning field names); "
-        "default: the filter's process noise",
+        "default: ekf, ukf: accel_noise,accel_bias_rw,position_std; eskf, ukf-eskf: "
+        "accel_noise,gyro_noise,accel_bias_rw,gyro_bias_rw",
     )
     p.add_argument(
         "--config", type=Path, help="starting tuning TOML (else the data's description and defaults)"
@@ -126,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.filter not in names():
         make_filter(args.filter)  # raises with the valid names
-    params = parse_params(args.params) if args.params else default_params(args.filter)
+    params = parse_params(args.params) if args.params is not None else default_params(args.filter)
     check_executor(args.executor, args.jobs, args.scheduler)
     out = Path(args.out)
     check_output(out, inputs=[Path(p) for p in args.logs], force=args.force, kind="tune")

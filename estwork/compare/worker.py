@@ -23,13 +23,16 @@ import traceback
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from estwork.compare.jobs import Job, log_fingerprint
 from estwork.compare.spec import LogSource
 from estwork.errors import DataError
 from estwork.io.log import Log
 from estwork.outputs import atomic_dir, is_complete, read_marker, write_atomic_text
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 __all__ = ["ERROR_FILE", "MAX_GROUP", "JobOutcome", "execute_group", "execute_job", "group_jobs", "is_done"]
 
@@ -99,9 +102,15 @@ def _config(job: Job) -> dict[str, Any]:
     }
 
 
-def _write_run(job_dir: Path, job: Job, est: Any, config: dict[str, Any], result: dict[str, Any]) -> None:
+def _write_run(
+    job_dir: Path, job: Job, est: Any, config: dict[str, Any], result: dict[str, Any], truth: Any
+) -> None:
+    """The job's run folder, as ``estwork replay`` writes it (the truth at the online stamps
+    included, so that its report draws the truth and the errors)."""
+    from estwork.eval.metrics import truth_at_estimates
     from estwork.replay.rundir import write_run
 
+    at = truth_at_estimates(truth, est.states.index) if truth is not None and len(truth) else None
     marker = {
         "filter": job.filter_name,
         "oosm": job.strategy,
@@ -109,7 +118,7 @@ def _write_run(job_dir: Path, job: Job, est: Any, config: dict[str, Any], result
         "job_id": job.job_id,
     }
     with atomic_dir(job_dir, "run", marker=marker) as tmp:
-        write_run(tmp, est, config, result)
+        write_run(tmp, est, config, result, truth_at=at)
 
 
 def _finish(job: Job, job_dir: Path, log: Log, est: Any) -> JobOutcome:
@@ -117,7 +126,7 @@ def _finish(job: Job, job_dir: Path, log: Log, est: Any) -> JobOutcome:
     from estwork.eval import metrics, with_nees
 
     est = with_nees(est, log.truth)
-    _write_run(job_dir, job, est, _config(job), metrics(est, log.truth))
+    _write_run(job_dir, job, est, _config(job), metrics(est, log.truth), log.truth)
     return JobOutcome(job.job_id, "ok")
 
 
@@ -143,7 +152,7 @@ def _run(job: Job, job_dir: Path) -> JobOutcome:
         kept = with_nees(err.estimates, log.truth)
         partial = metrics(kept, log.truth)
         partial["diverged"] = str(err)
-        _write_run(job_dir, job, kept, config, partial)
+        _write_run(job_dir, job, kept, config, partial, log.truth)
         return JobOutcome(job.job_id, "diverged", str(err))
     return _finish(job, job_dir, log, est)
 

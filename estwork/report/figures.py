@@ -195,7 +195,8 @@ def plot_trajectory(
     ax.set_ylabel(f"{b} [m]")
     ax.set_aspect("equal", adjustable="datalim")
     name = {"xy": "top view (x–y)", "xz": "side view (x–z)", "yz": "side view (y–z)"}[view]
-    ax.set_title(f"Trajectory: estimate vs truth, {name}")
+    with_truth = "truth" in ax.get_legend_handles_labels()[1]  # drawn now or by an earlier call
+    ax.set_title(f"Trajectory: estimate{' vs truth' if with_truth else ''}, {name}")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize="small")
 

@@ -52,7 +52,10 @@ _STD_FIELDS = frozenset({"position_std_m", "orientation_std_rad"})
 
 
 def default_params(filter_name: str) -> tuple[str, ...]:
-    """The parameters ``tune`` fits when ``--params`` is not given (the filter's process noise)."""
+    """The parameters ``tune`` fits when ``--params`` is not given.
+
+    The process densities the filter has (and, for the position-only filters, the pose noise).
+    """
     return _DEFAULTS.get(filter_name, ("accel_noise", "accel_bias_rw", "position_std"))
 
 

@@ -35,6 +35,7 @@ CASES = [
     ("report {bag} -o {tmp}/r", 1, ["not a folder"]),
     ("demo -o {tmp}/foreign --force", 1, ["did not write", ".estwork.json"]),
     ("tune {bag} --filter ekf --oosm naive --params nope -o {tmp}/t", 1, ["--params", "nope"]),
+    ("tune {bag} --filter ekf --oosm naive --params= -o {tmp}/t", 1, ["--params", "names no parameter"]),
     ("tune {bag} --filter nope --oosm naive -o {tmp}/t", 1, ["Unknown filter"]),
     ("tune {tmp}/missing.bag --filter ekf --oosm naive -o {tmp}/t", 1, ["missing.bag", "does not exist"]),
     ("tune {bag} --filter ekf --oosm naive -o {bag}", 1, ["is the input"]),

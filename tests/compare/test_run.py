@@ -16,7 +16,10 @@ import pytest
 import estwork.replay
 from estwork.compare import TIMING_COLUMNS, CompareResult, run_compare
 from estwork.errors import DataError, OutputError
+from estwork.eval.metrics import truth_at_estimates
+from estwork.io import load
 from estwork.outputs import MARKER, is_complete, read_marker
+from estwork.replay.rundir import read_run
 from tests.compare.conftest import small_spec
 
 
@@ -31,8 +34,12 @@ def reference(short_bag: Path, tmp_path_factory: pytest.TempPathFactory) -> Comp
     return run_compare(small_spec(short_bag), tmp_path_factory.mktemp("ref") / "cmp")
 
 
-def test_a_compare_writes_one_complete_run_folder_per_job_and_the_table(reference: CompareResult) -> None:
+def test_a_compare_writes_one_complete_run_folder_per_job_and_the_table(
+    reference: CompareResult, short_bag: Path
+) -> None:
     out = reference.out
+    truth = load(short_bag).truth
+    assert truth is not None
     assert len(reference.job_ids) == 4 and reference.ran == reference.job_ids and not reference.failed
     assert is_complete(out, "compare")
     for job_id in reference.job_ids:
@@ -42,6 +49,9 @@ def test_a_compare_writes_one_complete_run_folder_per_job_and_the_table(referenc
         assert marker is not None and marker["job_id"] == job_id and marker["filter"] == "ekf"
         for name in ("config.toml", "estimates.parquet", "innovations.parquet", "metrics.json"):
             assert (job_dir / name).is_file(), name
+        run = read_run(job_dir)  # the truth at the online stamps, as replay writes it: the report draws it
+        assert run.truth_at is not None
+        pd.testing.assert_frame_equal(run.truth_at, truth_at_estimates(truth, run.states.index))
     assert not [p for p in (out / "jobs").iterdir() if p.name.startswith(".")]  # no temporaries left
     table = pd.read_parquet(out / "results.parquet")
     csv = pd.read_csv(out / "results.csv")

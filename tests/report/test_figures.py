@@ -124,6 +124,14 @@ def test_two_runs_on_one_axis_share_one_truth_and_keep_their_colours(ax: Axes) -
     assert colours["ekf"] == fig_mod.filter_color("ekf") != colours["ukf"] == fig_mod.filter_color("ukf")
 
 
+def test_the_trajectory_title_names_the_truth_only_when_the_axis_shows_it(ax: Axes) -> None:
+    fig_mod.plot_trajectory(ax, EST, None, label="ekf")
+    assert "truth" not in ax.get_title()
+    fig_mod.plot_trajectory(ax, EST, TRUTH["p"], label="ekf online")
+    fig_mod.plot_trajectory(ax, EST, None, label="ekf compensated")  # a later curve keeps the truth's title
+    assert "vs truth" in ax.get_title()
+
+
 def test_filter_colours_are_fixed_distinct_and_follow_the_filter_of_a_run_label() -> None:
     builtins = ["ekf", "ukf", "eskf", "ukf-eskf", "ekf-nobias", "ekf-lever"]
     assert len({fig_mod.filter_color(n) for n in builtins}) == len(builtins)
