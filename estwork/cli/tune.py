@@ -35,7 +35,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--filter", required=True, help="filter name (ekf, ukf, ekf-nobias, ekf-lever, eskf, ukf-eskf)"
     )
     p.add_argument(
-        "--oosm", default="reprocess", help="delay strategy: naive, drop, reprocess, horizon, larsen or retrodict"
+        "--oosm",
+        default="reprocess",
+        help="delay strategy: naive, drop, reprocess, horizon, larsen or retrodict",
     )
     p.add_argument(
         "--params",

@@ -103,7 +103,12 @@ def _config(job: Job) -> dict[str, Any]:
 
 
 def _write_run(
-    job_dir: Path, job: Job, est: Any, config: dict[str, Any], result: dict[str, Any], truth: Any
+    job_dir: Path,
+    job: Job,
+    est: Any,
+    config: dict[str, Any],
+    result: dict[str, Any],
+    truth: pd.DataFrame | None,
 ) -> None:
     """The job's run folder, as ``estwork replay`` writes it (the truth at the online stamps
     included, so that its report draws the truth and the errors)."""
