@@ -51,8 +51,8 @@ class TuneResult:
         converged: Whether the optimiser reported success.
         message: The optimiser's message.
         profile: Per parameter: (offsets from the optimum in θ, ``−log L`` there).
-        at_bound: ``upper:NAME`` / ``lower:NAME`` of every parameter that ended on its search bound
-            (the likelihood may rise beyond it: the value is then no optimum).
+        at_bound: ``upper`` or ``lower`` by name, for every parameter that ended on its search
+            bound (the likelihood may rise beyond it: the value is then no optimum).
     """
 
     names: tuple[str, ...]
@@ -67,15 +67,11 @@ class TuneResult:
     converged: bool
     message: str
     profile: dict[str, tuple[FloatArray, FloatArray]] = field(default_factory=dict)
-    at_bound: tuple[str, ...] = ()
+    at_bound: dict[str, str] = field(default_factory=dict)
 
     def bound_of(self, name: str) -> str:
         """``upper`` or ``lower`` where the fit of ``name`` ended on its search bound, else ``""``."""
-        for item in self.at_bound:
-            side, _, which = item.partition(":")
-            if which == name:
-                return side
-        return ""
+        return self.at_bound.get(name, "")
 
     @property
     def values(self) -> FloatArray:
@@ -260,9 +256,9 @@ def fit(
         converged=bool(res.success),
         message=str(res.message),
         profile=profiles,
-        at_bound=tuple(
-            f"{'upper' if theta[i] >= hi - 1e-9 else 'lower'}:{name}"
+        at_bound={
+            name: "upper" if theta[i] >= hi - 1e-9 else "lower"
             for i, (name, (lo, hi)) in enumerate(zip(objective.names, bounds, strict=True))
             if theta[i] >= hi - 1e-9 or theta[i] <= lo + 1e-9
-        ),
+        },
     )
