@@ -12,17 +12,10 @@ import sys
 from pathlib import Path
 
 from estwork.cli.info import add_log_options
+from estwork.cli.names import filter_list, strategy_list
 from estwork.cli.options import vector3
 
 __all__ = ["add_arguments", "run"]
-
-
-def _names(text: str) -> tuple[str, ...]:
-    names = tuple(n.strip() for n in text.split(",") if n.strip())
-    if not names:
-        msg = f"expected comma-separated names, got {text!r}"
-        raise argparse.ArgumentTypeError(msg)
-    return names
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -34,11 +27,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="logs to replay (any format estwork info reads), or flight folders of estwork fly to tabulate",
     )
     p.add_argument(
-        "--filters", type=_names, metavar="F,...", help="filter names, e.g. ekf,ukf,eskf (needed for logs)"
+        "--filters",
+        type=filter_list,
+        metavar="F,...",
+        help="filter names, e.g. ekf,ukf,eskf (needed for logs)",
     )
     p.add_argument(
         "--oosm",
-        type=_names,
+        type=strategy_list,
         default=("reprocess",),
         metavar="S,...",
         help="delay strategies, e.g. naive,reprocess",

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from estwork.cli.info import add_log_options, load_selected
+from estwork.cli.names import filter_name, strategy_name
 from estwork.cli.options import MAX_HORIZON_S, MIN_HORIZON_S, non_negative_seconds, positive_seconds, vector3
 
 if TYPE_CHECKING:
@@ -24,11 +25,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of ``replay``."""
     p.add_argument("log", help="log to replay (any format estwork info reads)")
     p.add_argument(
-        "--filter", required=True, help="filter name (ekf, ukf, ekf-nobias, ekf-lever, eskf, ukf-eskf)"
+        "--filter",
+        required=True,
+        type=filter_name,
+        metavar="FILTER",
+        help="filter name (ekf, ukf, ekf-nobias, ekf-lever, eskf, ukf-eskf)",
     )
     p.add_argument(
         "--oosm",
         default="reprocess",
+        type=strategy_name,
+        metavar="STRATEGY",
         help="delay strategy: naive, drop, reprocess, horizon, larsen or retrodict",
     )
     p.add_argument("--config", type=Path, help="tuning TOML (see estwork.filters.tuning)")
@@ -63,7 +70,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--odometry-bag",
         type=Path,
         metavar="PATH",
-        help="also write the online estimate as nav_msgs/Odometry (.bag ROS 1, .mcap, else a ROS 2 folder)",
+        help="also write the online estimate as nav_msgs/Odometry (.bag ROS 1, .mcap, bare name ROS 2)",
     )
     p.add_argument(
         "--backend",
@@ -150,8 +157,10 @@ def run(args: argparse.Namespace) -> int:
     filt = make_filter(args.filter, tuning)
     if args.odometry_bag is not None:
         from estwork.outputs import check_output
+        from estwork.replay.odometry import odometry_storage
 
         check_output(args.odometry_bag, inputs=[Path(args.log)], kind="odometry bag")
+        odometry_storage(args.odometry_bag)  # a name that names no bag is refused before the work
     config = {
         "command": command_line(args),
         "log": str(args.log),

@@ -13,7 +13,7 @@ from estwork.cli.options import (
     seed,
 )
 
-__all__ = ["add_arguments", "is_estwork_log", "run", "save_formats"]
+__all__ = ["add_arguments", "is_estwork_log", "output_format", "run", "save_formats"]
 
 
 def save_formats() -> tuple[str, ...]:
@@ -34,6 +34,30 @@ def is_estwork_log(path: Path) -> bool:
         return False
 
 
+_BY_SUFFIX = {".bag": "ros1", ".mcap": "mcap", "": "ros2"}
+"""The format an output name implies without ``--format``: a bare name is a ROS 2 bag folder."""
+
+
+def output_format(out: Path, given: str | None) -> str:
+    """The format to write ``out`` in: ``given``, else the one its suffix names.
+
+    Raises:
+        OutputError: No ``--format`` and a suffix that names no format estwork writes
+            (``run.txt`` would otherwise become a bag folder of that name).
+    """
+    if given is not None:
+        return given
+    if out.suffix.lower() in _BY_SUFFIX:
+        return _BY_SUFFIX[out.suffix.lower()]
+    from estwork.errors import OutputError
+
+    msg = (
+        f"{str(out)!r}: estwork writes a .bag (ROS 1), a .mcap, or a folder; name the output "
+        f"flight.bag, flight.mcap or flight/, or give --format ({', '.join(save_formats())})"
+    )
+    raise OutputError(msg)
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of ``sample``."""
     p.add_argument("out", type=Path, help="output path (flight.bag, a folder, or flight.mcap)")
@@ -42,7 +66,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         choices=LazyChoices(save_formats),
         default=None,
         metavar="FORMAT",
-        help="output format: %(choices)s (default: ros1 for .bag, mcap for .mcap, else ros2)",
+        help="output format: %(choices)s (default: ros1 for .bag, mcap for .mcap, ros2 for a bare name)",
     )
     p.add_argument(
         "--duration",
@@ -61,8 +85,8 @@ def run(args: argparse.Namespace) -> int:
     from estwork.outputs import check_output
     from estwork.sim.kinematic import SyntheticSpec, synthetic_log
 
-    fmt = args.format or {".bag": "ros1", ".mcap": "mcap"}.get(args.out.suffix, "ros2")
     check_output(args.out, force=args.force, kind="log", recognise=is_estwork_log)
+    fmt = output_format(args.out, args.format)
     log = synthetic_log(SyntheticSpec(duration_s=args.duration), seed=args.seed)
     path = save(log, args.out, format=fmt, overwrite=args.force)
     print(

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from estwork.cli.options import MAX_SIM_DURATION_S, MIN_SIM_DURATION_S, LazyChoices, positive_seconds, seed
-from estwork.cli.sample import is_estwork_log, save_formats
+from estwork.cli.sample import is_estwork_log, output_format, save_formats
 
 if TYPE_CHECKING:
     from estwork.sim.params import ScenarioParams
@@ -29,7 +29,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         choices=LazyChoices(save_formats),
         default=None,
         metavar="FORMAT",
-        help="output format: %(choices)s (default: ros1 for .bag, mcap for .mcap, else ros2)",
+        help="output format: %(choices)s (default: ros1 for .bag, mcap for .mcap, ros2 for a bare name)",
     )
     p.add_argument("--seed", type=seed, help="noise seed (default: the scenario's)")
     p.add_argument(
@@ -85,8 +85,8 @@ def run(args: argparse.Namespace) -> int:
     scenario_file = Path(args.scenario)
     inputs = [scenario_file] if scenario_file.exists() else []
     check_output(args.out, inputs=inputs, force=args.force, kind="log", recognise=is_estwork_log)
+    fmt = output_format(args.out, args.format)
     sc = scenario_from_args(args)
-    fmt = args.format or {".bag": "ros1", ".mcap": "mcap"}.get(args.out.suffix, "ros2")
     tick, close = progress_bar(
         round(sc.duration_s * sc.imu.rate_hz), progress_enabled(args), f"simulate {sc.name}"
     )

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from estwork.conventions import QUAT_COLUMNS, quat_to_rotmat_batch
-from estwork.errors import DataError
+from estwork.errors import DataError, OutputError
 from estwork.io.bag_write import TRUTH_TYPE, write_odometry
 from estwork.io.log import Log
 from estwork.io.messages import SPECS
@@ -36,8 +36,19 @@ UNKNOWN_VAR = 1.0e6
 
 
 def odometry_storage(path: Path) -> str:
-    """Bag storage chosen by the name: ``.bag`` ROS 1, ``.mcap`` MCAP file, else a ROS 2 folder."""
-    return {".bag": "ros1", ".mcap": "mcap"}.get(path.suffix.lower(), "sqlite3")
+    """Bag storage chosen by the name: ``.bag`` ROS 1, ``.mcap`` MCAP file, a bare name a ROS 2 folder.
+
+    Raises:
+        OutputError: Another suffix (``odom.txt`` would otherwise become a bag folder of that name).
+    """
+    storage = {".bag": "ros1", ".mcap": "mcap", "": "sqlite3"}.get(path.suffix.lower())
+    if storage is None:
+        msg = (
+            f"{str(path)!r}: --odometry-bag writes a .bag (ROS 1), a .mcap, or a ROS 2 bag folder; "
+            "name it odom.bag, odom.mcap or odom/"
+        )
+        raise OutputError(msg)
+    return storage
 
 
 def _at(frame_index: np.ndarray, t_ns: np.ndarray, what: str) -> np.ndarray:

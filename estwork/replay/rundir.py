@@ -155,14 +155,37 @@ def read_run(path: Path) -> RunFolder:
     if not path.is_dir():
         msg = f"run folder {shown} does not exist or is not a folder"
         raise DataError(msg)
+    found = read_marker(path)
+    if found is None:
+        if (path / "config.toml").is_file():  # a run's files without the marker written last
+            msg = (
+                f"run folder {shown} is not a complete run (its {MARKER} is missing or unreadable); "
+                "rerun the replay into a new folder"
+            )
+        else:
+            msg = (
+                f"{shown} is not a run folder: estwork wrote no {MARKER} there; pass a folder that "
+                "`estwork replay LOG --filter F -o RUN` wrote (or a compare's jobs/ folder)"
+            )
+        raise DataError(msg)
+    if found.get("kind") != RUN_KIND:
+        kind = found.get("kind")
+        own = next((r for r in (path / "report" / "index.html", path / "index.html") if r.is_file()), None)
+        mine = f"; its own report is {str(own)!r}" if own is not None else ""
+        msg = (
+            f"{shown} is an estwork {kind} folder, not a run folder (`estwork replay ... -o RUN`, "
+            f"or a compare's jobs/ folder){mine}"
+        )
+        raise DataError(msg)
     for name in REQUIRED_FILES:
         if not (path / name).is_file():
-            msg = f"run folder {shown} is missing {name}; rerun `estwork replay ... -o {path}`"
+            msg = f"run folder {shown} is missing {name}; rerun `estwork replay ... -o {path} --force`"
             raise DataError(msg)
     if not is_complete(path, RUN_KIND):
-        found = read_marker(path)
-        why = f"its {MARKER} is missing" if found is None else f"its {MARKER} says {found!r}"
-        msg = f"run folder {shown} is not a complete run ({why}); rerun the replay that writes it"
+        msg = (
+            f"run folder {shown} is not a complete run (its {MARKER} says {found!r}); "
+            f"rerun `estwork replay ... -o {path} --force`"
+        )
         raise DataError(msg)
     try:
         config = read_toml(path / "config.toml")

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
 
+from estwork.outputs import MARKER
 from tests.bad_input.conftest import assert_one_error, sha256_tree
 
 GRIDS = {
@@ -16,8 +18,8 @@ GRIDS = {
 
 # (arguments with {bag} / {tmp} placeholders, exit code, words the one error line must hold)
 CASES = [
-    ("compare {bag} --filters nope --oosm naive -o {tmp}/c", 1, ["Unknown filter", "nope"]),
-    ("compare {bag} --filters ekf --oosm nope -o {tmp}/c", 1, ["Unknown delay strategy", "nope"]),
+    ("compare {bag} --filters nope --oosm naive -o {tmp}/c", 2, ["--filters", "unknown filter 'nope'"]),
+    ("compare {bag} --filters ekf --oosm nope -o {tmp}/c", 2, ["--oosm", "unknown delay strategy 'nope'"]),
     ("compare {bag} --filters ekf --oosm naive --grid {tmp}/missing.toml -o {tmp}/c", 1, ["missing.toml"]),
     ("compare {bag} --filters ekf --oosm naive --grid {tmp}/unknown.toml -o {tmp}/c", 1, ["nope_key"]),
     (
@@ -31,12 +33,13 @@ CASES = [
     ("compare {bag} --filters ekf --oosm naive --jobs 0 -o {tmp}/c", 1, ["at least 1", "0"]),
     ("compare {bag} --filters ekf --oosm naive -o {tmp}/foreign", 1, ["exists", "--force"]),
     ("report {tmp}/missing_run -o {tmp}/r", 1, ["missing_run", "does not exist"]),
-    ("report {tmp}/foreign -o {tmp}/r", 1, ["foreign", "missing config.toml"]),
+    ("report {tmp}/foreign -o {tmp}/r", 1, ["foreign", "is not a run folder", "estwork replay LOG"]),
+    ("report {tmp}/t0 -o {tmp}/r", 1, ["estwork tune folder, not a run folder", "t0/index.html"]),
     ("report {bag} -o {tmp}/r", 1, ["not a folder"]),
     ("demo -o {tmp}/foreign --force", 1, ["did not write", ".estwork.json"]),
     ("tune {bag} --filter ekf --oosm naive --params nope -o {tmp}/t", 1, ["--params", "nope"]),
     ("tune {bag} --filter ekf --oosm naive --params= -o {tmp}/t", 1, ["--params", "names no parameter"]),
-    ("tune {bag} --filter nope --oosm naive -o {tmp}/t", 1, ["Unknown filter"]),
+    ("tune {bag} --filter nope --oosm naive -o {tmp}/t", 2, ["--filter", "unknown filter 'nope'"]),
     ("tune {tmp}/missing.bag --filter ekf --oosm naive -o {tmp}/t", 1, ["missing.bag", "does not exist"]),
     ("tune {bag} --filter ekf --oosm naive -o {bag}", 1, ["is the input"]),
     ("tune {bag} --filter ekf --oosm naive --window-s 0 -o {tmp}/t", 2, ["--window-s", "0"]),
@@ -44,10 +47,11 @@ CASES = [
     ("tune {bag} --filter ekf --oosm naive --scheduler tcp://h:1 -o {tmp}/t", 1, ["needs --executor dask"]),
     ("tune {bag} --filter ekf --oosm naive --executor dask --jobs 0 -o {tmp}/t", 1, ["at least 1", "0"]),
     ("calibrate {tmp}/missing.bag -o {tmp}/k", 1, ["missing.bag", "does not exist"]),
+    ("calibrate {bag} --filter nope -o {tmp}/k", 2, ["--filter", "unknown filter 'nope'"]),
     ("calibrate {bag} --offset-min 0.2 --offset-max -0.2 -o {tmp}/k", 1, ["range is empty"]),
     ("fly nope_scenario --filter ekf --oosm reprocess -o {tmp}/f", 1, ["nope_scenario", "shipped scenario"]),
-    ("fly t3_1_hover --filter nope --oosm reprocess -o {tmp}/f", 1, ["Unknown filter"]),
-    ("fly t3_1_hover --filter ekf --oosm nope -o {tmp}/f", 1, ["Unknown delay strategy"]),
+    ("fly t3_1_hover --filter nope --oosm reprocess -o {tmp}/f", 2, ["--filter", "unknown filter 'nope'"]),
+    ("fly t3_1_hover --filter ekf --oosm nope -o {tmp}/f", 2, ["--oosm", "unknown delay strategy 'nope'"]),
     (
         "fly t3_1_hover --filter ukf --oosm larsen -o {tmp}/f",
         1,
@@ -71,6 +75,10 @@ def test_a_workbench_command_on_bad_input_says_one_line_and_touches_nothing(  # 
     foreign = tmp_path / "foreign"
     foreign.mkdir()
     (foreign / "notes.txt").write_text("keep me")
+    tune_folder = tmp_path / "t0"  # another command's folder, as its marker describes it
+    tune_folder.mkdir()
+    (tune_folder / MARKER).write_text(json.dumps({"kind": "tune", "complete": True}))
+    (tune_folder / "index.html").write_text("<html></html>")
     before_bag, before_foreign = sha256_tree(tiny_bag), sha256_tree(foreign)
     args = command.format(bag=tiny_bag, tmp=tmp_path).split()
     result = cli(*args)

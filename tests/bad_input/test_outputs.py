@@ -61,6 +61,16 @@ def test_sample_under_a_file_is_refused_before_the_work(cli, tmp_path: Path) -> 
     assert_one_error(result, 1, "not a folder")
 
 
+@pytest.mark.parametrize("command", ["sample", "simulate t3_1_hover -o"])
+def test_an_output_suffix_that_names_no_format_is_refused(cli, tmp_path: Path, command: str) -> None:  # type: ignore[no-untyped-def]
+    out = tmp_path / "flight.txt"  # without the check: a ROS 2 bag folder named flight.txt
+    result = cli(*command.split(), str(out), "--duration", "1")
+    assert_one_error(result, 1, "flight.txt", "flight.bag, flight.mcap or flight/", "--format")
+    assert not out.exists()
+    assert cli(*command.split(), str(out), "--duration", "1", "--format", "ros2", "--quiet").code == 0
+    assert (out / "metadata.yaml").is_file()  # asked for by name: a ROS 2 bag folder
+
+
 def test_simulate_may_not_overwrite_its_scenario(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     scenario = tmp_path / "sc.toml"
     scenario.write_text('name = "x"\n')

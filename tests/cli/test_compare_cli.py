@@ -94,10 +94,29 @@ def test_a_bad_grid_is_one_line(bag: Path, tmp_path: Path, capsys: pytest.Captur
 
 
 @pytest.mark.parametrize(
+    ("extra", "words"),
+    [
+        (["--filters", "ekf,nope"], ["argument --filters", "unknown filter 'nope'", "ekf, ekf-lever"]),
+        (["--filters", "ekf", "--oosm", "naive,later"], ["argument --oosm", "'later'", "reprocess"]),
+        (["--filters", " , "], ["argument --filters", "expected comma-separated"]),
+    ],
+)
+def test_an_unknown_name_is_a_usage_error_before_any_log_is_read(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: list[str], words: list[str]
+) -> None:
+    out = tmp_path / "cmp"
+    with pytest.raises(SystemExit) as exit_info:  # the log does not exist: it is never opened
+        main(["compare", str(tmp_path / "missing.bag"), *extra, "-o", str(out), "-q"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ": error:" in ln]  # argparse: usage, then one error line
+    assert len(lines) == 1 and all(w in lines[0] for w in words), err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
     ("extra", "match"),
     [
-        (["--filters", "ekf,nope"], "Unknown filter 'nope'"),
-        (["--filters", "ekf", "--oosm", "naive,later"], "Unknown delay strategy 'later'"),
         (["--filters", "ekf", "--jobs", "0"], "at least 1"),
         (["--filters", "ekf", "--scheduler", "tcp://127.0.0.1:1"], "needs --executor dask"),
     ],

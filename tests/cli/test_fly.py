@@ -203,8 +203,6 @@ def test_a_diverging_flight_stops_with_a_message_and_keeps_its_data(
     ("argv", "needle"),
     [
         (["fly", "no_such_scenario", "--on-truth"], "no_such_scenario"),
-        (["fly", "t3_1_hover", "--filter", "kalmanx"], "kalmanx"),
-        (["fly", "t3_1_hover", "--oosm", "sometimes"], "sometimes"),
     ],
 )
 def test_bad_input_is_one_line(
@@ -213,6 +211,23 @@ def test_bad_input_is_one_line(
     code = main([*argv, "-o", str(tmp_path / "run")])
     err = capsys.readouterr().err.strip()
     assert code == 1 and len(err.splitlines()) == 1 and needle in err, err
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["fly", "t3_1_hover", "--filter", "kalmanx"], "argument --filter: unknown filter 'kalmanx'"),
+        (["fly", "t3_1_hover", "--oosm", "sometimes"], "argument --oosm: unknown delay strategy 'sometimes'"),
+    ],
+)
+def test_an_unknown_name_is_a_usage_error(
+    argv: list[str], needle: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        main([*argv, "-o", str(tmp_path / "run")])
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ": error:" in ln]
+    assert exit_info.value.code == 2 and len(lines) == 1 and needle in lines[0], lines
     assert not (tmp_path / "run").exists()
 
 

@@ -113,17 +113,28 @@ def test_the_saved_config_replays_to_the_same_result(bag: Path, tmp_path: Path) 
 
 
 @pytest.mark.parametrize(
-    ("args", "needle"),
+    ("args", "words"),
     [
-        (["--filter", "kalman"], "Unknown filter 'kalman'; choose one of"),
-        (["--filter", "eskf", "--oosm", "later"], "Unknown delay strategy 'later'"),
+        (
+            ["--filter", "kalman"],
+            ["argument --filter", "unknown filter 'kalman'", "ekf, ekf-lever", "ukf-eskf"],
+        ),
+        (
+            ["--filter", "eskf", "--oosm", "later"],
+            ["argument --oosm", "unknown delay strategy 'later'", "reprocess"],
+        ),
     ],
 )
-def test_bad_names_list_the_valid_ones(
-    bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], needle: str
+def test_bad_names_list_the_valid_ones_before_the_log_is_read(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], words: list[str]
 ) -> None:
-    assert main(["replay", str(bag), *args, "-o", str(tmp_path / "r")]) == 1
-    assert needle in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_info:  # the log does not exist: it is never opened
+        main(["replay", str(tmp_path / "missing.bag"), *args, "-o", str(tmp_path / "r")])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ": error:" in ln]
+    assert len(lines) == 1 and all(w in lines[0] for w in words), err
+    assert not (tmp_path / "r").exists()
 
 
 def test_an_unknown_tuning_key_is_named(

@@ -90,6 +90,14 @@ def test_mcap_reader_decodes_the_estimate_with_its_covariances(
     np.testing.assert_array_equal(np.diagonal(twist_cov[:, 3:, 3:], axis1=1, axis2=2), UNKNOWN_VAR)
 
 
+def test_an_odometry_bag_name_that_names_no_bag_is_refused(tmp_path: Path) -> None:
+    from estwork.errors import OutputError
+
+    with pytest.raises(OutputError, match=r"odom\.txt.*odom\.bag, odom\.mcap or odom/"):
+        odometry_storage(tmp_path / "odom.txt")
+    assert odometry_storage(tmp_path / "ODOM.BAG") == "ros1"
+
+
 def test_ros1_and_ros2_bags_read_back_with_rosbags(log: Log, eskf_run: Estimates, tmp_path: Path) -> None:
     from rosbags.highlevel import AnyReader
 
