@@ -167,17 +167,37 @@ def _columns(header: tuple[str, ...], kind: str, n: int, where: str) -> list[str
             msg = f"{where}: {n} columns but no header naming them; add the EuRoC header line."
             raise DataError(msg)
         return order[:n]
-    names = []
+    expected = ",".join(_HEADERS[c] for c in _required(kind))
+    names: list[str] = []
     for raw in header[:n]:
         name = _canonical_name(raw)
         if name is None:
-            msg = f"{where}: unknown column {raw!r}; expected EuRoC ASL names such as {_HEADERS['px']!r}."
+            msg = (
+                f"{where}: unknown column {raw!r}; a EuRoC {kind} data.csv starts with the header {expected}"
+            )
+            raise DataError(msg)
+        if name in names:
+            first = header[names.index(name)]
+            msg = f"{where}: columns {first!r} and {raw!r} are the same quantity; name each once."
             raise DataError(msg)
         names.append(name)
     if names[0] != "t":
         msg = f"{where}: the first column must be the timestamp, got {header[0]!r}."
         raise DataError(msg)
+    missing = [_HEADERS[c] for c in _required(kind) if c not in names]
+    if missing:
+        msg = (
+            f"{where}: no column {', '.join(repr(m) for m in missing)} in the header; "
+            f"a EuRoC {kind} data.csv starts with the header {expected}"
+        )
+        raise DataError(msg)
     return names
+
+
+def _required(kind: str) -> tuple[str, ...]:
+    """The columns a ``kind`` stream must have, timestamp first (truth: velocity and biases optional)."""
+    order = _DEFAULT_ORDER[kind]
+    return order[:8] if kind == "truth" else order
 
 
 def read_stream(csv: Path, kind: str, *, where: str) -> pd.DataFrame:

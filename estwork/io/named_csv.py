@@ -19,7 +19,7 @@ import pandas as pd
 from estwork.conventions import quat_exp_batch, quat_multiply_batch
 from estwork.errors import DataError
 from estwork.io.schema import make_frame
-from estwork.io.text import parse_stamps
+from estwork.io.text import numbers_or_error, parse_stamps
 
 __all__ = ["named_csv_kind", "read_named_csv"]
 
@@ -69,8 +69,10 @@ def read_named_csv(path: Path) -> tuple[str, pd.DataFrame]:
         raise DataError(msg)
 
     def num(name: str) -> np.ndarray:
-        values = pd.to_numeric(raw[cols[name]].str.strip(), errors="coerce").to_numpy(np.float64)
-        return values
+        return numbers_or_error(raw[cols[name]], where=where, name=cols[name], first_line=2)
+
+    def num_or_nan(name: str) -> np.ndarray:
+        return pd.to_numeric(raw[cols[name]].str.strip(), errors="coerce").to_numpy(np.float64)
 
     if kind == "imu":
         data: dict[str, np.ndarray] = {"t_recv_ns": t_ns}
@@ -79,7 +81,7 @@ def read_named_csv(path: Path) -> tuple[str, pd.DataFrame]:
         for axis in "xyz":
             data[f"a{axis}"] = num(f"acc_{axis}")
         if {"euler_x", "euler_y", "euler_z"} <= set(cols):
-            rpy = np.column_stack([num("euler_x"), num("euler_y"), num("euler_z")])
+            rpy = np.column_stack([num_or_nan("euler_x"), num_or_nan("euler_y"), num_or_nan("euler_z")])
             if np.isfinite(rpy).all():
                 q = _quat_from_zyx_deg(rpy)
                 for i, name in enumerate(("qx", "qy", "qz", "qw")):

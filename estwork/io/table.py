@@ -21,6 +21,7 @@ import pandas as pd
 from estwork.errors import DataError
 from estwork.io.log import Log, LogMeta
 from estwork.io.parquet import read_frame, write_frame
+from estwork.io.text import numbers_or_error
 
 __all__ = [
     "meta_from_dict",
@@ -41,7 +42,7 @@ def stream_kind(columns: list[str]) -> str:
     return "pose"
 
 
-def _to_frame(frame: pd.DataFrame, where: str) -> pd.DataFrame:
+def _to_frame(frame: pd.DataFrame, where: str, first_line: int | None) -> pd.DataFrame:
     if frame.index.name != "t_ns":
         if "t_ns" not in frame.columns:
             msg = f"{where}: no 't_ns' column; canonical tables are indexed by integer t_ns."
@@ -65,8 +66,7 @@ def _to_frame(frame: pd.DataFrame, where: str) -> pd.DataFrame:
             try:
                 out[col] = frame[col].to_numpy(dtype=np.float64)
             except (TypeError, ValueError):
-                msg = f"{where}: column {col!r} is not numeric."
-                raise DataError(msg) from None
+                out[col] = numbers_or_error(frame[col], where=where, name=str(col), first_line=first_line)
     result = pd.DataFrame(out, index=pd.Index(frame.index.to_numpy(np.int64), name="t_ns"))
     return result
 
@@ -87,7 +87,7 @@ def read_stream_file(path: Path, fmt: str) -> tuple[str, pd.DataFrame]:
             msg = f"{where}: cannot read as canonical CSV: {err}"
             raise DataError(msg) from None
         frame.columns = [c.lstrip("#").strip() for c in frame.columns]
-    frame = _to_frame(frame, where)
+    frame = _to_frame(frame, where, None if fmt == "parquet" else 2)
     kind = stream_kind(list(frame.columns))
     if kind != "truth" and "t_recv_ns" not in frame.columns:
         frame.insert(0, "t_recv_ns", frame.index.to_numpy())
@@ -140,7 +140,7 @@ def read_log_dir(path: Path) -> tuple[Log, dict[str, Any]]:
     except (OSError, ValueError) as err:
         msg = f"{str(path)!r}: cannot read the estwork log folder: {err}"
         raise DataError(msg) from None
-    imu = _to_frame(imu, f"{path}/imu.parquet")
-    pose = _to_frame(pose, f"{path}/pose.parquet")
-    truth = _to_frame(truth, f"{path}/truth.parquet") if truth is not None else None
+    imu = _to_frame(imu, f"{path}/imu.parquet", None)
+    pose = _to_frame(pose, f"{path}/pose.parquet", None)
+    truth = _to_frame(truth, f"{path}/truth.parquet", None) if truth is not None else None
     return Log(imu, pose, truth, meta_from_dict(doc.get("meta", {}))), doc

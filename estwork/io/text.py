@@ -124,6 +124,28 @@ def _is_number(col: pd.Series) -> tuple[np.ndarray, np.ndarray]:
     return num, ~np.isnan(num) | nonfinite_token
 
 
+def numbers_or_error(col: pd.Series, *, where: str, name: str, first_line: int | None) -> np.ndarray:
+    """A text or object column as float64, or one error naming the first value that is no number.
+
+    Args:
+        col: The column as read (any dtype; ``nan``/``inf`` spellings count as numbers).
+        where: The file, for the message.
+        name: The column as the file names it.
+        first_line: The file line of the column's first value (a CSV with one header line: 2);
+            None names the row (0-based) instead, for files without lines.
+
+    Raises:
+        DataError: ``FILE: column NAME at line L holds 'VALUE', not a number.``
+    """
+    values, ok = _is_number(col)
+    if not ok.all():
+        row = int(np.argmin(ok))
+        at = f"row {row}" if first_line is None else f"line {row + first_line}"
+        msg = f"{where}: column {name!r} at {at} holds {str(col.iat[row])!r}, not a number."
+        raise DataError(msg)
+    return values
+
+
 def read_numeric_table(path: Path, *, sep: str, n_min: int, scale_ns: int, where: str) -> NumericTable:
     """Read a numeric table whose first column is a stamp.
 

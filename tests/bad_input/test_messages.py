@@ -98,6 +98,65 @@ def test_a_euroc_folder_without_imu0_warns(cli, tmp_path: Path) -> None:  # type
     assert any("no imu0/data.csv" in w for w in result.warnings), result.err
 
 
+@pytest.mark.parametrize(
+    ("stream", "old", "new", "needles"),
+    [
+        # a column renamed to another stream's quantity: the missing one by its EuRoC name
+        (
+            "imu0",
+            "a_RS_S_z [m s^-2]",
+            "p_RS_R_z [m]",
+            ["no column 'a_RS_S_z [m s^-2]'", "w_RS_S_x [rad s^-1]"],
+        ),
+        # a name EuRoC does not have: the header this stream needs
+        (
+            "imu0",
+            "a_RS_S_z",
+            "acc_z",
+            ["unknown column 'acc_z [m s^-2]'", "a EuRoC imu data.csv", "a_RS_S_z"],
+        ),
+        # one quantity twice
+        ("vicon0", "p_RS_R_z", "p_RS_R_y", ["'p_RS_R_y [m]' and 'p_RS_R_y [m]'", "name each once"]),
+    ],
+    ids=["missing", "unknown", "twice"],
+)
+def test_a_euroc_header_names_the_file_and_the_euroc_column(  # type: ignore[no-untyped-def]
+    cli, tmp_path: Path, stream: str, old: str, new: str, needles: list[str]
+) -> None:
+    log = synthetic_log(SyntheticSpec(duration_s=1.0), seed=0)
+    folder = save(log, tmp_path / "euroc", format="euroc")
+    csv = folder / "mav0" / stream / "data.csv"
+    header, rest = csv.read_text().split("\n", 1)
+    assert old in header
+    csv.write_text(header.replace(old, new) + "\n" + rest)
+    before = sha256_tree(folder)
+    line = assert_one_error(cli("info", str(folder)), 1, str(csv), *needles)
+    assert "'az'" not in line and "'pz'" not in line  # estwork's own column names stay inside
+    assert sha256_tree(folder) == before
+
+
+def test_a_value_that_is_no_number_is_named_by_file_column_and_line(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    xsens = tmp_path / "IMU_1.csv"  # descriptive column names; the Euler angles are optional
+    xsens.write_text(
+        "time,Euler_X,Euler_Y,Euler_Z,Acc_X,Acc_Y,Acc_Z,Gyr_X,Gyr_Y,Gyr_Z\n"
+        "0,0,0,90,0,0,9.81,1,0,0\n"
+        "0.01,,,,0,n/a,9.81,0,1,0\n"
+    )
+    assert_one_error(
+        cli("info", str(xsens)), 1, str(xsens), "column 'Acc_Y' at line 3 holds 'n/a', not a number"
+    )
+    imu = synthetic_log(SyntheticSpec(duration_s=1.0), seed=0).imu.reset_index()
+    canonical = tmp_path / "imu.csv"  # estwork's canonical table, the header on line 1
+    text = imu.to_csv(index=False).splitlines()
+    fields = text[7].split(",")
+    fields[imu.columns.get_loc("ax")] = "abc"
+    text[7] = ",".join(fields)
+    canonical.write_text("\n".join(text) + "\n")
+    assert_one_error(
+        cli("info", str(canonical)), 1, str(canonical), "column 'ax' at line 8 holds 'abc', not a number"
+    )
+
+
 def test_a_non_utf8_file_name_loads(cli, tiny_bag: Path, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     import os
 
