@@ -37,11 +37,13 @@ import subprocess
 import sys
 import tempfile
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
 
+from estwork.errors import DataWarning
 from estwork.filters import default_tuning, make_filter
 from estwork.filters.tuning import Tuning
 from estwork.io import Log
@@ -223,6 +225,9 @@ def main() -> int:
     if args.compile:
         print(_cold_compile())
     now = time.process_time if args.clock == "cpu" else time.perf_counter
+    # drop refuses every pose of this log (all 0.1 s late, past its tolerance): its row times the
+    # predict-only path, and replay's "no measurement was ever applied" warning says so each run
+    warnings.filterwarnings("ignore", message=r".*no measurement was ever applied", category=DataWarning)
     t0 = time.perf_counter()
     spec = SyntheticSpec(
         duration_s=args.minutes * 60.0, imu_rate_hz=200.0, pose_rate_hz=10.0, pose_delay_s=0.1
