@@ -80,7 +80,9 @@ figure img { max-width: 100%; border: 1px solid #ddd; }
 figcaption { font-size: 0.9rem; color: #444; }
 pre { background: #f6f6f6; padding: 0.6rem; overflow-x: auto; font-size: 0.8rem; }
 .note { color: #555; font-size: 0.9rem; }
-.wide { overflow-x: auto; }
+.wide { overflow-x: auto; width: max-content; max-width: calc(100vw - 2rem); position: relative; left: 50%;
+        transform: translateX(-50%); }
+.wide table { font-size: 0.85rem; }
 details { margin: 0.5rem 0; }
 """
 
