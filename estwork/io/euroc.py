@@ -168,8 +168,14 @@ def _columns(header: tuple[str, ...], kind: str, n: int, where: str) -> list[str
             raise DataError(msg)
         return order[:n]
     expected = ",".join(_HEADERS[c] for c in _required(kind))
+    if len(header) != n:
+        msg = (
+            f"{where}: the header names {len(header)} column(s) but the rows hold {n}; "
+            "name every column once, in the order of the rows"
+        )
+        raise DataError(msg)
     names: list[str] = []
-    for raw in header[:n]:
+    for raw in header:
         name = _canonical_name(raw)
         if name is None:
             msg = (

@@ -146,6 +146,39 @@ def numbers_or_error(col: pd.Series, *, where: str, name: str, first_line: int |
     return values
 
 
+def _table_width(frame: pd.DataFrame) -> tuple[int, np.ndarray]:
+    """The table's column count (the most common row width) and each row's width.
+
+    A row's width is the position of its last non-empty field; blank lines have width 0.
+    The most common width of the non-blank rows is the table's, so that one row with a
+    field too many (or too few) is the row that does not fit, not every other one.
+    """
+    filled = (frame != "").to_numpy(dtype=bool)
+    if filled.size == 0:
+        return 0, np.zeros(len(frame), dtype=np.int64)
+    has = filled.any(axis=1)
+    width = np.where(has, filled.shape[1] - np.argmax(filled[:, ::-1], axis=1), 0).astype(np.int64)
+    if not has.any():
+        return 0, width
+    return int(np.argmax(np.bincount(width[has]))), width
+
+
+def _refuse_empty_columns(frame: pd.DataFrame, full: np.ndarray, header: tuple[str, ...], where: str) -> None:
+    """A column that is empty in every full-width row would shift the names after it: refused."""
+    if not full.any():
+        return
+    filled = (frame.iloc[full] != "").to_numpy(dtype=bool).any(axis=0)
+    if filled.all():
+        return
+    j = int(np.argmin(filled))
+    name = f" {header[j]!r}" if j < len(header) else ""
+    msg = (
+        f"{where}: column {j + 1}{name} is empty in every row; fill it, or remove the column "
+        "and its name from the header."
+    )
+    raise DataError(msg)
+
+
 def read_numeric_table(path: Path, *, sep: str, n_min: int, scale_ns: int, where: str) -> NumericTable:
     """Read a numeric table whose first column is a stamp.
 
@@ -216,24 +249,25 @@ def read_numeric_table(path: Path, *, sep: str, n_min: int, scale_ns: int, where
     )
     frame = frame.iloc[~comment]
     lines = lines[~comment]
-    frame = frame.loc[:, (frame != "").any(axis=0).to_numpy()]
-    ncols = frame.shape[1]
+    ncols, width = _table_width(frame)
     if ncols < n_min:
         msg = f"{where}: has {ncols} column(s), expected at least {n_min}; is it the right file?"
         raise DataError(msg)
+    frame = frame.iloc[:, :ncols]
+    _refuse_empty_columns(frame, width == ncols, header, where)
     t_ns, ok, resolution = parse_stamps(frame.iloc[:, 0], scale_ns)
     values = np.empty((len(frame), ncols - 1), dtype=np.float64)
     present = np.ones((len(frame), ncols - 1), dtype=bool)
     for j in range(1, ncols):
         values[:, j - 1], present[:, j - 1] = _is_number(frame.iloc[:, j])
-    good = ok & present.all(axis=1)
+    good = ok & present.all(axis=1) & (width == ncols)
     bad = ~good
     if bad.all():
-        msg = f"{where}: no data rows (each needs a stamp and {n_min - 1} numbers)."
+        msg = f"{where}: no data rows (each needs a stamp and {ncols - 1} numbers)."
         raise DataError(msg)
     if bad.any():
         warnings.warn(
-            f"{where}: dropped {int(bad.sum())} row(s) that are not {n_min} numbers, at lines "
+            f"{where}: dropped {int(bad.sum())} row(s) that are not {ncols} numbers, at lines "
             f"{format_line_numbers(lines[bad])}.",
             DataWarning,
             stacklevel=2,

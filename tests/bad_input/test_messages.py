@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from estwork.errors import DataError, DataWarning
-from estwork.io import save
+from estwork.io import load, save
 from estwork.io.schema import validate_stream
 from estwork.sim.kinematic import SyntheticSpec, synthetic_log
 from tests.bad_input.conftest import assert_one_error
@@ -154,6 +154,63 @@ def test_a_value_that_is_no_number_is_named_by_file_column_and_line(cli, tmp_pat
     canonical.write_text("\n".join(text) + "\n")
     assert_one_error(
         cli("info", str(canonical)), 1, str(canonical), "column 'ax' at line 8 holds 'abc', not a number"
+    )
+
+
+def _rewrite_rows(csv: Path, edit) -> None:  # type: ignore[no-untyped-def]
+    lines = csv.read_text().split("\n")
+    csv.write_text("\n".join(edit(lines)))
+
+
+def test_one_row_with_a_field_too_many_is_the_row_dropped(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    folder = save(synthetic_log(SyntheticSpec(duration_s=1.0), seed=0), tmp_path / "euroc", format="euroc")
+    csv = folder / "mav0" / "imu0" / "data.csv"
+    rows = len(csv.read_text().strip().split("\n")) - 1
+
+    def extra(lines: list[str]) -> list[str]:
+        lines[49] += ",1.0"  # file line 50
+        return lines
+
+    _rewrite_rows(csv, extra)
+    result = cli("info", str(folder))
+    assert result.code == 0, result.err
+    assert any(f"{csv}: dropped 1 row(s) that are not 12 numbers, at lines 50." in w for w in result.warnings)
+    with pytest.warns(DataWarning, match="at lines 50"):
+        kept = load(folder).imu.shape[0]
+    assert kept == rows - 1  # every other row kept (12 columns: t_recv_ns, q_wb)
+
+
+def test_a_column_empty_in_every_row_is_refused_not_shifted(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    folder = save(synthetic_log(SyntheticSpec(duration_s=1.0), seed=0), tmp_path / "euroc", format="euroc")
+    csv = folder / "mav0" / "state_groundtruth_estimate0" / "data.csv"
+
+    def blank_vx(lines: list[str]) -> list[str]:
+        out = lines[:1]
+        for line in lines[1:]:
+            fields = line.split(",")
+            if len(fields) > 8:
+                fields[8] = ""
+            out.append(",".join(fields))
+        return out
+
+    _rewrite_rows(csv, blank_vx)
+    assert_one_error(
+        cli("info", str(folder)), 1, str(csv), "column 9 'v_RS_R_x [m s^-1]' is empty in every row"
+    )
+
+
+def test_a_header_shorter_than_the_rows_is_refused(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    folder = save(synthetic_log(SyntheticSpec(duration_s=1.0), seed=0), tmp_path / "euroc", format="euroc")
+    csv = folder / "mav0" / "state_groundtruth_estimate0" / "data.csv"
+
+    def drop_name(lines: list[str]) -> list[str]:
+        names = lines[0].split(",")
+        del names[8]  # v_RS_R_x: every later name would label the column before its own
+        return [",".join(names), *lines[1:]]
+
+    _rewrite_rows(csv, drop_name)
+    assert_one_error(
+        cli("info", str(folder)), 1, str(csv), "the header names 19 column(s) but the rows hold 20"
     )
 
 
