@@ -58,6 +58,15 @@ def read_toml(path: str | Path) -> dict[str, Any]:
     except FileNotFoundError:
         msg = f"Config file {str(path)!r} does not exist; check the path."
         raise ConfigError(msg) from None
+    except IsADirectoryError:
+        msg = f"Config file {str(path)!r} is a folder; give a TOML file."
+        raise ConfigError(msg) from None
+    except UnicodeDecodeError as err:  # tomllib decodes UTF-8; a bag, an image or UTF-16 text fails here
+        msg = f"Config file {str(path)!r} is not UTF-8 text (byte {err.start}); give a TOML file."
+        raise ConfigError(msg) from None
+    except OSError as err:
+        msg = f"Config file {str(path)!r} cannot be read: {err.strerror or err}."
+        raise ConfigError(msg) from None
     except tomllib.TOMLDecodeError as err:
         msg = f"Config file {str(path)!r} is not valid TOML: {err}"
         raise ConfigError(msg) from None

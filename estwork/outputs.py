@@ -86,6 +86,7 @@ def check_output(
     force: bool = False,
     kind: str,
     recognise: Callable[[Path], bool] | None = None,
+    exists_hint: str = "pass --force to replace it (only outputs estwork wrote are replaced)",
 ) -> None:
     """Refuse an output path before the work starts.
 
@@ -95,8 +96,10 @@ def check_output(
         force: Whether an existing output may be replaced.
         kind: What is written (``run``, ``compare``, ``report``, ``log`` …), for the messages
             and for recognising an existing folder through its marker.
-        recognise: For outputs without a marker (a bag file), tells whether an existing
-            ``path`` is something estwork would write.
+        recognise: For outputs without a marker (a bag file or folder), tells whether an
+            existing ``path`` is one estwork wrote (:func:`estwork.io.bag_owner.written_by_estwork`).
+        exists_hint: What to do about an existing output when ``force`` is False (a command
+            without ``--force`` says what it does instead).
 
     Raises:
         OutputError: The path is unusable; the message says why and what to do.
@@ -126,13 +129,15 @@ def check_output(
     if not (out.exists() or out.is_symlink()):
         return
     if not force:
-        msg = f"output {shown} exists; pass --force to replace it (only outputs estwork wrote are replaced)"
+        msg = f"output {shown} exists; {exists_hint}"
         raise OutputError(msg)
     if out.is_symlink():
         msg = f"output {shown} is a symbolic link; --force replaces only outputs estwork wrote"
         raise OutputError(msg)
     if out.is_dir():
         marker = read_marker(out)
+        if marker is None and recognise is not None and recognise(out):
+            return  # a folder output without a marker that carries estwork's own mark (a ROS 2 bag)
         if marker is None:
             msg = (
                 f"output {shown} is a folder estwork did not write (no {MARKER}); --force replaces only "
@@ -140,9 +145,7 @@ def check_output(
             )
             raise OutputError(msg)
         if marker.get("kind") not in (kind, None):
-            msg = (
-                f"output {shown} holds an estwork {marker.get('kind')}, not a {kind}; choose another path"
-            )
+            msg = f"output {shown} holds an estwork {marker.get('kind')}, not a {kind}; choose another path"
             raise OutputError(msg)
         return
     if recognise is None or not recognise(out):

@@ -10,7 +10,16 @@ from typing import TYPE_CHECKING
 
 from estwork.cli.info import add_log_options, given_offset_s, load_selected
 from estwork.cli.names import filter_name
-from estwork.cli.options import vector3
+from estwork.cli.options import (
+    MAX_CALIB_WINDOW_S,
+    MAX_HORIZON_S,
+    MAX_TIME_OFFSET_S,
+    MIN_CALIB_WINDOW_S,
+    MIN_OFFSET_STEP_S,
+    finite_float,
+    positive_seconds,
+    vector3,
+)
 
 if TYPE_CHECKING:
     from estwork.eval.time_offset import OffsetResult, OffsetSearch
@@ -22,11 +31,22 @@ __all__ = ["add_arguments", "add_search_options", "calibrated_offset", "resolve_
 
 def add_search_options(p: argparse.ArgumentParser) -> None:
     """The options of the offset search (shared with ``replay --pose-time-offset auto``)."""
-    p.add_argument("--offset-min", type=float, default=-0.3, metavar="S", help="smallest candidate [s]")
-    p.add_argument("--offset-max", type=float, default=0.3, metavar="S", help="largest candidate [s]")
-    p.add_argument("--offset-step", type=float, default=0.05, metavar="S", help="coarse grid step [s]")
+    offset = finite_float("seconds", -MAX_TIME_OFFSET_S, MAX_TIME_OFFSET_S)
+    p.add_argument("--offset-min", type=offset, default=-0.3, metavar="S", help="smallest candidate [s]")
+    p.add_argument("--offset-max", type=offset, default=0.3, metavar="S", help="largest candidate [s]")
     p.add_argument(
-        "--calib-window", type=float, default=20.0, metavar="S", help="log slice scored by the search [s]"
+        "--offset-step",
+        type=positive_seconds(MIN_OFFSET_STEP_S, MAX_HORIZON_S),
+        default=0.05,
+        metavar="S",
+        help="coarse grid step [s]",
+    )
+    p.add_argument(
+        "--calib-window",
+        type=positive_seconds(MIN_CALIB_WINDOW_S, MAX_CALIB_WINDOW_S),
+        default=20.0,
+        metavar="S",
+        help="log slice scored by the search [s]",
     )
 
 

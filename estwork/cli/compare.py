@@ -13,7 +13,7 @@ from pathlib import Path
 
 from estwork.cli.info import add_log_options
 from estwork.cli.names import filter_list, strategy_list
-from estwork.cli.options import vector3
+from estwork.cli.options import MAX_JOBS, bounded_int, vector3
 
 __all__ = ["add_arguments", "run"]
 
@@ -49,7 +49,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--grid", type=Path, metavar="GRID.toml", help="tuning values or scale factors to sweep")
     p.add_argument("-o", "--out", type=Path, required=True, help="compare folder (resumed when it exists)")
-    p.add_argument("--jobs", "-j", type=int, default=1, metavar="N", help="jobs run at once")
+    p.add_argument(
+        "--jobs", "-j", type=bounded_int("jobs", 1, MAX_JOBS), default=1, metavar="N", help="jobs run at once"
+    )
     p.add_argument("--executor", choices=("local", "dask"), default="local", help="where jobs run")
     p.add_argument(
         "--scheduler", metavar="ADDR", help="Dask scheduler, tcp://HOST:8786 (default: a LocalCluster)"
@@ -148,7 +150,8 @@ def run(args: argparse.Namespace) -> int:
     n = len(result.job_ids)
     done = n - len(result.failed)
     print(
-        f"{args.out}: {n} jobs, {len(result.ran)} run now, {len(result.skipped)} done before, "
+        f"{args.out}: {n} job{'' if n == 1 else 's'}, {len(result.ran)} run now, "
+        f"{len(result.skipped)} done before, "
         f"{len(result.failed)} failed, {len(result.diverged)} diverged; results {args.out / 'results.csv'}"
         + (f"; report {result.report}" if result.report is not None else "")
     )

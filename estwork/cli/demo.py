@@ -19,6 +19,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from estwork.cli.options import MAX_JOBS, bounded_int
+
 if TYPE_CHECKING:
     from estwork.compare import CompareSpec
 
@@ -205,7 +207,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--quick", action="store_true", help="figure8 alone instead of two logs (4 runs, the CI size)"
     )
-    p.add_argument("--jobs", type=int, default=2, metavar="N", help="replays in parallel (default 2)")
+    p.add_argument(
+        "--jobs",
+        type=bounded_int("jobs", 1, MAX_JOBS),
+        default=2,
+        metavar="N",
+        help="replays in parallel (default 2)",
+    )
     p.add_argument("--force", action="store_true", help="replace an existing demo folder")
 
 

@@ -49,7 +49,12 @@ def _many(what: str, known: Callable[[], tuple[str, ...]]) -> Callable[[str], tu
         if not names:
             msg = f"expected comma-separated {what} names, got {text!r}"
             raise argparse.ArgumentTypeError(msg)
-        return tuple(one(n) for n in names)
+        parsed = tuple(one(n) for n in names)
+        twice = next((n for i, n in enumerate(parsed) if n in parsed[:i]), None)
+        if twice is not None:
+            msg = f"lists the {what} {twice!r} twice; name each once"
+            raise argparse.ArgumentTypeError(msg)
+        return parsed
 
     parse.__name__ = f"{what} list"
     return parse

@@ -14,6 +14,10 @@ The documented limits (also in the README):
 - ``simulate --duration``: ``MIN_SIM_DURATION_S <= S <= MAX_SIM_DURATION_S``.
 - ``--lever-arm``: three finite values, each ``|v| <= MAX_LEVER_ARM_M``.
 - ``--seed``: an integer in ``[0, 2**63 - 1]``.
+- ``--offset-min``/``--offset-max``: within ``MAX_TIME_OFFSET_S``; ``--offset-step``:
+  ``MIN_OFFSET_STEP_S`` to ``MAX_HORIZON_S``; ``--calib-window``: ``MIN_CALIB_WINDOW_S`` to
+  ``MAX_CALIB_WINDOW_S``.
+- ``--jobs``: an integer in ``[1, MAX_JOBS]``.
 """
 
 from __future__ import annotations
@@ -23,13 +27,17 @@ import math
 from collections.abc import Callable, Collection, Iterator, Sequence
 
 __all__ = [
+    "MAX_CALIB_WINDOW_S",
     "MAX_HORIZON_S",
+    "MAX_JOBS",
     "MAX_LEVER_ARM_M",
     "MAX_SAMPLE_DURATION_S",
     "MAX_SEED",
     "MAX_SIM_DURATION_S",
     "MAX_TIME_OFFSET_S",
+    "MIN_CALIB_WINDOW_S",
     "MIN_HORIZON_S",
+    "MIN_OFFSET_STEP_S",
     "MIN_SAMPLE_DURATION_S",
     "MIN_SIM_DURATION_S",
     "LazyChoices",
@@ -61,6 +69,14 @@ MAX_LEVER_ARM_M = 100.0
 """Largest magnitude of one ``--lever-arm`` component [m]."""
 MAX_SEED = 2**63 - 1
 """Largest ``--seed``."""
+MIN_OFFSET_STEP_S = 1e-4
+"""Finest ``--offset-step`` of the clock-offset search [s]."""
+MIN_CALIB_WINDOW_S = 0.1
+"""Shortest ``--calib-window`` [s]."""
+MAX_CALIB_WINDOW_S = 86400.0
+"""Longest ``--calib-window`` [s] (a day)."""
+MAX_JOBS = 1024
+"""Most parallel ``--jobs``."""
 
 
 def parse_finite(text: str, what: str) -> float:

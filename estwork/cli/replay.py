@@ -117,6 +117,36 @@ def resolve_args_tuning(args: argparse.Namespace, log: Log) -> ResolvedTuning:
     return apply_sensor_options(args, log, resolved)
 
 
+def _check_odometry_bag(args: argparse.Namespace) -> None:
+    """``--odometry-bag``: a bag name, outside the log and the run folder, replaced only with ``--force``.
+
+    Raises:
+        OutputError: The path is unusable (before any work starts).
+    """
+    import os
+
+    from estwork.errors import OutputError
+    from estwork.io.bag_owner import written_by_estwork
+    from estwork.outputs import check_output
+    from estwork.replay.odometry import odometry_storage
+
+    bag, run_dir = Path(os.path.abspath(args.odometry_bag)), Path(os.path.abspath(args.out))
+    if bag == run_dir or run_dir in bag.parents or bag in run_dir.parents:
+        msg = (
+            f"--odometry-bag {str(args.odometry_bag)!r} overlaps the run folder {str(args.out)!r}; "
+            "write the bag beside the run folder"
+        )
+        raise OutputError(msg)
+    check_output(
+        args.odometry_bag,
+        inputs=[Path(args.log)],
+        force=args.force,
+        kind="odometry bag",
+        recognise=written_by_estwork,
+    )
+    odometry_storage(args.odometry_bag)  # a name that names no bag is refused before the work
+
+
 def run(args: argparse.Namespace) -> int:
     """Load, replay, score and write the run folder."""
     from dataclasses import asdict
@@ -156,11 +186,7 @@ def run(args: argparse.Namespace) -> int:
     options = pick_options(args.oosm, {"horizon_s": args.horizon, "tolerance_s": args.drop_tolerance})
     filt = make_filter(args.filter, tuning)
     if args.odometry_bag is not None:
-        from estwork.outputs import check_output
-        from estwork.replay.odometry import odometry_storage
-
-        check_output(args.odometry_bag, inputs=[Path(args.log)], kind="odometry bag")
-        odometry_storage(args.odometry_bag)  # a name that names no bag is refused before the work
+        _check_odometry_bag(args)
     config = {
         "command": command_line(args),
         "log": str(args.log),

@@ -24,12 +24,17 @@ def save_formats() -> tuple[str, ...]:
 
 
 def is_estwork_log(path: Path) -> bool:
-    """Whether the file ``path`` holds a log of a format estwork writes (what ``--force`` may replace)."""
+    """Whether ``path`` holds a log estwork wrote (what ``--force`` may replace without a marker).
+
+    A bag of a format estwork writes is not enough: it must carry estwork's mark
+    (:mod:`estwork.io.bag_owner`), so that a recording is never replaced.
+    """
     from estwork.errors import DataError
+    from estwork.io.bag_owner import written_by_estwork
     from estwork.io.formats import detect_format
 
     try:
-        return detect_format(path) in save_formats()
+        return detect_format(path) in save_formats() and written_by_estwork(path)
     except DataError:
         return False
 

@@ -24,7 +24,7 @@ from typing import Any
 
 from estwork.cli.info import add_log_options
 from estwork.cli.names import filter_name, strategy_name
-from estwork.cli.options import positive_seconds, vector3
+from estwork.cli.options import MAX_JOBS, bounded_int, positive_seconds, vector3
 
 __all__ = ["add_arguments", "run"]
 
@@ -94,7 +94,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--scheduler", metavar="ADDR", help="Dask scheduler, tcp://HOST:8786 (default: a LocalCluster)"
     )
     p.add_argument(
-        "--jobs", "-j", type=int, default=2, metavar="N", help="LocalCluster workers (--executor dask)"
+        "--jobs",
+        "-j",
+        type=bounded_int("jobs", 1, MAX_JOBS),
+        default=2,
+        metavar="N",
+        help="LocalCluster workers (--executor dask)",
     )
     add_log_options(p)
 
@@ -132,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
     from estwork.oosm import pick_options
     from estwork.outputs import atomic_dir, check_output
     from estwork.tune import Objective, TuneLog, default_params, fit, parse_params
-    from estwork.tune.output import tuning_text, write_figures, write_index
+    from estwork.tune.output import factor_text, tuning_text, write_figures, write_index
     from estwork.tune.params import PARAMETERS, param_values
     from estwork.tune.window import log_window
 
@@ -264,7 +269,7 @@ def run(args: argparse.Namespace) -> int:
             )
             warnings.warn(msg, DataWarning, stacklevel=1)
     parts = [
-        f"{PARAMETERS[n].split('.')[1]} {v:.4g} (x/÷ {f:.3g})"
+        f"{PARAMETERS[n].split('.')[1]} {v:.4g} ({factor_text(f)})"
         for n, v, f in zip(params, result.values, result.factor, strict=True)
     ]
     print(

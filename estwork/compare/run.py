@@ -32,7 +32,7 @@ from estwork import __version__
 from estwork.compare.executor import check_executor, run_jobs
 from estwork.compare.jobs import Job, expand_jobs
 from estwork.compare.spec import CompareSpec
-from estwork.compare.worker import ERROR_FILE, JobOutcome, is_done
+from estwork.compare.worker import ERROR_FILE, JobOutcome, is_done, read_json_dict
 from estwork.outputs import MARKER, atomic_file, check_output, read_marker, write_atomic_text
 
 __all__ = ["TIMING_COLUMNS", "CompareResult", "plan_compare", "results_table", "run_compare"]
@@ -72,7 +72,14 @@ def _check_out(out: Path, spec: CompareSpec) -> None:
     """A new folder, or a compare folder to resume; anything else is refused before the work."""
     marker = read_marker(out) if out.is_dir() else None
     resuming = marker is not None and marker.get("kind") == "compare"
-    check_output(out, inputs=spec.inputs(), force=resuming, kind="compare")
+    check_output(
+        out,
+        inputs=spec.inputs(),
+        force=resuming,
+        kind="compare",
+        exists_hint="compare writes a new folder or resumes one of its own (it has no --force): "
+        "choose another path",
+    )
 
 
 def plan_compare(spec: CompareSpec) -> list[Job]:
@@ -114,14 +121,14 @@ def _row(job: Job, jobs_dir: Path) -> dict[str, Any]:
     row: dict[str, Any] = {"job_id": job.job_id}
     metrics: dict[str, Any] = {}
     if is_done(job_dir, job.job_id):
-        metrics = json.loads((job_dir / "metrics.json").read_text(encoding="utf-8"))
+        metrics = read_json_dict(job_dir / "metrics.json") or {}
         diverged = metrics.get("diverged")
         row["status"] = "diverged" if diverged else "ok"
         row["error"] = str(diverged) if diverged else ""
     elif (job_dir / ERROR_FILE).is_file():
-        doc = json.loads((job_dir / ERROR_FILE).read_text(encoding="utf-8"))
+        doc = read_json_dict(job_dir / ERROR_FILE)
         row["status"] = "failed"
-        row["error"] = str(doc.get("error", ""))
+        row["error"] = str(doc.get("error", "")) if doc is not None else f"{ERROR_FILE} is unreadable"
     else:
         row["status"] = "missing"
         row["error"] = "not run"

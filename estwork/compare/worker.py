@@ -63,12 +63,25 @@ class JobOutcome:
     error: str = ""
 
 
+def read_json_dict(path: Path) -> dict[str, Any] | None:
+    """A JSON object from ``path``, or None when it is missing, unreadable or not an object."""
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return doc if isinstance(doc, dict) else None
+
+
 def is_done(job_dir: Path, job_id: str) -> bool:
-    """Whether ``job_dir`` holds the complete run of this job (a resume skips it)."""
+    """Whether ``job_dir`` holds the complete run of this job (a resume skips it).
+
+    A job folder whose ``metrics.json`` was damaged after it was written is not done: a
+    resume runs the job again and replaces the folder.
+    """
     if not is_complete(job_dir, "run"):
         return False
     marker = read_marker(job_dir) or {}
-    return marker.get("job_id") == job_id
+    return marker.get("job_id") == job_id and read_json_dict(job_dir / "metrics.json") is not None
 
 
 @functools.lru_cache(maxsize=4)

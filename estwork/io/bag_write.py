@@ -16,11 +16,13 @@ import numpy as np
 import pandas as pd
 
 from estwork.conventions import QUAT_COLUMNS, rotate_batch
+from estwork.io.bag_owner import CALLERID, CUSTOM_KEY, CUSTOM_VALUE
 from estwork.io.log import PoseStream
 from estwork.io.messages import SPECS
 from estwork.io.ros1_defs import ros1_definition
 from estwork.io.rosmsg import encode_bulk
 from estwork.io.schema import POSE_VAR_COLUMNS
+from estwork.outputs import replace_dir
 from estwork.typing import FloatArray
 
 __all__ = ["write_bag", "write_odometry"]
@@ -215,7 +217,7 @@ def _write_streams(
     """Write the streams' messages in arrival order (``bulk``: ROS 1 records made in bulk)."""
     from rosbags.rosbag1 import Writer as Writer1
 
-    bare_mcap = storage == "mcap" and path.suffix == ".mcap"
+    bare_mcap = storage == "mcap" and path.suffix.lower() == ".mcap"
     tmpdir = Path(tempfile.mkdtemp(prefix=".estwork-", dir=path.parent))
     try:
         target = tmpdir / (path.name if not bare_mcap else path.stem)
@@ -229,6 +231,7 @@ def _write_streams(
 
             plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
             writer = Writer2(target, version=9, storage_plugin=plugin)
+            writer.set_custom_data(CUSTOM_KEY, CUSTOM_VALUE)  # estwork's mark (bag_owner)
             if compress:
                 mode = CompressionMode.STORAGE if storage == "mcap" else CompressionMode.FILE
                 writer.set_compression(mode, CompressionFormat.ZSTD)
@@ -258,6 +261,8 @@ def _write_streams(
         if bare_mcap:
             produced = target / f"{target.name}.mcap"
             os.replace(produced, path)
+        elif target.is_dir():
+            replace_dir(target, path)  # a ROS 2 bag folder over an existing one, in one step
         else:
             os.replace(target, path)
     finally:
@@ -268,8 +273,14 @@ def _add_connection(writer: Any, stream: _Stream, storage: str) -> Any:
     """The stream's connection; ROS 1 types that estwork writes need no type store."""
     known = ros1_definition(stream.msgtype) if storage == "ros1" else None
     if known is not None:
-        return writer.add_connection(stream.topic, stream.msgtype, msgdef=known[0], md5sum=known[1])
-    return writer.add_connection(stream.topic, stream.msgtype, typestore=_typestore(storage != "ros1"))
+        return writer.add_connection(
+            stream.topic, stream.msgtype, msgdef=known[0], md5sum=known[1], callerid=CALLERID
+        )
+    if storage == "ros1":
+        return writer.add_connection(
+            stream.topic, stream.msgtype, typestore=_typestore(False), callerid=CALLERID
+        )
+    return writer.add_connection(stream.topic, stream.msgtype, typestore=_typestore(True))
 
 
 @functools.cache

@@ -165,7 +165,7 @@ def read_run(path: Path) -> RunFolder:
         else:
             msg = (
                 f"{shown} is not a run folder: estwork wrote no {MARKER} there; pass a folder that "
-                "`estwork replay LOG --filter F -o RUN` wrote (or a compare's jobs/ folder)"
+                "`estwork replay LOG --filter F -o RUN` wrote (or a job folder inside a compare's jobs/)"
             )
         raise DataError(msg)
     if found.get("kind") != RUN_KIND:
@@ -174,7 +174,7 @@ def read_run(path: Path) -> RunFolder:
         mine = f"; its own report is {str(own)!r}" if own is not None else ""
         msg = (
             f"{shown} is an estwork {kind} folder, not a run folder (`estwork replay ... -o RUN`, "
-            f"or a compare's jobs/ folder){mine}"
+            f"or a job folder inside a compare's jobs/){mine}"
         )
         raise DataError(msg)
     for name in REQUIRED_FILES:

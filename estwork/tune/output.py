@@ -49,12 +49,19 @@ def tuning_document(tuning: Tuning, provenance: Mapping[str, str]) -> dict[str, 
     return doc
 
 
+def factor_text(factor: float) -> str:
+    """A value's one-sigma multiplicative factor as written after it: ``x/÷ 1.23``, or why there is none."""
+    if not math.isfinite(factor):
+        return "x/÷ n/a: the fit stopped before the likelihood's curvature was known"
+    return f"x/÷ {factor:.3g}"
+
+
 def tuning_text(tuning: Tuning, provenance: Mapping[str, str], result: TuneResult, header: str) -> str:
     """``tuning.toml``: a comment header (command, fitted values ×/÷ factor) and the tables."""
     lines = [f"# {line}" for line in header.splitlines()]
     lines.append("# fitted by the innovation log-likelihood (one-sigma multiplicative factor):")
     for name, value, factor in zip(result.names, result.values, result.factor, strict=True):
-        lines.append(f"#   {PARAMETERS[name]} = {value:.6g}  (x/÷ {factor:.3g})")
+        lines.append(f"#   {PARAMETERS[name]} = {value:.6g}  ({factor_text(factor)})")
     return "\n".join(lines) + "\n" + dump_toml(tuning_document(tuning, provenance))
 
 

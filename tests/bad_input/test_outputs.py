@@ -6,6 +6,7 @@ import dataclasses
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from estwork.io import save
@@ -69,6 +70,64 @@ def test_an_output_suffix_that_names_no_format_is_refused(cli, tmp_path: Path, c
     assert not out.exists()
     assert cli(*command.split(), str(out), "--duration", "1", "--format", "ros2", "--quiet").code == 0
     assert (out / "metadata.yaml").is_file()  # asked for by name: a ROS 2 bag folder
+
+
+def _recorded_bag(path: Path) -> Path:
+    """A ROS 1 bag as ``rosbag record`` would leave it: an IMU topic, callerid a real node's."""
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS1_NOETIC)
+    imu_type = store.types["sensor_msgs/msg/Imu"]
+    header = store.types["std_msgs/msg/Header"]
+    vec, quat = store.types["geometry_msgs/msg/Vector3"], store.types["geometry_msgs/msg/Quaternion"]
+    stamp = store.types["builtin_interfaces/msg/Time"]
+    with Writer(path) as writer:
+        conn = writer.add_connection("/imu", "sensor_msgs/msg/Imu", typestore=store, callerid="/imu_node")
+        for k in range(3):
+            msg = imu_type(
+                header(seq=k, stamp=stamp(sec=1, nanosec=5_000_000 * k), frame_id="imu"),
+                quat(0.0, 0.0, 0.0, 1.0),
+                np.zeros(9),
+                vec(0.0, 0.0, 0.0),
+                np.zeros(9),
+                vec(0.0, 0.0, 9.81),
+                np.zeros(9),
+            )
+            writer.write(conn, 1_000_000_000 + 5_000_000 * k, store.serialize_ros1(msg, conn.msgtype))
+    return path
+
+
+@pytest.mark.parametrize("command", ["sample", "simulate t3_1_hover -o"])
+def test_force_refuses_a_recorded_bag_of_a_format_estwork_writes(cli, tmp_path: Path, command: str) -> None:  # type: ignore[no-untyped-def]
+    bag = _recorded_bag(tmp_path / "flight.bag")
+    assert cli("info", str(bag)).code == 0  # a bag estwork reads, in the format it writes
+    before = sha256_tree(bag)
+    result = cli(*command.split(), str(bag), "--duration", "1", "--force")
+    assert_one_error(result, 1, "flight.bag", "did not write")
+    assert sha256_tree(bag) == before
+
+
+def test_an_odometry_bag_is_replaced_with_force_only_when_estwork_wrote_it(
+    cli, tiny_bag: Path, tmp_path: Path
+) -> None:  # type: ignore[no-untyped-def]
+    base = ["replay", str(tiny_bag), "--filter", "ekf", "--oosm", "naive", "--quiet"]
+    for name in ("odom", "odom.bag", "odom.mcap"):
+        odom = tmp_path / name
+        assert cli(*base, "-o", str(tmp_path / "r"), "--odometry-bag", str(odom), "--force").code == 0
+        first = sha256_tree(odom)
+        again = cli(*base, "-o", str(tmp_path / "r"), "--odometry-bag", str(odom))
+        assert_one_error(again, 1, "exists", "--force")
+        assert cli(*base, "-o", str(tmp_path / "r"), "--odometry-bag", str(odom), "--force").code == 0
+        assert odom.exists() and (odom.is_dir() or sha256_tree(odom) == first)
+    recorded = _recorded_bag(tmp_path / "recorded.bag")
+    before = sha256_tree(recorded)
+    refused = cli(*base, "-o", str(tmp_path / "r"), "--odometry-bag", str(recorded), "--force")
+    assert_one_error(refused, 1, "recorded.bag", "did not write")
+    assert sha256_tree(recorded) == before
+    inside = cli(*base, "-o", str(tmp_path / "r2"), "--odometry-bag", str(tmp_path / "r2"))
+    assert_one_error(inside, 1, "--odometry-bag", "overlaps the run folder")
+    assert not (tmp_path / "r2").exists()
 
 
 def test_simulate_may_not_overwrite_its_scenario(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]

@@ -117,7 +117,6 @@ def test_an_unknown_name_is_a_usage_error_before_any_log_is_read(
 @pytest.mark.parametrize(
     ("extra", "match"),
     [
-        (["--filters", "ekf", "--jobs", "0"], "at least 1"),
         (["--filters", "ekf", "--scheduler", "tcp://127.0.0.1:1"], "needs --executor dask"),
     ],
 )

@@ -183,3 +183,10 @@ def test_tune_recovers_a_simulated_pose_stamp_jitter() -> None:
     fitted = obj.tuning_for(obj.logs[0], result.theta)
     assert fitted.measurement.position_std_m == 0.002
     assert fitted.measurement.stamp_jitter_s == pytest.approx(result.values[0])
+
+
+def test_a_factor_the_fit_could_not_estimate_is_said_so_not_printed_as_nan() -> None:
+    from estwork.tune.output import factor_text
+
+    assert factor_text(1.2345) == "x/÷ 1.23"
+    assert "nan" not in factor_text(math.nan) and "n/a" in factor_text(math.nan)
