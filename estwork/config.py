@@ -53,15 +53,17 @@ def read_toml(path: str | Path) -> dict[str, Any]:
     """
     path = Path(path)
     try:
-        with path.open("rb") as fh:
-            return tomllib.load(fh)
+        data = path.read_bytes()
+        if data.startswith(b"\xef\xbb\xbf"):  # a UTF-8 byte-order mark, as some editors save
+            data = data[3:]
+        return tomllib.loads(data.decode("utf-8"))
     except FileNotFoundError:
         msg = f"Config file {str(path)!r} does not exist; check the path."
         raise ConfigError(msg) from None
     except IsADirectoryError:
         msg = f"Config file {str(path)!r} is a folder; give a TOML file."
         raise ConfigError(msg) from None
-    except UnicodeDecodeError as err:  # tomllib decodes UTF-8; a bag, an image or UTF-16 text fails here
+    except UnicodeDecodeError as err:  # a bag, an image or UTF-16 text
         msg = f"Config file {str(path)!r} is not UTF-8 text (byte {err.start}); give a TOML file."
         raise ConfigError(msg) from None
     except OSError as err:

@@ -145,7 +145,11 @@ def check_output(
             )
             raise OutputError(msg)
         if marker.get("kind") not in (kind, None):
-            msg = f"output {shown} holds an estwork {marker.get('kind')}, not a {kind}; choose another path"
+            article = "an" if kind[:1] in "aeiou" else "a"
+            msg = (
+                f"output {shown} holds an estwork {marker.get('kind')}, not {article} {kind}; "
+                "choose another path"
+            )
             raise OutputError(msg)
         return
     if recognise is None or not recognise(out):

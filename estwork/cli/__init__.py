@@ -198,6 +198,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("estwork: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader went away (`estwork info LOG | head`): stop quietly
+        import os
+
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # the interpreter's last flush finds no closed pipe
+        return 141  # 128 + SIGPIPE, what a shell reports for a writer the pipe stopped
     finally:
         warnings.showwarning = previous
         if handler is not None:

@@ -131,7 +131,8 @@ def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
 def _check_replaceable(out: Path, spec: CompareSpec, *, force: bool) -> None:
     """Refuse ``out`` unless a fresh demo may replace it once the new one is finished.
 
-    An earlier compare folder may be replaced with ``force``, and so may the copy git keeps of one
+    An earlier demo folder may be replaced with ``force`` (a compare with the demo's
+    ``summary.json``; any other compare is the user's and is refused), and so may the copy git keeps of one
     (``summary.json``, ``results.csv``, ``report/`` and nothing else, no marker); that copy at the
     default ``reports/demo`` is replaced without ``force``, so the README's first command runs in a
     fresh clone.
@@ -147,6 +148,14 @@ def _check_replaceable(out: Path, spec: CompareSpec, *, force: bool) -> None:
         if names and names <= _COMMITTED_COPY and (out / SUMMARY).is_file():
             return
     check_output(out, inputs=spec.inputs(), force=force, kind="compare")
+    if out.is_dir() and not (out / SUMMARY).is_file():  # a compare the user ran, not a demo
+        from estwork.errors import OutputError
+
+        msg = (
+            f"output {str(out)!r} holds a compare that `estwork demo` did not write (no {SUMMARY}); "
+            "--force replaces only a demo: choose another path"
+        )
+        raise OutputError(msg)
 
 
 def run_demo(

@@ -309,8 +309,8 @@ def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     from estwork.config import dump_toml
-    from estwork.control.scores import score_summary
-    from estwork.errors import EstworkError
+    from estwork.control.scores import WINDOW_START_S, score_summary
+    from estwork.errors import ConfigError, EstworkError
     from estwork.filters import make_filter, names
     from estwork.filters.tuning import GateTuning
     from estwork.oosm import Gate, make_strategy, pick_options
@@ -329,6 +329,12 @@ def run(args: argparse.Namespace) -> int:
         # a strategy refuses a filter it cannot drive (larsen on a UKF) before anything runs
         make_strategy(args.oosm, make_filter(args.filter), Gate(GateTuning()))
     sc = flight_scenario(args)
+    if sc.duration_s < WINDOW_START_S:
+        msg = (
+            f"a {sc.duration_s:g} s flight ends before its scores' window starts at {WINDOW_START_S:g} s; "
+            f"fly at least that long (--duration {WINDOW_START_S:g} or more)"
+        )
+        raise ConfigError(msg)
     gains_name = args.gains or default_gains(sc.name, None if args.on_truth else f"{args.filter}_{args.oosm}")
     mode = "truth" if args.on_truth else f"{args.filter}/{args.oosm}"
     if args.seeds is None:

@@ -83,6 +83,10 @@ class LogSource:
     def __post_init__(self) -> None:
         object.__setattr__(self, "path", Path(self.path).absolute())
 
+    def __str__(self) -> str:
+        """The log's path, as messages name it."""
+        return str(self.path)
+
     def options(self) -> dict[str, Any]:
         """The stream options, as plain values (part of each job's identity)."""
         return {

@@ -4,7 +4,8 @@ A job writes its own folder ``JOBS/<job_id>/`` and nothing else:
 
 - finished (``ok``, or ``diverged`` with the estimates up to the divergence): a run folder
   written through :func:`estwork.outputs.atomic_dir` (kind ``run``), whose marker carries the
-  job id; an interruption leaves no folder, or the previous one, never a half-written one;
+  job id and the digest of its ``metrics.json``; an interruption leaves no folder, or the
+  previous one, never a half-written one;
 - failed: the folder holds only ``error.json`` ``{"error": ..., "params": ..., "job_id": ...}``
   and no complete marker, so that a resume runs the job again.
 
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import copy
 import functools
+import hashlib
 import json
 import traceback
 from collections.abc import Sequence
@@ -72,16 +74,33 @@ def read_json_dict(path: Path) -> dict[str, Any] | None:
     return doc if isinstance(doc, dict) else None
 
 
+METRICS_DIGEST = "metrics_sha256"
+"""Marker field of a job folder: the SHA-256 of its ``metrics.json`` as the job wrote it."""
+
+
+def _digest(path: Path) -> str | None:
+    try:
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError:
+        return None
+
+
 def is_done(job_dir: Path, job_id: str) -> bool:
     """Whether ``job_dir`` holds the complete run of this job (a resume skips it).
 
-    A job folder whose ``metrics.json`` was damaged after it was written is not done: a
-    resume runs the job again and replaces the folder.
+    A job folder whose ``metrics.json`` changed after the job wrote it (its digest in the
+    marker no longer matches, or, for folders without one, it is no JSON object) is not
+    done: a resume runs the job again and replaces the folder, so that a damaged file never
+    reaches the results table.
     """
     if not is_complete(job_dir, "run"):
         return False
     marker = read_marker(job_dir) or {}
-    return marker.get("job_id") == job_id and read_json_dict(job_dir / "metrics.json") is not None
+    if marker.get("job_id") != job_id:
+        return False
+    if METRICS_DIGEST in marker:
+        return bool(_digest(job_dir / "metrics.json") == marker[METRICS_DIGEST])
+    return read_json_dict(job_dir / "metrics.json") is not None
 
 
 @functools.lru_cache(maxsize=4)
@@ -129,7 +148,7 @@ def _write_run(
     from estwork.replay.rundir import write_run
 
     at = truth_at_estimates(truth, est.states.index) if truth is not None and len(truth) else None
-    marker = {
+    marker: dict[str, Any] = {
         "filter": job.filter_name,
         "oosm": job.strategy,
         "log": str(job.params.get("log", job.log.path)),
@@ -137,6 +156,7 @@ def _write_run(
     }
     with atomic_dir(job_dir, "run", marker=marker) as tmp:
         write_run(tmp, est, config, result, truth_at=at)
+        marker[METRICS_DIGEST] = _digest(tmp / "metrics.json")  # the marker is written last, with it
 
 
 def _finish(job: Job, job_dir: Path, log: Log, est: Any) -> JobOutcome:

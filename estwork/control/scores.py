@@ -20,7 +20,14 @@ import numpy as np
 
 from estwork.typing import FloatArray, IntArray
 
-__all__ = ["SEED_SCORES", "ContestScores", "contest_scores", "score_summary", "settling_time"]
+__all__ = [
+    "SEED_SCORES",
+    "WINDOW_START_S",
+    "ContestScores",
+    "contest_scores",
+    "score_summary",
+    "settling_time",
+]
 
 
 @dataclass(frozen=True, slots=True)
@@ -53,6 +60,10 @@ SEED_SCORES: dict[str, ContestScores] = {
     "t3_3_gust": ContestScores(0.070, 0.017, 5.76),
 }
 """The seed team's published figures per task (the closed loop's targets)."""
+
+
+WINDOW_START_S = 10.0
+"""Start of the position-RMS window after the first sample [s] (DESIGN §7)."""
 
 
 def settling_time(t_s: FloatArray, error_m: FloatArray, onset_s: float, band_m: float) -> float:
@@ -88,7 +99,7 @@ def contest_scores(
     p_ref: FloatArray,
     omega_b: FloatArray,
     *,
-    window_start_s: float = 10.0,
+    window_start_s: float = WINDOW_START_S,
     disturbance_onset_s: float | None = None,
     band_m: float = 0.05,
 ) -> ContestScores:

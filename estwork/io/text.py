@@ -250,6 +250,15 @@ def read_numeric_table(path: Path, *, sep: str, n_min: int, scale_ns: int, where
     frame = frame.iloc[~comment]
     lines = lines[~comment]
     ncols, width = _table_width(frame)
+    if ncols == 0:
+        msg = f"{where}: no data rows (each needs a stamp and {max(n_min, len(header)) - 1} numbers)."
+        raise DataError(msg)
+    if sep == "," and header and ncols < len(header):  # the rows end before the CSV header does
+        msg = (
+            f"{where}: column {ncols + 1} {header[ncols]!r} is empty in every row; fill it, or remove "
+            "the column and its name from the header."
+        )
+        raise DataError(msg)
     if ncols < n_min:
         msg = f"{where}: has {ncols} column(s), expected at least {n_min}; is it the right file?"
         raise DataError(msg)

@@ -151,5 +151,6 @@ def write_odometry_bag(path: Path, est: Estimates, log: Log, *, topic: str = "/e
         ``path``.
     """
     t_ns, t_log_ns, floats = odometry_floats(est, log)
+    path.parent.mkdir(parents=True, exist_ok=True)  # like the run folder's parents
     write_odometry(path, t_ns, t_log_ns, floats, storage=odometry_storage(path), topic=topic)
     return path

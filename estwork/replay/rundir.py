@@ -21,7 +21,7 @@ import numpy as np
 import pandas as pd
 
 from estwork.config import dump_toml, read_toml
-from estwork.errors import ConfigError, DataError
+from estwork.errors import ConfigError, DataError, one_line
 from estwork.io.parquet import read_frame, write_frame
 from estwork.io.tum import write_tum_columns
 from estwork.outputs import MARKER, atomic_dir, is_complete, read_marker
@@ -187,16 +187,32 @@ def read_run(path: Path) -> RunFolder:
             f"rerun `estwork replay ... -o {path} --force`"
         )
         raise DataError(msg)
+    reading = "config.toml"
     try:
-        config = read_toml(path / "config.toml")
-        metrics = json.loads((path / "metrics.json").read_text(encoding="utf-8"))
-        states = read_frame(path / "estimates.parquet")
-        innovations = read_frame(path / "innovations.parquet")
+        config = read_toml(path / reading)
+        reading = "metrics.json"
+        metrics = json.loads((path / reading).read_text(encoding="utf-8"))
+        if not isinstance(metrics, dict):
+            msg = f"holds a JSON {type(metrics).__name__}, not an object"
+            raise TypeError(msg)
+        reading = "estimates.parquet"
+        states = read_frame(path / reading)
+        missing = [c for c in ("px", "py", "pz") if c not in states.columns]
+        if missing:
+            msg = f"has no column {', '.join(missing)}"
+            raise ValueError(msg)
+        reading = "innovations.parquet"
+        innovations = read_frame(path / reading)
         f_path, t_path = path / "estimates_filtered.parquet", path / "truth_at_estimates.parquet"
+        reading = f_path.name
         filtered = read_frame(f_path) if f_path.is_file() else None
+        reading = t_path.name
         truth_at = read_frame(t_path) if t_path.is_file() else None
-    except (OSError, ValueError, ConfigError) as err:
-        msg = f"run folder {shown} has an unreadable file: {err}"
+    except (OSError, ValueError, TypeError, ConfigError) as err:
+        msg = (
+            f"run folder {shown}: {reading} is damaged or not estwork's ({one_line(str(err))}); "
+            f"rerun `estwork replay ... -o {path} --force`"
+        )
         raise DataError(msg) from err
     return RunFolder(
         path=path,

@@ -31,7 +31,7 @@ from estwork.control import Reference, VehicleState, make_controller
 from estwork.control.gain_files import ControlGains
 from estwork.control.imu_attitude import ImuAttitude
 from estwork.control.input_filter import PositionInputFilter
-from estwork.control.scores import ContestScores, contest_scores
+from estwork.control.scores import WINDOW_START_S, ContestScores, contest_scores
 from estwork.conventions import (
     gravity_w,
     quat_exp_single,
@@ -132,7 +132,7 @@ def fly(
     gains: ControlGains | None = None,
     *,
     estimator: OnlineEstimator | None = None,
-    window_start_s: float = 10.0,
+    window_start_s: float = WINDOW_START_S,
     tick: Callable[[int], None] | None = None,
     stop: StopCheck | None = None,
 ) -> ClosedLoopResult:

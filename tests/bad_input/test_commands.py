@@ -38,6 +38,7 @@ CASES = [
     ("report {tmp}/t0 -o {tmp}/r", 1, ["estwork tune folder, not a run folder", "t0/index.html"]),
     ("report {bag} -o {tmp}/r", 1, ["not a folder"]),
     ("demo -o {tmp}/foreign --force", 1, ["did not write", ".estwork.json"]),
+    ("demo -o {tmp}/cmp0 --force", 1, ["cmp0", "`estwork demo` did not write", "summary.json"]),
     ("tune {bag} --filter ekf --oosm naive --params nope -o {tmp}/t", 1, ["--params", "nope"]),
     ("tune {bag} --filter ekf --oosm naive --params= -o {tmp}/t", 1, ["--params", "names no parameter"]),
     ("tune {bag} --filter nope --oosm naive -o {tmp}/t", 2, ["--filter", "unknown filter 'nope'"]),
@@ -65,6 +66,7 @@ CASES = [
         ["'larsen' needs a filter with linear", "'ukf'"],
     ),
     ("fly t3_1_hover --filter ekf --oosm reprocess --duration nan -o {tmp}/f", 2, ["--duration", "nan"]),
+    ("fly t3_1_hover --on-truth --duration 2 -o {tmp}/f", 1, ["2 s flight", "window starts at 10 s"]),
     ("fly --from {bag} --on-truth -o {tmp}/f", 1, ["records no scenario", "SCENARIO"]),
     ("fly t3_1_hover --from {bag} --on-truth -o {tmp}/f", 1, ["not both"]),
     ("fly --on-truth -o {tmp}/f", 1, ["needs a SCENARIO", "--from"]),
@@ -86,6 +88,11 @@ def test_a_workbench_command_on_bad_input_says_one_line_and_touches_nothing(  # 
     tune_folder.mkdir()
     (tune_folder / MARKER).write_text(json.dumps({"kind": "tune", "complete": True}))
     (tune_folder / "index.html").write_text("<html></html>")
+    compare_folder = tmp_path / "cmp0"  # a compare the user ran: demo --force must not take it
+    compare_folder.mkdir()
+    (compare_folder / MARKER).write_text(json.dumps({"kind": "compare", "complete": True}))
+    (compare_folder / "results.csv").write_text("job_id\n")
+    before_others = sha256_tree(tune_folder), sha256_tree(compare_folder)
     before_bag, before_foreign = sha256_tree(tiny_bag), sha256_tree(foreign)
     args = command.format(bag=tiny_bag, tmp=tmp_path).split()
     result = cli(*args)
@@ -98,5 +105,6 @@ def test_a_workbench_command_on_bad_input_says_one_line_and_touches_nothing(  # 
         assert_one_error(result, code, *words)
     assert sha256_tree(tiny_bag) == before_bag
     assert sha256_tree(foreign) == before_foreign
+    assert (sha256_tree(tune_folder), sha256_tree(compare_folder)) == before_others
     for out in ("c", "r", "t", "k", "f"):
         assert not (tmp_path / out).exists(), f"{out} was written although the command failed"

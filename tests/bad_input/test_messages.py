@@ -214,6 +214,19 @@ def test_a_header_shorter_than_the_rows_is_refused(cli, tmp_path: Path) -> None:
     )
 
 
+def test_a_last_column_empty_in_every_row_and_a_header_alone_are_named(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    folder = save(synthetic_log(SyntheticSpec(duration_s=1.0), seed=0), tmp_path / "euroc", format="euroc")
+    imu = folder / "mav0" / "imu0" / "data.csv"
+    header = imu.read_text().split("\n", 1)[0]
+    _rewrite_rows(imu, lambda lines: [lines[0], *(",".join(ln.split(",")[:-1]) for ln in lines[1:] if ln)])
+    last = header.split(",")[-1]
+    assert_one_error(cli("info", str(folder)), 1, str(imu), f"column 12 {last!r} is empty in every row")
+    imu.write_text(header + "\n")
+    assert_one_error(
+        cli("info", str(folder)), 1, str(imu), "no data rows (each needs a stamp and 11 numbers)"
+    )
+
+
 def test_a_non_utf8_file_name_loads(cli, tiny_bag: Path, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     import os
 

@@ -218,3 +218,26 @@ def test_an_ambiguous_choice_is_cached_too_and_a_topic_option_resolves_it(
     assert _info(capsys, str(bag)) == cold and calls == []
     chosen, _ = _info(capsys, str(bag), "--pose-topic", "/gnss")
     assert "pose /gnss (10 positions)" in chosen and calls == ["/gnss"]
+
+
+def test_a_reader_that_stops_early_ends_info_quietly(
+    flight: Log, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``estwork info LOG | head -1``: the closed pipe is the reader's choice, not an error."""
+    import io
+    import os
+    import sys
+
+    fd = os.open(tmp_path / "sink", os.O_WRONLY | os.O_CREAT)
+
+    class ClosedPipe(io.TextIOBase):
+        def write(self, text: str) -> int:
+            raise BrokenPipeError(32, "Broken pipe")
+
+        def fileno(self) -> int:
+            return fd
+
+    bag = save(flight, tmp_path / "f.bag", format="ros1")
+    monkeypatch.setattr(sys, "stdout", ClosedPipe())
+    assert main(["info", str(bag)]) == 141
+    assert "Traceback" not in capsys.readouterr().err

@@ -81,6 +81,25 @@ def test_report_refuses_a_run_folder_missing_a_file(
     assert not (tmp_path / "r").exists()
 
 
+@pytest.mark.parametrize("damage", ["metrics_list", "metrics_text", "estimates_swapped"])
+def test_report_names_a_damaged_file_of_a_run_folder(
+    run_folders: list[Path], tmp_path: Path, capsys: pytest.CaptureFixture[str], damage: str
+) -> None:
+    broken = tmp_path / "broken"
+    shutil.copytree(run_folders[0], broken)
+    if damage == "metrics_list":
+        (broken / "metrics.json").write_text("[]")
+    elif damage == "metrics_text":
+        (broken / "metrics.json").write_text("{not json")
+    else:
+        shutil.copyfile(broken / "innovations.parquet", broken / "estimates.parquet")
+    name = "estimates.parquet" if damage == "estimates_swapped" else "metrics.json"
+    assert main(["report", str(broken), "-o", str(tmp_path / "r")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{name} is damaged or not estwork's" in err[0] and "broken" in err[0], err
+    assert not (tmp_path / "r").exists()
+
+
 def test_report_refuses_a_run_folder_that_is_not_complete(
     run_folders: list[Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
