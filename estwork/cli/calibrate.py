@@ -82,8 +82,15 @@ def resolve_tuning(args: argparse.Namespace, log: Log) -> Tuning:
 
 def search_from_args(args: argparse.Namespace) -> OffsetSearch:
     """The :class:`~estwork.eval.time_offset.OffsetSearch` of the command line."""
+    from estwork.errors import ConfigError
     from estwork.eval.time_offset import OffsetSearch
 
+    if not args.offset_max > args.offset_min:
+        msg = (
+            f"--offset-min {args.offset_min:g} s is not below --offset-max {args.offset_max:g} s: "
+            "the search range is empty"
+        )
+        raise ConfigError(msg)
     return OffsetSearch(
         min_s=args.offset_min,
         max_s=args.offset_max,

@@ -56,7 +56,11 @@ CASES = [
     ("compare {bag} --filters ekf --grid {tmp}/foreign -o {tmp}/c", 1, ["foreign", "is a folder"]),
     ("calibrate {tmp}/missing.bag -o {tmp}/k", 1, ["missing.bag", "does not exist"]),
     ("calibrate {bag} --filter nope -o {tmp}/k", 2, ["--filter", "unknown filter 'nope'"]),
-    ("calibrate {bag} --offset-min 0.2 --offset-max -0.2 -o {tmp}/k", 1, ["range is empty"]),
+    (
+        "calibrate {bag} --offset-min 0.2 --offset-max -0.2 -o {tmp}/k",
+        1,
+        ["--offset-min 0.2 s", "--offset-max -0.2 s", "range is empty"],
+    ),
     ("fly nope_scenario --filter ekf --oosm reprocess -o {tmp}/f", 1, ["nope_scenario", "shipped scenario"]),
     ("fly t3_1_hover --filter nope --oosm reprocess -o {tmp}/f", 2, ["--filter", "unknown filter 'nope'"]),
     ("fly t3_1_hover --filter ekf --oosm nope -o {tmp}/f", 2, ["--oosm", "unknown delay strategy 'nope'"]),
