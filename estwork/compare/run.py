@@ -192,6 +192,22 @@ def _write_marker(out: Path, *, complete: bool, jobs: int, failed: int) -> None:
     write_atomic_text(out / MARKER, json.dumps(doc, indent=1, sort_keys=True) + "\n")
 
 
+def _spec_order(planned: Sequence[Job], spec: CompareSpec) -> list[Job]:
+    """The jobs in the order the compare names them (log, filter, strategy, then the grid), for
+    the report; the results table stays sorted by job id."""
+
+    def rank(job: Job) -> tuple[int, int, int, str]:
+        logs = [str(src) for src in spec.logs]
+        return (
+            logs.index(str(job.log)) if str(job.log) in logs else len(logs),
+            spec.filters.index(job.filter_name) if job.filter_name in spec.filters else len(spec.filters),
+            spec.strategies.index(job.strategy) if job.strategy in spec.strategies else len(spec.strategies),
+            json.dumps(job.params, sort_keys=True, default=str),
+        )
+
+    return sorted(planned, key=rank)
+
+
 def _report(runs: Sequence[Path], out: Path, spec: CompareSpec) -> Path | None:
     """The report over the finished runs, when the report module is part of this installation."""
     if not runs or importlib.util.find_spec("estwork.report.build") is None:
@@ -246,7 +262,9 @@ def run_compare(
     table = results_table(planned, jobs_dir)
     _write_results(table, out)
     status = dict(zip(table["job_id"], table["status"], strict=True))
-    finished = [jobs_dir / j.job_id for j in planned if status[j.job_id] in ("ok", "diverged")]
+    finished = [
+        jobs_dir / j.job_id for j in _spec_order(planned, spec) if status[j.job_id] in ("ok", "diverged")
+    ]
     failed = tuple(k for k, v in status.items() if v not in ("ok", "diverged"))
     report = _report(finished, out, spec)
     _write_marker(out, complete=not failed, jobs=len(planned), failed=len(failed))

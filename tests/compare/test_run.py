@@ -209,7 +209,11 @@ def test_the_report_gets_every_finished_run(
     out = tmp_path / "cmp"
     result = run_compare(small_spec(short_bag), out)
     assert result.report == out / "report" / "index.html"
-    assert got["runs"] == [out / "jobs" / j for j in sorted(reference.job_ids)]
+    runs = got["runs"]
+    assert sorted(runs) == [out / "jobs" / j for j in sorted(reference.job_ids)]
+    spec = small_spec(short_bag)  # the report lists the runs as the compare names them
+    oosm = [(read_marker(r) or {})["oosm"] for r in runs]
+    assert oosm == sorted(oosm, key=spec.strategies.index) and len(set(oosm)) > 1
     assert got["out"] == out / "report" and "ekf" in got["title"] and got["force"] is True
 
 
