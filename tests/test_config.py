@@ -113,3 +113,17 @@ def test_dump_toml_quotes_keys_that_are_not_bare_so_they_read_back_as_one_key() 
         "odd key": {"x": 1},
     }
     assert tomllib.loads(dump_toml(doc)) == doc
+
+
+def test_a_byte_order_mark_reads_and_binary_or_a_folder_is_one_config_error(tmp_path: Path) -> None:
+    from estwork.config import read_toml
+
+    bom = tmp_path / "bom.toml"
+    bom.write_bytes(b"\xef\xbb\xbf[process]\naccel_noise_density = 0.1\n")  # as some editors save
+    assert read_toml(bom) == {"process": {"accel_noise_density": 0.1}}
+    utf16 = tmp_path / "utf16.toml"
+    utf16.write_text("[process]\n", encoding="utf-16")
+    with pytest.raises(ConfigError, match=r"utf16\.toml.*is not UTF-8 text"):
+        read_toml(utf16)
+    with pytest.raises(ConfigError, match=r"is a folder; give a TOML file"):
+        read_toml(tmp_path)

@@ -32,6 +32,7 @@ CASES = [
     ("compare {tmp}/missing.bag --filters ekf --oosm naive -o {tmp}/c", 1, ["missing.bag", "does not exist"]),
     ("compare {bag} --filters ekf --oosm naive --jobs 0 -o {tmp}/c", 2, ["--jobs", "[1, 1024]", "'0'"]),
     ("compare {bag} --filters ekf,ekf -o {tmp}/c", 2, ["--filters", "'ekf' twice"]),
+    ("compare {bag} {bag} --filters ekf -o {tmp}/c", 1, ["logs lists", "tiny.bag twice"]),
     ("compare {bag} --filters ekf --oosm naive -o {tmp}/foreign", 1, ["exists", "resumes one of its own"]),
     ("report {tmp}/missing_run -o {tmp}/r", 1, ["missing_run", "does not exist"]),
     ("report {tmp}/foreign -o {tmp}/r", 1, ["foreign", "is not a run folder", "estwork replay LOG"]),
