@@ -182,11 +182,13 @@ def _refuse_empty_columns(frame: pd.DataFrame, full: np.ndarray, header: tuple[s
 def read_numeric_table(path: Path, *, sep: str, n_min: int, scale_ns: int, where: str) -> NumericTable:
     """Read a numeric table whose first column is a stamp.
 
-    Rows that do not hold ``n_min`` or more numbers (blank, text, partial) are
-    dropped with one :class:`DataWarning` listing their lines; a stamp column
-    written with fewer digits than nanoseconds (scientific notation) gives a
-    warning with the resolution kept.  Literal ``nan``/``inf`` values are kept
-    for validation to reject.
+    The table has as many columns as most of its rows (:func:`_table_width`); rows of
+    another width or that are not all numbers (blank, text, partial) are dropped with one
+    :class:`DataWarning` listing their lines.  A column empty in every row, or a CSV
+    header naming more columns than the rows hold, is an error (the names after it would
+    shift).  A stamp column written with fewer digits than nanoseconds (scientific
+    notation) gives a warning with the resolution kept.  Literal ``nan``/``inf`` values
+    are kept for validation to reject.
 
     Args:
         path: File.
@@ -199,7 +201,7 @@ def read_numeric_table(path: Path, *, sep: str, n_min: int, scale_ns: int, where
         The table.
 
     Raises:
-        DataError: No data row at all.
+        DataError: No data row at all, fewer than ``n_min`` columns, or an empty column.
     """
     try:
         if sep == "whitespace":
