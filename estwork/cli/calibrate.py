@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from estwork.cli.info import add_log_options, given_offset_s, load_selected
-from estwork.cli.names import filter_name
+from estwork.cli.names import add_filter_option
 from estwork.cli.options import (
     MAX_CALIB_WINDOW_S,
     MAX_HORIZON_S,
@@ -54,13 +54,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of ``calibrate``."""
     p.add_argument("log", help="log to calibrate (any format estwork info reads)")
     p.add_argument("-o", "--out", type=Path, required=True, help="calibration folder to write")
-    p.add_argument(
-        "--filter",
-        default="eskf",
-        type=filter_name,
-        metavar="FILTER",
-        help="filter replayed for the likelihood (default eskf)",
-    )
+    add_filter_option(p, default="eskf", help_text="filter replayed for the likelihood (default eskf)")
     p.add_argument("--config", type=Path, help="tuning TOML (see estwork.filters.tuning)")
     p.add_argument(
         "--lever-arm", type=vector3("metres"), metavar="X,Y,Z", help="sensor origin in the body p_bs [m]"

@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from estwork.cli.names import filter_name, strategy_name
+from estwork.cli.names import add_filter_option, add_strategy_option
 from estwork.cli.options import (
     MAX_SIM_DURATION_S,
     MIN_SIM_DURATION_S,
@@ -92,20 +92,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="re-fly the scenario (reference, wind, duration, seed) recorded by a flight folder or a "
         "simulated Log folder, with this estimator in the loop",
     )
-    p.add_argument(
-        "--filter",
-        default="ekf",
-        type=filter_name,
-        metavar="FILTER",
-        help="filter the position loop flies on (ekf, eskf, ukf …)",
-    )
-    p.add_argument(
-        "--oosm",
-        default="reprocess",
-        type=strategy_name,
-        metavar="STRATEGY",
-        help="delay strategy: naive, drop, reprocess, horizon, larsen or retrodict",
-    )
+    add_filter_option(p, default="ekf", help_text="filter the position loop flies on (ekf, eskf, ukf …)")
+    add_strategy_option(p)
     p.add_argument(
         "--config", type=Path, help="filter tuning TOML (default: the shipped C3 simulator tuning)"
     )

@@ -1,4 +1,4 @@
-"""Filter and delay-strategy names as argparse types, checked where they are parsed.
+"""Filter and delay-strategy names as argparse types (and the options that take them), checked where parsed.
 
 An unknown ``--filter``, ``--oosm``, or name in ``compare --filters``/``--oosm`` is
 argparse's usage error naming the option, the value and the registered names (exit 2),
@@ -13,7 +13,14 @@ from __future__ import annotations
 import argparse
 from collections.abc import Callable
 
-__all__ = ["filter_list", "filter_name", "strategy_list", "strategy_name"]
+__all__ = [
+    "add_filter_option",
+    "add_strategy_option",
+    "filter_list",
+    "filter_name",
+    "strategy_list",
+    "strategy_name",
+]
 
 
 def _filter_names() -> tuple[str, ...]:
@@ -68,3 +75,31 @@ filter_list = _many("filter", _filter_names)
 """``type=`` of ``compare --filters``: comma-separated filter names, in order."""
 strategy_list = _many("delay strategy", _strategy_names)
 """``type=`` of ``compare --oosm``: comma-separated delay-strategy names, in order."""
+
+
+def add_filter_option(
+    p: argparse.ArgumentParser,
+    *,
+    default: str | None = None,
+    help_text: str = "filter name (ekf, ukf, ekf-nobias, ekf-lever, eskf, ukf-eskf)",
+) -> None:
+    """``--filter FILTER``: required when there is no ``default``."""
+    p.add_argument(
+        "--filter",
+        required=default is None,
+        default=default,
+        type=filter_name,
+        metavar="FILTER",
+        help=help_text,
+    )
+
+
+def add_strategy_option(p: argparse.ArgumentParser) -> None:
+    """``--oosm STRATEGY`` (default ``reprocess``)."""
+    p.add_argument(
+        "--oosm",
+        default="reprocess",
+        type=strategy_name,
+        metavar="STRATEGY",
+        help="delay strategy: naive, drop, reprocess, horizon, larsen or retrodict",
+    )

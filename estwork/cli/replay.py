@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from estwork.cli.info import add_log_options, load_selected
-from estwork.cli.names import filter_name, strategy_name
+from estwork.cli.names import add_filter_option, add_strategy_option
 from estwork.cli.options import MAX_HORIZON_S, MIN_HORIZON_S, non_negative_seconds, positive_seconds, vector3
 
 if TYPE_CHECKING:
@@ -24,20 +24,8 @@ BACKEND_CHOICES = ("filterpy", "fast", "auto")
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of ``replay``."""
     p.add_argument("log", help="log to replay (any format estwork info reads)")
-    p.add_argument(
-        "--filter",
-        required=True,
-        type=filter_name,
-        metavar="FILTER",
-        help="filter name (ekf, ukf, ekf-nobias, ekf-lever, eskf, ukf-eskf)",
-    )
-    p.add_argument(
-        "--oosm",
-        default="reprocess",
-        type=strategy_name,
-        metavar="STRATEGY",
-        help="delay strategy: naive, drop, reprocess, horizon, larsen or retrodict",
-    )
+    add_filter_option(p)
+    add_strategy_option(p)
     p.add_argument("--config", type=Path, help="tuning TOML (see estwork.filters.tuning)")
     p.add_argument("-o", "--out", type=Path, required=True, help="run folder to write")
     p.add_argument("--force", action="store_true", help="replace an existing run folder (only a run folder)")

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from estwork.cli.info import add_log_options
-from estwork.cli.names import filter_name, strategy_name
+from estwork.cli.names import add_filter_option, add_strategy_option
 from estwork.cli.options import MAX_JOBS, bounded_int, positive_seconds, vector3
 
 __all__ = ["add_arguments", "run"]
@@ -32,20 +32,8 @@ __all__ = ["add_arguments", "run"]
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of ``tune``."""
     p.add_argument("logs", nargs="+", metavar="LOG", help="logs to fit on (their likelihoods add up)")
-    p.add_argument(
-        "--filter",
-        required=True,
-        type=filter_name,
-        metavar="FILTER",
-        help="filter name (ekf, ukf, ekf-nobias, ekf-lever, eskf, ukf-eskf)",
-    )
-    p.add_argument(
-        "--oosm",
-        default="reprocess",
-        type=strategy_name,
-        metavar="STRATEGY",
-        help="delay strategy: naive, drop, reprocess, horizon, larsen or retrodict",
-    )
+    add_filter_option(p)
+    add_strategy_option(p)
     p.add_argument(
         "--params",
         help="comma-separated values to fit: accel_noise, gyro_noise, accel_bias_rw, gyro_bias_rw, "

@@ -196,8 +196,9 @@ def _spec_order(planned: Sequence[Job], spec: CompareSpec) -> list[Job]:
     """The jobs in the order the compare names them (log, filter, strategy, then the grid), for
     the report; the results table stays sorted by job id."""
 
+    logs = [str(src) for src in spec.logs]
+
     def rank(job: Job) -> tuple[int, int, int, str]:
-        logs = [str(src) for src in spec.logs]
         return (
             logs.index(str(job.log)) if str(job.log) in logs else len(logs),
             spec.filters.index(job.filter_name) if job.filter_name in spec.filters else len(spec.filters),

@@ -170,13 +170,17 @@ def _refuse_empty_columns(frame: pd.DataFrame, full: np.ndarray, header: tuple[s
     filled = (frame.iloc[full] != "").to_numpy(dtype=bool).any(axis=0)
     if filled.all():
         return
-    j = int(np.argmin(filled))
+    raise _empty_column(where, int(np.argmin(filled)), header)
+
+
+def _empty_column(where: str, j: int, header: tuple[str, ...]) -> DataError:
+    """The error for column ``j`` (0-based) being empty in every row."""
     name = f" {header[j]!r}" if j < len(header) else ""
     msg = (
         f"{where}: column {j + 1}{name} is empty in every row; fill it, or remove the column "
         "and its name from the header."
     )
-    raise DataError(msg)
+    return DataError(msg)
 
 
 def read_numeric_table(path: Path, *, sep: str, n_min: int, scale_ns: int, where: str) -> NumericTable:
@@ -256,11 +260,7 @@ def read_numeric_table(path: Path, *, sep: str, n_min: int, scale_ns: int, where
         msg = f"{where}: no data rows (each needs a stamp and {max(n_min, len(header)) - 1} numbers)."
         raise DataError(msg)
     if sep == "," and header and ncols < len(header):  # the rows end before the CSV header does
-        msg = (
-            f"{where}: column {ncols + 1} {header[ncols]!r} is empty in every row; fill it, or remove "
-            "the column and its name from the header."
-        )
-        raise DataError(msg)
+        raise _empty_column(where, ncols, header)
     if ncols < n_min:
         msg = f"{where}: has {ncols} column(s), expected at least {n_min}; is it the right file?"
         raise DataError(msg)
