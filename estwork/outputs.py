@@ -128,36 +128,35 @@ def check_output(
         raise OutputError(msg)
     if not (out.exists() or out.is_symlink()):
         return
+    refusal = _not_replaceable(out, shown, kind, recognise)
+    if refusal is not None:  # said whether or not --force was given: it would not help
+        raise OutputError(refusal)
     if not force:
         msg = f"output {shown} exists; {exists_hint}"
         raise OutputError(msg)
+
+
+def _not_replaceable(
+    out: Path, shown: str, kind: str, recognise: Callable[[Path], bool] | None
+) -> str | None:
+    """Why the existing output ``out`` is not estwork's own ``kind`` (never replaced), or None."""
+    never = "estwork never replaces it: remove it yourself or choose another path"
     if out.is_symlink():
-        msg = f"output {shown} is a symbolic link; --force replaces only outputs estwork wrote"
-        raise OutputError(msg)
+        return f"output {shown} is a symbolic link; {never}"
     if out.is_dir():
         marker = read_marker(out)
         if marker is None and recognise is not None and recognise(out):
-            return  # a folder output without a marker that carries estwork's own mark (a ROS 2 bag)
+            return None  # a folder output without a marker that carries estwork's own mark (a ROS 2 bag)
         if marker is None:
-            msg = (
-                f"output {shown} is a folder estwork did not write (no {MARKER}); --force replaces only "
-                "estwork's own outputs: remove it yourself or choose another path"
-            )
-            raise OutputError(msg)
+            return f"output {shown} exists and is a folder estwork did not write (no {MARKER}); {never}"
         if marker.get("kind") not in (kind, None):
             article = "an" if kind[:1] in "aeiou" else "a"
-            msg = (
-                f"output {shown} holds an estwork {marker.get('kind')}, not {article} {kind}; "
-                "choose another path"
-            )
-            raise OutputError(msg)
-        return
+            held = marker.get("kind")
+            return f"output {shown} holds an estwork {held}, not {article} {kind}; choose another path"
+        return None
     if recognise is None or not recognise(out):
-        msg = (
-            f"output {shown} is a file estwork did not write; --force replaces only estwork's own "
-            "outputs: remove it yourself or choose another path"
-        )
-        raise OutputError(msg)
+        return f"output {shown} exists and is a file estwork did not write; {never}"
+    return None
 
 
 def _marker_text(kind: str, extra: dict[str, Any] | None) -> str:

@@ -60,14 +60,16 @@ def test_existing_output_needs_force_and_must_be_estworks_own(tmp_path: Path) ->
     foreign.mkdir()
     (foreign / "thesis.tex").write_text("years of work")
     before = _tree_hash(foreign)
-    with pytest.raises(OutputError, match="--force"):
-        check_output(foreign, kind="run")
-    with pytest.raises(OutputError, match="did not write"):
-        check_output(foreign, kind="run", force=True)
+    for force in (False, True):  # never "pass --force" for what --force would refuse
+        with pytest.raises(OutputError, match="did not write") as refused:
+            check_output(foreign, kind="run", force=force)
+        assert "--force" not in str(refused.value)
     assert _tree_hash(foreign) == before
     own = tmp_path / "own"
     with atomic_dir(own, "run") as tmp:
         (tmp / "metrics.json").write_text("{}")
+    with pytest.raises(OutputError, match="exists; pass --force"):
+        check_output(own, kind="run")
     check_output(own, kind="run", force=True)  # accepted
     with pytest.raises(OutputError, match="estwork run, not a report"):
         check_output(own, kind="report", force=True)

@@ -7,6 +7,7 @@ import importlib
 import logging
 import re
 import shlex
+import signal
 import sys
 import warnings
 from collections.abc import Iterable, Sequence
@@ -85,7 +86,7 @@ _NUMBER = rf"[-+]?{_UNSIGNED}"
 
 
 class _Parser(argparse.ArgumentParser):
-    """A subcommand's parser that takes negative numbers as values, not as options.
+    """A subcommand's parser that takes negative numbers as values, not as options, and names its own usage.
 
     argparse reads ``-0.1`` as a value only in its plain decimal form; ``-1e-3`` and the
     comma lists of ``--lever-arm -0.1,0,0.05`` would otherwise be taken for an unknown
@@ -96,6 +97,19 @@ class _Parser(argparse.ArgumentParser):
     def __init__(self, *args: object, **kwargs: object) -> None:
         super().__init__(*args, **kwargs)  # type: ignore[arg-type]
         self._negative_number_matcher = re.compile(rf"^-{_UNSIGNED}(?:,\s*{_NUMBER})*$")
+
+    def parse_known_args(  # type: ignore[override]
+        self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None
+    ) -> tuple[argparse.Namespace, list[str]]:
+        """Parse the subcommand's words; a word it does not know is its usage error, not the top level's.
+
+        argparse otherwise hands unknown words back to ``estwork``'s parser, which prints the
+        top-level usage (``estwork [-h] ... COMMAND``) instead of the subcommand's options.
+        """
+        parsed, extra = super().parse_known_args(args, namespace)
+        if extra:
+            self.error(f"unrecognized arguments: {' '.join(extra)}")
+        return parsed, extra
 
 
 def build_parser(commands: Iterable[str] | None = None) -> argparse.ArgumentParser:
@@ -129,6 +143,19 @@ def build_parser(commands: Iterable[str] | None = None) -> argparse.ArgumentPars
             p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
             _module(name).add_arguments(p)
     return parser
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where Python next runs: the same clean stop as Ctrl-C (exit 143).
+
+    A ``KeyboardInterrupt`` so that every path that keeps finished work and removes
+    temporary outputs on Ctrl-C does so on ``kill`` too.
+    """
+
+
+def _terminate(signum: int, frame: object) -> None:
+    del signum, frame
+    raise Terminated
 
 
 _SEEN: set[str] = set()
@@ -172,6 +199,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args.argv = words
     args.own_process = argv is None  # the process runs this one command and ends
     previous = warnings.showwarning
+    previous_term = signal.signal(signal.SIGTERM, _terminate) if args.own_process else None
     _SEEN.clear()
     io_log = logging.getLogger("estwork.io")
     handler: logging.Handler | None = None
@@ -195,9 +223,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except EstworkError as err:
         print(f"estwork: error: {one_line(str(err))}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        print("estwork: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as stop:
+        terminated = isinstance(stop, Terminated)
+        print(f"estwork: {'terminated' if terminated else 'interrupted'}", file=sys.stderr)
+        return 143 if terminated else 130  # 128 + SIGTERM / SIGINT, as a shell reports them
     except BrokenPipeError:  # the reader went away (`estwork info LOG | head`): stop quietly
         import os
 
@@ -206,6 +235,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 141  # 128 + SIGPIPE, what a shell reports for a writer the pipe stopped
     finally:
         warnings.showwarning = previous
+        if previous_term is not None:
+            signal.signal(signal.SIGTERM, previous_term)
         if handler is not None:
             io_log.removeHandler(handler)
             io_log.setLevel(level)

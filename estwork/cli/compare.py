@@ -13,7 +13,7 @@ from pathlib import Path
 
 from estwork.cli.info import add_log_options
 from estwork.cli.names import filter_list, strategy_list
-from estwork.cli.options import MAX_JOBS, bounded_int, vector3
+from estwork.cli.options import MAX_JOBS, AppendOnce, bounded_int, vector3
 
 __all__ = ["add_arguments", "run"]
 
@@ -42,7 +42,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--config",
         type=Path,
-        action="append",
+        action=AppendOnce,
         default=[],
         metavar="T.toml",
         help="tuning TOML; repeat to compare tunings (default: each filter's own)",

@@ -8,7 +8,7 @@ import warnings
 from collections.abc import Callable
 from typing import TYPE_CHECKING, TypeVar
 
-from estwork.cli.options import MAX_TIME_OFFSET_S, finite_float
+from estwork.cli.options import MAX_TIME_OFFSET_S, AppendOnce, finite_float
 from estwork.errors import DataWarning
 
 if TYPE_CHECKING:
@@ -44,7 +44,7 @@ def add_log_options(p: argparse.ArgumentParser, *, several_poses: bool = False) 
     p.add_argument("--imu-topic", help="IMU topic (found by type when omitted)")
     p.add_argument(
         "--pose-topic",
-        action="append" if several_poses else "store",
+        action=AppendOnce if several_poses else "store",
         help="pose topic, or EuRoC stream leica0 / vicon0"
         + ("; repeat it for several pose sensors (the first is the main one)" if several_poses else ""),
     )

@@ -40,6 +40,7 @@ __all__ = [
     "MIN_OFFSET_STEP_S",
     "MIN_SAMPLE_DURATION_S",
     "MIN_SIM_DURATION_S",
+    "AppendOnce",
     "LazyChoices",
     "bounded_int",
     "finite_float",
@@ -219,3 +220,26 @@ class LazyChoices(Collection[str]):
     def __len__(self) -> int:
         """How many choices there are."""
         return len(self._get())
+
+
+class AppendOnce(argparse.Action):
+    """``action="append"`` that refuses a value given twice (usage error, exit 2).
+
+    For options repeated once per item (``--pose-topic`` per sensor, ``--config`` per tuning):
+    the same item twice is a slip, caught before any log is read.  Paths compare as written.
+    """
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: str | Sequence[object] | None,
+        option_string: str | None = None,
+    ) -> None:
+        """Append ``values`` to the option's list, or stop with a usage error if it is there."""
+        items = list(getattr(namespace, self.dest, None) or [])
+        if values in items:
+            msg = f"{values!s} is given twice; give each once"
+            raise argparse.ArgumentError(self, msg)
+        items.append(values)
+        setattr(namespace, self.dest, items)

@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -23,9 +27,20 @@ def test_the_log_marker_is_the_output_marker() -> None:
 
 def test_sample_refuses_an_existing_output_without_force(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     out = tmp_path / "s.bag"
-    out.write_bytes(b"precious")
+    assert cli("sample", str(out), "--duration", "1").code == 0
+    before = out.read_bytes()
     result = cli("sample", str(out), "--duration", "1")
     assert_one_error(result, 1, "exists", "--force")
+    assert out.read_bytes() == before
+
+
+def test_a_file_estwork_did_not_write_is_refused_without_advising_force(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    out = tmp_path / "s.bag"
+    out.write_bytes(b"precious")
+    result = cli("sample", str(out), "--duration", "1")
+    assert_one_error(result, 1, "exists", "did not write", "remove it yourself")
+    assert "--force" not in result.err
+    assert out.read_bytes() == b"precious"
     assert out.read_bytes() == b"precious"
 
 
@@ -168,3 +183,24 @@ def test_save_overwrite_keeps_the_old_output_when_the_write_fails(
         save(log, out, format="ros1", overwrite=True)
     assert sha256_tree(out) == before
     assert sorted(os.listdir(tmp_path)) == ["s.bag"]
+
+
+def test_sigterm_while_writing_removes_the_partial_output(tmp_path: Path) -> None:
+    """``kill`` during a write stops like Ctrl-C: exit 143, one line, no half-written bag or temporary."""
+    out = tmp_path / "long.bag"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "estwork", "sample", str(out), "--duration", "3000", "--quiet"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 120
+    while not any(".tmp-" in p.name for p in tmp_path.iterdir()):
+        assert proc.poll() is None, "the sample ended before its temporary output appeared"
+        assert time.monotonic() < deadline, "no temporary output within 120 s"
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143
+    assert err.strip() == "estwork: terminated"
+    assert list(tmp_path.iterdir()) == []

@@ -48,7 +48,7 @@ CASES = [
         1,
         ["auto", "one pose sensor"],
     ),
-    (f"{REPLAY} --pose-topic /pose --pose-topic /pose", 1, ["twice"]),
+    (f"{REPLAY} --pose-topic /pose --pose-topic /pose", 2, ["--pose-topic", "/pose is given twice"]),
     (
         f"{REPLAY} --pose-topic /pose --pose-topic /gnss --backend fast",
         1,
