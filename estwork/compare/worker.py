@@ -31,7 +31,7 @@ from estwork.compare.jobs import Job, log_fingerprint
 from estwork.compare.spec import LogSource
 from estwork.errors import DataError
 from estwork.io.log import Log
-from estwork.outputs import atomic_dir, is_complete, read_marker, write_atomic_text
+from estwork.outputs import MARKER, atomic_dir, is_complete, read_marker, write_atomic_text
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -76,6 +76,8 @@ def read_json_dict(path: Path) -> dict[str, Any] | None:
 
 METRICS_DIGEST = "metrics_sha256"
 """Marker field of a job folder: the SHA-256 of its ``metrics.json`` as the job wrote it."""
+FILES_DIGEST = "files_sha256"
+"""Marker field of a job folder: ``{file name: SHA-256}`` of every file the job wrote."""
 
 
 def _digest(path: Path) -> str | None:
@@ -88,16 +90,20 @@ def _digest(path: Path) -> str | None:
 def is_done(job_dir: Path, job_id: str) -> bool:
     """Whether ``job_dir`` holds the complete run of this job (a resume skips it).
 
-    A job folder whose ``metrics.json`` changed after the job wrote it (its digest in the
-    marker no longer matches, or, for folders without one, it is no JSON object) is not
+    A job folder with a file that changed or went missing after the job wrote it (its
+    digest in the marker no longer matches; folders of earlier versions hold the digest of
+    ``metrics.json`` only, or none, and then ``metrics.json`` must be a JSON object) is not
     done: a resume runs the job again and replaces the folder, so that a damaged file never
-    reaches the results table.
+    reaches the results table or the report.
     """
     if not is_complete(job_dir, "run"):
         return False
     marker = read_marker(job_dir) or {}
     if marker.get("job_id") != job_id:
         return False
+    files = marker.get(FILES_DIGEST)
+    if isinstance(files, dict) and files:
+        return all(_digest(job_dir / str(name)) == digest for name, digest in files.items())
     if METRICS_DIGEST in marker:
         return bool(_digest(job_dir / "metrics.json") == marker[METRICS_DIGEST])
     return read_json_dict(job_dir / "metrics.json") is not None
@@ -156,7 +162,9 @@ def _write_run(
     }
     with atomic_dir(job_dir, "run", marker=marker) as tmp:
         write_run(tmp, est, config, result, truth_at=at)
-        marker[METRICS_DIGEST] = _digest(tmp / "metrics.json")  # the marker is written last, with it
+        # the marker is written last, with the digests
+        files = sorted(f for f in tmp.iterdir() if f.is_file() and f.name != MARKER)
+        marker[FILES_DIGEST] = {f.name: _digest(f) for f in files}
 
 
 def _finish(job: Job, job_dir: Path, log: Log, est: Any) -> JobOutcome:

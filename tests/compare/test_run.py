@@ -129,17 +129,38 @@ def test_failing_job_is_recorded_and_the_resume_equals_an_uninterrupted_compare(
     assert calls == [] and third.ran == () and len(third.skipped) == 4
 
 
-def test_a_job_whose_metrics_were_damaged_runs_again_on_resume(
-    short_bag: Path, tmp_path: Path, reference: CompareResult, monkeypatch: pytest.MonkeyPatch
+@pytest.mark.parametrize(
+    ("name", "damage"),
+    [
+        ("metrics.json", "garbage"),
+        ("estimates.parquet", "truncated"),
+        ("innovations.parquet", "deleted"),
+    ],
+)
+def test_a_job_whose_files_were_damaged_runs_again_on_resume(
+    short_bag: Path,
+    tmp_path: Path,
+    reference: CompareResult,
+    monkeypatch: pytest.MonkeyPatch,
+    name: str,
+    damage: str,
 ) -> None:
     out = tmp_path / "cmp"
     first = run_compare(small_spec(short_bag), out)
     damaged = first.job_ids[0]
-    (out / "jobs" / damaged / "metrics.json").write_text("garbage")
+    path = out / "jobs" / damaged / name
+    written = path.read_bytes()
+    if damage == "deleted":
+        path.unlink()
+    elif damage == "truncated":
+        path.write_bytes(written[: len(written) // 2])
+    else:
+        path.write_text(damage)
     calls: list[str] = []
     _counting_replay(monkeypatch, calls)
     second = run_compare(small_spec(short_bag), out)
     assert second.ran == (damaged,) and len(calls) == 1 and len(second.skipped) == 3
+    assert path.is_file() and path.stat().st_size == len(written)
     assert json.loads((out / "jobs" / damaged / "metrics.json").read_text())["filter"] == "ekf"
     pd.testing.assert_frame_equal(comparable(second.results), comparable(reference.results))
 
