@@ -8,7 +8,7 @@ import warnings
 from collections.abc import Callable
 from typing import TYPE_CHECKING, TypeVar
 
-from estwork.cli.options import MAX_TIME_OFFSET_S, AppendOnce, finite_float
+from estwork.cli.options import MAX_TIME_OFFSET_S, AppendOnce, StoreOnce, finite_float
 from estwork.errors import DataWarning
 
 if TYPE_CHECKING:
@@ -44,27 +44,42 @@ def add_log_options(p: argparse.ArgumentParser, *, several_poses: bool = False) 
     p.add_argument("--imu-topic", help="IMU topic (found by type when omitted)")
     p.add_argument(
         "--pose-topic",
-        action=AppendOnce if several_poses else "store",
+        action=AppendOnce if several_poses else StoreOnce,
         help="pose topic, or EuRoC stream leica0 / vicon0"
         + ("; repeat it for several pose sensors (the first is the main one)" if several_poses else ""),
     )
     p.add_argument("--truth", help="truth topic of the same log, or a TUM / EuRoC ground-truth file")
     p.add_argument(
         "--pose-time-offset",
-        type=pose_time_offset,
+        type=pose_time_offset if several_poses else pose_time_offset_seconds,
         action="append" if several_poses else "store",
         default=None if several_poses else 0.0,
         metavar="S",
-        help="added to every pose stamp [s], for sensors whose clock is off ('auto': estimated, replay only)"
-        + ("; once per --pose-topic, in the same order" if several_poses else ""),
+        help="added to every pose stamp [s], for sensors whose clock is off"
+        + (
+            " ('auto': estimated); once per --pose-topic, in the same order"
+            if several_poses
+            else " (estwork calibrate estimates it)"
+        ),
     )
     p.add_argument("--no-cache", action="store_true", help="decode again instead of using the cache")
 
 
 def pose_time_offset(text: str) -> float | str:
-    """``--pose-time-offset``: seconds, or ``auto`` (estimated by the innovation likelihood)."""
+    """``replay --pose-time-offset``: seconds, or ``auto`` (estimated by the innovation likelihood)."""
     if text.strip().lower() == "auto":
         return "auto"
+    return finite_float("seconds", -MAX_TIME_OFFSET_S, MAX_TIME_OFFSET_S)(text)
+
+
+def pose_time_offset_seconds(text: str) -> float:
+    """``--pose-time-offset`` of the commands other than ``replay``: seconds only."""
+    if text.strip().lower() == "auto":
+        msg = (
+            "'auto' is for estwork replay; here give seconds (estwork calibrate estimates them: "
+            "its pose_time_offset_s)"
+        )
+        raise argparse.ArgumentTypeError(msg)
     return finite_float("seconds", -MAX_TIME_OFFSET_S, MAX_TIME_OFFSET_S)(text)
 
 

@@ -42,6 +42,7 @@ __all__ = [
     "MIN_SIM_DURATION_S",
     "AppendOnce",
     "LazyChoices",
+    "StoreOnce",
     "bounded_int",
     "finite_float",
     "non_negative_seconds",
@@ -243,3 +244,24 @@ class AppendOnce(argparse.Action):
             raise argparse.ArgumentError(self, msg)
         items.append(values)
         setattr(namespace, self.dest, items)
+
+
+class StoreOnce(argparse.Action):
+    """``action="store"`` that refuses the option given twice (usage error, exit 2).
+
+    For options of which a command reads one value (``--pose-topic`` of a command that
+    reads one pose sensor): argparse would keep the last silently.
+    """
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: str | Sequence[object] | None,
+        option_string: str | None = None,
+    ) -> None:
+        """Store ``values``, or stop with a usage error when the option was given before."""
+        if getattr(namespace, self.dest, None) is not None:
+            msg = f"given twice; this command reads one (estwork replay takes several {option_string})"
+            raise argparse.ArgumentError(self, msg)
+        setattr(namespace, self.dest, values)

@@ -60,6 +60,11 @@ CASES = [
     ("compare {bag} --filters ekf --grid {tmp}/foreign -o {tmp}/c", 1, ["foreign", "is a folder"]),
     ("calibrate {tmp}/missing.bag -o {tmp}/k", 1, ["missing.bag", "does not exist"]),
     ("calibrate {bag} --filter nope -o {tmp}/k", 2, ["--filter", "unknown filter 'nope'"]),
+    ("tune {bag} --filter ekf --pose-time-offset auto -o {tmp}/t", 2, ["--pose-time-offset", "is for estwork replay"]),
+    ("calibrate {bag} --pose-time-offset auto -o {tmp}/k", 2, ["--pose-time-offset", "is for estwork replay"]),
+    ("calibrate {bag} --pose-topic /pose --pose-topic /gnss -o {tmp}/k", 2, ["--pose-topic", "given twice"]),
+    ("tune {bag} --filter ekf --pose-topic /pose --pose-topic /gnss -o {tmp}/t", 2, ["--pose-topic", "given twice"]),
+    ("info {bag} --pose-topic /pose --pose-topic /pose", 2, ["--pose-topic", "given twice"]),
     (
         "calibrate {bag} --offset-min 0.2 --offset-max -0.2 -o {tmp}/k",
         1,
