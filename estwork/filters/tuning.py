@@ -198,6 +198,10 @@ MAX_SENSOR_TIME_OFFSET_S = 7 * 86400.0
 """Largest ``[[sensors]] time_offset_s`` magnitude [s] (one week, as ``--pose-time-offset``)."""
 
 
+MAX_LEVER_ARM_M = 100.0
+"""Largest lever-arm component [m] (``estwork.cli.options.MAX_LEVER_ARM_M``, the ``--lever-arm`` limit)."""
+
+
 def _check_extrinsics(lever_arm_m: tuple[float, ...], sensor_rotation_xyzw: tuple[float, ...]) -> None:
     """Refuse a lever arm that is not 3 finite values or a rotation that is not a unit quaternion."""
     if lever_arm_m and len(lever_arm_m) != 3:
@@ -208,6 +212,12 @@ def _check_extrinsics(lever_arm_m: tuple[float, ...], sensor_rotation_xyzw: tupl
         raise ValueError(msg)
     _finite("lever_arm_m", lever_arm_m)
     _finite("sensor_rotation_xyzw", sensor_rotation_xyzw)
+    if any(abs(v) > MAX_LEVER_ARM_M for v in lever_arm_m):
+        msg = (
+            f"lever_arm_m must be within ±{MAX_LEVER_ARM_M:g} m on each axis (the sensor's origin in the "
+            f"body, metres), got {list(lever_arm_m)}"
+        )
+        raise ValueError(msg)
     if sensor_rotation_xyzw:
         norm = math.sqrt(sum(v * v for v in sensor_rotation_xyzw))
         if abs(norm - 1.0) > 1e-3:
@@ -272,13 +282,19 @@ class Tuning:
 
 
 SEED_EKF = Tuning(
-    initial=InitialTuning(x0=(0.0, 0.0, 0.08, 0.0, 0.0, 0.0, 0.2, 0.1, -0.3), p0_var=(0.0,) * 9),
     process=ProcessTuning(
         position_step_var_m2=1.6e-10, velocity_step_var_m2ps2=1.6e-10, accel_bias_step_var_m2ps4=1.6e-7
     ),
     measurement=MeasurementTuning(position_std_m=0.01, use_message_covariance=False),
 )
-"""The seed solution's values (EuRoC 2014 C3 slides): x0, P0 = 0, Q per step, R = 1e-4 I."""
+"""The seed solution's noise (EuRoC 2014 C3 slides): Q per step, R = 1e-4 I.
+
+Its initial state (x0 = [0, 0, 0.08, 0, 0, 0, 0.2, 0.1, −0.3] with P0 = 0, the contest
+simulator's start and accelerometer offset) is not a default: on any other log, and on the
+shipped tasks, whose start differs, it holds the filter at a wrong state with no
+uncertainty; the initial state comes from ``--init`` (the data when not given).
+``tunings/seed_c3_ekf.toml`` holds all the slide values, x0 and P0 included.
+"""
 
 
 def load_tuning(path: str | Path) -> Tuning:

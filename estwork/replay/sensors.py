@@ -15,12 +15,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from estwork.errors import ConfigError
 from estwork.filters.base import SensorModel
 from estwork.filters.tuning import Tuning
 from estwork.io.log import Log
 from estwork.typing import FloatArray
 
-__all__ = ["needs_models", "sensor_models", "sensor_offsets_ns"]
+__all__ = ["check_sensor_tables", "needs_models", "sensor_models", "sensor_offsets_ns"]
 
 
 def _vector(values: tuple[float, ...] | None, default: tuple[float, ...]) -> FloatArray:
@@ -80,6 +81,23 @@ def sensor_offsets_ns(log: Log, tuning: Tuning) -> tuple[int, ...]:
         table = tuning.sensor(stream.topic)
         out.append(0 if table is None else round(table.time_offset_s * 1e9))
     return tuple(out)
+
+
+def check_sensor_tables(log: Log, tuning: Tuning) -> None:
+    """Refuse a ``[[sensors]]`` table whose topic is none of the log's pose streams (a typo would be ignored).
+
+    Raises:
+        ConfigError: The first such topic, with the log's pose topics.
+    """
+    topics = [stream.topic for stream in log.pose_streams]
+    for table in tuning.sensors:
+        if table.topic not in topics:
+            msg = (
+                f"{log.meta.source}: the tuning's [[sensors]] table names topic {table.topic!r}, which is no "
+                f"pose stream of this replay (its pose topics: {', '.join(map(repr, topics)) or 'none'}); "
+                "fix the topic, or load it with --pose-topic"
+            )
+            raise ConfigError(msg)
 
 
 def needs_models(log: Log, tuning: Tuning) -> bool:

@@ -127,7 +127,7 @@ def resolve_tuning(
     """Merge the tuning layers value by value, highest first: overrides, config, data, defaults.
 
     Args:
-        filter_name: Registered filter (its default tuning is the bottom layer without a config).
+        filter_name: Registered filter (its default tuning is the bottom layer).
         config: A ``--config`` TOML file, or None.
         data: What :func:`data_layer` returns.
         overrides: Dotted key → (value, source) set on the command line (``--lever-arm``, ``--gate``).
@@ -138,8 +138,8 @@ def resolve_tuning(
     Raises:
         ConfigError: The config file is missing, unreadable, or has an unknown or bad key.
     """
-    base = Tuning() if config is not None else default_tuning(filter_name)
-    label = "default" if config is not None else f"default:{filter_name}"
+    base = default_tuning(filter_name)
+    label = f"default:{filter_name}"
     merged: dict[str, Any] = flatten(to_mapping(base))
     provenance = dict.fromkeys(merged, label)
     data_values, data_sources = data

@@ -109,5 +109,6 @@ def test_any_vectors_in_a_tuning_are_a_config_error_or_finite(lever: list[float]
         assert "t.toml" in message
         return
     assert all(math.isfinite(v) for v in (*tuning.lever_arm_m, *tuning.sensor_rotation_xyzw))
+    assert all(abs(v) <= 100.0 for v in tuning.lever_arm_m)
     if tuning.sensor_rotation_xyzw:
         assert abs(math.sqrt(sum(v * v for v in tuning.sensor_rotation_xyzw)) - 1.0) <= 1e-3

@@ -22,6 +22,8 @@ CASES = {
     "x0_inf": ("[initial]\nx0 = [inf]\n", "x0[0]"),
     "lever_arm_inf": ("lever_arm_m = [0.0, inf, 0.0]\n", "lever_arm_m[1]"),
     "lever_arm_two_values": ("lever_arm_m = [0.0, 0.0]\n", "lever_arm_m"),
+    "lever_arm_huge": ("lever_arm_m = [1000.0, 0.0, 0.0]\n", "±100 m"),
+    "sensor_lever_arm_huge": ('[[sensors]]\ntopic = "/pose"\nlever_arm_m = [0.0, -500.0, 0.0]\n', "±100 m"),
     "zero_sensor_quaternion": ("sensor_rotation_xyzw = [0.0, 0.0, 0.0, 0.0]\n", "|q| = 0"),
     "non_unit_sensor_quaternion": ("sensor_rotation_xyzw = [0.0, 0.0, 0.0, 2.0]\n", "|q| = 2"),
     "nan_sensor_quaternion": ("sensor_rotation_xyzw = [nan, 0.0, 0.0, 1.0]\n", "sensor_rotation_xyzw[0]"),

@@ -113,3 +113,10 @@ def test_a_bad_format_choice_still_names_the_writable_formats(
         main(["sample", str(tmp_path / "x.bag"), "--format", "bogus"])
     err = capsys.readouterr().err
     assert "invalid choice: 'bogus'" in err and "'ros1'" in err and "'parquet'" in err
+
+
+def test_the_cli_lever_arm_limit_is_the_tunings() -> None:
+    from estwork.cli.options import MAX_LEVER_ARM_M
+    from estwork.filters.tuning import MAX_LEVER_ARM_M as TUNING_LIMIT
+
+    assert MAX_LEVER_ARM_M == TUNING_LIMIT

@@ -103,11 +103,20 @@ def test_a_users_filterpy_filter_runs_through_the_adapter() -> None:
 
 
 def test_seed_defaults_are_the_slide_values() -> None:
-    from estwork.filters import default_tuning
+    from pathlib import Path
 
+    import estwork.filters
+    from estwork.filters import default_tuning
+    from estwork.filters.tuning import load_tuning
+
+    shipped = Path(estwork.filters.__file__).parent / "tunings" / "seed_c3_ekf.toml"
+    seed = load_tuning(shipped)
+    assert seed.initial.x0 == (0.0, 0.0, 0.08, 0.0, 0.0, 0.0, 0.2, 0.1, -0.3)
+    assert seed.initial.p0_var == (0.0,) * 9
     t = default_tuning("ekf")
-    assert t.initial.x0 == (0.0, 0.0, 0.08, 0.0, 0.0, 0.0, 0.2, 0.1, -0.3)
-    assert t.initial.p0_var == (0.0,) * 9
-    Q = seed_Q(9, 0.01, t.process, bias=True, lever=False)
-    np.testing.assert_array_equal(np.diag(Q), [1.6e-10] * 6 + [1.6e-7] * 3)
-    assert t.measurement.position_std_m**2 == 1e-4
+    assert t.initial.x0 == () and t.initial.p0_var == ()  # the start comes from --init, not the contest's
+    for tuning in (seed, t):
+        Q = seed_Q(9, 0.01, tuning.process, bias=True, lever=False)
+        np.testing.assert_array_equal(np.diag(Q), [1.6e-10] * 6 + [1.6e-7] * 3)
+        assert tuning.measurement.position_std_m**2 == 1e-4
+        assert not tuning.measurement.use_message_covariance

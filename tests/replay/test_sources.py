@@ -52,8 +52,20 @@ def test_config_values_beat_the_data_and_unset_ones_fall_through(flight: Log, tm
     assert r.tuning.measurement.position_std_m == 0.002
     assert r.provenance["process.accel_noise_density_mps2_per_rthz"] == f"config:{cfg}"
     assert r.provenance["process.gyro_noise_density_radps_per_rthz"] == "data:mav0/imu0/sensor.yaml"
-    assert r.provenance["process.accel_bias_rw_mps3_per_rthz"] == "default"
+    assert r.provenance["process.accel_bias_rw_mps3_per_rthz"] == "default:eskf"  # the filter's default
     assert r.tuning.lever_arm_m == (0.1, 0.2, 0.3)  # an empty list in the file means "from the log"
+
+
+@pytest.mark.parametrize("name", ["ekf", "eskf"])
+def test_an_empty_config_is_no_config(flight: Log, tmp_path: Path, name: str) -> None:
+    """A config file fills in only what it sets: the rest is the filter's own defaults, as without one."""
+    cfg = tmp_path / "empty.toml"
+    cfg.write_text("# nothing set\n")
+    data = data_layer(_DESC, _log(flight))
+    with_file = resolve_tuning(name, config=cfg, data=data)
+    without = resolve_tuning(name, config=None, data=data)
+    assert with_file.tuning == without.tuning
+    assert with_file.provenance == without.provenance
 
 
 def test_overrides_beat_the_config(flight: Log, tmp_path: Path) -> None:
