@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -26,7 +27,14 @@ if TYPE_CHECKING:
     from estwork.filters.tuning import Tuning
     from estwork.io.log import Log
 
-__all__ = ["add_arguments", "add_search_options", "calibrated_offset", "resolve_tuning", "run"]
+__all__ = [
+    "add_arguments",
+    "add_search_options",
+    "calibrated_offset",
+    "resolve_tuning",
+    "run",
+    "undetermined",
+]
 
 
 def add_search_options(p: argparse.ArgumentParser) -> None:
@@ -108,6 +116,22 @@ def calibrated_offset(args: argparse.Namespace, log: Log, tuning: Tuning) -> Off
     return estimate_pose_time_offset(log, tuning, search_from_args(args), progress=show)
 
 
+def undetermined(result: OffsetResult, args: argparse.Namespace, log: Log) -> str:
+    """Why ``result`` does not fix the offset (its 95 % interval reaches the search range), or ""."""
+    if result.identified:
+        return ""
+    low, high = result.interval_s
+    reached = ((args.offset_min, low is None), (args.offset_max, high is None))
+    ends = [f"{v:+g} s" for v, free in reached if free]
+    return (
+        f"{log.meta.source}: the likelihood does not determine the clock offset of {log.meta.pose_topic} "
+        f"within [{args.offset_min:+g}, {args.offset_max:+g}] s: its 95 % interval reaches "
+        f"{' and '.join(ends)} (log L varies by {max(result.logliks) - min(result.logliks):.2f} nats over "
+        "the range); the log moves too little in the scored window, or the offset lies outside the range "
+        "(widen --offset-min/--offset-max)"
+    )
+
+
 def _plot(result: OffsetResult, path: Path) -> None:
     import matplotlib
 
@@ -129,6 +153,7 @@ def _plot(result: OffsetResult, path: Path) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Load, search the offset, write ``calibration.json`` and ``loglik_curve.png``."""
+    from estwork.errors import DataWarning
     from estwork.outputs import atomic_dir, check_output
 
     log_path = Path(args.log)
@@ -145,8 +170,14 @@ def run(args: argparse.Namespace) -> int:
     with atomic_dir(args.out, "calibration", marker=marker) as tmp:
         (tmp / "calibration.json").write_text(json.dumps(body, indent=2) + "\n", encoding="utf-8")
         _plot(result, tmp / "loglik_curve.png")
+    low, high = (None if v is None else v + given_offset_s(args) for v in result.interval_s)
+    body["pose_time_offset_interval95_s"] = [low, high]
+    why = undetermined(result, args, log)
+    if why:
+        warnings.warn(f'{why}; calibration.json says "identified": false', DataWarning, stacklevel=1)
+    interval = "open" if why else f"{low:+.5f} to {high:+.5f}"
     print(
         f"{args.out}: pose_time_offset_s {body['pose_time_offset_s']:+.5f} "
-        f"± {result.std_s:.5f} s ({result.measurements} measurements scored)"
+        f"± {result.std_s:.5f} s (95 % interval {interval}; {result.measurements} measurements scored)"
     )
     return 0

@@ -140,10 +140,11 @@ def run(args: argparse.Namespace) -> int:
     from dataclasses import asdict
 
     from estwork.cli import command_line, progress_enabled
-    from estwork.cli.calibrate import calibrated_offset
+    from estwork.cli.calibrate import calibrated_offset, undetermined
     from estwork.cli.info import given_offset_s
     from estwork.cli.sensors import pose_offsets
     from estwork.config import to_mapping
+    from estwork.errors import DataError
     from estwork.eval import metrics, with_nees
     from estwork.eval.metrics import truth_at_estimates
     from estwork.eval.time_offset import shift_pose_stamps
@@ -153,6 +154,7 @@ def run(args: argparse.Namespace) -> int:
     from estwork.outputs import check_output
     from estwork.replay import DivergenceError, replay
     from estwork.replay.rundir import RUN_KIND, write_run
+    from estwork.replay.sensors import check_sensor_tables
     from estwork.replay.sources import nest
 
     inputs = [Path(args.log)] + [Path(p) for p in (args.config, args.truth) if p and Path(p).exists()]
@@ -162,10 +164,15 @@ def run(args: argparse.Namespace) -> int:
     log = load_selected(args)
     resolved = resolve_args_tuning(args, log)
     tuning = resolved.tuning
+    check_sensor_tables(log, tuning)  # a [[sensors]] topic this replay does not load: a typo, most likely
     offset_s, offset_std_s = given_offset_s(args), None
     offsets = pose_offsets(args)  # one per sensor; "auto" only for one
     if offsets == ["auto"]:  # estimated on a slice, then the whole log replayed with it
         found = calibrated_offset(args, log, tuning)
+        why = undetermined(found, args, log)
+        if why:
+            msg = f"--pose-time-offset auto: {why}; give the offset with --pose-time-offset S"
+            raise DataError(msg)
         log = shift_pose_stamps(log, found.offset_s)
         offset_s, offset_std_s = found.offset_s, found.std_s
         if not args.quiet:

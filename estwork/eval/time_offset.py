@@ -10,7 +10,12 @@ scalar search (``scipy.optimize.minimize_scalar``, method ``bounded``) within on
 step either side of the best grid point.  The uncertainty is the curvature of the
 log-likelihood at the optimum (the observed Fisher information of the one
 parameter):  ``σ_τ = 1 / sqrt(d²(−log L)/dτ²)``, the second derivative taken by a
-central difference of step ``curvature_step_s``.
+central difference of step ``curvature_step_s``.  Beside it, the 95 % likelihood-ratio
+interval ``{τ : log L(τ) ≥ log L_max − χ²₁(0.95)/2}`` (Wilks; the half-width 1.92 nats
+from ``scipy.stats.chi2``) is read off the evaluated curve, interpolated linearly between
+evaluations: when it reaches an end of the search range the log does not determine the
+offset there (too little motion, or the offset lies outside), and the curvature's σ would
+claim a precision the data do not hold; :attr:`OffsetResult.identified` is then False.
 
 Each candidate replays the measurements in stamp order (their arrival set to their
 shifted stamp): the likelihood of an offset is that of the exact, stamp-ordered
@@ -32,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 from scipy.optimize import minimize_scalar
+from scipy.stats import chi2
 
 from estwork.errors import DataError
 from estwork.eval.likelihood import innovation_loglik
@@ -43,6 +49,7 @@ __all__ = [
     "OffsetResult",
     "OffsetSearch",
     "estimate_pose_time_offset",
+    "lr_interval",
     "motion_window",
     "shift_pose_stamps",
 ]
@@ -101,6 +108,8 @@ class OffsetResult:
         logliks: log L at each of them [nats], shape (K,).
         window_ns: Scored window ``(start, stop)`` of IMU time [ns].
         measurements: Measurements scored per candidate.
+        interval_s: The 95 % likelihood-ratio interval ``(low, high)`` [s]; an end is None
+            where the interval reaches that end of the search range.
     """
 
     offset_s: float
@@ -111,12 +120,20 @@ class OffsetResult:
     logliks: tuple[float, ...]
     window_ns: tuple[int, int]
     measurements: int
+    interval_s: tuple[float | None, float | None] = (None, None)
+
+    @property
+    def identified(self) -> bool:
+        """Whether the 95 % interval closes inside the search range (the data fix the offset)."""
+        return self.interval_s[0] is not None and self.interval_s[1] is not None
 
     def as_dict(self) -> dict[str, object]:
         """The JSON form (``calibration.json``)."""
         return {
             "pose_time_offset_s": self.offset_s,
             "pose_time_offset_std_s": self.std_s,
+            "pose_time_offset_interval95_s": list(self.interval_s),
+            "identified": self.identified,
             "loglik": self.loglik,
             "loglik_curvature_per_s2": self.curvature,
             "window_t_ns": list(self.window_ns),
@@ -156,7 +173,14 @@ def motion_window(log: Log, window_s: float, *, earliest_ns: int | None = None) 
 
     Returns:
         ``(start_ns, stop_ns)``; the whole pose span when it is shorter than ``window_s``.
+
+    Raises:
+        DataError: The log holds no pose or no IMU samples.
     """
+    if not len(log.pose) or not len(log.imu):
+        what = "pose" if len(log.imu) else "IMU"
+        msg = f"{log.meta.source}: the log holds no {what} samples to calibrate the clock offset on"
+        raise DataError(msg)
     t = log.pose.index.to_numpy().astype(np.int64)
     lo = int(t[0]) if earliest_ns is None else max(int(t[0]), earliest_ns)
     hi = int(min(t[-1], log.imu.index[-1]))
@@ -179,6 +203,42 @@ def motion_window(log: Log, window_s: float, *, earliest_ns: int | None = None) 
     return start, start + width
 
 
+LR_HALF_WIDTH_NATS = 0.5 * float(chi2.ppf(0.95, df=1))
+"""Drop of log L from its maximum at the ends of the 95 % likelihood-ratio interval [nats] (1.92)."""
+
+
+def lr_interval(
+    offsets_s: np.ndarray, logliks: np.ndarray, best_s: float, drop_nats: float = LR_HALF_WIDTH_NATS
+) -> tuple[float | None, float | None]:
+    """The likelihood-ratio interval around ``best_s`` read off an evaluated curve.
+
+    Args:
+        offsets_s: Evaluated offsets, sorted [s], shape (K,).
+        logliks: log L at each [nats], shape (K,).
+        best_s: The maximiser (one of ``offsets_s``) [s].
+        drop_nats: How far below the maximum the interval ends [nats].
+
+    Returns:
+        ``(low, high)`` [s], each where log L first falls ``drop_nats`` below its value at
+        ``best_s`` going outward (linear interpolation between evaluations), None where it
+        never does before the curve's end.
+    """
+    i = int(np.argmin(np.abs(offsets_s - best_s)))
+    level = float(logliks[i]) - drop_nats
+
+    def crossing(step: int) -> float | None:
+        j = i
+        while 0 <= j + step < len(offsets_s):
+            k = j + step
+            if logliks[k] < level:
+                frac = (float(logliks[j]) - level) / (float(logliks[j]) - float(logliks[k]))
+                return float(offsets_s[j] + frac * (offsets_s[k] - offsets_s[j]))
+            j = k
+        return None
+
+    return crossing(-1), crossing(+1)
+
+
 class _Scorer:
     """log L of one offset on the prepared slice (cached per offset)."""
 
@@ -196,7 +256,12 @@ class _Scorer:
         scored = (t_pose >= start + margin) & (t_pose <= stop - margin)
         used = (t_pose >= first) & (t_pose <= stop - margin)
         if not scored.any() or len(imu) < 2:
-            msg = f"{log.meta.source}: the calibration window holds no pose measurements to score"
+            span_s = (stop - start) / _NS
+            msg = (
+                f"{log.meta.source}: the calibration window holds no pose measurements to score (its "
+                f"{span_s:.3g} s less the largest |offset| {margin / _NS:.3g} s at both ends); narrow "
+                "--offset-min/--offset-max or give a longer --calib-window and log"
+            )
             raise DataError(msg)
         self.pose = log.pose[used]
         self.scored_t_ns = t_pose[scored]
@@ -274,6 +339,8 @@ def estimate_pose_time_offset(
     curvature = (lp - 2.0 * l0 + lm) / (h * h)
     std = 1.0 / math.sqrt(-curvature) if curvature < 0 else math.inf
     offsets = sorted(score.cache)
+    offsets_s = np.array([k / _NS for k in offsets])
+    interval = lr_interval(offsets_s, np.array([score.cache[k] for k in offsets]), tau)
     return OffsetResult(
         offset_s=tau,
         std_s=std,
@@ -283,4 +350,5 @@ def estimate_pose_time_offset(
         logliks=tuple(score.cache[k] for k in offsets),
         window_ns=score.window_ns,
         measurements=score.measurements,
+        interval_s=interval,
     )

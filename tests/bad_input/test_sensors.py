@@ -67,3 +67,26 @@ def test_bad_sensor_options_say_one_line_and_write_nothing(  # type: ignore[no-u
     assert_one_error(cli(*args), code, *words)
     assert sha256_tree(two_bag) == before
     assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("topics", [(), ("/pose", "/gnss")])
+def test_a_sensors_table_of_a_topic_the_replay_lacks_is_refused(  # type: ignore[no-untyped-def]
+    cli, two_bag: Path, tmp_path: Path, topics: tuple[str, ...]
+) -> None:
+    """A typo in ``[[sensors]] topic`` was ignored silently: the replay ran with the other noise."""
+    config = tmp_path / "typo.toml"
+    config.write_text('[[sensors]]\ntopic = "/pse"\nposition_std_m = 0.5\n')
+    chosen = [w for t in (topics or ("/pose",)) for w in ("--pose-topic", t)]
+    result = cli(
+        "replay",
+        str(two_bag),
+        "--filter",
+        "eskf",
+        "--config",
+        str(config),
+        *chosen,
+        "-o",
+        str(tmp_path / "run"),
+    )
+    assert_one_error(result, 1, "[[sensors]]", "'/pse'", "'/pose'", "--pose-topic")
+    assert not (tmp_path / "run").exists()

@@ -11,9 +11,17 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from estwork.errors import DataError
 from estwork.eval.likelihood import innovation_loglik
-from estwork.eval.time_offset import OffsetSearch, estimate_pose_time_offset, motion_window, shift_pose_stamps
+from estwork.eval.time_offset import (
+    OffsetSearch,
+    estimate_pose_time_offset,
+    lr_interval,
+    motion_window,
+    shift_pose_stamps,
+)
 from estwork.filters import default_tuning
+from estwork.filters.tuning import InitialTuning, Tuning
 from estwork.io import Log
 from estwork.sim.kinematic import SyntheticSpec, synthetic_log
 
@@ -22,6 +30,24 @@ from estwork.sim.kinematic import SyntheticSpec, synthetic_log
 def fast_flight() -> Log:
     """8 s of a fast circle (2 m/s, 4 m/s²): the offset shows in the innovations."""
     return synthetic_log(SyntheticSpec(duration_s=8.0, omega_radps=2.0, radius_m=1.0), seed=3)
+
+
+KNOWN_START_TOML = "[initial]\np0_var = [0, 0, 0, 0, 0, 0, 0, 0, 0]\n"
+"""``--init truth`` starts at the truth: a zero initial covariance says so (a short window
+with an uncertain accelerometer bias lets the bias take up part of the offset's effect)."""
+
+
+def known_start_tuning() -> Tuning:
+    """The ``ekf`` defaults with the synthetic flight's lever arm and :data:`KNOWN_START_TOML`'s P0."""
+    tuning = default_tuning("ekf").with_lever_arm(SyntheticSpec().p_bs_m)
+    return dataclasses.replace(tuning, initial=InitialTuning(p0_var=(0.0,) * 9))
+
+
+def known_start_config(folder: Path) -> list[str]:
+    """``--config FILE`` holding :data:`KNOWN_START_TOML`, written in ``folder``."""
+    path = folder / "known_start.toml"
+    path.write_text(KNOWN_START_TOML, encoding="utf-8")
+    return ["--config", str(path)]
 
 
 def test_loglik_is_the_gaussian_formula() -> None:
@@ -84,8 +110,7 @@ def test_finds_a_known_offset_within_2_ms(fast_flight: Log, true_error_s: float)
     search = OffsetSearch(
         min_s=-0.1, max_s=0.1, step_s=0.05, window_s=6.0, warmup_s=1.0, filter="ekf", init="truth"
     )
-    tuning = default_tuning("ekf").with_lever_arm(SyntheticSpec().p_bs_m)
-    result = estimate_pose_time_offset(log, tuning, search)
+    result = estimate_pose_time_offset(log, known_start_tuning(), search)
     assert abs(result.offset_s + true_error_s) < 2e-3
     assert 0 < result.std_s < 5e-3
     assert result.loglik == max(result.logliks)
@@ -99,7 +124,17 @@ def test_calibrate_cli_writes_the_folder(tmp_path: Path, fast_flight: Log) -> No
 
     bag = save(shift_pose_stamps(fast_flight, 0.04), tmp_path / "late.bag", format="ros1")
     out = tmp_path / "cal"
-    args = [str(bag), "-o", str(out), "--filter", "ekf", "--init", "truth", "--quiet"]
+    args = [
+        str(bag),
+        "-o",
+        str(out),
+        "--filter",
+        "ekf",
+        "--init",
+        "truth",
+        "--quiet",
+        *known_start_config(tmp_path),
+    ]
     args += ["--offset-min", "-0.1", "--offset-max", "0.1", "--calib-window", "6"]
     assert main(["calibrate", *args]) == 0
     assert is_complete(out, "calibration")
@@ -119,6 +154,7 @@ def test_replay_with_auto_offset_uses_the_offset_found(tmp_path: Path, fast_flig
     bag = save(shift_pose_stamps(fast_flight, 0.03), tmp_path / "late.bag", format="ros1")
     out = tmp_path / "run"
     args = ["replay", str(bag), "--filter", "ekf", "--oosm", "reprocess", "--init", "truth", "--quiet"]
+    args += known_start_config(tmp_path)
     args += [
         "--pose-time-offset",
         "auto",
@@ -139,3 +175,70 @@ def test_replay_with_auto_offset_uses_the_offset_found(tmp_path: Path, fast_flig
     auto_m = json.loads((out / "metrics.json").read_text())
     hand_m = json.loads((hand / "metrics.json").read_text())
     assert auto_m["position_rmse_m"] == pytest.approx(hand_m["position_rmse_m"], rel=1e-6)
+
+
+def test_lr_interval_of_a_gaussian_curve_is_its_95_percent_interval() -> None:
+    from scipy.stats import norm
+
+    tau0, sigma = 0.021, 0.004
+    offsets = np.linspace(-0.1, 0.1, 2001)
+    logliks = 7.0 - 0.5 * ((offsets - tau0) / sigma) ** 2  # log L of a normal likelihood
+    best = float(offsets[np.argmax(logliks)])
+    low, high = lr_interval(offsets, logliks, best)
+    half = float(norm.ppf(0.975)) * sigma  # Wilks: the LR interval of a normal is ±1.96σ
+    assert low == pytest.approx(best - half, abs=2e-4)
+    assert high == pytest.approx(best + half, abs=2e-4)
+    # the curve stays within 1.92 nats of its top on the right: that end is open
+    low2, high2 = lr_interval(
+        offsets[offsets <= tau0 + 0.5 * half], logliks[offsets <= tau0 + 0.5 * half], best
+    )
+    assert low2 == pytest.approx(low) and high2 is None
+
+
+@pytest.fixture(scope="module")
+def still_flight() -> Log:
+    """8 s hovering in x, y (a slow 0.2 m vertical swell): the clock offset barely shows."""
+    return synthetic_log(SyntheticSpec(duration_s=8.0, radius_m=0.0, omega_radps=0.5), seed=4)
+
+
+STILL_ARGS = ["--filter", "ekf", "--init", "truth", "--offset-min", "-0.1", "--offset-max", "0.1"]
+STILL_ARGS += ["--calib-window", "6"]
+
+
+def test_a_log_that_does_not_fix_its_offset_is_flagged_and_auto_refuses(
+    tmp_path: Path, still_flight: Log, fast_flight: Log, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from estwork.cli import main
+    from estwork.io import save
+
+    search = OffsetSearch(min_s=-0.1, max_s=0.1, window_s=6.0, warmup_s=1.0, filter="ekf", init="truth")
+    tuning = known_start_tuning()
+    moving = estimate_pose_time_offset(fast_flight, tuning, search)
+    assert moving.identified
+    low, high = moving.interval_s
+    assert low is not None and high is not None
+    assert low < moving.offset_s < high and high - low < 4 * 1.96 * moving.std_s
+    still = estimate_pose_time_offset(still_flight, tuning, search)
+    assert not still.identified
+    assert None in still.interval_s
+
+    bag = save(still_flight, tmp_path / "still.bag", format="ros1")
+    capsys.readouterr()
+    assert main(["calibrate", str(bag), "-o", str(tmp_path / "cal"), *STILL_ARGS]) == 0
+    err = capsys.readouterr().err
+    assert "does not determine the clock offset of /pose" in err and "+0.1 s" in err
+    body = json.loads((tmp_path / "cal" / "calibration.json").read_text())
+    assert body["identified"] is False and None in body["pose_time_offset_interval95_s"]
+
+    run = tmp_path / "run"
+    argv = ["replay", str(bag), "--oosm", "reprocess", "--quiet", "--pose-time-offset", "auto", *STILL_ARGS]
+    assert main([*argv, "-o", str(run)]) == 1
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("estwork:")]
+    assert len(lines) == 1 and "--pose-time-offset auto" in lines[0] and "--pose-time-offset S" in lines[0]
+    assert not run.exists()
+
+
+def test_a_log_without_poses_is_one_clear_error(fast_flight: Log) -> None:
+    empty = dataclasses.replace(fast_flight, pose=fast_flight.pose.iloc[:0])
+    with pytest.raises(DataError, match="holds no pose samples"):
+        estimate_pose_time_offset(empty, default_tuning("ekf"), OffsetSearch(filter="ekf", init="truth"))
