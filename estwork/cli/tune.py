@@ -106,6 +106,65 @@ def _summary_runs(est: Any, truth: Any) -> dict[str, float]:
     return out
 
 
+def _no_effect(objective: Any, theta: Any, theta0: Any, params: tuple[str, ...]) -> list[str]:
+    """The parameters the fit left at their start whose doubling leaves ``−log L`` exactly as it is."""
+    import math
+
+    import numpy as np
+
+    idle = [i for i in range(len(params)) if theta[i] == theta0[i]]
+    if not idle:
+        return []
+    here = objective(theta)
+    out = []
+    for i in idle:
+        probe = np.array(theta, dtype=np.float64)
+        probe[i] += math.log(2.0)
+        if objective(probe) == here:
+            out.append(params[i])
+    return out
+
+
+_PARTIAL_FILES = frozenset({"inputs.json", "evaluations.csv"})
+"""What ``DIR.partial`` holds: the problem's identity and the evaluations so far."""
+
+
+def _problem_digest(logs: list[Any]) -> str:
+    """SHA-256 of what the evaluations depend on: each log's streams as loaded and its resolved tuning.
+
+    A resume reuses the evaluations only for the same digest: another log content, time
+    offset, lever arm, topic, config content or data description changes it.
+    """
+    import hashlib
+    import json
+
+    import pandas as pd
+
+    from estwork.config import to_mapping
+
+    h = hashlib.sha256()
+    for item in logs:
+        log = item.log
+        for frame in (log.imu, *log.poses.values(), log.truth):
+            if frame is None:
+                h.update(b"none")
+                continue
+            h.update(json.dumps([str(c) for c in frame.columns]).encode())
+            h.update(pd.util.hash_pandas_object(frame, index=True).to_numpy().tobytes())
+        h.update(json.dumps(to_mapping(item.tuning), sort_keys=True, default=str).encode())
+    return h.hexdigest()
+
+
+def _read_identity(path: Path) -> Any:
+    """The identity a partial tune recorded (None when it is unreadable)."""
+    import json
+
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+
+
 def run(args: argparse.Namespace) -> int:
     """Load the logs, fit, and write the tune folder."""
     import json
@@ -119,7 +178,7 @@ def run(args: argparse.Namespace) -> int:
     from estwork.cli.info import load_selected
     from estwork.cli.replay import resolve_args_tuning
     from estwork.compare.executor import DaskPool, check_executor
-    from estwork.errors import ConfigError, DataWarning
+    from estwork.errors import ConfigError, DataError, DataWarning
     from estwork.filters import make_filter, names
     from estwork.io.progress import progress_bar
     from estwork.oosm import pick_options
@@ -141,6 +200,12 @@ def run(args: argparse.Namespace) -> int:
         ns = copy.copy(args)
         ns.log, ns.gate = path, False
         log = load_selected(ns)
+        if not len(log.pose):
+            msg = (
+                f"{path}: the log holds no pose measurements on {log.meta.pose_topic}; tune fits the "
+                "innovations of the pose updates: choose the pose stream with --pose-topic"
+            )
+            raise DataError(msg)
         resolved = resolve_args_tuning(ns, log)
         if args.window_s is not None:
             log = log_window(log, args.window_s)
@@ -155,6 +220,15 @@ def run(args: argparse.Namespace) -> int:
     theta0 = np.log(start)
     options = pick_options(args.oosm, {"horizon_s": args.horizon, "tolerance_s": args.drop_tolerance})
     partial = out.parent / f"{out.name}.partial"
+    foreign = sorted(p.name for p in partial.iterdir()) if partial.is_dir() else []
+    foreign = [n for n in foreign if n not in _PARTIAL_FILES]
+    if partial.exists() and (not partial.is_dir() or foreign):
+        what = f"holds {foreign[0]!r}" if foreign else "is not a folder"
+        msg = (
+            f"{partial} (where tune keeps its evaluations while it runs) {what}, which tune did not "
+            "write; move it away or choose another -o"
+        )
+        raise ConfigError(msg)
     partial.mkdir(parents=True, exist_ok=True)
     identity = {
         "logs": [str(p) for p in args.logs],
@@ -165,10 +239,19 @@ def run(args: argparse.Namespace) -> int:
         "init": args.init,
         "window_s": args.window_s,
         "theta0": [float(t) for t in theta0],
+        "backend": args.backend,
+        "strategy_options": repr(options),
+        "problem_sha256": _problem_digest(logs),
     }
     ident_path, evals_path = partial / "inputs.json", partial / "evaluations.csv"
-    if ident_path.is_file() and json.loads(ident_path.read_text()) != identity:
-        evals_path.unlink(missing_ok=True)  # another tune's evaluations: start over
+    if ident_path.is_file() and _read_identity(ident_path) != identity:
+        if evals_path.is_file():
+            msg = (
+                f"tune: {evals_path} held the evaluations of a different problem (logs, their data, "
+                "tuning, options or parameters changed); starting over"
+            )
+            warnings.warn(msg, DataWarning, stacklevel=1)
+        evals_path.unlink(missing_ok=True)
     ident_path.write_text(json.dumps(identity, indent=1) + "\n")
     enabled = progress_enabled(args)
     tick, close = progress_bar(args.max_iterations * (len(params) + 1), enabled, f"tune {args.filter}")
@@ -194,6 +277,7 @@ def run(args: argparse.Namespace) -> int:
     finally:
         close()
         objective.pool = None  # the summary's replays below run here
+    inert = _no_effect(objective, result.theta, result.theta0, params)
     summary_logs: dict[str, Any] = {}
     nis: dict[str, tuple[Any, Any]] = {}
     for item in logs:
@@ -248,6 +332,20 @@ def run(args: argparse.Namespace) -> int:
         figures = write_figures(tmp, result, nis)
         write_index(tmp, summary, [tmp / "figures" / p.name for p in figures])
     shutil.rmtree(partial, ignore_errors=True)
+    for n in inert:
+        msg = (
+            f"tune: {n} has no effect on the likelihood of this {args.filter} replay (doubling it changes "
+            "nothing: the filter does not use it, or a [[sensors]] value overrides it); its value is the "
+            "start's: leave it out of --params"
+        )
+        warnings.warn(msg, DataWarning, stacklevel=1)
+    if not result.converged:
+        msg = (
+            f"tune: the fit stopped after {result.iterations} iterations without converging "
+            f"({result.message}); the values are the best so far and their ×/÷ factors uncertain: "
+            "run it again with a larger --max-iterations (and --force), or start it closer with --config"
+        )
+        warnings.warn(msg, DataWarning, stacklevel=1)
     for n in params:
         side = result.bound_of(n)
         if side:

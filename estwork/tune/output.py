@@ -56,6 +56,17 @@ def factor_text(factor: float) -> str:
     return f"x/÷ {factor:.3g}"
 
 
+def _json_safe(value: Any) -> Any:
+    """``value`` with every non-finite float as None (``null``): strict JSON has no NaN or Infinity."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    return value
+
+
 def tuning_text(tuning: Tuning, provenance: Mapping[str, str], result: TuneResult, header: str) -> str:
     """``tuning.toml``: a comment header (command, fitted values ×/÷ factor) and the tables."""
     lines = [f"# {line}" for line in header.splitlines()]
@@ -179,5 +190,6 @@ reported only.</p>
 """
     path = out / "index.html"
     path.write_text(html, encoding="utf-8")
-    (out / "fit.json").write_text(json.dumps(summary, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+    text = json.dumps(_json_safe(summary), indent=1, sort_keys=True, allow_nan=False)
+    (out / "fit.json").write_text(text + "\n", encoding="utf-8")
     return path

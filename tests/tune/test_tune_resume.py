@@ -1,0 +1,102 @@
+"""``estwork tune`` resumes only the same problem, keeps out of folders it did not write, and says
+when a fit did not converge or a parameter does nothing."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+import estwork.tune
+from estwork.cli import main
+from estwork.io import Log, save
+from estwork.sim.kinematic import SyntheticSpec, synthetic_log
+
+
+@pytest.fixture(scope="module")
+def bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    log: Log = synthetic_log(SyntheticSpec(duration_s=4.0, imu_rate_hz=100.0, pose_rate_hz=20.0), seed=5)
+    return save(log, tmp_path_factory.mktemp("tune") / "s.bag", format="ros1")
+
+
+def _tune(bag: Path, out: Path, *extra: str) -> int:
+    return main(
+        ["tune", str(bag), "--filter", "ekf", "--oosm", "reprocess", "--params", "position_std",
+         "--init", "truth", "--max-iterations", "3", "-o", str(out), "--quiet", *extra]
+    )  # fmt: skip
+
+
+def _interrupt_after_two(monkeypatch: pytest.MonkeyPatch) -> None:
+    def fit(objective: Any, theta0: Any, **_: Any) -> Any:
+        objective(theta0)
+        objective(theta0 + 0.3)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(estwork.tune, "fit", fit)
+
+
+def test_a_resume_reuses_the_evaluations_only_for_the_same_problem(
+    bag: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "t"
+    with monkeypatch.context() as m:
+        _interrupt_after_two(m)
+        assert _tune(bag, out) == 130
+    evals = tmp_path / "t.partial" / "evaluations.csv"
+    assert len(evals.read_text().splitlines()) == 3  # header and two evaluations
+    capsys.readouterr()
+    # another clock offset is another problem: its evaluations start over, and it says so
+    assert _tune(bag, out, "--pose-time-offset", "0.05") == 0
+    err = capsys.readouterr().err
+    assert "evaluations of a different problem" in err and "starting over" in err
+    assert json.loads((out / "fit.json").read_text())["fit"]["resumed_evaluations"] == 0
+    fresh = json.loads((out / "fit.json").read_text())["fit"]["neg_loglik_start"]
+    with monkeypatch.context() as m:
+        _interrupt_after_two(m)
+        assert _tune(bag, tmp_path / "u") == 130
+    assert _tune(bag, tmp_path / "u") == 0  # the same problem resumes
+    fit = json.loads((tmp_path / "u" / "fit.json").read_text())["fit"]
+    assert fit["resumed_evaluations"] == 2
+    assert fit["neg_loglik_start"] != fresh  # the offset changed the likelihood it resumed from
+
+
+def test_a_partial_folder_tune_did_not_write_is_left_alone(
+    bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    partial = tmp_path / "t.partial"
+    partial.mkdir()
+    (partial / "notes.txt").write_text("mine")
+    assert _tune(bag, tmp_path / "t") == 1
+    err = capsys.readouterr().err.strip()
+    assert "t.partial" in err and "'notes.txt'" in err and "\n" not in err
+    assert (partial / "notes.txt").read_text() == "mine"
+    assert not (tmp_path / "t").exists()
+
+
+def test_an_unconverged_fit_and_a_parameter_without_effect_are_named(
+    bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "t"
+    code = main(
+        ["tune", str(bag), "--filter", "ekf", "--oosm", "naive", "--params", "position_std,gyro_noise",
+         "--init", "truth", "--max-iterations", "1", "-o", str(out), "--quiet"]
+    )  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 0, err
+    assert "gyro_noise has no effect on the likelihood" in err
+    assert "position_std has no effect" not in err
+    assert "without converging" in err and "--max-iterations" in err
+
+    def no_nan(text: str) -> None:
+        msg = f"fit.json holds {text}"
+        raise AssertionError(msg)
+
+    doc = json.loads((out / "fit.json").read_text(), parse_constant=no_nan)  # strict JSON
+    gyro = next(p for p in doc["parameters"] if p["name"] == "gyro_noise")
+    assert gyro["fitted"] == pytest.approx(gyro["start"])
+    assert gyro["factor"] is None or math.isfinite(gyro["factor"])
+    assert np.isfinite(doc["fit"]["neg_loglik"])
