@@ -26,7 +26,7 @@ from estwork.compare.jobs import Job
 from estwork.compare.worker import JobOutcome, execute_group, group_jobs
 from estwork.errors import ConfigError
 
-__all__ = ["EXECUTORS", "DaskPool", "check_executor", "run_jobs"]
+__all__ = ["EXECUTORS", "DaskPool", "check_executor", "check_scheduler", "run_jobs"]
 
 EXECUTORS = ("local", "dask")
 """Executor names accepted by :func:`run_jobs` and ``estwork compare --executor``."""
@@ -177,8 +177,9 @@ def check_executor(executor: str, workers: int, scheduler: str | None) -> None:
     """Refuse executor settings before any work starts.
 
     Raises:
-        ConfigError: Unknown executor, ``workers < 1``, a scheduler without ``dask``, or
-            ``dask`` chosen where dask.distributed is not installed.
+        ConfigError: Unknown executor, ``workers < 1``, a scheduler without ``dask``,
+            ``dask`` chosen where dask.distributed is not installed, or a scheduler address
+            that dask.distributed cannot parse (:func:`check_scheduler`; nothing connects).
     """
     if executor not in EXECUTORS:
         msg = f"unknown executor {executor!r}; choose one of {list(EXECUTORS)}"
@@ -195,6 +196,79 @@ def check_executor(executor: str, workers: int, scheduler: str | None) -> None:
         if importlib.util.find_spec("distributed") is None:
             msg = "--executor dask needs dask.distributed: pip install 'estwork[dask]'"
             raise ConfigError(msg)
+        if scheduler is not None:
+            check_scheduler(scheduler)
+
+
+SCHEDULER_EXAMPLE = "tcp://HOST:8786 (e.g. tcp://127.0.0.1:8786)"
+"""How a scheduler address looks, for the messages."""
+
+
+def check_scheduler(address: str) -> None:
+    """Refuse a Dask scheduler address that dask.distributed cannot parse, without connecting.
+
+    The address is split as ``dask.distributed`` splits it (``distributed.comm.parse_address``:
+    a missing scheme is its default, ``tcp``); the scheme must be one of its registered
+    transports, whose backend must yield a host and a port in 1..65535 (``inproc://`` names a
+    scheduler in this process and passes as it is).
+
+    Args:
+        address: ``tcp://HOST:PORT`` (or ``tls://``, ``ws://`` …; ``HOST:PORT`` means ``tcp``).
+
+    Raises:
+        ConfigError: The address is empty, has an unknown scheme, no host, no port or a port
+            out of range; the message names the address and shows one that works.
+    """
+    shown = f"--scheduler {address!r}"
+    if not address.strip():
+        msg = f"{shown} is empty; give the Dask scheduler's address, {SCHEDULER_EXAMPLE}"
+        raise ConfigError(msg)
+    comm = _distributed_module("distributed.comm")
+    registry = _distributed_module("distributed.comm.registry")
+    scheme, loc = comm.parse_address(address)
+    try:
+        backend = registry.get_backend(scheme)
+    except ValueError:
+        known = ", ".join(f"{s}://" for s in sorted(registry.backends))
+        dashboard = (
+            " (http:// is the dashboard's address; the scheduler listens on tcp://, port 8786 by default)"
+            if scheme in ("http", "https")
+            else ""
+        )
+        msg = (
+            f"{shown} has the scheme {scheme + '://'!r}, which dask.distributed does not know{dashboard}; "
+            f"it knows {known}: give {SCHEDULER_EXAMPLE}"
+        )
+        raise ConfigError(msg) from None
+    if scheme == "inproc":  # a scheduler in this process (a LocalCluster without processes)
+        return
+    try:
+        host, port = backend.get_address_host_port(loc)
+    except NotImplementedError:
+        msg = (
+            f"{shown}: an address of scheme {scheme}:// names no host and port that estwork can reach; "
+            f"give {SCHEDULER_EXAMPLE}"
+        )
+        raise ConfigError(msg) from None
+    except ValueError as err:
+        why = str(err)
+        if why.startswith("invalid literal for int()"):
+            why = f"its port {loc.rpartition(':')[2]!r} is not a number"
+        msg = f"{shown} is not a Dask scheduler address ({why}); give {SCHEDULER_EXAMPLE}"
+        raise ConfigError(msg) from None
+    if not str(host).strip("[]"):
+        msg = f"{shown} names no host; give {SCHEDULER_EXAMPLE}"
+        raise ConfigError(msg)
+    if not 1 <= int(port) <= 65535:
+        msg = f"{shown}: port {port} is out of range (1 to 65535); give {SCHEDULER_EXAMPLE}"
+        raise ConfigError(msg)
+
+
+def _distributed_module(name: str) -> Any:
+    """A module of ``dask.distributed`` (present: :func:`check_executor` checked), untyped here."""
+    import importlib
+
+    return importlib.import_module(name)
 
 
 def run_jobs(

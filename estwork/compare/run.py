@@ -105,7 +105,40 @@ def plan_compare(spec: CompareSpec) -> list[Job]:
                     "integrate the gyro"
                 )
                 raise FilterError(msg)
-    return expand_jobs(spec, logs)
+    jobs = expand_jobs(spec, logs)
+    _check_initial_tables(jobs)
+    return jobs
+
+
+def _check_initial_tables(jobs: Sequence[Job]) -> None:
+    """Refuse, before any job runs, a tuning whose ``[initial]`` does not fit a filter it is paired with.
+
+    Raises:
+        ConfigError: ``x0`` or ``p0_var`` of the wrong length for the job's filter; the
+            message names the tuning (``config``) and the filter's layout.
+    """
+    from estwork.errors import ConfigError
+    from estwork.filters import make_filter
+
+    seen: set[tuple[str, str]] = set()
+    for job in jobs:
+        config = str(job.params.get("config", "default"))
+        if (config, job.filter_name) in seen:
+            continue
+        seen.add((config, job.filter_name))
+        tuning = job.resolved_tuning()
+        filt = make_filter(job.filter_name, tuning)
+        for key, values, names in (
+            ("x0", tuning.initial.x0, filt.state_names),
+            ("p0_var", tuning.initial.p0_var, filt.cov_names),
+        ):
+            if values and len(values) != len(names):
+                msg = (
+                    f"tuning {config!r}: [initial] {key} has {len(values)} values, filter "
+                    f"{job.filter_name!r} needs {len(names)} ({', '.join(names)}); fix the file or "
+                    "pair it with a filter of that layout"
+                )
+                raise ConfigError(msg)
 
 
 def _cell(value: Any) -> Any:
@@ -187,6 +220,32 @@ def _remove_leftovers(jobs_dir: Path) -> None:
             shutil.rmtree(tmp, ignore_errors=True)
 
 
+def _missing_folders(folder: Path) -> list[Path]:
+    """``folder`` and those of its parents that do not exist yet, deepest first."""
+    missing: list[Path] = []
+    while not folder.exists() and not folder.is_symlink() and folder != folder.parent:
+        missing.append(folder)
+        folder = folder.parent
+    return missing
+
+
+def _undo_unused(out: Path, jobs_dir: Path, made: Sequence[Path], *, marker_made: bool) -> None:
+    """Remove what this call created for a compare that ran no job (the executor could not start).
+
+    Only when ``jobs_dir`` is still empty: a folder that holds any job's output, and everything
+    that existed before this call, stays as it was.
+    """
+    if jobs_dir not in made or not jobs_dir.is_dir() or any(jobs_dir.iterdir()):
+        return
+    if marker_made:
+        (out / MARKER).unlink(missing_ok=True)
+    for folder in made:  # deepest first; rmdir leaves a folder that is not empty
+        try:
+            folder.rmdir()
+        except OSError:
+            return
+
+
 def _write_marker(out: Path, *, complete: bool, jobs: int, failed: int) -> None:
     doc = {"kind": "compare", "complete": complete, "estwork": __version__, "jobs": jobs, "failed": failed}
     write_atomic_text(out / MARKER, json.dumps(doc, indent=1, sort_keys=True) + "\n")
@@ -253,13 +312,19 @@ def run_compare(
     _check_out(out, spec)
     planned = plan_compare(spec)
     jobs_dir = out / "jobs"
+    made = _missing_folders(jobs_dir)
+    marker_made = not (out / MARKER).exists()
     jobs_dir.mkdir(parents=True, exist_ok=True)
     _remove_leftovers(jobs_dir)
     if not (out / MARKER).is_file() or read_marker(out) is None:
         _write_marker(out, complete=False, jobs=len(planned), failed=0)
     skipped = tuple(j.job_id for j in planned if is_done(jobs_dir / j.job_id, j.job_id))
     todo = [j for j in planned if j.job_id not in set(skipped)]
-    outcomes = _run_with_progress(todo, jobs_dir, executor, jobs, scheduler, progress, len(skipped))
+    try:
+        outcomes = _run_with_progress(todo, jobs_dir, executor, jobs, scheduler, progress, len(skipped))
+    except BaseException:  # e.g. an unreachable scheduler: no job ran, leave no new folder behind
+        _undo_unused(out, jobs_dir, made, marker_made=marker_made)
+        raise
     table = results_table(planned, jobs_dir)
     _write_results(table, out)
     status = dict(zip(table["job_id"], table["status"], strict=True))

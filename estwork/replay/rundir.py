@@ -27,7 +27,7 @@ from estwork.io.tum import write_tum_columns
 from estwork.outputs import MARKER, atomic_dir, is_complete, read_marker
 from estwork.replay.estimates import Estimates
 
-__all__ = ["REQUIRED_FILES", "RUN_KIND", "RunFolder", "read_run", "write_run"]
+__all__ = ["REQUIRED_FILES", "REQUIRED_METRICS", "RUN_KIND", "RunFolder", "read_run", "write_run"]
 
 RUN_KIND = "run"
 """Marker kind of a run folder."""
@@ -138,6 +138,78 @@ class RunFolder:
         return f"{filt}/{oosm}"
 
 
+REQUIRED_METRICS: tuple[str, ...] = ("filter", "oosm", "imu_steps", "updates_applied")
+"""Keys every run's ``metrics.json`` holds (:func:`estwork.eval.metrics`)."""
+
+_TEXT_METRICS = ("filter", "oosm", "diverged")
+"""Keys of ``metrics.json`` whose value is text; every other value is a number, a flag, null
+(not finite) or a list of those."""
+
+
+def _is_number(value: object) -> bool:
+    return value is None or isinstance(value, int | float)
+
+
+def _check_metrics(metrics: dict[str, Any]) -> None:
+    """Refuse a ``metrics.json`` without a required key or with text where a number belongs.
+
+    Raises:
+        ValueError: A required key is missing (named).
+        TypeError: A value of the wrong type (the key named).
+    """
+    missing = [k for k in REQUIRED_METRICS if k not in metrics]
+    if missing:
+        msg = f"has no key{'s' if len(missing) > 1 else ''} {', '.join(repr(k) for k in missing)}"
+        raise ValueError(msg)
+    for key in ("filter", "oosm"):
+        if not isinstance(metrics[key], str):
+            msg = f"{key!r} is {json.dumps(metrics[key])}, not a name"
+            raise TypeError(msg)
+    for key, value in metrics.items():
+        if key in _TEXT_METRICS:
+            continue
+        ok = _is_number(value) or (isinstance(value, list) and all(_is_number(v) for v in value))
+        if not ok:
+            msg = f"{key!r} is {one_line(json.dumps(value))[:60]}, not a number"
+            raise TypeError(msg)
+
+
+def _rebuild_hint(path: Path, marker: dict[str, Any] | None) -> str:
+    """How to write the run folder ``path`` again: its compare for a compare's job, else a replay."""
+    compare = path.parent.parent if path.parent.name == "jobs" else None
+    compare_marker = read_marker(compare) if compare is not None and compare.is_dir() else None
+    job_id = (marker or {}).get("job_id")
+    if job_id is None and (compare_marker or {}).get("kind") != "compare":
+        return f"rerun `estwork replay ... -o {path} --force`"
+    try:
+        command = str(read_toml(path / "config.toml").get("command", ""))
+    except (OSError, ValueError, TypeError, ConfigError):
+        command = ""
+    if not command.startswith("estwork compare ") or "\n" in command:
+        command = f"estwork compare ... -o {compare}" if compare is not None else "estwork compare ..."
+    job = f"it is job {job_id} of a compare" if job_id is not None else "it is a job of a compare"
+    return f"{job}: run the same `{command}` again, which re-runs its damaged jobs"
+
+
+_OWN_REPORTS = ("report/index.html", "index.html", "report.html")
+"""Where the folders of other commands keep their report (compare, tune, fly)."""
+
+
+def _own_report(path: Path, kind: object) -> str:
+    """``; its own report is ...`` for a folder of another command that has one, else ""."""
+    own = next((path / r for r in _OWN_REPORTS if (path / r).is_file()), None)
+    if own is not None:
+        mine = f"; its own report is {str(own)!r}"
+    else:
+        inner = sorted(path.glob("*/report.html"))  # fly --seeds: one flight folder per seed
+        if not inner:
+            return ""
+        mine = f"; its flights' own reports are <seed folder>/report.html, e.g. {str(inner[0])!r}"
+    if kind in ("flight", "flights"):
+        mine += f"; to tabulate flights: `estwork compare {path} ... -o DIR`"
+    return mine
+
+
 def read_run(path: Path) -> RunFolder:
     """Read a complete run folder.
 
@@ -158,10 +230,9 @@ def read_run(path: Path) -> RunFolder:
     found = read_marker(path)
     if found is None:
         if (path / "config.toml").is_file():  # a run's files without the marker written last
-            msg = (
-                f"run folder {shown} is not a complete run (its {MARKER} is missing or unreadable); "
-                "rerun the replay into a new folder"
-            )
+            hint = _rebuild_hint(path, None)
+            again = "rerun the replay into a new folder" if hint.startswith("rerun `estwork replay") else hint
+            msg = f"run folder {shown} is not a complete run (its {MARKER} is missing or unreadable); {again}"
         else:
             msg = (
                 f"{shown} is not a run folder: estwork wrote no {MARKER} there; pass a folder that "
@@ -170,8 +241,7 @@ def read_run(path: Path) -> RunFolder:
         raise DataError(msg)
     if found.get("kind") != RUN_KIND:
         kind = found.get("kind")
-        own = next((r for r in (path / "report" / "index.html", path / "index.html") if r.is_file()), None)
-        mine = f"; its own report is {str(own)!r}" if own is not None else ""
+        mine = _own_report(path, kind)
         msg = (
             f"{shown} is an estwork {kind} folder, not a run folder (`estwork replay ... -o RUN`, "
             f"or a job folder inside a compare's jobs/){mine}"
@@ -179,12 +249,12 @@ def read_run(path: Path) -> RunFolder:
         raise DataError(msg)
     for name in REQUIRED_FILES:
         if not (path / name).is_file():
-            msg = f"run folder {shown} is missing {name}; rerun `estwork replay ... -o {path} --force`"
+            msg = f"run folder {shown} is missing {name}; {_rebuild_hint(path, found)}"
             raise DataError(msg)
     if not is_complete(path, RUN_KIND):
         msg = (
             f"run folder {shown} is not a complete run (its {MARKER} says {found!r}); "
-            f"rerun `estwork replay ... -o {path} --force`"
+            f"{_rebuild_hint(path, found)}"
         )
         raise DataError(msg)
     reading = "config.toml"
@@ -195,6 +265,7 @@ def read_run(path: Path) -> RunFolder:
         if not isinstance(metrics, dict):
             msg = f"holds a JSON {type(metrics).__name__}, not an object"
             raise TypeError(msg)
+        _check_metrics(metrics)
         reading = "estimates.parquet"
         states = read_frame(path / reading)
         missing = [c for c in ("px", "py", "pz") if c not in states.columns]
@@ -211,7 +282,7 @@ def read_run(path: Path) -> RunFolder:
     except (OSError, ValueError, TypeError, ConfigError) as err:
         msg = (
             f"run folder {shown}: {reading} is damaged or not estwork's ({one_line(str(err))}); "
-            f"rerun `estwork replay ... -o {path} --force`"
+            f"{_rebuild_hint(path, found)}"
         )
         raise DataError(msg) from err
     return RunFolder(

@@ -14,6 +14,7 @@ GRIDS = {
     "unknown.toml": "[process]\nnope_key = [1, 2]\n",
     "empty.toml": "[measurement]\nposition_std_m = []\n",
     "nan.toml": "[measurement]\nposition_std_m = [nan]\n",
+    "short_p0.toml": "[initial]\np0_var = [1e-4, 1e-4, 1e-4]\n",
 }
 
 # (arguments with {bag} / {tmp} placeholders, exit code, words the one error line must hold)
@@ -29,6 +30,11 @@ CASES = [
     ),
     ("compare {bag} --filters ekf --oosm naive --grid {tmp}/nan.toml -o {tmp}/c", 1, ["finite", "nan"]),
     ("compare {bag} --filters ekf --oosm naive -o {bag}", 1, ["is the input"]),
+    (  # checked when planned, before any job runs
+        "compare {bag} --filters ekf --oosm naive --config {tmp}/short_p0.toml -o {tmp}/c",
+        1,
+        ["short_p0.toml", "[initial] p0_var has 3 values", "'ekf' needs 9"],
+    ),
     ("compare {tmp}/missing.bag --filters ekf --oosm naive -o {tmp}/c", 1, ["missing.bag", "does not exist"]),
     ("compare {bag} --filters ekf --oosm naive --jobs 0 -o {tmp}/c", 2, ["--jobs", "[1, 1024]", "'0'"]),
     ("compare {bag} --filters ekf,ekf -o {tmp}/c", 2, ["--filters", "'ekf' twice"]),
@@ -60,10 +66,22 @@ CASES = [
     ("compare {bag} --filters ekf --grid {tmp}/foreign -o {tmp}/c", 1, ["foreign", "is a folder"]),
     ("calibrate {tmp}/missing.bag -o {tmp}/k", 1, ["missing.bag", "does not exist"]),
     ("calibrate {bag} --filter nope -o {tmp}/k", 2, ["--filter", "unknown filter 'nope'"]),
-    ("tune {bag} --filter ekf --pose-time-offset auto -o {tmp}/t", 2, ["--pose-time-offset", "is for estwork replay"]),
-    ("calibrate {bag} --pose-time-offset auto -o {tmp}/k", 2, ["--pose-time-offset", "is for estwork replay"]),
+    (
+        "tune {bag} --filter ekf --pose-time-offset auto -o {tmp}/t",
+        2,
+        ["--pose-time-offset", "is for estwork replay"],
+    ),
+    (
+        "calibrate {bag} --pose-time-offset auto -o {tmp}/k",
+        2,
+        ["--pose-time-offset", "is for estwork replay"],
+    ),
     ("calibrate {bag} --pose-topic /pose --pose-topic /gnss -o {tmp}/k", 2, ["--pose-topic", "given twice"]),
-    ("tune {bag} --filter ekf --pose-topic /pose --pose-topic /gnss -o {tmp}/t", 2, ["--pose-topic", "given twice"]),
+    (
+        "tune {bag} --filter ekf --pose-topic /pose --pose-topic /gnss -o {tmp}/t",
+        2,
+        ["--pose-topic", "given twice"],
+    ),
     ("info {bag} --pose-topic /pose --pose-topic /pose", 2, ["--pose-topic", "given twice"]),
     (
         "calibrate {bag} --offset-min 0.2 --offset-max -0.2 -o {tmp}/k",

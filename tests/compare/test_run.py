@@ -160,7 +160,15 @@ def test_a_job_whose_files_were_damaged_runs_again_on_resume(
     _counting_replay(monkeypatch, calls)
     second = run_compare(small_spec(short_bag), out)
     assert second.ran == (damaged,) and len(calls) == 1 and len(second.skipped) == 3
-    assert path.is_file() and path.stat().st_size == len(written)
+    assert path.is_file()
+    if name == "metrics.json":  # written again: the same numbers, but for the timings
+        timing = ("wall_s", "imu_steps_per_s")
+        again, before = json.loads(path.read_text()), json.loads(written)
+        assert {k: v for k, v in again.items() if k not in timing} == {
+            k: v for k, v in before.items() if k not in timing
+        }
+    else:
+        assert path.stat().st_size == len(written)
     assert json.loads((out / "jobs" / damaged / "metrics.json").read_text())["filter"] == "ekf"
     pd.testing.assert_frame_equal(comparable(second.results), comparable(reference.results))
 
