@@ -24,8 +24,11 @@ A flight stops early (and keeps what was flown) on a non-finite state, the posit
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
+import os
+import shutil
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,6 +38,7 @@ import numpy as np
 
 from estwork.cli.names import add_filter_option, add_strategy_option
 from estwork.cli.options import (
+    MAX_SEED,
     MAX_SIM_DURATION_S,
     MIN_SIM_DURATION_S,
     bounded_int,
@@ -43,6 +47,7 @@ from estwork.cli.options import (
 )
 
 if TYPE_CHECKING:
+    from estwork.control.gain_files import ControlGains
     from estwork.control.scores import ContestScores
     from estwork.filters.tuning import Tuning
     from estwork.sim.params import ScenarioParams
@@ -58,6 +63,7 @@ __all__ = [
     "default_flight_tuning",
     "default_gains",
     "divergence_check",
+    "flight_gains",
     "flight_scenario",
     "flight_tuning",
     "run",
@@ -167,7 +173,11 @@ def flight_tuning(sc: ScenarioParams, filter_name: str, config: Path | None) -> 
     The hover start, where the tuning gives no initial state: the scenario's initial position,
     zero velocity, identity attitude, the IMU's nominal accelerometer and gyro offsets (and the
     pose mount as lever arm), with variances 1e-4 (p [m²], v [m²/s²], θ [rad²], b_g [rad²/s²],
-    lever arm [m²]) and 1e-2 (b_a [m²/s⁴]).
+    lever arm [m²]) and 1e-2 (b_a [m²/s⁴]); a ``p0_var`` the tuning gives is kept.
+
+    Raises:
+        ConfigError: The tuning does not load, or its ``x0`` or ``p0_var`` does not fit the
+            filter's layout (the check of ``estwork replay``, naming the file).
     """
     from dataclasses import replace
 
@@ -175,7 +185,9 @@ def flight_tuning(sc: ScenarioParams, filter_name: str, config: Path | None) -> 
     from estwork.filters.tuning import InitialTuning, load_tuning
     from estwork.sim.sensors import sensor_rotation
 
-    tuning = load_tuning(str(config) if config else default_flight_tuning(sc.name, filter_name))
+    source = str(config) if config else default_flight_tuning(sc.name, filter_name)
+    tuning = load_tuning(source)
+    _check_initial(filter_name, tuning, source, sc.start_time_ns)
     if not tuning.lever_arm_m:
         tuning = tuning.with_lever_arm(sc.pose.p_bs_m)
     if not tuning.sensor_rotation_xyzw:  # the pose mount's rotation q_bs, as replay takes it from the log
@@ -200,7 +212,54 @@ def flight_tuning(sc: ScenarioParams, filter_name: str, config: Path | None) -> 
         values, var = start[name[:-1]]
         x0.append(float(values["xyz".index(name[-1])]))
         p0.append(var)
-    return replace(tuning, initial=InitialTuning(x0=tuple(x0), p0_var=tuple(p0)))
+    return replace(tuning, initial=InitialTuning(x0=tuple(x0), p0_var=tuning.initial.p0_var or tuple(p0)))
+
+
+def _check_initial(filter_name: str, tuning: Tuning, source: str, t0_ns: int) -> None:
+    """Refuse an ``[initial]`` table that does not fit the filter, as ``estwork replay`` does.
+
+    Calls replay's own :func:`~estwork.replay.init.initial_state` (``x0`` from the tuning; it reads
+    no log then) and :func:`~estwork.replay.init.initial_covariance`.
+
+    Raises:
+        ConfigError: ``x0`` or ``p0_var`` of the wrong length; the message names ``source``.
+    """
+    from estwork.errors import ConfigError, FilterError
+    from estwork.filters import make_filter
+    from estwork.io.log import Log
+    from estwork.io.schema import empty_imu, empty_pose
+    from estwork.replay.init import initial_covariance, initial_state
+
+    filt = make_filter(filter_name, tuning)
+    try:
+        if tuning.initial.x0:
+            initial_state(filt, Log(empty_imu(), empty_pose()), tuning, None, t0_ns)
+        initial_covariance(filt, tuning)
+    except FilterError as err:
+        msg = f"[initial] of tuning {source!r}: {err}; fix it, or leave x0 and p0_var out for the hover start"
+        raise ConfigError(msg) from None
+
+
+def flight_gains(sc: ScenarioParams, gains_name: str | None) -> ControlGains:
+    """The controller gains of a flight: the gain file ``gains_name``, else the scenario's controller.
+
+    Raises:
+        ConfigError: The gain file does not load, or its ``controller.rate_hz`` is one the
+            simulator cannot honour with the scenario's IMU rate (above it, or not dividing it).
+    """
+    from estwork.control.gain_files import ControlGains, gains_path, load_gains
+    from estwork.errors import ConfigError
+    from estwork.sim.params import ticks_per_sample
+
+    if not gains_name:
+        return ControlGains(controller=sc.controller)  # checked with the scenario
+    gains = load_gains(gains_name)
+    try:
+        ticks_per_sample("controller.rate_hz", gains.controller.rate_hz, sc.imu.rate_hz)
+    except ValueError as err:
+        msg = f"Gain file {str(gains_path(gains_name))!r}: {err}"
+        raise ConfigError(msg) from None
+    return gains
 
 
 def divergence_check(
@@ -324,6 +383,9 @@ def run(args: argparse.Namespace) -> int:
         )
         raise ConfigError(msg)
     gains_name = args.gains or default_gains(sc.name, None if args.on_truth else f"{args.filter}_{args.oosm}")
+    flight_gains(sc, gains_name)  # a bad gain file or tuning fails here, before anything is flown
+    if not args.on_truth:
+        flight_tuning(sc, args.filter, args.config)
     mode = "truth" if args.on_truth else f"{args.filter}/{args.oosm}"
     if args.seeds is None:
         flown = _fly_folder(args, sc, gains_name, args.out)
@@ -334,9 +396,20 @@ def run(args: argparse.Namespace) -> int:
             f"{args.out}: {sc.name} on {mode}: {_score_line(flown.metrics, flown.metrics.get('seed_scores'))}"
         )
         return 0
+    if sc.seed + args.seeds - 1 > MAX_SEED:
+        msg = (
+            f"--seeds {args.seeds} from seed {sc.seed} passes the largest seed 2**63 - 1; "
+            "start from a lower --seed"
+        )
+        raise ConfigError(msg)
     seeds = [sc.seed + i for i in range(args.seeds)]
+    partial = _partial_dir(args.out)
+    flights = {
+        s: _fly_folder(args, replace(sc, seed=s), gains_name, partial / f"seed-{s}", resumable=True)
+        for s in seeds
+    }
     with atomic_dir(args.out, FLIGHTS_KIND, marker={"scenario": sc.name, "seeds": seeds}) as tmp:
-        flights = {s: _fly_folder(args, replace(sc, seed=s), gains_name, tmp / f"seed-{s}") for s in seeds}
+        _move_seeds(partial, tmp, seeds)
         summary = score_summary([f.scores for f in flights.values()])
         diverged = {str(s): f.stopped for s, f in flights.items() if f.stopped is not None}
         metrics: dict[str, Any] = {
@@ -357,6 +430,7 @@ def run(args: argparse.Namespace) -> int:
             dump_toml({"command": _command(args), "scenario": sc.name, "mode": mode, "seeds": seeds}),
             encoding="utf-8",
         )
+    shutil.rmtree(partial, ignore_errors=True)
     s0 = metrics.get("seed_scores")
     for stat in ("mean", "worst"):
         line = {k: v[stat] for k, v in summary.items()}
@@ -369,6 +443,74 @@ def run(args: argparse.Namespace) -> int:
         )
         raise EstworkError(msg)
     return 0
+
+
+PARTIAL_SUFFIX = ".partial"
+"""``RUN.partial``, beside ``RUN``: the seeds ``fly --seeds`` has finished so far (:func:`_partial_dir`)."""
+
+PARTIAL_KIND = "flights-partial"
+"""Marker kind of ``RUN.partial`` (never complete: it is not an output)."""
+
+
+def _partial_dir(out: Path) -> Path:
+    """The folder of finished seeds of ``fly --seeds N -o out``, created when missing.
+
+    Each seed is flown into ``out.partial/seed-<s>/`` (written atomically) and recorded in
+    ``seed-<s>.json`` with the digest of everything its folder records (command line, scenario,
+    gains, tuning, estwork version).  Ctrl-C keeps them; the same command run again reuses each
+    seed whose digest matches and flies the others.  When all seeds are flown they move into
+    ``out`` and ``out.partial`` is removed.
+
+    Raises:
+        OutputError: ``out.partial`` exists and is not such a folder.
+    """
+    from estwork.errors import OutputError
+    from estwork.outputs import MARKER, read_marker
+
+    path = Path(os.path.abspath(out)).with_name(Path(os.path.abspath(out)).name + PARTIAL_SUFFIX)
+    if path.exists() or path.is_symlink():
+        marker = read_marker(path) if path.is_dir() and not path.is_symlink() else None
+        if marker is None or marker.get("kind") != PARTIAL_KIND:
+            msg = (
+                f"{str(path)!r} is in the way: fly --seeds keeps its finished seeds there, and it is not "
+                "estwork's; remove it or choose another -o"
+            )
+            raise OutputError(msg)
+        return path
+    path.mkdir(parents=True)
+    marker_doc = {"kind": PARTIAL_KIND, "complete": False, "of": str(out)}
+    (path / MARKER).write_text(json.dumps(marker_doc, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+    return path
+
+
+def _move_seeds(partial: Path, tmp: Path, seeds: list[int]) -> None:
+    """Move the seed folders from ``partial`` into ``tmp``; back again if interrupted meanwhile."""
+    moved: list[str] = []
+    try:
+        for s in seeds:
+            name = f"seed-{s}"
+            os.rename(partial / name, tmp / name)
+            moved.append(name)
+    except BaseException:
+        for name in moved:
+            os.rename(tmp / name, partial / name)
+        raise
+
+
+def _reused(record: Path, key: str, out: Path) -> _Flown | None:
+    """The seed flown earlier into ``out`` when ``record`` says so for the digest ``key``, else None."""
+    from estwork.control.scores import ContestScores
+    from estwork.outputs import is_complete
+
+    try:
+        doc = json.loads(record.read_text(encoding="utf-8"))
+        if doc.get("key") != key or not is_complete(out, FLIGHT_KIND):
+            return None
+        metrics = json.loads((out / "metrics.json").read_text(encoding="utf-8"))
+        scores = None if doc["scores"] is None else ContestScores(**doc["scores"])
+        return _Flown(metrics, scores, doc["stopped"])
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return None
 
 
 def _command(args: argparse.Namespace) -> str:
@@ -385,11 +527,21 @@ def _write_json(path: Path, doc: dict[str, Any]) -> None:
     )
 
 
-def _fly_folder(args: argparse.Namespace, sc: ScenarioParams, gains_name: str | None, out: Path) -> _Flown:
-    """Fly ``sc`` and write its flight folder at ``out`` (kept, with the cause, when it diverges)."""
+def _fly_folder(
+    args: argparse.Namespace,
+    sc: ScenarioParams,
+    gains_name: str | None,
+    out: Path,
+    *,
+    resumable: bool = False,
+) -> _Flown:
+    """Fly ``sc`` and write its flight folder at ``out`` (kept, with the cause, when it diverges).
+
+    ``resumable``: record the flight in ``out.json`` beside it, and reuse the folder instead of
+    flying when that record names the same inputs (``fly --seeds``, see :func:`_partial_dir`).
+    """
     from estwork.cli import progress_enabled
     from estwork.config import dump_toml, to_mapping
-    from estwork.control.gain_files import ControlGains, load_gains
     from estwork.control.scores import SEED_SCORES
     from estwork.eval import metrics, with_nees
     from estwork.eval.metrics import truth_at_estimates
@@ -406,7 +558,7 @@ def _fly_folder(args: argparse.Namespace, sc: ScenarioParams, gains_name: str | 
     from estwork.report.flight_page import write_flight_report
     from estwork.sim.closed_loop import fly
 
-    gains = load_gains(gains_name) if gains_name else ControlGains(controller=sc.controller)
+    gains = flight_gains(sc, gains_name)
     n_imu = round(sc.duration_s * sc.imu.rate_hz)
     dt_ns = round(1e9 / sc.imu.rate_hz)
     config: dict[str, Any] = {
@@ -444,6 +596,17 @@ def _fly_folder(args: argparse.Namespace, sc: ScenarioParams, gains_name: str | 
             stamp_jitter_s=tuning.measurement.stamp_jitter_s,
         )
         config |= {"filter": args.filter, "oosm": args.oosm, "tuning": to_mapping(tuning)}
+    record = out.with_name(out.name + ".json")
+    key = ""
+    if resumable:
+        from estwork import __version__
+
+        recorded = {"estwork": __version__, "config": config, "scenario": to_mapping(sc)}
+        key = hashlib.sha256(json.dumps(recorded, sort_keys=True, default=str).encode()).hexdigest()
+        done = _reused(record, key, out)
+        if done is not None:
+            return done
+        record.unlink(missing_ok=True)  # the folder is flown again: no record may vouch for it meanwhile
     max_w = sc.vehicle.max_rotor_speed_radps
     tick, close = progress_bar(n_imu, progress_enabled(args), f"fly {sc.name} seed {sc.seed}")
     try:
@@ -505,6 +668,12 @@ def _fly_folder(args: argparse.Namespace, sc: ScenarioParams, gains_name: str | 
             if truth is not None:
                 truth_at_estimates(truth, est.states.index).to_parquet(tmp / "truth_at_estimates.parquet")
         write_flight_report(tmp)
+    if resumable:
+        from estwork.outputs import write_atomic_text
+
+        scores = None if result.scores is None else result.scores.as_dict()
+        doc = {"key": key, "scores": scores, "stopped": result.stopped}
+        write_atomic_text(record, json.dumps(doc, sort_keys=True) + "\n")  # inf kept (never settles)
     return _Flown(result_metrics, result.scores, result.stopped)
 
 

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, fields
 
 from estwork.config import require_positive
 
@@ -16,7 +17,8 @@ class ControllerParams:
     Position/altitude integral backstepping: ``c_*`` (position error gain c), ``c_*dot``
     (speed error gain c_dot), ``lambda_*`` (integral gain λ).  Geometric attitude
     controller: ``attitude_gain`` (K_p) and ``angular_rate_gain`` (K_d), divided by the
-    inertia.  ``yaw_gain`` turns the yaw error into the yaw-rate command.
+    inertia.  ``yaw_gain`` turns the yaw error into the yaw-rate command.  Every gain is a
+    finite number (a NaN gain would turn the first command into a NaN attitude).
     """
 
     kind: str = "backstepping"
@@ -41,4 +43,18 @@ class ControllerParams:
         if self.kind not in ("backstepping", "lee"):
             msg = f"controller kind must be backstepping or lee, got {self.kind!r}"
             raise ValueError(msg)
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, float):
+                _require_finite(f.name, value)
+            elif isinstance(value, tuple):
+                for i, v in enumerate(value):
+                    _require_finite(f"{f.name}[{i}]", v)
         require_positive(rate_hz=self.rate_hz, max_tilt_rad=self.max_tilt_rad)
+
+
+def _require_finite(name: str, value: float) -> None:
+    """Raise ValueError naming ``name`` when ``value`` is NaN or infinite."""
+    if not math.isfinite(value):
+        msg = f"{name} must be a finite number, got {value}"
+        raise ValueError(msg)

@@ -42,7 +42,7 @@ from estwork.errors import EstworkError
 from estwork.filters.base import Estimate, ImuSample, Measurement
 from estwork.sim.dynamics import Firefly, integrate
 from estwork.sim.imu_synthesis import imu_sample_into
-from estwork.sim.params import ScenarioParams
+from estwork.sim.params import ScenarioParams, ticks_per_sample
 from estwork.sim.reference import reference_at, reference_table
 from estwork.sim.sensors import hector_drift, sensor_rotation
 from estwork.sim.simulate import SimResult, _outputs
@@ -153,6 +153,9 @@ def fly(
         The flight, its sensor log, the estimates and the scores.  A stopped flight's
         ``sim.flight`` and estimates end at the stop; its ``sim.log`` is drawn again for that
         length, so its noise is not the one the loop saw.
+
+    Raises:
+        ValueError: ``gains.controller.rate_hz`` is above the IMU rate or does not divide it.
     """
     gains = gains or ControlGains(controller=sc.controller)
     vp = sc.vehicle
@@ -168,8 +171,8 @@ def fly(
     dt = 1.0 / imu_hz
     dt_ns = round(dt * 1e9)
     phys_per_tick = round(sc.physics_rate_hz / imu_hz)
-    ticks_per_ctrl = max(1, round(imu_hz / gains.controller.rate_hz))
-    ticks_per_pose = max(1, round(imu_hz / sc.pose.rate_hz))
+    ticks_per_ctrl = ticks_per_sample("controller.rate_hz", gains.controller.rate_hz, imu_hz)
+    ticks_per_pose = ticks_per_sample("pose.rate_hz", sc.pose.rate_hz, imu_hz)
     delay_ticks = round(sc.pose.delay_s * imu_hz)
     n = round(sc.duration_s * imu_hz)
     g_w = gravity_w(vp.gravity_mps2)

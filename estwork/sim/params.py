@@ -9,13 +9,77 @@ contest offsets, the 10 Hz pose sensor delivered 0.1 s late, and no wind.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from estwork.config import require_non_negative, require_positive
 from estwork.control.params import ControllerParams
 from estwork.vehicle.params import VehicleParams
 
-__all__ = ["ImuParams", "PoseSensorParams", "ReferenceParams", "ScenarioParams", "WindParams"]
+__all__ = [
+    "MAX_DURATION_S",
+    "MAX_SEED",
+    "MIN_DURATION_S",
+    "ImuParams",
+    "PoseSensorParams",
+    "ReferenceParams",
+    "ScenarioParams",
+    "WindParams",
+    "ticks_per_sample",
+]
+
+MIN_DURATION_S = 1.0
+"""Shortest scenario ``duration_s`` [s]: ``estwork.cli.options.MIN_SIM_DURATION_S`` (written out
+here because ``sim`` may not import ``cli``; tests/bad_input/test_scenario_values.py checks they agree)."""
+MAX_DURATION_S = 3600.0
+"""Longest scenario ``duration_s`` [s]: ``estwork.cli.options.MAX_SIM_DURATION_S`` (3.6 million
+physics steps at 1 kHz)."""
+MAX_SEED = 2**63 - 1
+"""Largest scenario ``seed``: ``estwork.cli.options.MAX_SEED``."""
+
+
+def ticks_per_sample(name: str, rate_hz: float, imu_rate_hz: float) -> int:
+    """IMU periods between two samples of a sensor or controller running at ``rate_hz``.
+
+    The simulator steps sensors and controller on IMU ticks, so it honours a rate only when
+    it divides the IMU rate.
+
+    Args:
+        name: Key of the rate, for messages (``pose.rate_hz``).
+        rate_hz: The rate asked for [Hz].
+        imu_rate_hz: The IMU (simulation tick) rate [Hz].
+
+    Returns:
+        ``imu_rate_hz / rate_hz``, an integer >= 1.
+
+    Raises:
+        ValueError: ``rate_hz`` is above the IMU rate or does not divide it (names key, value and limit).
+    """
+    ratio = imu_rate_hz / rate_hz
+    ticks = round(ratio)
+    if ticks < 1 or abs(ratio - ticks) > 1e-9 * ratio:
+        msg = (
+            f"{name} ({rate_hz:g}) must be at most imu.rate_hz ({imu_rate_hz:g}) and divide it: the "
+            f"simulator runs it on IMU ticks; use {imu_rate_hz:g} Hz or {imu_rate_hz:g}/N "
+            f"(e.g. {imu_rate_hz / 2:g}, {imu_rate_hz / 10:g})"
+        )
+        raise ValueError(msg)
+    return ticks
+
+
+def _require_direction(
+    name: str, direction: tuple[float, float, float], magnitude_key: str, magnitude: float
+) -> None:
+    """A finite direction, and not zero where the force or speed ``magnitude_key`` it points is not."""
+    if not all(math.isfinite(v) for v in direction):
+        msg = f"{name} must be three finite numbers, got {list(direction)}"
+        raise ValueError(msg)
+    if magnitude > 0 and not any(direction):
+        msg = (
+            f"{name} is {list(direction)} while {magnitude_key} is {magnitude:g}: the wind would point "
+            f"nowhere; give a non-zero {name} (or {magnitude_key} = 0 for none)"
+        )
+        raise ValueError(msg)
 
 
 @dataclass(frozen=True, slots=True)
@@ -95,6 +159,10 @@ class WindParams:
             gust_duration_s=self.gust_duration_s,
             air_speed_mps=self.air_speed_mps,
         )
+        _require_direction("direction", self.direction, "force_n", self.force_n)
+        gusty = self.gust_force_n if self.gust_duration_s > 0 else 0.0
+        _require_direction("gust_direction", self.gust_direction, "gust_force_n", gusty)
+        _require_direction("air_direction", self.air_direction, "air_speed_mps", self.air_speed_mps)
 
 
 @dataclass(frozen=True, slots=True)
@@ -142,6 +210,15 @@ class ScenarioParams:
 
     def __post_init__(self) -> None:
         require_positive(duration_s=self.duration_s, physics_rate_hz=self.physics_rate_hz)
+        if not MIN_DURATION_S <= self.duration_s <= MAX_DURATION_S:
+            msg = (
+                f"duration_s must be {MIN_DURATION_S:g} to {MAX_DURATION_S:g} s (1 h), got "
+                f"{self.duration_s:g}; fly a longer mission as several scenarios"
+            )
+            raise ValueError(msg)
+        if not 0 <= self.seed <= MAX_SEED:
+            msg = f"seed must be an integer from 0 to 2**63 - 1, got {self.seed}"
+            raise ValueError(msg)
         topics = ["/pose", *(p.topic for p in self.extra_poses)]
         if "" in topics or len(set(topics)) != len(topics) or any(not t.startswith("/") for t in topics):
             msg = (
@@ -162,3 +239,9 @@ class ScenarioParams:
             if abs(ratio - round(ratio)) > 1e-9:
                 msg = f"{name} ({rate}) must divide physics_rate_hz ({self.physics_rate_hz})"
                 raise ValueError(msg)
+        for name, rate in (
+            ("pose.rate_hz", self.pose.rate_hz),
+            ("controller.rate_hz", self.controller.rate_hz),
+            *((f"extra_poses[{i}].rate_hz", p.rate_hz) for i, p in enumerate(self.extra_poses)),
+        ):
+            ticks_per_sample(name, rate, self.imu.rate_hz)

@@ -20,7 +20,7 @@ from estwork.io.log import Log, PoseStream, generated_meta, with_pose_streams
 from estwork.io.schema import imu_frame, make_frame, pose_frame, truth_frame
 from estwork.jit import start_numba
 from estwork.sim.dynamics import Firefly, integrate
-from estwork.sim.params import ScenarioParams
+from estwork.sim.params import ScenarioParams, ticks_per_sample
 from estwork.sim.reference import reference_at, reference_table
 from estwork.sim.scenario import SCENARIO_META_KEY
 from estwork.sim.sensors import imu_samples, pose_samples, sensor_rotation
@@ -77,8 +77,8 @@ def simulate(
     imu_hz = sc.imu.rate_hz
     dt = 1.0 / imu_hz
     phys_per_tick = round(sc.physics_rate_hz / imu_hz)
-    ticks_per_ctrl = max(1, round(imu_hz / sc.controller.rate_hz))
-    ticks_per_pose = max(1, round(imu_hz / sc.pose.rate_hz))
+    ticks_per_ctrl = ticks_per_sample("controller.rate_hz", sc.controller.rate_hz, imu_hz)
+    ticks_per_pose = ticks_per_sample("pose.rate_hz", sc.pose.rate_hz, imu_hz)
     n = round(sc.duration_s * imu_hz)
     g_w = gravity_w(vp.gravity_mps2)
 
