@@ -6,10 +6,13 @@ covariance ``P`` (15×15) of ``δx = [δp, δv, δθ, δb_a, δb_g]``.  Same equ
 ``position_H_ins``/``pose_H_ins``, filterpy's Joseph update, injection and reset),
 written on the blocks of
 
-    F = [[I, T I, -½T² R[a]×, -½T² R, 0],
-         [0, I,   -T R[a]×,   -T R,   0],
-         [0, 0,   Exp(wT)ᵀ,   0, -J_r(wT) T],
+    F = [[I, T I, -½T² R[a']×, -½T² R E, ½T³ G],
+         [0, I,   -T R[a']×,   -T R E,   T² G],
+         [0, 0,   Eᵀ,   0, -J_r(wT) T],
          [0, 0, 0, I, 0], [0, 0, 0, 0, I]],
+
+with ``E = Exp(wT)``, ``a' = E a`` (the sample's specific force taken in the frame at the
+step's end, :func:`~estwork.filters.models.ins_propagate`) and ``G = R[a']× E J_r(wT)``,
 
 and of ``H``, whose only non-zero columns are those of δp and δθ.  Scratch: ``W``
 (≥ 8, 16, 16), ``M`` (≥ 6, 3, 3), ``V`` (≥ 7, 16).
@@ -60,13 +63,14 @@ _COLS = (0, 1, 2, 6, 7, 8)  # the columns of δp and δθ, the only ones H touch
 
 @njit(cache=True, forceinline=True, error_model="numpy")
 def _f_left(M: FloatArray, out: FloatArray, dt: float, half: float, B: FloatArray) -> None:
-    """``out = F M`` for the INS transition; ``B`` holds R[a]×, R, Exp(wT)ᵀ, J_r (B[0..3])."""
+    """``out = F M`` for the INS transition; ``B`` holds R[a']×, R E, Eᵀ, J_r, -, dt G (B[0..5])."""
     for c in range(15):
         for r in range(3):
             s_th = B[0, r, 0] * M[6, c] + B[0, r, 1] * M[7, c] + B[0, r, 2] * M[8, c]
             s_ba = B[1, r, 0] * M[9, c] + B[1, r, 1] * M[10, c] + B[1, r, 2] * M[11, c]
-            out[r, c] = M[r, c] + dt * M[3 + r, c] - half * s_th - half * s_ba
-            out[3 + r, c] = M[3 + r, c] - dt * s_th - dt * s_ba
+            s_bg = B[5, r, 0] * M[12, c] + B[5, r, 1] * M[13, c] + B[5, r, 2] * M[14, c]
+            out[r, c] = M[r, c] + dt * M[3 + r, c] - half * (s_th + s_ba - s_bg)
+            out[3 + r, c] = M[3 + r, c] - dt * (s_th + s_ba - s_bg)
             e_th = B[2, r, 0] * M[6, c] + B[2, r, 1] * M[7, c] + B[2, r, 2] * M[8, c]
             j_bg = B[3, r, 0] * M[12, c] + B[3, r, 1] * M[13, c] + B[3, r, 2] * M[14, c]
             out[6 + r, c] = e_th - dt * j_bg
@@ -81,8 +85,9 @@ def _f_right(M: FloatArray, out: FloatArray, dt: float, half: float, B: FloatArr
         for a in range(3):
             s_th = M[r, 6] * B[0, a, 0] + M[r, 7] * B[0, a, 1] + M[r, 8] * B[0, a, 2]
             s_ba = M[r, 9] * B[1, a, 0] + M[r, 10] * B[1, a, 1] + M[r, 11] * B[1, a, 2]
-            out[r, a] = M[r, a] + dt * M[r, 3 + a] - half * s_th - half * s_ba
-            out[r, 3 + a] = M[r, 3 + a] - dt * s_th - dt * s_ba
+            s_bg = M[r, 12] * B[5, a, 0] + M[r, 13] * B[5, a, 1] + M[r, 14] * B[5, a, 2]
+            out[r, a] = M[r, a] + dt * M[r, 3 + a] - half * (s_th + s_ba - s_bg)
+            out[r, 3 + a] = M[r, 3 + a] - dt * (s_th + s_ba - s_bg)
             e_th = M[r, 6] * B[2, a, 0] + M[r, 7] * B[2, a, 1] + M[r, 8] * B[2, a, 2]
             j_bg = M[r, 12] * B[3, a, 0] + M[r, 13] * B[3, a, 1] + M[r, 14] * B[3, a, 2]
             out[r, 6 + a] = e_th - dt * j_bg
@@ -119,25 +124,36 @@ def eskf_predict(
     """
     if dt == 0.0:
         return
-    # M[0] = R [a]×, M[1] = R, M[2] = Exp(φ)ᵀ, M[3] = J_r(φ), M[4] scratch; V[0] = a = f − b_a,
-    # V[1] = φ = (ω − b_g) T, V[2] = Exp(φ), V[3] = q ⊗ Exp(φ); W[0] = F P (indexed, never aliased)
-    rotmat_into(x[6:10], M[1])
+    # M[0] = R [a']×, M[1] = R E, M[2] = Eᵀ, M[3] = J_r(φ), M[4] scratch, M[5] = dt G with
+    # E = Exp(φ), a' = E a, G = R[a']× E J_r; V[0] = a = f − b_a, V[1] = φ = (ω − b_g) T,
+    # V[2] = Exp(φ), V[3] = q ⊗ Exp(φ), V[4] = a'; W[0] = F P (indexed, never aliased)
     V[0, 0] = f_b[0][k] - x[10]
     V[0, 1] = f_b[1][k] - x[11]
     V[0, 2] = f_b[2][k] - x[12]
     V[1, 0] = (omega_b[0][k] - x[13]) * dt
     V[1, 1] = (omega_b[1][k] - x[14]) * dt
     V[1, 2] = (omega_b[2][k] - x[15]) * dt
-    skew_into(V[0], M[4])
-    for i in range(3):
-        for j in range(3):
-            M[0, i, j] = M[1, i, 0] * M[4, 0, j] + M[1, i, 1] * M[4, 1, j] + M[1, i, 2] * M[4, 2, j]
     qexp_into(V[1], V[2])
-    rotmat_into(V[2], M[4])
+    rotmat_into(V[2], M[4])  # E
+    for i in range(3):
+        V[4, i] = M[4, i, 0] * V[0, 0] + M[4, i, 1] * V[0, 1] + M[4, i, 2] * V[0, 2]  # a' = E a
+        for j in range(3):
+            M[2, i, j] = M[4, j, i]  # Eᵀ
+    rotmat_into(x[6:10], M[3])  # R (M[3] until J_r is written)
     for i in range(3):
         for j in range(3):
-            M[2, i, j] = M[4, j, i]  # Exp(w T)ᵀ
+            M[1, i, j] = M[3, i, 0] * M[4, 0, j] + M[3, i, 1] * M[4, 1, j] + M[3, i, 2] * M[4, 2, j]  # R E
+    skew_into(V[4], M[4])
+    for i in range(3):
+        for j in range(3):
+            M[0, i, j] = M[3, i, 0] * M[4, 0, j] + M[3, i, 1] * M[4, 1, j] + M[3, i, 2] * M[4, 2, j]  # R[a']×
     right_jacobian_into(V[1], M[3], M[4])
+    for i in range(3):  # M[4] = E J_r (E = M[2]ᵀ), then M[5] = dt R[a']× E J_r
+        for j in range(3):
+            M[4, i, j] = M[2, 0, i] * M[3, 0, j] + M[2, 1, i] * M[3, 1, j] + M[2, 2, i] * M[3, 2, j]
+    for i in range(3):
+        for j in range(3):
+            M[5, i, j] = dt * (M[0, i, 0] * M[4, 0, j] + M[0, i, 1] * M[4, 1, j] + M[0, i, 2] * M[4, 2, j])
     half = 0.5 * dt * dt
     # P = F P Fᵀ + Q
     _f_left(P, W[0], dt, half, M)
@@ -154,7 +170,7 @@ def eskf_predict(
         P[6 + i, 6 + i] += q_th
         P[9 + i, 9 + i] += q_ba
         P[12 + i, 12 + i] += q_bg
-    # nominal: p' = p + T v + ½T² a_w, v' = v + T a_w, q' = q ⊗ Exp(w T), a_w = R (f − b_a) + g
+    # nominal: p' = p + T v + ½T² a_w, v' = v + T a_w, q' = q ⊗ Exp(w T), a_w = R E (f − b_a) + g
     for i in range(3):
         aw = M[1, i, 0] * V[0, 0] + M[1, i, 1] * V[0, 1] + M[1, i, 2] * V[0, 2]
         aw -= fp[FP_GRAVITY] if i == 2 else 0.0

@@ -184,24 +184,14 @@ def ukf_eskf_predict(
     status = sigma_points(ws[XM], P, fp[FP_UKF_SCALE], ws)
     if status != STATUS_OK:
         return status
-    Rm = ws[R33][0]
-    a, aw = v3[0], v3[1]
+    Rm, Em = ws[R33][0], ws[R33][1]
+    a, aw, ae = v3[0], v3[1], v3[5]
     half = 0.5 * dt * dt
     g = -fp[FP_GRAVITY]
     for s in range(ws[SIG].shape[0]):
         sig = ws[SIG][s]
         _qexp(sig[6], sig[7], sig[8], q4[4])
         _qmul(q_ref, q4[4], q4[5])  # the point's attitude
-        rotmat_into(q4[5], Rm)
-        for i in range(3):
-            a[i] = f_b[i][k] - sig[9 + i]
-        np.dot(Rm, a, aw)
-        aw[0] = aw[0] + 0.0
-        aw[1] = aw[1] + 0.0
-        aw[2] = aw[2] + g
-        for i in range(3):
-            ws[SF][s, i] = sig[i] + dt * sig[3 + i] + half * aw[i]
-            ws[SF][s, 3 + i] = sig[3 + i] + dt * aw[i]
         _qexp(
             (omega_b[0][k] - sig[12]) * dt,
             (omega_b[1][k] - sig[13]) * dt,
@@ -209,6 +199,18 @@ def ukf_eskf_predict(
             q4[6],
         )
         _qmul(q4[5], q4[6], q4[7])
+        rotmat_into(q4[6], Em)
+        for i in range(3):
+            a[i] = f_b[i][k] - sig[9 + i]
+        np.dot(Em, a, ae)  # f in the frame at the step's end, where the sample is taken
+        rotmat_into(q4[5], Rm)
+        np.dot(Rm, ae, aw)
+        aw[0] = aw[0] + 0.0
+        aw[1] = aw[1] + 0.0
+        aw[2] = aw[2] + g
+        for i in range(3):
+            ws[SF][s, i] = sig[i] + dt * sig[3 + i] + half * aw[i]
+            ws[SF][s, 3 + i] = sig[3 + i] + dt * aw[i]
         _normalize(q4[7], q4[4])  # the point's next attitude
         _qmul(q4[0], q4[4], q4[5])
         _qlog(q4[5], ws[SF][s], 6)  # θ' = Log(q_next⁻¹ ⊗ q')

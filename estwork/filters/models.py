@@ -15,6 +15,7 @@ Error state of the INS filters: ``δx = [δp, δv, δθ, δb_a, δb_g]`` with
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -140,13 +141,22 @@ def seed_Q(n: int, dt_s: float, proc: ProcessTuning, *, bias: bool, lever: bool)
 def ins_propagate(
     x_nom: FloatArray, omega_b: FloatArray, f_b: FloatArray, dt_s: float, g_w: FloatArray
 ) -> FloatArray:
-    """Nominal INS state ``[p(3), v(3), q(4), b_a(3), b_g(3)]`` over one step, shape (16,)."""
+    """Nominal INS state ``[p(3), v(3), q(4), b_a(3), b_g(3)]`` over one step, shape (16,).
+
+    The sample stamped at the step's end covers the step (``q' = q ⊗ Exp((ω − b_g) dt)``), and
+    its specific force is taken in the body frame of that stamp: ``a_w = R(q') (f − b_a) + g``
+    with ``R(q') = R(q) Exp(φ)``, the frame a sensor reports its sample in.  (Rotating it by
+    the step's start attitude ``R(q)`` pairs the sample with an attitude one period old: on a
+    log that turns at ω that is a specific-force error of about ``|ω| dt |f|``, which a clock
+    offset search reads as an offset of about one period.)
+    """
     p, v, q, b_a, b_g = x_nom[0:3], x_nom[3:6], x_nom[6:10], x_nom[10:13], x_nom[13:16]
-    a_w = quat_to_rotmat_single(q) @ (f_b - b_a) + g_w
+    dq = quat_exp_single((omega_b - b_g) * dt_s)
+    a_w = quat_to_rotmat_single(q) @ (quat_to_rotmat_single(dq) @ (f_b - b_a)) + g_w
     out = x_nom.copy()
     out[0:3] = p + dt_s * v + 0.5 * dt_s * dt_s * a_w
     out[3:6] = v + dt_s * a_w
-    q_new = quat_multiply_single(q, quat_exp_single((omega_b - b_g) * dt_s))
+    q_new = quat_multiply_single(q, dq)
     out[6:10] = q_new / np.linalg.norm(q_new)
     return out
 
@@ -154,21 +164,29 @@ def ins_propagate(
 def ins_F(x_nom: FloatArray, omega_b: FloatArray, f_b: FloatArray, dt_s: float) -> FloatArray:
     """Error-state transition of :func:`ins_propagate` at the nominal state, shape (15, 15).
 
-    ``δp' = δp + dt δv − ½dt² R[a]×δθ − ½dt² R δb_a``,
-    ``δv' = δv − dt R[a]×δθ − dt R δb_a``,
-    ``δθ' = Exp(w dt)ᵀ δθ − J_r(w dt) dt δb_g``, with ``a = f − b_a``, ``w = ω − b_g``.
+    With ``a = f − b_a``, ``w = ω − b_g``, ``φ = w dt``, ``E = Exp(φ)``, ``a' = E a`` (the
+    specific force turned into the frame of the step's start) and ``G = R[a']× E J_r(φ)``:
+    ``δp' = δp + dt δv − ½dt² R[a']×δθ − ½dt² R E δb_a + ½dt³ G δb_g``,
+    ``δv' = δv − dt R[a']×δθ − dt R E δb_a + dt² G δb_g``,
+    ``δθ' = Eᵀ δθ − J_r(φ) dt δb_g`` (``R Exp(δθ) E a = R a' − R[a']× δθ``, and
+    ``Exp(φ − dt δb_g) ≈ E Exp(−J_r(φ) dt δb_g)``).
     """
     R = quat_to_rotmat_single(x_nom[6:10])
     a = f_b - x_nom[10:13]
     phi = (omega_b - x_nom[13:16]) * dt_s
-    Ra = R @ skew(a)
+    E = quat_to_rotmat_single(quat_exp_single(phi))
+    Ra = R @ skew(E @ a)
+    RE = R @ E
+    G = Ra @ E @ right_jacobian(phi)
     F = np.eye(15)
     F[0:3, 3:6] = dt_s * I3
     F[0:3, 6:9] = -0.5 * dt_s * dt_s * Ra
-    F[0:3, 9:12] = -0.5 * dt_s * dt_s * R
+    F[0:3, 9:12] = -0.5 * dt_s * dt_s * RE
+    F[0:3, 12:15] = 0.5 * dt_s**3 * G
     F[3:6, 6:9] = -dt_s * Ra
-    F[3:6, 9:12] = -dt_s * R
-    F[6:9, 6:9] = quat_to_rotmat_single(quat_exp_single(phi)).T
+    F[3:6, 9:12] = -dt_s * RE
+    F[3:6, 12:15] = dt_s * dt_s * G
+    F[6:9, 6:9] = E.T
     F[6:9, 12:15] = -right_jacobian(phi) * dt_s
     return F
 
@@ -179,14 +197,16 @@ def block_index(n: int, blocks: tuple[tuple[int, int], ...]) -> NDArray[np.intp]
     return np.array(flat, dtype=np.intp)
 
 
-INS_F_BLOCKS = block_index(15, ((0, 6), (0, 9), (3, 6), (3, 9), (6, 6), (6, 12)))
-"""Where :func:`ins_F_floats` writes: δp←δθ, δp←δb_a, δv←δθ, δv←δb_a, δθ←δθ, δθ←δb_g."""
+INS_F_BLOCKS = block_index(15, ((0, 6), (0, 9), (3, 6), (3, 9), (6, 6), (6, 12), (0, 12), (3, 12)))
+"""Where :func:`ins_F_floats` writes: δp←δθ, δp←δb_a, δv←δθ, δv←δb_a, δθ←δθ, δθ←δb_g, δp←δb_g, δv←δb_g."""
 
 _INS_F_DT = np.array([3, 19, 35], dtype=np.intp)
 """The diagonal of F's δp←δv block (flat indices of the (15, 15) ``F``), ``dt·I``."""
 
 
-def ins_F_floats(R_wb: Mat3f, a_b: Vec3f, phi: Vec3f, dq_phi: Quatf, dt_s: float) -> list[float]:
+def ins_F_floats(
+    R_wb: Mat3f, a_b: Vec3f, phi: Vec3f, dq_phi: Quatf, dt_s: float, E_phi: Mat3f | None = None
+) -> list[float]:
     """The attitude-dependent entries of :func:`ins_F`, as plain floats.
 
     Args:
@@ -195,15 +215,21 @@ def ins_F_floats(R_wb: Mat3f, a_b: Vec3f, phi: Vec3f, dq_phi: Quatf, dt_s: float
         phi: Rotation over the step ``(ω − b_g)·dt`` [rad].
         dq_phi: ``Exp(phi)`` as a unit quaternion.
         dt_s: Step [s].
+        E_phi: ``R(dq_phi)`` row-major, where the caller has it (computed here otherwise).
 
     Returns:
-        54 floats, the blocks ``−½dt² R[a]×``, ``−½dt² R``, ``−dt R[a]×``, ``−dt R``,
-        ``Exp(φ)ᵀ``, ``−dt J_r(φ)`` at the flat indices :data:`INS_F_BLOCKS` of the (15, 15) ``F``
-        (the rest of ``F`` is ``I`` with ``dt·I`` at δp←δv).
+        72 floats, the blocks ``−½dt² R[a']×``, ``−½dt² R E``, ``−dt R[a']×``, ``−dt R E``,
+        ``Eᵀ``, ``−dt J_r(φ)``, ``½dt³ G``, ``dt² G`` (:func:`ins_F`'s names) at the flat
+        indices :data:`INS_F_BLOCKS` of the (15, 15) ``F`` (the rest of ``F`` is ``I`` with
+        ``dt·I`` at δp←δv).
     """
     r0, r1, r2, r3, r4, r5, r6, r7, r8 = R_wb
-    x, y, z = a_b
-    Ra = (  # R [a]×: row i is R_i × a
+    e = quat_to_rotmat_floats(dq_phi) if E_phi is None else E_phi
+    ax, ay, az = a_b
+    x = e[0] * ax + e[1] * ay + e[2] * az  # a' = E a
+    y = e[3] * ax + e[4] * ay + e[5] * az
+    z = e[6] * ax + e[7] * ay + e[8] * az
+    Ra = (  # R [a']×: row i is R_i × a'
         r1 * z - r2 * y,
         r2 * x - r0 * z,
         r0 * y - r1 * x,
@@ -214,14 +240,36 @@ def ins_F_floats(R_wb: Mat3f, a_b: Vec3f, phi: Vec3f, dq_phi: Quatf, dt_s: float
         r8 * x - r6 * z,
         r6 * y - r7 * x,
     )
-    e = quat_to_rotmat_floats(dq_phi)
+    RE = _mat3_mul(R_wb, e)
+    jr = right_jacobian_floats(phi)
+    G = _mat3_mul(_mat3_mul(Ra, e), jr)
     c, d = -0.5 * dt_s * dt_s, -dt_s
-    RaR = (*Ra, *R_wb)
+    RaR = (*Ra, *RE)
     out = [c * v for v in RaR]
     out += [d * v for v in RaR]
-    out += (e[0], e[3], e[6], e[1], e[4], e[7], e[2], e[5], e[8])  # Exp(φ)ᵀ
-    out += [d * v for v in right_jacobian_floats(phi)]
+    out += (e[0], e[3], e[6], e[1], e[4], e[7], e[2], e[5], e[8])  # Eᵀ
+    out += [d * v for v in jr]
+    g3, g2 = 0.5 * dt_s**3, dt_s * dt_s
+    out += [g3 * v for v in G]
+    out += [g2 * v for v in G]
     return out
+
+
+def _mat3_mul(A: Sequence[float], B: Sequence[float]) -> Mat3f:
+    """``A B`` of two row-major 3×3 matrices given as 9 floats."""
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = A
+    b0, b1, b2, b3, b4, b5, b6, b7, b8 = B
+    return (
+        a0 * b0 + a1 * b3 + a2 * b6,
+        a0 * b1 + a1 * b4 + a2 * b7,
+        a0 * b2 + a1 * b5 + a2 * b8,
+        a3 * b0 + a4 * b3 + a5 * b6,
+        a3 * b1 + a4 * b4 + a5 * b7,
+        a3 * b2 + a4 * b5 + a5 * b8,
+        a6 * b0 + a7 * b3 + a8 * b6,
+        a6 * b1 + a7 * b4 + a8 * b7,
+        a6 * b2 + a7 * b5 + a8 * b8,
+    )
 
 
 def ins_step_into(
@@ -257,18 +305,22 @@ def ins_step_into(
     q: Quatf = (qx, qy, qz, qw)
     R = quat_to_rotmat_floats(q)
     a: Vec3f = (fx - bax, fy - bay, fz - baz)  # a = f − b_a
-    awx = R[0] * a[0] + R[1] * a[1] + R[2] * a[2] + g_w[0]  # a_w = R a + g
-    awy = R[3] * a[0] + R[4] * a[1] + R[5] * a[2] + g_w[1]
-    awz = R[6] * a[0] + R[7] * a[1] + R[8] * a[2] + g_w[2]
     h = 0.5 * dt_s * dt_s
     phi: Vec3f = ((wx - bgx) * dt_s, (wy - bgy) * dt_s, (wz - bgz) * dt_s)  # φ = (ω − b_g) dt
     dq = quat_exp_floats(phi)
+    e = quat_to_rotmat_floats(dq)
+    ex = e[0] * a[0] + e[1] * a[1] + e[2] * a[2]  # a' = Exp(φ) a: f in the frame at the step's end
+    ey = e[3] * a[0] + e[4] * a[1] + e[5] * a[2]
+    ez = e[6] * a[0] + e[7] * a[1] + e[8] * a[2]
+    awx = R[0] * ex + R[1] * ey + R[2] * ez + g_w[0]  # a_w = R Exp(φ) a + g
+    awy = R[3] * ex + R[4] * ey + R[5] * ez + g_w[1]
+    awz = R[6] * ex + R[7] * ey + R[8] * ez + g_w[2]
     nx, ny, nz, nw = quat_multiply_floats(q, dq)  # q' = q ⊗ Exp(φ) with qw ≥ 0, normalised
     k = 1.0 / math.sqrt(nx * nx + ny * ny + nz * nz + nw * nw)
     if nw < 0.0:
         k = -k
     flat = F.ravel()  # a view of a contiguous F
-    flat[INS_F_BLOCKS] = ins_F_floats(R, a, phi, dq, dt_s)
+    flat[INS_F_BLOCKS] = ins_F_floats(R, a, phi, dq, dt_s, e)
     flat[_INS_F_DT] = dt_s
     return np.array(
         [

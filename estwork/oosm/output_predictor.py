@@ -1,13 +1,13 @@
 """``horizon``'s output predictor: the delayed filter's estimate carried to now through the buffered IMU.
 
 The predictor integrates every new IMU sample with the filter's own nominal model
-(DESIGN §3; zero-order hold over the interval that ends at the sample's stamp,
-attitude of the step's start, the filter's current biases):
+(DESIGN §3; zero-order hold over the interval that ends at the sample's stamp, the
+specific force in the body frame of that stamp, the filter's current biases):
 
-    a_w = R(q)(f − b_a) + g,   p ← p + v·dt + ½·a_w·dt²,   v ← v + a_w·dt,
-    q ← q ⊗ Exp((ω − b_g)·dt)
+    q' = q ⊗ Exp((ω − b_g)·dt),   a_w = R(q')(f − b_a) + g,
+    p ← p + v·dt + ½·a_w·dt²,   v ← v + a_w·dt,   q ← q'
 
-(``R(q)`` is the IMU's orientation for the filters that take it as an input).  It
+(``R(q')`` is the sample's own orientation for the filters that take it as an input).  It
 keeps its *raw* states ``(t, u, r, q)`` in gravity-free coordinates,
 ``u = v − g·τ`` and ``r = p − ½·g·τ²`` with ``τ = t − t_ref``, in which a step reads
 ``r ← r + u·dt + ½·R f̄·dt²``, ``u ← u + R f̄·dt`` (``f̄ = f − b_a``).  These dynamics
@@ -298,7 +298,7 @@ class OutputPredictor:
         phi = (w0 * dt_s, w1 * dt_s, w2 * dt_s)
         dq_phi = quat_exp_floats(phi)
         q_new = _unit(quat_multiply_floats(q, dq_phi))  # q ⊗ Exp((ω − b_g) dt)
-        self._append(imu.t_ns, s, quat_to_rotmat_floats(q), f_bar, dt_s, q_new)
+        self._append(imu.t_ns, s, quat_to_rotmat_floats(q_new), f_bar, dt_s, q_new)  # f in the end's frame
         if self._family == "ins":
             # F at the corrected state the step starts from: R(δq ⊗ q)
             R_wb = quat_to_rotmat_floats(_unit(quat_multiply_floats(self._dq, q)))

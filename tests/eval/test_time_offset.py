@@ -242,3 +242,17 @@ def test_a_log_without_poses_is_one_clear_error(fast_flight: Log) -> None:
     empty = dataclasses.replace(fast_flight, pose=fast_flight.pose.iloc[:0])
     with pytest.raises(DataError, match="holds no pose samples"):
         estimate_pose_time_offset(empty, default_tuning("ekf"), OffsetSearch(filter="ekf", init="truth"))
+
+
+@pytest.mark.parametrize("name", ["ekf", "eskf"])
+def test_a_simulated_log_without_offset_calibrates_to_zero(tmp_path: Path, name: str) -> None:
+    """Would fail if a filter paired a sample with another period's attitude (the eskf once read +12 ms)."""
+    from estwork.cli import main
+
+    bag = Path(__file__).parents[2] / "datasets" / "figure8.bag"
+    out = tmp_path / "cal"
+    args = ["calibrate", str(bag), "--filter", name, "--init", "truth", "--quiet", "-o", str(out)]
+    assert main([*args, "--offset-min", "-0.06", "--offset-max", "0.06", "--offset-step", "0.03"]) == 0
+    body = json.loads((out / "calibration.json").read_text())
+    assert body["identified"]
+    assert abs(body["pose_time_offset_s"]) < 5e-3  # the simulator stamps its poses at the truth's time
