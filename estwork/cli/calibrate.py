@@ -104,13 +104,18 @@ def search_from_args(args: argparse.Namespace) -> OffsetSearch:
 
 
 def calibrated_offset(args: argparse.Namespace, log: Log, tuning: Tuning) -> OffsetResult:
-    """Run the search on ``log`` (loaded without offset), printing each evaluation unless quiet."""
+    """Run the search on ``log`` (loaded without offset), printing each evaluation on a terminal.
+
+    The lines are the search's progress: like the progress bars, they go to a terminal's
+    stderr only, never when piped or under ``--quiet`` (``calibration.json`` holds the curve).
+    """
+    from estwork.cli import progress_enabled
     from estwork.eval.time_offset import estimate_pose_time_offset
 
-    quiet = getattr(args, "quiet", False)
+    shown = progress_enabled(args)
 
     def show(tau: float, loglik: float) -> None:
-        if not quiet:
+        if shown:
             print(f"calibrate: offset {tau:+.4f} s: log L {loglik:.2f}", file=sys.stderr, flush=True)
 
     return estimate_pose_time_offset(log, tuning, search_from_args(args), progress=show)

@@ -227,6 +227,7 @@ def test_a_log_that_does_not_fix_its_offset_is_flagged_and_auto_refuses(
     assert main(["calibrate", str(bag), "-o", str(tmp_path / "cal"), *STILL_ARGS]) == 0
     err = capsys.readouterr().err
     assert "does not determine the clock offset of /pose" in err and "+0.1 s" in err
+    assert "calibrate: offset" not in err  # per-candidate progress only on a terminal
     body = json.loads((tmp_path / "cal" / "calibration.json").read_text())
     assert body["identified"] is False and None in body["pose_time_offset_interval95_s"]
 
