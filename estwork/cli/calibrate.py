@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import math
 import sys
 import warnings
 from pathlib import Path
@@ -126,13 +128,17 @@ def undetermined(result: OffsetResult, args: argparse.Namespace, log: Log) -> st
     if result.identified:
         return ""
     low, high = result.interval_s
-    reached = ((args.offset_min, low is None), (args.offset_max, high is None))
-    ends = [f"{v:+g} s" for v, free in reached if free]
+    given = given_offset_s(args)  # the search ran around it: its range is relative to it
+    lo_s, hi_s = args.offset_min + given, args.offset_max + given
+    ends = [f"{v:+g} s" for v, free in ((lo_s, low is None), (hi_s, high is None)) if free]
+    finite = [v for v in result.logliks if math.isfinite(v)]
+    spread = "no finite log L"
+    if finite:
+        spread = f"log L varies by {max(finite) - min(finite):.2f} nats over the range"
     return (
         f"{log.meta.source}: the likelihood does not determine the clock offset of {log.meta.pose_topic} "
-        f"within [{args.offset_min:+g}, {args.offset_max:+g}] s: its 95 % interval reaches "
-        f"{' and '.join(ends)} (log L varies by {max(result.logliks) - min(result.logliks):.2f} nats over "
-        "the range); the log moves too little in the scored window, or the offset lies outside the range "
+        f"within [{lo_s:+g}, {hi_s:+g}] s: its 95 % interval reaches {' and '.join(ends)} ({spread}); "
+        "the log moves too little in the scored window, or the offset lies outside the range "
         "(widen --offset-min/--offset-max)"
     )
 
@@ -167,16 +173,25 @@ def run(args: argparse.Namespace) -> int:
     log = load_selected(args)
     tuning = resolve_tuning(args, log)
     result = calibrated_offset(args, log, tuning)
+    # the stamps were already shifted by the given --pose-time-offset: every offset written is the
+    # total, the value to pass
+    given = given_offset_s(args)
+    result = dataclasses.replace(
+        result,
+        offset_s=result.offset_s + given,
+        offsets_s=tuple(v + given for v in result.offsets_s),
+        interval_s=(
+            None if result.interval_s[0] is None else result.interval_s[0] + given,
+            None if result.interval_s[1] is None else result.interval_s[1] + given,
+        ),
+    )
     body = result.as_dict()
-    # the stamps were already shifted by the given --pose-time-offset: the total is what to pass
-    body["pose_time_offset_s"] = result.offset_s + given_offset_s(args)
     body |= {"log": str(args.log), "pose_topic": log.meta.pose_topic, "filter": args.filter}
     marker = {"command": " ".join(["estwork", *sys.argv[1:]]), "log": str(args.log)}
     with atomic_dir(args.out, "calibration", marker=marker) as tmp:
         (tmp / "calibration.json").write_text(json.dumps(body, indent=2) + "\n", encoding="utf-8")
         _plot(result, tmp / "loglik_curve.png")
-    low, high = (None if v is None else v + given_offset_s(args) for v in result.interval_s)
-    body["pose_time_offset_interval95_s"] = [low, high]
+    low, high = result.interval_s
     why = undetermined(result, args, log)
     if why:
         warnings.warn(f'{why}; calibration.json says "identified": false', DataWarning, stacklevel=1)

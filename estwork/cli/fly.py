@@ -24,6 +24,7 @@ A flight stops early (and keeps what was flown) on a non-finite state, the posit
 from __future__ import annotations
 
 import argparse
+import functools
 import hashlib
 import json
 import math
@@ -403,33 +404,33 @@ def run(args: argparse.Namespace) -> int:
         )
         raise ConfigError(msg)
     seeds = [sc.seed + i for i in range(args.seeds)]
-    partial = _partial_dir(args.out)
+    partial = _partial_dir(args.out, fresh=args.force)
     flights = {
         s: _fly_folder(args, replace(sc, seed=s), gains_name, partial / f"seed-{s}", resumable=True)
         for s in seeds
     }
+    summary = score_summary([f.scores for f in flights.values()])
+    diverged = {str(s): f.stopped for s, f in flights.items() if f.stopped is not None}
+    metrics: dict[str, Any] = {
+        "scenario": sc.name,
+        "mode": mode,
+        "seeds": seeds,
+        "scores": summary,
+        **{f"{k}_{stat}": v[stat] for k, v in summary.items() for stat in ("mean", "worst")},
+        "per_seed": {str(s): _scores_dict(f.scores) for s, f in flights.items()},
+    }
+    first = next(iter(flights.values())).metrics
+    if "seed_scores" in first:
+        metrics["seed_scores"] = first["seed_scores"]
+    if diverged:
+        metrics["diverged"] = diverged
     with atomic_dir(args.out, FLIGHTS_KIND, marker={"scenario": sc.name, "seeds": seeds}) as tmp:
-        _move_seeds(partial, tmp, seeds)
-        summary = score_summary([f.scores for f in flights.values()])
-        diverged = {str(s): f.stopped for s, f in flights.items() if f.stopped is not None}
-        metrics: dict[str, Any] = {
-            "scenario": sc.name,
-            "mode": mode,
-            "seeds": seeds,
-            "scores": summary,
-            **{f"{k}_{stat}": v[stat] for k, v in summary.items() for stat in ("mean", "worst")},
-            "per_seed": {str(s): _scores_dict(f.scores) for s, f in flights.items()},
-        }
-        first = next(iter(flights.values())).metrics
-        if "seed_scores" in first:
-            metrics["seed_scores"] = first["seed_scores"]
-        if diverged:
-            metrics["diverged"] = diverged
         _write_json(tmp / "metrics.json", metrics)
         (tmp / "config.toml").write_text(
             dump_toml({"command": _command(args), "scenario": sc.name, "mode": mode, "seeds": seeds}),
             encoding="utf-8",
         )
+        _link_seeds(partial, tmp, seeds)  # hard links: OUT.partial stays whole until OUT is in place
     shutil.rmtree(partial, ignore_errors=True)
     s0 = metrics.get("seed_scores")
     for stat in ("mean", "worst"):
@@ -452,14 +453,16 @@ PARTIAL_KIND = "flights-partial"
 """Marker kind of ``RUN.partial`` (never complete: it is not an output)."""
 
 
-def _partial_dir(out: Path) -> Path:
+def _partial_dir(out: Path, *, fresh: bool = False) -> Path:
     """The folder of finished seeds of ``fly --seeds N -o out``, created when missing.
+
+    ``fresh`` (``--force``): an existing one of estwork's is emptied first (every seed flown again).
 
     Each seed is flown into ``out.partial/seed-<s>/`` (written atomically) and recorded in
     ``seed-<s>.json`` with the digest of everything its folder records (command line, scenario,
-    gains, tuning, estwork version).  Ctrl-C keeps them; the same command run again reuses each
-    seed whose digest matches and flies the others.  When all seeds are flown they move into
-    ``out`` and ``out.partial`` is removed.
+    gains, tuning, estwork's version and source).  Ctrl-C keeps them; the same command run again
+    reuses each seed whose digest matches and flies the others.  When all seeds are flown they are
+    linked into ``out``, and ``out.partial`` is removed once ``out`` is in place.
 
     Raises:
         OutputError: ``out.partial`` exists and is not such a folder.
@@ -476,25 +479,43 @@ def _partial_dir(out: Path) -> Path:
                 "estwork's; remove it or choose another -o"
             )
             raise OutputError(msg)
-        return path
+        if not fresh:
+            return path
+        shutil.rmtree(path)
     path.mkdir(parents=True)
     marker_doc = {"kind": PARTIAL_KIND, "complete": False, "of": str(out)}
     (path / MARKER).write_text(json.dumps(marker_doc, indent=1, sort_keys=True) + "\n", encoding="utf-8")
     return path
 
 
-def _move_seeds(partial: Path, tmp: Path, seeds: list[int]) -> None:
-    """Move the seed folders from ``partial`` into ``tmp``; back again if interrupted meanwhile."""
-    moved: list[str] = []
-    try:
-        for s in seeds:
-            name = f"seed-{s}"
-            os.rename(partial / name, tmp / name)
-            moved.append(name)
-    except BaseException:
-        for name in moved:
-            os.rename(tmp / name, partial / name)
-        raise
+def _link_seeds(partial: Path, tmp: Path, seeds: list[int]) -> None:
+    """Hard-link the seed folders of ``partial`` into ``tmp`` (a copy where links fail).
+
+    ``partial`` keeps its files, so an interrupt before ``tmp`` becomes the output loses
+    no finished seed; the caller removes ``partial`` once the output is in place.
+    """
+
+    def link(src: str, dst: str) -> None:
+        try:
+            os.link(src, dst)
+        except OSError:
+            shutil.copy2(src, dst)
+
+    for s in seeds:
+        shutil.copytree(partial / f"seed-{s}", tmp / f"seed-{s}", copy_function=link)
+
+
+@functools.cache
+def _code_digest() -> str:
+    """SHA-256 of estwork's own source files: a finished seed is reused only by the code that flew it."""
+    import estwork
+
+    root = Path(estwork.__file__).parent
+    digest = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        digest.update(path.relative_to(root).as_posix().encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
 
 
 def _reused(record: Path, key: str, out: Path) -> _Flown | None:
@@ -601,7 +622,12 @@ def _fly_folder(
     if resumable:
         from estwork import __version__
 
-        recorded = {"estwork": __version__, "config": config, "scenario": to_mapping(sc)}
+        recorded = {
+            "estwork": __version__,
+            "code": _code_digest(),
+            "config": config,
+            "scenario": to_mapping(sc),
+        }
         key = hashlib.sha256(json.dumps(recorded, sort_keys=True, default=str).encode()).hexdigest()
         done = _reused(record, key, out)
         if done is not None:

@@ -208,31 +208,63 @@ LR_HALF_WIDTH_NATS = 0.5 * float(chi2.ppf(0.95, df=1))
 
 
 def lr_interval(
-    offsets_s: np.ndarray, logliks: np.ndarray, best_s: float, drop_nats: float = LR_HALF_WIDTH_NATS
+    offsets_s: np.ndarray,
+    logliks: np.ndarray,
+    best_s: float,
+    drop_nats: float = LR_HALF_WIDTH_NATS,
+    *,
+    score: Callable[[float], float] | None = None,
+    tol_s: float = 0.0,
 ) -> tuple[float | None, float | None]:
     """The likelihood-ratio interval around ``best_s`` read off an evaluated curve.
+
+    Going outward from ``best_s``, each end lies between the last evaluation at or above the
+    level ``max log L − drop_nats`` and the first one below it (a non-finite log L counts as
+    below).  With ``score`` that bracket is bisected by evaluating log L until it is at most
+    ``tol_s`` wide, so a curve sharper than the evaluations' spacing is not cut short by
+    the straight line between two of them; the end is then interpolated linearly inside the
+    final bracket.
 
     Args:
         offsets_s: Evaluated offsets, sorted [s], shape (K,).
         logliks: log L at each [nats], shape (K,).
         best_s: The maximiser (one of ``offsets_s``) [s].
         drop_nats: How far below the maximum the interval ends [nats].
+        score: log L of any offset [s] → [nats], to refine each end; None: interpolate only.
+        tol_s: Width the bisection stops at [s].
 
     Returns:
-        ``(low, high)`` [s], each where log L first falls ``drop_nats`` below its value at
-        ``best_s`` going outward (linear interpolation between evaluations), None where it
-        never does before the curve's end.
+        ``(low, high)`` [s], None for an end the curve never falls below the level before
+        its last evaluation (the interval reaches that end of the search).
     """
+    finite = logliks[np.isfinite(logliks)]
+    if not len(finite):
+        return None, None
     i = int(np.argmin(np.abs(offsets_s - best_s)))
-    level = float(logliks[i]) - drop_nats
+    level = float(finite.max()) - drop_nats
+
+    def below(value: float) -> bool:
+        return not value >= level  # NaN and −inf are below
+
+    def end(inside: float, l_in: float, outside: float, l_out: float) -> float:
+        if score is not None:
+            while abs(outside - inside) > tol_s:
+                mid = 0.5 * (inside + outside)
+                value = score(mid)
+                if below(value):
+                    outside, l_out = mid, value
+                else:
+                    inside, l_in = mid, value
+        if not math.isfinite(l_out):
+            return inside
+        return inside + (l_in - level) / (l_in - l_out) * (outside - inside)
 
     def crossing(step: int) -> float | None:
         j = i
         while 0 <= j + step < len(offsets_s):
             k = j + step
-            if logliks[k] < level:
-                frac = (float(logliks[j]) - level) / (float(logliks[j]) - float(logliks[k]))
-                return float(offsets_s[j] + frac * (offsets_s[k] - offsets_s[j]))
+            if below(float(logliks[k])):
+                return end(float(offsets_s[j]), float(logliks[j]), float(offsets_s[k]), float(logliks[k]))
             j = k
         return None
 
@@ -340,7 +372,10 @@ def estimate_pose_time_offset(
     std = 1.0 / math.sqrt(-curvature) if curvature < 0 else math.inf
     offsets = sorted(score.cache)
     offsets_s = np.array([k / _NS for k in offsets])
-    interval = lr_interval(offsets_s, np.array([score.cache[k] for k in offsets]), tau)
+    interval = lr_interval(
+        offsets_s, np.array([score.cache[k] for k in offsets]), tau, score=evaluate, tol_s=s.xatol_s
+    )
+    offsets = sorted(score.cache)  # with the evaluations that refined the interval
     return OffsetResult(
         offset_s=tau,
         std_s=std,

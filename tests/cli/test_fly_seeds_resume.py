@@ -84,3 +84,39 @@ def test_a_foreign_folder_where_the_finished_seeds_go_is_refused(tmp_path: Path)
     (tmp_path / "s3.partial").mkdir()
     assert main([*ARGV, "-o", str(tmp_path / "s3")]) == 1
     assert not (tmp_path / "s3").exists()
+
+
+def test_an_interrupt_while_the_seeds_are_put_together_loses_none(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Ctrl-C after the last seed, while OUT is being written: OUT.partial still holds every seed."""
+    from estwork.cli import fly as fly_cli
+
+    out = tmp_path / "s3"
+    real_link = fly_cli._link_seeds
+
+    def link_then_interrupt(*args: Any) -> None:
+        real_link(*args)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(fly_cli, "_link_seeds", link_then_interrupt)
+    _counting(monkeypatch)
+    assert main([*ARGV, "-o", str(out)]) == 130
+    assert not out.exists()
+    partial = tmp_path / "s3.partial"
+    assert all(is_complete(partial / f"seed-{s}", "flight") for s in (3, 4, 5))
+
+    monkeypatch.setattr(fly_cli, "_link_seeds", real_link)
+    flown = _counting(monkeypatch)
+    assert main([*ARGV, "-o", str(out)]) == 0
+    assert flown == []  # all three reused
+    assert all(is_complete(out / f"seed-{s}", "flight") for s in (3, 4, 5)) and not partial.exists()
+
+
+def test_force_flies_every_seed_again(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    out = tmp_path / "s3"
+    _counting(monkeypatch, interrupt_at=3)
+    assert main([*ARGV, "-o", str(out)]) == 130
+    flown = _counting(monkeypatch)
+    assert main([*ARGV, "-o", str(out), "--force"]) == 0
+    assert flown == [3, 4, 5]

@@ -143,6 +143,15 @@ def test_calibrate_cli_writes_the_folder(tmp_path: Path, fast_flight: Log) -> No
     assert body["pose_time_offset_std_s"] > 0
     assert (out / "loglik_curve.png").stat().st_size > 1000
     assert main(["calibrate", *args]) == 1  # exists: refused without --force
+    # searched around a given offset: every offset written is the total, the value to pass
+    again = tmp_path / "cal2"
+    argv = [a if a != str(out) else str(again) for a in args]
+    assert main(["calibrate", *argv, "--pose-time-offset", "-0.03"]) == 0
+    total = json.loads((again / "calibration.json").read_text())
+    low, high = total["pose_time_offset_interval95_s"]
+    assert abs(total["pose_time_offset_s"] + 0.04) < 2e-3
+    assert low < total["pose_time_offset_s"] < high and abs(0.5 * (low + high) + 0.04) < 3e-3
+    assert max(total["curve"]["offset_s"]) == pytest.approx(0.1 - 0.03)
 
 
 def test_replay_with_auto_offset_uses_the_offset_found(tmp_path: Path, fast_flight: Log) -> None:
@@ -188,6 +197,16 @@ def test_lr_interval_of_a_gaussian_curve_is_its_95_percent_interval() -> None:
     half = float(norm.ppf(0.975)) * sigma  # Wilks: the LR interval of a normal is ±1.96σ
     assert low == pytest.approx(best - half, abs=2e-4)
     assert high == pytest.approx(best + half, abs=2e-4)
+    # five evaluations only, 50 ms apart around a 4 ms curve: refined by bisection on the curve itself
+    sparse = np.array([-0.1, -0.05, 0.0, 0.021, 0.05, 0.1])
+
+    def curve(tau: float) -> float:
+        return 7.0 - 0.5 * ((tau - tau0) / sigma) ** 2
+
+    lows, highs = lr_interval(sparse, np.array([curve(t) for t in sparse]), tau0, score=curve, tol_s=1e-5)
+    assert lows == pytest.approx(tau0 - half, abs=2e-5) and highs == pytest.approx(tau0 + half, abs=2e-5)
+    coarse = lr_interval(sparse, np.array([curve(t) for t in sparse]), tau0)  # straight lines cut it short
+    assert coarse[1] is not None and coarse[1] - tau0 < 0.8 * half
     # the curve stays within 1.92 nats of its top on the right: that end is open
     low2, high2 = lr_interval(
         offsets[offsets <= tau0 + 0.5 * half], logliks[offsets <= tau0 + 0.5 * half], best
