@@ -201,9 +201,10 @@ def run(args: argparse.Namespace) -> int:
         ns.log, ns.gate = path, False
         log = load_selected(ns)
         if not len(log.pose):
+            where = f" on {log.meta.pose_topic}" if log.meta.pose_topic else " (no pose topic)"
             msg = (
-                f"{path}: the log holds no pose measurements on {log.meta.pose_topic}; tune fits the "
-                "innovations of the pose updates: choose the pose stream with --pose-topic"
+                f"{path}: the log holds no pose measurements{where}; tune fits the innovations of "
+                "the pose updates: choose the pose stream with --pose-topic (`estwork info` lists them)"
             )
             raise DataError(msg)
         resolved = resolve_args_tuning(ns, log)

@@ -179,7 +179,10 @@ def motion_window(log: Log, window_s: float, *, earliest_ns: int | None = None) 
     """
     if not len(log.pose) or not len(log.imu):
         what = "pose" if len(log.imu) else "IMU"
-        msg = f"{log.meta.source}: the log holds no {what} samples to calibrate the clock offset on"
+        msg = (
+            f"{log.meta.source}: the log holds no {what} samples to calibrate the clock offset on; "
+            "choose the streams with --pose-topic / --imu-topic (`estwork info` lists them)"
+        )
         raise DataError(msg)
     t = log.pose.index.to_numpy().astype(np.int64)
     lo = int(t[0]) if earliest_ns is None else max(int(t[0]), earliest_ns)

@@ -276,3 +276,29 @@ def test_a_simulated_log_without_offset_calibrates_to_zero(tmp_path: Path, name:
     body = json.loads((out / "calibration.json").read_text())
     assert body["identified"]
     assert abs(body["pose_time_offset_s"]) < 5e-3  # the simulator stamps its poses at the truth's time
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["calibrate", "BAG", "-o", "OUT"],
+        ["replay", "BAG", "--filter", "ekf", "--pose-time-offset", "auto", "-o", "OUT"],
+        ["tune", "BAG", "--filter", "ekf", "-o", "OUT"],
+    ],
+    ids=["calibrate", "replay-auto", "tune"],
+)
+def test_a_log_without_poses_is_one_line_for_every_command_that_needs_them(
+    tmp_path: Path, fast_flight: Log, capsys: pytest.CaptureFixture[str], argv: list[str]
+) -> None:
+    from estwork.cli import main
+    from estwork.io import save
+
+    bag = save(
+        dataclasses.replace(fast_flight, pose=fast_flight.pose.iloc[:0]), tmp_path / "imu.bag", format="ros1"
+    )
+    out = tmp_path / "out"
+    capsys.readouterr()
+    assert main([str(bag) if a == "BAG" else str(out) if a == "OUT" else a for a in argv] + ["--quiet"]) == 1
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("estwork: error:") and "no pose" in lines[0], lines
+    assert "--pose-topic" in lines[0] and not out.exists()
