@@ -12,6 +12,7 @@ import sys
 import warnings
 from collections.abc import Iterable, Sequence
 from types import ModuleType
+from typing import Any
 
 from estwork import __version__
 from estwork.errors import DataWarning, EstworkError, one_line
@@ -158,6 +159,22 @@ def _terminate(signum: int, frame: object) -> None:
     raise Terminated
 
 
+def _stop_again(unraisable: Any) -> None:
+    """``sys.unraisablehook`` of the CLI: a stop that landed where Python drops exceptions comes back.
+
+    A signal's handler runs wherever the interpreter is, a garbage-collection or weak-reference
+    callback included, where the ``KeyboardInterrupt`` it raises is only printed and dropped.
+    The signal is sent again, so that its handler runs at the next step of the command itself.
+    """
+    exc = getattr(unraisable, "exc_value", None)
+    if isinstance(exc, Terminated):
+        signal.raise_signal(signal.SIGTERM)
+    elif isinstance(exc, KeyboardInterrupt):
+        signal.raise_signal(signal.SIGINT)
+    else:
+        sys.__unraisablehook__(unraisable)
+
+
 _SEEN: set[str] = set()
 
 
@@ -200,6 +217,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args.own_process = argv is None  # the process runs this one command and ends
     previous = warnings.showwarning
     previous_term = signal.signal(signal.SIGTERM, _terminate) if args.own_process else None
+    previous_hook = sys.unraisablehook
+    if args.own_process:
+        sys.unraisablehook = _stop_again
     _SEEN.clear()
     io_log = logging.getLogger("estwork.io")
     handler: logging.Handler | None = None
@@ -237,6 +257,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         warnings.showwarning = previous
         if previous_term is not None:
             signal.signal(signal.SIGTERM, previous_term)
+        sys.unraisablehook = previous_hook
         if handler is not None:
             io_log.removeHandler(handler)
             io_log.setLevel(level)

@@ -29,6 +29,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import shutil
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -453,6 +454,10 @@ PARTIAL_KIND = "flights-partial"
 """Marker kind of ``RUN.partial`` (never complete: it is not an output)."""
 
 
+_OWN_PARTIAL_ENTRY = re.compile(r"\.estwork\.json|seed-\d+(\.json)?|\.seed-\d+(\.json)?\.tmp-\w+")
+"""What ``RUN.partial`` holds of fly's own: its marker, seed folders and records, their temporaries."""
+
+
 def _partial_dir(out: Path, *, fresh: bool = False) -> Path:
     """The folder of finished seeds of ``fly --seeds N -o out``, created when missing.
 
@@ -477,6 +482,13 @@ def _partial_dir(out: Path, *, fresh: bool = False) -> Path:
             msg = (
                 f"{str(path)!r} is in the way: fly --seeds keeps its finished seeds there, and it is not "
                 "estwork's; remove it or choose another -o"
+            )
+            raise OutputError(msg)
+        foreign = sorted(e.name for e in path.iterdir() if not _OWN_PARTIAL_ENTRY.fullmatch(e.name))
+        if foreign:  # removed with the folder once the flights are in place: never a user's file
+            msg = (
+                f"{str(path)!r} (where fly --seeds keeps its finished seeds) holds {foreign[0]!r}, which "
+                "fly did not write; move it away or choose another -o"
             )
             raise OutputError(msg)
         if not fresh:

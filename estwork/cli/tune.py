@@ -221,10 +221,13 @@ def run(args: argparse.Namespace) -> int:
     theta0 = np.log(start)
     options = pick_options(args.oosm, {"horizon_s": args.horizon, "tolerance_s": args.drop_tolerance})
     partial = out.parent / f"{out.name}.partial"
-    foreign = sorted(p.name for p in partial.iterdir()) if partial.is_dir() else []
-    foreign = [n for n in foreign if n not in _PARTIAL_FILES]
-    if partial.exists() and (not partial.is_dir() or foreign):
-        what = f"holds {foreign[0]!r}" if foreign else "is not a folder"
+    own = partial.is_dir() and not partial.is_symlink()
+    entries = sorted(partial.iterdir()) if own else []
+    foreign = [e.name for e in entries if e.name not in _PARTIAL_FILES or not e.is_file() or e.is_symlink()]
+    if (partial.exists() or partial.is_symlink()) and (not own or foreign):
+        what = "is a link" if partial.is_symlink() else "is not a folder"
+        if foreign:
+            what = f"holds {foreign[0]!r}"
         msg = (
             f"{partial} (where tune keeps its evaluations while it runs) {what}, which tune did not "
             "write; move it away or choose another -o"

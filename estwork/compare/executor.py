@@ -24,7 +24,7 @@ from typing import Any, TypeVar
 
 from estwork.compare.jobs import Job
 from estwork.compare.worker import JobOutcome, execute_group, group_jobs
-from estwork.errors import ConfigError
+from estwork.errors import ConfigError, one_line
 
 __all__ = ["EXECUTORS", "DaskPool", "check_executor", "check_scheduler", "run_jobs"]
 
@@ -73,8 +73,12 @@ def _dask_client(scheduler: str | None, workers: int) -> tuple[Any, Any]:
     if scheduler:
         try:
             return dist.Client(scheduler, timeout="30s"), None
-        except OSError as err:
-            msg = f"cannot reach the Dask scheduler at {scheduler!r}: {err}"
+        except (OSError, TypeError, ValueError) as err:  # unreachable; a tls:// without TLS settings
+            why = one_line(str(err)) or type(err).__name__
+            msg = (
+                f"cannot reach the Dask scheduler at {scheduler!r}: {why}; give a running scheduler's "
+                f"address, {SCHEDULER_EXAMPLE}"
+            )
             raise ConfigError(msg) from None
     cluster = dist.LocalCluster(
         n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None

@@ -43,7 +43,7 @@ from estwork.errors import DataError
 from estwork.eval.likelihood import innovation_loglik
 from estwork.filters.tuning import Tuning
 from estwork.io.log import Log
-from estwork.replay.engine import replay
+from estwork.replay.engine import DivergenceError, replay
 
 __all__ = [
     "OffsetResult",
@@ -187,6 +187,13 @@ def motion_window(log: Log, window_s: float, *, earliest_ns: int | None = None) 
     t = log.pose.index.to_numpy().astype(np.int64)
     lo = int(t[0]) if earliest_ns is None else max(int(t[0]), earliest_ns)
     hi = int(min(t[-1], log.imu.index[-1]))
+    if hi <= lo or t[-1] < log.imu.index[0]:
+        msg = (
+            f"{log.meta.source}: the pose stamps ({t[0] / _NS:.3f} to {t[-1] / _NS:.3f} s, with the "
+            f"given offset) do not overlap the IMU's ({log.imu.index[0] / _NS:.3f} to "
+            f"{log.imu.index[-1] / _NS:.3f} s); check --pose-time-offset"
+        )
+        raise DataError(msg)
     width = round(window_s * _NS)
     if hi - lo <= width:
         return lo, hi
@@ -311,13 +318,17 @@ class _Scorer:
             return self.cache[key]
         t = self.pose.index.to_numpy() + key
         pose = self.pose.set_axis(pd.Index(t, name="t_ns"), axis=0).assign(t_recv_ns=t)
-        est = replay(
-            dataclasses.replace(self.log, pose=pose),
-            self.search.filter,
-            "reprocess",
-            self.tuning,
-            init=self.search.init,
-        )
+        try:
+            est = replay(
+                dataclasses.replace(self.log, pose=pose),
+                self.search.filter,
+                "reprocess",
+                self.tuning,
+                init=self.search.init,
+            )
+        except DivergenceError:  # this offset throws the filter off: as unlikely as can be
+            self.cache[key] = -math.inf
+            return -math.inf
         inn = est.innovations
         counted = np.isin(inn.index.to_numpy() - key, self.scored_t_ns)
         value = innovation_loglik(inn[counted])
@@ -357,8 +368,10 @@ def estimate_pose_time_offset(
             progress(tau, value)
         return value
 
-    n = max(2, math.floor((s.max_s - s.min_s) / s.step_s + 1e-9) + 1)
-    grid = np.linspace(s.min_s, s.min_s + (n - 1) * s.step_s, n)
+    n = math.floor((s.max_s - s.min_s) / s.step_s + 1e-9) + 1
+    # a step wider than the range gives the range's two ends, never a candidate outside it
+    grid = np.array([s.min_s, s.max_s]) if n < 2 else np.linspace(s.min_s, s.min_s + (n - 1) * s.step_s, n)
+    n = len(grid)
     values = np.array([evaluate(float(tau)) for tau in grid])
     best = int(np.argmax(values))
     lo = float(grid[max(best - 1, 0)])

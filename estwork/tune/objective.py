@@ -23,6 +23,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import math
+import os
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -255,21 +256,42 @@ class Objective:
         ]
 
     def _read_back(self, path: Path) -> None:
-        with path.open(newline="") as fh:
-            reader = csv.DictReader(fh)
-            if reader.fieldnames != self.header:
-                fh.close()
-                path.unlink()  # another tune's file (other parameters): start over
-                return
-            for row in reader:
-                try:
-                    theta = np.array([float(row[f"log_{n}"]) for n in self.names])
-                    value = float(row["neg_loglik"])
-                except (KeyError, ValueError):
-                    continue  # a row cut short by the interruption
-                self.cache[_key(theta)] = value
-                self.rows.append(row)
+        """Take the evaluations of ``path`` back; a row an interruption cut short is dropped.
+
+        The file is then rewritten with the good rows only (atomically), so the next row is
+        appended on a line of its own; a file that is not this tune's (other columns, not
+        text) is removed and the fit starts over.
+        """
+        good: list[dict[str, Any]] | None = None
+        try:
+            with path.open(newline="", encoding="utf-8") as fh:
+                reader = csv.DictReader(fh)
+                if reader.fieldnames == self.header:  # else another tune's file (other parameters)
+                    good = [row for row in reader if self._take(row)]
+        except (UnicodeDecodeError, csv.Error):
+            good = None
+        if good is None:
+            path.unlink()  # start over
+            self.cache.clear()
+            return
+        self.rows.extend(good)
+        tmp = path.with_name(path.name + ".tmp")
+        with tmp.open("w", newline="", encoding="utf-8") as fh:
+            writer = csv.DictWriter(fh, fieldnames=self.header)
+            writer.writeheader()
+            writer.writerows(good)
+        os.replace(tmp, path)
         self.resumed = len(self.cache)
+
+    def _take(self, row: dict[str, Any]) -> bool:
+        """Cache one row read back; False for a row an interruption cut short."""
+        try:
+            theta = np.array([float(row[f"log_{n}"]) for n in self.names])
+            value = float(row["neg_loglik"])
+        except (KeyError, ValueError, TypeError):
+            return False
+        self.cache[_key(theta)] = value
+        return True
 
     def _append(self, row: dict[str, Any]) -> None:
         self.rows.append(row)

@@ -114,3 +114,15 @@ def test_an_unreachable_scheduler_leaves_an_earlier_compare_as_it_was(
     assert sha256_tree(out) == before
     assert sorted(str(p.relative_to(out)) for p in out.rglob("*")) == names
     assert (out / MARKER).is_file()
+
+
+@pytest.mark.parametrize("addr", ["inproc://nobody-here", "tls://127.0.0.1:1"])
+def test_a_scheduler_that_cannot_be_reached_is_one_line(
+    cli: Any, tiny_bag: Path, tmp_path: Path, addr: str
+) -> None:
+    out = tmp_path / "out"
+    argv = COMMANDS["compare"].format(bag=tiny_bag, addr="ADDR", out=out).split()
+    argv[argv.index("ADDR")] = addr
+    line = assert_one_error(cli(*argv), 1, f"cannot reach the Dask scheduler at {addr!r}", "tcp://HOST:8786")
+    assert "Traceback" not in line
+    assert not out.exists()

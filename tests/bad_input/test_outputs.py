@@ -204,3 +204,17 @@ def test_sigterm_while_writing_removes_the_partial_output(tmp_path: Path) -> Non
     assert proc.returncode == 143
     assert err.strip() == "estwork: terminated"
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_stop_dropped_inside_a_callback_is_sent_again(monkeypatch: pytest.MonkeyPatch) -> None:
+    """SIGTERM/SIGINT whose exception landed in a GC or weakref callback (printed and dropped) comes back."""
+    import signal
+    import types
+
+    from estwork import cli
+
+    sent: list[int] = []
+    monkeypatch.setattr(signal, "raise_signal", sent.append)
+    cli._stop_again(types.SimpleNamespace(exc_value=cli.Terminated()))
+    cli._stop_again(types.SimpleNamespace(exc_value=KeyboardInterrupt()))
+    assert sent == [signal.SIGTERM, signal.SIGINT]

@@ -120,3 +120,15 @@ def test_force_flies_every_seed_again(tmp_path: Path, monkeypatch: pytest.Monkey
     flown = _counting(monkeypatch)
     assert main([*ARGV, "-o", str(out), "--force"]) == 0
     assert flown == [3, 4, 5]
+
+
+def test_a_file_of_the_users_in_the_partial_folder_is_refused_not_deleted(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    out = tmp_path / "s3"
+    _counting(monkeypatch, interrupt_at=2)
+    assert main([*ARGV, "-o", str(out)]) == 130
+    mine = tmp_path / "s3.partial" / "mine.txt"
+    mine.write_text("keep me", encoding="utf-8")
+    assert main([*ARGV, "-o", str(out)]) == 1
+    assert mine.read_text(encoding="utf-8") == "keep me" and not out.exists()

@@ -302,3 +302,44 @@ def test_a_log_without_poses_is_one_line_for_every_command_that_needs_them(
     lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
     assert len(lines) == 1 and lines[0].startswith("estwork: error:") and "no pose" in lines[0], lines
     assert "--pose-topic" in lines[0] and not out.exists()
+
+
+def test_a_step_wider_than_the_range_tries_only_its_ends(
+    fast_flight: Log,
+) -> None:
+    search = OffsetSearch(
+        min_s=-0.1, max_s=0.1, step_s=5.0, window_s=6.0, warmup_s=1.0, filter="ekf", init="truth"
+    )
+    result = estimate_pose_time_offset(fast_flight, known_start_tuning(), search)
+    assert (
+        min(result.offsets_s) >= -0.1 - 0.01 and max(result.offsets_s) <= 0.1 + 0.01
+    )  # ± the curvature step
+
+
+def test_pose_stamps_that_miss_the_imu_are_one_clear_error(fast_flight: Log) -> None:
+    with pytest.raises(DataError, match="do not overlap the IMU's"):
+        estimate_pose_time_offset(
+            shift_pose_stamps(fast_flight, 1000.0), known_start_tuning(), OffsetSearch()
+        )
+
+
+def test_an_offset_that_throws_the_filter_off_scores_minus_inf_and_the_search_goes_on(
+    fast_flight: Log, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from estwork.eval import time_offset
+    from estwork.replay import DivergenceError
+    from estwork.replay.engine import replay as real
+    calls: list[int] = []
+
+    def diverge_far_right(log: Log, *args: object, **kwargs: object) -> object:
+        calls.append(1)
+        if len(calls) == 5:  # the grid's last candidate, +0.1 s (grid -0.1 … +0.1 by 0.05)
+            msg = "diverged"
+            raise DivergenceError(msg, None)  # type: ignore[arg-type]
+        return real(log, *args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(time_offset, "replay", diverge_far_right)
+    log = shift_pose_stamps(fast_flight, 0.035)
+    search = OffsetSearch(min_s=-0.1, max_s=0.1, window_s=6.0, warmup_s=1.0, filter="ekf", init="truth")
+    result = estimate_pose_time_offset(log, known_start_tuning(), search)
+    assert result.logliks[-1] == -math.inf and abs(result.offset_s + 0.035) < 2e-3 and result.identified

@@ -100,3 +100,48 @@ def test_an_unconverged_fit_and_a_parameter_without_effect_are_named(
     assert gyro["fitted"] == pytest.approx(gyro["start"])
     assert gyro["factor"] is None or math.isfinite(gyro["factor"])
     assert np.isfinite(doc["fit"]["neg_loglik"])
+
+
+def test_a_row_cut_short_by_a_kill_is_dropped_and_the_rest_resumed(
+    bag: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    out = tmp_path / "t"
+    with monkeypatch.context() as m:
+        _interrupt_after_two(m)
+        assert _tune(bag, out) == 130
+    evals = tmp_path / "t.partial" / "evaluations.csv"
+    with evals.open("a") as fh:
+        fh.write("99,1,2")  # a kill in the middle of an append: no newline, columns missing
+    assert _tune(bag, out) == 0
+    fit = json.loads((out / "fit.json").read_text())["fit"]
+    assert fit["resumed_evaluations"] == 2
+    rows = (out / "evaluations.csv").read_text().splitlines()
+    assert all(not r.startswith("99,1,2") for r in rows) and len(rows) == 1 + fit["evaluations"]
+
+
+@pytest.mark.parametrize("damage", ["binary", "folder", "link"])
+def test_a_damaged_or_linked_partial_is_one_line_or_a_fresh_start(
+    bag: Path, tmp_path: Path, damage: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out, partial = tmp_path / "t", tmp_path / "t.partial"
+    if damage == "link":
+        elsewhere = tmp_path / "elsewhere"
+        elsewhere.mkdir()
+        partial.symlink_to(elsewhere)
+    else:
+        partial.mkdir()
+        if damage == "binary":
+            (partial / "evaluations.csv").write_bytes(b"\xff\xfe\x00garbage")
+        else:
+            (partial / "evaluations.csv").mkdir()
+    capsys.readouterr()
+    code = _tune(bag, out)
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    if damage == "binary":
+        assert code == 0  # not an evaluations file of this tune: started over
+    else:
+        assert code == 1 and "which tune did not write" in err
+        assert not out.exists()
+        if damage == "link":
+            assert list((tmp_path / "elsewhere").iterdir()) == []
