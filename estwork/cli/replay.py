@@ -12,6 +12,10 @@ from estwork.cli.names import add_filter_option, add_strategy_option
 from estwork.cli.options import MAX_HORIZON_S, MIN_HORIZON_S, non_negative_seconds, positive_seconds, vector3
 
 if TYPE_CHECKING:
+    from collections.abc import Mapping
+
+    from estwork.filters.base import Filter
+    from estwork.filters.tuning import Tuning
     from estwork.io.log import Log
     from estwork.replay.sources import ResolvedTuning
 
@@ -105,6 +109,27 @@ def resolve_args_tuning(args: argparse.Namespace, log: Log) -> ResolvedTuning:
     return apply_sensor_options(args, log, resolved)
 
 
+def _check_initial_table(filt: Filter, tuning: Tuning, provenance: Mapping[str, str]) -> None:
+    """Refuse ``[initial] x0`` / ``p0_var`` of the wrong length for ``filt``, naming where it came from.
+
+    Raises:
+        ConfigError: The first such key, its source (``config:FILE``) and the filter's layout.
+    """
+    from estwork.errors import ConfigError
+
+    for key, values, names in (
+        ("x0", tuning.initial.x0, filt.state_names),
+        ("p0_var", tuning.initial.p0_var, filt.cov_names),
+    ):
+        if values and len(values) != len(names):
+            source = provenance.get(f"initial.{key}", "the tuning")
+            msg = (
+                f"[initial] {key} ({source}) has {len(values)} values, filter {filt.name!r} needs "
+                f"{len(names)} ({', '.join(names)}); fix the file or choose a filter of that layout"
+            )
+            raise ConfigError(msg)
+
+
 def _check_odometry_bag(args: argparse.Namespace) -> None:
     """``--odometry-bag``: a bag name, outside the log and the run folder, replaced only with ``--force``.
 
@@ -180,6 +205,7 @@ def run(args: argparse.Namespace) -> int:
     # each strategy takes the flags its options declare; unknown names fail before the work
     options = pick_options(args.oosm, {"horizon_s": args.horizon, "tolerance_s": args.drop_tolerance})
     filt = make_filter(args.filter, tuning)
+    _check_initial_table(filt, tuning, resolved.provenance)
     if args.odometry_bag is not None:
         _check_odometry_bag(args)
     config = {

@@ -35,6 +35,11 @@ CASES = [
         1,
         ["short_p0.toml", "[initial] p0_var has 3 values", "'ekf' needs 9"],
     ),
+    (
+        "replay {bag} --filter eskf --config {tmp}/short_p0.toml -o {tmp}/r",
+        1,
+        ["[initial] p0_var (config:", "short_p0.toml) has 3 values", "'eskf' needs 15"],
+    ),
     ("compare {tmp}/missing.bag --filters ekf --oosm naive -o {tmp}/c", 1, ["missing.bag", "does not exist"]),
     ("compare {bag} --filters ekf --oosm naive --jobs 0 -o {tmp}/c", 2, ["--jobs", "[1, 1024]", "'0'"]),
     ("compare {bag} --filters ekf,ekf -o {tmp}/c", 2, ["--filters", "'ekf' twice"]),
