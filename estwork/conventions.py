@@ -26,6 +26,7 @@ __all__ = [
     "axis_rotmat_single",
     "canonical_quat_batch",
     "gravity_w",
+    "mat3_multiply_floats",
     "quat_conjugate_single",
     "quat_exp_batch",
     "quat_exp_floats",
@@ -688,4 +689,21 @@ def right_jacobian_floats(phi: Vec3f) -> Mat3f:
         a * y + b * xz,
         -a * x + b * yz,
         1 - b * (xx + yy),
+    )
+
+
+def mat3_multiply_floats(A: Mat3f, B: Mat3f) -> Mat3f:  # noqa: N803
+    """``A B`` of two row-major 3×3 matrices given as 9 floats."""
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = A
+    b0, b1, b2, b3, b4, b5, b6, b7, b8 = B
+    return (
+        a0 * b0 + a1 * b3 + a2 * b6,
+        a0 * b1 + a1 * b4 + a2 * b7,
+        a0 * b2 + a1 * b5 + a2 * b8,
+        a3 * b0 + a4 * b3 + a5 * b6,
+        a3 * b1 + a4 * b4 + a5 * b7,
+        a3 * b2 + a4 * b5 + a5 * b8,
+        a6 * b0 + a7 * b3 + a8 * b6,
+        a6 * b1 + a7 * b4 + a8 * b7,
+        a6 * b2 + a7 * b5 + a8 * b8,
     )

@@ -15,7 +15,6 @@ Error state of the INS filters: ``δx = [δp, δv, δθ, δb_a, δb_g]`` with
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -24,6 +23,7 @@ from estwork.conventions import (
     Mat3f,
     Quatf,
     Vec3f,
+    mat3_multiply_floats,
     quat_exp_floats,
     quat_exp_single,
     quat_multiply_floats,
@@ -240,9 +240,9 @@ def ins_F_floats(
         r8 * x - r6 * z,
         r6 * y - r7 * x,
     )
-    RE = _mat3_mul(R_wb, e)
+    RE = mat3_multiply_floats(R_wb, e)
     jr = right_jacobian_floats(phi)
-    G = _mat3_mul(_mat3_mul(Ra, e), jr)
+    G = mat3_multiply_floats(mat3_multiply_floats(Ra, e), jr)
     c, d = -0.5 * dt_s * dt_s, -dt_s
     RaR = (*Ra, *RE)
     out = [c * v for v in RaR]
@@ -253,23 +253,6 @@ def ins_F_floats(
     out += [g3 * v for v in G]
     out += [g2 * v for v in G]
     return out
-
-
-def _mat3_mul(A: Sequence[float], B: Sequence[float]) -> Mat3f:
-    """``A B`` of two row-major 3×3 matrices given as 9 floats."""
-    a0, a1, a2, a3, a4, a5, a6, a7, a8 = A
-    b0, b1, b2, b3, b4, b5, b6, b7, b8 = B
-    return (
-        a0 * b0 + a1 * b3 + a2 * b6,
-        a0 * b1 + a1 * b4 + a2 * b7,
-        a0 * b2 + a1 * b5 + a2 * b8,
-        a3 * b0 + a4 * b3 + a5 * b6,
-        a3 * b1 + a4 * b4 + a5 * b7,
-        a3 * b2 + a4 * b5 + a5 * b8,
-        a6 * b0 + a7 * b3 + a8 * b6,
-        a6 * b1 + a7 * b4 + a8 * b7,
-        a6 * b2 + a7 * b5 + a8 * b8,
-    )
 
 
 def ins_step_into(

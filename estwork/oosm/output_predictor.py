@@ -72,6 +72,7 @@ from estwork.conventions import (
     Quatf,
     Vec3f,
     gravity_w,
+    mat3_multiply_floats,
     quat_exp_floats,
     quat_log_floats,
     quat_multiply_floats,
@@ -115,23 +116,6 @@ def _mat_vec(R: Mat3f, v: Vec3f) -> Vec3f:
         R[0] * v[0] + R[1] * v[1] + R[2] * v[2],
         R[3] * v[0] + R[4] * v[1] + R[5] * v[2],
         R[6] * v[0] + R[7] * v[1] + R[8] * v[2],
-    )
-
-
-def _mat_mat(A: Mat3f, B: Mat3f) -> Mat3f:
-    """``A B`` (row-major)."""
-    a0, a1, a2, a3, a4, a5, a6, a7, a8 = A
-    b0, b1, b2, b3, b4, b5, b6, b7, b8 = B
-    return (
-        a0 * b0 + a1 * b3 + a2 * b6,
-        a0 * b1 + a1 * b4 + a2 * b7,
-        a0 * b2 + a1 * b5 + a2 * b8,
-        a3 * b0 + a4 * b3 + a5 * b6,
-        a3 * b1 + a4 * b4 + a5 * b7,
-        a3 * b2 + a4 * b5 + a5 * b8,
-        a6 * b0 + a7 * b3 + a8 * b6,
-        a6 * b1 + a7 * b4 + a8 * b7,
-        a6 * b2 + a7 * b5 + a8 * b8,
     )
 
 
@@ -382,7 +366,7 @@ class OutputPredictor:
             dq_c = quat_exp_floats((gain_att * t0, gain_att * t1, gain_att * t2))  # q* = Exp(g δθ_w) ⊗ q_o
             R_c = quat_to_rotmat_floats(dq_c)
             self._dq = _unit(quat_multiply_floats(dq_c, self._dq))  # G ← C ∘ G
-            self._dR = _mat_mat(R_c, self._dR)
+            self._dR = mat3_multiply_floats(R_c, self._dR)
         # the map C sends the corrected state at t_d to the target:
         # c_u = u* − R_c u_o,  c_r = r* − R_c r_o − c_u τ
         Ru, Rr = _mat_vec(R_c, u_o), _mat_vec(R_c, r_o)
