@@ -116,18 +116,17 @@ def _check_initial_table(filt: Filter, tuning: Tuning, provenance: Mapping[str, 
         ConfigError: The first such key, its source (``config:FILE``) and the filter's layout.
     """
     from estwork.errors import ConfigError
+    from estwork.replay.init import initial_size_mismatch
 
-    for key, values, names in (
-        ("x0", tuning.initial.x0, filt.state_names),
-        ("p0_var", tuning.initial.p0_var, filt.cov_names),
-    ):
-        if values and len(values) != len(names):
-            source = provenance.get(f"initial.{key}", "the tuning")
-            msg = (
-                f"[initial] {key} ({source}) has {len(values)} values, filter {filt.name!r} needs "
-                f"{len(names)} ({', '.join(names)}); fix the file or choose a filter of that layout"
-            )
-            raise ConfigError(msg)
+    mismatch = initial_size_mismatch(filt, tuning)
+    if mismatch is not None:
+        key, given, names = mismatch
+        source = provenance.get(f"initial.{key}", "the tuning")
+        msg = (
+            f"[initial] {key} ({source}) has {given} values, filter {filt.name!r} needs "
+            f"{len(names)} ({', '.join(names)}); fix the file or choose a filter of that layout"
+        )
+        raise ConfigError(msg)
 
 
 def _check_odometry_bag(args: argparse.Namespace) -> None:

@@ -119,6 +119,7 @@ def _check_initial_tables(jobs: Sequence[Job]) -> None:
     """
     from estwork.errors import ConfigError
     from estwork.filters import make_filter
+    from estwork.replay.init import initial_size_mismatch
 
     seen: set[tuple[str, str]] = set()
     for job in jobs:
@@ -127,18 +128,15 @@ def _check_initial_tables(jobs: Sequence[Job]) -> None:
             continue
         seen.add((config, job.filter_name))
         tuning = job.resolved_tuning()
-        filt = make_filter(job.filter_name, tuning)
-        for key, values, names in (
-            ("x0", tuning.initial.x0, filt.state_names),
-            ("p0_var", tuning.initial.p0_var, filt.cov_names),
-        ):
-            if values and len(values) != len(names):
-                msg = (
-                    f"tuning {config!r}: [initial] {key} has {len(values)} values, filter "
-                    f"{job.filter_name!r} needs {len(names)} ({', '.join(names)}); fix the file or "
-                    "pair it with a filter of that layout"
-                )
-                raise ConfigError(msg)
+        mismatch = initial_size_mismatch(make_filter(job.filter_name, tuning), tuning)
+        if mismatch is not None:
+            key, given, names = mismatch
+            msg = (
+                f"tuning {config!r}: [initial] {key} has {given} values, filter "
+                f"{job.filter_name!r} needs {len(names)} ({', '.join(names)}); fix the file or "
+                "pair it with a filter of that layout"
+            )
+            raise ConfigError(msg)
 
 
 def _cell(value: Any) -> Any:

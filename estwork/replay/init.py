@@ -27,7 +27,7 @@ from estwork.io.log import Log
 from estwork.io.truth import TruthAtStamps, associate_truth
 from estwork.typing import FloatArray
 
-__all__ = ["DEFAULT_P0_VAR", "initial_covariance", "initial_state"]
+__all__ = ["DEFAULT_P0_VAR", "initial_covariance", "initial_size_mismatch", "initial_state"]
 
 DEFAULT_P0_VAR = {
     POSITION: 1e-4,
@@ -154,3 +154,19 @@ def initial_covariance(filt: Filter, tuning: Tuning) -> FloatArray:
     for block, rows in filt.cov_blocks.items():
         var[rows] = DEFAULT_P0_VAR[block]
     return np.diag(var)
+
+
+def initial_size_mismatch(filt: Filter, tuning: Tuning) -> tuple[str, int, tuple[str, ...]] | None:
+    """The first ``[initial]`` key whose length does not fit ``filt``, or None.
+
+    Returns:
+        ``(key, values given, names the filter needs)``: ``x0`` against ``state_names``,
+        ``p0_var`` against ``cov_names``; an unset key fits.
+    """
+    for key, values, names in (
+        ("x0", tuning.initial.x0, tuple(filt.state_names)),
+        ("p0_var", tuning.initial.p0_var, tuple(filt.cov_names)),
+    ):
+        if values and len(values) != len(names):
+            return key, len(values), names
+    return None
