@@ -62,37 +62,51 @@ _COLS = (0, 1, 2, 6, 7, 8)  # the columns of δp and δθ, the only ones H touch
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
-def _f_left(M: FloatArray, out: FloatArray, dt: float, half: float, B: FloatArray) -> None:
-    """``out = F M`` for the INS transition; ``B`` holds R[a']×, R E, Eᵀ, J_r, -, dt G (B[0..5])."""
-    for c in range(15):
-        for r in range(3):
-            s_th = B[0, r, 0] * M[6, c] + B[0, r, 1] * M[7, c] + B[0, r, 2] * M[8, c]
-            s_ba = B[1, r, 0] * M[9, c] + B[1, r, 1] * M[10, c] + B[1, r, 2] * M[11, c]
-            s_bg = B[5, r, 0] * M[12, c] + B[5, r, 1] * M[13, c] + B[5, r, 2] * M[14, c]
+def _f_rows(M: FloatArray, out: FloatArray, n: int, dt: float, half: float, B: FloatArray) -> None:
+    """``out[0:9, 0:n] = (F M)[0:9, 0:n]``: the rows of F that are not identity.
+
+    Row ``r`` of the result is a combination of the rows of ``M`` with F's row ``r`` as
+    coefficients, so the inner loop runs along a row of ``M`` and vectorises.  ``B`` holds
+    R[a']×, R E, Eᵀ, J_r, -, dt G (B[0..5]); ``M`` has ≥ 15 rows and ≥ n columns.
+    """
+    for r in range(3):
+        a0, a1, a2 = B[0, r, 0], B[0, r, 1], B[0, r, 2]
+        b0, b1, b2 = B[1, r, 0], B[1, r, 1], B[1, r, 2]
+        g0, g1, g2 = B[5, r, 0], B[5, r, 1], B[5, r, 2]
+        e0, e1, e2 = B[2, r, 0], B[2, r, 1], B[2, r, 2]
+        j0, j1, j2 = B[3, r, 0], B[3, r, 1], B[3, r, 2]
+        for c in range(n):
+            s_th = a0 * M[6, c] + a1 * M[7, c] + a2 * M[8, c]
+            s_ba = b0 * M[9, c] + b1 * M[10, c] + b2 * M[11, c]
+            s_bg = g0 * M[12, c] + g1 * M[13, c] + g2 * M[14, c]
             out[r, c] = M[r, c] + dt * M[3 + r, c] - half * (s_th + s_ba - s_bg)
             out[3 + r, c] = M[3 + r, c] - dt * (s_th + s_ba - s_bg)
-            e_th = B[2, r, 0] * M[6, c] + B[2, r, 1] * M[7, c] + B[2, r, 2] * M[8, c]
-            j_bg = B[3, r, 0] * M[12, c] + B[3, r, 1] * M[13, c] + B[3, r, 2] * M[14, c]
+            e_th = e0 * M[6, c] + e1 * M[7, c] + e2 * M[8, c]
+            j_bg = j0 * M[12, c] + j1 * M[13, c] + j2 * M[14, c]
             out[6 + r, c] = e_th - dt * j_bg
-        for r in range(9, 15):
-            out[r, c] = M[r, c]
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
-def _f_right(M: FloatArray, out: FloatArray, dt: float, half: float, B: FloatArray) -> None:
-    """``out = M Fᵀ`` for the INS transition (the transpose of :func:`_f_left`)."""
-    for r in range(15):
-        for a in range(3):
-            s_th = M[r, 6] * B[0, a, 0] + M[r, 7] * B[0, a, 1] + M[r, 8] * B[0, a, 2]
-            s_ba = M[r, 9] * B[1, a, 0] + M[r, 10] * B[1, a, 1] + M[r, 11] * B[1, a, 2]
-            s_bg = M[r, 12] * B[5, a, 0] + M[r, 13] * B[5, a, 1] + M[r, 14] * B[5, a, 2]
-            out[r, a] = M[r, a] + dt * M[r, 3 + a] - half * (s_th + s_ba - s_bg)
-            out[r, 3 + a] = M[r, 3 + a] - dt * (s_th + s_ba - s_bg)
-            e_th = M[r, 6] * B[2, a, 0] + M[r, 7] * B[2, a, 1] + M[r, 8] * B[2, a, 2]
-            j_bg = M[r, 12] * B[3, a, 0] + M[r, 13] * B[3, a, 1] + M[r, 14] * B[3, a, 2]
-            out[r, 6 + a] = e_th - dt * j_bg
+def _fpft(P: FloatArray, W: FloatArray, dt: float, half: float, B: FloatArray) -> None:
+    """``P = F P Fᵀ`` in place for the INS transition (P symmetric, 15×15), on its blocks.
+
+    With ``A = F P``: the bias rows of F are identity, so ``P'[0:9, 9:15] = A[0:9, 9:15]``,
+    ``P'[9:15, 9:15]`` is unchanged and ``P'[9:15, 0:9]`` is the transpose of the former
+    (P' is symmetric); ``P'[0:9, 0:9] = (F Aᵀ)[0:9, 0:9]ᵀ``.  Two row-combination passes
+    (9 × 15 and 9 × 9) and three small transposes instead of two dense 15 × 15 products.
+    """
+    A, T, C = W[0], W[1], W[2]
+    _f_rows(P, A, 15, dt, half, B)  # A[0:9] = (F P)[0:9]; A[9:15] would be P[9:15]
+    for r in range(9):
+        for c in range(15):
+            T[c, r] = A[r, c]  # T[:, 0:9] = A[0:9]ᵀ
+    _f_rows(T, C, 9, dt, half, B)  # C[a, r] = (F Aᵀ)[a, r] = (A Fᵀ)[r, a] = P'[r, a]
+    for r in range(9):
+        for a in range(9):
+            P[r, a] = C[a, r]
         for c in range(9, 15):
-            out[r, c] = M[r, c]
+            P[r, c] = A[r, c]
+            P[c, r] = A[r, c]
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
@@ -126,7 +140,7 @@ def eskf_predict(
         return
     # M[0] = R [a']×, M[1] = R E, M[2] = Eᵀ, M[3] = J_r(φ), M[4] scratch, M[5] = dt G with
     # E = Exp(φ), a' = E a, G = R[a']× E J_r; V[0] = a = f − b_a, V[1] = φ = (ω − b_g) T,
-    # V[2] = Exp(φ), V[3] = q ⊗ Exp(φ), V[4] = a'; W[0] = F P (indexed, never aliased)
+    # V[2] = Exp(φ), V[3] = q ⊗ Exp(φ), V[4] = a'; W[0..2] scratch of F P Fᵀ (indexed, never aliased)
     V[0, 0] = f_b[0][k] - x[10]
     V[0, 1] = f_b[1][k] - x[11]
     V[0, 2] = f_b[2][k] - x[12]
@@ -156,8 +170,7 @@ def eskf_predict(
             M[5, i, j] = dt * (M[0, i, 0] * M[4, 0, j] + M[0, i, 1] * M[4, 1, j] + M[0, i, 2] * M[4, 2, j])
     half = 0.5 * dt * dt
     # P = F P Fᵀ + Q
-    _f_left(P, W[0], dt, half, M)
-    _f_right(W[0], P, dt, half, M)
+    _fpft(P, W, dt, half, M)
     q_pp, q_pv, q_vv = kinematic_q(dt, fp)
     q_th = block_var(fp[FP_TH_STEP], fp[FP_TH_D2], dt)
     q_ba = block_var(fp[FP_BA_STEP], fp[FP_BA_D2], dt)
