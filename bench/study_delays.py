@@ -7,11 +7,13 @@ trajectory seen by a 20 Hz pose 30 ms late and a 5 Hz position (σ 5 cm, its own
 250 ms late, interleaved.  For each case and
 strategy: online position RMSE [m], mean NEES of the online position/velocity, and
 µs per IMU step (wall time, or with ``--clock cpu`` the process's CPU time, which a
-shared machine's load does not inflate); the last columns compare with ``reprocess``.
+shared machine's load does not inflate; with ``--repeat N`` the cheapest of N runs); the last
+columns compare with ``reprocess``.
 
 Usage::
 
     python bench/study_delays.py [--filter ekf] [--duration 30] [--cases fast,jitter,...] [--clock cpu]
+        [--repeat 3]
 """
 
 from __future__ import annotations
@@ -106,6 +108,7 @@ def main() -> int:
     p.add_argument("--cases", default="", help="comma-separated case names (default all)")
     p.add_argument("--strategies", default=",".join(strategy_names()))
     p.add_argument("--clock", choices=("wall", "cpu"), default="wall", help="what µs/step measures")
+    p.add_argument("--repeat", type=int, default=1, help="runs per strategy and case; the cheapest counts")
     args = p.parse_args()
     chosen = cases(args.duration)
     if args.cases:
@@ -126,9 +129,11 @@ def main() -> int:
                 tuning = dataclasses.replace(tuning, sensor_rotation_xyzw=tuple(log.meta.q_bs))
             if log.extra_poses:
                 tuning = dataclasses.replace(tuning, sensors=_sensor_tables(log))
-            t = clock()
-            est = replay(log, make_filter(args.filter, tuning), s, tuning, init="truth")
-            wall = clock() - t
+            wall = float("inf")
+            for _ in range(max(args.repeat, 1)):  # the same replay each time: the least disturbed counts
+                t = clock()
+                est = replay(log, make_filter(args.filter, tuning), s, tuning, init="truth")
+                wall = min(wall, clock() - t)
             m = metrics(with_nees(est, log.truth), log.truth)
             rows[s] = (
                 float(m["position_rmse_m"]),
