@@ -307,6 +307,7 @@ def _float_params(tuning: Tuning, with_gate: bool) -> FloatArray:
     fp[layout.FP_BG_STEP] = _none_nan(proc.gyro_bias_step_var_rad2ps2)
     fp[layout.FP_BG_D2] = proc.gyro_bias_rw_radps2_per_rthz * proc.gyro_bias_rw_radps2_per_rthz
     fp[layout.FP_GATE_GAP_S] = tuning.gate.max_gap_s
+    fp[layout.FP_FORCE_ALIGNED] = 1.0 if tuning.imu_orientation == "force_aligned" else 0.0
     if with_gate:
         from scipy.stats import chi2  # only when gating: scipy.stats is slow to import
 
@@ -385,7 +386,8 @@ def run_fast(
         keep_pv_cov: Also return the position/velocity covariance block of every step.
         carry_corrections: ``ekf`` + ``reprocess``: carry a late update through the stored steps
             after it (state by ``F…F δx``, covariance by a rank-3 downdate) where that equals
-            re-running them; False re-runs every step (the same numbers to rounding).
+            re-running them; False re-runs every step (the same numbers to rounding).  A
+            ``force_aligned`` IMU orientation always re-runs.
 
     Returns:
         The outputs; ``status`` says whether the filter diverged (the engine raises then).
@@ -417,7 +419,9 @@ def run_fast(
     ip[layout.IP_GATE_MAX_REJECTIONS] = tuning.gate.max_rejections
     ip[layout.IP_FIRST] = inputs.first
     ip[layout.IP_POSE_ORIENTATION] = 1 if full else 0
-    ip[layout.IP_CARRY] = 1 if carry_corrections else 0
+    # the carried correction applies F's bias blocks as R: a force-aligned orientation re-runs
+    carry = carry_corrections and tuning.imu_orientation == "attitude"
+    ip[layout.IP_CARRY] = 1 if carry else 0
     fp = _float_params(tuning, tuning.gate.enabled)
     ws = None
     if model in (layout.MODEL_UKF, layout.MODEL_UKF_ESKF):

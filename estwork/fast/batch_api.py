@@ -206,7 +206,8 @@ def run_batch(
         FilterError: No batched kernel for this filter and strategy, or no IMU orientation.
         OosmError: A non-positive horizon.
         TypeError: An option the strategy does not take.
-        ValueError: No tunings, tunings that differ beyond their noise, IMU out of stamp order.
+        ValueError: No tunings, tunings that differ beyond their noise, a force-aligned IMU
+            orientation, IMU out of stamp order.
     """
     if not has_batch_kernel(filter_name, strategy):
         msg = (
@@ -222,6 +223,12 @@ def run_batch(
         raise ValueError(msg)
     if inputs.stamp_var is not None or any(t.measurement.stamp_jitter_s > 0 for t in tunings):
         msg = "a pose stamp jitter gives every measurement its own R; such tunings are replayed one by one"
+        raise ValueError(msg)
+    if tunings[0].imu_orientation != "attitude":
+        msg = (
+            f"the batched kernels take the IMU orientation as an attitude; imu_orientation = "
+            f"{tunings[0].imu_orientation!r} is replayed one tuning at a time"
+        )
         raise ValueError(msg)
     _check_inputs(filter_name, strategy, inputs)
     tolerance_ns, horizon_ns = _strategy_options(strategy, strategy_options)

@@ -20,6 +20,7 @@ from numba import njit
 from estwork.fast.layout import (
     FP_BA_D2,
     FP_BA_STEP,
+    FP_FORCE_ALIGNED,
     FP_GRAVITY,
     FP_KIN_STEP,
     FP_P_BS,
@@ -86,7 +87,19 @@ def ekf_predict(
     rotmat_at_into(q_wb, i, R)
     if dt == 0.0:
         return  # a sample at the current time only refreshes the attitude input
-    a0, a1, a2 = f_b[0][i] - x[6], f_b[1][i] - x[7], f_b[2][i] - x[8]
+    B = W[7]  # B of a_w = R f − B b_a + g (seed_bias_matrix), its 3×3 corner
+    f0, f1, f2 = f_b[0][i], f_b[1][i], f_b[2][i]
+    if fp[FP_FORCE_ALIGNED] != 0.0:  # B = (R f̂) f̂ᵀ: the bias acts along the measured force only
+        n2 = f0 * f0 + f1 * f1 + f2 * f2
+        k = (f0 * x[6] + f1 * x[7] + f2 * x[8]) / n2 if n2 > 0.0 else 0.0
+        a0, a1, a2 = f0 - k * f0, f1 - k * f1, f2 - k * f2
+        for r in range(3):
+            w = (R[r, 0] * f0 + R[r, 1] * f1 + R[r, 2] * f2) / n2 if n2 > 0.0 else 0.0
+            B[r, 0], B[r, 1], B[r, 2] = w * f0, w * f1, w * f2
+    else:
+        a0, a1, a2 = f0 - x[6], f1 - x[7], f2 - x[8]
+        for r in range(3):
+            B[r, 0], B[r, 1], B[r, 2] = R[r, 0], R[r, 1], R[r, 2]
     aw0 = R[0, 0] * a0 + R[0, 1] * a1 + R[0, 2] * a2
     aw1 = R[1, 0] * a0 + R[1, 1] * a1 + R[1, 2] * a2
     aw2 = R[2, 0] * a0 + R[2, 1] * a1 + R[2, 2] * a2 - fp[FP_GRAVITY]
@@ -98,16 +111,16 @@ def ekf_predict(
     x[3] = x[3] + dt * aw0
     x[4] = x[4] + dt * aw1
     x[5] = x[5] + dt * aw2
-    # P = F P Fᵀ + Q, with C = −½T² R and D = −T R the only non-trivial blocks
+    # P = F P Fᵀ + Q, with C = −½T² B and D = −T B the only non-trivial blocks
     for c in range(9):
         for r in range(3):
-            cb = R[r, 0] * P[6, c] + R[r, 1] * P[7, c] + R[r, 2] * P[8, c]
+            cb = B[r, 0] * P[6, c] + B[r, 1] * P[7, c] + B[r, 2] * P[8, c]
             W[0, r, c] = P[r, c] + dt * P[3 + r, c] - half * cb
             W[0, 3 + r, c] = P[3 + r, c] - dt * cb
             W[0, 6 + r, c] = P[6 + r, c]
     for r in range(9):
         for a in range(3):
-            tb = W[0, r, 6] * R[a, 0] + W[0, r, 7] * R[a, 1] + W[0, r, 8] * R[a, 2]
+            tb = W[0, r, 6] * B[a, 0] + W[0, r, 7] * B[a, 1] + W[0, r, 8] * B[a, 2]
             P[r, a] = W[0, r, a] + dt * W[0, r, 3 + a] - half * tb
             P[r, 3 + a] = W[0, r, 3 + a] - dt * tb
             P[r, 6 + a] = W[0, r, 6 + a]
@@ -119,7 +132,7 @@ def ekf_predict(
         P[3 + a, a] += q_pv
         P[3 + a, 3 + a] += q_vv
         P[6 + a, 6 + a] += q_bb
-    hold(x, P, R, q_wb, f_b, fp, W)
+    hold(x, P, R, q_wb, f_b, fp, W, B)
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")

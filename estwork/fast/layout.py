@@ -48,7 +48,8 @@ FP_GATE_GAP_S = 18  # gate: seconds without an accepted update that release it
 FP_GATE_THR3 = 19  # gate: NIS bound of a 3-dimensional residual
 FP_GATE_THR6 = 20  # gate: NIS bound of a 6-dimensional residual
 FP_UKF_SCALE = 21  # sigma points: λ + n (Merwe), the factor of P under the square root
-N_FP = 22
+FP_FORCE_ALIGNED = 22  # 1.0: ekf/ukf bias along the measured force only (imu_orientation force_aligned)
+N_FP = 23
 
 # ----------------------------------------------------------------- integer parameters ``ip``
 IP_MODEL = 0

@@ -29,12 +29,14 @@ def can_batch(filter_name: str, strategy: str, tunings: Sequence[Tuning]) -> boo
     """Whether one batched pass can run these tunings (a kernel exists; they differ only in noise).
 
     The batched kernels take one R per tuning, so tunings with a pose stamp jitter
-    (a variance per measurement) are replayed one by one.
+    (a variance per measurement) are replayed one by one, and the IMU orientation as an
+    attitude (``imu_orientation = "force_aligned"`` is replayed one by one too).
     """
     return (
         len(tunings) > 0
         and has_batch_kernel(filter_name, strategy)
         and all(t.measurement.stamp_jitter_s == 0 for t in tunings)
+        and tunings[0].imu_orientation == "attitude"
         and all(noise_only_differs(tunings[0], t) for t in tunings[1:])
     )
 

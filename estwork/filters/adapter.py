@@ -187,6 +187,7 @@ def seed_ekf_adapter(tuning: Tuning) -> FilterpyAdapter:
     from estwork.filters.models import seed_F, seed_propagate, seed_Q
 
     g_w = gravity_w(tuning.gravity_mps2)
+    aligned = tuning.imu_orientation == "force_aligned"
     H = np.hstack([np.eye(3), np.zeros((3, 6))])
 
     def R_wb(imu: ImuSample) -> FloatArray:
@@ -195,8 +196,10 @@ def seed_ekf_adapter(tuning: Tuning) -> FilterpyAdapter:
     return FilterpyAdapter(
         ExtendedKalmanFilter(dim_x=9, dim_z=3),
         names=("px", "py", "pz", "vx", "vy", "vz", "bax", "bay", "baz"),
-        fx=lambda x, imu, dt_s: seed_propagate(x, R_wb(imu), imu.f_b, dt_s, g_w, bias=True),
-        F=lambda x, imu, dt_s: seed_F(9, R_wb(imu), dt_s, bias=True),
+        fx=lambda x, imu, dt_s: seed_propagate(
+            x, R_wb(imu), imu.f_b, dt_s, g_w, bias=True, force_aligned=aligned
+        ),
+        F=lambda x, imu, dt_s: seed_F(9, R_wb(imu), dt_s, bias=True, f_b=imu.f_b, force_aligned=aligned),
         Q=lambda dt_s: seed_Q(9, dt_s, tuning.process, bias=True, lever=False),
         hx=lambda x, z: x[:3],
         H=lambda x, z: H,

@@ -6,6 +6,8 @@ an input, taken from the IMU's orientation output (the contest's pseudo-AHRS), s
 these filters need an IMU that reports one.  Pose measurements use their position:
 ``z = p_wb + R_wb p_bs``, with the lever arm of the measurement's sensor; ``ekf-lever``'s
 estimated lever arm is that of the first sensor (a second sensor uses its given one).
+With ``imu_orientation = "force_aligned"`` (:class:`~estwork.filters.tuning.Tuning`) the
+bias acts along the measured specific force only (``seed_bias_matrix``).
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from estwork.filters.base import (
 from estwork.filters.common import attitude_input, check_covariance, measurement_R, sensor_extrinsics
 from estwork.filters.filter_base import FilterBase
 from estwork.filters.layout import ACCEL_BIAS, LEVER_ARM, POSITION, VELOCITY, state_layout
-from estwork.filters.models import I3, seed_Q
+from estwork.filters.models import I3, force_aligned_B_floats, seed_Q
 from estwork.filters.tuning import Tuning
 from estwork.typing import FloatArray
 
@@ -49,12 +51,18 @@ class _ImuEKF(ExtendedKalmanFilter):  # type: ignore[misc]
     """
 
     bias: bool = True
+    force_aligned: bool = False
     x: FloatArray
 
     def predict_x(self, u: Any = 0) -> None:
         (r00, r01, r02, r10, r11, r12, r20, r21, r22), (f0, f1, f2), dt_s, (g0, g1, g2) = u
         p0, p1, p2, v0, v1, v2, *rest = self.x.ravel().tolist()
-        if self.bias:
+        if self.bias and self.force_aligned:  # a = f − f̂ f̂ᵀ b_a (seed_bias_matrix)
+            n2 = f0 * f0 + f1 * f1 + f2 * f2
+            if n2 > 0.0:
+                k = (f0 * rest[0] + f1 * rest[1] + f2 * rest[2]) / n2
+                f0, f1, f2 = f0 - k * f0, f1 - k * f1, f2 - k * f2
+        elif self.bias:
             f0, f1, f2 = f0 - rest[0], f1 - rest[1], f2 - rest[2]  # a = f − b_a
         a0 = r00 * f0 + r01 * f1 + r02 * f2 + g0  # a_w = R (f − b_a) + g
         a1 = r10 * f0 + r11 * f1 + r12 * f2 + g1
@@ -96,6 +104,8 @@ class SeedEkf(FilterBase):
         self.n = len(self.state_names)
         self.kf = _ImuEKF(dim_x=self.n, dim_z=3)
         self.kf.bias = bias
+        self.force_aligned = tuning.imu_orientation == "force_aligned"
+        self.kf.force_aligned = self.force_aligned
         self._p_bs, self._q_bs = sensor_extrinsics(tuning)
         self._p_bs_list: list[float] = self._p_bs.tolist()
         self._g_w = gravity_w(tuning.gravity_mps2)
@@ -155,9 +165,11 @@ class SeedEkf(FilterBase):
             return  # a sample at the current time only refreshes the attitude input
         if dt_s != self._F_dt_s:
             self._set_step(dt_s)
-        if self.bias:  # F[0:3, 6:9] = −½T² R;  F[3:6, 6:9] = −T R
+        f_b = imu.f_b.tolist()
+        if self.bias:  # F[0:3, 6:9] = −½T² B;  F[3:6, 6:9] = −T B (B = R, or (R f̂) f̂ᵀ force aligned)
             c, d, m = self._F_c, self._F_d, self._F_mem
-            r0, r1, r2, r3, r4, r5, r6, r7, r8 = r
+            B = force_aligned_B_floats(r, f_b) if self.force_aligned else r
+            r0, r1, r2, r3, r4, r5, r6, r7, r8 = B
             i0, i1, i2, i3, i4, i5, i6, i7, i8, j0, j1, j2, j3, j4, j5, j6, j7, j8 = self._F_R
             m[i0] = c * r0
             m[i1] = c * r1
@@ -177,7 +189,7 @@ class SeedEkf(FilterBase):
             m[j6] = d * r6
             m[j7] = d * r7
             m[j8] = d * r8
-        self.kf.predict(u=(r, imu.f_b.tolist(), dt_s, self._g_list))  # x = f(x, u); P = F P Fᵀ + Q
+        self.kf.predict(u=(r, f_b, dt_s, self._g_list))  # x = f(x, u); P = F P Fᵀ + Q
         self._t_ns = t_ns
 
     def _set_step(self, dt_s: float) -> None:

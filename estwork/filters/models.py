@@ -15,6 +15,7 @@ Error state of the INS filters: ``δx = [δp, δv, δθ, δb_a, δb_g]`` with
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -40,6 +41,7 @@ from estwork.typing import FloatArray
 __all__ = [
     "INS_F_BLOCKS",
     "block_index",
+    "force_aligned_B_floats",
     "ins_F",
     "ins_F_floats",
     "ins_Q",
@@ -49,10 +51,55 @@ __all__ = [
     "pose_H_ins",
     "position_H_ins",
     "seed_F",
+    "seed_bias_matrix",
     "seed_propagate",
 ]
 
 I3 = np.eye(3)
+
+
+def seed_bias_matrix(R_wb: FloatArray, f_b: FloatArray, *, force_aligned: bool) -> FloatArray:
+    """``B`` in the seed model's ``a_w = R f − B b_a + g``, shape (3, 3).
+
+    ``R_wb`` for an IMU orientation that is an attitude estimate (``imu_orientation =
+    "attitude"``).  For a force-aligned orientation (a pseudo-AHRS that turns the measured
+    specific force onto the true one: ``R f ∥ R_true f_true``) the accelerometer error shows
+    only along the measured force, ``|f| − |f_true| ≈ f̂ᵀ b_a``, so ``B = (R f̂) f̂ᵀ`` with
+    ``f̂ = f/|f|``; a constant body bias elsewhere would read as an acceleration error that
+    turns with the force direction (with rotor drag, proportional to the velocity).  Zero
+    for ``f = 0``.
+
+    Args:
+        R_wb: IMU attitude input, shape (3, 3).
+        f_b: Specific force [m/s²], shape (3,).
+        force_aligned: Whether the orientation is force aligned.
+    """
+    if not force_aligned:
+        return R_wb
+    n2 = float(f_b @ f_b)
+    if n2 == 0.0:
+        return np.zeros((3, 3))
+    return np.outer(R_wb @ f_b, f_b) / n2
+
+
+def force_aligned_B_floats(r: Sequence[float], f_b: Sequence[float]) -> list[float]:
+    """:func:`seed_bias_matrix` of a force-aligned orientation on floats: ``(R f) fᵀ / |f|²``.
+
+    Args:
+        r: ``R_wb`` row-major, 9 values.
+        f_b: Specific force [m/s²], 3 values.
+
+    Returns:
+        ``B`` row-major, 9 values (zeros for ``f = 0``).
+    """
+    f0, f1, f2 = f_b
+    n2 = f0 * f0 + f1 * f1 + f2 * f2
+    if n2 == 0.0:
+        return [0.0] * 9
+    w0 = (r[0] * f0 + r[1] * f1 + r[2] * f2) / n2
+    w1 = (r[3] * f0 + r[4] * f1 + r[5] * f2) / n2
+    w2 = (r[6] * f0 + r[7] * f1 + r[8] * f2) / n2
+    return [w0 * f0, w0 * f1, w0 * f2, w1 * f0, w1 * f1, w1 * f2, w2 * f0, w2 * f1, w2 * f2]
 
 
 def seed_propagate(
@@ -63,6 +110,7 @@ def seed_propagate(
     g_w: FloatArray,
     *,
     bias: bool,
+    force_aligned: bool = False,
 ) -> FloatArray:
     """The seed's model on ``x = [p, v, (b_a), (p_bs)]`` with the IMU attitude as input.
 
@@ -73,25 +121,44 @@ def seed_propagate(
         dt_s: Step [s].
         g_w: Gravity [m/s²], shape (3,).
         bias: Whether x[6:9] is the accelerometer bias.
+        force_aligned: The bias acts along the measured force only (:func:`seed_bias_matrix`).
 
     Returns:
         Propagated state, same shape.
     """
-    a = f_b - x[6:9] if bias else f_b
+    if not bias:
+        a = f_b
+    elif force_aligned:
+        n2 = float(f_b @ f_b)
+        a = f_b - (float(f_b @ x[6:9]) / n2) * f_b if n2 > 0.0 else f_b  # f − f̂ f̂ᵀ b_a
+    else:
+        a = f_b - x[6:9]
     a_w = R_wb @ a + g_w
     out = x.copy()
-    out[0:3] = x[0:3] + dt_s * x[3:6] + 0.5 * dt_s * dt_s * a_w  # p' = p + T v + ½T²(R(a−b)+g)
-    out[3:6] = x[3:6] + dt_s * a_w  # v' = v + T (R(a−b)+g)
+    out[0:3] = x[0:3] + dt_s * x[3:6] + 0.5 * dt_s * dt_s * a_w  # p' = p + T v + ½T²(R a + g)
+    out[3:6] = x[3:6] + dt_s * a_w  # v' = v + T (R a + g)
     return out
 
 
-def seed_F(n: int, R_wb: FloatArray, dt_s: float, *, bias: bool) -> FloatArray:
-    """Jacobian of :func:`seed_propagate`, shape (n, n)."""
+def seed_F(
+    n: int,
+    R_wb: FloatArray,
+    dt_s: float,
+    *,
+    bias: bool,
+    f_b: FloatArray | None = None,
+    force_aligned: bool = False,
+) -> FloatArray:
+    """Jacobian of :func:`seed_propagate`, shape (n, n) (``f_b`` needed when ``force_aligned``)."""
     F = np.eye(n)
     F[0:3, 3:6] = dt_s * I3
     if bias:
-        F[0:3, 6:9] = -0.5 * dt_s * dt_s * R_wb
-        F[3:6, 6:9] = -dt_s * R_wb
+        if force_aligned and f_b is None:
+            msg = "seed_F: a force-aligned orientation needs the specific force f_b"
+            raise ValueError(msg)
+        B = R_wb if f_b is None else seed_bias_matrix(R_wb, f_b, force_aligned=force_aligned)
+        F[0:3, 6:9] = -0.5 * dt_s * dt_s * B
+        F[3:6, 6:9] = -dt_s * B
     return F
 
 

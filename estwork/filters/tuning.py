@@ -22,6 +22,7 @@ from pathlib import Path
 from estwork.config import load_config
 
 __all__ = [
+    "IMU_ORIENTATIONS",
     "GateTuning",
     "InitialTuning",
     "MeasurementTuning",
@@ -228,6 +229,10 @@ def _check_extrinsics(lever_arm_m: tuple[float, ...], sensor_rotation_xyzw: tupl
             raise ValueError(msg)
 
 
+IMU_ORIENTATIONS = ("attitude", "force_aligned")
+"""What an IMU orientation output can be (:attr:`Tuning.imu_orientation`)."""
+
+
 @dataclass(frozen=True, slots=True)
 class Tuning:
     """Everything that tunes one filter.
@@ -240,6 +245,13 @@ class Tuning:
         lever_arm_m: Sensor origin in the body ``p_bs`` [m]; empty = from the log, else zero.
         sensor_rotation_xyzw: Sensor orientation in the body ``q_bs``; empty = from the log.
         gravity_mps2: |g| [m/s²].
+        imu_orientation: What the IMU's orientation output is, for the filters that take it as
+            their attitude (``ekf`` family, ``ukf``): ``attitude`` — an attitude estimate, the
+            accelerometer bias acts along all three body axes, ``a_w = R (f − b_a) + g`` (the
+            seed's model); ``force_aligned`` — a pseudo-AHRS that turns the measured specific
+            force onto the true one (estwork's simulator, as the contest's IMU), so only the
+            bias along the measured force remains, ``a_w = R (f − f̂ f̂ᵀ b_a) + g`` with
+            ``f̂ = f/|f|`` (see :func:`estwork.filters.models.seed_bias_matrix`).
         ukf_alpha: Spread of the UKF sigma points (Merwe).
         ukf_beta: UKF prior-knowledge parameter.
         ukf_kappa: UKF secondary scaling.
@@ -253,6 +265,7 @@ class Tuning:
     lever_arm_m: tuple[float, ...] = ()
     sensor_rotation_xyzw: tuple[float, ...] = ()
     gravity_mps2: float = 9.81
+    imu_orientation: str = "attitude"
     ukf_alpha: float = 1e-3
     ukf_beta: float = 2.0
     ukf_kappa: float = 0.0
@@ -266,6 +279,11 @@ class Tuning:
             raise ValueError(msg)
         if not (self.gravity_mps2 > 0 and math.isfinite(self.gravity_mps2)):
             msg = f"gravity_mps2 must be a finite number > 0, got {self.gravity_mps2}"
+            raise ValueError(msg)
+        if self.imu_orientation not in IMU_ORIENTATIONS:
+            msg = (
+                f"imu_orientation must be one of {', '.join(IMU_ORIENTATIONS)}, got {self.imu_orientation!r}"
+            )
             raise ValueError(msg)
         if not (self.ukf_alpha > 0 and math.isfinite(self.ukf_alpha)):
             msg = f"ukf_alpha must be a finite number > 0, got {self.ukf_alpha}"

@@ -43,6 +43,7 @@ class SeedUkf(FilterBase):
         self._set_layout(layout, layout)
         self.n = 9
         self._g_w = gravity_w(tuning.gravity_mps2)
+        self._force_aligned = tuning.imu_orientation == "force_aligned"
         self._p_bs, self._q_bs = sensor_extrinsics(tuning)
         self._R_wb = np.eye(3)
         self._t_ns = None
@@ -61,7 +62,7 @@ class SeedUkf(FilterBase):
 
     def _fx(self, x: FloatArray, dt: float, *, f_b: FloatArray) -> FloatArray:
         """``x' = f(x, u)`` of the seed model over ``dt`` [s] (filterpy's ``fx`` hook)."""
-        return seed_propagate(x, self._R_wb, f_b, dt, self._g_w, bias=True)
+        return seed_propagate(x, self._R_wb, f_b, dt, self._g_w, bias=True, force_aligned=self._force_aligned)
 
     def _hx(self, x: FloatArray, p_bs: FloatArray | None = None) -> FloatArray:
         """``h(x) = p_wb + R_wb p_bs`` (filterpy's ``hx`` hook; ``p_bs`` of the measurement's sensor)."""

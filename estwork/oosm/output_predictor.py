@@ -81,7 +81,14 @@ from estwork.conventions import (
 from estwork.errors import OosmError
 from estwork.filters.base import Filter, ImuSample
 from estwork.filters.layout import ACCEL_BIAS, ATTITUDE, GYRO_BIAS, LEVER_ARM, POSITION, VELOCITY
-from estwork.filters.models import INS_F_BLOCKS, block_index, ins_F_floats, ins_Q, seed_Q
+from estwork.filters.models import (
+    INS_F_BLOCKS,
+    block_index,
+    force_aligned_B_floats,
+    ins_F_floats,
+    ins_Q,
+    seed_Q,
+)
 from estwork.filters.tuning import Tuning
 from estwork.typing import FloatArray
 
@@ -147,6 +154,11 @@ class OutputPredictor:
         self._p, self._v = b[POSITION], b[VELOCITY]
         self._q, self._b_a, self._b_g = b.get(ATTITUDE), b.get(ACCEL_BIAS), b.get(GYRO_BIAS)
         self._family = _model_family(filt) if self._tuning is not None else None
+        self._force_aligned = (  # the seed family's bias model (the INS has its own attitude)
+            self._family == "seed"
+            and self._tuning is not None
+            and self._tuning.imu_orientation == "force_aligned"
+        )
         m = len(filt.cov_names)
         self._m = m
         self._seed_bias = ACCEL_BIAS in filt.cov_blocks
@@ -253,10 +265,15 @@ class OutputPredictor:
             return
         s = self._s[-1]
         xs = self._view()[1].tolist()
-        f0, f1, f2 = imu.f_b.tolist()
+        f_b = f0, f1, f2 = imu.f_b.tolist()
         if self._b_a is not None:
             b_a = xs[self._b_a]
-            f0, f1, f2 = f0 - b_a[0], f1 - b_a[1], f2 - b_a[2]  # f̄ = f − b_a
+            if self._force_aligned:  # f̄ = f − f̂ f̂ᵀ b_a (the seed model's force-aligned orientation)
+                n2 = f0 * f0 + f1 * f1 + f2 * f2
+                k = (f0 * b_a[0] + f1 * b_a[1] + f2 * b_a[2]) / n2 if n2 > 0.0 else 0.0
+                f0, f1, f2 = f0 - k * f0, f1 - k * f1, f2 - k * f2
+            else:
+                f0, f1, f2 = f0 - b_a[0], f1 - b_a[1], f2 - b_a[2]  # f̄ = f − b_a
         f_bar = (f0, f1, f2)
         if self._q is None:
             if imu.q_wb is None:
@@ -268,10 +285,11 @@ class OutputPredictor:
             self._append(imu.t_ns, s, R_wb, f_bar, dt_s, ())
             if self._family == "seed":
                 F, Q = self._step_maps(dt_s)
-                if self._seed_bias:  # F[0:3, 6:9] = −½dt² R;  F[3:6, 6:9] = −dt R
+                if self._seed_bias:  # F[0:3, 6:9] = −½dt² B;  F[3:6, 6:9] = −dt B (B = R: seed_bias_matrix)
                     F = F.copy()
                     c, d = -0.5 * dt_s * dt_s, -dt_s
-                    F.ravel()[self._seed_blocks] = [c * e for e in R_wb] + [d * e for e in R_wb]
+                    B = force_aligned_B_floats(R_wb, f_b) if self._force_aligned else R_wb
+                    F.ravel()[self._seed_blocks] = [c * e for e in B] + [d * e for e in B]
                 self._carry(F, Q)
             return
         q = (s[6], s[7], s[8], s[9])

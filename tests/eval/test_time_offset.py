@@ -343,3 +343,33 @@ def test_an_offset_that_throws_the_filter_off_scores_minus_inf_and_the_search_go
     search = OffsetSearch(min_s=-0.1, max_s=0.1, window_s=6.0, warmup_s=1.0, filter="ekf", init="truth")
     result = estimate_pose_time_offset(log, known_start_tuning(), search)
     assert result.logliks[-1] == -math.inf and abs(result.offset_s + 0.035) < 2e-3 and result.identified
+
+
+C3_TUNING = Path(__file__).parents[2] / "estwork" / "filters" / "tunings" / "euroc_c3_sim.toml"
+
+
+def _figure8_ekf(orientation: str) -> tuple[Log, Tuning, OffsetSearch]:
+    """figure8.bag with the search and tuning ``calibrate --filter ekf --init truth --config C3`` uses."""
+    from estwork.cli import build_parser
+    from estwork.cli.calibrate import resolve_tuning, search_from_args
+    from estwork.cli.info import load_selected
+
+    bag = Path(__file__).parents[2] / "datasets" / "figure8.bag"
+    argv = ["calibrate", str(bag), "--filter", "ekf", "--init", "truth", "--config", str(C3_TUNING)]
+    argv += ["-o", "x"]
+    args = build_parser().parse_args(argv)
+    log = load_selected(args)
+    tuning = dataclasses.replace(resolve_tuning(args, log), imu_orientation=orientation)
+    return log, tuning, search_from_args(args)
+
+
+def test_the_ekf_finds_known_offsets_within_a_millisecond_with_the_simulators_orientation_model() -> None:
+    """The simulator's IMU orientation is force aligned: taken as an attitude, the ekf's body-frame
+    bias leaves an acceleration error that grows with the velocity and reads as +3 to +4 ms."""
+    log, tuning, search = _figure8_ekf("force_aligned")
+    for tau_s in (0.037, -0.023):
+        found = estimate_pose_time_offset(shift_pose_stamps(log, -tau_s), tuning, search).offset_s
+        assert abs(found - tau_s) < 1e-3, (tau_s, found)
+    log, tuning, search = _figure8_ekf("attitude")
+    found = estimate_pose_time_offset(shift_pose_stamps(log, -0.037), tuning, search).offset_s
+    assert found - 0.037 > 2e-3  # the seed's bias model on this log: biased, as the docstring says

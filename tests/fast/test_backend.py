@@ -118,6 +118,19 @@ def test_fast_backend_equals_filterpy_on_figure8(figure8: Log, name: str, strate
     _assert_same(fast, ref)
 
 
+@pytest.mark.parametrize("name", ["ekf", "ukf"])
+@pytest.mark.parametrize("strategy", ["naive", "drop", "reprocess"])
+def test_fast_backend_equals_filterpy_with_a_force_aligned_orientation(
+    figure8: Log, name: str, strategy: str
+) -> None:
+    log = _head(figure8, SECONDS[name])
+    tuning = _tuning(name, log, imu_orientation="force_aligned")
+    fast, ref = _both(log, name, strategy, tuning)
+    attitude, _ = _both(log, name, strategy, _tuning(name, log), backend="fast")
+    assert not np.allclose(fast.states.to_numpy(), attitude.states.to_numpy())  # the option is read
+    _assert_same(fast, ref)
+
+
 @pytest.mark.parametrize("name", FILTERS)
 def test_fast_backend_equals_filterpy_with_the_gate_and_late_poses(figure8: Log, name: str) -> None:
     rng = np.random.default_rng(3)

@@ -206,5 +206,9 @@ def test_batch_refuses_what_it_cannot_run_exactly(figure8: Log) -> None:
         run_batch("ekf", "naive", inputs, [base, other])
     with pytest.raises(ValueError, match="at least one tuning"):
         run_batch("ekf", "naive", inputs, [])
+    aligned = replace(base, imu_orientation="force_aligned")
+    assert not can_batch("ekf", "naive", [aligned, aligned])  # replayed one by one instead
+    with pytest.raises(ValueError, match="force_aligned"):
+        run_batch("ekf", "naive", inputs, [aligned])
     with pytest.raises(ValueError, match="can_batch"):
         replay_batch(figure8, "ekf", "larsen", [base])

@@ -31,12 +31,17 @@ def _jittered(log: Log, seed: int) -> Log:
     return Log(log.imu, pose, log.truth, log.meta)
 
 
-@pytest.mark.parametrize("filter_name", ["ekf", "eskf"])
-def test_delayed_filter_equals_reprocess_at_the_horizon(filter_name: str) -> None:
-    ref = replay(LOG, make_filter(filter_name, TUNING), "reprocess", TUNING, init="truth")
+ORIENTED = [("ekf", "attitude"), ("ekf", "force_aligned"), ("eskf", "attitude")]
+"""Filters × ``imu_orientation`` (the output predictor carries the ekf's bias model too)."""
+
+
+@pytest.mark.parametrize(("filter_name", "orientation"), ORIENTED)
+def test_delayed_filter_equals_reprocess_at_the_horizon(filter_name: str, orientation: str) -> None:
+    tuning = dataclasses.replace(TUNING, imu_orientation=orientation)
+    ref = replay(LOG, make_filter(filter_name, tuning), "reprocess", tuning, init="truth")
     opts = HorizonOptions(delay_s=0.15)
     est = replay(
-        LOG, make_filter(filter_name, TUNING), "horizon", TUNING, init="truth", strategy_options=opts
+        LOG, make_filter(filter_name, tuning), "horizon", tuning, init="truth", strategy_options=opts
     )
     assert est.filtered is not None and ref.filtered is not None
     common = est.filtered.index.intersection(ref.filtered.index)
@@ -100,12 +105,14 @@ def _fixed_bias_tuning(filter_name: str) -> Tuning:
     )
 
 
-@pytest.mark.parametrize("filter_name", ["ekf", "eskf"])
-def test_full_correction_is_the_delayed_filter_propagated_with_its_own_predict(filter_name: str) -> None:
+@pytest.mark.parametrize(("filter_name", "orientation"), ORIENTED)
+def test_full_correction_is_the_delayed_filter_propagated_with_its_own_predict(
+    filter_name: str, orientation: str
+) -> None:
     # every event of a fast log through horizon by hand; after each IMU sample the online state must be
     # the delayed filter's state carried through the buffered samples by a copy of the filter itself
     log = synthetic_log(SyntheticSpec(duration_s=2.0, omega_radps=2.0, radius_m=1.5), seed=3)
-    tuning = _fixed_bias_tuning(filter_name)
+    tuning = dataclasses.replace(_fixed_bias_tuning(filter_name), imu_orientation=orientation)
     filt = make_filter(filter_name, tuning)
     inputs = prepare_inputs(log)
     t0 = inputs.t0_ns
