@@ -39,6 +39,7 @@ __all__ = [
     "quat_multiply_single",
     "quat_norm_error",
     "quat_slerp_batch",
+    "quat_slerp_floats",
     "quat_to_rotmat_batch",
     "quat_to_rotmat_floats",
     "quat_to_rotmat_rows",
@@ -663,6 +664,15 @@ def quat_log_floats(q: Quatf) -> Vec3f:
         return (x * k, y * k, z * k)
     k = 2.0 * math.atan2(n, w) / n
     return (x * k, y * k, z * k)
+
+
+def quat_slerp_floats(a: Quatf, b: Quatf, s: float) -> Quatf:
+    """The rotation a fraction ``s`` of the way from ``a`` to ``b``: ``a ⊗ Exp(s Log(a⁻¹ ⊗ b))``.
+
+    Unit quaternions (x, y, z, w); the shorter way round (``Log`` takes the angle in [0, π]).
+    """
+    t0, t1, t2 = quat_log_floats(quat_multiply_floats((-a[0], -a[1], -a[2], a[3]), b))
+    return quat_multiply_floats(a, quat_exp_floats((s * t0, s * t1, s * t2)))
 
 
 def right_jacobian_floats(phi: Vec3f) -> Mat3f:

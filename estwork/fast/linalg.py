@@ -32,6 +32,7 @@ __all__ = [
     "rotmat_at_into",
     "rotmat_into",
     "skew_into",
+    "slerp_rotmat_into",
 ]
 
 
@@ -92,6 +93,45 @@ def _rotmat_of(x: float, y: float, z: float, w: float, R: FloatArray) -> None:
 def rotmat_into(q: FloatArray, R: FloatArray) -> None:
     """``R = R(q)`` of a unit quaternion (x, y, z, w), R of shape (3, 3)."""
     _rotmat_of(q[0], q[1], q[2], q[3], R)
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def slerp_rotmat_into(Q: FloatColumns, i0: int, i1: int, s: float, R: FloatArray) -> None:
+    """``R`` of the rotation a fraction ``s`` from sample ``i0`` to ``i1`` of the columns ``Q``.
+
+    ``q = a ⊗ Exp(s Log(a⁻¹ ⊗ b))`` with ``a = q_i0``, ``b = q_i1``, as
+    :func:`estwork.conventions.quat_slerp_floats` computes it (the shorter way round).
+    """
+    ax, ay, az, aw = Q[0][i0], Q[1][i0], Q[2][i0], Q[3][i0]
+    bx, by, bz, bw = Q[0][i1], Q[1][i1], Q[2][i1], Q[3][i1]
+    # d = a⁻¹ ⊗ b
+    dx = aw * bx - ax * bw - ay * bz + az * by
+    dy = aw * by + ax * bz - ay * bw - az * bx
+    dz = aw * bz - ax * by + ay * bx - az * bw
+    dw = aw * bw + ax * bx + ay * by + az * bz
+    if dw < 0:
+        dx, dy, dz, dw = -dx, -dy, -dz, -dw
+    n = math.sqrt(dx * dx + dy * dy + dz * dz)
+    k = 2.0 / max(dw, 1e-300) * (1 - n * n / (3 * dw * dw)) if n < 1e-8 else 2.0 * math.atan2(n, dw) / n
+    t0, t1, t2 = s * (dx * k), s * (dy * k), s * (dz * k)  # s Log(d)
+    angle = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
+    if angle < 1e-8:
+        half = 0.5 - angle * angle / 48.0
+        ex, ey, ez, ew = t0 * half, t1 * half, t2 * half, 1.0 - angle * angle / 8.0
+    else:
+        sn = math.sin(angle / 2) / angle
+        c = math.cos(angle / 2)
+        if c < 0.0:
+            sn, c = -sn, -c
+        ex, ey, ez, ew = t0 * sn, t1 * sn, t2 * sn, c
+    _rotmat_of(  # a ⊗ Exp(s Log(d))
+        aw * ex + ax * ew + ay * ez - az * ey,
+        aw * ey - ax * ez + ay * ew + az * ex,
+        aw * ez + ax * ey - ay * ex + az * ew,
+        aw * ew - ax * ex - ay * ey - az * ez,
+        R,
+    )
+    hold(Q, R)
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")

@@ -88,6 +88,7 @@ from estwork.fast.linalg import (
     njit_owning,
     rotmat_at_into,
     rotmat_into,
+    slerp_rotmat_into,
 )
 from estwork.fast.models import model_predict, model_update
 from estwork.fast.sigma import V3, PackedWorkspace, unpack
@@ -140,11 +141,21 @@ def _predict(
     ``ws`` is the sigma-point workspace of ``ukf``/``ukf-eskf`` (None for ``ekf``/``eskf``); a
     covariance without a square root sets ``counts[C_STATUS]``.
     """
-    dt = (t_to - st[_T]) * 1e-9
+    t_from = st[_T]
+    t_i = imu[0][i]
+    split = t_to < t_i  # a step cut at a measurement stamp
+    if split and t_to == t_from and model in (MODEL_EKF, MODEL_UKF):
+        return  # cut where the filter is: the attitude input stays (SeedEkf.predict)
+    dt = (t_to - t_from) * 1e-9
     status = model_predict(model, x, P, aux, i, dt, imu, fp, scr, ws)
     if status != STATUS_OK and counts[C_STATUS] == STATUS_OK:
         counts[C_STATUS] = status
         counts[C_FAIL_T_NS] = st[_T]
+    if split and dt > 0.0 and i > 0 and model in (MODEL_EKF, MODEL_UKF):
+        # what is measured at the cut sees the attitude input interpolated to it (the force
+        # used sample i's): from sample i − 1 to i, the same rotation as from the step's start
+        t_prev = imu[0][i - 1]
+        slerp_rotmat_into(imu[3], i - 1, i, (t_to - t_prev) / (t_i - t_prev), aux)
     st[_T] = t_to
     hold(x, P, aux, st, imu, fp, scr, ws, counts)
 

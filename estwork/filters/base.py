@@ -36,6 +36,8 @@ class ImuSample(NamedTuple):
         R_wb: The same orientation as a rotation matrix, row-major, shape (9,), where the
             replay computed it for every sample at once
             (:func:`~estwork.conventions.quat_to_rotmat_rows` of ``q_wb``), or None.
+        end_ns: For a sample restamped by :meth:`at`, its own stamp [ns] (the end of the
+            interval it covers, where ``q_wb`` holds); None for a sample at its own stamp.
     """
 
     t_ns: int
@@ -43,10 +45,17 @@ class ImuSample(NamedTuple):
     f_b: FloatArray
     q_wb: FloatArray | None = None
     R_wb: FloatArray | None = None
+    end_ns: int | None = None
 
     def at(self, t_ns: int) -> ImuSample:
-        """The same sample restamped (to split a step at a measurement stamp)."""
-        return ImuSample(t_ns, self.omega_b, self.f_b, self.q_wb, self.R_wb)
+        """The same sample restamped (to split a step at a measurement stamp).
+
+        A filter that takes ``q_wb`` as its attitude uses it for the whole interval's specific
+        force, and for what it measures at ``t_ns`` the attitude interpolated between the step's
+        start and ``end_ns``.
+        """
+        end = self.t_ns if self.end_ns is None else self.end_ns
+        return ImuSample(t_ns, self.omega_b, self.f_b, self.q_wb, self.R_wb, end)
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -18,7 +18,7 @@ from typing import Any, ClassVar
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-from estwork.conventions import gravity_w, quat_to_rotmat_floats
+from estwork.conventions import gravity_w, quat_slerp_floats, quat_to_rotmat_floats
 from estwork.filters.base import (
     Estimate,
     ImuSample,
@@ -110,6 +110,7 @@ class SeedEkf(FilterBase):
         self._p_bs_list: list[float] = self._p_bs.tolist()
         self._g_w = gravity_w(tuning.gravity_mps2)
         self._r: Sequence[float] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)  # R_wb, row-major
+        self._q_in: Any = None  # the attitude input as a quaternion (x, y, z, w); None: none yet
         self._R: FloatArray | None = None  # R_wb as an array, made when asked for
         self._t_ns = None
         self._g_list = self._g_w.tolist()
@@ -152,14 +153,20 @@ class SeedEkf(FilterBase):
             if t_from is not None and t_ns >= t_from
             else self._step_s(t_ns)  # raises: not initialised, or backwards
         )
+        split = imu.end_ns is not None and imu.end_ns > t_ns  # a step cut at a measurement stamp
+        if split and dt_s == 0.0:
+            return  # cut where the filter is: its attitude input stays the one it has
+        q_before = self._q_in
         R_wb = imu.R_wb
         if R_wb is not None:
             r = self._r = R_wb.tolist()  # R_wb row-major, on Python floats
+            self._q_in = imu.q_wb
         else:
             q = imu.q_wb
             if q is None:
                 q = attitude_input(imu, self.name)  # raises: this filter needs the IMU orientation
             r = self._r = quat_to_rotmat_floats(q.tolist())  # the same values, made here
+            self._q_in = q
         self._R = None
         if dt_s == 0.0:
             return  # a sample at the current time only refreshes the attitude input
@@ -191,6 +198,18 @@ class SeedEkf(FilterBase):
             m[j8] = d * r8
         self.kf.predict(u=(r, f_b, dt_s, self._g_list))  # x = f(x, u); P = F P Fᵀ + Q
         self._t_ns = t_ns
+        if split and q_before is not None and t_from is not None and imu.end_ns is not None:
+            self._attitude_at(q_before, (t_ns - t_from) / (imu.end_ns - t_from))
+
+    def _attitude_at(self, q_before: Any, s: float) -> None:
+        """After a cut step: the attitude input a fraction ``s`` of the way from the step's start
+        to the sample's stamp (what is measured at the cut sees it; the force used the sample's)."""
+        q_from = q_before.tolist() if isinstance(q_before, np.ndarray) else q_before
+        q_to = self._q_in.tolist() if isinstance(self._q_in, np.ndarray) else self._q_in
+        q_mid = quat_slerp_floats(tuple(q_from), tuple(q_to), s)
+        self._q_in = q_mid
+        self._r = quat_to_rotmat_floats(q_mid)
+        self._R = None
 
     def _set_step(self, dt_s: float) -> None:
         """``F``'s blocks and ``Q`` that depend on the step length only."""
@@ -301,15 +320,15 @@ class SeedEkf(FilterBase):
 
     def estimate_from(self, snapshot: Snapshot) -> Estimate:
         """The estimate at ``snapshot``; shares its arrays, which no restore ever writes."""
-        x, P, _ = snapshot.arrays
+        x, P, *_ = snapshot.arrays
         return Estimate(-1 if snapshot.t_ns is None else snapshot.t_ns, x.ravel(), P)
 
     def _arrays(self) -> tuple[Any, ...]:
-        """``x``, ``P`` and ``R_wb``'s values (a tuple, never written): none is written in place."""
-        return (self.kf.x, self.kf.P, self._r)
+        """``x``, ``P``, ``R_wb``'s values and its quaternion (never written in place)."""
+        return (self.kf.x, self.kf.P, self._r, self._q_in)
 
     def _load(self, arrays: tuple[Any, ...]) -> None:
-        self.kf.x, self.kf.P, self._r = arrays
+        self.kf.x, self.kf.P, self._r, self._q_in = arrays
         self._R = None
 
     def _covariance(self) -> FloatArray:

@@ -5,12 +5,12 @@ State space: ``x = [p_wb(3), v_wb(3), b_a(3)]``, attitude from the IMU as in ``e
 
 from __future__ import annotations
 
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
-from estwork.conventions import gravity_w
+from estwork.conventions import gravity_w, quat_slerp_floats, quat_to_rotmat_floats
 from estwork.filters.base import Estimate, ImuSample, Innovation, Measurement, nis_of
 from estwork.filters.common import (
     attitude_input,
@@ -46,6 +46,7 @@ class SeedUkf(FilterBase):
         self._force_aligned = tuning.imu_orientation == "force_aligned"
         self._p_bs, self._q_bs = sensor_extrinsics(tuning)
         self._R_wb = np.eye(3)
+        self._q_in: FloatArray | None = None  # the attitude input as a quaternion; None: none yet
         self._t_ns = None
         points = MerweScaledSigmaPoints(
             self.n, alpha=tuning.ukf_alpha, beta=tuning.ukf_beta, kappa=tuning.ukf_kappa, sqrt_method=psd_sqrt
@@ -76,14 +77,31 @@ class SeedUkf(FilterBase):
         self._t_ns = int(t_ns)
 
     def predict(self, imu: ImuSample) -> None:
-        """Unscented transform of the IMU model over the step."""
+        """Unscented transform of the IMU model over the step.
+
+        A step cut at a measurement stamp (``imu.end_ns`` after it) holds the sample's attitude
+        for the force and leaves, for what is measured at the cut, the attitude interpolated
+        between the step's start and the sample's stamp (as :class:`~estwork.filters.ekf.SeedEkf`).
+        """
+        t_from = self._t_ns
         dt_s = self._step_s(imu.t_ns)
+        split = imu.end_ns is not None and imu.end_ns > imu.t_ns
+        if split and dt_s == 0.0:
+            return  # cut where the filter is: its attitude input stays
+        q_before = self._q_in
         self._R_wb = attitude_input(imu, self.name)
+        self._q_in = imu.q_wb
         if dt_s == 0.0:
             return  # a sample at the current time only refreshes the attitude input
         self.ukf.Q = seed_Q(self.n, dt_s, self.tuning.process, bias=True, lever=False)
         self.ukf.predict(dt=dt_s, f_b=imu.f_b)
         self._t_ns = imu.t_ns
+        if split and q_before is not None and self._q_in is not None and t_from is not None:
+            assert imu.end_ns is not None
+            s = (imu.t_ns - t_from) / (imu.end_ns - t_from)
+            q_mid = quat_slerp_floats(tuple(np.asarray(q_before).tolist()), tuple(self._q_in.tolist()), s)
+            self._q_in = np.array(q_mid)
+            self._R_wb = np.array(quat_to_rotmat_floats(q_mid)).reshape(3, 3)
 
     def measurement_dim(self, z: Measurement) -> int:
         """Size of the residual ``z`` gives: the position only."""
@@ -113,12 +131,12 @@ class SeedUkf(FilterBase):
         """Copy of the state."""
         return Estimate(self.t_ns, self.ukf.x.copy(), self.ukf.P.copy())
 
-    def _arrays(self) -> tuple[FloatArray, ...]:
+    def _arrays(self) -> tuple[Any, ...]:
         u = self.ukf
-        return (u.x, u.P, u.sigmas_f, self._R_wb)  # the sigma points included
+        return (u.x, u.P, u.sigmas_f, self._R_wb, self._q_in)  # the sigma points included
 
-    def _load(self, arrays: tuple[FloatArray, ...]) -> None:
-        self.ukf.x, self.ukf.P, self.ukf.sigmas_f, self._R_wb = arrays
+    def _load(self, arrays: tuple[Any, ...]) -> None:
+        self.ukf.x, self.ukf.P, self.ukf.sigmas_f, self._R_wb, self._q_in = arrays
 
     def _covariance(self) -> FloatArray:
         P: FloatArray = self.ukf.P

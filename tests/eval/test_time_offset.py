@@ -329,6 +329,7 @@ def test_an_offset_that_throws_the_filter_off_scores_minus_inf_and_the_search_go
     from estwork.eval import time_offset
     from estwork.replay import DivergenceError
     from estwork.replay.engine import replay as real
+
     calls: list[int] = []
 
     def diverge_far_right(log: Log, *args: object, **kwargs: object) -> object:
@@ -363,13 +364,39 @@ def _figure8_ekf(orientation: str) -> tuple[Log, Tuning, OffsetSearch]:
     return log, tuning, search_from_args(args)
 
 
-def test_the_ekf_finds_known_offsets_within_a_millisecond_with_the_simulators_orientation_model() -> None:
+def test_the_ekf_finds_known_offsets_within_2_ms_with_the_simulators_orientation_model() -> None:
     """The simulator's IMU orientation is force aligned: taken as an attitude, the ekf's body-frame
     bias leaves an acceleration error that grows with the velocity and reads as +3 to +4 ms."""
     log, tuning, search = _figure8_ekf("force_aligned")
     for tau_s in (0.037, -0.023):
         found = estimate_pose_time_offset(shift_pose_stamps(log, -tau_s), tuning, search).offset_s
-        assert abs(found - tau_s) < 1e-3, (tau_s, found)
+        assert abs(found - tau_s) < 2e-3, (tau_s, found)
     log, tuning, search = _figure8_ekf("attitude")
     found = estimate_pose_time_offset(shift_pose_stamps(log, -0.037), tuning, search).offset_s
-    assert found - 0.037 > 2e-3  # the seed's bias model on this log: biased, as the docstring says
+    assert found - 0.037 > 3e-3  # the seed's bias model on this log: biased, as the docstring says
+
+
+def test_the_ekf_likelihood_has_no_step_at_an_imu_stamp() -> None:
+    """Shifting the poses 1 µs across an IMU stamp barely moves log L (a cut step measured with
+    the later sample's attitude once made it jump by about a nat)."""
+    from estwork.replay import replay
+
+    log, tuning, _ = _figure8_ekf("force_aligned")
+    t_end = int(log.imu.index[0]) + 15_000_000_000
+    log = dataclasses.replace(
+        log,
+        imu=log.imu[log.imu.index < t_end],
+        pose=log.pose[log.pose.index < t_end],
+        truth=None if log.truth is None else log.truth[log.truth.index < t_end],
+    )
+    stamps = set(log.imu.index.to_numpy().tolist())
+    assert all(int(t) in stamps for t in log.pose.index[:20])  # the poses sit on IMU stamps
+
+    def loglik(shift_s: float) -> float:
+        shifted = shift_pose_stamps(log, shift_s)
+        est = replay(shifted, "ekf", "reprocess", tuning, init="truth", backend="filterpy")
+        inn = est.innovations
+        inside = (inn.index > log.imu.index[0] + 1_000_000_000) & (inn.index < t_end - 1_000_000_000)
+        return innovation_loglik(inn[inside])  # the same poses (none lost at either end)
+
+    assert abs(loglik(1e-6) - loglik(-1e-6)) < 0.05

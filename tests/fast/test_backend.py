@@ -131,6 +131,24 @@ def test_fast_backend_equals_filterpy_with_a_force_aligned_orientation(
     _assert_same(fast, ref)
 
 
+@pytest.mark.parametrize("name", ["ekf", "ukf"])
+@pytest.mark.parametrize("strategy", ["naive", "drop", "reprocess"])
+def test_fast_backend_equals_filterpy_with_poses_stamped_between_imu_samples(
+    figure8: Log, name: str, strategy: str
+) -> None:
+    # every reprocess step is then cut at the stamp; the ekf/ukf measure with the attitude
+    # interpolated to it
+    log = _head(figure8, SECONDS[name])
+    pose = log.pose.copy()
+    pose.index = pose.index + 3_000_000
+    pose["t_recv_ns"] = pose["t_recv_ns"].to_numpy() + 3_000_000
+    log = replace(log, pose=pose)
+    assert not set(pose.index.to_numpy().tolist()) & set(log.imu.index.to_numpy().tolist())
+    fast, ref = _both(log, name, strategy, _tuning(name, log))
+    assert ref.stats["updates_applied"] > 0
+    _assert_same(fast, ref)
+
+
 @pytest.mark.parametrize("name", FILTERS)
 def test_fast_backend_equals_filterpy_with_the_gate_and_late_poses(figure8: Log, name: str) -> None:
     rng = np.random.default_rng(3)

@@ -98,3 +98,37 @@ def test_an_unknown_orientation_kind_is_one_clear_error(tmp_path: Path) -> None:
         load_tuning(path)
     assert str(path) in str(err.value) and "sideways" in str(err.value)
     assert Tuning().imu_orientation == "attitude"  # the seed's model unless told
+
+
+@pytest.mark.parametrize("name", ["ekf", "ekf-lever", "ukf"])
+def test_a_cut_step_measures_with_the_attitude_interpolated_to_the_cut(name: str) -> None:
+    """The lever arm at a measurement stamp between two IMU samples turns with the interpolated
+    attitude, not the later sample's (which made the likelihood jump at every IMU stamp)."""
+    from estwork.conventions import quat_exp_single, quat_multiply_single
+    from estwork.filters.base import Measurement
+
+    p_bs = (0.3, -0.2, 0.1)
+    tuning = replace(default_tuning(name), lever_arm_m=p_bs)
+    filt = make_filter(name, tuning)
+    n = len(filt.state_names)
+    x0 = np.zeros(n)
+    x0[n - 3 :] = p_bs if name == "ekf-lever" else x0[n - 3 :]
+    filt.initialize(x0, np.eye(len(filt.cov_names)) * 1e-4, 0)
+    q_a = np.array([0.0, 0.0, 0.0, 1.0])
+    q_b = quat_multiply_single(q_a, quat_exp_single(np.array([0.0, 0.0, 0.4])))  # 0.4 rad about z
+    f = np.array([0.0, 0.0, 9.81])
+    filt.predict(ImuSample(0, np.zeros(3), f, q_a))  # the attitude input at the start
+    sample = ImuSample(10_000_000, np.zeros(3), f, q_b)
+    filt.predict(sample.at(2_500_000))  # a quarter of the way
+    z = Measurement(2_500_000, 2_500_000, np.zeros(3))
+    R_quarter = quat_to_rotmat_single(quat_exp_single(np.array([0.0, 0.0, 0.1])))
+    p = filt.estimate().x[0:3]
+    np.testing.assert_allclose(filt.predict_position(z), p + R_quarter @ np.array(p_bs), rtol=0, atol=1e-9)
+    filt.predict(sample)  # the rest of the step: the sample's own attitude again
+    p = filt.estimate().x[0:3]
+    want = p + quat_to_rotmat_single(q_b) @ np.array(p_bs)
+    np.testing.assert_allclose(filt.predict_position(z), want, rtol=0, atol=1e-9)
+    before = filt.estimate().x.copy()
+    filt.predict(sample.at(filt.t_ns))  # a cut where the filter already is changes nothing
+    np.testing.assert_allclose(filt.predict_position(z), want, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(filt.estimate().x, before)
