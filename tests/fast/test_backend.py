@@ -11,7 +11,7 @@ import pytest
 
 from estwork.errors import FilterError, OosmError
 from estwork.filters import default_tuning
-from estwork.filters.tuning import GateTuning, Tuning
+from estwork.filters.tuning import GateTuning, Tuning, load_tuning
 from estwork.io import Log, load
 from estwork.replay import DivergenceError, Estimates, replay
 from estwork.replay.backends import auto_backend, backend_for
@@ -124,7 +124,8 @@ def test_fast_backend_equals_filterpy_with_a_force_aligned_orientation(
     figure8: Log, name: str, strategy: str
 ) -> None:
     log = _head(figure8, SECONDS[name])
-    tuning = _tuning(name, log, imu_orientation="force_aligned")
+    c3 = load_tuning(Path(__file__).parents[2] / "estwork" / "filters" / "tunings" / "euroc_c3_sim.toml")
+    tuning = _tuning(name, log, imu_orientation="force_aligned", process=c3.process)  # noise along the force
     fast, ref = _both(log, name, strategy, tuning)
     attitude, _ = _both(log, name, strategy, _tuning(name, log), backend="fast")
     assert not np.allclose(fast.states.to_numpy(), attitude.states.to_numpy())  # the option is read
