@@ -49,12 +49,16 @@ def _off_grid(log: Log) -> Log:
 
 
 @pytest.mark.parametrize("strategy", ONE_CORRECTION)
-@pytest.mark.parametrize("filter_name", ["ekf", "ekf-lever", "adapter"])
+@pytest.mark.parametrize("filter_name", ["ekf", "ekf-lever", "adapter", "ekf force_aligned"])
 def test_on_a_linear_model_without_measurements_inside_the_delay_one_correction_equals_reprocess(
     strategy: str, filter_name: str
 ) -> None:
     def build() -> Filter:
-        return seed_ekf_adapter(TUNING) if filter_name == "adapter" else make_filter(filter_name, TUNING)
+        if filter_name == "adapter":
+            return seed_ekf_adapter(TUNING)
+        if filter_name == "ekf force_aligned":  # still linear in x: B depends on R and f only
+            return make_filter("ekf", replace(TUNING, imu_orientation="force_aligned"))
+        return make_filter(filter_name, TUNING)
 
     x_ref, P_ref = _run(SPARSE, build(), "reprocess")
     x, P = _run(SPARSE, build(), strategy)
