@@ -28,7 +28,7 @@ from estwork.fast.layout import (
     STATUS_CAPACITY,
     STATUS_OK,
 )
-from estwork.fast.linalg import rotmat_into
+from estwork.fast.linalg import cut_start, rotmat_into, slerp_rotmat_of
 from estwork.typing import BoolArray, FloatArray, IntArray
 
 __all__ = ["run_batch_reprocess_events"]
@@ -73,9 +73,21 @@ def _step(
     noise: Noise,
     T: FloatArray,
 ) -> None:
-    """Predict every tuning to ``t_to`` [ns] with IMU sample ``i`` held over the step."""
-    _, f_b, q_wb = imu
-    _predict(x, P, R, q_wb[i], f_b[i], (t_to - st[_T]) * 1e-9, fp, noise[0], T)
+    """Predict every tuning to ``t_to`` [ns] with IMU sample ``i`` held over the step.
+
+    A step cut at a measurement stamp leaves the attitude input slerped to the cut (as
+    :func:`estwork.fast.loop._predict` and ``SeedEkf.predict``); cut where the filter is, nothing.
+    """
+    t_imu, f_b, q_wb = imu
+    t_from, t_i = st[_T], t_imu[i]
+    if t_to < t_i and t_to == t_from:
+        return
+    _predict(x, P, R, q_wb[i], f_b[i], (t_to - t_from) * 1e-9, fp, noise[0], T)
+    if t_from < t_to < t_i and i > 0:
+        j = cut_start(t_imu, i)
+        a, b = q_wb[j], q_wb[i]
+        s = (t_to - t_imu[j]) / (t_i - t_imu[j])
+        slerp_rotmat_of(a[0], a[1], a[2], a[3], b[0], b[1], b[2], b[3], s, R)
     st[_T] = t_to
 
 

@@ -16,9 +16,10 @@ from typing import Any, TypeVar, cast
 
 from numba import njit
 
-from estwork.typing import FloatArray, FloatColumns
+from estwork.typing import FloatArray, FloatColumns, IntArray
 
 __all__ = [
+    "cut_start",
     "hold",
     "inverse_into",
     "lu_quadratic",
@@ -33,6 +34,7 @@ __all__ = [
     "rotmat_into",
     "skew_into",
     "slerp_rotmat_into",
+    "slerp_rotmat_of",
 ]
 
 
@@ -96,14 +98,23 @@ def rotmat_into(q: FloatArray, R: FloatArray) -> None:
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
-def slerp_rotmat_into(Q: FloatColumns, i0: int, i1: int, s: float, R: FloatArray) -> None:
-    """``R`` of the rotation a fraction ``s`` from sample ``i0`` to ``i1`` of the columns ``Q``.
+def slerp_rotmat_of(
+    ax: float,
+    ay: float,
+    az: float,
+    aw: float,
+    bx: float,
+    by: float,
+    bz: float,
+    bw: float,
+    s: float,
+    R: FloatArray,
+) -> None:
+    """``R`` of the rotation a fraction ``s`` from unit quaternion ``a`` to ``b`` (x, y, z, w).
 
-    ``q = a ⊗ Exp(s Log(a⁻¹ ⊗ b))`` with ``a = q_i0``, ``b = q_i1``, as
-    :func:`estwork.conventions.quat_slerp_floats` computes it (the shorter way round).
+    ``q = a ⊗ Exp(s Log(a⁻¹ ⊗ b))``, as :func:`estwork.conventions.quat_slerp_floats` computes
+    it (the shorter way round).
     """
-    ax, ay, az, aw = Q[0][i0], Q[1][i0], Q[2][i0], Q[3][i0]
-    bx, by, bz, bw = Q[0][i1], Q[1][i1], Q[2][i1], Q[3][i1]
     # d = a⁻¹ ⊗ b
     dx = aw * bx - ax * bw - ay * bz + az * by
     dy = aw * by + ax * bz - ay * bw - az * bx
@@ -131,6 +142,22 @@ def slerp_rotmat_into(Q: FloatColumns, i0: int, i1: int, s: float, R: FloatArray
         aw * ew - ax * ex - ay * ey - az * ez,
         R,
     )
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def cut_start(t_ns: IntArray, i: int) -> int:
+    """The sample whose attitude a filter holds when it cuts sample ``i``'s step: ``i − 1``, or the
+    first of the samples stamped as ``i − 1`` (the later ones were skipped: no time passed)."""
+    j = i - 1
+    while j > 0 and t_ns[j - 1] == t_ns[j]:
+        j -= 1
+    return j
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def slerp_rotmat_into(Q: FloatColumns, i0: int, i1: int, s: float, R: FloatArray) -> None:
+    """:func:`slerp_rotmat_of` from sample ``i0`` to ``i1`` of quaternion columns ``Q = (x, y, z, w)``."""
+    slerp_rotmat_of(Q[0][i0], Q[1][i0], Q[2][i0], Q[3][i0], Q[0][i1], Q[1][i1], Q[2][i1], Q[3][i1], s, R)
     hold(Q, R)
 
 

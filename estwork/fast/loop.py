@@ -81,6 +81,7 @@ from estwork.fast.layout import (
     STRATEGY_REPROCESS,
 )
 from estwork.fast.linalg import (
+    cut_start,
     hold,
     lu_quadratic,
     nis_cholesky,
@@ -153,9 +154,10 @@ def _predict(
         counts[C_FAIL_T_NS] = st[_T]
     if split and dt > 0.0 and i > 0 and model in (MODEL_EKF, MODEL_UKF):
         # what is measured at the cut sees the attitude input interpolated to it (the force
-        # used sample i's): from sample i − 1 to i, the same rotation as from the step's start
-        t_prev = imu[0][i - 1]
-        slerp_rotmat_into(imu[3], i - 1, i, (t_to - t_prev) / (t_i - t_prev), aux)
+        # used sample i's): from the sample before to i, the same rotation as from the step's start
+        j = cut_start(imu[0], i)
+        t_prev = imu[0][j]
+        slerp_rotmat_into(imu[3], j, i, (t_to - t_prev) / (t_i - t_prev), aux)
     st[_T] = t_to
     hold(x, P, aux, st, imu, fp, scr, ws, counts)
 

@@ -54,6 +54,9 @@ class FilterpyAdapter(FilterBase):
         zvec: ``zvec(z) -> (k,)`` measurement vector (default: ``z.p_ws``).
         needs_orientation: Whether the model reads ``imu.q_wb``.
         name: Name in reports.
+        tuning: The tuning a built-in model was written from (None for a model of one's own):
+            what mirrors the model elsewhere reads it (``horizon``'s output predictor carries a
+            9-state seed model with its ``imu_orientation`` and noise).
     """
 
     name: ClassVar[str] = "user"
@@ -73,8 +76,10 @@ class FilterpyAdapter(FilterBase):
         zvec: Callable[[Measurement], FloatArray] | None = None,
         needs_orientation: bool = False,
         name: str = "user",
+        tuning: Tuning | None = None,
     ) -> None:
         self.kf = kf
+        self.tuning = tuning
         self._set_layout(layout_from_names(names), layout_from_names(names, covariance=True))
         self.n = len(names)
         self._fx, self._F, self._Q, self._hx, self._H, self._R = fx, F, Q, hx, H, R
@@ -206,4 +211,5 @@ def seed_ekf_adapter(tuning: Tuning) -> FilterpyAdapter:
         R=lambda z: measurement_R(z, tuning, with_orientation=False),
         needs_orientation=True,
         name="seed-ekf-adapter",
+        tuning=tuning,
     )

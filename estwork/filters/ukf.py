@@ -46,7 +46,7 @@ class SeedUkf(FilterBase):
         self._force_aligned = tuning.imu_orientation == "force_aligned"
         self._p_bs, self._q_bs = sensor_extrinsics(tuning)
         self._R_wb = np.eye(3)
-        self._q_in: FloatArray | None = None  # the attitude input as a quaternion; None: none yet
+        self._q_in = np.array([0.0, 0.0, 0.0, 1.0])  # the attitude input as a quaternion (with _R_wb)
         self._t_ns = None
         points = MerweScaledSigmaPoints(
             self.n, alpha=tuning.ukf_alpha, beta=tuning.ukf_beta, kappa=tuning.ukf_kappa, sqrt_method=psd_sqrt
@@ -90,13 +90,14 @@ class SeedUkf(FilterBase):
             return  # cut where the filter is: its attitude input stays
         q_before = self._q_in
         self._R_wb = attitude_input(imu, self.name)
+        assert imu.q_wb is not None  # attitude_input raised otherwise
         self._q_in = imu.q_wb
         if dt_s == 0.0:
             return  # a sample at the current time only refreshes the attitude input
         self.ukf.Q = seed_Q(self.n, dt_s, self.tuning.process, bias=True, lever=False)
         self.ukf.predict(dt=dt_s, f_b=imu.f_b)
         self._t_ns = imu.t_ns
-        if split and q_before is not None and self._q_in is not None and t_from is not None:
+        if split and t_from is not None:
             assert imu.end_ns is not None
             s = (imu.t_ns - t_from) / (imu.end_ns - t_from)
             q_mid = quat_slerp_floats(tuple(np.asarray(q_before).tolist()), tuple(self._q_in.tolist()), s)

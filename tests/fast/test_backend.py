@@ -150,6 +150,29 @@ def test_fast_backend_equals_filterpy_with_poses_stamped_between_imu_samples(
     _assert_same(fast, ref)
 
 
+@pytest.mark.parametrize("name", ["ekf", "ukf"])
+def test_a_cut_after_a_repeated_imu_stamp_starts_from_the_attitude_the_filter_holds(
+    figure8: Log, name: str
+) -> None:
+    # sample k+1 repeated at its own stamp with another orientation: the filter skips it (no time
+    # passes), so a pose between k+1 and k+2 is measured from sample k+1's attitude, not the repeat's
+    log = _head(figure8, 3.0)
+    imu, k = log.imu, 40
+    dup = imu.iloc[[k + 1]].copy()
+    dup[["qx", "qy", "qz", "qw"]] = imu[["qx", "qy", "qz", "qw"]].iloc[k + 5].to_numpy()
+    imu = pd.concat([imu.iloc[: k + 2], dup, imu.iloc[k + 2 :]])
+    t_pose = int(log.imu.index[k + 1]) + 4_000_000
+    pose = log.pose[log.pose.index > t_pose + 50_000_000].copy()
+    extra = log.pose.iloc[[0]].copy()
+    extra.index = pd.Index([t_pose], name=log.pose.index.name)
+    extra["t_recv_ns"] = t_pose + 60_000_000
+    log = replace(log, imu=imu, pose=pd.concat([extra, pose]))
+    fast, ref = _both(log, name, "reprocess", _tuning(name, log))
+    tol = SIGMA_TOL if name == "ukf" else TOL
+    _close(fast.states, ref.states, "states", tol)  # (the compensated frames differ in the repeated row)
+    _close(fast.innovations, ref.innovations, "innovations", tol)
+
+
 @pytest.mark.parametrize("name", FILTERS)
 def test_fast_backend_equals_filterpy_with_the_gate_and_late_poses(figure8: Log, name: str) -> None:
     rng = np.random.default_rng(3)

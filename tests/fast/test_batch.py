@@ -120,6 +120,21 @@ def test_batched_ekf_equals_a_single_compiled_run_of_every_tuning(figure8: Log, 
     assert len(set(np.round(batch.loglik, 6))) == len(tunings)  # the tunings really differ
 
 
+def test_batched_reprocess_cuts_steps_as_a_single_run_with_poses_between_imu_samples(figure8: Log) -> None:
+    # each pose 3 ms after an IMU stamp: every update cuts a step and measures with the slerped attitude
+    pose = figure8.pose.copy()
+    pose.index = pose.index + 3_000_000
+    pose["t_recv_ns"] = pose["t_recv_ns"].to_numpy() + 3_000_000
+    log = replace(figure8, pose=pose)
+    base = _base(log)
+    tunings = _tunings(base, 3)
+    inputs = _inputs(log, base)
+    batch = run_batch("ekf", "reprocess", inputs, tunings, strategy_options=OPTIONS["reprocess"], record=True)
+    for k, tuning in enumerate(tunings):
+        single = run_fast("ekf", "reprocess", inputs, tuning, strategy_options=OPTIONS["reprocess"])
+        _assert_result_close(batch.result(k), single)
+
+
 @pytest.mark.parametrize("strategy", ["naive", "reprocess"])
 def test_batched_ekf_gates_and_readmits_each_tuning_as_its_single_run(figure8: Log, strategy: str) -> None:
     base = _base(figure8, gate=GateTuning(enabled=True, probability=0.5, max_rejections=2, max_gap_s=0.3))

@@ -132,3 +132,29 @@ def test_a_cut_step_measures_with_the_attitude_interpolated_to_the_cut(name: str
     filt.predict(sample.at(filt.t_ns))  # a cut where the filter already is changes nothing
     np.testing.assert_allclose(filt.predict_position(z), want, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(filt.estimate().x, before)
+
+
+def test_a_ukf_snapshot_before_its_first_predict_restores() -> None:
+    filt = make_filter("ukf", default_tuning("ukf"))
+    filt.initialize(np.zeros(9), np.eye(9) * 1e-4, 0)
+    snap = filt.snapshot()
+    filt.predict(
+        ImuSample(10_000_000, np.zeros(3), np.array([0.0, 0.0, 9.81]), np.array([0.0, 0.0, 0.0, 1.0]))
+    )
+    filt.restore(snap)
+    assert filt.t_ns == 0 and np.array_equal(filt.estimate().x, np.zeros(9))
+
+
+def test_horizon_carries_the_force_aligned_model_of_the_filterpy_adapter_example() -> None:
+    from estwork.filters.adapter import seed_ekf_adapter
+    from estwork.replay import replay
+    from estwork.sim.kinematic import SyntheticSpec, synthetic_log
+
+    log = synthetic_log(SyntheticSpec(duration_s=3.0, omega_radps=2.0, radius_m=1.5), seed=4)
+    tuning = replace(
+        default_tuning("ekf"), imu_orientation="force_aligned"
+    )  # no lever arm: the adapter has none
+    ref = replay(log, make_filter("ekf", tuning), "horizon", tuning, init="truth").states
+    est = replay(log, seed_ekf_adapter(tuning), "horizon", tuning, init="truth").states
+    cols = ["px", "py", "pz", "vx", "vy", "vz"]
+    np.testing.assert_allclose(est[cols].to_numpy(), ref[cols].to_numpy(), rtol=0, atol=1e-9)
