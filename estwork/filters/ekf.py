@@ -32,7 +32,7 @@ from estwork.filters.base import (
 from estwork.filters.common import attitude_input, check_covariance, measurement_R, sensor_extrinsics
 from estwork.filters.filter_base import FilterBase
 from estwork.filters.layout import ACCEL_BIAS, LEVER_ARM, POSITION, VELOCITY, state_layout
-from estwork.filters.models import I3, force_aligned_B_floats, seed_Q
+from estwork.filters.models import I3, force_aligned_B_floats, force_aligned_force_floats, seed_Q
 from estwork.filters.tuning import Tuning
 from estwork.typing import FloatArray
 
@@ -58,10 +58,7 @@ class _ImuEKF(ExtendedKalmanFilter):  # type: ignore[misc]
         (r00, r01, r02, r10, r11, r12, r20, r21, r22), (f0, f1, f2), dt_s, (g0, g1, g2) = u
         p0, p1, p2, v0, v1, v2, *rest = self.x.ravel().tolist()
         if self.bias and self.force_aligned:  # a = f − f̂ f̂ᵀ b_a (seed_bias_matrix)
-            n2 = f0 * f0 + f1 * f1 + f2 * f2
-            if n2 > 0.0:
-                k = (f0 * rest[0] + f1 * rest[1] + f2 * rest[2]) / n2
-                f0, f1, f2 = f0 - k * f0, f1 - k * f1, f2 - k * f2
+            f0, f1, f2 = force_aligned_force_floats((f0, f1, f2), rest)
         elif self.bias:
             f0, f1, f2 = f0 - rest[0], f1 - rest[1], f2 - rest[2]  # a = f − b_a
         a0 = r00 * f0 + r01 * f1 + r02 * f2 + g0  # a_w = R (f − b_a) + g

@@ -42,6 +42,7 @@ __all__ = [
     "INS_F_BLOCKS",
     "block_index",
     "force_aligned_B_floats",
+    "force_aligned_force_floats",
     "ins_F",
     "ins_F_floats",
     "ins_Q",
@@ -80,6 +81,21 @@ def seed_bias_matrix(R_wb: FloatArray, f_b: FloatArray, *, force_aligned: bool) 
     if n2 == 0.0:
         return np.zeros((3, 3))
     return np.outer(R_wb @ f_b, f_b) / n2
+
+
+def force_aligned_force_floats(f_b: Sequence[float], b_a: Sequence[float]) -> tuple[float, float, float]:
+    """``f − f̂ f̂ᵀ b_a`` on floats: the specific force less the bias along it (``f`` for ``f = 0``).
+
+    Args:
+        f_b: Specific force [m/s²], 3 values.
+        b_a: Accelerometer bias [m/s²], 3 values.
+    """
+    f0, f1, f2 = f_b
+    n2 = f0 * f0 + f1 * f1 + f2 * f2
+    if n2 == 0.0:
+        return f0, f1, f2
+    k = (f0 * b_a[0] + f1 * b_a[1] + f2 * b_a[2]) / n2
+    return f0 - k * f0, f1 - k * f1, f2 - k * f2
 
 
 def force_aligned_B_floats(r: Sequence[float], f_b: Sequence[float]) -> list[float]:

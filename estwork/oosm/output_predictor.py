@@ -85,6 +85,7 @@ from estwork.filters.models import (
     INS_F_BLOCKS,
     block_index,
     force_aligned_B_floats,
+    force_aligned_force_floats,
     ins_F_floats,
     ins_Q,
     seed_Q,
@@ -269,9 +270,7 @@ class OutputPredictor:
         if self._b_a is not None:
             b_a = xs[self._b_a]
             if self._force_aligned:  # f̄ = f − f̂ f̂ᵀ b_a (the seed model's force-aligned orientation)
-                n2 = f0 * f0 + f1 * f1 + f2 * f2
-                k = (f0 * b_a[0] + f1 * b_a[1] + f2 * b_a[2]) / n2 if n2 > 0.0 else 0.0
-                f0, f1, f2 = f0 - k * f0, f1 - k * f1, f2 - k * f2
+                f0, f1, f2 = force_aligned_force_floats(f_b, b_a)
             else:
                 f0, f1, f2 = f0 - b_a[0], f1 - b_a[1], f2 - b_a[2]  # f̄ = f − b_a
         f_bar = (f0, f1, f2)

@@ -125,9 +125,12 @@ def test_fast_backend_equals_filterpy_with_a_force_aligned_orientation(
 ) -> None:
     log = _head(figure8, SECONDS[name])
     c3 = load_tuning(Path(__file__).parents[2] / "estwork" / "filters" / "tunings" / "euroc_c3_sim.toml")
-    tuning = _tuning(name, log, imu_orientation="force_aligned", process=c3.process)  # noise along the force
+    tuning = _tuning(name, log, imu_orientation="force_aligned", process=c3.process)  # the C3 densities
     fast, ref = _both(log, name, strategy, tuning)
-    attitude, _ = _both(log, name, strategy, _tuning(name, log), backend="fast")
+    attitude = replay(
+        log, name, strategy, replace(tuning, imu_orientation="attitude"), backend="fast",
+        init="truth", strategy_options=OPTIONS[strategy],
+    )  # fmt: skip
     assert not np.allclose(fast.states.to_numpy(), attitude.states.to_numpy())  # the option is read
     _assert_same(fast, ref)
 

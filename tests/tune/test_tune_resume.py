@@ -39,14 +39,19 @@ def _interrupt_after_two(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(estwork.tune, "fit", fit)
 
 
+def _interrupted_tune(bag: Path, out: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """A tune into ``out`` stopped by Ctrl-C after two evaluations; its ``evaluations.csv``."""
+    with monkeypatch.context() as m:
+        _interrupt_after_two(m)
+        assert _tune(bag, out) == 130
+    return out.with_name(out.name + ".partial") / "evaluations.csv"
+
+
 def test_a_resume_reuses_the_evaluations_only_for_the_same_problem(
     bag: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "t"
-    with monkeypatch.context() as m:
-        _interrupt_after_two(m)
-        assert _tune(bag, out) == 130
-    evals = tmp_path / "t.partial" / "evaluations.csv"
+    evals = _interrupted_tune(bag, out, monkeypatch)
     assert len(evals.read_text().splitlines()) == 3  # header and two evaluations
     capsys.readouterr()
     # another clock offset is another problem: its evaluations start over, and it says so
@@ -55,9 +60,7 @@ def test_a_resume_reuses_the_evaluations_only_for_the_same_problem(
     assert "evaluations of a different problem" in err and "starting over" in err
     assert json.loads((out / "fit.json").read_text())["fit"]["resumed_evaluations"] == 0
     fresh = json.loads((out / "fit.json").read_text())["fit"]["neg_loglik_start"]
-    with monkeypatch.context() as m:
-        _interrupt_after_two(m)
-        assert _tune(bag, tmp_path / "u") == 130
+    _interrupted_tune(bag, tmp_path / "u", monkeypatch)
     assert _tune(bag, tmp_path / "u") == 0  # the same problem resumes
     fit = json.loads((tmp_path / "u" / "fit.json").read_text())["fit"]
     assert fit["resumed_evaluations"] == 2
@@ -106,10 +109,7 @@ def test_a_row_cut_short_by_a_kill_is_dropped_and_the_rest_resumed(
     bag: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     out = tmp_path / "t"
-    with monkeypatch.context() as m:
-        _interrupt_after_two(m)
-        assert _tune(bag, out) == 130
-    evals = tmp_path / "t.partial" / "evaluations.csv"
+    evals = _interrupted_tune(bag, out, monkeypatch)
     with evals.open("a") as fh:
         fh.write("99,1,2")  # a kill in the middle of an append: no newline, columns missing
     assert _tune(bag, out) == 0
