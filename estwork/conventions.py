@@ -599,6 +599,12 @@ def quat_multiply_floats(a: Quatf, b: Quatf) -> Quatf:
     )
 
 
+def quat_normalize_floats(q: Quatf) -> Quatf:
+    """``q / |q|`` (x, y, z, w)."""
+    k = 1.0 / math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    return (q[0] * k, q[1] * k, q[2] * k, q[3] * k)
+
+
 def quat_to_rotmat_floats(q_xyzw: Quatf) -> Mat3f:
     """``R_ab`` of a unit quaternion ``q_ab``, row-major (as :func:`quat_to_rotmat_single` writes it)."""
     x, y, z, w = q_xyzw

@@ -36,6 +36,7 @@ from estwork.fast.linalg import (
     njit_borrowing,
     rotmat_at_into,
 )
+from estwork.filters.transitions import seed_fpft
 from estwork.typing import FloatArray, FloatColumns
 
 __all__ = ["EKF_NX", "ekf_carry_correction", "ekf_predict", "ekf_update"]
@@ -111,19 +112,7 @@ def ekf_predict(
     x[3] = x[3] + dt * aw0
     x[4] = x[4] + dt * aw1
     x[5] = x[5] + dt * aw2
-    # P = F P Fᵀ + Q, with C = −½T² B and D = −T B the only non-trivial blocks
-    for c in range(9):
-        for r in range(3):
-            cb = B[r, 0] * P[6, c] + B[r, 1] * P[7, c] + B[r, 2] * P[8, c]
-            W[0, r, c] = P[r, c] + dt * P[3 + r, c] - half * cb
-            W[0, 3 + r, c] = P[3 + r, c] - dt * cb
-            W[0, 6 + r, c] = P[6 + r, c]
-    for r in range(9):
-        for a in range(3):
-            tb = W[0, r, 6] * B[a, 0] + W[0, r, 7] * B[a, 1] + W[0, r, 8] * B[a, 2]
-            P[r, a] = W[0, r, a] + dt * W[0, r, 3 + a] - half * tb
-            P[r, 3 + a] = W[0, r, 3 + a] - dt * tb
-            P[r, 6 + a] = W[0, r, 6 + a]
+    seed_fpft(P, 9, dt, half, B, W[0])  # P = F P Fᵀ (+ Q below): C = −½T² B, D = −T B its only blocks
     q_pp, q_pv, q_vv = kinematic_q(dt, fp)
     q_bb = block_var(fp[FP_BA_STEP], fp[FP_BA_D2], dt)
     for a in range(3):

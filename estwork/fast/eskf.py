@@ -15,7 +15,7 @@ with ``E = Exp(wT)``, ``a' = E a`` (the sample's specific force taken in the fra
 step's end, :func:`~estwork.filters.models.ins_propagate`) and ``G = R[a']× E J_r(wT)``,
 
 and of ``H``, whose only non-zero columns are those of δp and δθ.  Scratch: ``W``
-(≥ 8, 16, 16), ``M`` (≥ 6, 3, 3), ``V`` (≥ 7, 16).
+(≥ 8, 16, 16), ``M`` (≥ 8, 3, 3), ``V`` (≥ 7, 16).
 """
 
 from __future__ import annotations
@@ -49,6 +49,7 @@ from estwork.fast.linalg import (
     rotmat_into,
     skew_into,
 )
+from estwork.filters.transitions import ins_blocks_into, ins_fpft
 from estwork.typing import FloatArray, FloatColumns
 
 __all__ = ["ESKF_NP", "ESKF_NX", "eskf_predict", "eskf_update"]
@@ -59,54 +60,6 @@ ESKF_NP = 15
 """Size of the error state and of the covariance."""
 
 _COLS = (0, 1, 2, 6, 7, 8)  # the columns of δp and δθ, the only ones H touches
-
-
-@njit(cache=True, forceinline=True, error_model="numpy")
-def _f_rows(M: FloatArray, out: FloatArray, n: int, dt: float, half: float, B: FloatArray) -> None:
-    """``out[0:9, 0:n] = (F M)[0:9, 0:n]``: the rows of F that are not identity.
-
-    Row ``r`` of the result is a combination of the rows of ``M`` with F's row ``r`` as
-    coefficients, so the inner loop runs along a row of ``M`` and vectorises.  ``B`` holds
-    R[a']×, R E, Eᵀ, J_r, -, dt G (B[0..5]); ``M`` has ≥ 15 rows and ≥ n columns.
-    """
-    for r in range(3):
-        a0, a1, a2 = B[0, r, 0], B[0, r, 1], B[0, r, 2]
-        b0, b1, b2 = B[1, r, 0], B[1, r, 1], B[1, r, 2]
-        g0, g1, g2 = B[5, r, 0], B[5, r, 1], B[5, r, 2]
-        e0, e1, e2 = B[2, r, 0], B[2, r, 1], B[2, r, 2]
-        j0, j1, j2 = B[3, r, 0], B[3, r, 1], B[3, r, 2]
-        for c in range(n):
-            s_th = a0 * M[6, c] + a1 * M[7, c] + a2 * M[8, c]
-            s_ba = b0 * M[9, c] + b1 * M[10, c] + b2 * M[11, c]
-            s_bg = g0 * M[12, c] + g1 * M[13, c] + g2 * M[14, c]
-            out[r, c] = M[r, c] + dt * M[3 + r, c] - half * (s_th + s_ba - s_bg)
-            out[3 + r, c] = M[3 + r, c] - dt * (s_th + s_ba - s_bg)
-            e_th = e0 * M[6, c] + e1 * M[7, c] + e2 * M[8, c]
-            j_bg = j0 * M[12, c] + j1 * M[13, c] + j2 * M[14, c]
-            out[6 + r, c] = e_th - dt * j_bg
-
-
-@njit(cache=True, forceinline=True, error_model="numpy")
-def _fpft(P: FloatArray, W: FloatArray, dt: float, half: float, B: FloatArray) -> None:
-    """``P = F P Fᵀ`` in place for the INS transition (P symmetric, 15×15), on its blocks.
-
-    With ``A = F P``: the bias rows of F are identity, so ``P'[0:9, 9:15] = A[0:9, 9:15]``,
-    ``P'[9:15, 9:15]`` is unchanged and ``P'[9:15, 0:9]`` is the transpose of the former
-    (P' is symmetric); ``P'[0:9, 0:9] = (F Aᵀ)[0:9, 0:9]ᵀ``.  Two row-combination passes
-    (9 × 15 and 9 × 9) and three small transposes instead of two dense 15 × 15 products.
-    """
-    A, T, C = W[0], W[1], W[2]
-    _f_rows(P, A, 15, dt, half, B)  # A[0:9] = (F P)[0:9]; A[9:15] would be P[9:15]
-    for r in range(9):
-        for c in range(15):
-            T[c, r] = A[r, c]  # T[:, 0:9] = A[0:9]ᵀ
-    _f_rows(T, C, 9, dt, half, B)  # C[a, r] = (F Aᵀ)[a, r] = (A Fᵀ)[r, a] = P'[r, a]
-    for r in range(9):
-        for a in range(9):
-            P[r, a] = C[a, r]
-        for c in range(9, 15):
-            P[r, c] = A[r, c]
-            P[c, r] = A[r, c]
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
@@ -139,8 +92,9 @@ def eskf_predict(
     if dt == 0.0:
         return
     # M[0] = R [a']×, M[1] = R E, M[2] = Eᵀ, M[3] = J_r(φ), M[4] scratch, M[5] = dt G with
-    # E = Exp(φ), a' = E a, G = R[a']× E J_r; V[0] = a = f − b_a, V[1] = φ = (ω − b_g) T,
-    # V[2] = Exp(φ), V[3] = q ⊗ Exp(φ), V[4] = a'; W[0..2] scratch of F P Fᵀ (indexed, never aliased)
+    # E = Exp(φ), a' = E a, G = R[a']× E J_r (ins_blocks_into, from R in M[6] and E in M[7]);
+    # V[0] = a = f − b_a, V[1] = φ = (ω − b_g) T, V[2] = Exp(φ), V[3] = q ⊗ Exp(φ);
+    # W[0..2] scratch of F P Fᵀ (indexed, never aliased)
     V[0, 0] = f_b[0][k] - x[10]
     V[0, 1] = f_b[1][k] - x[11]
     V[0, 2] = f_b[2][k] - x[12]
@@ -148,29 +102,13 @@ def eskf_predict(
     V[1, 1] = (omega_b[1][k] - x[14]) * dt
     V[1, 2] = (omega_b[2][k] - x[15]) * dt
     qexp_into(V[1], V[2])
-    rotmat_into(V[2], M[4])  # E
-    for i in range(3):
-        V[4, i] = M[4, i, 0] * V[0, 0] + M[4, i, 1] * V[0, 1] + M[4, i, 2] * V[0, 2]  # a' = E a
-        for j in range(3):
-            M[2, i, j] = M[4, j, i]  # Eᵀ
-    rotmat_into(x[6:10], M[3])  # R (M[3] until J_r is written)
-    for i in range(3):
-        for j in range(3):
-            M[1, i, j] = M[3, i, 0] * M[4, 0, j] + M[3, i, 1] * M[4, 1, j] + M[3, i, 2] * M[4, 2, j]  # R E
-    skew_into(V[4], M[4])
-    for i in range(3):
-        for j in range(3):
-            M[0, i, j] = M[3, i, 0] * M[4, 0, j] + M[3, i, 1] * M[4, 1, j] + M[3, i, 2] * M[4, 2, j]  # R[a']×
+    rotmat_into(V[2], M[7])  # E
+    rotmat_into(x[6:10], M[6])  # R
     right_jacobian_into(V[1], M[3], M[4])
-    for i in range(3):  # M[4] = E J_r (E = M[2]ᵀ), then M[5] = dt R[a']× E J_r
-        for j in range(3):
-            M[4, i, j] = M[2, 0, i] * M[3, 0, j] + M[2, 1, i] * M[3, 1, j] + M[2, 2, i] * M[3, 2, j]
-    for i in range(3):
-        for j in range(3):
-            M[5, i, j] = dt * (M[0, i, 0] * M[4, 0, j] + M[0, i, 1] * M[4, 1, j] + M[0, i, 2] * M[4, 2, j])
+    ins_blocks_into(M[6], M[7], V[0, 0], V[0, 1], V[0, 2], dt, M)
     half = 0.5 * dt * dt
     # P = F P Fᵀ + Q
-    _fpft(P, W, dt, half, M)
+    ins_fpft(P, W, dt, half, M)
     q_pp, q_pv, q_vv = kinematic_q(dt, fp)
     q_th = block_var(fp[FP_TH_STEP], fp[FP_TH_D2], dt)
     q_ba = block_var(fp[FP_BA_STEP], fp[FP_BA_D2], dt)

@@ -98,7 +98,7 @@ def force_aligned_force_floats(f_b: Sequence[float], b_a: Sequence[float]) -> tu
     return f0 - k * f0, f1 - k * f1, f2 - k * f2
 
 
-def force_aligned_B_floats(r: Sequence[float], f_b: Sequence[float]) -> list[float]:
+def force_aligned_B_floats(r: Sequence[float], f_b: Sequence[float]) -> Mat3f:
     """:func:`seed_bias_matrix` of a force-aligned orientation on floats: ``(R f) fᵀ / |f|²``.
 
     Args:
@@ -111,11 +111,11 @@ def force_aligned_B_floats(r: Sequence[float], f_b: Sequence[float]) -> list[flo
     f0, f1, f2 = f_b
     n2 = f0 * f0 + f1 * f1 + f2 * f2
     if n2 == 0.0:
-        return [0.0] * 9
+        return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     w0 = (r[0] * f0 + r[1] * f1 + r[2] * f2) / n2
     w1 = (r[3] * f0 + r[4] * f1 + r[5] * f2) / n2
     w2 = (r[6] * f0 + r[7] * f1 + r[8] * f2) / n2
-    return [w0 * f0, w0 * f1, w0 * f2, w1 * f0, w1 * f1, w1 * f2, w2 * f0, w2 * f1, w2 * f2]
+    return (w0 * f0, w0 * f1, w0 * f2, w1 * f0, w1 * f1, w1 * f2, w2 * f0, w2 * f1, w2 * f2)
 
 
 def seed_propagate(

@@ -40,7 +40,11 @@ PX4's integral terms are left out: they cancel a predictor that drifts from the
 filter, and this one integrates with the filter's model.
 
 The states and maps are tuples of Python floats (``conventions``' plain-float
-helpers): a step makes no small arrays.
+helpers): a step makes no small arrays.  For the built-in families the covariance
+work, and the INS family's whole step, run compiled
+(:mod:`estwork.oosm.covariance_window`: the same plain-float helpers and
+:func:`raw_step`, compiled as they are, and the block-structured ``F P Fᵀ`` of
+:mod:`estwork.filters.transitions` that the compiled replay kernels use).
 
 The online covariance is the delayed filter's carried over the window,
 ``P = Φ P_d Φᵀ + Q_w`` with ``(Φ, Q_w)`` the composition of the per-sample ``(F, Q)``
@@ -62,7 +66,6 @@ families the delayed filter's covariance is reported.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 
 import numpy as np
@@ -76,20 +79,13 @@ from estwork.conventions import (
     quat_exp_floats,
     quat_log_floats,
     quat_multiply_floats,
+    quat_normalize_floats,
     quat_to_rotmat_floats,
 )
 from estwork.errors import OosmError
 from estwork.filters.base import Filter, ImuSample
 from estwork.filters.layout import ACCEL_BIAS, ATTITUDE, GYRO_BIAS, LEVER_ARM, POSITION, VELOCITY
-from estwork.filters.models import (
-    INS_F_BLOCKS,
-    block_index,
-    force_aligned_B_floats,
-    force_aligned_force_floats,
-    ins_F_floats,
-    ins_Q,
-    seed_Q,
-)
+from estwork.filters.models import force_aligned_B_floats, force_aligned_force_floats, ins_Q, seed_Q
 from estwork.filters.tuning import Tuning
 from estwork.typing import FloatArray
 
@@ -102,7 +98,10 @@ _COMPACT = 64
 """Raw states the head has passed before they are dropped from the list (amortised)."""
 
 _CACHE = 64
-"""Step lengths whose ``F`` template and ``Q`` are kept (steps split at measurement stamps)."""
+"""Step lengths whose ``Q`` is kept (steps split at measurement stamps)."""
+
+_ROWS = 128
+"""Rows of the window's step arrays to start with (doubled when the window outgrows them)."""
 
 _ANCHOR_STEPS = 1000
 """Steps of the delayed filter between two full propagations of its covariance over the window, for the
@@ -114,10 +113,6 @@ _ZERO: Vec3f = (0.0, 0.0, 0.0)
 _UNIT: Quatf = (0.0, 0.0, 0.0, 1.0)
 
 
-_SEED_BLOCKS = block_index(9, ((0, 6), (3, 6)))
-"""The seed's attitude-dependent blocks: δp←δb_a, δv←δb_a (rows of a 9-state layout, prefix of 12)."""
-
-
 def _mat_vec(R: Mat3f, v: Vec3f) -> Vec3f:
     """``R v`` (row-major ``R``)."""
     return (
@@ -127,10 +122,30 @@ def _mat_vec(R: Mat3f, v: Vec3f) -> Vec3f:
     )
 
 
-def _unit(q: Quatf) -> Quatf:
-    """``q / |q|``."""
-    k = 1.0 / math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    return (q[0] * k, q[1] * k, q[2] * k, q[3] * k)
+RawPV = tuple[float, float, float, float, float, float]
+"""The raw velocity and position ``(u, r)`` of a predictor state."""
+
+
+def raw_step(s: tuple[float, ...], R_raw: Mat3f, f_bar: Vec3f, dt_s: float) -> RawPV:
+    """The raw ``(u, r)`` after the state ``s`` over a step of ``dt_s`` [s] with ``R f̄`` held.
+
+    ``u' = u + R f̄ dt``, ``r' = r + u dt + ½ R f̄ dt²`` (plain floats; compiled as it is by
+    :mod:`estwork.oosm.covariance_window`).
+    """
+    f0, f1, f2 = f_bar
+    a0 = R_raw[0] * f0 + R_raw[1] * f1 + R_raw[2] * f2  # a_w − g in raw coordinates
+    a1 = R_raw[3] * f0 + R_raw[4] * f1 + R_raw[5] * f2
+    a2 = R_raw[6] * f0 + R_raw[7] * f1 + R_raw[8] * f2
+    u0, u1, u2 = s[0], s[1], s[2]
+    h = 0.5 * dt_s * dt_s
+    return (
+        u0 + a0 * dt_s,
+        u1 + a1 * dt_s,
+        u2 + a2 * dt_s,
+        s[3] + u0 * dt_s + a0 * h,
+        s[4] + u1 * dt_s + a1 * h,
+        s[5] + u2 * dt_s + a2 * h,
+    )
 
 
 class OutputPredictor:
@@ -160,15 +175,24 @@ class OutputPredictor:
             and self._tuning is not None
             and self._tuning.imu_orientation == "force_aligned"
         )
+        if self._family is not None:  # numba, only where a covariance is carried
+            from estwork.jit import start_numba
+            from estwork.oosm import covariance_window
+
+            start_numba()
+            self._cw = covariance_window
         m = len(filt.cov_names)
         self._m = m
         self._seed_bias = ACCEL_BIAS in filt.cov_blocks
         self._seed_lever = LEVER_ARM in filt.cov_blocks
-        self._seed_blocks = _SEED_BLOCKS + (m - 9) * (_SEED_BLOCKS // 9)  # the 9-state indices in (m, m)
-        self._steps: dict[float, tuple[FloatArray, FloatArray]] = {}  # dt → (F template, Q)
+        self._steps: dict[float, FloatArray] = {}  # dt → Q
         self._t: list[int] = []  # raw states' stamps [ns]
         self._s: list[tuple[float, ...]] = []  # raw states (u, r[, q]): 6 or 10 floats
-        self._w: list[tuple[FloatArray, FloatArray] | None] = []  # (F, Q) into each raw state (None: first)
+        # the step into each raw state, row k for self._t[k] (estwork.oosm.covariance_window)
+        self._blk = np.zeros((_ROWS, 46))
+        self._qw = np.zeros((_ROWS, m, m))
+        self._W, self._M = np.zeros((5, 16, 16)), np.zeros((8, 3, 3))  # the kernels' scratch
+        self._P_buf = np.zeros((m, m))
         self._P: FloatArray | None = None  # the online covariance at the newest state (None: to anchor)
         self._P_d: FloatArray | None = None  # the delayed filter's covariance when it was last seen
         self._since_anchor = 0
@@ -214,7 +238,7 @@ class OutputPredictor:
         )
         if self._q is None:
             return p, v, None
-        return p, v, _unit(quat_multiply_floats(self._dq, (s[6], s[7], s[8], s[9])))
+        return p, v, quat_normalize_floats(quat_multiply_floats(self._dq, (s[6], s[7], s[8], s[9])))
 
     def _filter_pvq(self) -> tuple[Vec3f, Vec3f, Quatf | None]:
         xs = self._view()[1].tolist()
@@ -231,10 +255,11 @@ class OutputPredictor:
         self._dq, self._dR, self._c_u, self._c_r = _UNIT, _IDENTITY, _ZERO, _ZERO
         self._t = [t_ns]
         self._s = [self._to_raw(t_ns, *self._filter_pvq())]
-        self._w = [None]
+        self._blk[0, -1] = 0.0  # no step into the first state
         self._head = 0
         P_d = self._view()[2]
-        self._P, self._P_d, self._since_anchor = P_d.copy(), P_d.copy(), 0
+        self._P_buf[:] = P_d
+        self._P, self._P_d, self._since_anchor = self._P_buf, P_d.copy(), 0
 
     @property
     def t_ns(self) -> int:
@@ -282,51 +307,39 @@ class OutputPredictor:
             x, y, z, w = imu.q_wb.tolist()
             R_wb = quat_to_rotmat_floats((x, y, z, w))
             self._append(imu.t_ns, s, R_wb, f_bar, dt_s, ())
-            if self._family == "seed":
-                F, Q = self._step_maps(dt_s)
-                if self._seed_bias:  # F[0:3, 6:9] = −½dt² B;  F[3:6, 6:9] = −dt B (B = R: seed_bias_matrix)
-                    F = F.copy()
-                    c, d = -0.5 * dt_s * dt_s, -dt_s
-                    B = force_aligned_B_floats(R_wb, f_b) if self._force_aligned else R_wb
-                    F.ravel()[self._seed_blocks] = [c * e for e in B] + [d * e for e in B]
-                self._carry(F, Q)
+            if self._family == "seed":  # F's bias blocks −½dt² B, −dt B (B = R: seed_bias_matrix)
+                B = force_aligned_B_floats(R_wb, f_b) if self._force_aligned else R_wb
+                k = self._row(len(self._t) - 1)
+                self._cw.seed_step(
+                    self._P_buf, self._P is not None, B, dt_s, self._step_q(dt_s), self._blk, self._qw, k,
+                    self._m, self._W, self._M,
+                )  # fmt: skip
             return
-        q = (s[6], s[7], s[8], s[9])
         w0, w1, w2 = imu.omega_b.tolist()
         if self._b_g is not None:
             b_g = xs[self._b_g]
             w0, w1, w2 = w0 - b_g[0], w1 - b_g[1], w2 - b_g[2]
-        phi = (w0 * dt_s, w1 * dt_s, w2 * dt_s)
-        dq_phi = quat_exp_floats(phi)
-        q_new = _unit(quat_multiply_floats(q, dq_phi))  # q ⊗ Exp((ω − b_g) dt)
+        if self._family == "ins":  # the step below and its F, Q, compiled (covariance_window.ins_step)
+            k = self._row(len(self._t))
+            self._t.append(imu.t_ns)
+            self._s.append(
+                self._cw.ins_step(
+                    self._P_buf, self._P is not None, s, self._dq, (w0, w1, w2), f_bar, dt_s,
+                    self._step_q(dt_s), self._blk, self._qw, k, self._W, self._M,
+                )
+            )  # fmt: skip
+            return
+        q = (s[6], s[7], s[8], s[9])
+        dq_phi = quat_exp_floats((w0 * dt_s, w1 * dt_s, w2 * dt_s))
+        q_new = quat_normalize_floats(quat_multiply_floats(q, dq_phi))  # q ⊗ Exp((ω − b_g) dt)
         self._append(imu.t_ns, s, quat_to_rotmat_floats(q_new), f_bar, dt_s, q_new)  # f in the end's frame
-        if self._family == "ins":
-            # F at the corrected state the step starts from: R(δq ⊗ q)
-            R_wb = quat_to_rotmat_floats(_unit(quat_multiply_floats(self._dq, q)))
-            F0, Q = self._step_maps(dt_s)
-            F = F0.copy()
-            F.ravel()[INS_F_BLOCKS] = ins_F_floats(R_wb, f_bar, phi, dq_phi, dt_s)
-            self._carry(F, Q)
 
     def _append(
         self, t_ns: int, s: tuple[float, ...], R_raw: Mat3f, f_bar: Vec3f, dt_s: float, q: tuple[float, ...]
     ) -> None:
         """The raw state after ``s`` over a step of ``dt_s`` with ``R f̄`` held, attitude ``q`` after it."""
-        a0, a1, a2 = _mat_vec(R_raw, f_bar)  # a_w − g in raw coordinates
-        u0, u1, u2 = s[0], s[1], s[2]
-        h = 0.5 * dt_s * dt_s
         self._t.append(t_ns)
-        self._s.append(
-            (
-                u0 + a0 * dt_s,  # u' = u + R f̄ dt
-                u1 + a1 * dt_s,
-                u2 + a2 * dt_s,
-                s[3] + u0 * dt_s + a0 * h,  # r' = r + u dt + ½ R f̄ dt²
-                s[4] + u1 * dt_s + a1 * h,
-                s[5] + u2 * dt_s + a2 * h,
-                *q,
-            )
-        )
+        self._s.append(raw_step(s, R_raw, f_bar, dt_s) + q)
 
     def advance(self, *, updated: bool = False) -> bool:
         """Follow the delayed filter, which has just stepped to its ``t_ns``: drop what it has passed.
@@ -346,9 +359,9 @@ class OutputPredictor:
         if self._family is not None:
             self._follow_covariance(self._head, head, updated)
         if head > _COMPACT:  # drop what the head has passed, now and then
+            self._drop_rows(head)
             del self._t[:head]
             del self._s[:head]
-            del self._w[:head]
             head = 0
         self._head = head
         if t_d - self._t_ref_ns > _REBASE_NS:
@@ -382,7 +395,7 @@ class OutputPredictor:
             t0, t1, t2 = quat_log_floats(quat_multiply_floats(q_f, q_o_inv))
             dq_c = quat_exp_floats((gain_att * t0, gain_att * t1, gain_att * t2))  # q* = Exp(g δθ_w) ⊗ q_o
             R_c = quat_to_rotmat_floats(dq_c)
-            self._dq = _unit(quat_multiply_floats(dq_c, self._dq))  # G ← C ∘ G
+            self._dq = quat_normalize_floats(quat_multiply_floats(dq_c, self._dq))  # G ← C ∘ G
             self._dR = mat3_multiply_floats(R_c, self._dR)
         # the map C sends the corrected state at t_d to the target:
         # c_u = u* − R_c u_o,  c_r = r* − R_c r_o − c_u τ
@@ -399,52 +412,52 @@ class OutputPredictor:
         """Re-anchor: raw := G(raw) with ``t_ref`` at the oldest state, ``G`` := identity."""
         head = self._head
         states = [self._corrected(t, s) for t, s in zip(self._t[head:], self._s[head:], strict=True)]
+        self._drop_rows(head)
         self._t = self._t[head:]
-        self._w = self._w[head:]
         self._t_ref_ns = self._t[0]
         self._dq, self._dR, self._c_u, self._c_r = _UNIT, _IDENTITY, _ZERO, _ZERO
         self._s = [self._to_raw(t, *pvq) for t, pvq in zip(self._t, states, strict=True)]
         self._head = 0
 
-    def _step_maps(self, dt_s: float) -> tuple[FloatArray, FloatArray]:
-        """The model's ``F`` without its state-dependent blocks and ``Q`` over a step of ``dt_s``.
-
-        Cached per step length; never write them (a copy is made where blocks are filled in).
-        """
-        maps = self._steps.get(dt_s)
-        if maps is not None:
-            return maps
+    def _step_q(self, dt_s: float) -> FloatArray:
+        """The model's ``Q`` over a step of ``dt_s``, cached per step length; never write it."""
+        Q = self._steps.get(dt_s)
+        if Q is not None:
+            return Q
         assert self._tuning is not None  # only called when the family is known
         proc = self._tuning.process
-        F0 = np.eye(self._m)
-        F0[0:3, 3:6] = dt_s * np.eye(3)  # δp ← δv
         if self._family == "ins":
             Q = ins_Q(dt_s, proc)
         else:
             Q = seed_Q(self._m, dt_s, proc, bias=self._seed_bias, lever=self._seed_lever)
         if len(self._steps) > _CACHE:
             self._steps.clear()
-        self._steps[dt_s] = (F0, Q)
-        return F0, Q
+        self._steps[dt_s] = Q
+        return Q
+
+    def _row(self, k: int) -> int:
+        """Row ``k`` of the window's step arrays, for the raw state ``self._t[k]`` (grown to hold it)."""
+        if k >= len(self._blk):
+            grow = len(self._blk)
+            self._blk = np.concatenate([self._blk, np.zeros((grow, self._blk.shape[1]))])
+            self._qw = np.concatenate([self._qw, np.zeros((grow, self._m, self._m))])
+        return k
+
+    def _drop_rows(self, head: int) -> None:
+        """Shift the step rows with the lists when the states before ``head`` are dropped."""
+        n = len(self._t)
+        self._blk[: n - head] = self._blk[head:n]
+        self._qw[: n - head] = self._qw[head:n]
 
     def _anchor_steps(self, head: int) -> int:
         """Steps of the delayed filter after which the online covariance is propagated afresh."""
-        return _ANCHOR_STEPS if self._family == "seed" else max(2 * (len(self._w) - head - 1), 1)
-
-    def _carry(self, F: FloatArray, Q: FloatArray) -> None:
-        """Keep the step ``(F, Q)`` into the newest state; carry the online covariance through it."""
-        self._w.append((F, Q))
-        if self._P is not None:
-            self._P = F.dot(self._P).dot(F.T) + Q  # P = F P Fᵀ + Q
+        return _ANCHOR_STEPS if self._family == "seed" else max(2 * (len(self._t) - head - 1), 1)
 
     def _anchor(self, P_d: FloatArray, head: int) -> None:
         """The online covariance afresh: ``P_d`` propagated through every step after ``head``."""
-        P = P_d
-        for step in self._w[head + 1 :]:
-            if step is not None:
-                F, Q = step
-                P = F.dot(P).dot(F.T) + Q
-        self._P = 0.5 * (P + P.T)
+        ins = self._family == "ins"
+        self._cw.anchor(self._P_buf, P_d, self._blk, self._qw, head + 1, len(self._t), ins, self._W, self._M)
+        self._P = self._P_buf
         self._since_anchor = 0
 
     def _follow_covariance(self, old_head: int, head: int, updated: bool) -> None:
@@ -464,20 +477,10 @@ class OutputPredictor:
         elif self._P is None or self._since_anchor >= self._anchor_steps(head):
             self._anchor(P_d, head)
         elif updated and self._P_d is not None:
-            T = self._P_d
-            for step in self._w[old_head + 1 : head + 1]:  # what the window predicted for the filter
-                if step is not None:
-                    F, Q = step
-                    T = F.dot(T).dot(F.T) + Q
-            D = P_d - T
-            Phi: FloatArray | None = None
-            for step in self._w[head + 1 :]:
-                if step is not None:
-                    Phi = step[0] if Phi is None else step[0].dot(Phi)
-            if Phi is not None:
-                D = Phi.dot(D).dot(Phi.T)
-            P = self._P + D
-            self._P = 0.5 * (P + P.T)
+            self._cw.follow(
+                self._P_buf, P_d, self._P_d, self._blk, self._qw, old_head + 1, head + 1, len(self._t),
+                self._family == "ins", self._W, self._M,
+            )  # fmt: skip
         self._P_d = P_d.copy()
 
 

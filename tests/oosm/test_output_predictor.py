@@ -38,7 +38,7 @@ def test_the_plain_float_transition_is_the_filter_models(seed: int) -> None:
 
 
 @pytest.mark.parametrize("anchor_steps", [30, 10_000])
-@pytest.mark.parametrize("filter_name", ["ekf", "eskf"])
+@pytest.mark.parametrize("filter_name", ["ekf", "ekf-nobias", "ekf-lever", "eskf"])
 def test_uncorrected_the_online_covariance_is_the_filters_own_propagation(
     filter_name: str, anchor_steps: int, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -95,7 +95,7 @@ def test_re_anchoring_the_raw_coordinates_leaves_the_online_estimate(
     np.testing.assert_allclose(est.states.to_numpy(), ref.states.to_numpy(), rtol=1e-9, atol=1e-9)
 
 
-@pytest.mark.parametrize(("filter_name", "tol"), [("ekf", 1e-9), ("eskf", 1e-2)])
+@pytest.mark.parametrize(("filter_name", "tol"), [("ekf", 1e-9), ("ekf-lever", 1e-9), ("eskf", 1e-2)])
 def test_the_carried_online_covariance_is_the_delayed_one_propagated_over_the_window(
     filter_name: str, tol: float, monkeypatch: pytest.MonkeyPatch
 ) -> None:
