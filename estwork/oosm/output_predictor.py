@@ -55,12 +55,15 @@ It is carried, not recomposed: each new sample maps it, ``P ← F P Fᵀ + Q``; 
 the delayed filter that only predicted leaves it (the filter's own ``F`` for that
 sample differs from the window's only by where it was linearised); a step that
 updated the filter adds the change ``D`` of ``P_d`` beyond the window's prediction,
-carried to now, ``P ← P + Φ D Φᵀ``; and every two window lengths (INS family; the
-seed family's ``F`` are the filter's exactly, only round-off is cleared, every
-``_ANCHOR_STEPS``) it is propagated afresh from ``P_d`` through the window, so the
-linearisation differences never build up beyond two windows.  With the seed family
-this equals ``Φ P_d Φᵀ + Q_w`` to round-off; with the INS family to about 1e-2 of
-the variances (tests/oosm).  For a filter whose model is not one of the built-in
+carried to now, ``P ← P + Φ D Φᵀ``; and every two window lengths, at most every
+``_INS_ANCHOR_STEPS`` steps (INS family; the seed family's ``F`` are the filter's
+exactly, only round-off is cleared, every ``_ANCHOR_STEPS``) it is propagated afresh
+from ``P_d`` through the window, so the linearisation differences never build up: each
+``Φ D Φᵀ`` carries the difference between the filter's and the window's ``F`` of the
+steps passed, amplified over the rest of the window, and over 360 steps of a 0.9 s
+window they reach 70 % of an entry (40 steps: 2 %).  With the seed family this equals
+``Φ P_d Φᵀ + Q_w`` to round-off; with the INS family to about 1e-2 of the variances
+for a 0.1 s window, 3e-2 for 0.9 s (tests/oosm).  For a filter whose model is not one of the built-in
 families the delayed filter's covariance is reported.
 """
 
@@ -105,8 +108,12 @@ _ROWS = 128
 
 _ANCHOR_STEPS = 1000
 """Steps of the delayed filter between two full propagations of its covariance over the window, for the
-seed family (whose ``F`` is the filter's exactly: only round-off to clear); the INS family's every window
-length (its ``F`` are linearised at the predictor's states, which later updates move)."""
+seed family (whose ``F`` is the filter's exactly: only round-off to clear)."""
+
+_INS_ANCHOR_STEPS = 40
+"""The INS family's: every two window lengths, at most this many steps (its ``F`` are linearised at
+the predictor's states, which later updates move; a compiled propagation over a window of ``w``
+samples costs about ``0.2 w`` µs)."""
 
 _IDENTITY: Mat3f = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 _ZERO: Vec3f = (0.0, 0.0, 0.0)
@@ -175,22 +182,23 @@ class OutputPredictor:
             and self._tuning is not None
             and self._tuning.imu_orientation == "force_aligned"
         )
+        m = len(filt.cov_names)
+        self._m = m
+        # the step into each raw state, row k for self._t[k] (estwork.oosm.covariance_window)
+        self._blk, self._qw, self._dt_col = np.zeros((0, 0)), np.zeros((0, m, m)), 0
         if self._family is not None:  # numba, only where a covariance is carried
             from estwork.jit import start_numba
             from estwork.oosm import covariance_window
 
             start_numba()
             self._cw = covariance_window
-        m = len(filt.cov_names)
-        self._m = m
+            self._blk, self._qw = np.zeros((_ROWS, covariance_window.ROW)), np.zeros((_ROWS, m, m))
+            self._dt_col = covariance_window.DT
         self._seed_bias = ACCEL_BIAS in filt.cov_blocks
         self._seed_lever = LEVER_ARM in filt.cov_blocks
         self._steps: dict[float, FloatArray] = {}  # dt → Q
         self._t: list[int] = []  # raw states' stamps [ns]
         self._s: list[tuple[float, ...]] = []  # raw states (u, r[, q]): 6 or 10 floats
-        # the step into each raw state, row k for self._t[k] (estwork.oosm.covariance_window)
-        self._blk = np.zeros((_ROWS, 46))
-        self._qw = np.zeros((_ROWS, m, m))
         self._W, self._M = np.zeros((5, 16, 16)), np.zeros((8, 3, 3))  # the kernels' scratch
         self._P_buf = np.zeros((m, m))
         self._P: FloatArray | None = None  # the online covariance at the newest state (None: to anchor)
@@ -255,7 +263,8 @@ class OutputPredictor:
         self._dq, self._dR, self._c_u, self._c_r = _UNIT, _IDENTITY, _ZERO, _ZERO
         self._t = [t_ns]
         self._s = [self._to_raw(t_ns, *self._filter_pvq())]
-        self._blk[0, -1] = 0.0  # no step into the first state
+        if self._family is not None:
+            self._blk[0, self._dt_col] = 0.0  # no step into the first state
         self._head = 0
         P_d = self._view()[2]
         self._P_buf[:] = P_d
@@ -445,13 +454,17 @@ class OutputPredictor:
 
     def _drop_rows(self, head: int) -> None:
         """Shift the step rows with the lists when the states before ``head`` are dropped."""
+        if self._family is None:  # no rows are written for a filter of no built-in family
+            return
         n = len(self._t)
         self._blk[: n - head] = self._blk[head:n]
         self._qw[: n - head] = self._qw[head:n]
 
     def _anchor_steps(self, head: int) -> int:
         """Steps of the delayed filter after which the online covariance is propagated afresh."""
-        return _ANCHOR_STEPS if self._family == "seed" else max(2 * (len(self._t) - head - 1), 1)
+        if self._family == "seed":
+            return _ANCHOR_STEPS
+        return max(min(2 * (len(self._t) - head - 1), _INS_ANCHOR_STEPS), 1)
 
     def _anchor(self, P_d: FloatArray, head: int) -> None:
         """The online covariance afresh: ``P_d`` propagated through every step after ``head``."""

@@ -9,7 +9,8 @@ import pytest
 
 from estwork.errors import OosmError
 from estwork.eval import metrics
-from estwork.filters import Tuning, make_filter
+from estwork.filters import Filter, Tuning, make_filter
+from estwork.filters.adapter import seed_ekf_adapter
 from estwork.filters.base import ImuSample
 from estwork.filters.layout import ATTITUDE, POSITION, VELOCITY
 from estwork.io import Log
@@ -98,27 +99,47 @@ def _fixed_bias_tuning(filter_name: str) -> Tuning:
     proc = dataclasses.replace(
         TUNING.process, accel_bias_rw_mps3_per_rthz=0.0, gyro_bias_rw_radps2_per_rthz=0.0
     )
-    n = {"ekf": 9, "eskf": 15}[filter_name]
+    n = {"ekf": 9, "adapter": 9, "eskf": 15}[filter_name]
     p0 = [1e-4] * 3 + [1e-3] * 3 + ([1e-4] * 3 if n == 15 else []) + [0.0] * (n - 6 - (3 if n == 15 else 0))
     return dataclasses.replace(
         TUNING, process=proc, initial=dataclasses.replace(TUNING.initial, p0_var=tuple(p0))
     )
 
 
-@pytest.mark.parametrize(("filter_name", "orientation"), ORIENTED)
+def _filter(name: str, tuning: Tuning) -> Filter:
+    """A built-in filter, or ``adapter``: the seed model as user functions, of no built-in family."""
+    if name != "adapter":
+        return make_filter(name, tuning)
+    filt = seed_ekf_adapter(tuning)
+    filt.tuning = None  # as a user's model: the predictor knows no F, Q for it
+    return filt
+
+
+@pytest.mark.parametrize(
+    ("filter_name", "orientation", "delay_s"),
+    [
+        *((f, o, 0.1) for f, o in ORIENTED),
+        ("ekf", "attitude", 0.9),
+        ("eskf", "attitude", 0.9),
+        ("adapter", "attitude", 0.1),
+        ("adapter", "attitude", 0.9),
+    ],
+)
 def test_full_correction_is_the_delayed_filter_propagated_with_its_own_predict(
-    filter_name: str, orientation: str
+    filter_name: str, orientation: str, delay_s: float
 ) -> None:
     # every event of a fast log through horizon by hand; after each IMU sample the online state must be
     # the delayed filter's state carried through the buffered samples by a copy of the filter itself
-    log = synthetic_log(SyntheticSpec(duration_s=2.0, omega_radps=2.0, radius_m=1.5), seed=3)
+    # (0.9 s: a window of 180 samples, beyond the predictor's first 128 rows, compacted as it moves)
+    log = synthetic_log(SyntheticSpec(duration_s=2.0 + delay_s, omega_radps=2.0, radius_m=1.5), seed=3)
     tuning = dataclasses.replace(_fixed_bias_tuning(filter_name), imu_orientation=orientation)
-    filt = make_filter(filter_name, tuning)
+    filt = _filter(filter_name, tuning)
     inputs = prepare_inputs(log)
     t0 = inputs.t0_ns
     filt.initialize(initial_state(filt, log, tuning, "truth", t0), initial_covariance(filt, tuning), t0)
-    strategy = make_strategy("horizon", filt, Gate(tuning.gate), HorizonOptions(delay_s=0.1))
-    shadow = make_filter(filter_name, tuning)  # the same filter, restored to the delayed one's state
+    options = HorizonOptions(horizon_s=max(0.5, delay_s + 0.05), delay_s=delay_s)
+    strategy = make_strategy("horizon", filt, Gate(tuning.gate), options)
+    shadow = _filter(filter_name, tuning)  # the same filter, restored to the delayed one's state
     shadow.initialize(initial_state(filt, log, tuning, "truth", t0), initial_covariance(filt, tuning), t0)
     b = filt.blocks
     seen: list[ImuSample] = []
@@ -142,14 +163,18 @@ def test_full_correction_is_the_delayed_filter_propagated_with_its_own_predict(
         assert ref.t_ns == online.t_ns == imu.t_ns
         for block in (POSITION, VELOCITY) + ((ATTITUDE,) if ATTITUDE in b else ()):
             np.testing.assert_allclose(online.x[b[block]], ref.x[b[block]], rtol=0, atol=1e-9)
-        scale = np.sqrt(np.outer(np.diag(ref.P), np.diag(ref.P)))
-        worst_p_rel = max(worst_p_rel, float(np.max(np.abs(online.P - ref.P) / np.maximum(scale, 1e-30))))
+        if filter_name == "adapter":  # no model to carry it with: the delayed filter's covariance
+            np.testing.assert_array_equal(online.P, filt.estimate().P)
+        else:
+            scale = np.sqrt(np.outer(np.diag(ref.P), np.diag(ref.P)))
+            rel = np.abs(online.P - ref.P) / np.maximum(scale, 1e-30)
+            worst_p_rel = max(worst_p_rel, float(np.max(rel)))
         checked += shadow.t_ns > filt.t_ns  # the filter is behind: something was propagated
         seen = [s for s in seen if s.t_ns > filt.t_ns]
     assert checked > 0.8 * len(inputs.imu_t_ns)
     assert strategy.counts.applied > 30
     # the covariance is carried with F evaluated along the predictor's states as they were then
-    assert worst_p_rel < 1e-2
+    assert worst_p_rel < (1e-2 if delay_s < 0.5 else 3e-2)
 
 
 def test_a_measurement_later_than_the_delay_rewinds_so_the_filter_stays_stamp_ordered() -> None:
