@@ -14,7 +14,7 @@ indexed like the predictor's lists of states:
 write a row and carry the online covariance through it (``P ← F P Fᵀ + Q``);
 :func:`anchor` propagates the delayed filter's covariance afresh over rows ``lo … hi − 1``;
 :func:`follow` adds what an update of the delayed filter changed, carried over the rest of
-the window.  ``W`` (≥ 5, 16, 16) and ``M`` (≥ 8, 3, 3) are scratch.
+the window.  ``W`` (≥ 3, 16, 16) and ``M`` (≥ 8, 3, 3) are scratch.
 
 Importing this module imports numba: the predictor imports it when it first carries a
 covariance.
@@ -254,6 +254,8 @@ def follow(
     lo: int,
     hi: int,
     ins: bool,
+    T: FloatArray,
+    D: FloatArray,
     W: FloatArray,
     M: FloatArray,
 ) -> None:
@@ -273,11 +275,12 @@ def follow(
         lo: First row after the filter's state.
         hi: One past the newest row.
         ins: The INS family (else the seed family).
-        W: Scratch; ``W[3]`` and ``W[4]`` hold ``T`` and ``D``.
+        T: Scratch (n, n), C-ordered like ``P`` (one compiled variant of the window for both).
+        D: Scratch (n, n), C-ordered.
+        W: Scratch.
         M: Scratch.
     """
     n = P.shape[0]
-    T, D = W[3, :n, :n], W[4, :n, :n]
     for r in range(n):
         for c in range(n):
             T[r, c] = P_d_old[r, c]

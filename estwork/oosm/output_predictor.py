@@ -199,7 +199,8 @@ class OutputPredictor:
         self._steps: dict[float, FloatArray] = {}  # dt → Q
         self._t: list[int] = []  # raw states' stamps [ns]
         self._s: list[tuple[float, ...]] = []  # raw states (u, r[, q]): 6 or 10 floats
-        self._W, self._M = np.zeros((5, 16, 16)), np.zeros((8, 3, 3))  # the kernels' scratch
+        self._W, self._M = np.zeros((3, 16, 16)), np.zeros((8, 3, 3))  # the kernels' scratch
+        self._T, self._D = np.zeros((m, m)), np.zeros((m, m))
         self._P_buf = np.zeros((m, m))
         self._P: FloatArray | None = None  # the online covariance at the newest state (None: to anchor)
         self._P_d: FloatArray | None = None  # the delayed filter's covariance when it was last seen
@@ -469,6 +470,7 @@ class OutputPredictor:
     def _anchor(self, P_d: FloatArray, head: int) -> None:
         """The online covariance afresh: ``P_d`` propagated through every step after ``head``."""
         ins = self._family == "ins"
+        P_d = np.ascontiguousarray(P_d)
         self._cw.anchor(self._P_buf, P_d, self._blk, self._qw, head + 1, len(self._t), ins, self._W, self._M)
         self._P = self._P_buf
         self._since_anchor = 0
@@ -491,8 +493,8 @@ class OutputPredictor:
             self._anchor(P_d, head)
         elif updated and self._P_d is not None:
             self._cw.follow(
-                self._P_buf, P_d, self._P_d, self._blk, self._qw, old_head + 1, head + 1, len(self._t),
-                self._family == "ins", self._W, self._M,
+                self._P_buf, np.ascontiguousarray(P_d), self._P_d, self._blk, self._qw, old_head + 1,
+                head + 1, len(self._t), self._family == "ins", self._T, self._D, self._W, self._M,
             )  # fmt: skip
         self._P_d = P_d.copy()
 

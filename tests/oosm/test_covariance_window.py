@@ -23,7 +23,7 @@ def _spd(rng: np.random.Generator, n: int) -> np.ndarray:
 
 
 def _scratch(m: int, rows: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    return np.zeros((rows, cw.ROW)), np.zeros((rows, m, m)), np.zeros((5, 16, 16)), np.zeros((8, 3, 3))
+    return np.zeros((rows, cw.ROW)), np.zeros((rows, m, m)), np.zeros((3, 16, 16)), np.zeros((8, 3, 3))
 
 
 def _unit_q(rng: np.random.Generator) -> np.ndarray:
@@ -120,5 +120,5 @@ def test_anchor_and_follow_are_the_dense_window_products(ins: bool) -> None:
     D = P_d - dense(P_old, passed, lo, True)
     expected = P_on + dense(D, lo, rows, False)
     P = P_on.copy()
-    cw.follow(P, P_d, P_old, blk, qw, passed, lo, rows, ins, W, M)
+    cw.follow(P, P_d, P_old, blk, qw, passed, lo, rows, ins, np.zeros((m, m)), np.zeros((m, m)), W, M)
     np.testing.assert_allclose(P, 0.5 * (expected + expected.T), rtol=1e-10, atol=1e-8)
