@@ -281,10 +281,7 @@ def follow(
         M: Scratch.
     """
     n = P.shape[0]
-    for r in range(n):
-        for c in range(n):
-            T[r, c] = P_d_old[r, c]
-    _window(T, blk, qw, passed, lo, True, ins, n, W, M)
+    anchor(T, P_d_old, blk, qw, passed, lo, ins, W, M)
     for r in range(n):
         for c in range(n):
             D[r, c] = P_d[r, c] - T[r, c]
