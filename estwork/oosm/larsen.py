@@ -29,7 +29,8 @@ step by step); see :mod:`estwork.oosm.linearized`.  So that a later measurement 
 inside this one's delay sees a state at its stamp that knows ``y_s`` (the usual case at
 20 Hz with 0.1 s delay), the same correction ``M*(j) K_s ν_s`` (and its covariance) is kept
 with every stored step ``j`` between ``s`` and ``k`` and applied when that step is restored:
-one ``n×n`` product per step, no filter step re-run.  With that, measurements arriving in
+one ``n × (k+1)`` product per step (``M*`` itself is never formed: ``[K_s L | K_s ν_s]`` with
+``S_s = L Lᵀ`` is carried instead), no filter step re-run.  With that, measurements arriving in
 stamp order give exactly the reprocessed filter for a linear model.
 """
 
@@ -55,31 +56,66 @@ class LarsenOptions(HistoryOptions):
     """
 
 
+def _cholesky(S: FloatArray) -> FloatArray | None:
+    """``L`` with ``S = L Lᵀ`` (of S's symmetric part), or None where S is not positive definite."""
+    try:
+        return np.asarray(np.linalg.cholesky(0.5 * (S + S.T)), dtype=np.float64)
+    except np.linalg.LinAlgError:
+        return None
+
+
 @register_strategy("larsen", options=LarsenOptions)
 class Larsen(LinearizedStrategy[LarsenOptions]):
     """Larsen et al. 1998: the gain at the stamp, extrapolated to now by the product of the ``F``s."""
 
     def _correction(self, at: AtStamp, widen: FloatArray | None) -> Correction:
-        """``δx = M K_s ν_s``, ``ΔP = M K_s S_s K_sᵀ Mᵀ`` (module docstring)."""
+        """``δx = M K_s ν_s``, ``ΔP = M K_s S_s K_sᵀ Mᵀ`` (module docstring).
+
+        ``M`` is never formed: ``Z = [K_s L | K_s ν_s]`` (``S_s = L Lᵀ``) is carried through the
+        transitions and factors instead, so each step costs one ``n × (k+1)`` product and its
+        ``ΔP = Y Yᵀ`` (``Y`` the first ``k`` columns) one more, not two ``n × n`` products.
+        """
         H, R, nu = at.lin.H, at.lin.R, at.lin.nu
         P_s = at.P if widen is None else at.P + widen
         S = H @ P_s @ H.T + R  # S_s = H P_s Hᵀ + R
         K = solve(S, H @ P_s).T  # K_s = P_s Hᵀ S_s⁻¹
-        m = len(P_s)
-        M = np.eye(m)
+        k = len(nu)
+        L = _cholesky(S)
+        if L is None:  # S not positive definite to working precision: the products with M formed
+            return self._correction_dense(K, S, nu, at)
+        Z = np.hstack([K @ L, (K @ nu)[:, None]])  # [Y | δx] at the stamp
         for f in at.factors[0]:  # measurements fused already, stamped after s (overtaking ones)
-            M = f @ M
+            Z = f @ Z
         carried = []
         last = len(at.transitions) - 1
         for j, tr in enumerate(at.transitions):  # M* = Π (I − K' H') F_j, oldest first
-            M = tr.F @ M
+            Z = tr.F @ Z
             if j < last:  # the stored state at the end of step j gets the same correction
+                Y = Z[:, :k]
+                carried.append((Z[:, k].copy(), Y @ Y.T))
+            for f in at.factors[j + 1]:
+                Z = f @ Z
+        Y = Z[:, :k]
+        at_base = (K @ nu, K @ S @ K.T) if at.transitions else None
+        factor = np.eye(len(P_s)) - K @ H
+        return Correction(nu, S, Z[:, k].copy(), Y @ Y.T, tuple(carried), at_base=at_base, factor=factor)
+
+    @staticmethod
+    def _correction_dense(K: FloatArray, S: FloatArray, nu: FloatArray, at: AtStamp) -> Correction:
+        """The same with ``M`` formed (where ``S`` has no Cholesky factor)."""
+        M = np.eye(len(K))
+        for f in at.factors[0]:
+            M = f @ M
+        carried = []
+        last = len(at.transitions) - 1
+        for j, tr in enumerate(at.transitions):
+            M = tr.F @ M
+            if j < last:
                 MK = M @ K
                 carried.append((MK @ nu, MK @ S @ MK.T))
             for f in at.factors[j + 1]:
                 M = f @ M
         MK = M @ K
         at_base = (K @ nu, K @ S @ K.T) if at.transitions else None
-        return Correction(
-            nu, S, MK @ nu, MK @ S @ MK.T, tuple(carried), at_base=at_base, factor=np.eye(m) - K @ H
-        )
+        factor = np.eye(len(K)) - K @ at.lin.H
+        return Correction(nu, S, MK @ nu, MK @ S @ MK.T, tuple(carried), at_base=at_base, factor=factor)

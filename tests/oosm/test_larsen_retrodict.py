@@ -13,7 +13,7 @@ from estwork.filters import Filter, LinearizedFilter, Tuning, make_filter
 from estwork.filters.adapter import seed_ekf_adapter
 from estwork.filters.tuning import GateTuning
 from estwork.io import Log
-from estwork.oosm import Gate, make_strategy
+from estwork.oosm import Gate, larsen, make_strategy
 from estwork.replay import replay
 from estwork.sim.kinematic import SyntheticSpec, synthetic_log
 
@@ -79,6 +79,16 @@ def test_stamps_between_imu_samples_split_the_step_as_reprocess_does(strategy: s
 
 def test_larsen_equals_reprocess_on_a_linear_model_when_arrivals_keep_stamp_order() -> None:
     x_ref, P_ref = _run(DENSE, make_filter("ekf", TUNING), "reprocess")
+    x, P = _run(DENSE, make_filter("ekf", TUNING), "larsen")
+    np.testing.assert_allclose(x, x_ref, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(P, P_ref, rtol=1e-9, atol=1e-15)
+
+
+def test_larsen_without_a_cholesky_factor_of_s_forms_the_products_and_gives_the_same(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    x_ref, P_ref = _run(DENSE, make_filter("ekf", TUNING), "larsen")
+    monkeypatch.setattr(larsen, "_cholesky", lambda S: None)
     x, P = _run(DENSE, make_filter("ekf", TUNING), "larsen")
     np.testing.assert_allclose(x, x_ref, rtol=0, atol=1e-9)
     np.testing.assert_allclose(P, P_ref, rtol=1e-9, atol=1e-15)
