@@ -36,6 +36,7 @@ from estwork.fast.linalg import (
     njit_borrowing,
     rotmat_at_into,
 )
+from estwork.filters.models import force_aligned_B_floats, force_aligned_force_floats
 from estwork.filters.transitions import seed_fpft
 from estwork.typing import FloatArray, FloatColumns
 
@@ -43,6 +44,10 @@ __all__ = ["EKF_NX", "ekf_carry_correction", "ekf_predict", "ekf_update"]
 
 EKF_NX = 9
 """Size of the state and of the covariance."""
+
+# the force-aligned bias model's plain-float helpers (the filterpy path's), compiled as they are
+force_less_bias = njit(cache=True)(force_aligned_force_floats)
+_bias_matrix = njit(cache=True)(force_aligned_B_floats)
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
@@ -88,19 +93,19 @@ def ekf_predict(
     rotmat_at_into(q_wb, i, R)
     if dt == 0.0:
         return  # a sample at the current time only refreshes the attitude input
-    B = W[7]  # B of a_w = R f − B b_a + g (seed_bias_matrix), its 3×3 corner
-    f0, f1, f2 = f_b[0][i], f_b[1][i], f_b[2][i]
-    if fp[FP_FORCE_ALIGNED] != 0.0:  # B = (R f̂) f̂ᵀ: the bias acts along the measured force only
-        n2 = f0 * f0 + f1 * f1 + f2 * f2
-        k = (f0 * x[6] + f1 * x[7] + f2 * x[8]) / n2 if n2 > 0.0 else 0.0
-        a0, a1, a2 = f0 - k * f0, f1 - k * f1, f2 - k * f2
-        for r in range(3):
-            w = (R[r, 0] * f0 + R[r, 1] * f1 + R[r, 2] * f2) / n2 if n2 > 0.0 else 0.0
-            B[r, 0], B[r, 1], B[r, 2] = w * f0, w * f1, w * f2
+    # B of a_w = R f − B b_a + g (seed_bias_matrix): R, or (R f̂) f̂ᵀ in W[7]'s 3×3 corner when the
+    # bias acts along the measured force only
+    f = (f_b[0][i], f_b[1][i], f_b[2][i])
+    if fp[FP_FORCE_ALIGNED] != 0.0:
+        a0, a1, a2 = force_less_bias(f, (x[6], x[7], x[8]))
+        r = (R[0, 0], R[0, 1], R[0, 2], R[1, 0], R[1, 1], R[1, 2], R[2, 0], R[2, 1], R[2, 2])
+        b = _bias_matrix(r, f)
+        B = W[7]
+        for k in range(3):
+            B[k, 0], B[k, 1], B[k, 2] = b[3 * k], b[3 * k + 1], b[3 * k + 2]
     else:
-        a0, a1, a2 = f0 - x[6], f1 - x[7], f2 - x[8]
-        for r in range(3):
-            B[r, 0], B[r, 1], B[r, 2] = R[r, 0], R[r, 1], R[r, 2]
+        a0, a1, a2 = f[0] - x[6], f[1] - x[7], f[2] - x[8]
+        B = R
     aw0 = R[0, 0] * a0 + R[0, 1] * a1 + R[0, 2] * a2
     aw1 = R[1, 0] * a0 + R[1, 1] * a1 + R[1, 2] * a2
     aw2 = R[2, 0] * a0 + R[2, 1] * a1 + R[2, 2] * a2 - fp[FP_GRAVITY]

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from estwork.fast.ekf import block_var, kinematic_q
+from estwork.fast.ekf import block_var, force_less_bias, kinematic_q
 from estwork.fast.layout import (
     FP_BA_D2,
     FP_BA_STEP,
@@ -81,15 +81,11 @@ def ukf_predict(
     a, aw = ws[V3][0], ws[V3][1]
     half = 0.5 * dt * dt
     g = -fp[FP_GRAVITY]
-    f0, f1, f2 = f_b[0][i], f_b[1][i], f_b[2][i]
-    n2 = f0 * f0 + f1 * f1 + f2 * f2
-    aligned = fp[FP_FORCE_ALIGNED] != 0.0 and n2 > 0.0  # a = f − f̂ f̂ᵀ b_a (seed_propagate)
+    f = (f_b[0][i], f_b[1][i], f_b[2][i])
+    aligned = fp[FP_FORCE_ALIGNED] != 0.0  # a = f − f̂ f̂ᵀ b_a (seed_propagate)
     for s in range(ws[SIG].shape[0]):  # fx: p' = p + T v + ½T² a_w, v' = v + T a_w, a_w = R (f − b_a) + g
         if aligned:
-            kb = (f0 * ws[SIG][s, 6] + f1 * ws[SIG][s, 7] + f2 * ws[SIG][s, 8]) / n2
-            a[0], a[1], a[2] = f0 - kb * f0, f1 - kb * f1, f2 - kb * f2
-        elif fp[FP_FORCE_ALIGNED] != 0.0:
-            a[0], a[1], a[2] = f0, f1, f2
+            a[0], a[1], a[2] = force_less_bias(f, (ws[SIG][s, 6], ws[SIG][s, 7], ws[SIG][s, 8]))
         else:
             for k in range(3):
                 a[k] = f_b[k][i] - ws[SIG][s, 6 + k]

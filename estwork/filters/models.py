@@ -145,8 +145,7 @@ def seed_propagate(
     if not bias:
         a = f_b
     elif force_aligned:
-        n2 = float(f_b @ f_b)
-        a = f_b - (float(f_b @ x[6:9]) / n2) * f_b if n2 > 0.0 else f_b  # f − f̂ f̂ᵀ b_a
+        a = np.array(force_aligned_force_floats(f_b.tolist(), x[6:9].tolist()))  # f − f̂ f̂ᵀ b_a
     else:
         a = f_b - x[6:9]
     a_w = R_wb @ a + g_w
