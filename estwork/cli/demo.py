@@ -1,39 +1,54 @@
-"""``estwork demo [-o DIR] [--quick]``: shipped logs through several filters and strategies, then the report.
+"""``estwork demo [-o DIR] [--quick]``: the workbench end to end on the shipped logs, in one report.
 
-The demo is a compare (:func:`estwork.compare.run_compare`) over the shipped logs × ekf, eskf ×
-naive, reprocess, with the tuning of the simulator that made the logs and the initial state from
-the truth.  ``DIR`` is the compare's folder (``jobs/<job_id>/``, ``results.parquet``,
-``results.csv``, ``report/``) plus ``summary.json``: the three numbers the demo prints.
+What it runs, from the shipped simulated logs (``datasets/``) and scenarios:
+
+- a compare (:func:`estwork.compare.run_compare`) over the logs × ekf, eskf × every delay
+  strategy (naive, reprocess, horizon, larsen, retrodict), with the tuning of the simulator
+  that made the logs and the initial state from the truth;
+- ``estwork tune`` of the eskf with reprocess on the figure-eight, started from the filter's
+  defaults (the log carries no noise description) and fitted on the innovations alone;
+- ``estwork fly`` of the wind task 3.2 in closed loop on the ekf's estimate, with and
+  without delay compensation, scored against the seed team's figures.
+
+The tune and the flights run in two processes beside the compare's.  ``DIR`` is the compare's
+folder (``jobs/<job_id>/``, ``results.parquet``, ``results.csv``) plus ``tune/``,
+``flights/<name>/``, ``report/`` (the comparison, then a section on the tuning and one on
+the flights, then every run) and ``summary.json`` (what the demo prints,
+:mod:`estwork.cli.demo_summary`).  It is built beside ``DIR`` and swapped in when finished.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import shutil
-import statistics
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from estwork.cli.demo_summary import STRICT_KEYS, summarise, summarise_flights, summarise_tune
 from estwork.cli.options import MAX_JOBS, bounded_int
 
 if TYPE_CHECKING:
-    from estwork.compare import CompareSpec
+    from estwork.compare import CompareResult, CompareSpec
 
 __all__ = [
     "DATASETS",
     "FILTERS",
+    "FLIGHTS",
     "STRATEGIES",
     "SUMMARY_KEYS",
+    "TUNE",
     "TUNING",
+    "SideTask",
     "add_arguments",
     "demo_spec",
     "run",
     "run_demo",
+    "side_tasks",
     "summarise",
 ]
 
@@ -45,10 +60,15 @@ FULL_LOGS = ("figure8", "t3_3_gust")
 (the hover and wind logs, which tell the same as the gust one, are left out to keep it about a minute)."""
 QUICK_LOGS = ("figure8",)
 TUNING = Path(__file__).resolve().parents[1] / "filters" / "tunings" / "euroc_c3_sim.toml"
-"""The tuning of every demo job: the noise of the simulator that made the shipped logs."""
+"""The tuning of every compare job: the noise of the simulator that made the shipped logs."""
 FILTERS = ("ekf", "eskf")
-STRATEGIES = ("naive", "reprocess")
-SUMMARY_KEYS = ("best_position_rmse_m", "reprocess_gain", "nees_in_band_fraction")
+STRATEGIES = ("naive", "reprocess", "horizon", "larsen", "retrodict")
+TUNE = ("figure8", "eskf", "reprocess")
+"""What ``tune`` fits: log, filter, delay strategy (the compare's job of these, with :data:`TUNING`, is its
+reference)."""
+FLIGHTS = (("t3_2_wind", "ekf", "reprocess"), ("t3_2_wind", "ekf", "naive"))
+"""The closed-loop flights: scenario, filter, delay strategy (default gains and flight tuning)."""
+SUMMARY_KEYS = STRICT_KEYS
 """Keys of ``summary.json`` that a fresh run must reproduce (wall times are not among them)."""
 SUMMARY = "summary.json"
 DEFAULT_OUT = Path("reports/demo")
@@ -58,10 +78,10 @@ _COMMITTED_COPY = {"summary.json", "results.csv", "report"}
 
 
 def demo_spec(*, quick: bool, datasets: Path = DATASETS, command: str = "estwork demo") -> CompareSpec:
-    """The demo's compare: :data:`FULL_LOGS` (figure8 alone if ``quick``) × ekf, eskf × naive, reprocess.
+    """The demo's compare: :data:`FULL_LOGS` (figure8 alone if ``quick``) × filters × strategies.
 
     Args:
-        quick: Run the figure-eight alone (4 jobs instead of 8).
+        quick: Run the figure-eight alone (10 jobs instead of 20).
         datasets: Folder of the shipped logs.
         command: The command line, recorded in every run.
 
@@ -81,51 +101,81 @@ def demo_spec(*, quick: bool, datasets: Path = DATASETS, command: str = "estwork
     )
 
 
-def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """The three numbers of the demo from its results rows (``log``, ``filter``, ``oosm`` + metrics).
+@dataclass(frozen=True, slots=True)
+class SideTask:
+    """An estwork command the demo runs beside its compare, writing into the demo folder.
 
-    Args:
-        rows: One mapping per job; ``log`` is the log's path or name (its stem is shown).
+    Attributes:
+        name: Its folder in the demo folder (``tune``, ``flights/t3_2_wind_ekf_reprocess``).
+        argv: The command's arguments, ``-o`` relative to the demo folder (where it runs).
+    """
+
+    name: str
+    argv: tuple[str, ...]
+
+    def shown(self, out: Path) -> str:
+        """The command as a reader would type it from the current folder (``-o`` into ``out``)."""
+        import shlex
+
+        args = list(self.argv)
+        args[args.index("-o") + 1] = _relative(out / self.name)
+        return shlex.join(["estwork", *(_relative(Path(a)) if a.startswith("/") else a for a in args)])
+
+
+def _relative(path: Path) -> str:
+    """``path`` relative to the current folder when it lies below it, else as given."""
+    try:
+        return str(Path(os.path.abspath(path)).relative_to(Path.cwd()))
+    except ValueError:
+        return str(path)
+
+
+def side_tasks(datasets: Path = DATASETS) -> list[SideTask]:
+    """The tune (:data:`TUNE`) and the flights (:data:`FLIGHTS`), each quiet."""
+    log, filt, oosm = TUNE
+    tasks = [
+        SideTask(
+            "tune",
+            (
+                "tune",
+                str((datasets / f"{log}.bag").absolute()),
+                "--filter",
+                filt,
+                "--oosm",
+                oosm,
+                "--init",
+                "truth",
+                "-o",
+                "tune",
+                "--quiet",
+            ),
+        )
+    ]
+    for scenario, filt, oosm in FLIGHTS:
+        name = f"flights/{scenario}_{filt}_{oosm}"
+        tasks.append(
+            SideTask(name, ("fly", scenario, "--filter", filt, "--oosm", oosm, "-o", name, "--quiet"))
+        )
+    return tasks
+
+
+def run_side_task(cwd: str, argv: Sequence[str]) -> tuple[int, str]:
+    """Run one estwork command in ``cwd`` with its output kept (a worker process of the demo).
 
     Returns:
-        ``best_position_rmse_m`` [m] and ``best_run`` (lowest online position RMSE),
-        ``reprocess_gain`` (median over log × filter of naive / reprocess online position
-        RMSE), ``reprocess_gain_by_log`` (the same median per log stem),
-        ``nees_in_band_fraction`` (of the best run; 0.95 for a consistent filter),
-        ``runs`` (the number of rows).
-
-    Raises:
-        ValueError: No row has a finite ``position_rmse_m``.
+        The exit code and the last line it wrote to stderr (its error, if any).
     """
-    scored = [
-        r for r in rows if isinstance(r.get("position_rmse_m"), float) and math.isfinite(r["position_rmse_m"])
-    ]
-    if not scored:
-        msg = "no demo run has a position RMSE; see the error column of results.csv"
-        raise ValueError(msg)
-    best = min(scored, key=lambda r: r["position_rmse_m"])
-    gains: list[float] = []
-    by_log: dict[str, list[float]] = {}
-    for r in scored:
-        if r["oosm"] != "naive":
-            continue
-        twin = [
-            q
-            for q in scored
-            if q["oosm"] == "reprocess" and (q["log"], q["filter"]) == (r["log"], r["filter"])
-        ]
-        if twin:
-            gains.append(r["position_rmse_m"] / twin[0]["position_rmse_m"])
-            by_log.setdefault(Path(str(r["log"])).stem, []).append(gains[-1])
-    nees = best.get("nees_in_band_fraction")
-    return {
-        "best_position_rmse_m": best["position_rmse_m"],
-        "best_run": f"{best['filter']}/{best['oosm']} on {Path(str(best['log'])).stem}",
-        "reprocess_gain": statistics.median(gains) if gains else math.nan,
-        "reprocess_gain_by_log": {k: statistics.median(v) for k, v in sorted(by_log.items())},
-        "nees_in_band_fraction": nees if isinstance(nees, float) and math.isfinite(nees) else None,
-        "runs": len(rows),
-    }
+    import contextlib
+    import io
+
+    from estwork.cli import main
+
+    os.chdir(cwd)
+    err = io.StringIO()
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+        code = main(list(argv))
+    lines = [line for line in err.getvalue().splitlines() if line.strip()]
+    return code, lines[-1] if lines else ""
 
 
 def _check_replaceable(out: Path, spec: CompareSpec, *, force: bool) -> None:
@@ -159,27 +209,40 @@ def _check_replaceable(out: Path, spec: CompareSpec, *, force: bool) -> None:
 
 
 def run_demo(
-    out: Path, *, quick: bool, workers: int = 2, force: bool = False, command: str = "estwork demo"
+    out: Path,
+    *,
+    quick: bool,
+    workers: int = 2,
+    force: bool = False,
+    command: str = "estwork demo",
+    progress: bool = False,
 ) -> dict[str, Any]:
     """Run the demo into ``out`` and return its summary (with ``report``, the index.html path).
 
     Args:
         out: The demo folder.
-        quick: The figure-eight alone (4 jobs).
-        workers: Jobs run at once (local processes).
+        quick: The figure-eight alone (10 compare jobs instead of 20; the tune and the flights
+            are the same).
+        workers: Compare jobs run at once (local processes); the tune and the flights run
+            beside them in two more.
         force: Replace an existing demo folder.
         command: The command line, recorded in every run.
+        progress: Progress bars on stderr (over the compare's jobs, then the rest).
 
     Returns:
-        The summary (:func:`summarise`) plus ``report``, ``failed`` (job ids) and ``wall_s``.
+        The summary (:func:`estwork.cli.demo_summary.summarise` plus ``tune`` and
+        ``flights``) plus ``report``, ``failed`` (job ids and side tasks, each with its
+        reason) and ``wall_s``.
 
     Raises:
         OutputError: ``out`` is unusable or exists without ``force``.
     """
+    import multiprocessing
     import tempfile
     import time
 
     from estwork.compare import run_compare
+    from estwork.io.progress import progress_bar
     from estwork.outputs import replace_dir, write_atomic_text
 
     out = Path(os.path.abspath(out))
@@ -191,37 +254,146 @@ def run_demo(
     # demo leaves the earlier folder as it was
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
     tmp.rmdir()  # a unique name; compare makes the folder itself
+    side = Path(tempfile.mkdtemp(prefix=f".{out.name}.side-", dir=out.parent))
+    tasks = side_tasks()
+    pool = multiprocessing.get_context("spawn").Pool(min(2, len(tasks)))
     try:
-        result = run_compare(spec, tmp, jobs=workers, progress=sys.stderr.isatty())
-        rows = [{str(k): v for k, v in row.items()} for row in result.results.to_dict("records")]
-        summary = summarise(rows)
+        (side / "flights").mkdir()
+        pending = [pool.apply_async(run_side_task, (str(side), task.argv)) for task in tasks]
+        pool.close()
+        result = run_compare(spec, tmp, jobs=workers, progress=progress, report=False)
+        tick, close = progress_bar(len(tasks), progress, "demo: tune, flights")
+        try:
+            codes = []
+            for item in pending:
+                codes.append(item.get())
+                tick(1)
+        finally:
+            close()
+        failed_side: dict[str, str] = {}
+        for task, (code, line) in zip(tasks, codes, strict=True):
+            if code == 0 and (side / task.name).is_dir():
+                (tmp / task.name).parent.mkdir(parents=True, exist_ok=True)
+                os.replace(side / task.name, tmp / task.name)
+            else:
+                failed_side[task.name] = line or f"exit code {code}"
+        summary = _summary(result, tmp, tasks, failed_side)
+        _write_report(result, tmp, out, tasks, summary, quick=quick)
         write_atomic_text(tmp / SUMMARY, json.dumps(summary, indent=1, sort_keys=True) + "\n")
         replace_dir(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    report = out / "report" / "index.html"
+    finally:
+        pool.terminate()
+        shutil.rmtree(side, ignore_errors=True)
+    failed = [f"{job} (see results.csv)" for job in result.failed]
+    failed += [f"{name}: {why}" for name, why in failed_side.items()]
     return summary | {
-        "report": str(report),
-        "failed": list(result.failed),
+        "report": str(out / "report" / "index.html"),
+        "failed": failed,
         "wall_s": time.perf_counter() - t0,
     }
 
 
+def _rows(result: CompareResult) -> list[dict[str, Any]]:
+    return [{str(k): v for k, v in row.items()} for row in result.results.to_dict("records")]
+
+
+def _reference_run(result: CompareResult, folder: Path) -> dict[str, Any] | None:
+    """The compare's row of the tune's log, filter and strategy, with the log L of its innovations."""
+    import math
+
+    import pandas as pd
+
+    from estwork.eval.likelihood import innovation_loglik
+
+    log, filt, oosm = TUNE
+    for row in _rows(result):
+        if Path(str(row["log"])).stem == log and (row["filter"], row["oosm"]) == (filt, oosm):
+            if row.get("status") not in ("ok", "diverged"):
+                return None
+            try:
+                inn = pd.read_parquet(folder / "jobs" / str(row["job_id"]) / "innovations.parquet")
+                row["loglik"] = innovation_loglik(inn)
+            except (OSError, ValueError, KeyError):
+                row["loglik"] = math.nan
+            return row
+    return None
+
+
+def _summary(
+    result: CompareResult, folder: Path, tasks: Sequence[SideTask], failed: Mapping[str, str]
+) -> dict[str, Any]:
+    summary = summarise(_rows(result))
+    done = [t for t in tasks if t.name not in failed]
+    tune = next((t for t in done if t.name == "tune"), None)
+    summary["tune"] = (
+        summarise_tune(folder / tune.name, _reference_run(result, folder)) if tune is not None else None
+    )
+    summary["flights"] = summarise_flights([folder / t.name for t in done if t.name.startswith("flights/")])
+    return summary
+
+
+def _write_report(
+    result: CompareResult,
+    folder: Path,
+    out: Path,
+    tasks: Sequence[SideTask],
+    summary: Mapping[str, Any],
+    *,
+    quick: bool,
+) -> None:
+    """``folder/report/``: the comparison, the tuning and the flights, then every run."""
+    from estwork.report.build import ReportSection, write_report
+    from estwork.report.sections import flight_section, tune_section
+
+    sections: list[ReportSection] = []
+    shown = {t.name: t.shown(out) for t in tasks}
+    if summary.get("tune") is not None:
+        sections.append(
+            tune_section(
+                folder / "tune",
+                reference=TUNING,
+                reference_run=_reference_run(result, folder),
+                command=shown["tune"],
+            )
+        )
+    flights = [t.name for t in tasks if t.name.startswith("flights/") and (folder / t.name).is_dir()]
+    if flights:
+        sections.append(flight_section([folder / f for f in flights], commands=[shown[f] for f in flights]))
+    logs = ", ".join(QUICK_LOGS if quick else FULL_LOGS)
+    intro = (
+        f"The shipped simulated logs ({logs}: 100 Hz IMU, 10 Hz poses arriving 0.1 s late) through "
+        f"{' and '.join(FILTERS)} with every delay strategy ({', '.join(STRATEGIES)}) and the noise of the "
+        "simulator that made them; then a tuning fitted from the data alone, and closed-loop flights "
+        "of the simulated hexacopter on the filter's estimate."
+    )
+    if result.runs:
+        write_report(
+            list(result.runs),
+            folder / "report",
+            title="estwork demo: filters, delay strategies, a tuning from the data, closed-loop flights",
+            force=True,
+            sections=sections,
+            intro=intro,
+        )
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of ``demo``."""
+    p.add_argument("-o", "--out", type=Path, default=DEFAULT_OUT, help="output folder (default reports/demo)")
     p.add_argument(
-        "-o", "--out", type=Path, default=DEFAULT_OUT, help="output folder (default reports/demo)"
-    )
-    p.add_argument(
-        "--quick", action="store_true", help="figure8 alone instead of two logs (4 runs, the CI size)"
+        "--quick",
+        action="store_true",
+        help="figure8 alone instead of two logs (10 compare runs, the CI size)",
     )
     p.add_argument(
         "--jobs",
         type=bounded_int("jobs", 1, MAX_JOBS),
         default=2,
         metavar="N",
-        help="replays in parallel (default 2)",
+        help="replays in parallel (default 2; the tune and the flights run in two more processes)",
     )
     p.add_argument("--force", action="store_true", help="replace an existing demo folder")
 
@@ -231,14 +403,60 @@ def _change(gain: float) -> str:
     return f"{gain:.1f}x lower" if gain >= 1 else f"{1 / gain:.2f}x higher"
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run the demo and print where the report is and the three numbers that matter."""
-    from estwork.cli import command_line
+def _cm(value: Any) -> str:
+    return f"{100 * value:.2f} cm" if isinstance(value, float) else "n/a"
 
-    s = run_demo(args.out, quick=args.quick, workers=args.jobs, force=args.force, command=command_line(args))
+
+def _pct(value: Any) -> str:
+    return f"{100 * value:.0f} %" if isinstance(value, float) else "n/a"
+
+
+def _tune_line(t: Mapping[str, Any]) -> str:
+    start, fitted, ref = t["start"], t["fitted"], t.get("reference") or {}
+    return (
+        f"tuning from the data ({t['filter']}/{t['oosm']} on {t['log']}, fitted on its innovations alone): "
+        f"online position RMSE {_cm(start.get('position_rmse_m'))} with the filter's defaults, "
+        f"{_cm(fitted.get('position_rmse_m'))} fitted, {_cm(ref.get('position_rmse_m'))} with the "
+        f"simulator's noise; NEES in band {_pct(start.get('nees_in_band_fraction'))} -> "
+        f"{_pct(fitted.get('nees_in_band_fraction'))}"
+    )
+
+
+def _score(value: Any, spec: str, unit: str) -> str:
+    return f"{value:{spec}} {unit}" if isinstance(value, float) else "n/a"
+
+
+def _flight_line(flights: Mapping[str, Any]) -> str:
+    parts = []
+    for f in flights.values():
+        seed = f["seed_scores"]
+        shown = [
+            f"{name} {_score(f[key], spec, unit)} ({_score(seed[key], spec, unit)})"
+            for key, name, spec, unit in (
+                ("settling_time_s", "settling", ".2f", "s"),
+                ("position_rms_m", "position RMS", ".4f", "m"),
+                ("angular_velocity_rms_radps", "ω RMS", ".4f", "rad/s"),
+            )
+        ]
+        parts.append(f"{f['scenario']} on {f['flown_on']}: {', '.join(shown)}")
+    return "closed-loop flights (the seed team's scores in brackets): " + "; ".join(parts)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the demo and print where the report is and the numbers that matter."""
+    from estwork.cli import command_line, progress_enabled
+
+    s = run_demo(
+        args.out,
+        quick=args.quick,
+        workers=args.jobs,
+        force=args.force,
+        command=command_line(args),
+        progress=progress_enabled(args),
+    )
     print(f"report: {s['report']}", file=sys.stdout)
     print(
-        f"best online position RMSE: {100 * s['best_position_rmse_m']:.2f} cm ({s['best_run']}, "
+        f"best online position RMSE: {_cm(s['best_position_rmse_m'])} ({s['best_run']}, "
         f"best of {s['runs']} runs)",
         file=sys.stdout,
     )
@@ -249,13 +467,23 @@ def run(args: argparse.Namespace) -> int:
         "fused at their capture time (naive / reprocess, median over filters)",
         file=sys.stdout,
     )
-    nees = s["nees_in_band_fraction"]
-    shown = "n/a" if nees is None else f"{100 * nees:.0f} %"
     print(
-        f"NEES (position, velocity) inside its 95 % band: {shown} of steps for the best run "
-        "(about 95 % when the filter's covariance is honest)",
+        f"NEES (position, velocity) inside its 95 % band: {_pct(s['nees_in_band_fraction'])} of steps for "
+        "the best run (about 95 % when the filter's covariance is honest)",
         file=sys.stdout,
     )
+    ratios = s["strategy_rmse_vs_reprocess"]
+    if ratios:
+        shown = ", ".join(f"{name} {r:.2f}x" for name, r in ratios.items())
+        print(
+            "other delay strategies, online position RMSE / reprocess's (median over logs and filters): "
+            + shown,
+            file=sys.stdout,
+        )
+    if s["tune"] is not None:
+        print(_tune_line(s["tune"]), file=sys.stdout)
+    if s["flights"]:
+        print(_flight_line(s["flights"]), file=sys.stdout)
     if s["failed"]:
-        print(f"failed jobs: {', '.join(s['failed'])} (see results.csv)", file=sys.stdout)
+        print(f"failed: {'; '.join(s['failed'])}", file=sys.stdout)
     return 0

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import copy
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -174,7 +173,7 @@ def run(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from estwork.cli import progress_enabled
+    from estwork.cli import command_line, progress_enabled
     from estwork.cli.info import load_selected
     from estwork.cli.replay import resolve_args_tuning
     from estwork.compare.executor import DaskPool, check_executor
@@ -293,7 +292,7 @@ def run(args: argparse.Namespace) -> int:
         nis[item.name] = (before.innovations, after.innovations)
     fitted = objective.tuning_for(logs[0], result.theta)
     summary: dict[str, Any] = {
-        "command": " ".join(["estwork", *sys.argv[1:]]) if sys.argv else "estwork tune",
+        "command": command_line(args),
         "filter": args.filter,
         "oosm": args.oosm,
         "backend": args.backend,

@@ -56,6 +56,8 @@ class CompareResult:
         failed: Jobs whose folder holds only ``error.json``.
         report: ``index.html`` of the report, or None when no report was written.
         diverged: Jobs whose filter diverged (complete runs up to the divergence).
+        runs: The folders of the finished jobs (ok or diverged) in the order the compare names
+            them (log, filter, strategy, grid): what the report shows.
     """
 
     out: Path
@@ -66,6 +68,7 @@ class CompareResult:
     failed: tuple[str, ...] = ()
     report: Path | None = None
     diverged: tuple[str, ...] = ()
+    runs: tuple[Path, ...] = ()
 
 
 def _check_out(out: Path, spec: CompareSpec) -> None:
@@ -284,6 +287,7 @@ def run_compare(
     executor: str = "local",
     progress: bool = False,
     scheduler: str | None = None,
+    report: bool = True,
 ) -> CompareResult:
     """Run (or resume) a compare into ``out``.
 
@@ -298,6 +302,7 @@ def run_compare(
         executor: ``local`` or ``dask``.
         progress: Show a progress bar over jobs on stderr.
         scheduler: Dask scheduler address (``tcp://HOST:8786``); a LocalCluster when None.
+        report: Write ``DIR/report/`` (False: the caller writes its own, as ``estwork demo`` does).
 
     Returns:
         What was run, skipped and failed, the results table and the report path.
@@ -330,7 +335,7 @@ def run_compare(
         jobs_dir / j.job_id for j in _spec_order(planned, spec) if status[j.job_id] in ("ok", "diverged")
     ]
     failed = tuple(k for k, v in status.items() if v not in ("ok", "diverged"))
-    report = _report(finished, out, spec)
+    written = _report(finished, out, spec) if report else None
     _write_marker(out, complete=not failed, jobs=len(planned), failed=len(failed))
     return CompareResult(
         out=out,
@@ -339,8 +344,9 @@ def run_compare(
         ran=tuple(o.job_id for o in outcomes),
         skipped=skipped,
         failed=failed,
-        report=report,
+        report=written,
         diverged=tuple(k for k, v in status.items() if v == "diverged"),
+        runs=tuple(finished),
     )
 
 

@@ -14,7 +14,8 @@ import base64
 import html
 import os
 import re
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +24,7 @@ from estwork.outputs import atomic_dir, check_output
 from estwork.replay.rundir import RunFolder, read_run
 from estwork.report.panels import COMPACT, RenderedFigure, comparison_bars, log_name, run_figures
 
-__all__ = ["COMPARED_METRICS", "PAGE_CSS", "REPORT_KIND", "figure_html", "write_report"]
+__all__ = ["COMPARED_METRICS", "PAGE_CSS", "REPORT_KIND", "ReportSection", "figure_html", "write_report"]
 
 REPORT_KIND = "report"
 """Marker kind of a report folder."""
@@ -43,6 +44,22 @@ COMPARED_METRICS: tuple[tuple[str, str], ...] = (
 """Columns of the comparison table, with their headings; the first ones are also charted."""
 
 _CHARTED = 7
+
+
+@dataclass(frozen=True, slots=True)
+class ReportSection:
+    """A section a caller adds to a report, placed after the comparison and before the runs.
+
+    Attributes:
+        html: The section's HTML (a ``<section>`` with its heading; figures embedded).
+        markdown: The same as Markdown, its figures linked as ``figures/<name>``.
+        pngs: The figures the Markdown links: file name in ``figures/`` → PNG bytes.
+    """
+
+    html: str
+    markdown: str
+    pngs: Mapping[str, bytes] = field(default_factory=dict)
+
 
 _UNITS = {"_mps2": "m/s²", "_radps": "rad/s", "_mps": "m/s", "_deg": "deg", "_m": "m", "_s": "s"}
 
@@ -311,7 +328,15 @@ def _comparison(runs: Sequence[RunFolder]) -> tuple[list[str], list[str], dict[s
     return out, md, pngs
 
 
-def write_report(runs: Sequence[Path], out: Path, *, title: str, force: bool = False) -> Path:
+def write_report(
+    runs: Sequence[Path],
+    out: Path,
+    *,
+    title: str,
+    force: bool = False,
+    sections: Sequence[ReportSection] = (),
+    intro: str = "",
+) -> Path:
     """Write the report of one or several run folders.
 
     Args:
@@ -319,6 +344,9 @@ def write_report(runs: Sequence[Path], out: Path, *, title: str, force: bool = F
         out: Report folder: ``index.html``, ``index.md``, ``figures/*.png``.
         title: Heading of the report (says what is compared).
         force: Replace an existing report folder (only one estwork wrote).
+        sections: Sections placed after the comparison, before the runs (``estwork demo``'s
+            tuning and flights); their figure names must not clash with the runs'.
+        intro: A paragraph of plain text under the title (escaped; empty: none).
 
     Returns:
         The path of ``index.html``.
@@ -334,12 +362,24 @@ def write_report(runs: Sequence[Path], out: Path, *, title: str, force: bool = F
     loaded = [read_run(Path(p)) for p in runs]
     html_parts = [f"<h1>{html.escape(title)}</h1>"]
     md = [f"# {title}", ""]
+    if intro:
+        html_parts.append(f"<p>{html.escape(intro)}</p>")
+        md += [intro, ""]
     pngs: dict[str, bytes] = {}
     if len(loaded) > 1:
         h, m, p = _comparison(loaded)
         html_parts += h
         md += m
         pngs |= p
+    for section in sections:
+        clash = sorted(set(section.pngs) & set(pngs))
+        if clash:
+            msg = f"report section figure names clash with others: {clash}"
+            raise ValueError(msg)
+        html_parts.append(section.html)
+        md += [section.markdown.rstrip(), ""]
+        pngs |= dict(section.pngs)
+    if len(loaded) > 1:
         html_parts.append("<h2>Runs</h2>")
         md += ["## Runs", ""]
     for i, run in enumerate(loaded):

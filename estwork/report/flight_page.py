@@ -27,7 +27,7 @@ from estwork.errors import DataError
 from estwork.replay.rundir import RunFolder
 from estwork.report import flight as ff
 from estwork.report.build import PAGE_CSS, figure_html
-from estwork.report.panels import DPI, RenderedFigure, run_figures
+from estwork.report.panels import RenderedFigure, figure_png, run_figures
 
 __all__ = ["ESTIMATION_FIGURES", "FLIGHT_FIGURES", "SCORES", "flight_figures", "write_flight_report"]
 
@@ -46,13 +46,7 @@ ESTIMATION_FIGURES = frozenset({"position_error", "velocity_error", "nees", "nis
 
 
 def _png(fig: Any) -> bytes:
-    import io
-
-    buf = io.BytesIO()
-    fig.tight_layout()
-    fig.savefig(buf, format="png", dpi=DPI)
-    plt.close(fig)
-    return buf.getvalue()
+    return figure_png(fig)
 
 
 def _axes(n: int, height_in: float = 2.2) -> tuple[Any, list[Any]]:

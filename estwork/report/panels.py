@@ -31,8 +31,10 @@ __all__ = [
     "DPI",
     "FIGURES",
     "MAX_POINTS",
+    "STRATEGY_HATCH",
     "RenderedFigure",
     "comparison_bars",
+    "figure_png",
     "log_name",
     "run_figures",
 ]
@@ -76,12 +78,33 @@ class RenderedFigure:
     png: bytes
 
 
-def _png(fig: Figure) -> bytes:
+def figure_png(fig: Figure, *, tight: bool = True) -> bytes:
+    """``fig`` as a PNG at :data:`DPI` with a 256-colour palette, and closed.
+
+    Line plots have few colours: the palette (median cut, through Pillow, which matplotlib
+    itself needs) looks the same and makes the file about a third of its RGBA size, which
+    keeps reports of many runs small.
+
+    Args:
+        fig: The figure.
+        tight: Apply ``tight_layout`` first (False: the caller laid it out).
+    """
+    from PIL import Image
+
     buf = io.BytesIO()
-    fig.tight_layout()
+    if tight:
+        fig.tight_layout()
     fig.savefig(buf, format="png", dpi=DPI)
     plt.close(fig)
-    return buf.getvalue()
+    buf.seek(0)
+    with Image.open(buf) as image:
+        palette = image.convert("RGB").quantize(colors=256, method=Image.Quantize.MEDIANCUT)
+    out = io.BytesIO()
+    palette.save(out, format="PNG", optimize=True)
+    return out.getvalue()
+
+
+_png = figure_png
 
 
 def _rows(n: int, height_in: float = 2.1) -> tuple[Figure, list[Axes]]:
@@ -302,6 +325,26 @@ def run_figures(run: RunFolder, *, only: frozenset[str] | None = None) -> list[R
     return out
 
 
+STRATEGY_HATCH: dict[str, str | None] = {
+    "naive": None,
+    "drop": "..",
+    "reprocess": "//",
+    "horizon": "\\\\",
+    "larsen": "xx",
+    "retrodict": "--",
+}
+"""The hatch of each delay strategy's bars in :func:`comparison_bars` (none: plain)."""
+
+_HATCH_NAMES: dict[str | None, str] = {
+    None: "plain",
+    "..": "dotted",
+    "//": "hatched /",
+    "\\\\": "hatched \\",
+    "xx": "cross-hatched",
+    "--": "striped",
+}
+
+
 def comparison_bars(runs: Sequence[RunFolder], keys: Sequence[tuple[str, str]]) -> list[RenderedFigure]:
     """Grouped bar charts in one figure: a panel per metric, groups by log, a bar per run.
 
@@ -334,7 +377,7 @@ def comparison_bars(runs: Sequence[RunFolder], keys: Sequence[tuple[str, str]]) 
                 heights,
                 width * 0.95,
                 color=fg.filter_color(lab),
-                hatch="//" if lab.endswith("/reprocess") else None,
+                hatch=STRATEGY_HATCH.get(lab.rsplit("/", 1)[-1]),
                 edgecolor="white",
                 label=lab,
             )
@@ -348,11 +391,15 @@ def comparison_bars(runs: Sequence[RunFolder], keys: Sequence[tuple[str, str]]) 
     handles, names = axes[0].get_legend_handles_labels()
     fig.legend(handles, names, loc="upper center", ncol=min(len(labels), 6), fontsize="small", frameon=False)
     fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - 0.45 / (2.9 * rows + 0.8)))
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=DPI)
-    plt.close(fig)
-    cap = "Metrics of every run, grouped by log; one colour per filter, hatched bars for reprocess."
-    return [RenderedFigure("compare_metrics", cap, buf.getvalue())]
+    png = figure_png(fig, tight=False)
+    shown = sorted(
+        {lab.rsplit("/", 1)[-1] for lab in labels} & set(STRATEGY_HATCH), key=list(STRATEGY_HATCH).index
+    )
+    hatches = [f"{s} {_HATCH_NAMES.get(STRATEGY_HATCH[s], 'plain')}" for s in shown]
+    cap = "Metrics of every run, grouped by log; one colour per filter" + (
+        f"; bars by delay strategy: {', '.join(hatches)}." if len(hatches) > 1 else "."
+    )
+    return [RenderedFigure("compare_metrics", cap, png)]
 
 
 def log_name(run: RunFolder) -> str:

@@ -244,6 +244,17 @@ def test_the_report_gets_every_finished_run(
     oosm = [(read_marker(r) or {})["oosm"] for r in runs]
     assert oosm == sorted(oosm, key=spec.strategies.index) and len(set(oosm)) > 1
     assert got["out"] == out / "report" and "ekf" in got["title"] and got["force"] is True
+    assert list(result.runs) == runs  # what the report shows, for a caller that writes its own
+
+
+def test_a_compare_asked_for_no_report_writes_none_and_lists_its_runs(
+    short_bag: Path, tmp_path: Path, reference: CompareResult
+) -> None:
+    out = tmp_path / "cmp"
+    result = run_compare(small_spec(short_bag), out, report=False)
+    assert result.report is None and not (out / "report").exists()
+    assert sorted(result.runs) == [out / "jobs" / j for j in sorted(reference.job_ids)]
+    assert is_complete(out, "compare")
 
 
 def test_a_log_that_does_not_load_stops_the_compare_before_anything_is_written(

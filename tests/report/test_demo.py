@@ -6,52 +6,56 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
+import pandas as pd
 import pytest
 
 from estwork.cli import main
-from estwork.cli.demo import SUMMARY_KEYS, demo_spec, summarise
+from estwork.cli.demo import FILTERS, FLIGHTS, STRATEGIES, SUMMARY_KEYS, demo_spec, side_tasks, summarise
 from estwork.compare import plan_compare
 from estwork.outputs import is_complete
 
 COMMITTED = Path(__file__).resolve().parents[2] / "reports" / "demo"
 
 
-def test_summarise_picks_the_best_run_and_the_median_gain() -> None:
-    rows = [
-        {"log": "a", "filter": "ekf", "oosm": "naive", "position_rmse_m": 0.04, "nees_in_band_fraction": 0.5},
-        {
-            "log": "a",
-            "filter": "ekf",
-            "oosm": "reprocess",
-            "position_rmse_m": 0.02,
-            "nees_in_band_fraction": 0.9,
-        },
-        {
-            "log": "a",
-            "filter": "eskf",
-            "oosm": "naive",
-            "position_rmse_m": 0.03,
-            "nees_in_band_fraction": 0.6,
-        },
-        {
-            "log": "a",
-            "filter": "eskf",
-            "oosm": "reprocess",
-            "position_rmse_m": 0.01,
-            "nees_in_band_fraction": 0.8,
-        },
+def _row(log: str, filt: str, oosm: str, rmse: float, nees: float = 0.5) -> dict[str, object]:
+    return {"log": log, "filter": filt, "oosm": oosm, "position_rmse_m": rmse, "nees_in_band_fraction": nees}
+
+
+def test_summarise_picks_the_best_run_the_median_gain_and_each_strategy_against_reprocess() -> None:
+    rows: list[dict[str, object]] = [
+        _row("a", "ekf", "naive", 0.04),
+        _row("a", "ekf", "reprocess", 0.02, 0.9),
+        _row("a", "eskf", "naive", 0.03, 0.6),
+        _row("a", "eskf", "reprocess", 0.01, 0.8),
+        _row("a", "ekf", "larsen", 0.021),
+        _row("a", "eskf", "larsen", 0.013),
+        _row("a", "eskf", "horizon", 0.02),
+        {"log": "a", "filter": "ekf", "oosm": "horizon", "position_rmse_m": None},  # a failed job
     ]
     s = summarise(rows)
     assert s["best_position_rmse_m"] == 0.01 and s["best_run"] == "eskf/reprocess on a"
     assert s["reprocess_gain"] == pytest.approx((2.0 + 3.0) / 2)
     assert s["nees_in_band_fraction"] == 0.8
+    assert s["strategy_rmse_vs_reprocess"] == pytest.approx({"horizon": 2.0, "larsen": (1.05 + 1.3) / 2})
+    assert list(s["strategy_rmse_vs_reprocess"]) == ["horizon", "larsen"] and s["runs"] == 8
 
 
 def test_job_ids_differ_per_job_and_repeat() -> None:
     jobs = plan_compare(demo_spec(quick=True))
     ids = [j.job_id for j in jobs]
-    assert len(set(ids)) == len(ids) == 4
+    assert len(set(ids)) == len(ids) == len(FILTERS) * len(STRATEGIES) == 10
     assert ids == [j.job_id for j in plan_compare(demo_spec(quick=True))]
+    assert {j.strategy for j in jobs} == {"naive", "reprocess", "horizon", "larsen", "retrodict"}
+
+
+def test_the_side_tasks_write_into_the_demo_folder_and_show_as_typed(tmp_path: Path) -> None:
+    tasks = side_tasks()
+    assert [t.name for t in tasks] == ["tune", *(f"flights/{s}_{f}_{o}" for s, f, o in FLIGHTS)]
+    for task in tasks:
+        assert task.argv[task.argv.index("-o") + 1] == task.name and "--quiet" in task.argv
+        shown = task.shown(tmp_path / "demo")
+        assert shown.startswith(f"estwork {task.argv[0]} ") and f"-o {tmp_path / 'demo' / task.name}" in shown
 
 
 @pytest.fixture(scope="module")
@@ -71,11 +75,47 @@ def quick_demo(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
 def test_the_quick_demo_writes_runs_results_and_report(quick_demo: tuple[Path, str]) -> None:
     out, printed = quick_demo
     assert is_complete(out, "compare")
-    assert len([p for p in (out / "jobs").iterdir() if is_complete(p, "run")]) == 4
+    assert len([p for p in (out / "jobs").iterdir() if is_complete(p, "run")]) == 10
     assert (out / "results.csv").is_file() and (out / "report" / "index.html").is_file()
+    assert is_complete(out / "tune", "tune") and (out / "tune" / "tuning.toml").is_file()
+    for scenario, filt, oosm in FLIGHTS:
+        assert is_complete(out / "flights" / f"{scenario}_{filt}_{oosm}", "flight")
     lines = printed.strip().splitlines()
     assert lines[0] == f"report: {out / 'report' / 'index.html'}"
     assert "best online position RMSE" in lines[1] and "reprocess vs naive" in lines[2] and "NEES" in lines[3]
+    assert lines[4].startswith("other delay strategies") and "horizon" in lines[4]
+    assert lines[5].startswith("tuning from the data") and lines[6].startswith("closed-loop flights")
+    assert not any(line.startswith("failed") for line in lines)
+    page = (out / "report" / "index.html").read_text(encoding="utf-8")
+    at = [page.index(anchor) for anchor in ("id=comparison", "id=tuning", "id=flights", "<h2>Runs</h2>")]
+    assert at == sorted(at)
+
+
+def test_the_demo_summary_holds_what_its_tune_and_flights_wrote(quick_demo: tuple[Path, str]) -> None:
+    out, printed = quick_demo
+    summary = json.loads((out / "summary.json").read_text())
+    fit = json.loads((out / "tune" / "fit.json").read_text())
+    (log,) = fit["logs"].values()
+    tune = summary["tune"]
+    assert tune["fitted"]["position_rmse_m"] == log["fitted"]["position_rmse_m"]
+    assert tune["start"]["nees_in_band_fraction"] == log["start"]["nees_in_band_fraction"]
+    # the reference is the compare's eskf/reprocess job on figure8, with the simulator's tuning
+    table = pd.read_csv(out / "results.csv")
+    (ref,) = table[(table["filter"] == "eskf") & (table["oosm"] == "reprocess")].itertuples()
+    assert tune["reference"]["position_rmse_m"] == pytest.approx(ref.position_rmse_m, rel=1e-12)
+    inn = pd.read_parquet(out / "jobs" / str(ref.job_id) / "innovations.parquet")
+    ok = inn["accepted"].to_numpy(dtype=bool)
+    terms = inn["dim"].to_numpy()[ok] * math.log(2 * math.pi) + inn["logdet_S"].to_numpy()[ok]
+    loglik = -0.5 * float(np.sum(terms + inn["nis"].to_numpy()[ok]))
+    assert tune["reference"]["loglik"] == pytest.approx(loglik, rel=1e-12)
+    # the fit beats the filter's defaults and comes within 1.1x of the simulator's own noise
+    assert tune["fitted"]["loglik"] > tune["start"]["loglik"]
+    assert tune["fitted"]["position_rmse_m"] < 1.1 * tune["reference"]["position_rmse_m"]
+    for name, flight in summary["flights"].items():
+        metrics = json.loads((out / "flights" / name / "metrics.json").read_text())
+        assert flight["position_rms_m"] == metrics["position_rms_m"]
+        assert flight["seed_scores"]["settling_time_s"] == metrics["seed_scores"]["settling_time_s"]
+        assert f"{flight['position_rms_m']:.4f} m" in printed
 
 
 def test_the_committed_demo_report_matches_a_fresh_quick_run(quick_demo: tuple[Path, str]) -> None:
@@ -85,6 +125,18 @@ def test_the_committed_demo_report_matches_a_fresh_quick_run(quick_demo: tuple[P
     for key in SUMMARY_KEYS:
         assert math.isclose(fresh[key], committed[key], rel_tol=1e-6), (key, fresh[key], committed[key])
     assert fresh["best_run"] == committed["best_run"]
+    assert fresh["strategy_rmse_vs_reprocess"] == pytest.approx(
+        committed["strategy_rmse_vs_reprocess"], rel=1e-6
+    )
+    # an optimiser's path and a closed loop may differ in the last digits on another machine
+    for what in ("start", "fitted", "reference"):
+        assert fresh["tune"][what] == pytest.approx(committed["tune"][what], rel=1e-4), what
+    assert fresh["flights"].keys() == committed["flights"].keys()
+    for name, flight in fresh["flights"].items():
+        numbers = {k: v for k, v in flight.items() if isinstance(v, float)}
+        assert numbers == pytest.approx({k: committed["flights"][name][k] for k in numbers}, rel=1e-4), name
+        assert flight["seed_scores"] == committed["flights"][name]["seed_scores"]
+        assert flight["flown_on"] == committed["flights"][name]["flown_on"]
     # the committed Markdown shows the same best number (4 significant digits, as the tables print)
     md = (COMMITTED / "report" / "index.md").read_text(encoding="utf-8")
     assert f"{committed['best_position_rmse_m']:.4g}" in md
@@ -126,4 +178,4 @@ def test_an_interrupted_demo_leaves_the_earlier_folder_as_it_was(
     with pytest.raises(KeyboardInterrupt):
         demo.run_demo(out, quick=True, force=True)
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
-    assert not list(tmp_path.glob(".demo.tmp-*"))
+    assert not list(tmp_path.glob(".demo.tmp-*")) and not list(tmp_path.glob(".demo.side-*"))

@@ -95,6 +95,9 @@ def test_tune_cli_writes_a_tuning_file_for_config_and_its_report(
     for name in ("tuning.toml", "evaluations.csv", "fit.json", "index.html", "figures/loglik_profile.png"):
         assert (out / name).is_file(), name
     assert not (tmp_path / "tuned.partial").exists()
+    recorded = json.loads((out / "fit.json").read_text())["command"]  # this command, not the process's argv
+    assert recorded.startswith(f"estwork tune {bag} --filter ekf --oosm naive")
+    assert recorded.endswith("--quiet")
     tuning = load_tuning(out / "tuning.toml")
     assert tuning.measurement.use_message_covariance is False
     assert 0.001 < tuning.measurement.position_std_m < 0.1  # one iteration from the seed tuning
