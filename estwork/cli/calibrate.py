@@ -19,6 +19,7 @@ from estwork.cli.options import (
     MAX_TIME_OFFSET_S,
     MIN_CALIB_WINDOW_S,
     MIN_OFFSET_STEP_S,
+    StoreOnce,
     finite_float,
     positive_seconds,
     vector3,
@@ -67,7 +68,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_filter_option(p, default="eskf", help_text="filter replayed for the likelihood (default eskf)")
     p.add_argument("--config", type=Path, help="tuning TOML (see estwork.filters.tuning)")
     p.add_argument(
-        "--lever-arm", type=vector3("metres"), metavar="X,Y,Z", help="sensor origin in the body p_bs [m]"
+        "--lever-arm",
+        type=vector3("metres"),
+        action=StoreOnce,
+        metavar="X,Y,Z",
+        help="sensor origin in the body p_bs [m]",
     )
     p.add_argument(
         "--init", choices=("truth", "data"), help="initial state from the first truth sample or the data"

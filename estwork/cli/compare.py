@@ -13,7 +13,7 @@ from pathlib import Path
 
 from estwork.cli.info import add_log_options
 from estwork.cli.names import filter_list, strategy_list
-from estwork.cli.options import MAX_JOBS, AppendOnce, bounded_int, vector3
+from estwork.cli.options import BACKEND_CHOICES, MAX_JOBS, AppendOnce, StoreOnce, bounded_int, vector3
 
 __all__ = ["add_arguments", "run"]
 
@@ -57,7 +57,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--scheduler", metavar="ADDR", help="Dask scheduler, tcp://HOST:8786 (default: a LocalCluster)"
     )
     p.add_argument(
-        "--lever-arm", type=vector3("metres"), metavar="X,Y,Z", help="sensor origin in the body p_bs [m]"
+        "--lever-arm",
+        type=vector3("metres"),
+        action=StoreOnce,
+        metavar="X,Y,Z",
+        help="sensor origin in the body p_bs [m]",
     )
     p.add_argument(
         "--init", choices=("truth", "data"), help="initial state from the first truth sample or the data"
@@ -66,6 +70,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--horizon", type=float, default=2.0, metavar="S", help="reprocess history [s]")
     p.add_argument(
         "--drop-tolerance", type=float, default=0.02, metavar="S", help="drop: oldest accepted lag [s]"
+    )
+    p.add_argument(
+        "--backend",
+        choices=BACKEND_CHOICES,
+        default="filterpy",
+        help="replay backend of every job (fast/auto also run jobs that differ only in noise as one batch)",
     )
     add_log_options(p)
 
@@ -136,6 +146,7 @@ def run(args: argparse.Namespace) -> int:
             horizon_s=args.horizon,
             drop_tolerance_s=args.drop_tolerance,
             lever_arm_m=args.lever_arm,
+            backend=args.backend,
         ),
         command=_command(args),
     )

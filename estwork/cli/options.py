@@ -27,6 +27,7 @@ import math
 from collections.abc import Callable, Collection, Iterator, Sequence
 
 __all__ = [
+    "BACKEND_CHOICES",
     "MAX_CALIB_WINDOW_S",
     "MAX_HORIZON_S",
     "MAX_JOBS",
@@ -139,6 +140,10 @@ def positive_seconds(lo: float, hi: float) -> Callable[[str], float]:
 def non_negative_seconds(hi: float) -> Callable[[str], float]:
     """An argparse type for a duration [s] in ``[0, hi]``."""
     return finite_float("seconds", 0.0, hi)
+
+
+BACKEND_CHOICES = ("filterpy", "fast", "auto")
+"""``--backend`` values (``estwork.replay.backends.BACKEND_NAMES``, spelled out: no import at start-up)."""
 
 
 def bounded_int(what: str, lo: int, hi: int) -> Callable[[str], int]:

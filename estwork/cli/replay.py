@@ -9,7 +9,14 @@ from typing import TYPE_CHECKING
 
 from estwork.cli.info import add_log_options, load_selected
 from estwork.cli.names import add_filter_option, add_strategy_option
-from estwork.cli.options import MAX_HORIZON_S, MIN_HORIZON_S, non_negative_seconds, positive_seconds, vector3
+from estwork.cli.options import (
+    BACKEND_CHOICES,
+    MAX_HORIZON_S,
+    MIN_HORIZON_S,
+    non_negative_seconds,
+    positive_seconds,
+    vector3,
+)
 
 if TYPE_CHECKING:
     from collections.abc import Mapping
@@ -20,9 +27,6 @@ if TYPE_CHECKING:
     from estwork.replay.sources import ResolvedTuning
 
 __all__ = ["add_arguments", "resolve_args_tuning", "run"]
-
-BACKEND_CHOICES = ("filterpy", "fast", "auto")
-"""``--backend`` values (``estwork.replay.backends.BACKEND_NAMES``, spelled out: no import at start-up)."""
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

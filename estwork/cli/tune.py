@@ -23,7 +23,7 @@ from typing import Any
 
 from estwork.cli.info import add_log_options
 from estwork.cli.names import add_filter_option, add_strategy_option
-from estwork.cli.options import MAX_JOBS, bounded_int, positive_seconds, vector3
+from estwork.cli.options import BACKEND_CHOICES, MAX_JOBS, StoreOnce, bounded_int, positive_seconds, vector3
 
 __all__ = ["add_arguments", "run"]
 
@@ -44,10 +44,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--config", type=Path, help="starting tuning TOML (else the data's description and defaults)"
     )
     p.add_argument("-o", "--out", type=Path, required=True, help="tune folder to write")
-    p.add_argument("--force", action="store_true", help="replace an existing tune folder")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace an existing tune folder; discard an interrupted tune's evaluations of another problem",
+    )
     p.add_argument(
         "--lever-arm",
         type=vector3("metres"),
+        action=StoreOnce,
         metavar="X,Y,Z",
         help="sensor origin in the body p_bs [m] (every log)",
     )
@@ -58,7 +63,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--drop-tolerance", type=float, default=0.02, metavar="S", help="drop: oldest accepted lag [s]"
     )
-    p.add_argument("--max-iterations", type=int, default=40, help="optimiser iterations (L-BFGS-B)")
+    p.add_argument(
+        "--max-iterations",
+        type=bounded_int("max-iterations", 1, 10_000),
+        default=40,
+        help="optimiser iterations (L-BFGS-B)",
+    )
     p.add_argument(
         "--window-s",
         type=positive_seconds(1.0, 3600.0),
@@ -67,6 +77,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--backend",
+        choices=BACKEND_CHOICES,
         default="filterpy",
         help="replay backend (filterpy, fast, auto); fast/auto score each gradient's points in one "
         "batched kernel pass where the filter has one",
@@ -154,6 +165,42 @@ def _problem_digest(logs: list[Any]) -> str:
     return h.hexdigest()
 
 
+def _check_updates(
+    logs: list[Any], params: tuple[str, ...], theta0: Any, options: Any, args: argparse.Namespace
+) -> None:
+    """Refuse a log whose replay with the starting tuning fuses no pose update: nothing to fit.
+
+    Raises:
+        DataError: Naming the log and the strategy's options.
+    """
+    from estwork.errors import DataError
+    from estwork.replay import DivergenceError, replay
+    from estwork.tune.params import apply_params
+
+    for item in logs:
+        try:
+            est = replay(
+                item.log,
+                args.filter,
+                args.oosm,
+                apply_params(item.tuning, params, theta0),
+                init=args.init,
+                strategy_options=options,
+                backend=args.backend,
+            )
+        except DivergenceError:
+            continue  # the fit scores it with its penalty and moves away
+        inn = est.innovations
+        if not len(inn) or not bool(inn["accepted"].to_numpy(dtype=bool).any()):
+            why = f" (--drop-tolerance {args.drop_tolerance} s)" if args.oosm == "drop" else ""
+            msg = (
+                f"{item.name}: the replay with --oosm {args.oosm}{why} and the starting tuning fuses no "
+                "pose update, so its likelihood does not depend on the noise: nothing to fit; choose "
+                "another --oosm (reprocess fuses late poses) or check the pose stream with `estwork info`"
+            )
+            raise DataError(msg)
+
+
 def _read_identity(path: Path) -> Any:
     """The identity a partial tune recorded (None when it is unreadable)."""
     import json
@@ -219,6 +266,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(msg)
     theta0 = np.log(start)
     options = pick_options(args.oosm, {"horizon_s": args.horizon, "tolerance_s": args.drop_tolerance})
+    _check_updates(logs, params, theta0, options, args)
     partial = out.parent / f"{out.name}.partial"
     own = partial.is_dir() and not partial.is_symlink()
     entries = sorted(partial.iterdir()) if own else []
@@ -248,11 +296,16 @@ def run(args: argparse.Namespace) -> int:
     }
     ident_path, evals_path = partial / "inputs.json", partial / "evaluations.csv"
     if ident_path.is_file() and _read_identity(ident_path) != identity:
-        if evals_path.is_file():
+        held = len(evals_path.read_text(encoding="utf-8").splitlines()) - 1 if evals_path.is_file() else 0
+        if held > 0 and not args.force:  # an interrupted tune's work is never thrown away unasked
             msg = (
-                f"tune: {evals_path} held the evaluations of a different problem (logs, their data, "
-                "tuning, options or parameters changed); starting over"
+                f"{evals_path} holds {held} evaluation(s) of an interrupted tune of a different problem "
+                "(logs, their data, tuning, options or parameters changed); run that tune's command again "
+                "to resume it, or add --force to discard them and start this one"
             )
+            raise ConfigError(msg)
+        if held > 0:
+            msg = f"tune: --force: discarding the {held} evaluation(s) of a different problem in {evals_path}"
             warnings.warn(msg, DataWarning, stacklevel=1)
         evals_path.unlink(missing_ok=True)
     ident_path.write_text(json.dumps(identity, indent=1) + "\n")

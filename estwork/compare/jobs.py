@@ -127,15 +127,29 @@ def _plain(value: GridValue) -> Any:
 
 
 def _apply(mapping: dict[str, Any], axis: GridAxis, value: GridValue, context: str) -> Any:
-    """Set or scale ``axis.key`` in the tuning mapping; returns the value it now has."""
+    """Set or scale ``axis.key`` in the tuning mapping; returns the value it now has.
+
+    A process density's block may be set by a per-step variance instead
+    (:data:`estwork.replay.sources.STEP_VAR_OF_DENSITY`; the ``ekf``'s default tuning does
+    that), which would hide the density: setting the density drops those variances, as a
+    ``--config`` does, and scaling it by ``f`` scales them by ``f²`` (a variance goes with
+    the density squared), so that factor 1 is the tuning the job starts from.
+    """
+    from estwork.replay.sources import STEP_VAR_OF_DENSITY
+
     *parents, leaf = axis.key.split(".")
     table = mapping
     for name in parents:
         table = table[name]
+    shadows = [k for k in STEP_VAR_OF_DENSITY.get(leaf, ()) if table.get(k) is not None]
     if axis.mode is GridMode.SET:
         table[leaf] = _plain(value)
+        for k in shadows:
+            table[k] = None
         return table[leaf]
     assert isinstance(value, float)  # parse_grid gives float factors for scale axes
+    for k in shadows:
+        table[k] = float(table[k]) * value * value
     base = table[leaf]
     if base is None or (isinstance(base, list) and not base):
         msg = (

@@ -85,6 +85,25 @@ def _check_out(out: Path, spec: CompareSpec) -> None:
     )
 
 
+def _warn_other_jobs(jobs_dir: Path, planned: Sequence[Job]) -> None:
+    """Say so when the folder holds finished jobs this compare does not name (an earlier compare's)."""
+    import warnings
+
+    from estwork.errors import DataWarning
+
+    names = {j.job_id for j in planned}
+    others = sorted(
+        p.name for p in jobs_dir.iterdir() if p.is_dir() and p.name not in names and is_done(p, p.name)
+    )
+    if others:
+        msg = (
+            f"{jobs_dir.parent}: {len(others)} finished job(s) in jobs/ belong to another compare "
+            f"(e.g. {others[0]}); results.csv and the report list this compare's {len(planned)} job(s) "
+            "only, the others stay in jobs/ (give the earlier command again to list them, or use another -o)"
+        )
+        warnings.warn(msg, DataWarning, stacklevel=3)
+
+
 def plan_compare(spec: CompareSpec) -> list[Job]:
     """Validate a compare and expand it into jobs, loading every log once.
 
@@ -321,6 +340,7 @@ def run_compare(
     _remove_leftovers(jobs_dir)
     if not (out / MARKER).is_file() or read_marker(out) is None:
         _write_marker(out, complete=False, jobs=len(planned), failed=0)
+    _warn_other_jobs(jobs_dir, planned)
     skipped = tuple(j.job_id for j in planned if is_done(jobs_dir / j.job_id, j.job_id))
     todo = [j for j in planned if j.job_id not in set(skipped)]
     try:

@@ -187,6 +187,13 @@ def motion_window(log: Log, window_s: float, *, earliest_ns: int | None = None) 
     t = log.pose.index.to_numpy().astype(np.int64)
     lo = int(t[0]) if earliest_ns is None else max(int(t[0]), earliest_ns)
     hi = int(min(t[-1], log.imu.index[-1]))
+    if hi <= lo and earliest_ns is not None and t[-1] >= log.imu.index[0] and t[0] <= log.imu.index[-1]:
+        msg = (
+            f"{log.meta.source}: the log ({(hi - int(t[0])) / _NS:.2f} s of poses over the IMU) ends before "
+            f"the warm-up does ({(earliest_ns - int(t[0])) / _NS:.2f} s): a clock offset needs a log of "
+            "several seconds of motion after it; give a longer log"
+        )
+        raise DataError(msg)
     if hi <= lo or t[-1] < log.imu.index[0]:
         msg = (
             f"{log.meta.source}: the pose stamps ({t[0] / _NS:.3f} to {t[-1] / _NS:.3f} s, with the "

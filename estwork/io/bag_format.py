@@ -145,8 +145,8 @@ def read_bag(path: Path, request: ReadRequest) -> Streams:
         truths = [t for t, r in roles.items() if r is TopicRole.TRUTH]
         imu_t = pick("IMU topic", request.imu_topic, imus, where, "--imu-topic")
         pose_t = pick("pose topic", request.pose_topic, poses, where, "--pose-topic")
-        truth_t = (
-            pick("truth topic", None, truths, where, "--truth")
+        truth_t = (  # a topic named as the pose is not also taken as the truth
+            pick("truth topic", None, [t for t in truths if t != pose_t], where, "--truth")
             if request.truth_topic is None
             else request.truth_topic
         )
@@ -161,7 +161,7 @@ def read_bag(path: Path, request: ReadRequest) -> Streams:
         extrinsic = f"{pose_t}/extrinsic" if pose_t else ""
         if roles.get(extrinsic) is not TopicRole.EXTRINSIC:
             extrinsic = ""
-        wanted = [t for t in (imu_t, pose_t, truth_t, *bias.values(), extrinsic) if t]
+        wanted = list(dict.fromkeys(t for t in (imu_t, pose_t, truth_t, *bias.values(), extrinsic) if t))
         tick, close = progress_bar(
             sum(reader.counts[t] for t in wanted), request.progress, f"loading {path.name}"
         )

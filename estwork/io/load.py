@@ -183,8 +183,27 @@ def _load_fresh(
         truth_frame = validate_stream(
             truth_frame, "truth", where=f"{where} [{meta.truth_topic or 'truth'}]", recv_check=False
         )
+    if truth_frame is not None and len(truth_frame) and len(imu):
+        _check_truth_overlap(truth_frame, imu, meta.truth_topic or "truth", where)
     offset_s = float(pose_time_offset_s)
     if fmt.takes(Option.KEEPS_OFFSET):
         offset_s += meta.pose_time_offset_s
     meta = dataclasses.replace(meta, sha256=sha or meta.sha256, pose_time_offset_s=offset_s)
     return Log(imu, pose, truth_frame, meta)
+
+
+def _check_truth_overlap(truth: pd.DataFrame, imu: pd.DataFrame, name: str, where: str) -> None:
+    """Refuse a truth whose stamps do not reach into the IMU's span: it belongs to another log.
+
+    Raises:
+        DataError: Naming the truth and both spans.
+    """
+    t0, t1 = int(truth.index[0]), int(truth.index[-1])
+    i0, i1 = int(imu.index[0]), int(imu.index[-1])
+    if t1 < i0 or t0 > i1:
+        msg = (
+            f"truth {name!r} (stamps {t0 * 1e-9:.3f} to {t1 * 1e-9:.3f} s) does not overlap the IMU of "
+            f"{where} ({i0 * 1e-9:.3f} to {i1 * 1e-9:.3f} s): give this log's ground truth, with its "
+            "stamps in seconds on the log's clock"
+        )
+        raise DataError(msg)

@@ -250,14 +250,21 @@ class Ros1Bag:
         return out
 
     def _decompress(self, compression: str, data: bytes) -> bytes:
-        if compression == "bz2":
-            return bz2.decompress(data)
-        if compression == "lz4":
+        if compression not in ("bz2", "lz4"):
+            msg = f"Bag {self.where!r} uses chunk compression {compression!r}, which is not supported."
+            raise DataError(msg)
+        try:
+            if compression == "bz2":
+                return bz2.decompress(data)
             from lz4.frame import decompress
 
             return bytes(decompress(data))
-        msg = f"Bag {self.where!r} uses chunk compression {compression!r}, which is not supported."
-        raise DataError(msg)
+        except (OSError, ValueError, EOFError, RuntimeError) as err:  # what bz2 and lz4 raise
+            msg = (
+                f"Bag {self.where!r} has a damaged {compression} chunk ({err}); the file is corrupt: "
+                "copy it again from its source"
+            )
+            raise DataError(msg) from None
 
     def iter_chunks(self, conn_ids: Sequence[int]) -> Iterator[tuple[bytes, dict[int, np.ndarray]]]:
         """Decompressed chunks holding any of ``conn_ids``, with their index entries."""

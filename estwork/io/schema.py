@@ -327,8 +327,12 @@ def validate_stream(frame: pd.DataFrame, kind: str, *, where: str, recv_check: b
             warnings.warn(
                 f"{where}: {int(early.sum())} {kind} message(s) arrive before their stamp, first "
                 f"at row {row} (t_ns {int(t_ns[row])}), by up to {lead_ms:.3f} ms: the sensor "
-                "clock runs ahead of the recorder, or a --pose-time-offset moved it there; check "
-                "--pose-time-offset.",
+                "clock runs ahead of the recorder"
+                + (
+                    ", or a --pose-time-offset moved it there; check --pose-time-offset."
+                    if kind == "pose"
+                    else "."
+                ),
                 DataWarning,
                 stacklevel=2,
             )

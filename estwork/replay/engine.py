@@ -142,9 +142,34 @@ def replay(
 
 
 def _warn_unused(log: Log, est: Estimates) -> None:
-    """A named warning when measurements arrived but none was ever applied."""
+    """A named warning when measurements arrived but none, or few for reasons of timing, were applied.
+
+    Also when the pose stream holds one message (a static transform taken for a sensor).  The
+    warnings that depend on the tuning (the gate's) are left out of the second case, so that a
+    tune's evaluations do not repeat it with other numbers.
+    """
     s = est.stats
     n_meas = sum(len(f) for f in log.poses.values())
+    if n_meas == 1:
+        msg = (
+            f"{log.meta.source}: the pose stream {log.meta.pose_topic or ''!r} holds a single message: "
+            "is it a static transform rather than a pose sensor? `estwork info` lists the streams"
+        )
+        warnings.warn(msg, DataWarning, stacklevel=3)
+    late = s.updates_too_late + s.updates_dropped
+    if s.updates_applied and n_meas >= 10 and late > n_meas / 2:
+        hint = (
+            "--oosm drop discards every pose later than --drop-tolerance; reprocess fuses late poses at "
+            "their stamps"
+            if s.updates_dropped >= s.updates_too_late
+            else "give a --horizon longer than the poses' delay"
+        )
+        msg = (
+            f"{log.meta.source}: {late} of {n_meas} pose measurements were never applied "
+            f"({s.updates_too_late} too late or stamped before the start, {s.updates_dropped} dropped): "
+            f"the estimate runs mostly on the IMU; {hint}"
+        )
+        warnings.warn(msg, DataWarning, stacklevel=3)
     if s.updates_applied or not n_meas:
         return
     unused = max(n_meas - s.updates_too_late - s.updates_dropped - s.updates_gated, 0)

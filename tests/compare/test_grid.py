@@ -7,6 +7,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -135,3 +136,37 @@ def test_job_ids_are_the_same_in_another_process(short_bag: Path) -> None:
         [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=root, env=env
     ).stdout.split()
     assert out == [j.job_id for j in jobs]
+
+
+def test_a_grid_over_a_density_the_default_tuning_sets_by_step_variances_takes_effect(
+    short_bag: Path,
+) -> None:
+    """The ekf's default tuning gives its noise as per-step variances, which override the densities."""
+    from estwork.filters.models import kinematic_Q
+    from estwork.filters.registry import default_tuning
+
+    base = default_tuning("ekf").process
+    assert base.position_step_var_m2 is not None and base.accel_bias_step_var_m2ps4 is not None
+    log = load(short_bag)
+    spec = small_spec(short_bag)
+
+    def jobs(doc: dict[str, object]) -> list[Any]:
+        grid = parse_grid({"process": doc}, source="g.toml")
+        return expand_jobs(
+            CompareSpec(spec.logs, ("ekf",), ("naive",), grid=grid, options=spec.options), [log]
+        )
+
+    dt_s = 0.005
+    values = jobs({"accel_noise_density_mps2_per_rthz": [1e-3, 1e-2]})
+    small, large = sorted(
+        (j.resolved_tuning() for j in values), key=lambda t: t.process.accel_noise_density_mps2_per_rthz
+    )
+    assert small.process.position_step_var_m2 is None and small.process.velocity_step_var_m2ps2 is None
+    q_small, q_large = kinematic_Q(dt_s, small.process), kinematic_Q(dt_s, large.process)
+    assert q_large[3, 3] == pytest.approx(100.0 * q_small[3, 3])  # the density now sets the velocity block
+    scaled = jobs({"accel_bias_rw_mps3_per_rthz": {"scale": [1.0, 2.0]}})
+    one, two = sorted(
+        (j.resolved_tuning() for j in scaled), key=lambda t: t.process.accel_bias_rw_mps3_per_rthz
+    )
+    assert one.process == base  # factor 1 is the tuning the job starts from
+    assert two.process.accel_bias_step_var_m2ps4 == pytest.approx(4.0 * base.accel_bias_step_var_m2ps4)

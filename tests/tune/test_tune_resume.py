@@ -54,10 +54,14 @@ def test_a_resume_reuses_the_evaluations_only_for_the_same_problem(
     evals = _interrupted_tune(bag, out, monkeypatch)
     assert len(evals.read_text().splitlines()) == 3  # header and two evaluations
     capsys.readouterr()
-    # another clock offset is another problem: its evaluations start over, and it says so
-    assert _tune(bag, out, "--pose-time-offset", "0.05") == 0
+    # another clock offset is another problem: the interrupted tune's work is kept unless --force
+    assert _tune(bag, out, "--pose-time-offset", "0.05") == 1
     err = capsys.readouterr().err
-    assert "evaluations of a different problem" in err and "starting over" in err
+    assert "holds 2 evaluation(s) of an interrupted tune of a different problem" in err and "--force" in err
+    assert len(evals.read_text().splitlines()) == 3 and not out.exists()
+    assert _tune(bag, out, "--pose-time-offset", "0.05", "--force") == 0
+    err = capsys.readouterr().err
+    assert "discarding the 2 evaluation(s) of a different problem" in err
     assert json.loads((out / "fit.json").read_text())["fit"]["resumed_evaluations"] == 0
     fresh = json.loads((out / "fit.json").read_text())["fit"]["neg_loglik_start"]
     _interrupted_tune(bag, tmp_path / "u", monkeypatch)
