@@ -23,8 +23,9 @@ filter, which every exact delay strategy reproduces, so arrival times and the
 strategy do not enter the search, and no re-running is needed.  Only a window of the
 log is replayed (the one with the most motion in the pose stream: a stationary sensor
 carries no information on its clock), preceded by a warm-up whose innovations are not
-counted; every candidate counts the same measurements (those whose unshifted stamp lies
-in the window shrunk by the largest |offset|), so the likelihoods compare.
+counted; every candidate replays the same measurements (the slice shrunk by the largest
+|offset| at both ends) and counts the same ones (the window so shrunk), so the likelihoods
+compare and the curve has no step where a shifted stamp crosses an end of the slice.
 """
 
 from __future__ import annotations
@@ -301,9 +302,12 @@ class _Scorer:
         first = start - round(search.warmup_s * _NS)
         imu = log.imu[(log.imu.index >= first) & (log.imu.index <= stop)]
         t_pose = log.pose.index.to_numpy()
-        # scored: unshifted stamps in the window shrunk by the largest |offset|
+        # scored: unshifted stamps in the window shrunk by the largest |offset|; replayed: those whose
+        # shifted stamp stays inside the slice for every candidate, so that no candidate loses or gains
+        # an update of the warm-up (one stamped before the slice's first IMU sample would be left out,
+        # and log L would jump wherever a stamp crosses it)
         scored = (t_pose >= start + margin) & (t_pose <= stop - margin)
-        used = (t_pose >= first) & (t_pose <= stop - margin)
+        used = (t_pose >= first + margin) & (t_pose <= stop - margin)
         if not scored.any() or len(imu) < 2:
             span_s = (stop - start) / _NS
             msg = (

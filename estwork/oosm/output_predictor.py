@@ -211,7 +211,25 @@ class OutputPredictor:
         self._dR: Mat3f = _IDENTITY
         self._c_u: Vec3f = _ZERO
         self._c_r: Vec3f = _ZERO
+        if self._family is not None:
+            self._warm()
         self.reset()
+
+    def _warm(self) -> None:
+        """Compile the window's kernels now (or load them from numba's cache), with the argument
+        types of the real calls, so that the replay's time does not include it.  On scratch
+        arrays and empty row ranges: nothing of the predictor changes."""
+        m, cw = self._m, self._cw
+        P, Q, P_d, T, D = (np.zeros((m, m)) for _ in range(5))
+        blk, qw = np.zeros((2, cw.ROW)), np.zeros((2, m, m))
+        W, M = np.zeros_like(self._W), np.zeros_like(self._M)
+        ins = self._family == "ins"
+        if ins:
+            cw.ins_step(P, False, (*_ZERO, *_ZERO, *_UNIT), _UNIT, _ZERO, _ZERO, 0.01, Q, blk, qw, 0, W, M)
+        else:
+            cw.seed_step(P, False, _IDENTITY, 0.01, Q, blk, qw, 0, m, W, M)
+        cw.anchor(P, P_d, blk, qw, 1, 1, ins, W, M)
+        cw.follow(P, P_d, P_d.copy(), blk, qw, 1, 1, 1, ins, T, D, W, M)
 
     # ------------------------------------------------------------------ coordinates
 

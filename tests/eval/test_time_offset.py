@@ -400,3 +400,20 @@ def test_the_ekf_likelihood_has_no_step_at_an_imu_stamp() -> None:
         return innovation_loglik(inn[inside])  # the same poses (none lost at either end)
 
     assert abs(loglik(1e-6) - loglik(-1e-6)) < 0.05
+
+
+def test_log_l_has_no_step_where_a_shifted_pose_stamp_crosses_the_start_of_the_slice() -> None:
+    """Every candidate replays the same poses: one that slipped before the slice's first IMU sample
+    at some offsets used to be left out there, and log L stepped by about a nat (a false optimum)."""
+    from estwork.eval.time_offset import _Scorer
+    from estwork.filters.registry import default_tuning
+    from estwork.sim.kinematic import SyntheticSpec, synthetic_log
+
+    log = synthetic_log(SyntheticSpec(duration_s=12.0), seed=3)
+    score = _Scorer(log, default_tuning("eskf"), OffsetSearch(filter="eskf", init="truth", window_s=6.0))
+    first = int(score.log.imu.index[0])
+    t_next = int(log.pose.index[log.pose.index > first][0])
+    tau = (first - t_next) / 1e9  # here that pose's shifted stamp meets the first IMU sample
+    assert -0.3 <= tau < 0
+    a, b, c = score(tau - 3e-4), score(tau - 1e-4), score(tau + 1e-4)
+    assert abs((c - b) - (b - a)) < 0.05  # was 0.94 nats

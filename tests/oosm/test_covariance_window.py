@@ -122,3 +122,48 @@ def test_anchor_and_follow_are_the_dense_window_products(ins: bool) -> None:
     P = P_on.copy()
     cw.follow(P, P_d, P_old, blk, qw, passed, lo, rows, ins, np.zeros((m, m)), np.zeros((m, m)), W, M)
     np.testing.assert_allclose(P, 0.5 * (expected + expected.T), rtol=1e-10, atol=1e-8)
+
+
+_COMPILE_CHECK = """
+import json, sys
+from estwork.filters.registry import default_tuning, make_filter
+from estwork.oosm import covariance_window as cw
+from estwork.oosm.output_predictor import OutputPredictor
+from estwork.replay import replay
+from estwork.sim.kinematic import SyntheticSpec, synthetic_log
+
+name = sys.argv[1]
+kernels = {"seed_step": cw.seed_step, "ins_step": cw.ins_step, "anchor": cw.anchor, "follow": cw.follow}
+log = synthetic_log(SyntheticSpec(duration_s=3.0), seed=2)
+tuning = default_tuning(name)
+OutputPredictor(make_filter(name, tuning))
+before = {k: sorted(map(str, d.signatures)) for k, d in kernels.items()}
+est = replay(log, name, "horizon", tuning, init="truth")
+after = {k: sorted(map(str, d.signatures)) for k, d in kernels.items()}
+print(json.dumps({"before": before, "after": after, "applied": est.stats.updates_applied}))
+"""
+
+
+@pytest.mark.parametrize(("filter_name", "step"), [("ekf", "seed_step"), ("eskf", "ins_step")])
+def test_the_window_kernels_compile_before_the_replay_with_the_types_it_calls_them_with(
+    filter_name: str, step: str
+) -> None:
+    """The predictor compiles its kernels when it is made, outside the replay's timed loop (a fresh
+    process, so that nothing compiled them before): a replay then adds no signature; a compile inside
+    the loop would show as a slow strategy in every comparison."""
+    import json
+    import subprocess
+    import sys
+
+    done = subprocess.run(
+        [sys.executable, "-c", _COMPILE_CHECK, filter_name],
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=600,
+    )
+    doc = json.loads(done.stdout.strip().splitlines()[-1])
+    assert doc["applied"] > 0
+    for kernel in (step, "anchor", "follow"):
+        assert len(doc["before"][kernel]) == 1, kernel  # compiled (or loaded) when the predictor was made
+    assert doc["after"] == doc["before"]
