@@ -20,11 +20,12 @@ the flights, then every run) and ``summary.json`` (what the demo prints,
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import shutil
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -159,23 +160,23 @@ def side_tasks(datasets: Path = DATASETS) -> list[SideTask]:
     return tasks
 
 
-def run_side_task(cwd: str, argv: Sequence[str]) -> tuple[int, str]:
-    """Run one estwork command in ``cwd`` with its output kept (a worker process of the demo).
+@contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    """Ctrl-C and SIGTERM are ignored until the block is done: a clean-up that a repeated interrupt
+    (the children see the signal too) cut short would leave half a folder."""
+    import signal
+    import threading
 
-    Returns:
-        The exit code and the last line it wrote to stderr (its error, if any).
-    """
-    import contextlib
-    import io
-
-    from estwork.cli import main
-
-    os.chdir(cwd)
-    err = io.StringIO()
-    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
-        code = main(list(argv))
-    lines = [line for line in err.getvalue().splitlines() if line.strip()]
-    return code, lines[-1] if lines else ""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held = (signal.SIGINT, signal.SIGTERM)
+    before = [signal.signal(s, signal.SIG_IGN) for s in held]
+    try:
+        yield
+    finally:
+        for s, handler in zip(held, before, strict=True):
+            signal.signal(s, handler)
 
 
 def _check_replaceable(out: Path, spec: CompareSpec, *, force: bool) -> None:
@@ -237,10 +238,10 @@ def run_demo(
     Raises:
         OutputError: ``out`` is unusable or exists without ``force``.
     """
-    import multiprocessing
     import tempfile
     import time
 
+    from estwork.cli.side_tasks import SideRunner
     from estwork.compare import run_compare
     from estwork.io.progress import progress_bar
     from estwork.outputs import replace_dir, write_atomic_text
@@ -256,22 +257,18 @@ def run_demo(
     tmp.rmdir()  # a unique name; compare makes the folder itself
     side = Path(tempfile.mkdtemp(prefix=f".{out.name}.side-", dir=out.parent))
     tasks = side_tasks()
-    pool = multiprocessing.get_context("spawn").Pool(min(2, len(tasks)))
+    (side / "flights").mkdir()
+    runner = SideRunner([(t.name, t.argv) for t in tasks], side, lanes=2)
     try:
-        (side / "flights").mkdir()
-        pending = [pool.apply_async(run_side_task, (str(side), task.argv)) for task in tasks]
-        pool.close()
         result = run_compare(spec, tmp, jobs=workers, progress=progress, report=False)
         tick, close = progress_bar(len(tasks), progress, "demo: tune, flights")
         try:
-            codes = []
-            for item in pending:
-                codes.append(item.get())
-                tick(1)
+            codes = runner.wait(tick)
         finally:
             close()
         failed_side: dict[str, str] = {}
-        for task, (code, line) in zip(tasks, codes, strict=True):
+        for task in tasks:
+            code, line = codes.get(task.name, (-1, "did not run"))
             if code == 0 and (side / task.name).is_dir():
                 (tmp / task.name).parent.mkdir(parents=True, exist_ok=True)
                 os.replace(side / task.name, tmp / task.name)
@@ -282,11 +279,13 @@ def run_demo(
         write_atomic_text(tmp / SUMMARY, json.dumps(summary, indent=1, sort_keys=True) + "\n")
         replace_dir(tmp, out)
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        with _signals_held():
+            shutil.rmtree(tmp, ignore_errors=True)
         raise
     finally:
-        pool.terminate()
-        shutil.rmtree(side, ignore_errors=True)
+        with _signals_held():
+            runner.stop()
+            shutil.rmtree(side, ignore_errors=True)
     failed = [f"{job} (see results.csv)" for job in result.failed]
     failed += [f"{name}: {why}" for name, why in failed_side.items()]
     return summary | {

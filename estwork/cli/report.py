@@ -29,6 +29,15 @@ def run(args: argparse.Namespace) -> int:
     from estwork.report.build import write_report
 
     runs = list(args.runs)
+    seen: dict[Path, Path] = {}
+    for run_dir in runs:
+        key = run_dir.resolve()
+        if key in seen:
+            from estwork.errors import ConfigError
+
+            msg = f"run folder {str(run_dir)!r} is given twice (as {str(seen[key])!r}); give each run once"
+            raise ConfigError(msg)
+        seen[key] = run_dir
     out = args.out if args.out is not None else default_output(runs)
     title = args.title or (
         f"Estimation report: {runs[0].name}"

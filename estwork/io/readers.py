@@ -84,11 +84,18 @@ def read_euroc(path: Path, request: ReadRequest) -> Streams:
         msg = f"{str(path)!r}: the EuRoC folder has no imu0/data.csv, so the log has no IMU samples to replay"
         warnings.warn(msg, DataWarning, stacklevel=2)
     present = [s for s in euroc.POSE_STREAMS if (root / s / "data.csv").is_file()]
-    stream = pick("pose stream", request.pose_topic, present, str(path), "--pose-topic (leica0 or vicon0)")
+    given = request.pose_topic.strip().strip("/") if request.pose_topic is not None else None  # leica0/
+    stream = pick("pose stream", given, present, str(path), "--pose-topic (leica0 or vicon0)")
     pose = empty_pose()
     p_bs = q_bs = None
     if stream:
         csv = root / stream / "data.csv"
+        if stream not in euroc.POSE_STREAMS:
+            msg = (
+                f"--pose-topic {request.pose_topic!r}: a EuRoC folder's pose streams are leica0 (position) "
+                f"and vicon0 (pose); {str(root)!r} has {present or 'neither'}"
+            )
+            raise DataError(msg)
         if not csv.is_file():
             msg = f"EuRoC stream {stream!r} not in {str(root)!r}; it has {present or 'no pose stream'}."
             raise DataError(msg)

@@ -273,6 +273,16 @@ def read_numeric_table(path: Path, *, sep: str, n_min: int, scale_ns: int, where
         values[:, j - 1], present[:, j - 1] = _is_number(frame.iloc[:, j])
     good = ok & present.all(axis=1) & (width == ncols)
     bad = ~good
+    numbers = present.all(axis=1) & (width == ncols)
+    if bad.all() and numbers.any():  # the rows are numbers, their stamps are not on the scale
+        sample = str(frame.iloc[int(np.flatnonzero(numbers)[0]), 0]).strip()
+        unit = {1: "nanoseconds", 1_000_000_000: "seconds"}.get(scale_ns, f"units of {scale_ns} ns")
+        hint = " (a stamp in ns or ms is too large)" if scale_ns > 1 else ""
+        msg = (
+            f"{where}: no stamp in the first column reads as {unit} (e.g. {sample!r}); write the stamps "
+            f"in {unit}, as the format has them{hint}."
+        )
+        raise DataError(msg)
     if bad.all():
         msg = f"{where}: no data rows (each needs a stamp and {ncols - 1} numbers)."
         raise DataError(msg)

@@ -143,10 +143,19 @@ def resolve_tuning(
     merged: dict[str, Any] = flatten(to_mapping(base))
     provenance = dict.fromkeys(merged, label)
     data_values, data_sources = data
-    config_flat = flatten(read_toml(config)) if config is not None else {}
+    config_doc = read_toml(config) if config is not None else {}
+    config_flat = flatten(config_doc)
     if config is not None:
+        if isinstance(config_doc.get("tuning"), Mapping) and "command" in config_doc:
+            from estwork.errors import ConfigError
+
+            msg = (
+                f"{config} is a run's resolved config.toml, not a tuning file: give the tuning it holds "
+                "as a file of its own (its [tuning] table's contents), or a tune's tuning.toml"
+            )
+            raise ConfigError(msg)
         # checked now, so that an unknown key is named with the file's path
-        from_mapping(Tuning, read_toml(config), source=str(config))
+        from_mapping(Tuning, config_doc, source=str(config))
     layers: list[tuple[dict[str, Any], dict[str, str]]] = [
         (dict(data_values), dict(data_sources)),
         (config_flat, dict.fromkeys(config_flat, f"config:{config}")),

@@ -129,3 +129,51 @@ def test_a_compare_into_a_folder_of_another_compare_says_what_it_leaves_out(  # 
     (warning,) = [w for w in result.warnings if "belong to another compare" in w]
     assert "1 finished job(s)" in warning and "this compare's 1 job(s)" in warning
     assert sha256_tree(out / "jobs") == before  # the earlier job stays as it was
+
+
+@pytest.mark.parametrize("stamp", ["1700000000500000000", "1700000000500.0"], ids=["ns", "ms"])
+def test_a_tum_truth_with_stamps_in_ns_or_ms_says_the_stamps_are_not_seconds(  # type: ignore[no-untyped-def]
+    cli, tiny_bag: Path, tmp_path: Path, stamp: str
+) -> None:
+    tum = tmp_path / "gt.txt"
+    tum.write_text(f"# timestamp tx ty tz qx qy qz qw\n{stamp} 0 0 1 0 0 0 1\n")
+    assert_one_error(cli("info", str(tiny_bag), "--truth", str(tum)), 1, "reads as seconds", stamp, "gt.txt")
+
+
+def test_a_euroc_stream_name_with_a_slash_or_the_imu_stream_as_pose(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    log = synthetic_log(SyntheticSpec(duration_s=2.0), seed=3)
+    folder = save(log, tmp_path / "eu", format="euroc")
+    assert (
+        cli("info", str(folder), "--pose-topic", "vicon0/", "--no-cache").code == 0
+    )  # tab completion's slash
+    assert_one_error(
+        cli("info", str(folder), "--pose-topic", "imu0", "--no-cache"),
+        1,
+        "'imu0'",
+        "leica0 (position)",
+        "vicon0",
+    )
+
+
+def test_a_runs_config_toml_given_as_a_tuning_says_what_it_is(cli, tiny_bag: Path, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    run = tmp_path / "run"
+    assert cli("replay", str(tiny_bag), "--filter", "ekf", "--init", "truth", "-o", str(run), "-q").code == 0
+    again = [
+        "replay",
+        str(tiny_bag),
+        "--filter",
+        "ekf",
+        "--config",
+        str(run / "config.toml"),
+        "-o",
+        str(tmp_path / "b"),
+    ]
+    assert_one_error(cli(*again), 1, "resolved config.toml, not a tuning file", "[tuning]")
+
+
+def test_a_report_of_one_run_given_twice_is_refused(cli, tiny_bag: Path, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    run = tmp_path / "run"
+    assert cli("replay", str(tiny_bag), "--filter", "ekf", "--init", "truth", "-o", str(run), "-q").code == 0
+    result = cli("report", str(run), str(tmp_path / "." / "run"), "-o", str(tmp_path / "rep"))
+    assert_one_error(result, 1, "given twice", "run")
+    assert not (tmp_path / "rep").exists()
