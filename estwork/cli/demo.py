@@ -10,7 +10,8 @@ What it runs, from the shipped simulated logs (``datasets/``) and scenarios:
 - ``estwork fly`` of the wind task 3.2 in closed loop on the ekf's estimate, with and
   without delay compensation, scored against the seed team's figures.
 
-The tune and the flights run in two processes beside the compare's.  ``DIR`` is the compare's
+The tune and the flights run after the compare (so that its timings are its own), two at a
+time, as child processes (:mod:`estwork.cli.side_tasks`).  ``DIR`` is the compare's
 folder (``jobs/<job_id>/``, ``results.parquet``, ``results.csv``) plus ``tune/``,
 ``flights/<name>/``, ``report/`` (the comparison, then a section on the tuning and one on
 the flights, then every run) and ``summary.json`` (what the demo prints,
@@ -224,8 +225,8 @@ def run_demo(
         out: The demo folder.
         quick: The figure-eight alone (10 compare jobs instead of 20; the tune and the flights
             are the same).
-        workers: Compare jobs run at once (local processes); the tune and the flights run
-            beside them in two more.
+        workers: Compare jobs run at once (local processes); the tune and the flights follow,
+            two at a time.
         force: Replace an existing demo folder.
         command: The command line, recorded in every run.
         progress: Progress bars on stderr (over the compare's jobs, then the rest).
@@ -258,9 +259,11 @@ def run_demo(
     side = Path(tempfile.mkdtemp(prefix=f".{out.name}.side-", dir=out.parent))
     tasks = side_tasks()
     (side / "flights").mkdir()
-    runner = SideRunner([(t.name, t.argv) for t in tasks], side, lanes=2)
+    runner: SideRunner | None = None
     try:
+        # the compare first, alone: its jobs' wall times and steps/s are then not shared with the rest
         result = run_compare(spec, tmp, jobs=workers, progress=progress, report=False)
+        runner = SideRunner([(t.name, t.argv) for t in tasks], side, lanes=2)
         tick, close = progress_bar(len(tasks), progress, "demo: tune, flights")
         try:
             codes = runner.wait(tick)
@@ -274,8 +277,9 @@ def run_demo(
                 os.replace(side / task.name, tmp / task.name)
             else:
                 failed_side[task.name] = line or f"exit code {code}"
-        summary = _summary(result, tmp, tasks, failed_side)
-        _write_report(result, tmp, out, tasks, summary, quick=quick)
+        reference = _reference_run(result, tmp)
+        summary = _summary(result, tmp, tasks, failed_side, reference)
+        _write_report(tmp, out, tasks, summary, result.runs, reference, quick=quick)
         write_atomic_text(tmp / SUMMARY, json.dumps(summary, indent=1, sort_keys=True) + "\n")
         replace_dir(tmp, out)
     except BaseException:
@@ -284,8 +288,11 @@ def run_demo(
         raise
     finally:
         with _signals_held():
-            runner.stop()
+            if runner is not None:
+                runner.stop()
             shutil.rmtree(side, ignore_errors=True)
+    for line in runner.warnings:
+        print(line, file=sys.stderr)
     failed = [f"{job} (see results.csv)" for job in result.failed]
     failed += [f"{name}: {why}" for name, why in failed_side.items()]
     return summary | {
@@ -322,24 +329,27 @@ def _reference_run(result: CompareResult, folder: Path) -> dict[str, Any] | None
 
 
 def _summary(
-    result: CompareResult, folder: Path, tasks: Sequence[SideTask], failed: Mapping[str, str]
+    result: CompareResult,
+    folder: Path,
+    tasks: Sequence[SideTask],
+    failed: Mapping[str, str],
+    reference: Mapping[str, Any] | None,
 ) -> dict[str, Any]:
     summary = summarise(_rows(result))
     done = [t for t in tasks if t.name not in failed]
     tune = next((t for t in done if t.name == "tune"), None)
-    summary["tune"] = (
-        summarise_tune(folder / tune.name, _reference_run(result, folder)) if tune is not None else None
-    )
+    summary["tune"] = summarise_tune(folder / tune.name, reference) if tune is not None else None
     summary["flights"] = summarise_flights([folder / t.name for t in done if t.name.startswith("flights/")])
     return summary
 
 
 def _write_report(
-    result: CompareResult,
     folder: Path,
     out: Path,
     tasks: Sequence[SideTask],
     summary: Mapping[str, Any],
+    runs: Sequence[Path],
+    reference: Mapping[str, Any] | None,
     *,
     quick: bool,
 ) -> None:
@@ -354,7 +364,7 @@ def _write_report(
             tune_section(
                 folder / "tune",
                 reference=TUNING,
-                reference_run=_reference_run(result, folder),
+                reference_run=reference,
                 command=shown["tune"],
             )
         )
@@ -368,9 +378,9 @@ def _write_report(
         "simulator that made them; then a tuning fitted from the data alone, and closed-loop flights "
         "of the simulated hexacopter on the filter's estimate."
     )
-    if result.runs:
+    if runs:
         write_report(
-            list(result.runs),
+            list(runs),
             folder / "report",
             title="estwork demo: filters, delay strategies, a tuning from the data, closed-loop flights",
             force=True,
@@ -392,7 +402,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         type=bounded_int("jobs", 1, MAX_JOBS),
         default=2,
         metavar="N",
-        help="replays in parallel (default 2; the tune and the flights run in two more processes)",
+        help="replays in parallel (default 2; then the tune and the flights, two at a time)",
     )
     p.add_argument("--force", action="store_true", help="replace an existing demo folder")
 

@@ -1,14 +1,16 @@
 """estwork commands run as child processes beside the caller's own work (``estwork demo``'s tune and flights).
 
 :class:`SideRunner` starts each command as ``python -m estwork ARGS`` in a given folder, in a
-few lanes (threads, each running its commands one after the other), keeps each command's exit
-code and last stderr line, and stops them all when asked: plain child processes, so that a
-child killed by a signal (Ctrl-C and SIGTERM reach the whole process group) never leaves a
-lock held the way a ``multiprocessing.Pool`` worker can, which makes its ``terminate`` hang.
+few lanes (threads that take the next command from one queue), keeps each command's exit
+code, last stderr line and warnings, and stops them all when asked (or when a signal ended one):
+plain child processes, so that a child killed by a signal (Ctrl-C and SIGTERM reach the whole
+process group) never leaves a lock held the way a ``multiprocessing.Pool`` worker can, which
+makes its ``terminate`` hang.
 """
 
 from __future__ import annotations
 
+import queue
 import subprocess
 import sys
 import threading
@@ -20,31 +22,37 @@ __all__ = ["SideRunner"]
 
 
 class SideRunner:
-    """Run estwork commands in ``cwd`` in ``lanes`` parallel lanes (command ``k`` in lane ``k % lanes``).
+    """Run estwork commands in ``cwd``, ``lanes`` at once, in the order given.
 
     Args:
         commands: ``(name, argv)`` per command; ``argv`` without the program name.
         cwd: Folder the commands run in (their relative ``-o`` paths land there).
-        lanes: Commands run at once.
+        lanes: Commands run at once (each lane takes the next command when its last one ends).
     """
 
     def __init__(self, commands: Sequence[tuple[str, Sequence[str]]], cwd: Path, *, lanes: int = 2) -> None:
         self.cwd = Path(cwd)
         self.results: dict[str, tuple[int, str]] = {}
+        self.warnings: list[str] = []  # the commands' ``estwork: warning:`` lines, in order, once each
+        self._queue: queue.SimpleQueue[tuple[str, Sequence[str]]] = queue.SimpleQueue()
+        for command in commands:
+            self._queue.put(command)
         self._stop = threading.Event()
         self._lock = threading.Lock()
         self._procs: list[subprocess.Popen[str]] = []
         n = max(1, min(lanes, len(commands)))
-        self._threads = [
-            threading.Thread(target=self._lane, args=(list(commands[k::n]),), daemon=True) for k in range(n)
-        ]
+        self._threads = [threading.Thread(target=self._lane, daemon=True) for _ in range(n)]
         for t in self._threads:
             t.start()
 
-    def _lane(self, commands: list[tuple[str, Sequence[str]]]) -> None:
-        for name, argv in commands:
+    def _lane(self) -> None:
+        while True:
             with self._lock:
                 if self._stop.is_set():
+                    return
+                try:
+                    name, argv = self._queue.get_nowait()
+                except queue.Empty:
                     return
                 proc = subprocess.Popen(
                     [sys.executable, "-m", "estwork", *argv],
@@ -58,7 +66,13 @@ class SideRunner:
                 self._procs.append(proc)
             _, err = proc.communicate()
             lines = [line for line in err.splitlines() if line.strip()]
-            self.results[name] = (proc.returncode, lines[-1] if lines else "")
+            with self._lock:
+                self.results[name] = (proc.returncode, lines[-1] if lines else "")
+                self.warnings += [
+                    w for w in lines if w.startswith("estwork: warning:") and w not in self.warnings
+                ]
+                if proc.returncode in (130, 143) or proc.returncode < 0:  # interrupted: start nothing more
+                    self._stop.set()
 
     @property
     def done(self) -> int:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import os
 from pathlib import Path
 from typing import Any
 
@@ -282,11 +283,11 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(msg)
     partial.mkdir(parents=True, exist_ok=True)
     identity = {
-        "logs": [str(p) for p in args.logs],
+        "logs": [os.path.abspath(p) for p in args.logs],
         "filter": args.filter,
         "oosm": args.oosm,
         "params": list(params),
-        "config": str(args.config) if args.config else None,
+        "config": os.path.abspath(args.config) if args.config else None,
         "init": args.init,
         "window_s": args.window_s,
         "theta0": [float(t) for t in theta0],
@@ -295,12 +296,14 @@ def run(args: argparse.Namespace) -> int:
         "problem_sha256": _problem_digest(logs),
     }
     ident_path, evals_path = partial / "inputs.json", partial / "evaluations.csv"
-    if ident_path.is_file() and _read_identity(ident_path) != identity:
+    earlier = _read_identity(ident_path) if ident_path.is_file() else identity
+    if earlier != identity:
         held = len(evals_path.read_text(encoding="utf-8").splitlines()) - 1 if evals_path.is_file() else 0
         if held > 0 and not args.force:  # an interrupted tune's work is never thrown away unasked
+            changed = [k for k in identity if not isinstance(earlier, dict) or earlier.get(k) != identity[k]]
             msg = (
                 f"{evals_path} holds {held} evaluation(s) of an interrupted tune of a different problem "
-                "(logs, their data, tuning, options or parameters changed); run that tune's command again "
+                f"(changed: {', '.join(changed) or 'its record'}); run that tune's command again "
                 "to resume it, or add --force to discard them and start this one"
             )
             raise ConfigError(msg)

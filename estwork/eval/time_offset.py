@@ -306,8 +306,10 @@ class _Scorer:
         # shifted stamp stays inside the slice for every candidate, so that no candidate loses or gains
         # an update of the warm-up (one stamped before the slice's first IMU sample would be left out,
         # and log L would jump wherever a stamp crosses it)
-        scored = (t_pose >= start + margin) & (t_pose <= stop - margin)
-        used = (t_pose >= first + margin) & (t_pose <= stop - margin)
+        lo_ns = int(imu.index[0]) if len(imu) else first  # the slice's first and last IMU samples
+        hi_ns = int(imu.index[-1]) if len(imu) else stop
+        scored = (t_pose >= start + margin) & (t_pose <= hi_ns - margin)
+        used = (t_pose >= lo_ns + margin) & (t_pose <= hi_ns - margin)
         if not scored.any() or len(imu) < 2:
             span_s = (stop - start) / _NS
             msg = (

@@ -277,7 +277,8 @@ def read_numeric_table(path: Path, *, sep: str, n_min: int, scale_ns: int, where
     if bad.all() and numbers.any():  # the rows are numbers, their stamps are not on the scale
         sample = str(frame.iloc[int(np.flatnonzero(numbers)[0]), 0]).strip()
         unit = {1: "nanoseconds", 1_000_000_000: "seconds"}.get(scale_ns, f"units of {scale_ns} ns")
-        hint = " (a stamp in ns or ms is too large)" if scale_ns > 1 else ""
+        too_large = scale_ns > 1 and bool(_is_number(pd.Series([sample]))[1][0])
+        hint = " (a stamp in ns or ms is too large)" if too_large else ""
         msg = (
             f"{where}: no stamp in the first column reads as {unit} (e.g. {sample!r}); write the stamps "
             f"in {unit}, as the format has them{hint}."

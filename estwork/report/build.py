@@ -388,6 +388,10 @@ def write_report(
         h, m, p = _run_section(run, prefix, f"run-{i:02d}", compact=several, base=Path(out).parent)
         html_parts += h
         md += m
+        clash = sorted(set(p) & set(pngs))
+        if clash:
+            msg = f"report section figure names clash with a run's: {clash}"
+            raise ValueError(msg)
         pngs |= p
     page = (
         "<!DOCTYPE html><html lang=en><head><meta charset=utf-8>"

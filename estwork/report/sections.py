@@ -15,7 +15,6 @@ Both read only what the folders hold (``fit.json`` and ``figures/`` of a tune;
 
 from __future__ import annotations
 
-import base64
 import html
 import json
 import math
@@ -25,16 +24,11 @@ from typing import Any
 
 from estwork.config import read_toml
 from estwork.errors import DataError
-from estwork.report.build import ReportSection
+from estwork.report.build import ReportSection, figure_html
+from estwork.report.flight_page import SCORES
+from estwork.report.panels import RenderedFigure
 
-__all__ = ["FLIGHT_SCORES", "flight_section", "tune_section"]
-
-FLIGHT_SCORES: tuple[tuple[str, str, str], ...] = (
-    ("settling_time_s", "settling", "s"),
-    ("position_rms_m", "position RMS", "m"),
-    ("angular_velocity_rms_radps", "ω RMS", "rad/s"),
-)
-"""The contest scores of a flight's ``metrics.json`` (DESIGN §7): key, heading, unit."""
+__all__ = ["flight_section", "tune_section"]
 
 
 def _read_json(path: Path) -> dict[str, Any]:
@@ -72,13 +66,10 @@ def _table(head: Sequence[str], rows: Sequence[Sequence[str]]) -> tuple[str, str
 
 
 def _figure(png: bytes, name: str, caption: str) -> tuple[str, str]:
-    data = base64.b64encode(png).decode("ascii")
-    cap = html.escape(caption)
-    h = (
-        f'<figure><img src="data:image/png;base64,{data}" alt="{cap}" data-name="{html.escape(name)}">'
-        f"<figcaption>{cap}</figcaption></figure>"
-    )
-    return h, f"![{caption}](figures/{name})\n\n*{caption}*"
+    """A figure's HTML (embedded, as the report's own) and its Markdown link into ``figures/``."""
+    return figure_html(
+        RenderedFigure(name, caption, png), name
+    ), f"![{caption}](figures/{name})\n\n*{caption}*"
 
 
 def _dotted(doc: Mapping[str, Any], key: str) -> Any:
@@ -219,7 +210,7 @@ def flight_section(flights: Sequence[Path], *, commands: Sequence[str] = ()) -> 
     head = [
         "scenario",
         "position loop on",
-        *(f"{t} [{u}]" for _, t, u in FLIGHT_SCORES),
+        *(f"{t} [{u}]" for _, t, u in SCORES),
         "pos. RMSE of the estimate [m]",
     ]
     rows: list[list[str]] = []
@@ -239,9 +230,9 @@ def flight_section(flights: Sequence[Path], *, commands: Sequence[str] = ()) -> 
         seed = metrics.get("seed_scores") if isinstance(metrics.get("seed_scores"), dict) else {}
         if seed and scenario not in seeds_shown:
             seeds_shown.add(scenario)
-            rows.append([scenario, "(seed team)", *(_num(seed.get(k)) for k, _, _ in FLIGHT_SCORES), "—"])
+            rows.append([scenario, "(seed team)", *(_num(seed.get(k)) for k, _, _ in SCORES), "—"])
         cells = []
-        for key, _, _ in FLIGHT_SCORES:
+        for key, _, _ in SCORES:
             value, bar = metrics.get(key), seed.get(key) if seed else None
             text = _num(value)
             beats = isinstance(value, int | float) and isinstance(bar, int | float) and value < bar

@@ -4,6 +4,7 @@ log, a tune with nothing to fit, options given twice, late poses mostly dropped,
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 
 import pytest
@@ -177,3 +178,26 @@ def test_a_report_of_one_run_given_twice_is_refused(cli, tiny_bag: Path, tmp_pat
     result = cli("report", str(run), str(tmp_path / "." / "run"), "-o", str(tmp_path / "rep"))
     assert_one_error(result, 1, "given twice", "run")
     assert not (tmp_path / "rep").exists()
+
+
+def test_resuming_a_tune_with_the_log_path_written_otherwise_resumes(  # type: ignore[no-untyped-def]
+    cli, tiny_bag: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import os
+
+    import estwork.tune
+
+    def interrupted(objective, theta0, **_):  # type: ignore[no-untyped-def]
+        objective(theta0)
+        raise KeyboardInterrupt
+
+    out = tmp_path / "t"
+    argv = ["--filter", "ekf", "--oosm", "naive", "--params", "position_std", "--max-iterations", "2", "-q"]
+    with monkeypatch.context() as m:
+        m.setattr(estwork.tune, "fit", interrupted)
+        assert cli("tune", str(tiny_bag), *argv, "-o", str(out)).code == 130
+    monkeypatch.chdir(tiny_bag.parent)
+    relative = os.path.join(".", tiny_bag.name)  # the same file, spelled from its folder
+    result = cli("tune", relative, *argv, "-o", str(out))
+    assert result.code == 0, result.err
+    assert json.loads((out / "fit.json").read_text())["fit"]["resumed_evaluations"] == 1

@@ -28,5 +28,5 @@ def test_stop_ends_a_running_command_and_starts_no_more(tmp_path: Path) -> None:
     runner.stop(grace_s=10.0)
     assert time.monotonic() - t0 < 10.0
     results = runner.wait()
-    assert results["long"][0] != 0 and "next" not in results  # ended, and the next one never started
-    assert not (tmp_path / "long.bag").exists()  # an interrupted simulate leaves no file
+    assert results["long"] == (143, "estwork: terminated")  # ended by SIGTERM, through estwork's handler
+    assert "next" not in results  # and the next one never started

@@ -154,8 +154,9 @@ def test_the_finished_demo_names_its_own_folder_not_the_one_it_was_built_in(
     texts = [p for p in out.rglob("*") if p.is_file() and p.suffix in suffixes]
     assert texts
     for path in texts:
-        assert ".demo.tmp-" not in path.read_text(encoding="utf-8", errors="replace"), path
-    assert not list(out.parent.glob(".demo.tmp-*"))
+        text = path.read_text(encoding="utf-8", errors="replace")
+        assert ".demo.tmp-" not in text and ".demo.side-" not in text, path
+    assert not list(out.parent.glob(".demo.tmp-*")) and not list(out.parent.glob(".demo.side-*"))
 
 
 def test_an_interrupted_demo_leaves_the_earlier_folder_as_it_was(
