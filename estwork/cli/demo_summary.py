@@ -140,6 +140,8 @@ def summarise_flights(flights: Sequence[Path]) -> dict[str, Any]:
     Raises:
         OSError, ValueError: A ``metrics.json`` or ``config.toml`` is missing or unreadable.
     """
+    from estwork.report.sections import flight_label
+
     out: dict[str, Any] = {}
     for folder in flights:
         m = json.loads((folder / "metrics.json").read_text(encoding="utf-8"))
@@ -148,7 +150,7 @@ def summarise_flights(flights: Sequence[Path]) -> dict[str, Any]:
         est = m.get("estimation") or {}
         out[folder.name] = {
             "scenario": m.get("scenario"),
-            "flown_on": "truth" if config.get("on_truth") else f"{config.get('filter')}/{config.get('oosm')}",
+            "flown_on": flight_label(config, folder),
             **{k: _finite(m.get(k)) for k in _SCORES},
             "seed_scores": {k: _finite(seed.get(k)) for k in _SCORES},
             "estimate_position_rmse_m": _finite(est.get("position_rmse_m")),

@@ -328,6 +328,15 @@ def _comparison(runs: Sequence[RunFolder]) -> tuple[list[str], list[str], dict[s
     return out, md, pngs
 
 
+def _add_figures(pngs: dict[str, bytes], more: Mapping[str, bytes]) -> None:
+    """Add ``more`` to the report's figures; a name already taken (a section's against a run's) is refused."""
+    clash = sorted(set(more) & set(pngs))
+    if clash:
+        msg = f"report section figure names clash with others: {clash}"
+        raise ValueError(msg)
+    pngs.update(more)
+
+
 def write_report(
     runs: Sequence[Path],
     out: Path,
@@ -372,13 +381,9 @@ def write_report(
         md += m
         pngs |= p
     for section in sections:
-        clash = sorted(set(section.pngs) & set(pngs))
-        if clash:
-            msg = f"report section figure names clash with others: {clash}"
-            raise ValueError(msg)
         html_parts.append(section.html)
         md += [section.markdown.rstrip(), ""]
-        pngs |= dict(section.pngs)
+        _add_figures(pngs, section.pngs)
     if len(loaded) > 1:
         html_parts.append("<h2>Runs</h2>")
         md += ["## Runs", ""]
@@ -388,11 +393,7 @@ def write_report(
         h, m, p = _run_section(run, prefix, f"run-{i:02d}", compact=several, base=Path(out).parent)
         html_parts += h
         md += m
-        clash = sorted(set(p) & set(pngs))
-        if clash:
-            msg = f"report section figure names clash with a run's: {clash}"
-            raise ValueError(msg)
-        pngs |= p
+        _add_figures(pngs, p)
     page = (
         "<!DOCTYPE html><html lang=en><head><meta charset=utf-8>"
         f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>"

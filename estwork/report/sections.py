@@ -28,7 +28,7 @@ from estwork.report.build import ReportSection, figure_html
 from estwork.report.flight_page import SCORES
 from estwork.report.panels import RenderedFigure
 
-__all__ = ["flight_section", "tune_section"]
+__all__ = ["flight_label", "flight_section", "tune_section"]
 
 
 def _read_json(path: Path) -> dict[str, Any]:
@@ -188,7 +188,8 @@ def tune_section(
     return ReportSection("\n".join(parts), "\n".join(md), pngs)
 
 
-def _flight_label(config: Mapping[str, Any], folder: Path) -> str:
+def flight_label(config: Mapping[str, Any], folder: Path) -> str:
+    """What a flight's position loop flew on, from its ``config.toml``: ``ekf/reprocess`` or ``truth``."""
     if config.get("on_truth"):
         return "truth"
     return f"{config.get('filter', '?')}/{config.get('oosm', '?')}" if config.get("filter") else folder.name
@@ -238,7 +239,7 @@ def flight_section(flights: Sequence[Path], *, commands: Sequence[str] = ()) -> 
             beats = isinstance(value, int | float) and isinstance(bar, int | float) and value < bar
             cells.append(f"**{text}**" if beats else text)
         est = metrics.get("estimation") if isinstance(metrics.get("estimation"), dict) else {}
-        label = _flight_label(config, folder)
+        label = flight_label(config, folder)
         rows.append([scenario, label, *cells, _num(est.get("position_rmse_m") if est else None)])
         shown_commands.append(commands[i] if i < len(commands) else str(config.get("command", "")))
         fig = folder / "figures" / "flight_position_reference.png"
