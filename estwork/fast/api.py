@@ -374,6 +374,7 @@ def run_fast(
     strategy_options: Mapping[str, float] | None = None,
     keep_pv_cov: bool = False,
     carry_corrections: bool = True,
+    light_history: bool = True,
 ) -> FastResult:
     """Replay prepared arrays through a compiled kernel.
 
@@ -388,6 +389,11 @@ def run_fast(
             after it (state by ``F…F δx``, covariance by a rank-3 downdate) where that equals
             re-running them; False re-runs every step (the same numbers to rounding).  A
             ``force_aligned`` IMU orientation always re-runs.
+        light_history: ``reprocess``: only the steps that a late measurement can restore (the
+            last one at or before each measurement stamp, and the first) keep their state and
+            covariance in the history; the others keep their attitude input and time, and their
+            state and variances are their delay-compensated outputs (where a carried correction
+            moves them).  False keeps every step (the same numbers, bit for bit).
 
     Returns:
         The outputs; ``status`` says whether the filter diverged (the engine raises then).
@@ -422,6 +428,7 @@ def run_fast(
     # the carried correction applies F's bias blocks as R: a force-aligned orientation re-runs
     carry = carry_corrections and tuning.imu_orientation == "attitude"
     ip[layout.IP_CARRY] = 1 if carry else 0
+    ip[layout.IP_LIGHT] = 1 if light_history else 0
     fp = _float_params(tuning, tuning.gate.enabled)
     ws = None
     if model in (layout.MODEL_UKF, layout.MODEL_UKF_ESKF):
@@ -496,9 +503,12 @@ def run_fast(
             ws,
         )
         wall_s = time.perf_counter() - start
-        if counts[layout.C_STATUS] != layout.STATUS_CAPACITY:
+        if counts[layout.C_STATUS] == layout.STATUS_CAPACITY:
+            capacity *= 4  # the bound was wrong for this log: run again with room to spare
+        elif counts[layout.C_STATUS] == layout.STATUS_LIGHT:
+            ip[layout.IP_LIGHT] = 0  # a restore reached a step kept light: run again keeping all
+        else:
             break
-        capacity *= 4  # the bound was wrong for this log: run again with room to spare
     _nan_rows(out[3], out[0], out[1], *((out[4],) if keep_pv_cov else ()))
     _nan_rows(filt[2], filt[0], filt[1])
     n_rows = int(counts[layout.C_ROWS])

@@ -61,7 +61,8 @@ IP_GATE_MAX_REJECTIONS = 5
 IP_FIRST = 6  # index of the IMU sample the filter starts at
 IP_POSE_ORIENTATION = 7  # eskf: measurements carry an orientation (6-dim residual)
 IP_CARRY = 8  # reprocess, ekf: carry a late correction through the stored steps (0: re-run them)
-N_IP = 9
+IP_LIGHT = 9  # reprocess: a step keeps its state and covariance only where a stamp may restore it
+N_IP = 10
 
 # ----------------------------------------------------------------- counts
 C_STEPS = 0
@@ -96,6 +97,7 @@ STATUS_COV_NOT_FINITE = 2
 STATUS_COV_NEGATIVE = 3
 STATUS_SINGULAR = 4  # S could not be inverted (filterpy raises LinAlgError)
 STATUS_CAPACITY = 5  # the reprocess history outgrew its arrays (the wrapper retries larger)
+STATUS_LIGHT = 6  # reprocess would restore a step kept without its covariance (the wrapper retries, all kept)
 
 STATUS_NAMES = (
     "ok",
@@ -104,5 +106,6 @@ STATUS_NAMES = (
     "covariance_negative",
     "singular_innovation_covariance",
     "history_capacity",
+    "history_entry_without_covariance",
 )
 """Names of the statuses, in code order."""

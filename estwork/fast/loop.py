@@ -7,7 +7,10 @@ estimate, measurement events go through ``naive``, ``drop`` or ``reprocess``.
 
 ``reprocess`` keeps its history as entries in a slot pool (a snapshot ``t, x, P, R``
 per IMU entry; stamp, decision and reset per measurement entry) ordered by an index
-array, so a late measurement inserts an index, not a snapshot.  History older than
+array, so a late measurement inserts an index, not a snapshot.  Only the entries that
+a late measurement can restore (the last IMU sample at or before some measurement stamp,
+and the first) store ``x`` and ``P``; the others store ``R`` and their time, their state and
+variances being their delay-compensated outputs (``IP_LIGHT``).  History older than
 the horizon is freed at every IMU step (the Python strategy frees it in batches; the
 results do not depend on when, since no admissible measurement reaches behind it).
 The caller sizes the pool; an overflow stops with ``STATUS_CAPACITY``.
@@ -63,6 +66,7 @@ from estwork.fast.layout import (
     IP_GATE_MAX_REJECTIONS,
     IP_GATE_ON,
     IP_HORIZON_NS,
+    IP_LIGHT,
     IP_MODEL,
     IP_POSE_ORIENTATION,
     IP_STRATEGY,
@@ -74,6 +78,7 @@ from estwork.fast.layout import (
     STATUS_CAPACITY,
     STATUS_COV_NEGATIVE,
     STATUS_COV_NOT_FINITE,
+    STATUS_LIGHT,
     STATUS_OK,
     STATUS_STATE_NOT_FINITE,
     STRATEGY_DROP,
@@ -102,7 +107,8 @@ MeasArrays = tuple[IntArray, IntArray, FloatArray, FloatArray, FloatArray]  # t_
 Scratch = tuple[FloatArray, FloatArray, FloatArray, FloatArray]  # W, M, V, nu
 Rows = tuple[IntArray, FloatArray, FloatArray, FloatArray, FloatArray, BoolArray]
 # meas index, nu, diag S, log det S, nis, accepted
-History = tuple[IntArray, FloatArray, IntArray, IntArray, IntArray]  # meta, snap, free, order, pending
+History = tuple[IntArray, FloatArray, IntArray, IntArray, IntArray, BoolArray]
+# meta, snap, free, order, pending, kept (per IMU sample: whether its entry keeps x and P)
 Filtered = tuple[FloatArray, FloatArray, BoolArray]  # x, var, done
 Outputs = tuple[FloatArray, FloatArray, FloatArray, BoolArray, FloatArray]  # x, var, nees, done, pv_cov
 Truth = tuple[FloatArray, FloatArray, BoolArray]  # p_wb, v_wb, has truth
@@ -320,7 +326,7 @@ def _apply(
     return 1 if accepted else 0
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy", fastmath={"reassoc"})
 def _check(x: FloatArray, P: FloatArray) -> int:
     """The engine's per-step checks: finite state, finite covariance, no negative variance."""
     n = P.shape[0]
@@ -331,20 +337,12 @@ def _check(x: FloatArray, P: FloatArray) -> int:
         for i in range(x.shape[0]):
             if not math.isfinite(x[i]):
                 return STATUS_STATE_NOT_FINITE
-    s0, s1, s2 = 0.0, 0.0, 0.0  # three partial sums: a third of the chain of dependent additions
+    total = 0.0
     dmax = 0.0
     for i in range(n):
-        j = 0
-        while j + 2 < n:
-            s0 += P[i, j]
-            s1 += P[i, j + 1]
-            s2 += P[i, j + 2]
-            j += 3
-        while j < n:
-            s0 += P[i, j]
-            j += 1
+        for j in range(n):
+            total += P[i, j]
         dmax = max(dmax, abs(P[i, i]))
-    total = s0 + s1 + s2
     if not math.isfinite(total):
         for i in range(n):
             for j in range(n):
@@ -392,7 +390,11 @@ def _record(
 # pending (M,)), indexed in place (hist[_META][slot, _M_T]): see :func:`estwork.fast.linalg.hold`.
 # An ekf snapshot row is x (9), P (81, row-major), R_wb (9), then Y (9×3, row-major): with
 # _M_DOWNDATE set, the entry's covariance is P − Y Yᵀ (a carried correction not yet subtracted).
-_META, _SNAP, _FREE, _ORDER, _PEND = 0, 1, 2, 3, 4
+# kept (N,) bool: an IMU entry whose sample is not kept (``IP_LIGHT``) stores R_wb, its time and
+# gate state only; its x and the diagonal of its P are its delay-compensated estimate in ``filt``
+# (the ekf's carry moves them there), and it is never restored: only the entry at or before a
+# measurement stamp (the base of a re-run or carry) and the initial one are (:func:`_kept_samples`).
+_META, _SNAP, _FREE, _ORDER, _PEND, _KEPT = 0, 1, 2, 3, 4, 5
 _M_T = 0  # entry stamp [ns]
 _M_KIND = 1  # _IMU or _MEAS
 _M_REF = 2  # IMU or measurement index
@@ -468,16 +470,20 @@ def _rp_snapshot(
 ) -> None:
     """Store the filter, the gate state and the decision counts in an IMU entry's slot.
 
-    Also refreshes the entry's delay-compensated estimate.
+    Also refreshes the entry's delay-compensated estimate.  An entry whose sample is not
+    kept (``hist[_KEPT]``) stores the attitude input, the time, the gate state and the counts only.
     """
     nx, n_p = x.shape[0], P.shape[0]
-    for i in range(nx):
-        hist[_SNAP][slot, i] = x[i]
-    k = nx
-    for i in range(n_p):
-        for j in range(n_p):
-            hist[_SNAP][slot, k] = P[i, j]
-            k += 1
+    ref = hist[_META][slot, _M_REF]
+    k = nx + n_p * n_p
+    if hist[_KEPT][ref]:
+        for i in range(nx):
+            hist[_SNAP][slot, i] = x[i]
+        k = nx
+        for i in range(n_p):
+            for j in range(n_p):
+                hist[_SNAP][slot, k] = P[i, j]
+                k += 1
     for i in range(3):
         for j in range(3):
             hist[_SNAP][slot, k] = aux[i, j]
@@ -485,7 +491,6 @@ def _rp_snapshot(
     hist[_META][slot, _M_TCUR] = st[_T]
     hist[_META][slot, _M_DOWNDATE] = 0
     _save_gate(slot, st, counts, hist)
-    ref = hist[_META][slot, _M_REF]
     _write_estimate(model, x, P, filt[0], filt[1], ref)
     filt[2][ref] = True
     hold(x, P, aux, st, counts, hist, filt)
@@ -527,6 +532,18 @@ def _downdate(P: FloatArray, hist: History, slot: int, o_y: int, cols: int) -> N
                 yy += hist[_SNAP][slot, o_y + 3 * i + a] * hist[_SNAP][slot, o_y + 3 * j + a]
             P[i, j] -= yy
     hold(P, hist)
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def _restorable(slot: int, st: IntArray, counts: IntArray, hist: History) -> bool:
+    """Whether an IMU entry keeps its state; if not, stops with ``STATUS_LIGHT`` (the wrapper
+    runs again keeping every entry)."""
+    if hist[_KEPT][hist[_META][slot, _M_REF]]:
+        return True
+    counts[C_STATUS] = STATUS_LIGHT
+    counts[C_FAIL_T_NS] = st[_T]
+    hold(st, counts, hist)
+    return False
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
@@ -655,9 +672,11 @@ def _rp_carry(
     (:func:`estwork.fast.ekf.ekf_carry_correction`; ``δx`` in ``V[5]``, ``Y`` (9, 3) in
     ``W[5]``).  The covariance's downdate is kept as the entry's ``Y`` and subtracted when
     the entry is restored; an entry that already holds one has it subtracted first.
-    ``changed`` False (a gated measurement): the entries only take the gate state and
-    counts.  Each entry counts as a reprocessed step and refreshes its delay-compensated
-    estimate, as in :func:`_rp_rerun`.  The caller restores the last entry afterwards.
+    An entry whose sample is not kept has its ``filt`` row (its state and variances) moved
+    by the correction at once.  ``changed`` False (a gated measurement): the entries only
+    take the gate state and counts.  Each entry counts as a reprocessed step and refreshes
+    its delay-compensated estimate, as in :func:`_rp_rerun`.  The caller moves the live
+    filter by the last entry's correction afterwards.
     """
     W, M, V = scr[0], scr[1], scr[2]
     meta, snap, order = hist[_META], hist[_SNAP], hist[_ORDER]
@@ -684,15 +703,23 @@ def _rp_carry(
                             yy += snap[slot, o_y + 3 * i + c] * snap[slot, o_y + 3 * j + c]
                         snap[slot, n + n * i + j] -= yy
             ref = meta[slot, _M_REF]
-            for i in range(n):
-                snap[slot, i] += V[5, i]
-                out_x[ref, i] = snap[slot, i]
-                yy = 0.0
-                for c in range(3):
-                    snap[slot, o_y + 3 * i + c] = W[5, i, c]
-                    yy += W[5, i, c] * W[5, i, c]
-                out_var[ref, i] = snap[slot, n + n * i + i] - yy
-            meta[slot, _M_DOWNDATE] = 1
+            if hist[_KEPT][ref]:
+                for i in range(n):
+                    snap[slot, i] += V[5, i]
+                    out_x[ref, i] = snap[slot, i]
+                    yy = 0.0
+                    for c in range(3):
+                        snap[slot, o_y + 3 * i + c] = W[5, i, c]
+                        yy += W[5, i, c] * W[5, i, c]
+                    out_var[ref, i] = snap[slot, n + n * i + i] - yy
+                meta[slot, _M_DOWNDATE] = 1
+            else:  # its state and variances are its filt row, downdated now
+                for i in range(n):
+                    out_x[ref, i] += V[5, i]
+                    yy = 0.0
+                    for c in range(3):
+                        yy += W[5, i, c] * W[5, i, c]
+                    out_var[ref, i] -= yy
         _save_gate(slot, st, counts, hist)
     hold(st, counts, hist, filt, scr, W, M, V, meta, snap, order, out_x, out_var)
 
@@ -747,9 +774,10 @@ def _rp_carries(
     not re-admit (that widens P) and S has a Cholesky factor ``L``: the update is made on
     the entry's state and the first columns of its covariance, its correction
     ``(δx, −Y Yᵀ)`` with ``Y = K L`` (``Y Yᵀ = K S Kᵀ``, what the update takes from P) is
-    carried through the later entries (:func:`_rp_carry`), and the filter restored from
-    the last.  Returns False, having changed nothing that a restore does not set, when
-    that does not hold; True when done (or when the update stopped the replay).
+    carried through the later entries (:func:`_rp_carry`), and the live filter (the last
+    entry) moved by the last entry's correction.  Returns False, having changed nothing
+    that a restore does not set, when that does not hold; True when done (or when the
+    update or the history stopped the replay).
     """
     W, M, V = scr[0], scr[1], scr[2]
     meta, order = hist[_META], hist[_ORDER]
@@ -758,6 +786,12 @@ def _rp_carries(
     for k in range(pos, st[_O1]):
         if meta[order[k], _M_KIND] != _IMU:
             return False
+    if not _restorable(order[pos - 1], st, counts, hist):
+        return True
+    for i in range(9):  # the live filter (the last entry), in V[3] and W[6]: the gain needs x and P[:, :3]
+        V[3, i] = x[i]
+        for a in range(3):
+            W[6, i, a] = P[i, a]
     _rp_restore_gain(order[pos - 1], x, P, aux, st, counts, hist)
     if _readmits(j, st, ip, fp, meas[0]):
         return False
@@ -788,7 +822,25 @@ def _rp_carries(
     if pos < 0:
         return True
     _rp_carry(pos + 1, st[_O1], accepted == 1, st, counts, hist, filt, scr)
-    _rp_restore(order[st[_O1] - 1], x, P, aux, st, counts, hist)
+    # the live filter is the last entry: it moves by that entry's (δx, −Y Yᵀ), as a restore would
+    last = order[st[_O1] - 1]
+    for i in range(3):
+        for a in range(3):
+            aux[i, a] = hist[_SNAP][last, 9 + 81 + 3 * i + a]
+    st[_T] = meta[last, _M_TCUR]
+    _load_gate(last, st, counts, hist)
+    for i in range(9):
+        x[i] = V[3, i]
+        for a in range(3):
+            P[i, a] = W[6, i, a]
+    if accepted == 1:
+        for i in range(9):
+            x[i] += V[5, i]
+            for m in range(9):
+                yy = 0.0
+                for c in range(3):
+                    yy += W[5, i, c] * W[5, m, c]
+                P[i, m] -= yy
     hold(st, counts, ip, fp, meas, scr, rows, hist, filt, x, P, aux, W, M, V, meta, order, S, L)
     return True
 
@@ -942,6 +994,8 @@ def _rp_on_measurement(
         and _rp_carries(j, pos, st, counts, ip, fp, meas, scr, rows, hist, filt, x, P, aux)
     ):
         return
+    if not _restorable(order[base], st, counts, hist):
+        return
     _rp_restore(order[base], x, P, aux, st, counts, hist)
     _rp_rerun(model, base + 1, pos, x, P, aux, st, counts, ip, fp, imu, meas, scr, ws, rows, hist, filt)
     if counts[C_STATUS] != STATUS_OK:
@@ -1041,6 +1095,27 @@ def _event_loop(
 
 
 @njit(cache=True)
+def _kept_samples(ip: IntArray, t_imu: IntArray, t_meas: IntArray) -> BoolArray:
+    """Which IMU samples' history entries keep their state and covariance, shape (N,) (reprocess).
+
+    All, unless ``IP_LIGHT``: then the initial sample and, for every measurement, the last
+    sample stamped at or before it — the only entries that a late measurement restores
+    (the base of its carry or re-run: the last IMU entry at or before its stamp).
+    """
+    if ip[IP_STRATEGY] != STRATEGY_REPROCESS:
+        return np.ones(1, np.bool_)
+    if ip[IP_LIGHT] == 0:
+        return np.ones(t_imu.shape[0], np.bool_)
+    kept = np.zeros(t_imu.shape[0], np.bool_)
+    kept[ip[IP_FIRST]] = True
+    for j in range(t_meas.shape[0]):
+        i = np.searchsorted(t_imu, t_meas[j], side="right") - 1
+        if i >= 0:
+            kept[i] = True
+    return kept
+
+
+@njit(cache=True)
 def run_events(
     ip: IntArray,
     fp: FloatArray,
@@ -1095,6 +1170,7 @@ def run_events(
         np.arange(cap)[::-1].copy(),
         np.zeros(2 * cap + 8, np.int64),
         np.zeros(max(1, t_meas.shape[0]), np.int64),
+        _kept_samples(ip, t_imu, t_meas),
     )
     st = np.zeros(_N_ST, np.int64)
     st[_NFREE] = cap

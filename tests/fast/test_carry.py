@@ -145,3 +145,78 @@ def test_carrying_equals_re_running_with_shuffled_arrivals_and_stamps_between_im
     carried, rerun = _both(log, _tuning(log))
     _assert_close(carried, rerun)
     assert carried.counts.reprocessed_steps > 0
+
+
+def _scenario(name: str) -> tuple[Log, Tuning]:
+    """figure8's first 20 s: as recorded, with gated and re-admitted poses, or with shuffled arrivals."""
+    log = _figure8(20.0)
+    rng = np.random.default_rng(11)
+    pose = log.pose.copy()
+    if name == "gated":
+        p = pose[["px", "py", "pz"]].to_numpy(copy=True)
+        bad = rng.random(len(p)) < 0.08
+        p[bad] += rng.normal(0.0, 0.5, (int(bad.sum()), 3))
+        p[len(p) // 2 :, 0] += 0.3
+        pose[["px", "py", "pz"]] = p
+        gate = GateTuning(enabled=True, probability=0.999, max_rejections=4, max_gap_s=0.5)
+        log = replace(log, pose=pose)
+        return log, _tuning(log, gate=gate)
+    if name == "shuffled":
+        t = pose.index.to_numpy() + np.where(rng.random(len(pose)) < 0.5, 0, 2_500_000)
+        pose.index = pd.Index(t, name="t_ns")
+        pose["t_recv_ns"] = t + rng.integers(0, 400_000_000, len(t))
+        log = replace(log, pose=pose)
+    return log, _tuning(log)
+
+
+@pytest.mark.parametrize("name", ["recorded", "gated", "shuffled"])
+def test_a_light_history_gives_the_numbers_of_a_full_one_bit_for_bit(name: str) -> None:
+    """Keeping x and P only at the steps a late pose restores changes no output at all."""
+    log, tuning = _scenario(name)
+    inputs = engine_inputs(log, "ekf", tuning, "truth")
+    opts = {"horizon_s": 0.5}
+    light = run_fast("ekf", "reprocess", inputs, tuning, strategy_options=opts)
+    full = run_fast("ekf", "reprocess", inputs, tuning, strategy_options=opts, light_history=False)
+    assert light.status == full.status == "ok"
+    for field in (*OUTPUTS, "done", "filtered_done", "innov_index", "innov_accepted", "innov_logdet_s"):
+        np.testing.assert_array_equal(getattr(light, field), getattr(full, field), err_msg=field)
+    assert light.counts == full.counts
+    assert light.counts.reprocessed_steps > 0
+
+
+def test_the_kept_steps_are_the_last_imu_sample_at_or_before_each_stamp_and_the_first() -> None:
+    from estwork.fast.layout import IP_FIRST, IP_LIGHT, IP_STRATEGY, N_IP, STRATEGY_NAIVE, STRATEGY_REPROCESS
+    from estwork.fast.loop import _kept_samples
+
+    t_imu = np.arange(0, 100, 10, dtype=np.int64)  # samples at 0, 10, …, 90 ns
+    t_meas = np.array([25, 30, 30, 89, 5, -3], dtype=np.int64)
+    ip = np.zeros(N_IP, np.int64)
+    ip[IP_STRATEGY], ip[IP_FIRST], ip[IP_LIGHT] = STRATEGY_REPROCESS, 1, 1
+    kept = _kept_samples(ip, t_imu, t_meas)
+    want = np.zeros(10, bool)
+    want[[1, 2, 3, 8, 0]] = True  # the first (1), 25 → 20, 30 → 30, 89 → 80, 5 → 0; −3 before all
+    np.testing.assert_array_equal(kept, want)
+    ip[IP_LIGHT] = 0
+    assert _kept_samples(ip, t_imu, t_meas).all()
+    ip[IP_STRATEGY] = STRATEGY_NAIVE
+    assert _kept_samples(ip, t_imu, t_meas).shape == (1,)
+
+
+@pytest.mark.parametrize("name", ["eskf", "ukf", "ukf-eskf"])
+def test_a_light_history_re_runs_every_filter_to_the_numbers_of_a_full_one(name: str) -> None:
+    """The re-running filters restore only the step at or before a stamp: the rest may stay light."""
+    log, _ = _scenario("shuffled")
+    log = replace(log, imu=log.imu.iloc[:1200], pose=log.pose[log.pose.index < log.imu.index[1200]])
+    tuning = default_tuning(name)
+    if log.meta.p_bs is not None:
+        tuning = tuning.with_lever_arm(log.meta.p_bs)
+    inputs = engine_inputs(log, name, tuning, "truth")
+    light = run_fast(name, "reprocess", inputs, tuning, strategy_options={"horizon_s": 0.5})
+    full = run_fast(
+        name, "reprocess", inputs, tuning, strategy_options={"horizon_s": 0.5}, light_history=False
+    )
+    assert light.status == full.status == "ok"
+    for field in (*OUTPUTS, "done", "filtered_done", "innov_index", "innov_accepted"):
+        np.testing.assert_array_equal(getattr(light, field), getattr(full, field), err_msg=field)
+    assert light.counts == full.counts
+    assert light.counts.reprocessed_steps > 0
