@@ -12,6 +12,7 @@ the PNGs in ``figures/``.
 from __future__ import annotations
 
 import base64
+import html
 import json
 import math
 from collections.abc import Mapping, Sequence
@@ -25,7 +26,22 @@ from estwork.filters.tuning import Tuning
 from estwork.tune.fit import TuneResult
 from estwork.tune.params import PARAMETERS
 
-__all__ = ["tuning_document", "write_figures", "write_index"]
+__all__ = ["short_labels", "tuning_document", "write_figures", "write_index"]
+
+
+def short_labels(paths: Sequence[str]) -> dict[str, str]:
+    """Each log path by its last components, as few as tell the logs apart (``fit.json`` keeps them whole).
+
+    ``/data/a/MH_01/mav0`` and ``/data/b/MH_02/mav0`` → ``MH_01/mav0``, ``MH_02/mav0``; one log
+    → its file or folder name.
+    """
+    parts = {p: Path(p).parts for p in paths}
+    longest = max((len(q) for q in parts.values()), default=0)
+    for depth in range(1, longest):
+        labels = {p: "/".join(q[-depth:]) for p, q in parts.items()}
+        if len(set(labels.values())) == len(labels):
+            return labels
+    return {p: p for p in paths}
 
 
 def tuning_document(tuning: Tuning, provenance: Mapping[str, str]) -> dict[str, Any]:
@@ -108,6 +124,8 @@ def write_figures(out: Path, result: TuneResult, nis: Mapping[str, tuple[Any, An
     paths: list[Path] = []
     from matplotlib.ticker import NullFormatter
 
+    shown = short_labels(list(nis))
+
     n = len(result.names)
     cols = min(n, 3)  # three profiles a row: the page stays within its width
     rows = -(-n // cols)
@@ -144,7 +162,7 @@ def write_figures(out: Path, result: TuneResult, nis: Mapping[str, tuple[Any, An
         ax.set_yscale("log")
         ax.set_xlabel("t [s]")
         ax.set_ylabel("NIS")
-        ax.set_title(label, fontsize=8)
+        ax.set_title(f"NIS on {shown[label]}: the starting tuning and the fitted one", fontsize=8)
         ax.legend(fontsize=7)
         fig.tight_layout()
         paths.append(figs / f"nis_{i}.png")
@@ -168,13 +186,15 @@ def write_index(out: Path, summary: Mapping[str, Any], figures: Sequence[Path]) 
         note = f"on the {side} bound of the search (×/÷ 1000 the start): no optimum" if side else ""
         params.append([p["field"], f"{p['start']:.4g}", f"{p['fitted']:.4g}", f"{p['factor']:.3g}", note])
     logs = [["log", "what", "start", "fitted"]]
+    shown = short_labels(list(summary["logs"]))
     for label, runs in summary["logs"].items():
+        cell = f'<span title="{html.escape(label)}">{html.escape(shown[label])}</span>'
         for key in ("loglik", "nis_mean", "position_rmse_m", "nees_in_band_fraction"):
             if key in runs["start"]:
-                logs.append([label, key, f"{runs['start'][key]:.5g}", f"{runs['fitted'][key]:.5g}"])
+                logs.append([cell, key, f"{runs['start'][key]:.5g}", f"{runs['fitted'][key]:.5g}"])
     imgs = "\n".join(f'<p><img src="data:image/png;base64,{_png(p)}" alt="{p.name}"></p>' for p in figures)
     fit = summary["fit"]
-    html = f"""<!doctype html><html><head><meta charset="utf-8"><title>estwork tune</title>
+    page = f"""<!doctype html><html><head><meta charset="utf-8"><title>estwork tune</title>
 <style>{_STYLE}</style>
 </head><body><h1>estwork tune: {summary["filter"]}/{summary["oosm"]}</h1>
 <p>Maximum innovation likelihood over {len(summary["logs"])} log(s); −log L {fit["neg_loglik_start"]:.6g} →
@@ -189,7 +209,7 @@ reported only.</p>
 </body></html>
 """
     path = out / "index.html"
-    path.write_text(html, encoding="utf-8")
+    path.write_text(page, encoding="utf-8")
     text = json.dumps(_json_safe(summary), indent=1, sort_keys=True, allow_nan=False)
     (out / "fit.json").write_text(text + "\n", encoding="utf-8")
     return path

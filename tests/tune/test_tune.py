@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import shlex
 from dataclasses import replace
 from pathlib import Path
 
@@ -18,6 +19,7 @@ from estwork.io import Log, save
 from estwork.outputs import is_complete
 from estwork.sim.kinematic import SyntheticSpec, synthetic_log
 from estwork.tune import Objective, TuneLog, fit, parse_params
+from estwork.tune.output import short_labels
 from estwork.tune.window import log_window
 
 _IMU_HZ = 100.0
@@ -83,7 +85,8 @@ def test_an_interrupted_tune_resumes_from_its_evaluations_without_replaying(
 def test_tune_cli_writes_a_tuning_file_for_config_and_its_report(
     short_log: Log, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    bag = save(short_log, tmp_path / "s.bag", format="ros1")
+    (tmp_path / "R&D <1>").mkdir()
+    bag = save(short_log, tmp_path / "R&D <1>" / "s.bag", format="ros1")
     out = tmp_path / "tuned"
     code = main(
         ["tune", str(bag), "--filter", "ekf", "--oosm", "naive", "--params", "position_std",
@@ -96,12 +99,25 @@ def test_tune_cli_writes_a_tuning_file_for_config_and_its_report(
         assert (out / name).is_file(), name
     assert not (tmp_path / "tuned.partial").exists()
     recorded = json.loads((out / "fit.json").read_text())["command"]  # this command, not the process's argv
-    assert recorded.startswith(f"estwork tune {bag} --filter ekf --oosm naive")
+    assert recorded.startswith(f"estwork tune {shlex.quote(str(bag))} --filter ekf --oosm naive")
     assert recorded.endswith("--quiet")
     tuning = load_tuning(out / "tuning.toml")
     assert tuning.measurement.use_message_covariance is False
     assert 0.001 < tuning.measurement.position_std_m < 0.1  # one iteration from the seed tuning
     assert tuning.lever_arm_m == (0.03, -0.07, 0.1)  # given on the command line, so kept
+    page = (out / "index.html").read_text(encoding="utf-8")
+    assert '<span title="' + str(bag).replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;") in page
+    assert ">s.bag</span></td><td>loglik</td>" in page  # the log by its name; its whole path on hover
+    assert "R&D <1>" not in page  # no markup from a path
+
+
+def test_logs_are_shown_by_as_few_trailing_parts_as_tell_them_apart() -> None:
+    assert short_labels(["/w/datasets/figure8.bag"]) == {"/w/datasets/figure8.bag": "figure8.bag"}
+    euroc = ["/d/a/MH_01/mav0", "/d/b/MH_02/mav0"]
+    assert short_labels(euroc) == {euroc[0]: "MH_01/mav0", euroc[1]: "MH_02/mav0"}
+    twins = ["/d/a/x.bag", "/e/a/x.bag"]
+    assert short_labels(twins) == {twins[0]: "d/a/x.bag", twins[1]: "e/a/x.bag"}
+    assert short_labels(["x.bag"]) == {"x.bag": "x.bag"}
 
 
 def test_unknown_params_are_one_clear_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -131,7 +147,8 @@ def test_the_tune_window_keeps_the_seconds_with_the_most_motion_and_their_truth(
 def test_tune_cli_fits_on_a_window_and_records_it(
     short_log: Log, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    bag = save(short_log, tmp_path / "s.bag", format="ros1")
+    (tmp_path / "R&D <1>").mkdir()
+    bag = save(short_log, tmp_path / "R&D <1>" / "s.bag", format="ros1")
     out = tmp_path / "tuned"
     code = main(
         ["tune", str(bag), "--filter", "ekf", "--oosm", "naive", "--params", "position_std",
