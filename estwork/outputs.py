@@ -11,6 +11,10 @@ marker file, :data:`MARKER`, that names its kind and says that it is complete.  
 - Replacement is atomic (:func:`atomic_dir`, :func:`atomic_file`): the new output is written
   into a temporary sibling and renamed over the old one, so an interruption leaves the old output
   or the new one, never neither and never a mix.
+- A temporary sibling (:func:`scratch_dir`, :func:`scratch_file`) is named after its output and
+  the process that writes it (``.NAME.tmp-OWNER-PID-XXXX``, OWNER a digest of the host, its boot
+  and its process namespace); one left by a process that was killed outright (``kill -9``, out of
+  memory) is removed the next time estwork writes that output on the same machine.
 """
 
 from __future__ import annotations
@@ -18,8 +22,10 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import ctypes.util
+import functools
 import json
 import os
+import re
 import shutil
 import tempfile
 from collections.abc import Callable, Iterable, Iterator
@@ -36,6 +42,8 @@ __all__ = [
     "check_output",
     "is_complete",
     "read_marker",
+    "scratch_dir",
+    "scratch_file",
     "write_atomic_text",
 ]
 
@@ -202,6 +210,68 @@ def replace_dir(tmp: Path, out: Path) -> None:
         old.unlink()
 
 
+@functools.cache
+def _owner() -> str:
+    """8 hex digits naming this machine's boot and process namespace: where a process id means one process."""
+    import hashlib
+    import socket
+
+    parts = [socket.gethostname()]
+    with contextlib.suppress(OSError):
+        parts.append(Path("/proc/sys/kernel/random/boot_id").read_text(encoding="ascii").strip())
+    with contextlib.suppress(OSError):
+        parts.append(str(os.stat("/proc/self/ns/pid").st_ino))
+    return hashlib.sha256("\0".join(parts).encode()).hexdigest()[:8]
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:
+        return True  # another user's process, or no way to tell: keep its files
+    return True
+
+
+def _sweep(out: Path, tag: str) -> None:
+    """Remove ``out``'s temporary siblings of kind ``tag`` whose writer on this machine has died."""
+    pattern = re.compile(rf"\.{re.escape(out.name)}\.{re.escape(tag)}-{_owner()}-(\d+)-")
+    try:
+        siblings = list(out.parent.iterdir())
+    except OSError:
+        return
+    for path in siblings:
+        m = pattern.match(path.name)
+        if m is None or _alive(int(m.group(1))):
+            continue
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            with contextlib.suppress(OSError):
+                path.unlink()
+
+
+def scratch_dir(out: Path, tag: str = "tmp") -> Path:
+    """A new empty hidden folder beside ``out`` for work in progress on it (the caller removes it).
+
+    Named ``.NAME.TAG-OWNER-PID-XXXX``; first removes the ones of that tag that a dead process
+    on this machine left (see the module's notes).
+    """
+    _sweep(out, tag)
+    return Path(tempfile.mkdtemp(prefix=f".{out.name}.{tag}-{_owner()}-{os.getpid()}-", dir=out.parent))
+
+
+def scratch_file(out: Path, tag: str = "tmp") -> Path:
+    """:func:`scratch_dir` for a file: a new empty hidden file beside ``out``."""
+    _sweep(out, tag)
+    fd, name = tempfile.mkstemp(prefix=f".{out.name}.{tag}-{_owner()}-{os.getpid()}-", dir=out.parent)
+    os.close(fd)
+    return Path(name)
+
+
 @contextlib.contextmanager
 def atomic_dir(path: Path, kind: str, *, marker: dict[str, Any] | None = None) -> Iterator[Path]:
     """Write a folder atomically: yields a temporary sibling, renamed over ``path`` on success.
@@ -220,7 +290,7 @@ def atomic_dir(path: Path, kind: str, *, marker: dict[str, Any] | None = None) -
     """
     out = Path(os.path.abspath(path))
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    tmp = scratch_dir(out)
     try:
         yield tmp
         (tmp / MARKER).write_text(_marker_text(kind, marker), encoding="utf-8")
@@ -235,9 +305,7 @@ def atomic_file(path: Path) -> Iterator[Path]:
     """Write a file atomically: yields a temporary sibling path, renamed over ``path`` on success."""
     out = Path(os.path.abspath(path))
     out.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(prefix=f".{out.name}.tmp-", dir=out.parent)
-    os.close(fd)
-    tmp = Path(name)
+    tmp = scratch_file(out)
     try:
         yield tmp
         os.replace(tmp, out)

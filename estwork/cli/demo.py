@@ -239,13 +239,12 @@ def run_demo(
     Raises:
         OutputError: ``out`` is unusable or exists without ``force``.
     """
-    import tempfile
     import time
 
     from estwork.cli.side_tasks import SideRunner
     from estwork.compare import run_compare
     from estwork.io.progress import progress_bar
-    from estwork.outputs import replace_dir, write_atomic_text
+    from estwork.outputs import replace_dir, scratch_dir, write_atomic_text
 
     out = Path(os.path.abspath(out))
     spec = demo_spec(quick=quick, command=command)
@@ -254,9 +253,9 @@ def run_demo(
     t0 = time.perf_counter()
     # the new demo is built beside the old one and swapped in when finished: an interrupted
     # demo leaves the earlier folder as it was
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    tmp = scratch_dir(out)
     tmp.rmdir()  # a unique name; compare makes the folder itself
-    side = Path(tempfile.mkdtemp(prefix=f".{out.name}.side-", dir=out.parent))
+    side = scratch_dir(out, "side")
     tasks = side_tasks()
     (side / "flights").mkdir()
     runner: SideRunner | None = None

@@ -5,12 +5,12 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import tempfile
 from pathlib import Path
 
 from estwork.errors import DataError
 from estwork.io.formats import FORMATS, writable_formats
 from estwork.io.log import Log
+from estwork.outputs import scratch_dir
 
 __all__ = ["LOG_MARKER", "MULTI_POSE_FORMATS", "SAVE_FORMATS", "save"]
 
@@ -76,7 +76,7 @@ def save(
         msg = f"{str(path)!r} exists already; remove it or choose another output path."
         raise DataError(msg)
     path.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{path.name}.tmp-", dir=path.parent))
+    staging = scratch_dir(path)
     try:
         tmp = staging / path.name
         fmt.write(log, tmp, compress)

@@ -11,7 +11,6 @@ import dataclasses
 import json
 import os
 import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +21,7 @@ from estwork.errors import DataError
 from estwork.io.log import Log, LogMeta
 from estwork.io.parquet import read_frame, write_frame
 from estwork.io.text import numbers_or_error
+from estwork.outputs import scratch_dir
 
 __all__ = [
     "meta_from_dict",
@@ -115,7 +115,7 @@ def meta_from_dict(d: dict[str, Any]) -> LogMeta:
 
 def write_log_dir(log: Log, path: Path, extra_json: dict[str, Any] | None = None) -> None:
     """Write a Log folder atomically (a temporary sibling renamed into place)."""
-    tmp = Path(tempfile.mkdtemp(prefix=".estwork-", dir=path.parent))
+    tmp = scratch_dir(path)
     try:
         write_frame(log.imu, tmp / "imu.parquet")  # indexed by t_ns: the index is a column
         write_frame(log.pose, tmp / "pose.parquet")

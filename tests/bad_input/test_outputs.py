@@ -218,3 +218,66 @@ def test_a_stop_dropped_inside_a_callback_is_sent_again(monkeypatch: pytest.Monk
     cli._stop_again(types.SimpleNamespace(exc_value=cli.Terminated()))
     cli._stop_again(types.SimpleNamespace(exc_value=KeyboardInterrupt()))
     assert sent == [signal.SIGTERM, signal.SIGINT]
+
+
+def _dead_pid() -> int:
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()
+    return proc.pid
+
+
+def test_temporaries_of_a_dead_writer_on_this_machine_are_swept_and_no_others(tmp_path: Path) -> None:
+    from estwork.outputs import _owner, atomic_dir, scratch_file
+
+    out = tmp_path / "run"
+    dead, me = _dead_pid(), os.getpid()
+    stale = tmp_path / f".run.tmp-{_owner()}-{dead}-abc"
+    stale.mkdir()
+    (stale / "x.parquet").write_bytes(b"x" * 100)
+    stale_file = tmp_path / f".run.tmp-{_owner()}-{dead}-def"
+    stale_file.write_bytes(b"y")
+    keep = [
+        tmp_path / f".run.tmp-{_owner()}-{me}-ghi",  # a live writer (this process)
+        tmp_path / f".run.tmp-0badc0de-{dead}-jkl",  # another machine's: its pid says nothing here
+        tmp_path / f".run.side-{_owner()}-{dead}-mno",  # another kind of temporary
+        tmp_path / f".runs.tmp-{_owner()}-{dead}-pqr",  # another output's
+        tmp_path / f".run.old-{_owner()}-{dead}-stu",  # a replaced output on its way out: never swept
+    ]
+    for path in keep:
+        path.mkdir()
+    with atomic_dir(out, "run") as tmp:
+        assert tmp.name.startswith(f".run.tmp-{_owner()}-{me}-")
+        (tmp / "a.txt").write_text("a")
+    assert not stale.exists() and not stale_file.exists()
+    assert all(path.is_dir() for path in keep)
+    assert (out / "a.txt").read_text() == "a"
+    other = scratch_file(tmp_path / "f.csv")
+    assert other.is_file() and other.name.startswith(f".f.csv.tmp-{_owner()}-{me}-")
+
+
+def test_a_sample_killed_outright_leaves_a_temporary_that_the_next_write_removes(tmp_path: Path) -> None:
+    """SIGKILL cannot be caught: the half-written bag stays hidden until estwork writes that output again."""
+    out = tmp_path / "long.bag"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "estwork", "sample", str(out), "--duration", "3000", "--quiet"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.monotonic() + 120
+    while not any(".tmp-" in p.name for p in tmp_path.iterdir()):
+        assert proc.poll() is None, "the sample ended before its temporary output appeared"
+        assert time.monotonic() < deadline, "no temporary output within 120 s"
+        time.sleep(0.05)
+    proc.kill()
+    proc.wait(timeout=60)
+    left = [p.name for p in tmp_path.iterdir()]
+    assert len(left) == 1 and left[0].startswith(".long.bag.tmp-")
+    code = subprocess.run(
+        [sys.executable, "-m", "estwork", "sample", str(out), "--duration", "2", "--quiet"],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert code.returncode == 0, code.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["long.bag"]
