@@ -220,3 +220,32 @@ def test_a_light_history_re_runs_every_filter_to_the_numbers_of_a_full_one(name:
         np.testing.assert_array_equal(getattr(light, field), getattr(full, field), err_msg=field)
     assert light.counts == full.counts
     assert light.counts.reprocessed_steps > 0
+
+
+def test_a_restore_of_a_light_step_runs_the_replay_again_keeping_every_step(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The kernel's STATUS_LIGHT (a restore reached a step without x and P) is never the answer."""
+    from estwork.fast import api
+    from estwork.fast.layout import C_STATUS, IP_LIGHT, STATUS_LIGHT
+
+    log, tuning = _scenario("recorded")
+    inputs = engine_inputs(log, "ekf", tuning, "truth")
+    want = run_fast("ekf", "reprocess", inputs, tuning, light_history=False)
+    real = api.run_events
+    calls: list[int] = []
+
+    def refuse_light(*args: object) -> None:
+        ip, counts = args[0], args[10]
+        calls.append(int(ip[IP_LIGHT]))  # type: ignore[index]
+        if ip[IP_LIGHT]:  # type: ignore[index]
+            counts[C_STATUS] = STATUS_LIGHT  # type: ignore[index]
+            return
+        real(*args)
+
+    monkeypatch.setattr(api, "run_events", refuse_light)
+    got = run_fast("ekf", "reprocess", inputs, tuning)
+    assert calls == [1, 0]
+    assert got.status == "ok"
+    for field in OUTPUTS:
+        np.testing.assert_array_equal(getattr(got, field), getattr(want, field), err_msg=field)
