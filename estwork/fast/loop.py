@@ -326,7 +326,7 @@ def _apply(
     return 1 if accepted else 0
 
 
-@njit(cache=True, forceinline=True, error_model="numpy", fastmath={"reassoc"})
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _check(x: FloatArray, P: FloatArray) -> int:
     """The engine's per-step checks: finite state, finite covariance, no negative variance."""
     n = P.shape[0]
@@ -337,12 +337,20 @@ def _check(x: FloatArray, P: FloatArray) -> int:
         for i in range(x.shape[0]):
             if not math.isfinite(x[i]):
                 return STATUS_STATE_NOT_FINITE
-    total = 0.0
+    s0, s1, s2 = 0.0, 0.0, 0.0  # three partial sums: a third of the chain of dependent additions
     dmax = 0.0
     for i in range(n):
-        for j in range(n):
-            total += P[i, j]
+        j = 0
+        while j + 2 < n:
+            s0 += P[i, j]
+            s1 += P[i, j + 1]
+            s2 += P[i, j + 2]
+            j += 3
+        while j < n:
+            s0 += P[i, j]
+            j += 1
         dmax = max(dmax, abs(P[i, i]))
+    total = s0 + s1 + s2
     if not math.isfinite(total):
         for i in range(n):
             for j in range(n):
@@ -986,7 +994,7 @@ def _rp_on_measurement(
     if base < 0:
         counts[C_TOO_LATE] += 1
         return
-    if (
+    if (  # only the ekf carries: _rp_carries keeps the live filter in V[3] and W[6], eskf scratch
         model == MODEL_EKF
         and ip[IP_CARRY] != 0
         and base == pos - 1
