@@ -185,9 +185,8 @@ def test_save_overwrite_keeps_the_old_output_when_the_write_fails(
     assert sorted(os.listdir(tmp_path)) == ["s.bag"]
 
 
-def test_sigterm_while_writing_removes_the_partial_output(tmp_path: Path) -> None:
-    """``kill`` during a write stops like Ctrl-C: exit 143, one line, no half-written bag or temporary."""
-    out = tmp_path / "long.bag"
+def _long_sample_writing(out: Path) -> subprocess.Popen[str]:
+    """``estwork sample`` of a 3000 s flight into ``out``, returned once its temporary output exists."""
     proc = subprocess.Popen(
         [sys.executable, "-m", "estwork", "sample", str(out), "--duration", "3000", "--quiet"],
         stdout=subprocess.PIPE,
@@ -195,10 +194,16 @@ def test_sigterm_while_writing_removes_the_partial_output(tmp_path: Path) -> Non
         text=True,
     )
     deadline = time.monotonic() + 120
-    while not any(".tmp-" in p.name for p in tmp_path.iterdir()):
+    while not any(".tmp-" in p.name for p in out.parent.iterdir()):
         assert proc.poll() is None, "the sample ended before its temporary output appeared"
         assert time.monotonic() < deadline, "no temporary output within 120 s"
         time.sleep(0.05)
+    return proc
+
+
+def test_sigterm_while_writing_removes_the_partial_output(tmp_path: Path) -> None:
+    """``kill`` during a write stops like Ctrl-C: exit 143, one line, no half-written bag or temporary."""
+    proc = _long_sample_writing(tmp_path / "long.bag")
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 143
@@ -258,18 +263,9 @@ def test_temporaries_of_a_dead_writer_on_this_machine_are_swept_and_no_others(tm
 def test_a_sample_killed_outright_leaves_a_temporary_that_the_next_write_removes(tmp_path: Path) -> None:
     """SIGKILL cannot be caught: the half-written bag stays hidden until estwork writes that output again."""
     out = tmp_path / "long.bag"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "estwork", "sample", str(out), "--duration", "3000", "--quiet"],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    deadline = time.monotonic() + 120
-    while not any(".tmp-" in p.name for p in tmp_path.iterdir()):
-        assert proc.poll() is None, "the sample ended before its temporary output appeared"
-        assert time.monotonic() < deadline, "no temporary output within 120 s"
-        time.sleep(0.05)
+    proc = _long_sample_writing(out)
     proc.kill()
-    proc.wait(timeout=60)
+    proc.communicate(timeout=60)
     left = [p.name for p in tmp_path.iterdir()]
     assert len(left) == 1 and left[0].startswith(".long.bag.tmp-")
     code = subprocess.run(
