@@ -566,8 +566,9 @@ def right_jacobian(phi: FloatArray) -> FloatArray:
     if angle < 1e-6:
         return np.eye(3) - 0.5 * K + K @ K / 6.0
     a2 = angle * angle
+    sh, ch = math.sin(angle / 2), math.cos(angle / 2)  # 1 − cos θ = 2 sin²(θ/2), sin θ = 2 sin(θ/2) cos(θ/2)
     return np.asarray(
-        np.eye(3) - (1 - np.cos(angle)) / a2 * K + (angle - np.sin(angle)) / (a2 * angle) * K @ K,
+        np.eye(3) - 2 * sh * sh / a2 * K + (angle - 2 * sh * ch) / (a2 * angle) * K @ K,
         dtype=np.float64,
     )
 
@@ -685,7 +686,8 @@ def right_jacobian_floats(phi: Vec3f) -> Mat3f:
     """Right Jacobian ``J_r(φ)`` of SO(3), row-major (:func:`right_jacobian`).
 
     ``J_r = I − α[φ]× + β[φ]×²`` with ``α = (1 − cos θ)/θ²``, ``β = (θ − sin θ)/θ³``
-    (½ and ⅙ below 1e-6 rad).
+    (½ and ⅙ below 1e-6 rad), both from the half angle: ``α = 2 sin²(θ/2)/θ²`` (no
+    cancellation), ``sin θ = 2 sin(θ/2) cos(θ/2)`` (the sine and cosine ``Exp(φ)`` needs).
     """
     x, y, z = phi
     angle = math.sqrt(x * x + y * y + z * z)
@@ -693,7 +695,8 @@ def right_jacobian_floats(phi: Vec3f) -> Mat3f:
         a, b = 0.5, 1.0 / 6.0
     else:
         a2 = angle * angle
-        a, b = (1 - math.cos(angle)) / a2, (angle - math.sin(angle)) / (a2 * angle)
+        sh, ch = math.sin(angle / 2), math.cos(angle / 2)
+        a, b = 2 * sh * sh / a2, (angle - 2 * sh * ch) / (a2 * angle)
     xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z  # [φ]×² = φφᵀ − θ²I
     return (
         1 - b * (yy + zz),

@@ -43,9 +43,9 @@ from estwork.fast.linalg import (
     nis_cholesky,
     njit_borrowing,
     qexp_into,
+    qexp_jr_into,
     qlog_into,
     qmul_into,
-    right_jacobian_into,
     rotmat_into,
     skew_into,
 )
@@ -101,10 +101,9 @@ def eskf_predict(
     V[1, 0] = (omega_b[0][k] - x[13]) * dt
     V[1, 1] = (omega_b[1][k] - x[14]) * dt
     V[1, 2] = (omega_b[2][k] - x[15]) * dt
-    qexp_into(V[1], V[2])
+    qexp_jr_into(V[1], V[2], M[3], M[4])  # Exp(φ) and J_r(φ) from one sine and cosine
     rotmat_into(V[2], M[7])  # E
     rotmat_into(x[6:10], M[6])  # R
-    right_jacobian_into(V[1], M[3], M[4])
     ins_blocks_into(M[6], M[7], V[0, 0], V[0, 1], V[0, 2], dt, M)
     half = 0.5 * dt * dt
     # P = F P Fᵀ + Q

@@ -27,6 +27,7 @@ __all__ = [
     "njit_borrowing",
     "njit_owning",
     "qexp_into",
+    "qexp_jr_into",
     "qlog_into",
     "qmul_into",
     "right_jacobian_into",
@@ -234,13 +235,34 @@ def qlog_into(q: FloatArray, out: FloatArray) -> None:
 def right_jacobian_into(phi: FloatArray, J: FloatArray, K: FloatArray) -> None:
     """``J = J_r(φ)`` of SO(3), as :func:`estwork.conventions.right_jacobian`; K is scratch (3, 3)."""
     angle = math.sqrt(phi[0] ** 2 + phi[1] ** 2 + phi[2] ** 2)
-    skew_into(phi, K)
     if angle < 1e-6:
-        a, b = 0.5, 1.0 / 6.0
+        _jr_into(phi, 0.5, 1.0 / 6.0, J, K)
+        return
+    sh, ch = math.sin(angle / 2), math.cos(angle / 2)
+    _jr_into(phi, 2 * sh * sh / (angle * angle), (angle - 2 * sh * ch) / (angle * angle * angle), J, K)
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def qexp_jr_into(phi: FloatArray, q: FloatArray, J: FloatArray, K: FloatArray) -> None:
+    """:func:`qexp_into` and :func:`right_jacobian_into` of one φ, from one sine and cosine."""
+    angle = math.sqrt(phi[0] ** 2 + phi[1] ** 2 + phi[2] ** 2)
+    if angle < 1e-8:
+        qexp_into(phi, q)
+        _jr_into(phi, 0.5, 1.0 / 6.0, J, K)
+        return
+    sh, ch = math.sin(angle / 2), math.cos(angle / 2)
+    s = sh / angle
+    q[0], q[1], q[2], q[3] = phi[0] * s, phi[1] * s, phi[2] * s, ch
+    if angle < 1e-6:
+        _jr_into(phi, 0.5, 1.0 / 6.0, J, K)
     else:
-        a2 = angle * angle
-        a = (1 - math.cos(angle)) / a2
-        b = (angle - math.sin(angle)) / (a2 * angle)
+        _jr_into(phi, 2 * sh * sh / (angle * angle), (angle - 2 * sh * ch) / (angle * angle * angle), J, K)
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def _jr_into(phi: FloatArray, a: float, b: float, J: FloatArray, K: FloatArray) -> None:
+    """``J = I − a [φ]× + b [φ]×²``; K is scratch (3, 3)."""
+    skew_into(phi, K)
     for i in range(3):
         for j in range(3):
             kk = K[i, 0] * K[0, j] + K[i, 1] * K[1, j] + K[i, 2] * K[2, j]

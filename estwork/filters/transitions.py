@@ -66,13 +66,19 @@ def ins_blocks_into(
             B[5, i, j] = dt * (B[0, i, 0] * B[4, 0, j] + B[0, i, 1] * B[4, 1, j] + B[0, i, 2] * B[4, 2, j])
 
 
+_ROW = 16  # row stride of the INS scratch blocks: W is (≥ 3, 16, 16), read flat
+_BLOCK = _ROW * _ROW
+
+
 @njit(cache=True, forceinline=True, error_model="numpy")
-def _ins_f_rows(M: FloatArray, out: FloatArray, n: int, dt: float, half: float, B: FloatArray) -> None:
+def _ins_f_rows(Wf: FloatArray, m0: int, o0: int, n: int, dt: float, half: float, B: FloatArray) -> None:
     """``out[0:9, 0:n] = (F M)[0:9, 0:n]``: the rows of the INS ``F`` that are not identity.
 
-    Row ``r`` of the result is a combination of the rows of ``M`` with F's row ``r`` as
-    coefficients, so the inner loop runs along a row of ``M`` and vectorises.  ``B`` holds
-    the blocks of :func:`ins_blocks_into`; ``M`` has ≥ 15 rows and ≥ n columns.
+    ``M`` (15 rows) and ``out`` (9 rows) are scratch blocks of the flat ``Wf`` at offsets ``m0``
+    and ``o0``, rows ``_ROW`` apart.  Row ``r`` of the result is a combination of the rows of
+    ``M`` with F's row ``r`` as coefficients, so the inner loop runs along rows; with every
+    row at a constant distance from one base, the compiler knows where the loads and stores
+    lie and vectorises it.  ``B`` holds the blocks of :func:`ins_blocks_into`.
     """
     for r in range(3):
         a0, a1, a2 = B[0, r, 0], B[0, r, 1], B[0, r, 2]
@@ -81,14 +87,17 @@ def _ins_f_rows(M: FloatArray, out: FloatArray, n: int, dt: float, half: float, 
         e0, e1, e2 = B[2, r, 0], B[2, r, 1], B[2, r, 2]
         j0, j1, j2 = B[3, r, 0], B[3, r, 1], B[3, r, 2]
         for c in range(n):
-            s_th = a0 * M[6, c] + a1 * M[7, c] + a2 * M[8, c]
-            s_ba = b0 * M[9, c] + b1 * M[10, c] + b2 * M[11, c]
-            s_bg = g0 * M[12, c] + g1 * M[13, c] + g2 * M[14, c]
-            out[r, c] = M[r, c] + dt * M[3 + r, c] - half * (s_th + s_ba - s_bg)
-            out[3 + r, c] = M[3 + r, c] - dt * (s_th + s_ba - s_bg)
-            e_th = e0 * M[6, c] + e1 * M[7, c] + e2 * M[8, c]
-            j_bg = j0 * M[12, c] + j1 * M[13, c] + j2 * M[14, c]
-            out[6 + r, c] = e_th - dt * j_bg
+            m6, m7, m8 = Wf[m0 + 6 * _ROW + c], Wf[m0 + 7 * _ROW + c], Wf[m0 + 8 * _ROW + c]
+            m12, m13, m14 = Wf[m0 + 12 * _ROW + c], Wf[m0 + 13 * _ROW + c], Wf[m0 + 14 * _ROW + c]
+            s_th = a0 * m6 + a1 * m7 + a2 * m8
+            s_ba = b0 * Wf[m0 + 9 * _ROW + c] + b1 * Wf[m0 + 10 * _ROW + c] + b2 * Wf[m0 + 11 * _ROW + c]
+            s_bg = g0 * m12 + g1 * m13 + g2 * m14
+            m_v = Wf[m0 + (3 + r) * _ROW + c]
+            Wf[o0 + r * _ROW + c] = Wf[m0 + r * _ROW + c] + dt * m_v - half * (s_th + s_ba - s_bg)
+            Wf[o0 + (3 + r) * _ROW + c] = m_v - dt * (s_th + s_ba - s_bg)
+            e_th = e0 * m6 + e1 * m7 + e2 * m8
+            j_bg = j0 * m12 + j1 * m13 + j2 * m14
+            Wf[o0 + (6 + r) * _ROW + c] = e_th - dt * j_bg
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
@@ -99,26 +108,31 @@ def ins_fpft(P: FloatArray, W: FloatArray, dt: float, half: float, B: FloatArray
     ``P'[9:15, 9:15]`` is unchanged and ``P'[9:15, 0:9]`` is the transpose of the former
     (P' is symmetric); ``P'[0:9, 0:9] = (F Aᵀ)[0:9, 0:9]ᵀ``.  Two row-combination passes
     (9 × 15 and 9 × 9) and three small transposes instead of two dense 15 × 15 products.
+    P is copied into the scratch first, so that both passes read one flat array.
 
     Args:
         P: Covariance (15, 15), symmetric, updated in place.
-        W: Scratch, shape (≥ 3, ≥ 15, ≥ 15).
+        W: Scratch, C-contiguous, shape (≥ 3, 16, 16).
         dt: Step ``T`` [s].
         half: ``½ T²``.
         B: The blocks of :func:`ins_blocks_into`.
     """
-    A, T, C = W[0], W[1], W[2]
-    _ins_f_rows(P, A, 15, dt, half, B)  # A[0:9] = (F P)[0:9]; A[9:15] would be P[9:15]
+    Wf = W.reshape(W.size)
+    m, a, t = 0, _BLOCK, 2 * _BLOCK  # P's copy (later C), A, T = A[0:9]ᵀ
+    for r in range(15):
+        for c in range(15):
+            Wf[m + r * _ROW + c] = P[r, c]
+    _ins_f_rows(Wf, m, a, 15, dt, half, B)  # A[0:9] = (F P)[0:9]; A[9:15] would be P[9:15]
     for r in range(9):
         for c in range(15):
-            T[c, r] = A[r, c]  # T[:, 0:9] = A[0:9]ᵀ
-    _ins_f_rows(T, C, 9, dt, half, B)  # C[a, r] = (F Aᵀ)[a, r] = (A Fᵀ)[r, a] = P'[r, a]
+            Wf[t + c * _ROW + r] = Wf[a + r * _ROW + c]
+    _ins_f_rows(Wf, t, m, 9, dt, half, B)  # C[q, r] = (F Aᵀ)[q, r] = (A Fᵀ)[r, q] = P'[r, q]
     for r in range(9):
-        for a in range(9):
-            P[r, a] = C[a, r]
+        for q in range(9):
+            P[r, q] = Wf[m + q * _ROW + r]
         for c in range(9, 15):
-            P[r, c] = A[r, c]
-            P[c, r] = A[r, c]
+            P[r, c] = Wf[a + r * _ROW + c]
+            P[c, r] = Wf[a + r * _ROW + c]
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
