@@ -166,18 +166,23 @@ def _problem_digest(logs: list[Any]) -> str:
     return h.hexdigest()
 
 
-def _check_updates(
+def _starting_replays(
     logs: list[Any], params: tuple[str, ...], theta0: Any, options: Any, args: argparse.Namespace
-) -> None:
-    """Refuse a log whose replay with the starting tuning fuses no pose update: nothing to fit.
+) -> dict[str, Any]:
+    """Each log's replay with the starting tuning (as :meth:`Objective.run` makes it), by log name.
+
+    A log whose replay diverges is left out (the fit scores it with its penalty and moves away);
+    the summary's "start" column reuses the others.
 
     Raises:
-        DataError: Naming the log and the strategy's options.
+        DataError: A log whose replay fuses no pose update (nothing to fit), naming the log and
+            the strategy's options.
     """
     from estwork.errors import DataError
     from estwork.replay import DivergenceError, replay
     from estwork.tune.params import apply_params
 
+    starts: dict[str, Any] = {}
     for item in logs:
         try:
             est = replay(
@@ -200,6 +205,8 @@ def _check_updates(
                 "another --oosm (reprocess fuses late poses) or check the pose stream with `estwork info`"
             )
             raise DataError(msg)
+        starts[item.name] = est
+    return starts
 
 
 def _read_identity(path: Path) -> Any:
@@ -267,7 +274,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(msg)
     theta0 = np.log(start)
     options = pick_options(args.oosm, {"horizon_s": args.horizon, "tolerance_s": args.drop_tolerance})
-    _check_updates(logs, params, theta0, options, args)
+    starts = _starting_replays(logs, params, theta0, options, args)
     partial = out.parent / f"{out.name}.partial"
     own = partial.is_dir() and not partial.is_symlink()
     entries = sorted(partial.iterdir()) if own else []
@@ -340,7 +347,8 @@ def run(args: argparse.Namespace) -> int:
     summary_logs: dict[str, Any] = {}
     nis: dict[str, tuple[Any, Any]] = {}
     for item in logs:
-        before, after = objective.run(item, result.theta0), objective.run(item, result.theta)
+        before = starts[item.name] if item.name in starts else objective.run(item, result.theta0)
+        after = objective.run(item, result.theta)
         summary_logs[item.name] = {
             "start": _summary_runs(before, item.log.truth),
             "fitted": _summary_runs(after, item.log.truth),
