@@ -30,7 +30,6 @@ __all__ = [
     "qexp_jr_into",
     "qlog_into",
     "qmul_into",
-    "right_jacobian_into",
     "rotmat_at_into",
     "rotmat_into",
     "skew_into",
@@ -232,19 +231,10 @@ def qlog_into(q: FloatArray, out: FloatArray) -> None:
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
-def right_jacobian_into(phi: FloatArray, J: FloatArray, K: FloatArray) -> None:
-    """``J = J_r(φ)`` of SO(3), as :func:`estwork.conventions.right_jacobian`; K is scratch (3, 3)."""
-    angle = math.sqrt(phi[0] ** 2 + phi[1] ** 2 + phi[2] ** 2)
-    if angle < 1e-6:
-        _jr_into(phi, 0.5, 1.0 / 6.0, J, K)
-        return
-    sh, ch = math.sin(angle / 2), math.cos(angle / 2)
-    _jr_into(phi, 2 * sh * sh / (angle * angle), (angle - 2 * sh * ch) / (angle * angle * angle), J, K)
-
-
-@njit(cache=True, forceinline=True, error_model="numpy")
 def qexp_jr_into(phi: FloatArray, q: FloatArray, J: FloatArray, K: FloatArray) -> None:
-    """:func:`qexp_into` and :func:`right_jacobian_into` of one φ, from one sine and cosine."""
+    """``q = Exp(φ)`` (as :func:`qexp_into`) and ``J = J_r(φ)`` (as
+    :func:`estwork.conventions.right_jacobian`) from one sine and cosine of the half angle; K is
+    scratch (3, 3)."""
     angle = math.sqrt(phi[0] ** 2 + phi[1] ** 2 + phi[2] ** 2)
     if angle < 1e-8:
         qexp_into(phi, q)

@@ -573,15 +573,24 @@ def _rp_restore(
         for j in range(n_p):
             P[i, j] = hist[_SNAP][slot, k]
             k += 1
+    _rp_restore_input(slot, k, aux, st, counts, hist)
+    if hist[_META][slot, _M_DOWNDATE] != 0:  # P − Y Yᵀ, Y (n_p, 3) after R_wb
+        _downdate(P, hist, slot, k + 9, n_p)
+    hold(x, P, aux, st, counts, hist)
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def _rp_restore_input(
+    slot: int, o_aux: int, aux: FloatArray, st: IntArray, counts: IntArray, hist: History
+) -> None:
+    """What every IMU entry keeps, back: the attitude input (stored at ``o_aux``), the filter
+    time, the gate state and the decision counts."""
     for i in range(3):
         for j in range(3):
-            aux[i, j] = hist[_SNAP][slot, k]
-            k += 1
-    if hist[_META][slot, _M_DOWNDATE] != 0:  # P − Y Yᵀ, Y (n_p, 3) after R_wb
-        _downdate(P, hist, slot, k, n_p)
+            aux[i, j] = hist[_SNAP][slot, o_aux + 3 * i + j]
     st[_T] = hist[_META][slot, _M_TCUR]
     _load_gate(slot, st, counts, hist)
-    hold(x, P, aux, st, counts, hist)
+    hold(aux, st, counts, hist)
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
@@ -749,13 +758,9 @@ def _rp_restore_gain(
         x[i] = hist[_SNAP][slot, i]
         for a in range(3):
             P[i, a] = hist[_SNAP][slot, n + n * i + a]
-    for i in range(3):
-        for a in range(3):
-            aux[i, a] = hist[_SNAP][slot, n + n * n + 3 * i + a]
+    _rp_restore_input(slot, n + n * n, aux, st, counts, hist)
     if hist[_META][slot, _M_DOWNDATE] != 0:
         _downdate(P, hist, slot, o_y, 3)
-    st[_T] = hist[_META][slot, _M_TCUR]
-    _load_gate(slot, st, counts, hist)
     hold(x, P, aux, st, counts, hist)
 
 
@@ -831,12 +836,7 @@ def _rp_carries(
         return True
     _rp_carry(pos + 1, st[_O1], accepted == 1, st, counts, hist, filt, scr)
     # the live filter is the last entry: it moves by that entry's (δx, −Y Yᵀ), as a restore would
-    last = order[st[_O1] - 1]
-    for i in range(3):
-        for a in range(3):
-            aux[i, a] = hist[_SNAP][last, 9 + 81 + 3 * i + a]
-    st[_T] = meta[last, _M_TCUR]
-    _load_gate(last, st, counts, hist)
+    _rp_restore_input(order[st[_O1] - 1], 9 + 81, aux, st, counts, hist)
     for i in range(9):
         x[i] = V[3, i]
         for a in range(3):
