@@ -164,15 +164,39 @@ def _stop_again(unraisable: Any) -> None:
 
     A signal's handler runs wherever the interpreter is, a garbage-collection or weak-reference
     callback included, where the ``KeyboardInterrupt`` it raises is only printed and dropped.
-    The signal is sent again, so that its handler runs at the next step of the command itself.
+    The signal is sent again a moment later (:func:`_send_later`), so that its handler runs in
+    the command itself; if it lands in a callback again, it comes back again.
     """
     exc = getattr(unraisable, "exc_value", None)
-    if isinstance(exc, Terminated):
-        signal.raise_signal(signal.SIGTERM)
-    elif isinstance(exc, KeyboardInterrupt):
-        signal.raise_signal(signal.SIGINT)
-    else:
+    if not isinstance(exc, KeyboardInterrupt):
         sys.__unraisablehook__(unraisable)
+        return
+    signum = signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT
+    while True:
+        try:
+            _send_later(signum)
+        except KeyboardInterrupt:  # the signal sent again ran its handler here, in the hook: again
+            continue
+        else:
+            return
+
+
+_AGAIN_AFTER_S = 0.05
+"""How long after a dropped stop its signal is sent again [s]: the hook has long returned by then."""
+
+
+def _send_later(signum: int) -> None:
+    """Send ``signum`` to this process from a helper thread after :data:`_AGAIN_AFTER_S`.
+
+    Not from the hook itself: ``signal.raise_signal`` runs the handler before it returns, inside
+    the hook, and an exception raised in ``sys.unraisablehook`` is dropped as well.
+    """
+    import os
+    import threading
+
+    timer = threading.Timer(_AGAIN_AFTER_S, os.kill, (os.getpid(), signum))
+    timer.daemon = True
+    timer.start()
 
 
 _SEEN: set[str] = set()

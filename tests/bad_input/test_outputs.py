@@ -211,18 +211,60 @@ def test_sigterm_while_writing_removes_the_partial_output(tmp_path: Path) -> Non
     assert list(tmp_path.iterdir()) == []
 
 
-def test_a_stop_dropped_inside_a_callback_is_sent_again(monkeypatch: pytest.MonkeyPatch) -> None:
-    """SIGTERM/SIGINT whose exception landed in a GC or weakref callback (printed and dropped) comes back."""
-    import signal
-    import types
+_STOP_IN_A_FINALIZER = """
+import os, signal, sys, time
+from estwork import cli
 
-    from estwork import cli
+signal.signal(signal.SIGTERM, cli._terminate)
+sys.unraisablehook = cli._stop_again
+sent = getattr(signal, sys.argv[1])
 
-    sent: list[int] = []
-    monkeypatch.setattr(signal, "raise_signal", sent.append)
-    cli._stop_again(types.SimpleNamespace(exc_value=cli.Terminated()))
-    cli._stop_again(types.SimpleNamespace(exc_value=KeyboardInterrupt()))
-    assert sent == [signal.SIGTERM, signal.SIGINT]
+
+class Finalized:
+    def __del__(self):  # the signal's handler runs here, where its exception is dropped
+        os.kill(os.getpid(), sent)
+        time.sleep(0.2)
+
+
+obj = Finalized()
+try:
+    del obj
+    print("finalized", flush=True)
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline:
+        pass
+    print("never stopped")
+except KeyboardInterrupt as stop:
+    print(type(stop).__name__)
+"""
+
+
+@pytest.mark.parametrize(("sent", "raised"), [("SIGTERM", "Terminated"), ("SIGINT", "KeyboardInterrupt")])
+def test_a_stop_dropped_inside_a_finalizer_stops_the_command(sent: str, raised: str) -> None:
+    """SIGTERM or SIGINT whose exception landed in a ``__del__`` (and was dropped) still stops it."""
+    done = subprocess.run(
+        [sys.executable, "-c", _STOP_IN_A_FINALIZER, sent],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.stdout.split() == ["finalized", raised]
+    assert "Exception ignored in sys.unraisablehook" not in done.stderr
+
+
+def test_an_error_in_a_finalizer_is_still_printed() -> None:
+    """The CLI's unraisable hook hands every exception that is not a stop to Python's own."""
+    script = (
+        "import sys\nfrom estwork import cli\nsys.unraisablehook = cli._stop_again\n"
+        "class F:\n    def __del__(self):\n        raise ValueError('from a finalizer')\n"
+        "f = F()\ndel f\nprint('went on')\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", script], check=False, capture_output=True, text=True, timeout=60
+    )
+    assert done.stdout == "went on\n"
+    assert "Exception ignored in" in done.stderr and "ValueError: from a finalizer" in done.stderr
 
 
 def _dead_pid() -> int:
