@@ -169,7 +169,8 @@ class FastResult:
             ``covariance_negative``, ``singular_innovation_covariance``).
         fail_index: IMU index of the step that failed (-1 when a measurement event failed or ok).
         fail_t_ns: Filter time of the failure [ns] (0 when ok).
-        wall_s: Time in the compiled loop [s].
+        wall_s: Time in the compiled loop [s], every run of it included (a log whose history
+            outgrew its bound, or a restore of a light step, runs it again).
     """
 
     x: FloatArray
@@ -467,6 +468,7 @@ def run_fast(
     reprocess = strategy == "reprocess"
     capacity = _history_capacity(inputs, horizon_ns) if reprocess else 1
     n_f = n_imu if reprocess else 0
+    wall_s = 0.0
     while True:
         # the large per-step outputs are written once, by the kernel (NaN rows filled after)
         out = (
@@ -502,7 +504,7 @@ def run_fast(
             capacity,
             ws,
         )
-        wall_s = time.perf_counter() - start
+        wall_s += time.perf_counter() - start
         if counts[layout.C_STATUS] == layout.STATUS_CAPACITY:
             capacity *= 4  # the bound was wrong for this log: run again with room to spare
         elif counts[layout.C_STATUS] == layout.STATUS_LIGHT:

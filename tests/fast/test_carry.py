@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -239,6 +240,7 @@ def test_a_restore_of_a_light_step_runs_the_replay_again_keeping_every_step(
         ip, counts = args[0], args[10]
         calls.append(int(ip[IP_LIGHT]))  # type: ignore[index]
         if ip[IP_LIGHT]:  # type: ignore[index]
+            time.sleep(0.2)  # the refused run's time counts in wall_s too
             counts[C_STATUS] = STATUS_LIGHT  # type: ignore[index]
             return
         real(*args)
@@ -247,5 +249,6 @@ def test_a_restore_of_a_light_step_runs_the_replay_again_keeping_every_step(
     got = run_fast("ekf", "reprocess", inputs, tuning)
     assert calls == [1, 0]
     assert got.status == "ok"
+    assert got.wall_s >= 0.2
     for field in OUTPUTS:
         np.testing.assert_array_equal(getattr(got, field), getattr(want, field), err_msg=field)
