@@ -178,7 +178,7 @@ def run(args: argparse.Namespace) -> int:
     from estwork.eval.time_offset import shift_pose_stamps
     from estwork.filters import make_filter, names
     from estwork.io.progress import progress_bar
-    from estwork.oosm import pick_options
+    from estwork.oosm import STRATEGIES, pick_options
     from estwork.outputs import check_output
     from estwork.replay import DivergenceError, replay
     from estwork.replay.rundir import RUN_KIND, write_run
@@ -238,12 +238,14 @@ def run(args: argparse.Namespace) -> int:
     total = len(log.imu) + sum(len(f) for f in log.poses.values())
     compiled = False
     if args.backend in ("fast", "auto"):
-        from estwork.cli.kernel_notice import first_use_notice
         from estwork.fast.api import has_kernel
 
         compiled = has_kernel(args.filter, args.oosm)
-        if compiled:
-            first_use_notice(args.filter, args.oosm, enabled=progress_enabled(args))
+    parts = "" if compiled else STRATEGIES[args.oosm].cls.compiled_parts
+    if compiled or parts:
+        from estwork.cli.kernel_notice import first_use_notice
+
+        first_use_notice(args.filter, args.oosm, enabled=progress_enabled(args), parts=parts)
     tick, close = progress_bar(total, progress_enabled(args), f"replay {args.filter}/{args.oosm}")
     try:
         est = replay(
@@ -266,10 +268,10 @@ def run(args: argparse.Namespace) -> int:
         raise
     finally:
         close()
-    if compiled:
+    if compiled or parts:
         from estwork.cli.kernel_notice import mark_used
 
-        mark_used(args.filter, args.oosm)
+        mark_used(args.filter, args.oosm, parts)
     est = with_nees(est, log.truth)
     result = metrics(est, log.truth)
     at = truth_at_estimates(log.truth, est.states.index) if log.truth is not None and len(log.truth) else None

@@ -85,7 +85,9 @@ class Strategy(Generic[OptionsT]):
     Both ``on_imu`` and ``on_measurement`` return the ``(measurement, innovation)``
     pairs of the updates they made on the way (empty when a measurement was dropped,
     deferred or too late).  A strategy that also gives delay-compensated states sets
-    ``produces_compensated`` and hands them out through ``finalized``/``finish``.
+    ``produces_compensated`` and hands them out through ``finalized``/``finish``.  One whose
+    steps run compiled code names it in ``compiled_parts`` (what numba compiles on its first
+    use with a filter on this machine, for the CLI's one-time notice).
 
     Args:
         filt: An initialised filter.
@@ -95,6 +97,7 @@ class Strategy(Generic[OptionsT]):
 
     name: ClassVar[str] = ""
     produces_compensated: ClassVar[bool] = False
+    compiled_parts: ClassVar[str] = ""
 
     def __init__(self, filt: Filter, gate: Gate, options: OptionsT) -> None:
         self.filt = filt

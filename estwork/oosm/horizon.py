@@ -97,6 +97,7 @@ class Horizon(Strategy[HorizonOptions]):
     """Delayed-horizon filter with a PX4-style output predictor."""
 
     produces_compensated = True
+    compiled_parts = "covariance window"
 
     def __init__(self, filt: Filter, gate: Gate, options: HorizonOptions) -> None:
         super().__init__(filt, gate, options)

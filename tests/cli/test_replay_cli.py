@@ -239,6 +239,25 @@ def test_the_first_fast_replay_on_a_terminal_says_that_the_kernel_compiles_once(
     assert "numba compiles" not in capsys.readouterr().err  # no kernel runs
 
 
+def test_the_first_horizon_replay_on_a_terminal_says_that_its_covariance_window_compiles_once(
+    bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """horizon runs compiled code with the filterpy filters too: its first use per filter is said once."""
+    monkeypatch.setattr("estwork.cli.progress_enabled", lambda _args: True)  # as on a terminal
+    args = ["replay", str(bag), "--filter", "ekf", "--oosm", "horizon", "--init", "truth"]
+    assert main([*args, "-o", str(tmp_path / "a")]) == 0
+    said = "first run of horizon's compiled covariance window for ekf here: numba compiles it now"
+    assert said in capsys.readouterr().err
+    assert main([*args, "-o", str(tmp_path / "b")]) == 0
+    assert "numba compiles" not in capsys.readouterr().err  # said once per machine and filter
+    assert main([*args[:3], "eskf", *args[4:], "-o", str(tmp_path / "c")]) == 0
+    assert (
+        "horizon's compiled covariance window for eskf" in capsys.readouterr().err
+    )  # another specialisation
+    assert main([*args[:5], "reprocess", *args[6:], "-o", str(tmp_path / "d")]) == 0
+    assert "numba compiles" not in capsys.readouterr().err  # reprocess on filterpy compiles nothing
+
+
 def test_a_quiet_fast_replay_says_nothing_of_compiling(
     bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
