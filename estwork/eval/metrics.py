@@ -242,12 +242,15 @@ def metrics(est: Estimates, truth: pd.DataFrame | None) -> dict[str, Any]:
     recorded) and ``nees_<block>_*`` per block (``p v th ba bg full``, diagonal
     variances); ``nis_mean``, ``nis_in_band_fraction``, ``innovation_acf_*`` (whiteness), and
     per pose sensor of a multi-sensor replay ``sensor<i>_nis_mean`` … (:func:`_sensor_metrics`);
-    the replay stats (``updates_applied`` … ``wall_s``, ``imu_steps_per_s``).  With
+    the replay stats (``updates_applied`` … ``wall_s``, ``imu_steps_per_s``) and ``backend_used``
+    (the backend that ran the loop, ``auto`` resolved; absent for a closed-loop flight).  With
     compensated estimates every truth key has its :func:`filtered_key` twin (their
     ``nees_mean_filtered`` uses the diagonal variances: the compensated states keep no
     cross-covariance).  Fractions count samples inside the two-sided 95 % χ² band.
     """
     out: dict[str, Any] = {"filter": est.filter_name, "oosm": est.strategy}
+    if est.backend:
+        out["backend_used"] = est.backend  # what ran: ``auto`` resolved
     s = est.states
     has_truth = truth is not None and len(truth) > 0
     if has_truth and truth is not None and len(s):

@@ -107,6 +107,7 @@ def _estimates(job: ReplayJob, inputs: FastInputs, result: FastResult) -> Estima
         job.strategy,
         frames.filtered if produces else None,
         pv_cov,
+        backend="fast",
     )
 
 

@@ -218,6 +218,7 @@ def _run(job: ReplayJob, *, check_every: int) -> Estimates:
             compensated.frame() if produces else None,
             online.pv_cov(),
             tuple(m.name for m in inputs.sensors),
+            DEFAULT_BACKEND,
         )
 
     stepper.start(first)

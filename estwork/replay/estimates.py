@@ -39,6 +39,8 @@ class Estimates:
             against, or a filter without those blocks).
         sensor_names: Topic of each pose sensor (``innovations.sensor`` indexes it); empty
             for a replay of one sensor modelled by the tuning.
+        backend: The backend whose loop produced them (``filterpy``, ``fast``; what ``auto``
+            picked), empty for estimates made otherwise (a closed-loop flight).
     """
 
     states: pd.DataFrame
@@ -49,6 +51,7 @@ class Estimates:
     filtered: pd.DataFrame | None = None
     pv_cov: FloatArray | None = None
     sensor_names: tuple[str, ...] = ()
+    backend: str = ""
 
     def __post_init__(self) -> None:
         stats: ReplayStats | Mapping[str, int | float] = self.stats

@@ -141,7 +141,7 @@ class RunFolder:
 REQUIRED_METRICS: tuple[str, ...] = ("filter", "oosm", "imu_steps", "updates_applied")
 """Keys every run's ``metrics.json`` holds (:func:`estwork.eval.metrics`)."""
 
-_TEXT_METRICS = ("filter", "oosm", "diverged")
+_TEXT_METRICS = ("filter", "oosm", "diverged", "backend_used")
 """Keys of ``metrics.json`` whose value is text; every other value is a number, a flag, null
 (not finite) or a list of those."""
 

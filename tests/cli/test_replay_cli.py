@@ -215,6 +215,7 @@ def test_the_backend_flag_is_recorded_and_fast_gives_the_filterpy_metrics(bag: P
         config = tomllib.loads((out / "config.toml").read_text())
         assert config["backend"] == backend
         metrics[backend] = json.loads((out / "metrics.json").read_text())
+        assert metrics[backend]["backend_used"] == backend  # what ran, not only what was asked
     for key in ("position_rmse_m", "velocity_rmse_mps", "updates_applied", "reprocessed_steps"):
         assert metrics["fast"][key] == pytest.approx(metrics["filterpy"][key], rel=1e-9, abs=1e-12), key
 
@@ -223,6 +224,17 @@ def test_the_default_backend_is_filterpy(bag: Path, tmp_path: Path) -> None:
     out = tmp_path / "run"
     assert main(["replay", str(bag), "--filter", "ekf", "--oosm", "naive", "-o", str(out), "--quiet"]) == 0
     assert tomllib.loads((out / "config.toml").read_text())["backend"] == "filterpy"
+    assert json.loads((out / "metrics.json").read_text())["backend_used"] == "filterpy"
+
+
+@pytest.mark.parametrize(("filter_name", "ran"), [("eskf", "fast"), ("ekf-nobias", "filterpy")])
+def test_auto_records_the_backend_it_picked(bag: Path, tmp_path: Path, filter_name: str, ran: str) -> None:
+    """``--backend auto`` runs a kernel where one exists and says which ran in ``metrics.json``."""
+    out = tmp_path / "run"
+    args = ["replay", str(bag), "--filter", filter_name, "--oosm", "naive", "--backend", "auto"]
+    assert main([*args, "-o", str(out), "--quiet"]) == 0
+    assert tomllib.loads((out / "config.toml").read_text())["backend"] == "auto"
+    assert json.loads((out / "metrics.json").read_text())["backend_used"] == ran
 
 
 def test_the_first_fast_replay_on_a_terminal_says_that_the_kernel_compiles_once(

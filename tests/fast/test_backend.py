@@ -106,6 +106,7 @@ def _both(
     kw = {"init": "truth", "strategy_options": OPTIONS[strategy]}
     ref = replay(log, name, strategy, tuning, backend="filterpy", **kw)  # type: ignore[arg-type]
     fast = replay(log, name, strategy, tuning, backend=backend, **kw)  # type: ignore[arg-type]
+    assert (ref.backend, fast.backend) == ("filterpy", "fast")  # a kernel ran (auto included), not filterpy
     return fast, ref
 
 
@@ -226,6 +227,7 @@ def test_auto_falls_back_to_filterpy_for_a_filter_without_kernel(figure8: Log) -
     tuning = _tuning("ekf-nobias", log)
     ref = replay(log, "ekf-nobias", "naive", tuning, init="truth", backend="filterpy")
     auto = replay(log, "ekf-nobias", "naive", tuning, init="truth", backend="auto")
+    assert auto.backend == "filterpy"
     _assert_same(auto, ref)
 
 
