@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -96,3 +97,13 @@ def leica_folder(flight: Log, path: Path, periods_ms: list[int], comment: str | 
     if comment is not None:
         yaml.write_text(f"comment: {comment}\n" + yaml.read_text())
     return folder
+
+
+def completed_on(cluster: Any, prefix: str) -> int:
+    """Tasks keyed ``prefix…`` that an in-process Dask cluster's scheduler saw finish (``processes=False``).
+
+    The scheduler keeps every key prefix's transition counts after its tasks are forgotten, so
+    this tells work done on the cluster from work done here.
+    """
+    task_prefix = cluster.scheduler.task_prefixes.get(prefix)
+    return 0 if task_prefix is None else int(task_prefix.state_counts["memory"])

@@ -21,6 +21,7 @@ from estwork.io import load
 from estwork.outputs import MARKER, is_complete, read_marker
 from estwork.replay.rundir import read_run
 from tests.compare.conftest import small_spec
+from tests.conftest import completed_on
 
 
 def comparable(table: pd.DataFrame) -> pd.DataFrame:
@@ -199,10 +200,23 @@ def test_ctrl_c_inside_a_job_leaves_no_partial_folder_and_a_resume_finishes(
 
 
 def test_two_local_processes_give_the_same_results_as_one(
-    short_bag: Path, tmp_path: Path, reference: CompareResult
+    short_bag: Path, tmp_path: Path, reference: CompareResult, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    import concurrent.futures
+
+    submitted: list[str] = []
+
+    class CountingPool(concurrent.futures.ProcessPoolExecutor):
+        """The real pool, counting what is handed to its processes."""
+
+        def submit(self, fn: Any, /, *args: Any, **kwargs: Any) -> Any:
+            submitted.append(fn.__name__)
+            return super().submit(fn, *args, **kwargs)
+
+    monkeypatch.setattr(concurrent.futures, "ProcessPoolExecutor", CountingPool)
     result = run_compare(small_spec(short_bag), tmp_path / "cmp", jobs=2)
     assert len(result.ran) == 4 and not result.failed
+    assert len(submitted) >= 2 and set(submitted) == {"execute_group"}  # the jobs ran in the pool
     pd.testing.assert_frame_equal(comparable(result.results), comparable(reference.results))
 
 
@@ -216,7 +230,9 @@ def test_a_dask_local_cluster_gives_the_same_results_as_local_processes(
         result = run_compare(
             small_spec(short_bag), tmp_path / "cmp", executor="dask", scheduler=cluster.scheduler_address
         )
+        remote = completed_on(cluster, "estwork-job")
     assert len(result.ran) == 4 and not result.failed
+    assert remote >= 2  # the jobs ran on the cluster's workers, not here
     pd.testing.assert_frame_equal(comparable(result.results), comparable(reference.results))
 
 

@@ -17,6 +17,7 @@ from estwork.filters.tuning import MeasurementTuning, ProcessTuning, Tuning
 from estwork.io import Log, save
 from estwork.sim.kinematic import SyntheticSpec, synthetic_log
 from estwork.tune import Objective, TuneLog, fit
+from tests.conftest import completed_on
 
 NAMES = ("accel_noise", "position_std")
 POINTS = [np.log([a, p]) for a, p in ((4e-3, 0.01), (1e-3, 0.03), (2e-2, 0.005), (4e-3, 0.02))]
@@ -84,6 +85,8 @@ def test_points_scored_on_a_dask_cluster_equal_the_local_ones(short_log: Log) ->
         remote = _objective(short_log, "fast", pool=pool)
         assert remote.evaluate_many(POINTS) == local.evaluate_many(POINTS)
         remote_fit = fit(_objective(short_log, "fast", pool=pool), theta0, max_iterations=3, profile=False)
+        remote_tasks = completed_on(cluster, "evaluate_points")
+    assert remote_tasks >= 2  # the points were scored on the cluster's workers
     np.testing.assert_array_equal(remote_fit.theta, local_fit.theta)
     assert remote_fit.neg_loglik == local_fit.neg_loglik
 
@@ -103,8 +106,9 @@ def test_tune_cli_runs_on_a_dask_scheduler_and_says_so(
              "--backend", "fast", "--executor", "dask", "--scheduler", cluster.scheduler_address,
              "-o", str(out), "--quiet"]
         )  # fmt: skip
+        remote_tasks = completed_on(cluster, "evaluate_points")
     assert code == 0, capsys.readouterr().err
+    assert remote_tasks >= 1  # the tune scored its points on the cluster
     summary = json.loads((out / "fit.json").read_text())
     assert summary["executor"] == "dask" and summary["backend"] == "fast"
     assert math.isfinite(summary["fit"]["neg_loglik"])
-
