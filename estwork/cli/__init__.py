@@ -5,16 +5,17 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
 import re
 import shlex
-import signal
 import sys
 import warnings
 from collections.abc import Iterable, Sequence
 from types import ModuleType
-from typing import Any
 
 from estwork import __version__
+from estwork.cli import stops
+from estwork.cli.stops import Terminated
 from estwork.errors import DataWarning, EstworkError, one_line
 
 __all__ = ["COMMANDS", "build_parser", "chosen_command", "main"]
@@ -146,59 +147,6 @@ def build_parser(commands: Iterable[str] | None = None) -> argparse.ArgumentPars
     return parser
 
 
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised where Python next runs: the same clean stop as Ctrl-C (exit 143).
-
-    A ``KeyboardInterrupt`` so that every path that keeps finished work and removes
-    temporary outputs on Ctrl-C does so on ``kill`` too.
-    """
-
-
-def _terminate(signum: int, frame: object) -> None:
-    del signum, frame
-    raise Terminated
-
-
-def _stop_again(unraisable: Any) -> None:
-    """``sys.unraisablehook`` of the CLI: a stop that landed where Python drops exceptions comes back.
-
-    A signal's handler runs wherever the interpreter is, a garbage-collection or weak-reference
-    callback included, where the ``KeyboardInterrupt`` it raises is only printed and dropped.
-    The signal is sent again a moment later (:func:`_send_later`), so that its handler runs in
-    the command itself; if it lands in a callback again, it comes back again.
-    """
-    exc = getattr(unraisable, "exc_value", None)
-    if not isinstance(exc, KeyboardInterrupt):
-        sys.__unraisablehook__(unraisable)
-        return
-    signum = signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT
-    while True:
-        try:
-            _send_later(signum)
-        except KeyboardInterrupt:  # the signal sent again ran its handler here, in the hook: again
-            continue
-        else:
-            return
-
-
-_AGAIN_AFTER_S = 0.05
-"""How long after a dropped stop its signal is sent again [s]: the hook has long returned by then."""
-
-
-def _send_later(signum: int) -> None:
-    """Send ``signum`` to this process from a helper thread after :data:`_AGAIN_AFTER_S`.
-
-    Not from the hook itself: ``signal.raise_signal`` runs the handler before it returns, inside
-    the hook, and an exception raised in ``sys.unraisablehook`` is dropped as well.
-    """
-    import os
-    import threading
-
-    timer = threading.Timer(_AGAIN_AFTER_S, os.kill, (os.getpid(), signum))
-    timer.daemon = True
-    timer.start()
-
-
 _SEEN: set[str] = set()
 
 
@@ -223,27 +171,52 @@ def _show_warning(
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI in-process.
 
+    Run as the process's own command (``argv`` None), Ctrl-C and SIGTERM stop it as
+    :mod:`estwork.cli.stops` describes from the start, argument parsing included (which
+    imports the command's modules): one line, exit 130 or 143.
+
     Args:
         argv: Arguments without the program name (``sys.argv[1:]`` when None).
 
     Returns:
-        Exit code: 0 on success, 1 on an estwork error, 2 on a usage error.
+        Exit code: 0 on success, 1 on an estwork error, 2 on a usage error, 130/143 when stopped.
     """
+    if argv is not None:
+        return _run_command(list(argv), own_process=False)
+    stops.arm()
+    sys.unraisablehook = stops.stop_again
+    try:
+        code = _run_command(sys.argv[1:], own_process=True)
+    except KeyboardInterrupt as stop:  # while the command line was parsed
+        code = _stopped(stop)
+    except SystemExit as done:  # argparse's --help, --version and usage errors
+        stops.exit_on_a_later_stop(0 if done.code is None else done.code if isinstance(done.code, int) else 1)
+        raise
+    if stops.stopped():  # stopped and cleaned up: nothing is left to do
+        stops.leave(code)
+    stops.exit_on_a_later_stop(code)
+    return code
+
+
+def _stopped(stop: KeyboardInterrupt) -> int:
+    """Say that the command was stopped; its exit code (128 + SIGTERM / SIGINT, as a shell reports them)."""
+    terminated = isinstance(stop, Terminated)
+    print(f"estwork: {'terminated' if terminated else 'interrupted'}", file=sys.stderr)
+    return 143 if terminated else 130
+
+
+def _run_command(words: list[str], *, own_process: bool) -> int:
+    """Parse ``words`` and run the command (warnings shown as estwork's lines, errors as one line)."""
     for stream in (sys.stdout, sys.stderr):  # file names with non-UTF-8 bytes print as \xff, never crash
         reconfigure = getattr(stream, "reconfigure", None)
         if reconfigure is not None:
             reconfigure(errors="backslashreplace")
-    words = list(sys.argv[1:] if argv is None else argv)
     command = chosen_command(words)
     parser = build_parser(() if command is None else (command,))
     args = parser.parse_args(words)
     args.argv = words
-    args.own_process = argv is None  # the process runs this one command and ends
+    args.own_process = own_process  # the process runs this one command and ends
     previous = warnings.showwarning
-    previous_term = signal.signal(signal.SIGTERM, _terminate) if args.own_process else None
-    previous_hook = sys.unraisablehook
-    if args.own_process:
-        sys.unraisablehook = _stop_again
     _SEEN.clear()
     io_log = logging.getLogger("estwork.io")
     handler: logging.Handler | None = None
@@ -268,20 +241,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"estwork: error: {one_line(str(err))}", file=sys.stderr)
         return 1
     except KeyboardInterrupt as stop:
-        terminated = isinstance(stop, Terminated)
-        print(f"estwork: {'terminated' if terminated else 'interrupted'}", file=sys.stderr)
-        return 143 if terminated else 130  # 128 + SIGTERM / SIGINT, as a shell reports them
+        return _stopped(stop)
     except BrokenPipeError:  # the reader went away (`estwork info LOG | head`): stop quietly
-        import os
-
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())  # the interpreter's last flush finds no closed pipe
         return 141  # 128 + SIGPIPE, what a shell reports for a writer the pipe stopped
     finally:
         warnings.showwarning = previous
-        if previous_term is not None:
-            signal.signal(signal.SIGTERM, previous_term)
-        sys.unraisablehook = previous_hook
         if handler is not None:
             io_log.removeHandler(handler)
             io_log.setLevel(level)

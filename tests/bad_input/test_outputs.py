@@ -213,10 +213,10 @@ def test_sigterm_while_writing_removes_the_partial_output(tmp_path: Path) -> Non
 
 _STOP_IN_A_FINALIZER = """
 import os, signal, sys, time
-from estwork import cli
+from estwork.cli import stops
 
-signal.signal(signal.SIGTERM, cli._terminate)
-sys.unraisablehook = cli._stop_again
+stops.arm()
+sys.unraisablehook = stops.stop_again
 sent = getattr(signal, sys.argv[1])
 
 
@@ -253,10 +253,120 @@ def test_a_stop_dropped_inside_a_finalizer_stops_the_command(sent: str, raised: 
     assert "Exception ignored in sys.unraisablehook" not in done.stderr
 
 
+_SLOW_PARSE = """
+import sys, time
+from estwork import cli
+
+real = cli.build_parser
+
+
+def slow(commands):  # stands in for the command modules' imports, which take a second or more
+    print("parsing", flush=True)
+    time.sleep(30)
+    return real(commands)
+
+
+cli.build_parser = slow
+sys.argv = ["estwork", "info", "nowhere.bag"]
+sys.exit(cli.main())
+"""
+
+
+@pytest.mark.parametrize(
+    ("sent", "code", "line"), [("SIGTERM", 143, "terminated"), ("SIGINT", 130, "interrupted")]
+)
+def test_a_stop_while_the_command_line_is_parsed_is_one_line(sent: str, code: int, line: str) -> None:
+    """Parsing imports the command's modules: a stop then is the same clean stop, not a traceback or -15."""
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _SLOW_PARSE], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    assert proc.stdout is not None and proc.stdout.readline() == "parsing\n"
+    proc.send_signal(getattr(signal, sent))
+    _, err = proc.communicate(timeout=60)
+    assert (proc.returncode, err) == (code, f"estwork: {line}\n")
+
+
+_FAKE_COMMAND = """
+import atexit, sys, time
+from estwork import cli
+import estwork.cli.info as info
+
+mode, pause_s = sys.argv[1], float(sys.argv[2]) if len(sys.argv) > 2 else 0.0
+
+
+def run(args):
+    if mode == "succeed":
+        print("running", flush=True)
+        return 0
+    try:
+        print("running", flush=True)  # inside the try: a stop from now on is cleaned up
+        time.sleep(60)
+    except BaseException:  # the command's clean-up of a stop: a temporary output removed, say
+        print("cleaning", flush=True)
+        time.sleep(pause_s)
+        print("cleaned", flush=True)
+        raise
+    return 0
+
+
+def shutdown():  # stands in for the interpreter's shutdown: threads joined, pools closed
+    print("exiting", flush=True)
+    time.sleep(30)
+
+
+info.run = run
+atexit.register(shutdown)
+sys.argv = ["estwork", "info", "nowhere.bag"]
+sys.exit(cli.main())
+"""
+
+
+def _fake_command(*args: str) -> subprocess.Popen[str]:
+    """An estwork process whose command (``run``) and shutdown are the stand-ins of :data:`_FAKE_COMMAND`."""
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _FAKE_COMMAND, *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert proc.stdout is not None and proc.stdout.readline() == "running\n"
+    return proc
+
+
+@pytest.mark.parametrize("second", ["SIGTERM", "SIGINT"])
+def test_a_second_stop_is_held_until_the_clean_up_of_the_first_is_done(second: str) -> None:
+    """A stop, then another: the clean-up finishes, the exit is the first stop's, the shutdown skipped."""
+    proc = _fake_command("stop", "1.0")
+    proc.send_signal(signal.SIGTERM)
+    assert proc.stdout is not None and proc.stdout.readline() == "cleaning\n"
+    proc.send_signal(getattr(signal, second))
+    out, err = proc.communicate(timeout=20)  # not the 30 s of the shutdown
+    assert (proc.returncode, out, err) == (143, "cleaned\n", "estwork: terminated\n")
+
+
+def test_a_third_stop_ends_a_clean_up_that_does_not_finish() -> None:
+    proc = _fake_command("stop", "30")
+    proc.send_signal(signal.SIGINT)
+    assert proc.stdout is not None and proc.stdout.readline() == "cleaning\n"
+    proc.send_signal(signal.SIGINT)
+    time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=20)
+    assert (proc.returncode, out, err) == (130, "", "")
+
+
+def test_a_stop_during_the_shutdown_of_a_finished_command_keeps_its_exit_code() -> None:
+    proc = _fake_command("succeed")
+    assert proc.stdout is not None and proc.stdout.readline() == "exiting\n"
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=20)
+    assert (proc.returncode, out, err) == (0, "", "")
+
+
 def test_an_error_in_a_finalizer_is_still_printed() -> None:
     """The CLI's unraisable hook hands every exception that is not a stop to Python's own."""
     script = (
-        "import sys\nfrom estwork import cli\nsys.unraisablehook = cli._stop_again\n"
+        "import sys\nfrom estwork.cli import stops\nsys.unraisablehook = stops.stop_again\n"
         "class F:\n    def __del__(self):\n        raise ValueError('from a finalizer')\n"
         "f = F()\ndel f\nprint('went on')\n"
     )

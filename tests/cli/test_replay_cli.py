@@ -227,7 +227,7 @@ def test_the_default_backend_is_filterpy(bag: Path, tmp_path: Path) -> None:
     assert json.loads((out / "metrics.json").read_text())["backend_used"] == "filterpy"
 
 
-@pytest.mark.parametrize(("filter_name", "ran"), [("eskf", "fast"), ("ekf-nobias", "filterpy")])
+@pytest.mark.parametrize(("filter_name", "ran"), [("eskf", "fast"), ("ekf-lever", "filterpy")])
 def test_auto_records_the_backend_it_picked(bag: Path, tmp_path: Path, filter_name: str, ran: str) -> None:
     """``--backend auto`` runs a kernel where one exists and says which ran in ``metrics.json``."""
     out = tmp_path / "run"

@@ -1,0 +1,149 @@
+"""How the CLI's own process stops on Ctrl-C (SIGINT) and ``kill`` (SIGTERM).
+
+- The first stop raises where Python is: ``KeyboardInterrupt`` for SIGINT, :class:`Terminated`
+  for SIGTERM, so that every path that keeps finished work and removes temporary outputs on
+  Ctrl-C does so on ``kill`` too.  The command says so in one line and exits 130 or 143.
+- A stop that comes while the first one is being cleaned up (a temporary output removed, a
+  pool closed) is held, so that the clean-up finishes; one more after that ends the process
+  at once (:data:`HELD_STOPS`).
+- A stop whose exception landed where Python drops exceptions (a ``__del__``, a weak-reference
+  callback) comes back a moment later (:func:`stop_again`, the process's ``sys.unraisablehook``).
+- Once the command has reported its outcome, nothing is left to clean up: a stopped command
+  ends at once (:func:`leave`), and a later stop of a finished one ends the process with the
+  exit code already reported (:func:`exit_on_a_later_stop`), not with the signal's.
+
+Only :func:`estwork.cli.main`, run as the process's own command, installs these (:func:`arm`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import sys
+from typing import Any, NoReturn
+
+__all__ = [
+    "HELD_STOPS",
+    "Terminated",
+    "arm",
+    "exit_on_a_later_stop",
+    "leave",
+    "stop_again",
+    "stopped",
+]
+
+HELD_STOPS = 1
+"""Stops held while the first one is cleaned up; the next one ends the process at once."""
+
+AGAIN_AFTER_S = 0.05
+"""How long after a dropped stop its signal is sent again [s]: the hook has long returned by then."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where Python next runs: the same clean stop as Ctrl-C (exit 143).
+
+    A ``KeyboardInterrupt`` so that every path that keeps finished work and removes
+    temporary outputs on Ctrl-C does so on ``kill`` too.
+    """
+
+
+class _State:
+    """The process's stop so far: the exit code of the first (0 while none) and how many were held."""
+
+    code = 0
+    held = 0
+
+
+_STATE = _State()
+
+
+def arm() -> None:
+    """Install the handlers: the next SIGINT or SIGTERM stops the command (main thread only)."""
+    signal.signal(signal.SIGINT, _first_stop)
+    signal.signal(signal.SIGTERM, _first_stop)
+
+
+def stopped() -> bool:
+    """Whether a stop has reached the process since :func:`arm`."""
+    return _STATE.code != 0
+
+
+def _first_stop(signum: int, frame: object) -> None:
+    del frame
+    terminated = signum == signal.SIGTERM
+    _STATE.code, _STATE.held = (143 if terminated else 130), 0
+    signal.signal(signal.SIGINT, _stop_while_stopping)
+    signal.signal(signal.SIGTERM, _stop_while_stopping)
+    raise Terminated if terminated else KeyboardInterrupt
+
+
+def _stop_while_stopping(signum: int, frame: object) -> None:
+    del signum, frame
+    _STATE.held += 1
+    if _STATE.held > HELD_STOPS:
+        leave(_STATE.code)
+
+
+def leave(code: int) -> NoReturn:
+    """End the process now with ``code``, its output streams flushed, skipping the interpreter's shutdown."""
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError):
+            stream.flush()
+    os._exit(code)
+
+
+def exit_on_a_later_stop(code: int) -> None:
+    """From now on, SIGINT and SIGTERM end the process at once with ``code``.
+
+    The command has finished and said so; what is left is the interpreter's shutdown
+    (threads joined, pools closed, exit handlers), which can take a moment.  A stop there
+    would otherwise kill the process with the default handler, and its exit status would no
+    longer be the one the command reported.
+    """
+
+    def later(signum: int, frame: object) -> None:
+        del signum, frame
+        leave(code)
+
+    signal.signal(signal.SIGINT, later)
+    signal.signal(signal.SIGTERM, later)
+
+
+def stop_again(unraisable: Any) -> None:
+    """``sys.unraisablehook`` of the CLI: a stop that landed where Python drops exceptions comes back.
+
+    A signal's handler runs wherever the interpreter is, a garbage-collection or weak-reference
+    callback included, where the ``KeyboardInterrupt`` it raises is only printed and dropped.
+    The handlers are armed again and the signal is sent again a moment later
+    (:func:`_send_later`), so that its handler runs in the command itself; if it lands in a
+    callback again, it comes back again.  Every other exception goes to Python's own hook.
+    """
+    exc = getattr(unraisable, "exc_value", None)
+    if not isinstance(exc, KeyboardInterrupt):
+        sys.__unraisablehook__(unraisable)
+        return
+    signum = signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT
+    _STATE.code = 0
+    arm()
+    while True:
+        try:
+            _send_later(signum)
+        except KeyboardInterrupt:  # another stop ran its handler here, in the hook: send it again too
+            arm()
+            continue
+        else:
+            return
+
+
+def _send_later(signum: int) -> None:
+    """Send ``signum`` to this process from a helper thread after :data:`AGAIN_AFTER_S`.
+
+    Not from the hook itself: ``signal.raise_signal`` runs the handler before it returns, inside
+    the hook, and an exception raised in ``sys.unraisablehook`` is dropped as well.
+    """
+    import threading
+
+    timer = threading.Timer(AGAIN_AFTER_S, os.kill, (os.getpid(), signum))
+    timer.daemon = True
+    timer.start()
