@@ -17,6 +17,7 @@ the number of workers, or the order in which jobs finish.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import TracebackType
@@ -45,7 +46,12 @@ def _local(jobs: Sequence[Job], jobs_dir: Path, workers: int, on_done: OnDone) -
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     context = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(max_workers=min(workers, len(groups)), mp_context=context)
+    pool = ProcessPoolExecutor(
+        max_workers=min(workers, len(groups)),
+        mp_context=context,
+        initializer=_end_with_parent,
+        initargs=(os.getpid(),),
+    )
     try:
         pending = {pool.submit(execute_group, group, jobs_dir) for group in groups}
         while pending:
@@ -55,6 +61,34 @@ def _local(jobs: Sequence[Job], jobs_dir: Path, workers: int, on_done: OnDone) -
                     on_done(outcome)
     finally:  # Ctrl-C: nothing new starts; the running jobs leave no partial folder
         pool.shutdown(wait=True, cancel_futures=True)
+
+
+_PR_SET_PDEATHSIG = 1
+"""Linux ``prctl`` option: the signal a process gets when the thread that started it ends."""
+
+
+def _end_with_parent(parent_pid: int) -> None:
+    """Pool worker start-up: on Linux the worker gets SIGINT when the compare ``parent_pid`` ends.
+
+    A compare stopped normally closes its pool; one killed outright (``kill -9``, out of memory)
+    cannot, and its workers would otherwise run their jobs to the end for nobody.  SIGINT is a
+    Ctrl-C to the worker: its job removes its temporary folder and the worker ends, so the next
+    run of the compare finds nothing half-done.  Elsewhere nothing changes.
+    """
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+    import signal
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGINT), 0, 0, 0)
+    except (OSError, AttributeError):  # no prctl here: the worker lives as before
+        return
+    if os.getppid() != parent_pid:  # the compare ended before the call above took effect
+        os._exit(143)
 
 
 def _distributed() -> Any:

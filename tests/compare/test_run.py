@@ -3,6 +3,7 @@ the results do not depend on --jobs or the executor."""
 
 from __future__ import annotations
 
+import contextlib
 import importlib.machinery
 import json
 import sys
@@ -336,6 +337,76 @@ def test_a_compare_killed_with_sigkill_resumes_without_losing_or_redoing_finishe
     assert {j: (out / "jobs" / j / MARKER).stat().st_mtime_ns for j in finished} == finished
     assert sorted(p.name for p in (out / "jobs").iterdir()) == sorted(reference.job_ids)  # no temporaries
     pd.testing.assert_frame_equal(comparable(resumed.results), comparable(reference.results))
+
+
+def _children(pid: int) -> set[int]:
+    """The processes whose parent is ``pid`` (Linux ``/proc``)."""
+    found = set()
+    for status in Path("/proc").glob("[0-9]*/status"):
+        try:
+            text = status.read_text()
+        except OSError:  # ended meanwhile
+            continue
+        if f"\nPPid:\t{pid}\n" in text:
+            found.add(int(status.parent.name))
+    return found
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_text(errors="replace")
+    except OSError:
+        return ""
+
+
+def _alive(pid: int) -> bool:
+    try:
+        text = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    return "\nState:\tZ" not in text
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the workers end with their parent on Linux")
+def test_the_workers_of_a_compare_killed_outright_end_with_it(tmp_path: Path) -> None:
+    """kill -9 of a compare with --jobs 2: its workers stop too, instead of running their jobs for nobody."""
+    import os
+    import signal
+    import subprocess
+    import time
+
+    from estwork.io import save
+    from estwork.sim.kinematic import SyntheticSpec, synthetic_log
+
+    bag = save(synthetic_log(SyntheticSpec(duration_s=600.0), seed=3), tmp_path / "long.bag", format="ros1")
+    root = Path(__file__).resolve().parents[2]
+    (tmp_path / "grid.toml").write_text("[measurement]\nposition_std_m = [0.01, 0.02]\n")
+    cmd = [sys.executable, "-m", "estwork", "compare", str(bag), "--filters", "ukf", "--oosm", "naive"]
+    cmd += ["--grid", str(tmp_path / "grid.toml"), "--init", "truth", "--backend", "filterpy"]
+    cmd += ["--jobs", "2", "-o", str(tmp_path / "cmp"), "--quiet"]  # two jobs of a minute or more each
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    proc = subprocess.Popen(cmd, cwd=root, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 300
+    workers: set[int] = set()
+    try:
+        while len(workers) < 2:  # the pool's two workers have started (not its resource tracker)
+            assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
+            assert time.monotonic() < deadline, "the compare never started its workers"
+            workers = {c for c in _children(proc.pid) if "spawn_main" in _cmdline(c)}
+            time.sleep(0.05)
+        time.sleep(2.0)  # into their jobs
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait()
+    killed = time.monotonic()
+    while any(_alive(w) for w in workers):
+        if time.monotonic() - killed > 15:
+            for w in workers:
+                with contextlib.suppress(OSError):
+                    os.kill(w, signal.SIGKILL)
+            pytest.fail("the workers outlived the compare by more than 15 s")
+        time.sleep(0.1)
+    assert [p.name for p in (tmp_path / "cmp" / "jobs").iterdir()] == []  # they removed their half-done jobs
 
 
 def test_a_filter_that_needs_an_imu_orientation_the_log_lacks_is_refused_before_any_job(
