@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import logging
 import os
 import re
 import shlex
+import signal
 import sys
 import warnings
 from collections.abc import Iterable, Sequence
@@ -193,6 +195,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         stops.exit_on_a_later_stop(0 if done.code is None else done.code if isinstance(done.code, int) else 1)
         raise
     if stops.stopped():  # stopped and cleaned up: nothing is left to do
+        if code not in (130, 143):  # a stop dropped in a callback, not back before the command ended
+            code = _stopped(Terminated() if stops.stop_signal() == signal.SIGTERM else KeyboardInterrupt())
         stops.leave(code)
     stops.exit_on_a_later_stop(code)
     return code
@@ -201,7 +205,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _stopped(stop: KeyboardInterrupt) -> int:
     """Say that the command was stopped; its exit code (128 + SIGTERM / SIGINT, as a shell reports them)."""
     terminated = isinstance(stop, Terminated)
-    print(f"estwork: {'terminated' if terminated else 'interrupted'}", file=sys.stderr)
+    with contextlib.suppress(OSError):  # stderr may be a pipe its reader closed
+        print(f"estwork: {'terminated' if terminated else 'interrupted'}", file=sys.stderr)
     return 143 if terminated else 130
 
 

@@ -50,7 +50,7 @@ def first_use_notice(filter_name: str, strategy: str, *, enabled: bool, parts: s
     if not enabled or marker_path(filter_name, strategy, parts).exists():
         return
     if parts:
-        what, how_long = f"{strategy}'s compiled {parts} for {filter_name}", "10 to 20 seconds"
+        what, how_long = f"{strategy}'s compiled {parts} for {filter_name}", "5 to 20 seconds"
     else:
         what = f"the compiled {filter_name}/{strategy} kernel"
         how_long = "two minutes" if filter_name.startswith("ukf") else "a minute"

@@ -30,6 +30,7 @@ __all__ = [
     "exit_on_a_later_stop",
     "leave",
     "stop_again",
+    "stop_signal",
     "stopped",
 ]
 
@@ -49,32 +50,50 @@ class Terminated(KeyboardInterrupt):
 
 
 class _State:
-    """The process's stop so far: the exit code of the first (0 while none) and how many were held."""
+    """The process's stops: the signals it handles, the exit code of the first stop (0 while
+    none), how many later ones were held, and a dropped stop whose signal is on its way again."""
 
+    signals: tuple[int, ...] = ()
     code = 0
     held = 0
+    resent = 0
 
 
 _STATE = _State()
 
 
 def arm() -> None:
-    """Install the handlers: the next SIGINT or SIGTERM stops the command (main thread only)."""
-    signal.signal(signal.SIGINT, _first_stop)
-    signal.signal(signal.SIGTERM, _first_stop)
+    """Install the handlers: the next SIGINT or SIGTERM stops the command (main thread only).
+
+    A signal the process was started with ignored (``SIG_IGN``: the background job of a
+    shell script, a supervisor's choice) stays ignored, as in any Python program.
+    """
+    if not _STATE.signals:
+        _STATE.signals = tuple(
+            s for s in (signal.SIGINT, signal.SIGTERM) if signal.getsignal(s) is not signal.SIG_IGN
+        )
+    for s in _STATE.signals:
+        signal.signal(s, _first_stop)
 
 
 def stopped() -> bool:
-    """Whether a stop has reached the process since :func:`arm`."""
-    return _STATE.code != 0
+    """Whether a stop has reached the process since :func:`arm` (a dropped one on its way again included)."""
+    return _STATE.code != 0 or _STATE.resent != 0
+
+
+def stop_signal() -> int:
+    """The signal of the stop that reached the process: SIGTERM or SIGINT (0 when none)."""
+    if _STATE.code:
+        return int(signal.SIGTERM if _STATE.code == 143 else signal.SIGINT)
+    return _STATE.resent
 
 
 def _first_stop(signum: int, frame: object) -> None:
     del frame
     terminated = signum == signal.SIGTERM
-    _STATE.code, _STATE.held = (143 if terminated else 130), 0
-    signal.signal(signal.SIGINT, _stop_while_stopping)
-    signal.signal(signal.SIGTERM, _stop_while_stopping)
+    _STATE.code, _STATE.held, _STATE.resent = (143 if terminated else 130), 0, 0
+    for s in _STATE.signals:
+        signal.signal(s, _stop_while_stopping)
     raise Terminated if terminated else KeyboardInterrupt
 
 
@@ -106,8 +125,8 @@ def exit_on_a_later_stop(code: int) -> None:
         del signum, frame
         leave(code)
 
-    signal.signal(signal.SIGINT, later)
-    signal.signal(signal.SIGTERM, later)
+    for s in _STATE.signals:
+        signal.signal(s, later)
 
 
 def stop_again(unraisable: Any) -> None:
@@ -121,16 +140,20 @@ def stop_again(unraisable: Any) -> None:
     """
     exc = getattr(unraisable, "exc_value", None)
     if not isinstance(exc, KeyboardInterrupt):
-        sys.__unraisablehook__(unraisable)
-        return
+        try:
+            sys.__unraisablehook__(unraisable)
+        except KeyboardInterrupt as stop:  # a stop landed while that exception was being printed
+            exc = stop
+        else:
+            return
     signum = signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT
-    _STATE.code = 0
-    arm()
     while True:
         try:
-            _send_later(signum)
-        except KeyboardInterrupt:  # another stop ran its handler here, in the hook: send it again too
+            _STATE.code, _STATE.resent = 0, int(signum)  # the command may finish before it is back
             arm()
+            _send_later(signum)
+        except KeyboardInterrupt as stop:  # another stop ran its handler here, in the hook: again
+            signum = signal.SIGTERM if isinstance(stop, Terminated) else signal.SIGINT
             continue
         else:
             return

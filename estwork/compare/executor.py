@@ -53,7 +53,7 @@ def _local(jobs: Sequence[Job], jobs_dir: Path, workers: int, on_done: OnDone) -
         initargs=(os.getpid(),),
     )
     try:
-        pending = {pool.submit(execute_group, group, jobs_dir) for group in groups}
+        pending = {pool.submit(_execute_in_worker, group, jobs_dir) for group in groups}
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for future in done:
@@ -67,13 +67,24 @@ _PR_SET_PDEATHSIG = 1
 """Linux ``prctl`` option: the signal a process gets when the thread that started it ends."""
 
 
+class _Worker:
+    """A pool worker's state: whether it runs a job now, and whether its compare has gone."""
+
+    in_job = False
+    parent_gone = False
+
+
+_WORKER = _Worker()
+
+
 def _end_with_parent(parent_pid: int) -> None:
-    """Pool worker start-up: on Linux the worker gets SIGINT when the compare ``parent_pid`` ends.
+    """Pool worker start-up: on Linux the worker ends when the compare ``parent_pid`` ends.
 
     A compare stopped normally closes its pool; one killed outright (``kill -9``, out of memory)
-    cannot, and its workers would otherwise run their jobs to the end for nobody.  SIGINT is a
-    Ctrl-C to the worker: its job removes its temporary folder and the worker ends, so the next
-    run of the compare finds nothing half-done.  Elsewhere nothing changes.
+    cannot, and its workers would otherwise run its queued jobs for nobody.  The kernel sends
+    the worker SIGTERM then (``PR_SET_PDEATHSIG``): a worker between jobs ends at once; one in
+    a job stops it as Ctrl-C would (the job removes its temporary folder) and ends, without
+    taking the next (:func:`_execute_in_worker`).  Elsewhere nothing changes.
     """
     import sys
 
@@ -82,13 +93,39 @@ def _end_with_parent(parent_pid: int) -> None:
     import ctypes
     import signal
 
+    signal.signal(signal.SIGTERM, _parent_gone)
     try:
         libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGINT), 0, 0, 0)
+        libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
     except (OSError, AttributeError):  # no prctl here: the worker lives as before
         return
     if os.getppid() != parent_pid:  # the compare ended before the call above took effect
         os._exit(143)
+
+
+def _parent_gone(signum: int, frame: object) -> None:
+    """A pool worker's SIGTERM: its compare has gone (or its pool is closing for good)."""
+    import signal
+
+    del signum, frame
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # the kernel sends it again on each re-parenting
+    _WORKER.parent_gone = True
+    if not _WORKER.in_job:
+        os._exit(143)
+    raise KeyboardInterrupt
+
+
+def _execute_in_worker(group: Sequence[Job], jobs_dir: Path) -> list[JobOutcome]:
+    """:func:`~estwork.compare.worker.execute_group` in a pool worker that ends once its compare has gone."""
+    try:
+        _WORKER.in_job = True
+        if _WORKER.parent_gone:
+            os._exit(143)
+        return execute_group(group, jobs_dir)
+    finally:
+        _WORKER.in_job = False
+        if _WORKER.parent_gone:  # the job has cleaned up: nobody waits for it or for the next one
+            os._exit(143)
 
 
 def _distributed() -> Any:

@@ -287,16 +287,48 @@ def test_a_stop_while_the_command_line_is_parsed_is_one_line(sent: str, code: in
 
 
 _FAKE_COMMAND = """
-import atexit, sys, time
+import atexit, os, signal, sys, time
 from estwork import cli
 import estwork.cli.info as info
 
 mode, pause_s = sys.argv[1], float(sys.argv[2]) if len(sys.argv) > 2 else 0.0
 
 
+class StoppedInside:  # its finalizer is where the stop lands, and is dropped
+    def __del__(self):
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(0.01)
+
+
+class Failing:  # an error in a finalizer, printed by Python's hook: the stop lands in the printing
+    def __del__(self):
+        raise ValueError("from a finalizer")
+
+
+def print_slowly(unraisable):
+    os.kill(os.getpid(), signal.SIGTERM)
+    time.sleep(0.01)
+
+
 def run(args):
-    if mode == "succeed":
+    if mode == "fail":
         print("running", flush=True)
+        return 1
+    if mode == "ignored":
+        print("running", flush=True)
+        time.sleep(pause_s)
+        return 0
+    if mode == "dropped-at-the-end":
+        print("running", flush=True)
+        obj = StoppedInside()
+        del obj
+        return 0
+    if mode == "stopped-while-printing":
+        print("running", flush=True)
+        sys.__unraisablehook__ = print_slowly
+        obj = Failing()
+        del obj
+        time.sleep(pause_s)
         return 0
     try:
         print("running", flush=True)  # inside the try: a stop from now on is cleaned up
@@ -356,11 +388,44 @@ def test_a_third_stop_ends_a_clean_up_that_does_not_finish() -> None:
 
 
 def test_a_stop_during_the_shutdown_of_a_finished_command_keeps_its_exit_code() -> None:
-    proc = _fake_command("succeed")
+    proc = _fake_command("fail")
     assert proc.stdout is not None and proc.stdout.readline() == "exiting\n"
     proc.send_signal(signal.SIGTERM)
     out, err = proc.communicate(timeout=20)
-    assert (proc.returncode, out, err) == (0, "", "")
+    assert (proc.returncode, out, err) == (1, "", "")
+
+
+def test_a_stop_dropped_in_a_finalizer_just_before_the_end_still_stops_the_command() -> None:
+    """The command ends before the stop comes back: it still reports the stop, not success."""
+    proc = _fake_command("dropped-at-the-end")
+    out, err = proc.communicate(timeout=20)
+    assert (proc.returncode, out, err) == (143, "", "estwork: terminated\n")
+
+
+def test_a_stop_that_lands_while_python_prints_another_finalizer_error_stops_the_command() -> None:
+    proc = _fake_command("stopped-while-printing", "30")
+    out, err = proc.communicate(timeout=20)  # not the 30 s the command would take
+    assert (proc.returncode, out, err) == (143, "", "estwork: terminated\n")
+
+
+def test_a_signal_the_process_was_started_with_ignored_stays_ignored() -> None:
+    """The background job of a shell script ignores Ctrl-C, as any Python program does."""
+    ignoring = (  # what a shell does for a background job: SIGINT ignored, then the program started
+        "import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_IGN); "
+        "os.execv(sys.executable, [sys.executable, '-c', *sys.argv[1:]])"
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-c", ignoring, _FAKE_COMMAND, "ignored", "1.0"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert proc.stdout is not None and proc.stdout.readline() == "running\n"
+    proc.send_signal(signal.SIGINT)
+    assert proc.stdout.readline() == "exiting\n"  # it went on to its end
+    proc.send_signal(signal.SIGTERM)  # what it does not ignore still stops it (here during the shutdown)
+    _, err = proc.communicate(timeout=20)
+    assert (proc.returncode, err) == (0, "")
 
 
 def test_an_error_in_a_finalizer_is_still_printed() -> None:
@@ -429,3 +494,13 @@ def test_a_sample_killed_outright_leaves_a_temporary_that_the_next_write_removes
     )
     assert code.returncode == 0, code.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["long.bag"]
+
+
+def test_a_stop_with_stderr_closed_by_its_reader_still_exits_143() -> None:
+    """Its stderr a pipe whose reader went away: the line cannot be written, the exit code still says why."""
+    proc = _fake_command("stop", "0")
+    assert proc.stderr is not None
+    proc.stderr.close()
+    proc.send_signal(signal.SIGTERM)
+    proc.wait(timeout=20)
+    assert proc.returncode == 143

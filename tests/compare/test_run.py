@@ -217,7 +217,7 @@ def test_two_local_processes_give_the_same_results_as_one(
     monkeypatch.setattr(concurrent.futures, "ProcessPoolExecutor", CountingPool)
     result = run_compare(small_spec(short_bag), tmp_path / "cmp", jobs=2)
     assert len(result.ran) == 4 and not result.failed
-    assert len(submitted) >= 2 and set(submitted) == {"execute_group"}  # the jobs ran in the pool
+    assert len(submitted) >= 2 and set(submitted) == {"_execute_in_worker"}  # the jobs ran in the pool
     pd.testing.assert_frame_equal(comparable(result.results), comparable(reference.results))
 
 
@@ -380,10 +380,18 @@ def test_the_workers_of_a_compare_killed_outright_end_with_it(tmp_path: Path) ->
 
     bag = save(synthetic_log(SyntheticSpec(duration_s=600.0), seed=3), tmp_path / "long.bag", format="ros1")
     root = Path(__file__).resolve().parents[2]
-    (tmp_path / "grid.toml").write_text("[measurement]\nposition_std_m = [0.01, 0.02]\n")
+    (tmp_path / "grid.toml").write_text(
+        "[measurement]\nposition_std_m = [0.01, 0.02, 0.03, 0.04, 0.05, 0.06]\n"
+    )
     cmd = [sys.executable, "-m", "estwork", "compare", str(bag), "--filters", "ukf", "--oosm", "naive"]
     cmd += ["--grid", str(tmp_path / "grid.toml"), "--init", "truth", "--backend", "filterpy"]
-    cmd += ["--jobs", "2", "-o", str(tmp_path / "cmp"), "--quiet"]  # two jobs of a minute or more each
+    cmd += [
+        "--jobs",
+        "2",
+        "-o",
+        str(tmp_path / "cmp"),
+        "--quiet",
+    ]  # six jobs of a minute or more: some queued
     env = {**os.environ, "PYTHONPATH": str(root)}
     proc = subprocess.Popen(cmd, cwd=root, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     deadline = time.monotonic() + 300
@@ -406,6 +414,8 @@ def test_the_workers_of_a_compare_killed_outright_end_with_it(tmp_path: Path) ->
                     os.kill(w, signal.SIGKILL)
             pytest.fail("the workers outlived the compare by more than 15 s")
         time.sleep(0.1)
+    time.sleep(1.0)
+    assert not any(_alive(w) for w in workers)  # and none came back for a queued job
     assert [p.name for p in (tmp_path / "cmp" / "jobs").iterdir()] == []  # they removed their half-done jobs
 
 
