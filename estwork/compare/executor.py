@@ -17,6 +17,7 @@ the number of workers, or the order in which jobs finish.
 
 from __future__ import annotations
 
+import contextlib
 import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -59,8 +60,23 @@ def _local(jobs: Sequence[Job], jobs_dir: Path, workers: int, on_done: OnDone) -
             for future in done:
                 for outcome in future.result():
                     on_done(outcome)
-    finally:  # Ctrl-C: nothing new starts; the running jobs leave no partial folder
+    except KeyboardInterrupt:  # Ctrl-C reached the workers too; a `kill` of this process only this one
+        _stop_workers(pool)
+        raise
+    finally:  # nothing new starts; the running jobs leave no partial folder
         pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _stop_workers(pool: Any) -> None:
+    """Stop the running jobs of a stopped compare: SIGTERM to each worker (:func:`_parent_gone`).
+
+    Their jobs remove their temporary folders and the workers end, so that a `kill` of the compare
+    does not wait for jobs that may take minutes.  ``_processes`` is the pool's own map of its
+    worker processes (concurrent.futures has no public one).
+    """
+    for process in list((getattr(pool, "_processes", None) or {}).values()):
+        with contextlib.suppress(OSError, ValueError, AttributeError):
+            process.terminate()
 
 
 _PR_SET_PDEATHSIG = 1

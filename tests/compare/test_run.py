@@ -6,7 +6,11 @@ from __future__ import annotations
 import contextlib
 import importlib.machinery
 import json
+import os
+import signal
+import subprocess
 import sys
+import time
 import types
 from pathlib import Path
 from typing import Any
@@ -367,14 +371,8 @@ def _alive(pid: int) -> bool:
     return "\nState:\tZ" not in text
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the workers end with their parent on Linux")
-def test_the_workers_of_a_compare_killed_outright_end_with_it(tmp_path: Path) -> None:
-    """kill -9 of a compare with --jobs 2: its workers stop too, instead of running their jobs for nobody."""
-    import os
-    import signal
-    import subprocess
-    import time
-
+def _long_compare(tmp_path: Path) -> tuple[subprocess.Popen[bytes], set[int]]:
+    """``compare --jobs 2`` of six jobs of a minute or more (four queued), once both workers run."""
     from estwork.io import save
     from estwork.sim.kinematic import SyntheticSpec, synthetic_log
 
@@ -385,38 +383,52 @@ def test_the_workers_of_a_compare_killed_outright_end_with_it(tmp_path: Path) ->
     )
     cmd = [sys.executable, "-m", "estwork", "compare", str(bag), "--filters", "ukf", "--oosm", "naive"]
     cmd += ["--grid", str(tmp_path / "grid.toml"), "--init", "truth", "--backend", "filterpy"]
-    cmd += [
-        "--jobs",
-        "2",
-        "-o",
-        str(tmp_path / "cmp"),
-        "--quiet",
-    ]  # six jobs of a minute or more: some queued
+    cmd += ["--jobs", "2", "-o", str(tmp_path / "cmp"), "--quiet"]
     env = {**os.environ, "PYTHONPATH": str(root)}
     proc = subprocess.Popen(cmd, cwd=root, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     deadline = time.monotonic() + 300
     workers: set[int] = set()
-    try:
-        while len(workers) < 2:  # the pool's two workers have started (not its resource tracker)
-            assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
-            assert time.monotonic() < deadline, "the compare never started its workers"
-            workers = {c for c in _children(proc.pid) if "spawn_main" in _cmdline(c)}
-            time.sleep(0.05)
-        time.sleep(2.0)  # into their jobs
-        os.kill(proc.pid, signal.SIGKILL)
-    finally:
-        proc.wait()
-    killed = time.monotonic()
+    while len(workers) < 2:  # the pool's two workers have started (not its resource tracker)
+        assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
+        assert time.monotonic() < deadline, "the compare never started its workers"
+        workers = {c for c in _children(proc.pid) if "spawn_main" in _cmdline(c)}
+        time.sleep(0.05)
+    time.sleep(2.0)  # into their jobs
+    return proc, workers
+
+
+def _assert_gone_within(workers: set[int], seconds: float) -> None:
+    start = time.monotonic()
     while any(_alive(w) for w in workers):
-        if time.monotonic() - killed > 15:
+        if time.monotonic() - start > seconds:
             for w in workers:
                 with contextlib.suppress(OSError):
                     os.kill(w, signal.SIGKILL)
-            pytest.fail("the workers outlived the compare by more than 15 s")
+            pytest.fail(f"the workers outlived the compare by more than {seconds:g} s")
         time.sleep(0.1)
     time.sleep(1.0)
     assert not any(_alive(w) for w in workers)  # and none came back for a queued job
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the workers end with their parent on Linux")
+def test_the_workers_of_a_compare_killed_outright_end_with_it(tmp_path: Path) -> None:
+    """kill -9 of a compare with --jobs 2: its workers stop too, instead of running its jobs for nobody."""
+    proc, workers = _long_compare(tmp_path)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    _assert_gone_within(workers, 15.0)
     assert [p.name for p in (tmp_path / "cmp" / "jobs").iterdir()] == []  # they removed their half-done jobs
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the workers' clean stop is Linux's")
+def test_a_kill_of_a_compare_stops_its_running_jobs_instead_of_waiting_for_them(tmp_path: Path) -> None:
+    """`kill` reaches the compare only (not its workers, as Ctrl-C does): it stops their jobs, in seconds."""
+    proc, workers = _long_compare(tmp_path)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=30)  # not the minute the running jobs would take
+    assert (proc.returncode, err.decode()) == (143, "estwork: terminated\n")
+    _assert_gone_within(workers, 5.0)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["grid.toml", "long.bag"]  # no job had finished
 
 
 def test_a_filter_that_needs_an_imu_orientation_the_log_lacks_is_refused_before_any_job(
