@@ -9,7 +9,6 @@ import logging
 import os
 import re
 import shlex
-import signal
 import sys
 import warnings
 from collections.abc import Iterable, Sequence
@@ -17,7 +16,6 @@ from types import ModuleType
 
 from estwork import __version__
 from estwork.cli import stops
-from estwork.cli.stops import Terminated
 from estwork.errors import DataWarning, EstworkError, one_line
 
 __all__ = ["COMMANDS", "build_parser", "chosen_command", "main"]
@@ -190,24 +188,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         code = _run_command(sys.argv[1:], own_process=True)
     except KeyboardInterrupt as stop:  # while the command line was parsed
-        code = _stopped(stop)
+        code = _stopped(stops.exit_code(stop))
     except SystemExit as done:  # argparse's --help, --version and usage errors
         stops.exit_on_a_later_stop(0 if done.code is None else done.code if isinstance(done.code, int) else 1)
         raise
     if stops.stopped():  # stopped and cleaned up: nothing is left to do
         if code not in (130, 143):  # a stop dropped in a callback, not back before the command ended
-            code = _stopped(Terminated() if stops.stop_signal() == signal.SIGTERM else KeyboardInterrupt())
+            code = _stopped(stops.stop_code())
         stops.leave(code)
     stops.exit_on_a_later_stop(code)
     return code
 
 
-def _stopped(stop: KeyboardInterrupt) -> int:
-    """Say that the command was stopped; its exit code (128 + SIGTERM / SIGINT, as a shell reports them)."""
-    terminated = isinstance(stop, Terminated)
+def _stopped(code: int) -> int:
+    """Say that the command was stopped (``code`` 143: SIGTERM, 130: Ctrl-C); returns ``code``."""
     with contextlib.suppress(OSError):  # stderr may be a pipe its reader closed
-        print(f"estwork: {'terminated' if terminated else 'interrupted'}", file=sys.stderr)
-    return 143 if terminated else 130
+        print(f"estwork: {'terminated' if code == 143 else 'interrupted'}", file=sys.stderr)
+    return code
 
 
 def _run_command(words: list[str], *, own_process: bool) -> int:
@@ -246,7 +243,7 @@ def _run_command(words: list[str], *, own_process: bool) -> int:
         print(f"estwork: error: {one_line(str(err))}", file=sys.stderr)
         return 1
     except KeyboardInterrupt as stop:
-        return _stopped(stop)
+        return _stopped(stops.exit_code(stop))
     except BrokenPipeError:  # the reader went away (`estwork info LOG | head`): stop quietly
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())  # the interpreter's last flush finds no closed pipe

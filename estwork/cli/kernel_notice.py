@@ -32,8 +32,8 @@ def marker_path(filter_name: str, strategy: str, parts: str = "") -> Path:
         numba_version = version("numba")
     except PackageNotFoundError:  # pragma: no cover - numba is a dependency
         numba_version = "none"
-    path = f"-{parts}" if parts else ""
-    name = f"{filter_name}-{strategy}{path}-estwork{__version__}-numba{numba_version}"
+    suffix = f"-{parts}" if parts else ""
+    name = f"{filter_name}-{strategy}{suffix}-estwork{__version__}-numba{numba_version}"
     return cache_dir() / "kernels" / re.sub(r"[^A-Za-z0-9_.-]", "_", name)
 
 

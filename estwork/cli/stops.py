@@ -27,10 +27,11 @@ __all__ = [
     "HELD_STOPS",
     "Terminated",
     "arm",
+    "exit_code",
     "exit_on_a_later_stop",
     "leave",
     "stop_again",
-    "stop_signal",
+    "stop_code",
     "stopped",
 ]
 
@@ -51,7 +52,8 @@ class Terminated(KeyboardInterrupt):
 
 class _State:
     """The process's stops: the signals it handles, the exit code of the first stop (0 while
-    none), how many later ones were held, and a dropped stop whose signal is on its way again."""
+    none), how many later ones were held, and the exit code of a dropped stop whose signal is
+    on its way again."""
 
     signals: tuple[int, ...] = ()
     code = 0
@@ -76,25 +78,29 @@ def arm() -> None:
         signal.signal(s, _first_stop)
 
 
+def exit_code(stop: KeyboardInterrupt) -> int:
+    """The exit code of a stop: 143 for :class:`Terminated`, 130 for Ctrl-C (128 + the signal)."""
+    return 143 if isinstance(stop, Terminated) else 130
+
+
+def stop_code() -> int:
+    """The exit code of the stop that reached the process since :func:`arm` (a dropped one on
+    its way again included), 0 when none did."""
+    return _STATE.code or _STATE.resent
+
+
 def stopped() -> bool:
-    """Whether a stop has reached the process since :func:`arm` (a dropped one on its way again included)."""
-    return _STATE.code != 0 or _STATE.resent != 0
-
-
-def stop_signal() -> int:
-    """The signal of the stop that reached the process: SIGTERM or SIGINT (0 when none)."""
-    if _STATE.code:
-        return int(signal.SIGTERM if _STATE.code == 143 else signal.SIGINT)
-    return _STATE.resent
+    """Whether a stop has reached the process since :func:`arm`."""
+    return stop_code() != 0
 
 
 def _first_stop(signum: int, frame: object) -> None:
     del frame
-    terminated = signum == signal.SIGTERM
-    _STATE.code, _STATE.held, _STATE.resent = (143 if terminated else 130), 0, 0
+    stop = Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+    _STATE.code, _STATE.held, _STATE.resent = exit_code(stop), 0, 0
     for s in _STATE.signals:
         signal.signal(s, _stop_while_stopping)
-    raise Terminated if terminated else KeyboardInterrupt
+    raise stop
 
 
 def _stop_while_stopping(signum: int, frame: object) -> None:
@@ -146,14 +152,14 @@ def stop_again(unraisable: Any) -> None:
             exc = stop
         else:
             return
-    signum = signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT
+    code = exit_code(exc)
     while True:
         try:
-            _STATE.code, _STATE.resent = 0, int(signum)  # the command may finish before it is back
+            _STATE.code, _STATE.resent = 0, code  # the command may finish before it is back
             arm()
-            _send_later(signum)
+            _send_later(signal.SIGTERM if code == 143 else signal.SIGINT)
         except KeyboardInterrupt as stop:  # another stop ran its handler here, in the hook: again
-            signum = signal.SIGTERM if isinstance(stop, Terminated) else signal.SIGINT
+            code = exit_code(stop)
             continue
         else:
             return

@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import contextlib
 import os
+import signal
+import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import TracebackType
@@ -102,12 +104,9 @@ def _end_with_parent(parent_pid: int) -> None:
     a job stops it as Ctrl-C would (the job removes its temporary folder) and ends, without
     taking the next (:func:`_execute_in_worker`).  Elsewhere nothing changes.
     """
-    import sys
-
     if not sys.platform.startswith("linux"):
         return
     import ctypes
-    import signal
 
     signal.signal(signal.SIGTERM, _parent_gone)
     try:
@@ -121,8 +120,6 @@ def _end_with_parent(parent_pid: int) -> None:
 
 def _parent_gone(signum: int, frame: object) -> None:
     """A pool worker's SIGTERM: its compare has gone (or its pool is closing for good)."""
-    import signal
-
     del signum, frame
     signal.signal(signal.SIGTERM, signal.SIG_IGN)  # the kernel sends it again on each re-parenting
     _WORKER.parent_gone = True
