@@ -23,7 +23,7 @@ ROOT = Path(estwork.__file__).parent
 # STYLE §1: errors, typing, conventions, config <- io, filters, vehicle <- control <- sim;
 # filters <- oosm <- replay <- eval <- report <- cli.  A unit may import only units listed
 # as below it; None means unconstrained (the top).
-BASE = frozenset({"errors", "typing", "conventions", "config", "outputs", "jit"})
+BASE = frozenset({"errors", "typing", "conventions", "config", "outputs", "jit", "lifetime"})
 ALLOWED: dict[str, frozenset[str] | None] = {
     "errors": frozenset(),
     "typing": frozenset(),
@@ -31,6 +31,7 @@ ALLOWED: dict[str, frozenset[str] | None] = {
     "config": frozenset({"typing", "errors"}),
     "outputs": frozenset({"errors"}),
     "jit": frozenset(),
+    "lifetime": frozenset(),
     "io": BASE,
     "filters": BASE,
     "vehicle": BASE,

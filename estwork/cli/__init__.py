@@ -14,7 +14,7 @@ import warnings
 from collections.abc import Iterable, Sequence
 from types import ModuleType
 
-from estwork import __version__
+from estwork import __version__, lifetime
 from estwork.cli import stops
 from estwork.errors import DataWarning, EstworkError, one_line
 
@@ -185,6 +185,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _run_command(list(argv), own_process=False)
     stops.arm()
     sys.unraisablehook = stops.stop_again
+    if not lifetime.end_with_parent_from_environment():  # started for an estwork that has gone
+        stops.leave(_stopped(143))
     try:
         code = _run_command(sys.argv[1:], own_process=True)
     except KeyboardInterrupt as stop:  # while the command line was parsed

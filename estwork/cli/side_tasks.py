@@ -5,7 +5,8 @@ few lanes (threads that take the next command from one queue), keeps each comman
 code, last stderr line and warnings, and stops them all when asked (or when a signal ended one):
 plain child processes, so that a child killed by a signal (Ctrl-C and SIGTERM reach the whole
 process group) never leaves a lock held the way a ``multiprocessing.Pool`` worker can, which
-makes its ``terminate`` hang.
+makes its ``terminate`` hang.  A child ends (as if stopped) when the process that started it
+ends, however it ended (:mod:`estwork.lifetime`; Linux).
 """
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+
+from estwork import lifetime
 
 __all__ = ["SideRunner"]
 
@@ -62,6 +65,7 @@ class SideRunner:
                     stderr=subprocess.PIPE,
                     text=True,
                     errors="replace",
+                    env=lifetime.child_environment(),  # it ends when this process does, even by kill -9
                 )
                 self._procs.append(proc)
             _, err = proc.communicate()

@@ -20,7 +20,6 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
-import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import TracebackType
@@ -29,6 +28,7 @@ from typing import Any, TypeVar
 from estwork.compare.jobs import Job
 from estwork.compare.worker import JobOutcome, execute_group, group_jobs
 from estwork.errors import ConfigError, one_line
+from estwork.lifetime import end_with_parent
 
 __all__ = ["EXECUTORS", "DaskPool", "check_executor", "check_scheduler", "run_jobs"]
 
@@ -81,10 +81,6 @@ def _stop_workers(pool: Any) -> None:
             process.terminate()
 
 
-_PR_SET_PDEATHSIG = 1
-"""Linux ``prctl`` option: the signal a process gets when the thread that started it ends."""
-
-
 class _Worker:
     """A pool worker's state: whether it runs a job now, and whether its compare has gone."""
 
@@ -104,17 +100,8 @@ def _end_with_parent(parent_pid: int) -> None:
     a job stops it as Ctrl-C would (the job removes its temporary folder) and ends, without
     taking the next (:func:`_execute_in_worker`).  Elsewhere nothing changes.
     """
-    if not sys.platform.startswith("linux"):
-        return
-    import ctypes
-
     signal.signal(signal.SIGTERM, _parent_gone)
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
-    except (OSError, AttributeError):  # no prctl here: the worker lives as before
-        return
-    if os.getppid() != parent_pid:  # the compare ended before the call above took effect
+    if not end_with_parent(parent_pid):  # the compare ended before the worker started
         os._exit(143)
 
 

@@ -51,3 +51,123 @@ def test_stop_ends_a_running_command_and_starts_no_more(tmp_path: Path) -> None:
     results = runner.wait()
     assert results["long"] == (143, "estwork: terminated")  # ended by SIGTERM, through estwork's handler
     assert "next" not in results  # and the next one never started
+
+
+_RUNNER_SCRIPT = """
+import sys, time
+from pathlib import Path
+from estwork.cli.side_tasks import SideRunner
+
+runner = SideRunner([("long", sys.argv[2:])], Path(sys.argv[1]), lanes=1)
+while not runner._procs:
+    time.sleep(0.01)
+print(runner._procs[0].pid, flush=True)
+runner.wait()
+"""
+
+
+def test_a_command_ends_when_the_process_that_started_it_is_killed_outright(tmp_path: Path) -> None:
+    """``kill -9`` of the starter (a demo) leaves no child running on for nobody, nor its partial output."""
+    import subprocess
+    import sys
+
+    from estwork.io import save
+    from estwork.sim.kinematic import SyntheticSpec, synthetic_log
+
+    bag = save(synthetic_log(SyntheticSpec(duration_s=600.0), seed=3), tmp_path / "long.bag", format="ros1")
+    out = tmp_path / "out"
+    out.mkdir()
+    long = [
+        "replay",
+        str(bag),
+        "--filter",
+        "ukf",
+        "--backend",
+        "filterpy",
+        "--init",
+        "truth",
+        "-o",
+        "run",
+        "--quiet",
+    ]
+    starter = subprocess.Popen(
+        [sys.executable, "-c", _RUNNER_SCRIPT, str(out), *long], stdout=subprocess.PIPE, text=True
+    )
+    assert starter.stdout is not None
+    child = int(starter.stdout.readline())
+    deadline = time.monotonic() + 120
+    while not _catches_sigterm(child):  # estwork is up: its stop handler takes the kernel's SIGTERM
+        assert time.monotonic() < deadline, "no SIGTERM handler within 120 s"
+        time.sleep(0.05)
+    time.sleep(2.0)  # into the replay (minutes of it)
+    starter.kill()
+    starter.wait()
+    deadline = time.monotonic() + 15
+    while Path(f"/proc/{child}").is_dir() and "Z" not in _state(child):
+        assert time.monotonic() < deadline, "the command ran on after the process that started it was killed"
+        time.sleep(0.05)
+    assert sorted(p.name for p in out.iterdir()) == []  # its temporary run folder removed, nothing else
+
+
+def _state(pid: int) -> str:
+    """The state letter of process ``pid`` (``Z``: ended, not yet reaped), "" when it has gone."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("State:"):
+                return line.split()[1]
+    except OSError:
+        return ""
+    return ""
+
+
+def test_a_command_whose_starter_has_already_gone_does_not_start() -> None:
+    """The pid in ``ESTWORK_END_WITH_PARENT`` is not its parent's: it ends at once, 143, one line."""
+    import os
+    import subprocess
+    import sys
+
+    from estwork.lifetime import PARENT_ENV
+
+    gone = subprocess.run(
+        [sys.executable, "-m", "estwork", "--help"],
+        env={**os.environ, PARENT_ENV: "1"},  # pid 1 did not start it
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert (gone.returncode, gone.stdout, gone.stderr) == (143, "", "estwork: terminated\n")
+    here = subprocess.run(
+        [sys.executable, "-m", "estwork", "--help"],
+        env={**os.environ, PARENT_ENV: str(os.getpid())},
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert here.returncode == 0 and "usage: estwork" in here.stdout
+
+
+def test_the_parent_pid_is_not_passed_on_to_the_commands_own_children() -> None:
+    """Its children (a compare's workers, a tune's) have it for their parent, not the pid given to it."""
+    import os
+    import subprocess
+    import sys
+
+    from estwork.lifetime import PARENT_ENV, end_with_parent_from_environment
+
+    script = (
+        "import os, sys\n"
+        "from estwork.lifetime import end_with_parent_from_environment\n"
+        "print(end_with_parent_from_environment(), os.environ.get(sys.argv[1], 'unset'))\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", script, PARENT_ENV],
+        env={**os.environ, PARENT_ENV: str(os.getpid())},
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
+    )
+    assert done.stdout.split() == ["True", "unset"]
+    assert PARENT_ENV not in os.environ and end_with_parent_from_environment()  # nothing to do without it
