@@ -617,7 +617,7 @@ def _fly_folder(
         imu_t_ns = sc.start_time_ns + np.arange(1, n_imu + 1, dtype=np.int64) * dt_ns
         online = OnlineRecorder(filt, imu_t_ns, keep_pv_cov=True)
         innovations = InnovationRecorder(round(sc.duration_s * sc.pose.rate_hz) + 1)
-        compensated = CompensatedRecorder(filt)
+        compensated = CompensatedRecorder(filt, keep_pv_cov=True)
         live = LiveEstimator(
             filt,
             args.oosm,
@@ -680,6 +680,7 @@ def _fly_folder(
             args.oosm,
             compensated.frame() if produces else None,
             online.pv_cov(),
+            filtered_pv_cov=compensated.pv_cov() if produces else None,
         )
         truth = (
             log.truth if log.truth is not None and len(log.truth) >= 2 else None

@@ -264,7 +264,9 @@ def run(args: argparse.Namespace) -> int:
         partial = metrics(kept, log.truth)
         partial["diverged"] = str(err)
         at = truth_at_estimates(log.truth, kept.states.index) if log.truth is not None else None
-        write_run(args.out, kept, config, partial, truth_at=at, marker={"diverged": str(err)})
+        write_run(
+            args.out, kept, config, partial, truth_at=at, marker={"diverged": str(err)}, attitude_wb=log.imu
+        )
         raise
     finally:
         close()
@@ -275,7 +277,7 @@ def run(args: argparse.Namespace) -> int:
     est = with_nees(est, log.truth)
     result = metrics(est, log.truth)
     at = truth_at_estimates(log.truth, est.states.index) if log.truth is not None and len(log.truth) else None
-    write_run(args.out, est, config, result, truth_at=at)
+    write_run(args.out, est, config, result, truth_at=at, attitude_wb=log.imu)
     keys = (
         "position_rmse_m",
         "velocity_rmse_mps",

@@ -25,16 +25,13 @@ import traceback
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from estwork.compare.jobs import Job, log_fingerprint
 from estwork.compare.spec import LogSource
 from estwork.errors import DataError
 from estwork.io.log import Log
 from estwork.outputs import MARKER, atomic_dir, is_complete, read_marker, write_atomic_text
-
-if TYPE_CHECKING:
-    import pandas as pd
 
 __all__ = ["ERROR_FILE", "MAX_GROUP", "JobOutcome", "execute_group", "execute_job", "group_jobs", "is_done"]
 
@@ -146,10 +143,11 @@ def _write_run(
     est: Any,
     config: dict[str, Any],
     result: dict[str, Any],
-    truth: pd.DataFrame | None,
+    log: Log,
 ) -> None:
     """The job's run folder, as ``estwork replay`` writes it (the truth at the online stamps
     included, so that its report draws the truth and the errors)."""
+    truth = log.truth
     from estwork.eval.metrics import truth_at_estimates
     from estwork.replay.rundir import write_run
 
@@ -161,7 +159,7 @@ def _write_run(
         "job_id": job.job_id,
     }
     with atomic_dir(job_dir, "run", marker=marker) as tmp:
-        write_run(tmp, est, config, result, truth_at=at)
+        write_run(tmp, est, config, result, truth_at=at, attitude_wb=log.imu)
         # the marker is written last, with the digests
         files = sorted(f for f in tmp.iterdir() if f.is_file() and f.name != MARKER)
         marker[FILES_DIGEST] = {f.name: _digest(f) for f in files}
@@ -172,7 +170,7 @@ def _finish(job: Job, job_dir: Path, log: Log, est: Any) -> JobOutcome:
     from estwork.eval import metrics, with_nees
 
     est = with_nees(est, log.truth)
-    _write_run(job_dir, job, est, _config(job), metrics(est, log.truth), log.truth)
+    _write_run(job_dir, job, est, _config(job), metrics(est, log.truth), log)
     return JobOutcome(job.job_id, "ok")
 
 
@@ -198,7 +196,7 @@ def _run(job: Job, job_dir: Path) -> JobOutcome:
         kept = with_nees(err.estimates, log.truth)
         partial = metrics(kept, log.truth)
         partial["diverged"] = str(err)
-        _write_run(job_dir, job, kept, config, partial, log.truth)
+        _write_run(job_dir, job, kept, config, partial, log)
         return JobOutcome(job.job_id, "diverged", str(err))
     return _finish(job, job_dir, log, est)
 

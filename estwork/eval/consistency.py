@@ -52,10 +52,40 @@ def chi2_band(dof: int, probability: float = 0.95) -> tuple[float, float]:
     return float(chi2.ppf(tail, dof)), float(chi2.ppf(1.0 - tail, dof))
 
 
-def chi2_mean_band(dof: int, count: int, probability: float = 0.95) -> tuple[float, float]:
-    """Two-sided band of the mean of ``count`` independent χ²(dof) samples: ``χ²_{N·dof}⁻¹(…) / N``."""
+def chi2_mean_band(dof: int, count: float, probability: float = 0.95) -> tuple[float, float]:
+    """Two-sided band of the mean of ``count`` independent χ²(dof) samples: ``χ²_{N·dof}⁻¹(…) / N``
+    (``count`` may be an effective number of samples, :func:`integrated_time`)."""
     tail = (1.0 - probability) / 2.0
     return float(chi2.ppf(tail, count * dof) / count), float(chi2.ppf(1.0 - tail, count * dof) / count)
+
+
+def integrated_time(values: FloatArray, window: float = 5.0) -> float:
+    """Integrated autocorrelation time ``τ = 1 + 2 Σ_k ρ_k`` of a series, in samples (≥ 1).
+
+    The sum stops at the first lag ``M ≥ window · τ(M)`` (Sokal's automatic window, as in
+    emcee's ``integrated_time``); ``N / τ`` samples of the series carry as much information
+    about its mean as that many independent ones.  One run's NEES values are such a series:
+    the estimation error changes slowly from one IMU step to the next.
+
+    Args:
+        values: The series in time order, shape (N,) (finite).
+        window: Sokal's window constant.
+
+    Returns:
+        ``τ``; 1 for a series shorter than 2 or a constant one.
+    """
+    x = np.asarray(values, dtype=np.float64)
+    n = len(x)
+    if n < 2 or not np.ptp(x) > 0.0:
+        return 1.0
+    d = x - x.mean()
+    spectrum = np.fft.rfft(d, n=2 * n)
+    acf = np.fft.irfft(spectrum * np.conj(spectrum))[:n]
+    acf /= acf[0]
+    taus = 2.0 * np.cumsum(acf) - 1.0
+    inside = np.arange(n) < window * taus
+    m = int(np.argmin(inside)) if not inside.all() else n - 1
+    return max(1.0, float(taus[m]))
 
 
 def _covariances(cov: FloatArray, n: int, k: int) -> FloatArray:
@@ -146,9 +176,10 @@ class NeesResult:
         values: NEES per sample, shape (N,) (NaN where undefined).
         count: Finite samples N.
         mean: Mean NEES.
-        mean_band: 95 % band of the mean of N samples.
+        mean_band: 95 % band of the mean of ``count_effective`` independent samples.
         sample_band: 95 % band of one sample.
         fraction_in_band: Fraction of finite samples inside ``sample_band``.
+        count_effective: ``count / τ`` (:func:`integrated_time` of the values in time order).
     """
 
     block: str
@@ -159,6 +190,7 @@ class NeesResult:
     mean_band: tuple[float, float]
     sample_band: tuple[float, float]
     fraction_in_band: float
+    count_effective: float = float("nan")
 
     @property
     def mean_in_band(self) -> bool:
@@ -166,7 +198,8 @@ class NeesResult:
         return self.mean_band[0] <= self.mean <= self.mean_band[1]
 
     def as_dict(self) -> dict[str, Any]:
-        """``nees_<block>_mean``, ``_mean_band``, ``_band``, ``_in_band_fraction``, ``_dof``, ``_count``."""
+        """``nees_<block>_mean``, ``_mean_band``, ``_band``, ``_in_band_fraction``, ``_dof``, ``_count``,
+        ``_count_effective``."""
         tag = f"nees_{self.block}"
         return {
             f"{tag}_mean": self.mean,
@@ -176,6 +209,7 @@ class NeesResult:
             f"{tag}_in_band_fraction": self.fraction_in_band,
             f"{tag}_dof": self.dof,
             f"{tag}_count": self.count,
+            f"{tag}_count_effective": self.count_effective,
         }
 
 
@@ -201,15 +235,17 @@ def nees(error: FloatArray, cov: FloatArray, *, block: str = "full", probability
         raise DataError(msg)
     k = int(np.asarray(error).shape[1])
     band = chi2_band(k, probability)
+    n_eff = len(finite) / integrated_time(finite)  # one run's samples are correlated in time
     return NeesResult(
         block=block,
         dof=k,
         values=values,
         count=len(finite),
         mean=float(finite.mean()),
-        mean_band=chi2_mean_band(k, len(finite), probability),
+        mean_band=chi2_mean_band(k, n_eff, probability),
         sample_band=band,
         fraction_in_band=_fraction(finite, *band),
+        count_effective=n_eff,
     )
 
 
@@ -455,20 +491,23 @@ NEES_COLUMN = "nees_pv"
 _PV_COLUMNS = ["px", "py", "pz", "vx", "vy", "vz"]
 
 
-def nees_pv(est: Estimates, truth: pd.DataFrame | None) -> FloatArray:
-    """Position+velocity NEES ``eᵀ P⁻¹ e`` of every online state (6 dof).
+def nees_pv(est: Estimates, truth: pd.DataFrame | None, *, filtered: bool = False) -> FloatArray:
+    """Position+velocity NEES ``eᵀ P⁻¹ e`` of every online state (6 dof), with the full 6×6 block.
 
     Args:
-        est: Estimates with ``pv_cov`` recorded.
+        est: Estimates with ``pv_cov`` recorded (``filtered_pv_cov`` for ``filtered``).
         truth: Truth frame, or None.
+        filtered: Of the delay-compensated states (``est.filtered``) instead.
 
     Returns:
-        One value per row of ``est.states``, shape (N,): NaN without truth at the stamp
-        (or without a recorded covariance), inf where the block is singular.
+        One value per row of ``est.states`` (``est.filtered``), shape (N,): NaN without truth
+        at the stamp (or without a recorded covariance), inf where the block is singular.
     """
-    s = est.states
+    if filtered:
+        s, cov = (est.filtered, est.filtered_pv_cov) if est.filtered is not None else (est.states[:0], None)
+    else:
+        s, cov = est.states, est.pv_cov
     out = np.full(len(s), np.nan)
-    cov = est.pv_cov
     if truth is None or not len(truth) or cov is None or not set(_PV_COLUMNS) <= set(s.columns) or not len(s):
         return out
     tr = associate_truth(truth, s.index.to_numpy())
@@ -483,7 +522,12 @@ def nees_pv(est: Estimates, truth: pd.DataFrame | None) -> FloatArray:
 
 
 def with_nees(est: Estimates, truth: pd.DataFrame | None) -> Estimates:
-    """The estimates with a ``nees_pv`` column appended to ``states`` (NaN without truth)."""
+    """The estimates with a ``nees_pv`` column appended to ``states`` (NaN without truth), and to
+    ``filtered`` when its covariance blocks were recorded."""
     states = est.states.copy(deep=False)  # a new column on a shallow copy: the estimates stay uncopied
     states[NEES_COLUMN] = nees_pv(est, truth)
-    return replace(est, states=states)
+    filtered = est.filtered
+    if filtered is not None and est.filtered_pv_cov is not None:
+        filtered = filtered.copy(deep=False)
+        filtered[NEES_COLUMN] = nees_pv(est, truth, filtered=True)
+    return replace(est, states=states, filtered=filtered)

@@ -109,12 +109,15 @@ def _fraction(values: FloatArray, band: tuple[float, float]) -> float:
     return float(np.mean((v >= band[0]) & (v <= band[1])))
 
 
-def _nees(est: Estimates, truth: pd.DataFrame) -> FloatArray:
-    """NEES per online state: from the recorded covariance, else a ``nees_pv`` column already there."""
-    if est.pv_cov is not None:
-        return nees_pv(est, truth)
-    s = est.states
-    return s[NEES_COLUMN].to_numpy() if NEES_COLUMN in s.columns else np.array([])
+def _nees(est: Estimates, truth: pd.DataFrame, *, filtered: bool = False) -> FloatArray | None:
+    """Full 6×6 p/v NEES per online (``filtered``: compensated) state: from the recorded
+    covariance, else a ``nees_pv`` column already there; None when neither is."""
+    cov, s = (est.filtered_pv_cov, est.filtered) if filtered else (est.pv_cov, est.states)
+    if s is None:
+        return None
+    if cov is not None:
+        return nees_pv(est, truth, filtered=filtered)
+    return s[NEES_COLUMN].to_numpy() if NEES_COLUMN in s.columns else None
 
 
 def _cols(frame: pd.DataFrame, names: tuple[str, ...]) -> FloatArray | None:
@@ -168,7 +171,8 @@ def _accuracy(states: pd.DataFrame, at: pd.DataFrame) -> dict[str, Any]:
 
 
 def _pv_nees_diagonal(states: pd.DataFrame, at: pd.DataFrame) -> dict[str, Any]:
-    """``nees_mean``/``nees_in_band_fraction`` of p and v with the diagonal variances (6 dof)."""
+    """``nees_mean``/``nees_in_band_fraction`` of p and v with the diagonal variances (6 dof): for
+    compensated states whose covariance blocks were not recorded."""
     names = ("px", "py", "pz", "vx", "vy", "vz")
     x = _cols(states, names)
     var = _cols(states, tuple(f"var_{n}" for n in names))
@@ -179,6 +183,16 @@ def _pv_nees_diagonal(states: pd.DataFrame, at: pd.DataFrame) -> dict[str, Any]:
     except DataError:
         return {}
     return {"nees_mean": result.mean, "nees_in_band_fraction": result.fraction_in_band}
+
+
+def _pv_nees(values: FloatArray | None) -> dict[str, Any]:
+    """``nees_mean`` and ``nees_in_band_fraction`` of per-state p/v NEES values (6 dof)."""
+    if values is None or not np.isfinite(values).any():
+        return {}
+    return {
+        "nees_mean": float(np.mean(values[np.isfinite(values)])),
+        "nees_in_band_fraction": _fraction(values, chi2_band(6)),
+    }
 
 
 def _innovation_metrics(inn: pd.DataFrame) -> dict[str, Any]:
@@ -244,9 +258,10 @@ def metrics(est: Estimates, truth: pd.DataFrame | None) -> dict[str, Any]:
     per pose sensor of a multi-sensor replay ``sensor<i>_nis_mean`` … (:func:`_sensor_metrics`);
     the replay stats (``updates_applied`` … ``wall_s``, ``imu_steps_per_s``) and ``backend_used``
     (the backend that ran the loop, ``auto`` resolved; absent for a closed-loop flight).  With
-    compensated estimates every truth key has its :func:`filtered_key` twin (their
-    ``nees_mean_filtered`` uses the diagonal variances: the compensated states keep no
-    cross-covariance).  Fractions count samples inside the two-sided 95 % χ² band.
+    compensated estimates every truth key has its :func:`filtered_key` twin
+    (``nees_mean_filtered`` with the full 6×6 block as online; the diagonal variances only
+    for compensated states whose blocks were not recorded).  Fractions count samples inside
+    the two-sided 95 % χ² band.
     """
     out: dict[str, Any] = {"filter": est.filter_name, "oosm": est.strategy}
     if est.backend:
@@ -256,16 +271,14 @@ def metrics(est: Estimates, truth: pd.DataFrame | None) -> dict[str, Any]:
     if has_truth and truth is not None and len(s):
         out |= _accuracy(s, truth_at_estimates(truth, s.index))
         if "position_rmse_m" in out:
-            values = _nees(est, truth)
-            if np.isfinite(values).any():
-                out["nees_mean"] = float(np.mean(values[np.isfinite(values)]))
-                out["nees_in_band_fraction"] = _fraction(values, chi2_band(6))
+            out |= _pv_nees(_nees(est, truth))
     f = est.filtered
     if has_truth and truth is not None and f is not None and len(f):
         at = truth_at_estimates(truth, f.index)
         twin = _accuracy(f, at)
         if twin:
-            twin |= _pv_nees_diagonal(f, at)
+            full = _nees(est, truth, filtered=True)
+            twin |= _pv_nees(full) if full is not None else _pv_nees_diagonal(f, at)
         out |= {filtered_key(k): v for k, v in twin.items()}
     out |= _innovation_metrics(est.innovations)
     out |= _sensor_metrics(est)

@@ -9,7 +9,9 @@ maximiser.  The search is a coarse grid over ``[min_s, max_s]`` followed by a bo
 scalar search (``scipy.optimize.minimize_scalar``, method ``bounded``) within one grid
 step either side of the best grid point.  The uncertainty is the curvature of the
 log-likelihood at the optimum (the observed Fisher information of the one
-parameter):  ``σ_τ = 1 / sqrt(d²(−log L)/dτ²)``, the second derivative taken by a
+parameter):  ``σ_τ = 1 / sqrt(d²(−log L)/dτ²)``, the second derivative that of the
+least-squares parabola through the evaluations inside the likelihood-ratio interval below
+(:data:`FIT_POINTS` of them spread over it), or, where that interval does not close, a
 central difference of step ``curvature_step_s``.  Beside it, the 95 % likelihood-ratio
 interval ``{τ : log L(τ) ≥ log L_max − χ²₁(0.95)/2}`` (Wilks; the half-width 1.92 nats
 from ``scipy.stats.chi2``) is read off the evaluated curve, interpolated linearly between
@@ -289,6 +291,26 @@ def lr_interval(
     return crossing(-1), crossing(+1)
 
 
+FIT_POINTS = 7
+"""Evaluations spread over the 95 % likelihood-ratio interval for the curvature's parabola."""
+
+
+def _fitted_curvature(cache: dict[int, float], tau: float, low: float, high: float, fallback: float) -> float:
+    """d²(log L)/dτ² of the least-squares parabola through the evaluations in ``[low, high]`` [nats/s²].
+
+    Over the interval (about ±2σ) rather than from three points 2 ms apart: a likelihood curve
+    that is rough on the scale of the IMU period (each shifted stamp falls between other samples)
+    gives a local second difference that says more about the roughness than about the width.
+    ``fallback`` when fewer than five evaluations lie there or the parabola opens upward.
+    """
+    points = [(k / _NS - tau, v) for k, v in cache.items() if low <= k / _NS <= high and math.isfinite(v)]
+    if len(points) < 5:
+        return fallback
+    dt, values = np.array(points).T
+    c2 = float(np.polyfit(dt, values, 2)[0])
+    return 2.0 * c2 if c2 < 0 else fallback
+
+
 class _Scorer:
     """log L of one offset on the prepared slice (cached per offset)."""
 
@@ -398,12 +420,17 @@ def estimate_pose_time_offset(
     h = s.curvature_step_s
     l0, lp, lm = evaluate(tau), evaluate(tau + h), evaluate(tau - h)
     curvature = (lp - 2.0 * l0 + lm) / (h * h)
-    std = 1.0 / math.sqrt(-curvature) if curvature < 0 else math.inf
     offsets = sorted(score.cache)
     offsets_s = np.array([k / _NS for k in offsets])
     interval = lr_interval(
         offsets_s, np.array([score.cache[k] for k in offsets]), tau, score=evaluate, tol_s=s.xatol_s
     )
+    low, high = interval
+    if low is not None and high is not None and high - low > 2.0 * h:
+        for t in np.linspace(low, high, FIT_POINTS):
+            evaluate(float(t))
+        curvature = _fitted_curvature(score.cache, tau, low, high, curvature)
+    std = 1.0 / math.sqrt(-curvature) if curvature < 0 else math.inf
     offsets = sorted(score.cache)  # with the evaluations that refined the interval
     return OffsetResult(
         offset_s=tau,

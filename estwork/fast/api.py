@@ -157,6 +157,8 @@ class FastResult:
         filtered_x: ``reprocess``: delay-compensated state per IMU step, shape (N, nx); else None.
         filtered_var: Its covariance diagonal, shape (N, np); else None.
         filtered_done: Which IMU steps have a delay-compensated state, shape (N,); else None.
+        filtered_pv_cov: Their position/velocity covariance [m², m²/s, m²/s²], shape (N, 6, 6),
+            when kept; else None.
         innov_index: Measurement index of each update, in the order they were made, shape (R,).
         innov_nu: Innovations ν, NaN-padded to 6 [m, rad], shape (R, 6).
         innov_var_nu: Diagonal of the innovation covariance S, NaN-padded to 6, shape (R, 6).
@@ -181,6 +183,7 @@ class FastResult:
     filtered_x: FloatArray | None
     filtered_var: FloatArray | None
     filtered_done: BoolArray | None
+    filtered_pv_cov: FloatArray | None
     innov_index: IntArray
     innov_nu: FloatArray
     innov_var_nu: FloatArray
@@ -478,7 +481,12 @@ def run_fast(
             np.zeros(n_imu, np.bool_),
             np.empty((n_imu if keep_pv_cov else 0, 6, 6)),
         )
-        filt = (np.empty((n_f, nx)), np.empty((n_f, n_p)), np.zeros(n_f, np.bool_))
+        filt = (
+            np.empty((n_f, nx)),
+            np.empty((n_f, n_p)),
+            np.zeros(n_f, np.bool_),
+            np.empty((n_f if keep_pv_cov else 0, 6, 6)),
+        )
         rows = (
             np.zeros(n_meas, np.int64),
             np.full((n_meas, 6), np.nan),
@@ -512,7 +520,7 @@ def run_fast(
         else:
             break
     _nan_rows(out[3], out[0], out[1], *((out[4],) if keep_pv_cov else ()))
-    _nan_rows(filt[2], filt[0], filt[1])
+    _nan_rows(filt[2], filt[0], filt[1], *((filt[3],) if keep_pv_cov else ()))
     n_rows = int(counts[layout.C_ROWS])
     status = int(counts[layout.C_STATUS])
     return FastResult(
@@ -524,6 +532,7 @@ def run_fast(
         filtered_x=filt[0] if reprocess else None,
         filtered_var=filt[1] if reprocess else None,
         filtered_done=filt[2] if reprocess else None,
+        filtered_pv_cov=filt[3] if reprocess and keep_pv_cov else None,
         innov_index=rows[0][:n_rows],
         innov_nu=rows[1][:n_rows],
         innov_var_nu=rows[2][:n_rows],

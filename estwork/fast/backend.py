@@ -99,6 +99,10 @@ def _estimates(job: ReplayJob, inputs: FastInputs, result: FastResult) -> Estima
     pv_cov = None
     if job.keep_pv_cov and result.pv_cov is not None:
         pv_cov = result.pv_cov if bool(result.done.all()) else result.pv_cov[result.done]
+    filtered_pv_cov = None
+    if produces and result.filtered_pv_cov is not None and result.filtered_done is not None:
+        f_done = result.filtered_done
+        filtered_pv_cov = result.filtered_pv_cov if bool(f_done.all()) else result.filtered_pv_cov[f_done]
     return Estimates(
         frames.states,
         frames.innovations,
@@ -108,6 +112,7 @@ def _estimates(job: ReplayJob, inputs: FastInputs, result: FastResult) -> Estima
         frames.filtered if produces else None,
         pv_cov,
         backend="fast",
+        filtered_pv_cov=filtered_pv_cov,
     )
 
 

@@ -91,6 +91,8 @@ class BatchResult:
         filtered_x: ``record`` and ``reprocess``: delay-compensated states, shape (N, n, 9); else None.
         filtered_var: Their covariance diagonal, shape (N, n, 9); else None.
         filtered_done: ``reprocess``: which IMU steps have a delay-compensated state, shape (n,); else None.
+        filtered_pv_cov: ``record``, ``reprocess`` and ``keep_pv_cov``: their position/velocity
+            covariance, shape (N, n, 6, 6); else None.
     """
 
     loglik: FloatArray
@@ -113,6 +115,7 @@ class BatchResult:
     filtered_x: FloatArray | None = None
     filtered_var: FloatArray | None = None
     filtered_done: BoolArray | None = None
+    filtered_pv_cov: FloatArray | None = None
 
     def result(self, k: int) -> FastResult:
         """Tuning ``k``'s outputs as a single run's :class:`FastResult` (``wall_s`` its 1/N share).
@@ -141,6 +144,7 @@ class BatchResult:
             filtered_x=None if self.filtered_x is None else self.filtered_x[k],
             filtered_var=None if self.filtered_var is None else self.filtered_var[k],
             filtered_done=self.filtered_done if self.filtered_x is not None else None,
+            filtered_pv_cov=None if self.filtered_pv_cov is None else self.filtered_pv_cov[k],
             innov_index=self.innov_index,
             innov_nu=self.innov_nu[k],
             innov_var_nu=self.innov_var_nu[k],
@@ -284,7 +288,13 @@ def run_batch(
             np.full((n_pv, n_imu if n_pv else 0, 6, 6), np.nan),
         )
         n_f = n_rec if reprocess else 0
-        filt = (np.full((n_f, n_imu, 9), np.nan), np.full((n_f, n_imu, 9), np.nan), np.zeros(n_imu, np.bool_))
+        n_fpv = n_f if keep_pv_cov else 0
+        filt = (
+            np.full((n_f, n_imu, 9), np.nan),
+            np.full((n_f, n_imu, 9), np.nan),
+            np.zeros(n_imu, np.bool_),
+            np.full((n_fpv, n_imu if n_fpv else 0, 6, 6), np.nan),
+        )
         rows = (
             np.zeros(n_meas, np.int64),
             np.full((n_rec, n_meas, 6), np.nan),
@@ -337,4 +347,5 @@ def run_batch(
         filtered_x=filt[0] if record and reprocess else None,
         filtered_var=filt[1] if record and reprocess else None,
         filtered_done=filt[2] if reprocess else None,
+        filtered_pv_cov=filt[3] if record and reprocess and keep_pv_cov else None,
     )

@@ -36,7 +36,8 @@ __all__ = ["run_batch_reprocess_events"]
 ImuArrays = tuple[IntArray, FloatArray, FloatArray]  # t_ns (n,), f_b (n, 3), q_wb (n, 4)
 MeasArrays = tuple[IntArray, FloatArray, FloatArray, BoolArray]  # t_ns, p_ws, var, var ok
 Outputs = tuple[FloatArray, FloatArray, BoolArray, FloatArray]
-Filtered = tuple[FloatArray, FloatArray, BoolArray]  # x (N, n, 9) or (0, …), var, done (n,)
+Filtered = tuple[FloatArray, FloatArray, BoolArray, FloatArray]
+# x (N, n, 9) or (0, …), var, done (n,), pv_cov (N, n, 6, 6) or (0, …)
 History = tuple[IntArray, IntArray, IntArray, IntArray]  # meta (cap, 5), free (cap,), order, pending (M,)
 Snaps = tuple[FloatArray, FloatArray, FloatArray, IntArray, IntArray]
 # x (cap, 9, N), P (cap, 9, 9, N), R (cap, 3, 3), gate state (cap, 3, N), decision counts (cap, 4, N)
@@ -153,7 +154,7 @@ def _snapshot(
         s_dec[slot, d] = counts_n[_DECISIONS[d]]
     meta = hist[0]
     meta[slot, _M_TCUR] = st[_T]
-    filt_x, filt_var, filt_done = filt
+    filt_x, filt_var, filt_done, filt_pv = filt
     ref = meta[slot, _M_REF]
     filt_done[ref] = True
     if filt_x.shape[0] > 0:
@@ -161,6 +162,11 @@ def _snapshot(
             for i in range(9):
                 filt_x[n, ref, i] = x[i, n]
                 filt_var[n, ref, i] = P[i, i, n]
+    if filt_pv.shape[0] > 0:
+        for n in range(x.shape[1]):
+            for i in range(6):
+                for j in range(6):
+                    filt_pv[n, ref, i, j] = P[i, j, n]
 
 
 @njit(cache=True)

@@ -109,7 +109,7 @@ Rows = tuple[IntArray, FloatArray, FloatArray, FloatArray, FloatArray, BoolArray
 # meas index, nu, diag S, log det S, nis, accepted
 History = tuple[IntArray, FloatArray, IntArray, IntArray, IntArray, BoolArray]
 # meta, snap, free, order, pending, kept (per IMU sample: whether its entry keeps x and P)
-Filtered = tuple[FloatArray, FloatArray, BoolArray]  # x, var, done
+Filtered = tuple[FloatArray, FloatArray, BoolArray, FloatArray]  # x, var, done, pv_cov (N, 6, 6) or (0, 6, 6)
 Outputs = tuple[FloatArray, FloatArray, FloatArray, BoolArray, FloatArray]  # x, var, nees, done, pv_cov
 Truth = tuple[FloatArray, FloatArray, BoolArray]  # p_wb, v_wb, has truth
 
@@ -501,7 +501,12 @@ def _rp_snapshot(
     _save_gate(slot, st, counts, hist)
     _write_estimate(model, x, P, filt[0], filt[1], ref)
     filt[2][ref] = True
-    hold(x, P, aux, st, counts, hist, filt)
+    f_pv = filt[3]
+    if f_pv.shape[0] > 0:
+        for i in range(6):
+            for j in range(6):
+                f_pv[ref, i, j] = P[i, j]
+    hold(x, P, aux, st, counts, hist, filt, f_pv)
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
@@ -697,7 +702,8 @@ def _rp_carry(
     """
     W, M, V = scr[0], scr[1], scr[2]
     meta, snap, order = hist[_META], hist[_SNAP], hist[_ORDER]
-    out_x, out_var = filt[0], filt[1]
+    out_x, out_var, out_pv = filt[0], filt[1], filt[3]
+    keep_pv = out_pv.shape[0] > 0
     n = 9
     o_aux = n + n * n
     o_y = o_aux + 9
@@ -729,6 +735,11 @@ def _rp_carry(
                         snap[slot, o_y + 3 * i + c] = W[5, i, c]
                         yy += W[5, i, c] * W[5, i, c]
                     out_var[ref, i] = snap[slot, n + n * i + i] - yy
+                if keep_pv:  # its position/velocity covariance block, downdated as well
+                    for i in range(6):
+                        for j in range(6):
+                            yy = W[5, i, 0] * W[5, j, 0] + W[5, i, 1] * W[5, j, 1] + W[5, i, 2] * W[5, j, 2]
+                            out_pv[ref, i, j] = snap[slot, n + n * i + j] - yy
                 meta[slot, _M_DOWNDATE] = 1
             else:  # its state and variances are its filt row, downdated now
                 for i in range(n):
@@ -737,8 +748,13 @@ def _rp_carry(
                     for c in range(3):
                         yy += W[5, i, c] * W[5, i, c]
                     out_var[ref, i] -= yy
+                if keep_pv:
+                    for i in range(6):
+                        for j in range(6):
+                            yy = W[5, i, 0] * W[5, j, 0] + W[5, i, 1] * W[5, j, 1] + W[5, i, 2] * W[5, j, 2]
+                            out_pv[ref, i, j] -= yy
         _save_gate(slot, st, counts, hist)
-    hold(st, counts, hist, filt, scr, W, M, V, meta, snap, order, out_x, out_var)
+    hold(st, counts, hist, filt, scr, W, M, V, meta, snap, order, out_x, out_var, out_pv)
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")
@@ -1153,7 +1169,8 @@ def run_events(
             velocities are read only where ``has_truth`` (they may be (0, 3) when it is all false).
         out: ``(x (N, nx), var (N, np), nees (N,), done (N,) bool, pv_cov (N, 6, 6) or (0, 6, 6))``,
             written per recorded step (``pv_cov``: P of the position and velocity rows, when kept).
-        filt: ``(x (N, nx), var (N, np), done (N,) bool)``: reprocess's delay-compensated states.
+        filt: ``(x (N, nx), var (N, np), done (N,) bool, pv_cov (N, 6, 6) or (0, 6, 6))``: reprocess's
+            delay-compensated states (``pv_cov``: P of their position and velocity rows, when kept).
         rows: ``(meas_index (M,) int64, nu (M, 6), var_nu (M, 6), logdet_S (M,), nis (M,), accepted (M,)
             bool)``, in update order (new measurements only).
         counts: Counts and status (``C_*``), shape (N_COUNTS,), zeros on entry.

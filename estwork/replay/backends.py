@@ -179,7 +179,7 @@ def _run(job: ReplayJob, *, check_every: int) -> Estimates:
     strategy = make_strategy(job.strategy, filt, gate, job.options)
     online = OnlineRecorder(filt, inputs.imu_t_ns, keep_pv_cov=job.keep_pv_cov)
     innovations = InnovationRecorder(inputs.n_meas)
-    compensated = CompensatedRecorder(filt)
+    compensated = CompensatedRecorder(filt, keep_pv_cov=job.keep_pv_cov)
     recorders: tuple[Recorder, ...] = (online, innovations, compensated, *job.recorders)
     stepper = Replayer(filt, strategy, recorders, check_every=check_every)
     first, tick = inputs.first, job.tick
@@ -219,6 +219,7 @@ def _run(job: ReplayJob, *, check_every: int) -> Estimates:
             online.pv_cov(),
             tuple(m.name for m in inputs.sensors),
             DEFAULT_BACKEND,
+            compensated.pv_cov() if produces else None,
         )
 
     stepper.start(first)

@@ -41,6 +41,8 @@ class Estimates:
             for a replay of one sensor modelled by the tuning.
         backend: The backend whose loop produced them (``filterpy``, ``fast``; what ``auto``
             picked), empty for estimates made otherwise (a closed-loop flight).
+        filtered_pv_cov: ``pv_cov`` of each row of ``filtered``, shape (M, 6, 6); None when
+            not recorded.
     """
 
     states: pd.DataFrame
@@ -52,6 +54,7 @@ class Estimates:
     pv_cov: FloatArray | None = None
     sensor_names: tuple[str, ...] = ()
     backend: str = ""
+    filtered_pv_cov: FloatArray | None = None
 
     def __post_init__(self) -> None:
         stats: ReplayStats | Mapping[str, int | float] = self.stats

@@ -220,12 +220,14 @@ class CompensatedRecorder:
     """Delay-compensated states, one row per stamp (the first given for a stamp wins).
 
     Args:
-        filt: The filter (names).
+        filt: The filter (names and blocks).
+        keep_pv_cov: Also keep the position/velocity covariance block (for NEES).
     """
 
-    def __init__(self, filt: Filter) -> None:
+    def __init__(self, filt: Filter, *, keep_pv_cov: bool = False) -> None:
         self.state_names, self.cov_names = filt.state_names, filt.cov_names
         self.estimates: list[Estimate] = []
+        self._pv = _pv_rows(filt) if keep_pv_cov else None
 
     def on_online(self, k: int, t_ns: int, x: FloatArray, P: FloatArray) -> None:
         """Not kept here."""
@@ -246,13 +248,30 @@ class CompensatedRecorder:
         """Keep several states, oldest first (as ``on_compensated`` per state does)."""
         self.estimates.extend(estimates)
 
+    def _rows(self) -> tuple[NDArray[np.int64], NDArray[np.intp]]:
+        """Stamps of the kept estimates and, sorted by them, the index of the first one per stamp."""
+        t = np.array([e.t_ns for e in self.estimates], dtype=np.int64)
+        order = np.argsort(t, kind="stable")
+        keep = np.concatenate([[True], np.diff(t[order]) > 0]) if len(t) else np.array([], bool)
+        return t, order[keep]
+
+    def pv_cov(self) -> FloatArray | None:
+        """Position/velocity covariance of each row of :meth:`frame`, shape (M, 6, 6), or None."""
+        rows = self._pv
+        if rows is None:
+            return None
+        _, pick = self._rows()
+        ix = rows if isinstance(rows, slice) else np.ix_(rows, rows)
+        if isinstance(ix, slice):
+            blocks = [self.estimates[k].P[ix, ix] for k in pick]
+        else:
+            blocks = [self.estimates[k].P[ix] for k in pick]
+        return np.array(blocks, dtype=np.float64).reshape(len(pick), 6, 6)
+
     def frame(self) -> pd.DataFrame:
         """Index ``t_ns`` (sorted, unique); state columns and ``var_<name>``."""
         final = self.estimates
-        t = np.array([e.t_ns for e in final], dtype=np.int64)
-        order = np.argsort(t, kind="stable")
-        keep = np.concatenate([[True], np.diff(t[order]) > 0]) if len(t) else np.array([], bool)
-        pick = order[keep]
+        t, pick = self._rows()
         n, m = len(self.state_names), len(self.cov_names)
         x = np.array([final[k].x for k in pick]).reshape(len(pick), n)
         var = np.array([final[k].P.diagonal() for k in pick]).reshape(len(pick), m)

@@ -42,14 +42,20 @@ REQUIRED_FILES: tuple[str, ...] = (
 """Files every complete run folder holds."""
 
 
-def _tum(path: Path, states: pd.DataFrame) -> None:
-    """``t px py pz qx qy qz qw``; identity attitude for filters without one.
+def _tum(path: Path, states: pd.DataFrame, attitude_wb: pd.DataFrame | None = None) -> None:
+    """``t px py pz qx qy qz qw``; for a filter without attitude the one it took as input
+    (``attitude_wb``), else the identity.
 
     Read from the frame's own columns (no copy of the trajectory next to the outputs).
     """
     n = len(states)
-    if {"qx", "qy", "qz", "qw"} <= set(states.columns):
-        q = [states[c].to_numpy() for c in ("qx", "qy", "qz", "qw")]
+    quat = ["qx", "qy", "qz", "qw"]
+    if set(quat) <= set(states.columns):
+        q = [states[c].to_numpy() for c in quat]
+    elif attitude_wb is not None and set(quat) <= set(attitude_wb.columns):
+        at = attitude_wb[quat].reindex(states.index)  # the IMU's stamps: every row has its sample
+        at = at.fillna({"qx": 0.0, "qy": 0.0, "qz": 0.0, "qw": 1.0})
+        q = [at[c].to_numpy() for c in quat]
     else:
         q = [np.broadcast_to(v, (n,)) for v in (0.0, 0.0, 0.0, 1.0)]
     p = [states[c].to_numpy() for c in ("px", "py", "pz")]
@@ -64,6 +70,7 @@ def write_run(
     *,
     truth_at: pd.DataFrame | None = None,
     marker: dict[str, Any] | None = None,
+    attitude_wb: pd.DataFrame | None = None,
 ) -> Path:
     """Write a complete run folder at ``out``, atomically (replacing what is there).
 
@@ -73,6 +80,9 @@ def write_run(
         out: The run folder.
         est: What the replay produced.
         config: The resolved configuration (``log``, ``filter``, ``oosm``, ``command`` …).
+        attitude_wb: For a filter without attitude (``ekf``), the attitude it took as input:
+            the IMU's orientation output (``qx qy qz qw`` by ``t_ns``), which the TUM files then
+            carry; without it they carry the identity.
         metrics: The ``metrics.json`` dict (:func:`estwork.eval.metrics`).
         truth_at: Truth at the online stamps (:func:`estwork.eval.metrics.truth_at_estimates`),
             written as ``truth_at_estimates.parquet``; None writes none.
@@ -86,7 +96,7 @@ def write_run(
         ("config.toml", lambda p: p.write_text(dump_toml(config), encoding="utf-8")),
         ("estimates.parquet", lambda p: write_frame(est.states, p)),
         ("innovations.parquet", lambda p: write_frame(est.innovations, p)),
-        ("estimate.tum", lambda p: _tum(p, est.states)),
+        ("estimate.tum", lambda p: _tum(p, est.states, attitude_wb)),
         (
             "metrics.json",
             lambda p: p.write_text(json.dumps(metrics, indent=1, sort_keys=True) + "\n", encoding="utf-8"),
@@ -96,7 +106,7 @@ def write_run(
     if filtered is not None:
         writes += [
             ("estimates_filtered.parquet", lambda p: write_frame(filtered, p)),
-            ("estimate_filtered.tum", lambda p: _tum(p, filtered)),
+            ("estimate_filtered.tum", lambda p: _tum(p, filtered, attitude_wb)),
         ]
     if truth_at is not None:
         writes.append(("truth_at_estimates.parquet", lambda p: write_frame(truth_at, p)))

@@ -130,3 +130,49 @@ def test_state_nees_per_block_and_full_from_a_run_frame() -> None:
     assert out["p"].dof == 3 and out["full"].dof == 6
     assert out["p"].mean_in_band and out["th"].mean_in_band and out["full"].mean_in_band
     np.testing.assert_allclose(out["full"].values, out["p"].values + out["th"].values)
+
+
+def test_integrated_time_of_white_and_of_ar1_series() -> None:
+    from estwork.eval.consistency import integrated_time
+
+    rng = np.random.default_rng(5)
+    assert integrated_time(rng.normal(size=20_000)) == pytest.approx(1.0, abs=0.1)
+    for rho in (0.5, 0.9, 0.98):  # AR(1): τ = (1 + ρ) / (1 − ρ)
+        x = np.empty(200_000)
+        x[0] = 0.0
+        e = rng.normal(size=len(x))
+        for k in range(1, len(x)):
+            x[k] = rho * x[k - 1] + e[k]
+        assert integrated_time(x) == pytest.approx((1 + rho) / (1 - rho), rel=0.15)
+    assert integrated_time(np.ones(10)) == 1.0 and integrated_time(np.array([3.0])) == 1.0
+
+
+def test_the_mean_band_of_a_correlated_nees_series_counts_its_effective_samples() -> None:
+    """One run's errors drift slowly: its mean NEES is as uncertain as that of N/τ independent samples."""
+    rng = np.random.default_rng(6)
+    n, rho = 50_000, 0.95
+    e = np.empty((n, 3))
+    e[0] = rng.normal(size=3)
+    w = rng.normal(size=(n, 3)) * np.sqrt(1 - rho**2)
+    for k in range(1, n):
+        e[k] = rho * e[k - 1] + w[k]  # unit variance per axis: NEES χ²(3) at every step, correlated
+    r = nees(e, np.ones((n, 3)), block="p")
+    tau = n / r.count_effective
+    assert 20 < tau < 60  # χ² of an AR(1) with ρ: correlation ρ², τ ≈ (1 + ρ²) / (1 − ρ²) ≈ 20
+    assert r.mean_band == pytest.approx(chi2_mean_band(3, r.count_effective))
+    iid = chi2_mean_band(3, n)
+    assert r.mean_band[0] < iid[0] and r.mean_band[1] > iid[1]  # wider than for independent samples
+    assert r.as_dict()["nees_p_count_effective"] == r.count_effective
+    # the band holds the means of such runs about 95 % of the time
+    means, bands = [], []
+    for seed in range(40):
+        g = np.random.default_rng(100 + seed)
+        x = np.empty((5_000, 3))
+        x[0] = g.normal(size=3)
+        ww = g.normal(size=(5_000, 3)) * np.sqrt(1 - rho**2)
+        for k in range(1, 5_000):
+            x[k] = rho * x[k - 1] + ww[k]
+        res = nees(x, np.ones((5_000, 3)), block="p")
+        means.append(res.mean_in_band)
+        bands.append(chi2_mean_band(3, 5_000)[0] <= res.mean <= chi2_mean_band(3, 5_000)[1])
+    assert np.mean(means) >= 0.85 and np.mean(bands) < 0.6

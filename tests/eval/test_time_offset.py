@@ -417,3 +417,28 @@ def test_log_l_has_no_step_where_a_shifted_pose_stamp_crosses_the_start_of_the_s
     assert -0.3 <= tau < 0
     a, b, c = score(tau - 3e-4), score(tau - 1e-4), score(tau + 1e-4)
     assert abs((c - b) - (b - a)) < 0.05  # was 0.94 nats
+
+
+def test_the_curvature_is_the_parabolas_over_the_interval_not_the_roughness_between_samples() -> None:
+    """A curve rough on a scale of milliseconds: three points 2 ms apart see the roughness."""
+    from estwork.eval.time_offset import FIT_POINTS, _fitted_curvature
+
+    tau, sigma = -0.037, 0.0018
+
+    def loglik(t: float) -> float:
+        ripple = 0.15 * (np.cos(2 * np.pi * (t - tau) / 0.003) - 1)  # a 3 ms roughness, 0.3 nats deep
+        return float(-0.5 * ((t - tau) / sigma) ** 2 - ripple)
+
+    low, high = tau - 1.96 * sigma, tau + 1.96 * sigma  # the 95 % interval of the parabola alone
+    h = 0.002
+    cache = {
+        round(t * 1e9): loglik(float(t)) for t in [*np.linspace(low, high, FIT_POINTS), tau - h, tau, tau + h]
+    }
+    local = (loglik(tau + h) - 2 * loglik(tau) + loglik(tau - h)) / h**2
+    fitted = _fitted_curvature(cache, tau, low, high, local)
+    assert 1 / np.sqrt(-fitted) == pytest.approx(sigma, rel=0.05)
+    assert 1 / np.sqrt(-local) == pytest.approx(2.26e-3, rel=0.01)  # 25 % wide of it
+    few = dict(list(cache.items())[:4])
+    assert _fitted_curvature(few, tau, low, high, local) == local  # too few points: the local one
+    upward = {k: -v for k, v in cache.items()}
+    assert _fitted_curvature(upward, tau, low, high, local) == local

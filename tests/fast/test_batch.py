@@ -77,6 +77,12 @@ def _assert_result_close(batch: FastResult, single: FastResult) -> None:
     np.testing.assert_array_equal(batch.done, single.done)
     done = single.done
     np.testing.assert_allclose(batch.x[done], single.x[done], rtol=TOL, atol=TOL, err_msg="x")
+    for what in ("pv_cov", "filtered_pv_cov"):  # the blocks kept for the NEES, where kept
+        ours, theirs = getattr(batch, what), getattr(single, what)
+        assert (ours is None) == (theirs is None), what
+        if ours is not None:
+            rows = done if what == "pv_cov" else single.filtered_done
+            np.testing.assert_allclose(ours[rows], theirs[rows], rtol=TOL, atol=TOL, err_msg=what)
     np.testing.assert_allclose(batch.var[done], single.var[done], rtol=TOL, atol=TOL, err_msg="var")
     np.testing.assert_array_equal(batch.innov_index, single.innov_index)
     np.testing.assert_array_equal(batch.innov_accepted, single.innov_accepted)
@@ -111,10 +117,11 @@ def test_batched_ekf_equals_a_single_compiled_run_of_every_tuning(figure8: Log, 
     base = _base(figure8)
     tunings = _tunings(base, 6)
     inputs = _inputs(figure8, base)
-    batch = run_batch("ekf", strategy, inputs, tunings, strategy_options=OPTIONS[strategy], record=True)
+    opts = OPTIONS[strategy]
+    batch = run_batch("ekf", strategy, inputs, tunings, strategy_options=opts, record=True, keep_pv_cov=True)
     assert batch.status == ("ok",) * len(tunings)
     for k, tuning in enumerate(tunings):
-        single = run_fast("ekf", strategy, inputs, tuning, strategy_options=OPTIONS[strategy])
+        single = run_fast("ekf", strategy, inputs, tuning, strategy_options=opts, keep_pv_cov=True)
         _assert_result_close(batch.result(k), single)
         assert batch.loglik[k] == pytest.approx(_loglik(single), rel=TOL, abs=TOL)
     assert len(set(np.round(batch.loglik, 6))) == len(tunings)  # the tunings really differ

@@ -22,7 +22,17 @@ from tests.fast.helpers import engine_inputs
 
 DATASETS = Path(__file__).resolve().parents[2] / "datasets"
 TOL = 1e-9
-OUTPUTS = ("x", "var", "nees_pv", "filtered_x", "filtered_var", "innov_nu", "innov_var_nu", "innov_nis")
+OUTPUTS = (
+    "x",
+    "var",
+    "nees_pv",
+    "filtered_x",
+    "filtered_var",
+    "filtered_pv_cov",
+    "innov_nu",
+    "innov_var_nu",
+    "innov_nis",
+)
 
 
 def _figure8(seconds: float) -> Log:
@@ -49,8 +59,12 @@ def _both(log: Log, tuning: Tuning) -> tuple[FastResult, FastResult]:
     """``reprocess`` (horizon 0.5 s) with the correction carried, and with every step re-run."""
     inputs = engine_inputs(log, "ekf", tuning, "truth")
     opts = {"horizon_s": 0.5}
-    carried = run_fast("ekf", "reprocess", inputs, tuning, strategy_options=opts, carry_corrections=True)
-    rerun = run_fast("ekf", "reprocess", inputs, tuning, strategy_options=opts, carry_corrections=False)
+    carried = run_fast(
+        "ekf", "reprocess", inputs, tuning, strategy_options=opts, carry_corrections=True, keep_pv_cov=True
+    )
+    rerun = run_fast(
+        "ekf", "reprocess", inputs, tuning, strategy_options=opts, carry_corrections=False, keep_pv_cov=True
+    )
     assert carried.status == rerun.status == "ok"
     return carried, rerun
 

@@ -196,3 +196,23 @@ def test_tum_of_states_without_attitude_has_the_identity_orientation(tmp_path: P
         "20.000000005 2.0 -0.25 0.0 0.0 0.0 0.0 1.0",
         "30.000000005 3.0 0.125 1e-09 0.0 0.0 0.0 1.0",
     ]
+
+
+def test_the_tum_files_of_a_filter_without_attitude_carry_the_attitude_it_took_as_input(
+    flight: Log, tmp_path: Path
+) -> None:
+    """The ekf takes R_wb from the IMU's orientation output: that is its trajectory's attitude (for evo)."""
+    bag = save(flight, tmp_path / "f.bag", format="ros1")
+    out = tmp_path / "run"
+    argv = ["replay", str(bag), "--filter", "ekf", "--oosm", "reprocess", "--init", "truth", "-o", str(out)]
+    assert main([*argv, "--quiet"]) == 0
+    imu_q = flight.imu[["qx", "qy", "qz", "qw"]]
+    for name in ("estimate.tum", "estimate_filtered.tum"):
+        lines = [line.split() for line in (out / name).read_text().splitlines() if not line.startswith("#")]
+        seconds, _, nanos = zip(*(line[0].partition(".") for line in lines), strict=True)
+        t_ns = np.array([int(s) * 10**9 + int(n.ljust(9, "0")) for s, n in zip(seconds, nanos, strict=True)])
+        q = np.array([[float(v) for v in line[4:]] for line in lines])
+        want = imu_q.reindex(t_ns).to_numpy()
+        assert np.isfinite(want).all() and len(lines) > 100
+        np.testing.assert_allclose(q, want, atol=1e-12, err_msg=name)
+        assert np.ptp(q, axis=0).max() > 0.01  # the attitude changes along the flight
