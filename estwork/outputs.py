@@ -11,6 +11,10 @@ marker file, :data:`MARKER`, that names its kind and says that it is complete.  
 - Replacement is atomic (:func:`atomic_dir`, :func:`atomic_file`): the new output is written
   into a temporary sibling and renamed over the old one, so an interruption leaves the old output
   or the new one, never neither and never a mix.
+- What :func:`check_output` found is checked again just before that rename (:func:`commit`): an
+  output that appeared meanwhile (another program, another estwork writing the same path) or
+  that is no longer estwork's own is left alone, and the finished result is set aside beside it
+  (``NAME.estwork-PID``) with an error that says where.
 - A temporary sibling (:func:`scratch_dir`, :func:`scratch_file`) is named after its output and
   the process that writes it (``.NAME.tmp-OWNER-PID-XXXX``, OWNER a digest of the host, its boot
   and its process namespace); one left by a process that was killed outright (``kill -9``, out of
@@ -29,6 +33,7 @@ import re
 import shutil
 import tempfile
 from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +45,7 @@ __all__ = [
     "atomic_dir",
     "atomic_file",
     "check_output",
+    "commit",
     "is_complete",
     "read_marker",
     "scratch_dir",
@@ -135,6 +141,7 @@ def check_output(
         msg = f"output {shown} cannot be created: {_display(parent)} is not writable"
         raise OutputError(msg)
     if not (out.exists() or out.is_symlink()):
+        _CLAIMS[out] = _Claim(existed=False, kind=kind, recognise=recognise)
         return
     refusal = _not_replaceable(out, shown, kind, recognise)
     if refusal is not None:  # said whether or not --force was given: it would not help
@@ -142,6 +149,64 @@ def check_output(
     if not force:
         msg = f"output {shown} exists; {exists_hint}"
         raise OutputError(msg)
+    _CLAIMS[out] = _Claim(existed=True, kind=kind, recognise=recognise)
+
+
+@dataclass(frozen=True, slots=True)
+class _Claim:
+    """What :func:`check_output` found at an output path: whether something was there (to replace)."""
+
+    existed: bool
+    kind: str
+    recognise: Callable[[Path], bool] | None
+
+
+_CLAIMS: dict[Path, _Claim] = {}
+"""Outputs this process checked, by absolute path (:func:`commit` checks them again)."""
+
+
+def commit(tmp: Path, out: Path, replace: Callable[[Path, Path], None]) -> None:
+    """Put the finished ``tmp`` at ``out`` with ``replace(tmp, out)``, if ``out`` is still what
+    :func:`check_output` found: absent, or estwork's own output of that kind.
+
+    Otherwise (it appeared, or was replaced by something else, while the work ran) ``out`` is
+    left as it is and ``tmp`` is renamed to a free ``NAME.estwork-PID[-K][.SUFFIX]`` beside it.
+    An output :func:`check_output` did not see is put in place as before.
+
+    Raises:
+        OutputError: ``out`` changed; the message names where the result is.
+    """
+    out = Path(os.path.abspath(out))
+    claim = _CLAIMS.get(out)
+    refusal = None
+    if claim is not None and (out.exists() or out.is_symlink()):
+        shown = _display(out)
+        if not claim.existed:
+            refusal = f"output {shown} appeared while this command ran and estwork did not put it there"
+        else:
+            refusal = _not_replaceable(out, shown, claim.kind, claim.recognise)
+    if refusal is None:
+        replace(tmp, out)
+        if claim is not None:  # written now: a later write of this command replaces its own output
+            _CLAIMS[out] = _Claim(existed=True, kind=claim.kind, recognise=claim.recognise)
+        return
+    kept = _set_aside(tmp, out)
+    msg = f"{refusal}; it is left as it is, and the finished result is in {_display(kept)}"
+    raise OutputError(msg)
+
+
+def _set_aside(tmp: Path, out: Path) -> Path:
+    """Rename ``tmp`` to a free visible sibling of ``out`` named after this process."""
+    suffix = out.suffix if not tmp.is_dir() else ""
+    base = out.name[: len(out.name) - len(suffix)] if suffix else out.name
+    k = 0
+    while True:
+        tag = f"estwork-{os.getpid()}" + (f"-{k}" if k else "")
+        candidate = out.with_name(f"{base}.{tag}{suffix}")
+        if not (candidate.exists() or candidate.is_symlink()):
+            os.rename(tmp, candidate)
+            return candidate
+        k += 1
 
 
 def _not_replaceable(
@@ -261,15 +326,55 @@ def scratch_dir(out: Path, tag: str = "tmp") -> Path:
     on this machine left (see the module's notes).
     """
     _sweep(out, tag)
-    return Path(tempfile.mkdtemp(prefix=f".{out.name}.{tag}-{_owner()}-{os.getpid()}-", dir=out.parent))
+    try:
+        path = Path(tempfile.mkdtemp(prefix=f".{out.name}.{tag}-{_owner()}-{os.getpid()}-", dir=out.parent))
+    except OSError as err:
+        raise _cannot_write(out, err) from None
+    os.chmod(path, 0o777 & ~_umask())  # mkdtemp makes it private; the output gets the usual mode
+    return path
 
 
 def scratch_file(out: Path, tag: str = "tmp") -> Path:
     """:func:`scratch_dir` for a file: a new empty hidden file beside ``out``."""
     _sweep(out, tag)
-    fd, name = tempfile.mkstemp(prefix=f".{out.name}.{tag}-{_owner()}-{os.getpid()}-", dir=out.parent)
+    try:
+        fd, name = tempfile.mkstemp(prefix=f".{out.name}.{tag}-{_owner()}-{os.getpid()}-", dir=out.parent)
+    except OSError as err:
+        raise _cannot_write(out, err) from None
     os.close(fd)
+    os.chmod(name, 0o666 & ~_umask())  # mkstemp makes it private; the output gets the usual mode
     return Path(name)
+
+
+def _cannot_write(out: Path, err: OSError) -> OutputError:
+    """The one line for an output whose folder refuses new entries (a read-only or virtual file system)."""
+    why = err.strerror or type(err).__name__
+    return OutputError(
+        f"output {_display(out)} cannot be written: {why} in {_display(out.parent)}; choose another place"
+    )
+
+
+def make_parent(out: Path) -> None:
+    """Create the folders above ``out``.
+
+    Raises:
+        OutputError: They cannot be created (the message names the output and why).
+    """
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise _cannot_write(out, err) from None
+
+
+def _umask() -> int:
+    """The process's umask, read without changing it (Linux), else by setting and restoring it."""
+    with contextlib.suppress(OSError, ValueError):
+        for line in Path("/proc/self/status").read_text(encoding="ascii").splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 @contextlib.contextmanager
@@ -289,12 +394,12 @@ def atomic_dir(path: Path, kind: str, *, marker: dict[str, Any] | None = None) -
         The temporary folder to fill.
     """
     out = Path(os.path.abspath(path))
-    out.parent.mkdir(parents=True, exist_ok=True)
+    make_parent(out)
     tmp = scratch_dir(out)
     try:
         yield tmp
         (tmp / MARKER).write_text(_marker_text(kind, marker), encoding="utf-8")
-        replace_dir(tmp, out)
+        commit(tmp, out, replace_dir)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -304,11 +409,11 @@ def atomic_dir(path: Path, kind: str, *, marker: dict[str, Any] | None = None) -
 def atomic_file(path: Path) -> Iterator[Path]:
     """Write a file atomically: yields a temporary sibling path, renamed over ``path`` on success."""
     out = Path(os.path.abspath(path))
-    out.parent.mkdir(parents=True, exist_ok=True)
+    make_parent(out)
     tmp = scratch_file(out)
     try:
         yield tmp
-        os.replace(tmp, out)
+        commit(tmp, out, os.replace)
     except BaseException:
         if tmp.is_dir():
             shutil.rmtree(tmp, ignore_errors=True)

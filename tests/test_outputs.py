@@ -138,3 +138,65 @@ def test_interrupted_atomic_file_keeps_the_old_file(tmp_path: Path) -> None:
         tmp.write_text("new")
     assert f.read_text() == "new"
     assert [p.name for p in tmp_path.iterdir()] == ["m.json"]
+
+
+def test_an_output_that_appears_while_the_work_runs_is_left_alone(tmp_path: Path) -> None:
+    """Checked absent at the start, somebody else's by the end: not replaced; the result set aside."""
+    out = tmp_path / "run"
+    check_output(out, kind="run")
+    out.mkdir()  # another program (or another estwork) takes the path meanwhile
+    (out / "thesis.txt").write_text("precious")
+    appeared = r"appeared while this command ran.*finished result is in"
+    with pytest.raises(OutputError, match=appeared) as err, atomic_dir(out, "run") as tmp:
+        (tmp / "metrics.json").write_text("{}")
+    assert (out / "thesis.txt").read_text() == "precious" and sorted(p.name for p in out.iterdir()) == [
+        "thesis.txt"
+    ]
+    kept = tmp_path / f"run.estwork-{os.getpid()}"
+    assert str(kept) in str(err.value) and is_complete(kept, "run") and (kept / "metrics.json").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run", kept.name]  # no temporary left
+    # a file output the same way; the set-aside name keeps the suffix
+    bag = tmp_path / "flight.bag"
+    check_output(bag, kind="log", recognise=lambda p: False)
+    bag.write_text("recorded")
+    with pytest.raises(OutputError, match="appeared"), atomic_file(bag) as tmp:
+        tmp.write_text("new")
+    assert (
+        bag.read_text() == "recorded"
+        and (tmp_path / f"flight.estwork-{os.getpid()}.bag").read_text() == "new"
+    )
+
+
+def test_a_replaced_output_must_still_be_estworks_own_when_the_work_ends(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    with atomic_dir(out, "run") as tmp:
+        (tmp / "a").write_text("old")
+    check_output(out, kind="run", force=True)
+    import shutil
+
+    shutil.rmtree(out)
+    out.mkdir()  # no marker now: not estwork's
+    with pytest.raises(OutputError, match="did not write"), atomic_dir(out, "run") as tmp:
+        (tmp / "a").write_text("new")
+    assert list(out.iterdir()) == []
+    # what this command wrote itself it may write again (a run folder kept after a divergence, then the run)
+    fresh = tmp_path / "fresh"
+    check_output(fresh, kind="run")
+    for text in ("first", "second"):
+        with atomic_dir(fresh, "run") as tmp:
+            (tmp / "a").write_text(text)
+    assert (fresh / "a").read_text() == "second"
+
+
+def test_outputs_get_the_usual_permissions(tmp_path: Path) -> None:
+    """Temporary siblings are private while written; the output has the mode the umask gives."""
+    old = os.umask(0o022)
+    try:
+        with atomic_dir(tmp_path / "run", "run") as tmp:
+            (tmp / "a").write_text("x")
+        with atomic_file(tmp_path / "f.txt") as tmp:
+            tmp.write_text("x")
+    finally:
+        os.umask(old)
+    assert (tmp_path / "run").stat().st_mode & 0o777 == 0o755
+    assert (tmp_path / "f.txt").stat().st_mode & 0o777 == 0o644

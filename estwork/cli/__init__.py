@@ -250,6 +250,10 @@ def _run_command(words: list[str], *, own_process: bool) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())  # the interpreter's last flush finds no closed pipe
         return 141  # 128 + SIGPIPE, what a shell reports for a writer the pipe stopped
+    except OSError as err:  # the file system refused (a read-only or virtual folder, a full disk)
+        where = f" {os.fsdecode(err.filename)!r}" if err.filename else ""
+        print(f"estwork: error: cannot use{where}: {err.strerror or err}; check the path", file=sys.stderr)
+        return 1
     finally:
         warnings.showwarning = previous
         if handler is not None:

@@ -244,7 +244,7 @@ def run_demo(
     from estwork.cli.side_tasks import SideRunner
     from estwork.compare import run_compare
     from estwork.io.progress import progress_bar
-    from estwork.outputs import replace_dir, scratch_dir, write_atomic_text
+    from estwork.outputs import commit, replace_dir, scratch_dir, write_atomic_text
 
     out = Path(os.path.abspath(out))
     spec = demo_spec(quick=quick, command=command)
@@ -280,7 +280,7 @@ def run_demo(
         summary = _summary(result, tmp, tasks, failed_side, reference)
         _write_report(tmp, out, tasks, summary, result.runs, reference, quick=quick)
         write_atomic_text(tmp / SUMMARY, json.dumps(summary, indent=1, sort_keys=True) + "\n")
-        replace_dir(tmp, out)
+        commit(tmp, out, replace_dir)  # unless something else took the path meanwhile
     except BaseException:
         with _signals_held():
             shutil.rmtree(tmp, ignore_errors=True)

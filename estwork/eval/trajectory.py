@@ -17,6 +17,7 @@ from enum import Enum
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from estwork.conventions import canonical_quat_batch, quat_log_batch, quat_to_rotmat_batch
 from estwork.errors import DataError
@@ -157,9 +158,18 @@ def attitude_error_rotvec(q_est_wb: FloatArray, q_true_wb: FloatArray) -> FloatA
         q_true_wb: True attitudes, x,y,z,w, shape (N, 4).
 
     Returns:
-        Rotation vectors [rad], angle in [0, π], shape (N, 3).
+        Rotation vectors [rad], angle in [0, π], shape (N, 3); NaN rows where either quaternion
+        is not finite or has zero norm (a diverged filter's).
     """
     q_e, q_t = _vectors(q_est_wb, q_true_wb, 4, "attitude_error_rotvec")
+    finite: NDArray[np.bool_] = np.asarray(np.isfinite(q_e).all(axis=1) & np.isfinite(q_t).all(axis=1))
+    norms = np.stack([np.linalg.norm(np.where(finite[:, None], q, 1.0), axis=1) for q in (q_e, q_t)])
+    valid: NDArray[np.bool_] = np.asarray(finite & (norms > 0).all(axis=0))
+    if not valid.all():
+        out = np.full((len(q_e), 3), np.nan)
+        if valid.any():
+            out[valid] = attitude_error_rotvec(q_e[valid], q_t[valid])
+        return out
     q_t_inv = canonical_quat_batch(q_t) * np.array([-1.0, -1.0, -1.0, 1.0])
     # q_true⁻¹ ⊗ q_est, Hamilton product, vectorised
     x1, y1, z1, w1 = q_t_inv.T

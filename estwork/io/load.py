@@ -7,6 +7,7 @@ import math
 import warnings
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from estwork.errors import DataError, DataWarning
@@ -185,6 +186,7 @@ def _load_fresh(
         )
     if truth_frame is not None and len(truth_frame) and len(imu):
         _check_truth_overlap(truth_frame, imu, meta.truth_topic or "truth", where)
+        _check_truth_agrees(truth_frame, pose, meta.truth_topic or "truth", meta.pose_topic or "pose")
     offset_s = float(pose_time_offset_s)
     if fmt.takes(Option.KEEPS_OFFSET):
         offset_s += meta.pose_time_offset_s
@@ -207,3 +209,50 @@ def _check_truth_overlap(truth: pd.DataFrame, imu: pd.DataFrame, name: str, wher
             "stamps in seconds on the log's clock"
         )
         raise DataError(msg)
+    if len(truth) < 2:
+        msg = (
+            f"truth {name!r} has one sample (t_ns {t0}); scoring interpolates between samples and "
+            "needs two or more: give this log's whole ground truth"
+        )
+        raise DataError(msg)
+    covered = (min(t1, i1) - max(t0, i0)) / max(i1 - i0, 1)
+    if covered < TRUTH_COVER_WARN:
+        msg = (
+            f"truth {name!r} covers {100 * covered:.0f} % of the IMU's span ({t0 * 1e-9:.3f} to "
+            f"{t1 * 1e-9:.3f} s against {i0 * 1e-9:.3f} to {i1 * 1e-9:.3f} s): the metrics score only "
+            "that part, and --init truth starts there; is it this log's ground truth, on its clock?"
+        )
+        warnings.warn(msg, DataWarning, stacklevel=4)
+
+
+TRUTH_COVER_WARN = 0.5
+"""A truth that covers less of the IMU's span than this fraction is warned about."""
+
+TRUTH_POSE_WARN_M = 0.5
+"""Median distance [m] between the pose positions and the truth's above which the truth is doubted."""
+
+
+def _check_truth_agrees(truth: pd.DataFrame, pose: pd.DataFrame, name: str, pose_name: str) -> None:
+    """Warn when the pose sensor's positions lie far from the truth's (another log's truth, another frame).
+
+    The median over the pose stamps inside the truth's span of ``|p_pose − p_truth|``, the truth
+    interpolated linearly; a lever arm of centimetres is well below :data:`TRUTH_POSE_WARN_M`.
+    """
+    cols = ["px", "py", "pz"]
+    if len(truth) < 2 or not len(pose) or not (set(cols) <= set(truth.columns) & set(pose.columns)):
+        return
+    t_truth = truth.index.to_numpy()
+    t_pose = pose.index.to_numpy()
+    inside = (t_pose >= t_truth[0]) & (t_pose <= t_truth[-1])
+    if inside.sum() < 10:
+        return
+    t = t_pose[inside].astype(np.float64)
+    tt = t_truth.astype(np.float64)
+    d = np.stack([pose[c].to_numpy()[inside] - np.interp(t, tt, truth[c].to_numpy()) for c in cols], axis=1)
+    median = float(np.nanmedian(np.linalg.norm(d, axis=1)))
+    if median > TRUTH_POSE_WARN_M:
+        msg = (
+            f"the positions of pose {pose_name!r} lie a median {median:.2f} m from those of truth {name!r}: "
+            "is the truth this log's, in the pose's world frame? The metrics are scored against it as it is"
+        )
+        warnings.warn(msg, DataWarning, stacklevel=4)

@@ -10,7 +10,7 @@ from pathlib import Path
 from estwork.errors import DataError
 from estwork.io.formats import FORMATS, writable_formats
 from estwork.io.log import Log
-from estwork.outputs import scratch_dir
+from estwork.outputs import commit, make_parent, scratch_dir
 
 __all__ = ["LOG_MARKER", "MULTI_POSE_FORMATS", "SAVE_FORMATS", "save"]
 
@@ -75,7 +75,7 @@ def save(
     if exists and not overwrite:
         msg = f"{str(path)!r} exists already; remove it or choose another output path."
         raise DataError(msg)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    make_parent(path)
     staging = scratch_dir(path)
     try:
         tmp = staging / path.name
@@ -84,7 +84,7 @@ def save(
             marker = {"kind": "log", "complete": True, "format": format}
             text = json.dumps(marker, indent=1, sort_keys=True) + "\n"
             (tmp / LOG_MARKER).write_text(text, encoding="utf-8")
-        _replace(tmp, path, staging)
+        commit(tmp, path, lambda new, out: _replace(new, out, staging))
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return path

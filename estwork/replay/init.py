@@ -98,6 +98,20 @@ def initial_state(filt: Filter, log: Log, tuning: Tuning, mode: str | None, t0_n
                 f"{list(filt.state_names)}"
             )
             raise FilterError(msg)
+        if not np.isfinite(x0).all():
+            bad = [filt.state_names[i] for i in np.flatnonzero(~np.isfinite(x0))]
+            msg = f"the tuning's [initial] x0 holds non-finite values at {bad}; give numbers"
+            raise FilterError(msg)
+        att = filt.blocks.get(ATTITUDE)
+        if att is not None and len(filt.state_names[att]) == 4:
+            norm = float(np.linalg.norm(x0[att]))
+            if abs(norm - 1.0) > 1e-3:
+                names = ", ".join(filt.state_names[att])
+                msg = (
+                    f"the tuning's [initial] x0 attitude quaternion ({names}) = {x0[att].tolist()} has norm "
+                    f"{norm:.6g}; give a unit quaternion (x, y, z, w order)"
+                )
+                raise FilterError(msg)
         return x0
     mode = mode or "data"
     p_bs, q_bs = sensor_extrinsics(tuning)

@@ -504,3 +504,20 @@ def test_a_stop_with_stderr_closed_by_its_reader_still_exits_143() -> None:
     proc.send_signal(signal.SIGTERM)
     proc.wait(timeout=20)
     assert proc.returncode == 143
+
+
+def test_an_output_someone_else_creates_while_estwork_writes_it_is_left_alone(tmp_path: Path) -> None:
+    """Checked absent at the start, another program's file by the end: exit 1, one line, the file kept,
+    estwork's finished log set aside under a name the line gives."""
+    out = tmp_path / "long.bag"
+    proc = _long_sample_writing(out)
+    out.write_text("recorded by somebody else")
+    _, err = proc.communicate(timeout=600)
+    assert proc.returncode == 1, err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    kept = tmp_path / f"long.estwork-{proc.pid}.bag"
+    assert len(lines) == 1 and lines[0].startswith("estwork: error:") and "appeared" in lines[0], lines
+    assert str(kept) in lines[0]
+    assert out.read_text() == "recorded by somebody else"
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([out.name, kept.name])
+    assert kept.stat().st_size > 1_000_000  # the finished 3000 s log

@@ -111,3 +111,14 @@ def test_rpe_of_a_yaw_rate_error_by_hand() -> None:
     np.testing.assert_allclose(r.rotation_error_deg, [2.0, 2.0], atol=1e-12)
     # pair (0, 1) starts unrotated; pair (1, 2) sees the 1 m step from a frame yawed 2° off
     np.testing.assert_allclose(r.translation_error_m, [0.0, 2 * np.sin(np.radians(1.0))], atol=1e-12)
+
+
+def test_attitude_error_of_a_zero_or_non_finite_quaternion_is_nan_and_leaves_the_others() -> None:
+    from estwork.eval.trajectory import attitude_error_rotvec
+
+    good = np.array([[0.0, 0.0, 0.0, 1.0], [0.0, 0.0, 0.0998, 0.995]])
+    truth = np.array([[0.0, 0.0, 0.0, 1.0]] * 4)
+    q = np.vstack([good[:1], [[0.0, 0.0, 0.0, 0.0]], [[np.nan, 0.0, 0.0, 1.0]], good[1:]])
+    err = attitude_error_rotvec(q, truth)
+    assert np.isnan(err[1:3]).all()
+    np.testing.assert_allclose(err[[0, 3]], attitude_error_rotvec(good, truth[:2]), atol=1e-15)
