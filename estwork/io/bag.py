@@ -12,7 +12,9 @@ and each fall back is logged (logger ``estwork.io``, debug level) with its reaso
 from __future__ import annotations
 
 import logging
+import shutil
 import struct
+import tempfile
 import warnings
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -81,6 +83,7 @@ class BagSource:
         self.cdr = not ros1
         self._ros1: Ros1Bag | None = None
         self._reader: Any = None
+        self._alias: Path | None = None  # see :meth:`_open`
         if ros1:
             self._ros1 = Ros1Bag(path)
             counts = self._ros1.counts()
@@ -92,7 +95,7 @@ class BagSource:
                 self.counts[conn.topic] = self.counts.get(conn.topic, 0) + counts.get(cid, 0)
                 self._conn_ids.setdefault(conn.topic, []).append(cid)
         else:
-            self._reader = _open_anyreader(path)
+            self._reader = self._open()
             self.topics = {t: i.msgtype for t, i in self._reader.topics.items()}
             self.counts = {t: i.msgcount for t, i in self._reader.topics.items()}
 
@@ -102,6 +105,25 @@ class BagSource:
             self._ros1.close()
         if self._reader is not None:
             self._reader.close()
+        if self._alias is not None:
+            shutil.rmtree(self._alias.parent, ignore_errors=True)
+            self._alias = None
+
+    def _open(self) -> Any:
+        """rosbags' ``AnyReader`` on the bag.
+
+        ``AnyReader`` takes any path named ``*.bag`` for a ROS 1 bag; a ROS 2 bag folder so
+        named (``estwork sample flight.bag --format ros2`` writes one) is read through a
+        symbolic link without the suffix, in a temporary folder of its own (the input is
+        never touched).
+        """
+        path = self.path
+        if path.is_dir() and path.suffix == ".bag":
+            if self._alias is None:
+                self._alias = Path(tempfile.mkdtemp(prefix="estwork-bag-")) / "bag"
+                self._alias.symlink_to(path.resolve(), target_is_directory=True)
+            path = self._alias
+        return _open_anyreader(path, shown=self.path)
 
     def batches(self, topics: Sequence[str]) -> Iterator[RawBatch]:
         """Raw payloads of ``topics``, chunk by chunk."""
@@ -116,12 +138,12 @@ class BagSource:
         """``(log time, message object)`` of a topic through rosbags' ``deserialize``."""
         reader = self._reader
         if reader is None:
-            reader = self._reader = _open_anyreader(self.path)
+            reader = self._reader = self._open()
         for conn, log_ns, raw in reader.messages(connections=reader.topics[topic].connections):
             yield log_ns, reader.deserialize(raw, conn.msgtype)
 
 
-def _open_anyreader(path: Path) -> Any:
+def _open_anyreader(path: Path, *, shown: Path) -> Any:
     from rosbags.highlevel import AnyReader, AnyReaderError
     from rosbags.rosbag1 import ReaderError as Reader1Error
     from rosbags.rosbag2 import ReaderError as Reader2Error
@@ -141,7 +163,7 @@ def _open_anyreader(path: Path) -> Any:
     ) as err:  # rosbags reports damage as its own errors or as the struct/decoding error met
         detail = one_line(str(err)) or type(err).__name__
         msg = (
-            f"Cannot read bag {str(path)!r}: {detail}. The file may be truncated or damaged "
+            f"Cannot read bag {str(shown)!r}: {detail}. The file may be truncated or damaged "
             "(an interrupted recording); re-record it."
         )
         raise DataError(msg) from None

@@ -184,6 +184,7 @@ def _load_fresh(
         truth_frame = validate_stream(
             truth_frame, "truth", where=f"{where} [{meta.truth_topic or 'truth'}]", recv_check=False
         )
+    _check_imu_rate(imu, f"{where} [{meta.imu_topic or 'imu'}]")
     if truth_frame is not None and len(truth_frame) and len(imu):
         _check_truth_overlap(truth_frame, imu, meta.truth_topic or "truth", where)
         _check_truth_agrees(truth_frame, pose, meta.truth_topic or "truth", meta.pose_topic or "pose")
@@ -223,6 +224,34 @@ def _check_truth_overlap(truth: pd.DataFrame, imu: pd.DataFrame, name: str, wher
             "that part, and --init truth starts there; is it this log's ground truth, on its clock?"
         )
         warnings.warn(msg, DataWarning, stacklevel=4)
+
+
+IMU_RATE_HZ = (2.0, 40_000.0)
+"""Median IMU rates outside these bounds [Hz] are stamps in the wrong unit, not an IMU."""
+
+
+def _check_imu_rate(imu: pd.DataFrame, where: str) -> None:
+    """Refuse an IMU whose median sample period no IMU has (µs or ms stamps read as ns, ...).
+
+    Raises:
+        DataError: Naming the stream, its rate and the likely unit mix-up.
+    """
+    if len(imu) < 3:
+        return
+    period_s = float(np.median(np.diff(imu.index.to_numpy()))) * 1e-9
+    if period_s <= 0:
+        return
+    rate = 1.0 / period_s
+    low, high = IMU_RATE_HZ
+    if low <= rate <= high:
+        return
+    factor = "too close together (µs or ms read as ns?)" if rate > high else "too far apart (ms read as s?)"
+    msg = (
+        f"{where}: the IMU's median period is {period_s:.3g} s ({rate:.4g} Hz), which no IMU has: its stamps "
+        f"look {factor}; write them in the unit the format takes (EuRoC and CSV t_ns: ns; TUM and "
+        "time columns: s)"
+    )
+    raise DataError(msg)
 
 
 TRUTH_COVER_WARN = 0.5

@@ -117,6 +117,25 @@ def parse_stamps(text: pd.Series, scale_ns: int) -> tuple[np.ndarray, np.ndarray
     return t_ns, ok, resolution
 
 
+def _refuse_fractional_ns(stamps: pd.Series, where: str) -> None:
+    """Refuse nanosecond stamps written with a fraction (``1700000000.005``): those are seconds.
+
+    Raises:
+        DataError: Naming the first such stamp and what it would be in nanoseconds.
+    """
+    text = stamps.astype(str).str.strip()
+    fractional = text.str.fullmatch(r"\d+\.\d*[1-9]\d*").to_numpy(dtype=bool)
+    if not fractional.any():
+        return
+    sample = str(text.iloc[int(np.argmax(fractional))])
+    as_ns = int(Decimal(sample) * 1_000_000_000)
+    msg = (
+        f"{where}: stamps like {sample!r} have a fraction of a nanosecond, so they are not nanoseconds "
+        f"(seconds?); write them as integer nanoseconds, as the format has them ({sample} s is {as_ns})."
+    )
+    raise DataError(msg)
+
+
 def _is_number(col: pd.Series) -> tuple[np.ndarray, np.ndarray]:
     text = col.astype(str).str.strip()
     num = pd.to_numeric(text, errors="coerce").to_numpy(dtype=np.float64)
@@ -272,6 +291,8 @@ def read_numeric_table(path: Path, *, sep: str, n_min: int, scale_ns: int, where
     for j in range(1, ncols):
         values[:, j - 1], present[:, j - 1] = _is_number(frame.iloc[:, j])
     good = ok & present.all(axis=1) & (width == ncols)
+    if scale_ns == 1:  # among the data rows (a junk row of a lone seconds value is dropped below)
+        _refuse_fractional_ns(frame.iloc[:, 0][good], where)
     bad = ~good
     numbers = present.all(axis=1) & (width == ncols)
     if bad.all() and numbers.any():  # the rows are numbers, their stamps are not on the scale

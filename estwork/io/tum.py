@@ -43,7 +43,9 @@ def read_tum(path: Path, *, where: str) -> pd.DataFrame:
     else:
         from estwork.io.derive import differentiate
 
-        vel = differentiate(t_ns, v[:, 0:3])
+        # a row repeated exactly gets its first's velocity: validation then drops it as a duplicate
+        first = np.concatenate([[True], (np.diff(t_ns) != 0) | (np.diff(v, axis=0) != 0).any(axis=1)])
+        vel = differentiate(t_ns[first], v[first, 0:3])[np.cumsum(first) - 1]
     cols = {
         "px": v[:, 0],
         "py": v[:, 1],

@@ -58,3 +58,22 @@ def test_a_start_quaternion_that_is_no_rotation_is_one_error(cli, tiny_bag: Path
             result = cli(*command, str(tiny_bag), "--filter", "eskf", "--config", str(config), "-o", str(out))
             assert_one_error(result, 1, "x0", "unit quaternion", "norm")
             assert not out.exists()
+
+
+def test_a_tum_truth_with_a_row_written_twice_loads_as_without_it(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    log = synthetic_log(SyntheticSpec(duration_s=3.0), seed=5)
+    bag = save(dataclasses.replace(log, truth=None), tmp_path / "f.bag", format="ros1")
+    assert log.truth is not None
+    t_s = log.truth.index.to_numpy() * 1e-9
+    p = log.truth[["px", "py", "pz"]].to_numpy()
+    once = _tum(tmp_path / "once.txt", t_s, p)
+    lines = (tmp_path / "once.txt").read_text().splitlines()
+    twice = tmp_path / "twice.txt"
+    twice.write_text("\n".join([*lines[:60], lines[59], *lines[60:]]) + "\n")
+    result = cli("info", str(bag), "--truth", str(twice))
+    assert result.code == 0 and any("exact duplicate truth" in w for w in result.warnings), result.err
+    a = load(bag, truth=str(once)).truth
+    b = load(bag, truth=str(twice)).truth
+    assert a is not None and b is not None
+    np.testing.assert_array_equal(a.index.to_numpy(), b.index.to_numpy())
+    np.testing.assert_allclose(b[["vx", "vy", "vz"]].to_numpy(), a[["vx", "vy", "vz"]].to_numpy(), atol=0)
