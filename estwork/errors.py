@@ -21,6 +21,7 @@ __all__ = [
     "OutputError",
     "SchemaError",
     "one_line",
+    "warning_line",
 ]
 
 
@@ -88,3 +89,10 @@ def one_line(text: str) -> str:
         kept.append(line)
         skip = line.endswith(":") and len(kept) > 1  # the next line echoes the source
     return " ".join(kept)
+
+
+def warning_line(message: Warning | str, category: type[Warning]) -> str:
+    """How estwork shows a warning: ``estwork: warning: …`` for a :class:`DataWarning`."""
+    if issubclass(category, DataWarning):
+        return f"estwork: warning: {message}"
+    return f"estwork: {category.__name__}: {message}"

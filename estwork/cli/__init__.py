@@ -16,7 +16,7 @@ from types import ModuleType
 
 from estwork import __version__, lifetime
 from estwork.cli import stops
-from estwork.errors import DataWarning, EstworkError, one_line
+from estwork.errors import DataWarning, EstworkError, one_line, warning_line
 
 __all__ = ["COMMANDS", "build_parser", "chosen_command", "main"]
 
@@ -162,10 +162,7 @@ def _show_warning(
     if str(message) in _SEEN:  # the same file read twice in one command says it once
         return
     _SEEN.add(str(message))
-    if issubclass(category, DataWarning):
-        print(f"estwork: warning: {message}", file=sys.stderr)
-    else:
-        print(f"estwork: {category.__name__}: {message}", file=sys.stderr)
+    print(warning_line(message, category), file=sys.stderr)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -129,7 +129,44 @@ def plan_compare(spec: CompareSpec) -> list[Job]:
                 raise FilterError(msg)
     jobs = expand_jobs(spec, logs)
     _check_initial_tables(jobs)
+    _check_pairs(jobs)
     return jobs
+
+
+def _check_pairs(jobs: Sequence[Job]) -> None:
+    """Refuse, before any job runs, a filter that a delay strategy of the compare cannot take.
+
+    Each pair's strategy is built on a fresh filter, as a job builds it (``larsen`` and
+    ``retrodict`` need a linearised filter, say).
+
+    Raises:
+        OosmError: Naming the pair and what the strategy needs.
+    """
+    from estwork.errors import OosmError
+    from estwork.filters import make_filter
+    from estwork.oosm import make_strategy, strategy_options
+    from estwork.oosm.gate import Gate
+
+    seen: set[tuple[str, str, str]] = set()
+    for job in jobs:
+        key = (job.filter_name, job.strategy, json.dumps(job.strategy_options, sort_keys=True, default=str))
+        if key in seen:
+            continue
+        seen.add(key)
+        tuning = job.resolved_tuning()
+        try:
+            make_strategy(
+                job.strategy,
+                make_filter(job.filter_name, tuning),
+                Gate(tuning.gate),
+                strategy_options(job.strategy, job.strategy_options),
+            )
+        except OosmError as err:
+            msg = (
+                f"filter {job.filter_name!r} with --oosm {job.strategy}: {err}; every filter runs with "
+                "every strategy of a compare, so give such pairs a compare of their own"
+            )
+            raise OosmError(msg) from None
 
 
 def _check_initial_tables(jobs: Sequence[Job]) -> None:

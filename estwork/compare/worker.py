@@ -22,6 +22,7 @@ import functools
 import hashlib
 import json
 import traceback
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,7 +30,7 @@ from typing import Any
 
 from estwork.compare.jobs import Job, log_fingerprint
 from estwork.compare.spec import LogSource
-from estwork.errors import DataError
+from estwork.errors import DataError, DataWarning
 from estwork.io.log import Log
 from estwork.outputs import MARKER, atomic_dir, is_complete, read_marker, write_atomic_text
 
@@ -108,8 +109,14 @@ def is_done(job_dir: Path, job_id: str) -> bool:
 
 @functools.lru_cache(maxsize=4)
 def _load(source: LogSource) -> Log:
-    """Logs are loaded once per worker process (the load cache makes the first load cheap too)."""
-    return source.load()
+    """Logs are loaded once per worker process (the load cache makes the first load cheap too).
+
+    Quietly: the compare said what the log's warnings are when it loaded every log to plan
+    its jobs, and each worker would say them again.
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DataWarning)
+        return source.load()
 
 
 def _config(job: Job) -> dict[str, Any]:

@@ -493,3 +493,54 @@ def test_results_columns_read_back_from_parquet_unchanged(tmp_path: Path) -> Non
     assert str(table["flag"].dtype) == "boolean" and table["count"].dtype == "float64"
     table.to_parquet(tmp_path / "t.parquet", index=False)
     pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "t.parquet"), table)
+
+
+def test_a_filter_that_a_strategy_of_the_compare_cannot_take_is_refused_before_any_job(
+    short_bag: Path, tmp_path: Path
+) -> None:
+    from estwork.compare import CompareSpec, LogSource
+    from estwork.errors import OosmError
+
+    spec = CompareSpec(logs=(LogSource(short_bag),), filters=("ekf", "ukf"), strategies=("naive", "larsen"))
+    with pytest.raises(
+        OosmError, match=r"filter 'ukf' with --oosm larsen: .*linearised.*a compare of their own"
+    ):
+        run_compare(spec, tmp_path / "cmp")
+    assert not (tmp_path / "cmp").exists()  # nothing ran
+
+
+def test_the_workers_of_a_compare_say_nothing_the_compare_has_said(tmp_path: Path) -> None:
+    """A log's warnings come once, as estwork's lines, with --jobs 2 as with one process."""
+    from estwork.io import save
+    from estwork.sim.kinematic import SyntheticSpec, synthetic_log
+
+    folder = save(synthetic_log(SyntheticSpec(duration_s=2.0), seed=8), tmp_path / "euroc", format="euroc")
+    with (folder / "mav0" / "imu0" / "data.csv").open("a") as fh:
+        fh.write("junk,row\n")  # dropped with a warning at every load
+    root = Path(__file__).resolve().parents[2]
+    cmd = [
+        sys.executable,
+        "-m",
+        "estwork",
+        "compare",
+        str(folder),
+        "--filters",
+        "ekf,eskf",
+        "--oosm",
+        "naive",
+    ]
+    cmd += ["--jobs", "2", "-o", str(tmp_path / "cmp"), "--quiet"]
+    done = subprocess.run(
+        cmd,
+        cwd=root,
+        env={**os.environ, "PYTHONPATH": str(root)},
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    lines = [ln for ln in done.stderr.splitlines() if ln.strip()]
+    dropped = [ln for ln in lines if "dropped 1 row(s)" in ln]
+    assert len(dropped) == 1 and dropped[0].startswith("estwork: warning:"), lines
+    assert all(ln.startswith("estwork:") for ln in lines), lines  # no Python warning with its source line
