@@ -246,6 +246,16 @@ def run(args: argparse.Namespace) -> int:
         make_filter(args.filter)  # raises with the valid names
     params = parse_params(args.params) if args.params is not None else default_params(args.filter)
     check_executor(args.executor, args.jobs, args.scheduler)
+    seen: dict[Path, str] = {}
+    for path in args.logs:
+        key = Path(path).resolve()
+        if key in seen:
+            msg = (
+                f"log {path!r} is given twice (as {seen[key]!r} before): each log counts once in the "
+                "likelihood, a repeated one would double its weight and shrink the ×/÷ factors; give it once"
+            )
+            raise ConfigError(msg)
+        seen[key] = path
     out = Path(args.out)
     check_output(out, inputs=[Path(p) for p in args.logs], force=args.force, kind="tune")
     logs: list[TuneLog] = []

@@ -52,7 +52,8 @@ class TuneResult:
         message: The optimiser's message.
         profile: Per parameter: (offsets from the optimum in θ, ``−log L`` there).
         at_bound: ``upper`` or ``lower`` by name, for every parameter that ended on its search
-            bound (the likelihood may rise beyond it: the value is then no optimum).
+            bound or within ``hessian_step`` of it (the likelihood may rise beyond it: the value
+            is then no optimum).
     """
 
     names: tuple[str, ...]
@@ -256,9 +257,11 @@ def fit(
         converged=bool(res.success),
         message=str(res.message),
         profile=profiles,
+        # within a curvature step of a bound: the optimum is not inside the search, and the
+        # curvature's points cross the bound
         at_bound={
-            name: "upper" if theta[i] >= hi - 1e-9 else "lower"
+            name: "upper" if theta[i] >= hi - hessian_step else "lower"
             for i, (name, (lo, hi)) in enumerate(zip(objective.names, bounds, strict=True))
-            if theta[i] >= hi - 1e-9 or theta[i] <= lo + 1e-9
+            if theta[i] >= hi - hessian_step or theta[i] <= lo + hessian_step
         },
     )

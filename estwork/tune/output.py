@@ -68,7 +68,7 @@ def tuning_document(tuning: Tuning, provenance: Mapping[str, str]) -> dict[str, 
 def factor_text(factor: float) -> str:
     """A value's one-sigma multiplicative factor as written after it: ``x/÷ 1.23``, or why there is none."""
     if not math.isfinite(factor):
-        return "x/÷ n/a: the fit stopped before the likelihood's curvature was known"
+        return "x/÷ n/a: no maximum's curvature there (a search bound, or a fit that stopped early)"
     return f"x/÷ {factor:.3g}"
 
 

@@ -103,3 +103,14 @@ def test_the_search_is_scaled_by_the_start_curvature_within_a_decade() -> None:
     np.testing.assert_allclose(s, [1.0, 1.0 / PRECONDITION_RATIO])
     objective.wall = -1.0  # every point diverges: no scaling
     np.testing.assert_array_equal(_preconditioner(cast(Objective, objective), theta0, 0.0, 0.1), [1.0, 1.0])
+
+
+def test_an_optimum_within_a_curvature_step_of_its_bound_counts_as_on_it() -> None:
+    """Its curvature's points would cross the bound: no ×/÷ factor there, and the value is flagged."""
+    objective = _Quadratic(wall=math.inf)
+    theta0 = np.array([-1.0 - 3.0 * math.log(10.0) + 0.05, 0.0])  # the optimum 0.05 neper inside the bound
+    result = fit(cast(Objective, objective), theta0, bounds_decades=3.0, profile=False)
+    assert result.theta[0] == pytest.approx(objective.opt[0], abs=2e-3)
+    assert result.bound_of("a") == "upper" and result.bound_of("b") == ""
+    far = fit(cast(Objective, _Quadratic(wall=math.inf)), np.array([-1.0 - 2.0, 0.0]), bounds_decades=3.0)
+    assert far.bound_of("a") == ""  # an optimum well inside is not

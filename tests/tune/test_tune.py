@@ -210,3 +210,28 @@ def test_a_factor_the_fit_could_not_estimate_is_said_so_not_printed_as_nan() -> 
 
     assert factor_text(1.2345) == "x/÷ 1.23"
     assert "nan" not in factor_text(math.nan) and "n/a" in factor_text(math.nan)
+
+
+def test_a_log_given_twice_is_one_clear_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """It would count twice in the likelihood and halve the reported uncertainty."""
+    from estwork.io import save
+    from estwork.sim.kinematic import SyntheticSpec, synthetic_log
+
+    bag = save(synthetic_log(SyntheticSpec(duration_s=1.0), seed=2), tmp_path / "x.bag", format="ros1")
+    other = tmp_path / "sub" / ".." / "x.bag"
+    (tmp_path / "sub").mkdir()
+    argv = [
+        "tune",
+        str(bag),
+        str(other),
+        "--filter",
+        "ekf",
+        "--params",
+        "position_std",
+        "-o",
+        str(tmp_path / "o"),
+    ]
+    assert main(argv) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("estwork: error: log") and "given twice" in err and "\n" not in err
+    assert not (tmp_path / "o").exists()
