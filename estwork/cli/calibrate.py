@@ -138,14 +138,30 @@ def undetermined(result: OffsetResult, args: argparse.Namespace, log: Log) -> st
     ends = [f"{v:+g} s" for v, free in ((lo_s, low is None), (hi_s, high is None)) if free]
     finite = [v for v in result.logliks if math.isfinite(v)]
     spread = "no finite log L"
+    varies = max(finite) - min(finite) if finite else 0.0
     if finite:
-        spread = f"log L varies by {max(finite) - min(finite):.2f} nats over the range"
-    return (
+        spread = f"log L varies by {varies:.2f} nats over the range"
+    head = (
         f"{log.meta.source}: the likelihood does not determine the clock offset of {log.meta.pose_topic} "
         f"within [{lo_s:+g}, {hi_s:+g}] s: its 95 % interval reaches {' and '.join(ends)} ({spread}); "
+    )
+    edge = min((lo_s, hi_s), key=lambda end: abs(result.offset_s - end))
+    if varies > SHAPED_NATS and abs(result.offset_s - edge) <= args.offset_step:
+        start = ""
+        if args.init != "truth":
+            start = ", or the filter's start-up transient (--init data) is scored: try --init truth"
+        return head + (
+            f"log L is highest at the end of the range ({edge:+g} s): the offset may lie beyond it (widen "
+            f"--offset-min/--offset-max){start}"
+        )
+    return head + (
         "the log moves too little in the scored window, or the offset lies outside the range "
         "(widen --offset-min/--offset-max)"
     )
+
+
+SHAPED_NATS = 10.0
+"""A curve that varies by more than this over the range has a shape: flat it is not."""
 
 
 def _plot(result: OffsetResult, path: Path) -> None:

@@ -442,3 +442,32 @@ def test_the_curvature_is_the_parabolas_over_the_interval_not_the_roughness_betw
     assert _fitted_curvature(few, tau, low, high, local) == local  # too few points: the local one
     upward = {k: -v for k, v in cache.items()}
     assert _fitted_curvature(upward, tau, low, high, local) == local
+
+
+def test_an_offset_beyond_the_range_is_told_apart_from_a_log_that_moves_too_little(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The curve rises to an end of the range: the warning says the offset may lie beyond it."""
+    from estwork.cli import main
+    from estwork.io import load, save
+
+    root = Path(__file__).parents[2]
+    late = shift_pose_stamps(load(root / "datasets" / "figure8.bag"), 0.1)
+    bag = save(late, tmp_path / "late", format="parquet")
+    capsys.readouterr()
+    config = str(root / "estwork" / "filters" / "tunings" / "euroc_c3_sim.toml")
+    args = ["calibrate", str(bag), "--filter", "ekf", "--init", "truth", "--config", config, "--quiet"]
+    args += [
+        "--offset-min",
+        "-0.06",
+        "--offset-max",
+        "0.06",
+        "--offset-step",
+        "0.03",
+        "-o",
+        str(tmp_path / "c"),
+    ]
+    assert main(args) == 0
+    err = capsys.readouterr().err
+    assert "highest at the end of the range (-0.06 s)" in err and "moves too little" not in err, err
+    assert "--init truth" not in err.split("highest", 1)[1]  # the replay already starts from the truth
