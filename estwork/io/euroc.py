@@ -278,6 +278,13 @@ def read_t_bs(
         required: The stream's extrinsic matters (the selected pose stream).
     """
     if not sensor_yaml.is_file():
+        if required:  # the pose stream's extrinsic, absent: say so rather than drop the lever arm
+            what = "is not a file" if sensor_yaml.exists() else "is missing"
+            msg = (
+                f"{sensor_yaml} {what}; the sensor is taken at the body origin (no lever arm, no "
+                "rotation): restore the file or pass --lever-arm"
+            )
+            warnings.warn(msg, DataWarning, stacklevel=2)
         return None
     match = _TBS.search(sensor_yaml.read_text(errors="replace"))
     values: list[float] = []

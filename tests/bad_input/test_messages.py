@@ -282,3 +282,26 @@ def test_an_unreadable_sensor_yaml_warns_that_the_lever_arm_is_lost(cli, tmp_pat
     assert result.code == 0
     assert any("vicon0/sensor.yaml" in w and "--lever-arm" in w for w in result.warnings), result.err
     assert sha256_tree(folder) == before
+
+
+@pytest.mark.parametrize("damage", ["missing", "folder"])
+def test_a_pose_stream_without_its_sensor_yaml_warns_that_the_lever_arm_is_lost(  # type: ignore[no-untyped-def]
+    cli, tmp_path: Path, damage: str
+) -> None:
+    import shutil
+
+    log = synthetic_log(SyntheticSpec(duration_s=2.0), seed=3)
+    folder = save(log, tmp_path / "euroc", format="euroc")
+    yaml = folder / "mav0" / "vicon0" / "sensor.yaml"
+    yaml.unlink()
+    if damage == "folder":
+        yaml.mkdir()
+    before = sha256_tree(folder)
+    result = cli("info", str(folder), "--no-cache")
+    assert result.code == 0
+    want = "is missing" if damage == "missing" else "is not a file"
+    assert any("vicon0/sensor.yaml" in w and want in w and "--lever-arm" in w for w in result.warnings), (
+        result.err
+    )
+    assert sha256_tree(folder) == before
+    shutil.rmtree(folder)
