@@ -31,6 +31,7 @@ import math
 import os
 import re
 import shutil
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -359,7 +360,7 @@ def run(args: argparse.Namespace) -> int:
 
     from estwork.config import dump_toml
     from estwork.control.scores import WINDOW_START_S, score_summary
-    from estwork.errors import ConfigError, EstworkError
+    from estwork.errors import ConfigError, DataWarning, EstworkError
     from estwork.filters import make_filter, names
     from estwork.filters.tuning import GateTuning
     from estwork.oosm import Gate, make_strategy, pick_options
@@ -370,6 +371,11 @@ def run(args: argparse.Namespace) -> int:
     inputs = [Path(p) for p in paths if p and Path(p).exists()]
     kind = FLIGHT_KIND if args.seeds is None else FLIGHTS_KIND
     check_output(args.out, inputs=inputs, force=args.force, kind=kind)
+    given = [w.split("=", 1)[0] for w in getattr(args, "argv", [])]
+    unused = [o for o in ("--filter", "--oosm", "--config") if o in given]
+    if args.on_truth and unused:
+        msg = f"--on-truth flies the position loop on the true state: {', '.join(unused)} not used"
+        warnings.warn(msg, DataWarning, stacklevel=1)
     if not args.on_truth:
         if args.filter not in names():
             make_filter(args.filter)  # raises with the valid names

@@ -177,6 +177,24 @@ def detect(path: Path) -> Format:
     raise DataError(msg)
 
 
+_NAMED_COLUMNS = {
+    "a named IMU CSV (Xsens DOT style)": ("time", "acc_x", "acc_y", "acc_z", "gyr_x", "gyr_y", "gyr_z"),
+    "a named position CSV (north/east/down)": ("time", "north", "east", "down"),
+}
+
+
+def _named_csv_hint(head: str) -> str:
+    """Which columns a CSV whose header is nearly a named format's lacks, e.g. " (… lacks gyr_z)"; else ""."""
+    first = head.splitlines()[0] if head else ""
+    names = {n.strip().split("(")[0].strip().lower() for n in first.split(",")}
+    for what, wanted in _NAMED_COLUMNS.items():
+        have = [c for c in wanted if c in names]
+        if len(have) >= 2 and len(have) < len(wanted):
+            missing = [c for c in wanted if c not in names]
+            return f" (its header is nearly {what}, which needs columns {list(wanted)}; it lacks {missing})"
+    return ""
+
+
 def _text_hint(path: Path) -> str:
     """Why a numeric text file is not TUM, e.g. " (rows of 7 numbers; TUM needs 8 or 11)"; else ""."""
     try:
@@ -184,6 +202,9 @@ def _text_hint(path: Path) -> str:
             head = fh.read(4096).decode("utf-8")
     except (OSError, UnicodeDecodeError):
         return ""
+    named = _named_csv_hint(head)
+    if named:
+        return named
     for line in head.splitlines():
         text = line.strip()
         if not text or text.startswith("#"):

@@ -39,8 +39,10 @@ def _read_truth_file(path: Path) -> pd.DataFrame:
     fmt = detect(path)
     truth = fmt.read_truth(path) if fmt.read_truth is not None else None
     if truth is None:
-        msg = f"{str(path)!r} holds no trajectory ({fmt.name}); give a TUM file or a EuRoC ground-truth CSV."
-        raise DataError(msg)
+        msg = f"{str(path)!r} holds no trajectory ({fmt.name}); give a TUM file or a EuRoC ground-truth CSV"
+        if fmt.name in ("ros1", "ros2", "mcap"):  # a bag's truth topic scores that bag only
+            msg += ", or the truth topic of the replayed bag itself (--truth /TOPIC)"
+        raise DataError(msg + ".")
     return truth
 
 

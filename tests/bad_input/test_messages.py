@@ -305,3 +305,12 @@ def test_a_pose_stream_without_its_sensor_yaml_warns_that_the_lever_arm_is_lost(
     )
     assert sha256_tree(folder) == before
     shutil.rmtree(folder)
+
+
+def test_a_named_imu_csv_missing_a_column_names_it(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    csv = tmp_path / "imu.csv"
+    rows = ["time,Acc_X,Acc_Y,Acc_Z,Gyro_X,Gyr_Y,Gyr_Z"] + [
+        f"{k * 0.01:.2f},0,0,9.8,0,0,0" for k in range(50)
+    ]
+    csv.write_text("\n".join(rows) + "\n")
+    assert_one_error(cli("info", str(csv)), 1, "imu.csv", "named IMU CSV", "lacks ['gyr_x']")

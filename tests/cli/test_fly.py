@@ -388,3 +388,15 @@ def test_compare_over_flight_folders_tabulates_their_scores(
         assert row.angular_velocity_rms_radps == pytest.approx(m["angular_velocity_rms_radps"], rel=1e-12)
     md = (out / "results.md").read_text()
     assert "| t3_1_hover | (seed team) | — | 0.0270 | 0.0140 |" in md and md in capsys.readouterr().out
+
+
+def test_a_flight_on_truth_says_that_the_filter_it_was_given_is_not_used(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "fly"
+    argv = ["fly", "t3_1_hover", "--on-truth", "--filter", "eskf", "--duration", "10", "-q", "-o", str(out)]
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    assert "estwork: warning: --on-truth flies the position loop on the true state: --filter not used" in err
+    assert main(["fly", "t3_1_hover", "--on-truth", "--duration", "10", "-q", "-o", str(out), "--force"]) == 0
+    assert "not used" not in capsys.readouterr().err
