@@ -65,7 +65,15 @@ def read_named_csv(path: Path) -> tuple[str, pd.DataFrame]:
     t_ns, ok, _ = parse_stamps(raw[cols["time"]], 1_000_000_000)
     if not ok.all():
         row = int(np.argmin(ok))
-        msg = f"{where}: time at line {row + 2} is not a number: {raw[cols['time']].iat[row]!r}."
+        text = str(raw[cols["time"]].iat[row])
+        value = pd.to_numeric(pd.Series([text.strip()]), errors="coerce").iat[0]
+        if np.isfinite(value):  # a number, but no time in seconds that int64 nanoseconds hold
+            msg = (
+                f"{where}: time at line {row + 2} is {text!r} s, beyond any clock (292 years in ns); "
+                "the column is in seconds: are these nanoseconds?"
+            )
+        else:
+            msg = f"{where}: time at line {row + 2} is not a number: {text!r}."
         raise DataError(msg)
 
     def num(name: str) -> np.ndarray:

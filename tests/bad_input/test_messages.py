@@ -314,3 +314,16 @@ def test_a_named_imu_csv_missing_a_column_names_it(cli, tmp_path: Path) -> None:
     ]
     csv.write_text("\n".join(rows) + "\n")
     assert_one_error(cli("info", str(csv)), 1, "imu.csv", "named IMU CSV", "lacks ['gyr_x']")
+
+
+def test_a_named_csv_time_in_nanoseconds_is_told_apart_from_no_number(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    header = "time,Acc_X,Acc_Y,Acc_Z,Gyr_X,Gyr_Y,Gyr_Z"
+    csv = tmp_path / "imu.csv"
+    csv.write_text(
+        "\n".join([header] + [f"{17 * 10**17 + k * 10**7},0,0,9.8,0,0,0" for k in range(20)]) + "\n"
+    )
+    assert_one_error(cli("info", str(csv)), 1, "imu.csv", "line 2", "are these nanoseconds")
+    csv.write_text(
+        "\n".join([header, "soon,0,0,9.8,0,0,0"] + [f"{k * 0.01},0,0,9.8,0,0,0" for k in range(20)]) + "\n"
+    )
+    assert_one_error(cli("info", str(csv)), 1, "imu.csv", "line 2", "not a number: 'soon'")
