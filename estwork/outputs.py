@@ -46,6 +46,7 @@ __all__ = [
     "atomic_file",
     "check_output",
     "commit",
+    "forget_claims",
     "is_complete",
     "read_marker",
     "scratch_dir",
@@ -162,7 +163,13 @@ class _Claim:
 
 
 _CLAIMS: dict[Path, _Claim] = {}
-"""Outputs this process checked, by absolute path (:func:`commit` checks them again)."""
+"""Outputs this process checked and has not written yet, by absolute path (:func:`commit`
+checks them again); :func:`forget_claims` ends a command's."""
+
+
+def forget_claims() -> None:
+    """Drop what :func:`check_output` recorded (a command has ended: its checks no longer hold)."""
+    _CLAIMS.clear()
 
 
 def commit(tmp: Path, out: Path, replace: Callable[[Path, Path], None]) -> None:
@@ -187,8 +194,7 @@ def commit(tmp: Path, out: Path, replace: Callable[[Path, Path], None]) -> None:
             refusal = _not_replaceable(out, shown, claim.kind, claim.recognise)
     if refusal is None:
         replace(tmp, out)
-        if claim is not None:  # written now: a later write of this command replaces its own output
-            _CLAIMS[out] = _Claim(existed=True, kind=claim.kind, recognise=claim.recognise)
+        _CLAIMS.pop(out, None)  # written: what is there now is this command's own
         return
     kept = _set_aside(tmp, out)
     msg = f"{refusal}; it is left as it is, and the finished result is in {_display(kept)}"

@@ -188,15 +188,51 @@ def test_a_replaced_output_must_still_be_estworks_own_when_the_work_ends(tmp_pat
     assert (fresh / "a").read_text() == "second"
 
 
-def test_outputs_get_the_usual_permissions(tmp_path: Path) -> None:
-    """Temporary siblings are private while written; the output has the mode the umask gives."""
-    old = os.umask(0o022)
+@pytest.mark.parametrize("mask", [0o022, 0o002])
+def test_outputs_get_the_usual_permissions(tmp_path: Path, mask: int) -> None:
+    """An output has the mode the umask gives (mkdtemp and mkstemp would make it private)."""
+    from estwork.io import save
+    from estwork.sim.kinematic import SyntheticSpec, synthetic_log
+
+    log = synthetic_log(SyntheticSpec(duration_s=0.5), seed=1)
+    old = os.umask(mask)
     try:
         with atomic_dir(tmp_path / "run", "run") as tmp:
             (tmp / "a").write_text("x")
         with atomic_file(tmp_path / "f.txt") as tmp:
             tmp.write_text("x")
+        for fmt in ("euroc", "parquet", "ros1"):
+            save(log, tmp_path / f"log-{fmt}", format=fmt)
     finally:
         os.umask(old)
-    assert (tmp_path / "run").stat().st_mode & 0o777 == 0o755
-    assert (tmp_path / "f.txt").stat().st_mode & 0o777 == 0o644
+    folder, file = 0o777 & ~mask, 0o666 & ~mask
+    assert (tmp_path / "run").stat().st_mode & 0o777 == folder
+    assert (tmp_path / "f.txt").stat().st_mode & 0o777 == file
+    assert (tmp_path / "log-euroc").stat().st_mode & 0o777 == folder
+    assert (tmp_path / "log-parquet").stat().st_mode & 0o777 == folder
+    assert (tmp_path / "log-ros1").stat().st_mode & 0o777 == file
+
+
+def test_a_command_leaves_no_claim_behind_for_the_next_in_the_same_process(tmp_path: Path) -> None:
+    """What one command checked does not hold for a later save() of the same path in the process."""
+    import shutil
+
+    from estwork.cli import main
+    from estwork.io import save
+    from estwork.sim.kinematic import SyntheticSpec, synthetic_log
+
+    log = synthetic_log(SyntheticSpec(duration_s=1.0), seed=2)
+    bag = save(log, tmp_path / "in.bag", format="ros1")
+    out = tmp_path / "r"
+    assert main(["replay", str(bag), "--filter", "ekf", "--oosm", "naive", "-o", str(out), "--quiet"]) == 0
+    shutil.rmtree(out)
+    save(log, out, format="parquet")
+    save(log, out, format="parquet", overwrite=True)  # its own log, replaced as asked
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in.bag", "r"]
+    never = tmp_path / "never"
+    check_output(never, kind="log")  # checked absent by a command that ended before writing it ...
+    assert main(["info", str(bag)]) == 0  # ... and any command's end forgets it
+    never.mkdir()  # created since, and replaced through the API, which asks for no check
+    save(log, never, format="parquet", overwrite=True)
+    assert (never / "imu.parquet").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in.bag", "never", "r"]

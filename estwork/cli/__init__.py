@@ -182,15 +182,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _run_command(list(argv), own_process=False)
     stops.arm()
     sys.unraisablehook = stops.stop_again
-    if not lifetime.end_with_parent_from_environment():  # started for an estwork that has gone
-        stops.leave(_stopped(143))
     try:
+        if not lifetime.end_with_parent_from_environment():  # started for an estwork that has gone
+            stops.leave(_stopped(143))
         code = _run_command(sys.argv[1:], own_process=True)
-    except KeyboardInterrupt as stop:  # while the command line was parsed
+    except KeyboardInterrupt as stop:  # while the command line was parsed (or the parent looked up)
         code = _stopped(stops.exit_code(stop))
     except SystemExit as done:  # argparse's --help, --version and usage errors
         stops.exit_on_a_later_stop(0 if done.code is None else done.code if isinstance(done.code, int) else 1)
         raise
+    except Exception:
+        if not stops.stopped():
+            raise
+        # the stop landed in code that turned it into its own error (a C extension's import, as
+        # numpy's turns it into "could not import module datetime"): it is still the stop
+        code = _stopped(stops.stop_code())
     if stops.stopped():  # stopped and cleaned up: nothing is left to do
         if code not in (130, 143):  # a stop dropped in a callback, not back before the command ended
             code = _stopped(stops.stop_code())
@@ -252,6 +258,9 @@ def _run_command(words: list[str], *, own_process: bool) -> int:
         print(f"estwork: error: cannot use{where}: {err.strerror or err}; check the path", file=sys.stderr)
         return 1
     finally:
+        outputs = sys.modules.get("estwork.outputs")  # loaded by a command that writes
+        if outputs is not None:
+            outputs.forget_claims()  # the next command in this process checks its outputs afresh
         warnings.showwarning = previous
         if handler is not None:
             io_log.removeHandler(handler)

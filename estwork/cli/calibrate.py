@@ -149,7 +149,7 @@ def undetermined(result: OffsetResult, args: argparse.Namespace, log: Log) -> st
     if varies > SHAPED_NATS and abs(result.offset_s - edge) <= args.offset_step:
         start = ""
         if args.init != "truth":
-            start = ", or the filter's start-up transient (--init data) is scored: try --init truth"
+            start = ", or the filter's start-up transient is scored: try --init truth"
         return head + (
             f"log L is highest at the end of the range ({edge:+g} s): the offset may lie beyond it (widen "
             f"--offset-min/--offset-max){start}"

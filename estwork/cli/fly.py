@@ -371,8 +371,9 @@ def run(args: argparse.Namespace) -> int:
     inputs = [Path(p) for p in paths if p and Path(p).exists()]
     kind = FLIGHT_KIND if args.seeds is None else FLIGHTS_KIND
     check_output(args.out, inputs=inputs, force=args.force, kind=kind)
-    given = [w.split("=", 1)[0] for w in getattr(args, "argv", [])]
-    unused = [o for o in ("--filter", "--oosm", "--config") if o in given]
+    defaults = {"--filter": "ekf", "--oosm": "reprocess", "--config": None}  # the parser's
+    chosen = {"--filter": args.filter, "--oosm": args.oosm, "--config": args.config}
+    unused = [o for o, d in defaults.items() if chosen[o] != d]
     if args.on_truth and unused:
         msg = f"--on-truth flies the position loop on the true state: {', '.join(unused)} not used"
         warnings.warn(msg, DataWarning, stacklevel=1)

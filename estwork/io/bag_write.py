@@ -22,7 +22,7 @@ from estwork.io.messages import SPECS
 from estwork.io.ros1_defs import ros1_definition
 from estwork.io.rosmsg import encode_bulk
 from estwork.io.schema import POSE_VAR_COLUMNS
-from estwork.outputs import replace_dir
+from estwork.outputs import commit, replace_dir
 from estwork.typing import FloatArray
 
 __all__ = ["write_bag", "write_odometry"]
@@ -258,13 +258,14 @@ def _write_streams(
                         tick(10_000)
                 if tick is not None:
                     tick(done % 10_000)
+        # through commit: an output checked at the start that something else took meanwhile is kept
         if bare_mcap:
             produced = target / f"{target.name}.mcap"
-            os.replace(produced, path)
+            commit(produced, path, os.replace)
         elif target.is_dir():
-            replace_dir(target, path)  # a ROS 2 bag folder over an existing one, in one step
+            commit(target, path, replace_dir)  # a ROS 2 bag folder over an existing one, in one step
         else:
-            os.replace(target, path)
+            commit(target, path, os.replace)
     finally:
         shutil.rmtree(tmpdir, ignore_errors=True)
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 import os
 import re
 import shutil
-import tempfile
 import warnings
 from pathlib import Path
 
@@ -364,7 +363,9 @@ def write_euroc(log: object, path: Path) -> None:
     from estwork.io.log import Log
 
     assert isinstance(log, Log)
-    tmp = Path(tempfile.mkdtemp(prefix=".estwork-", dir=path.parent))
+    from estwork.outputs import scratch_dir
+
+    tmp = scratch_dir(path)  # hidden, named after the output, with the umask's mode
     try:
         mav0 = tmp / "mav0"
         mav0.mkdir()

@@ -189,7 +189,9 @@ def _load_fresh(
     _check_imu_rate(imu, f"{where} [{meta.imu_topic or 'imu'}]")
     if truth_frame is not None and len(truth_frame) and len(imu):
         _check_truth_overlap(truth_frame, imu, meta.truth_topic or "truth", where)
-        _check_truth_agrees(truth_frame, pose, meta.truth_topic or "truth", meta.pose_topic or "pose")
+        _check_truth_agrees(
+            truth_frame, pose, meta.truth_topic or "truth", meta.pose_topic or "pose", meta.p_bs
+        )
     offset_s = float(pose_time_offset_s)
     if fmt.takes(Option.KEEPS_OFFSET):
         offset_s += meta.pose_time_offset_s
@@ -263,11 +265,18 @@ TRUTH_POSE_WARN_M = 0.5
 """Median distance [m] between the pose positions and the truth's above which the truth is doubted."""
 
 
-def _check_truth_agrees(truth: pd.DataFrame, pose: pd.DataFrame, name: str, pose_name: str) -> None:
+def _check_truth_agrees(
+    truth: pd.DataFrame,
+    pose: pd.DataFrame,
+    name: str,
+    pose_name: str,
+    p_bs: tuple[float, ...] | None = None,
+) -> None:
     """Warn when the pose sensor's positions lie far from the truth's (another log's truth, another frame).
 
-    The median over the pose stamps inside the truth's span of ``|p_pose − p_truth|``, the truth
-    interpolated linearly; a lever arm of centimetres is well below :data:`TRUTH_POSE_WARN_M`.
+    The median over the pose stamps inside the truth's span of ``|p_pose − (p_wb + R_wb p_bs)|``,
+    the truth's position interpolated linearly and its attitude that of the next truth sample,
+    ``p_bs`` the sensor's lever arm as the log states it (zero when it does not).
     """
     cols = ["px", "py", "pz"]
     if len(truth) < 2 or not len(pose) or not (set(cols) <= set(truth.columns) & set(pose.columns)):
@@ -280,10 +289,18 @@ def _check_truth_agrees(truth: pd.DataFrame, pose: pd.DataFrame, name: str, pose
     t = t_pose[inside].astype(np.float64)
     tt = t_truth.astype(np.float64)
     d = np.stack([pose[c].to_numpy()[inside] - np.interp(t, tt, truth[c].to_numpy()) for c in cols], axis=1)
+    quat = ["qx", "qy", "qz", "qw"]
+    if p_bs is not None and len(p_bs) == 3 and any(p_bs) and set(quat) <= set(truth.columns):
+        from estwork.conventions import quat_to_rotmat_rows
+
+        nearest = np.clip(np.searchsorted(t_truth, t_pose[inside]), 0, len(t_truth) - 1)
+        R = quat_to_rotmat_rows(truth[quat].to_numpy()[nearest]).reshape(-1, 3, 3)  # noqa: N806
+        d -= np.einsum("nij,j->ni", R, np.asarray(p_bs, dtype=np.float64))
     median = float(np.nanmedian(np.linalg.norm(d, axis=1)))
     if median > TRUTH_POSE_WARN_M:
         msg = (
             f"the positions of pose {pose_name!r} lie a median {median:.2f} m from those of truth {name!r}: "
-            "is the truth this log's, in the pose's world frame? The metrics are scored against it as it is"
+            "is the truth this log's, in the pose's world frame, and on its clock (estwork calibrate)? "
+            "The metrics are scored against it as it is"
         )
         warnings.warn(msg, DataWarning, stacklevel=4)

@@ -330,6 +330,12 @@ def run(args):
         del obj
         time.sleep(pause_s)
         return 0
+    if mode == "swallowed":  # as numpy's C import does: the stop lands in it and comes out as its error
+        print("running", flush=True)
+        try:
+            time.sleep(60)
+        except BaseException:
+            raise ImportError('PyCapsule_Import could not import module "datetime"') from None
     try:
         print("running", flush=True)  # inside the try: a stop from now on is cleaned up
         time.sleep(60)
@@ -521,3 +527,11 @@ def test_an_output_someone_else_creates_while_estwork_writes_it_is_left_alone(tm
     assert out.read_text() == "recorded by somebody else"
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([out.name, kept.name])
     assert kept.stat().st_size > 1_000_000  # the finished 3000 s log
+
+
+def test_a_stop_that_a_library_turns_into_its_own_error_is_still_the_stop() -> None:
+    """A SIGTERM during numpy's import came out as numpy's ImportError, a traceback and exit 1."""
+    proc = _fake_command("swallowed")  # running
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert (proc.returncode, err) == (143, "estwork: terminated\n")

@@ -6,7 +6,9 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
+import pytest
 
+from estwork.errors import DataWarning
 from estwork.io import load, save
 from estwork.sim.kinematic import SyntheticSpec, synthetic_log
 from tests.bad_input.conftest import assert_one_error
@@ -42,6 +44,10 @@ def test_a_truth_of_another_trajectory_or_half_the_span_is_warned_about(cli, tmp
     assert result.code == 0 and any("median 2.0" in w and "moved.txt" in w for w in result.warnings), (
         result.err
     )
+    lever_log = synthetic_log(SyntheticSpec(duration_s=3.0, p_bs_m=(0.0, 0.0, 0.8)), seed=4)
+    lever = save(lever_log, tmp_path / "l.bag", format="ros1")
+    result = cli("info", str(lever))  # its own truth, a sensor 0.8 m from the body origin: no doubt
+    assert result.code == 0 and result.warnings == [], result.err
     late = _tum(tmp_path / "late.txt", t_s + 4.5, p)  # on another clock: a quarter overlaps
     result = cli("info", str(bag), "--truth", str(late))
     assert result.code == 0 and any("covers 25 %" in w and "late.txt" in w for w in result.warnings), (
@@ -73,7 +79,8 @@ def test_a_tum_truth_with_a_row_written_twice_loads_as_without_it(cli, tmp_path:
     result = cli("info", str(bag), "--truth", str(twice))
     assert result.code == 0 and any("exact duplicate truth" in w for w in result.warnings), result.err
     a = load(bag, truth=str(once)).truth
-    b = load(bag, truth=str(twice)).truth
+    with pytest.warns(DataWarning, match="exact duplicate"):
+        b = load(bag, truth=str(twice)).truth
     assert a is not None and b is not None
     np.testing.assert_array_equal(a.index.to_numpy(), b.index.to_numpy())
     np.testing.assert_allclose(b[["vx", "vy", "vz"]].to_numpy(), a[["vx", "vy", "vz"]].to_numpy(), atol=0)

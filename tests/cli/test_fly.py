@@ -394,8 +394,8 @@ def test_a_flight_on_truth_says_that_the_filter_it_was_given_is_not_used(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "fly"
-    argv = ["fly", "t3_1_hover", "--on-truth", "--filter", "eskf", "--duration", "10", "-q", "-o", str(out)]
-    assert main(argv) == 0
+    argv = ["fly", "t3_1_hover", "--on-truth", "--filt", "eskf", "--duration", "10", "-q", "-o", str(out)]
+    assert main(argv) == 0  # an abbreviated option counts as well
     err = capsys.readouterr().err
     assert "estwork: warning: --on-truth flies the position loop on the true state: --filter not used" in err
     assert main(["fly", "t3_1_hover", "--on-truth", "--duration", "10", "-q", "-o", str(out), "--force"]) == 0

@@ -71,42 +71,24 @@ def test_a_command_ends_when_the_process_that_started_it_is_killed_outright(tmp_
     import subprocess
     import sys
 
-    from estwork.io import save
-    from estwork.sim.kinematic import SyntheticSpec, synthetic_log
-
-    bag = save(synthetic_log(SyntheticSpec(duration_s=600.0), seed=3), tmp_path / "long.bag", format="ros1")
-    out = tmp_path / "out"
-    out.mkdir()
-    long = [
-        "replay",
-        str(bag),
-        "--filter",
-        "ukf",
-        "--backend",
-        "filterpy",
-        "--init",
-        "truth",
-        "-o",
-        "run",
-        "--quiet",
-    ]
+    long = ["sample", "long.bag", "--duration", "3000", "--quiet"]  # seconds of writing a large bag
     starter = subprocess.Popen(
-        [sys.executable, "-c", _RUNNER_SCRIPT, str(out), *long], stdout=subprocess.PIPE, text=True
+        [sys.executable, "-c", _RUNNER_SCRIPT, str(tmp_path), *long], stdout=subprocess.PIPE, text=True
     )
     assert starter.stdout is not None
     child = int(starter.stdout.readline())
     deadline = time.monotonic() + 120
-    while not _catches_sigterm(child):  # estwork is up: its stop handler takes the kernel's SIGTERM
-        assert time.monotonic() < deadline, "no SIGTERM handler within 120 s"
-        time.sleep(0.05)
-    time.sleep(2.0)  # into the replay (minutes of it)
+    while not any(".tmp-" in p.name for p in tmp_path.iterdir()):  # its temporary output is being written
+        assert _state(child) not in ("", "Z"), "the command ended before its temporary output appeared"
+        assert time.monotonic() < deadline, "no temporary output within 120 s"
+        time.sleep(0.02)
     starter.kill()
     starter.wait()
     deadline = time.monotonic() + 15
-    while Path(f"/proc/{child}").is_dir() and "Z" not in _state(child):
+    while _state(child) not in ("", "Z"):
         assert time.monotonic() < deadline, "the command ran on after the process that started it was killed"
         time.sleep(0.05)
-    assert sorted(p.name for p in out.iterdir()) == []  # its temporary run folder removed, nothing else
+    assert sorted(p.name for p in tmp_path.iterdir()) == []  # the temporary removed, no bag finished
 
 
 def _state(pid: int) -> str:

@@ -143,3 +143,23 @@ def test_replay_cli_writes_the_odometry_bag_and_refuses_an_existing_one(
     assert main([*args, "-o", str(tmp_path / "run2"), "--odometry-bag", str(odom)]) == 1
     assert "exists" in capsys.readouterr().err
     assert not (tmp_path / "run2").exists()  # refused before the work
+
+
+@pytest.mark.parametrize("name", ["odom.bag", "odom.mcap", "odom_ros2"])
+def test_an_odometry_bag_that_appears_while_the_replay_runs_is_left_alone(
+    log: Log, eskf_run: Estimates, tmp_path: Path, name: str
+) -> None:
+    """Checked absent at the start, somebody else's at the end: kept; estwork's bag set aside."""
+    import os
+
+    from estwork.errors import OutputError
+    from estwork.outputs import check_output
+
+    path = tmp_path / name
+    check_output(path, kind="odometry bag")
+    path.write_text("recorded by somebody else")
+    with pytest.raises(OutputError, match="appeared"):
+        write_odometry_bag(path, eskf_run, log)
+    assert path.read_text() == "recorded by somebody else"
+    kept = [p for p in tmp_path.iterdir() if f"estwork-{os.getpid()}" in p.name]
+    assert len(kept) == 1 and kept[0] != path
