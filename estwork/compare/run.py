@@ -370,6 +370,7 @@ def run_compare(
     check_executor(executor, jobs, scheduler)
     _check_out(out, spec)
     planned = plan_compare(spec)
+    _check_out(out, spec)  # again: the folder is written in place, and planning loads every log
     jobs_dir = out / "jobs"
     made = _missing_folders(jobs_dir)
     marker_made = not (out / MARKER).exists()

@@ -544,3 +544,26 @@ def test_the_workers_of_a_compare_say_nothing_the_compare_has_said(tmp_path: Pat
     dropped = [ln for ln in lines if "dropped 1 row(s)" in ln]
     assert len(dropped) == 1 and dropped[0].startswith("estwork: warning:"), lines
     assert all(ln.startswith("estwork:") for ln in lines), lines  # no Python warning with its source line
+
+
+def test_a_folder_that_appears_while_the_compare_is_planned_is_not_written_into(
+    short_bag: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import estwork.compare.run as run_module
+    from estwork.compare import CompareSpec, LogSource
+    from estwork.errors import OutputError
+
+    out = tmp_path / "cmp"
+    plan = run_module.plan_compare
+
+    def plan_while_another_program_takes_the_path(spec: CompareSpec) -> object:
+        jobs = plan(spec)
+        out.mkdir()
+        (out / "thesis.txt").write_text("precious")
+        return jobs
+
+    monkeypatch.setattr(run_module, "plan_compare", plan_while_another_program_takes_the_path)
+    spec = CompareSpec(logs=(LogSource(short_bag),), filters=("ekf",), strategies=("naive",))
+    with pytest.raises(OutputError, match="did not write"):
+        run_compare(spec, out)
+    assert sorted(p.name for p in out.iterdir()) == ["thesis.txt"]
