@@ -21,6 +21,7 @@ __all__ = [
     "OutputError",
     "SchemaError",
     "one_line",
+    "show_warning_once",
     "warning_line",
 ]
 
@@ -96,3 +97,26 @@ def warning_line(message: Warning | str, category: type[Warning]) -> str:
     if issubclass(category, DataWarning):
         return f"estwork: warning: {message}"
     return f"estwork: {category.__name__}: {message}"
+
+
+SHOWN: set[str] = set()
+"""The warnings :func:`show_warning_once` has printed (a command clears it when it starts)."""
+
+
+def show_warning_once(
+    message: Warning | str,
+    category: type[Warning],
+    filename: str,
+    lineno: int,
+    file: object = None,
+    line: str | None = None,
+) -> None:
+    """A ``warnings.showwarning``: the warning as :func:`warning_line` on stderr, each text once
+    (the same file read twice in one command says it once), without Python's source line."""
+    import sys
+
+    del filename, lineno, file, line
+    if str(message) in SHOWN:
+        return
+    SHOWN.add(str(message))
+    print(warning_line(message, category), file=sys.stderr)

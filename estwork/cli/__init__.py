@@ -16,7 +16,7 @@ from types import ModuleType
 
 from estwork import __version__, lifetime
 from estwork.cli import stops
-from estwork.errors import DataWarning, EstworkError, one_line, warning_line
+from estwork.errors import SHOWN, DataWarning, EstworkError, one_line, show_warning_once
 
 __all__ = ["COMMANDS", "build_parser", "chosen_command", "main"]
 
@@ -147,24 +147,6 @@ def build_parser(commands: Iterable[str] | None = None) -> argparse.ArgumentPars
     return parser
 
 
-_SEEN: set[str] = set()
-
-
-def _show_warning(
-    message: Warning | str,
-    category: type[Warning],
-    filename: str,
-    lineno: int,
-    file: object = None,
-    line: str | None = None,
-) -> None:
-    del filename, lineno, file, line
-    if str(message) in _SEEN:  # the same file read twice in one command says it once
-        return
-    _SEEN.add(str(message))
-    print(warning_line(message, category), file=sys.stderr)
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI in-process.
 
@@ -224,7 +206,7 @@ def _run_command(words: list[str], *, own_process: bool) -> int:
     args.argv = words
     args.own_process = own_process  # the process runs this one command and ends
     previous = warnings.showwarning
-    _SEEN.clear()
+    SHOWN.clear()
     io_log = logging.getLogger("estwork.io")
     handler: logging.Handler | None = None
     level = io_log.level
@@ -242,7 +224,7 @@ def _run_command(words: list[str], *, own_process: bool) -> int:
                 message=r"(overflow|invalid value|divide by zero) encountered",
                 category=RuntimeWarning,
             )
-            warnings.showwarning = _show_warning
+            warnings.showwarning = show_warning_once
             return int(_module(args.command).run(args))
     except EstworkError as err:
         print(f"estwork: error: {one_line(str(err))}", file=sys.stderr)

@@ -20,7 +20,6 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
-import sys
 import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -29,7 +28,7 @@ from typing import Any, TypeVar
 
 from estwork.compare.jobs import Job
 from estwork.compare.worker import JobOutcome, execute_group, group_jobs
-from estwork.errors import ConfigError, one_line, warning_line
+from estwork.errors import ConfigError, one_line, show_warning_once
 from estwork.lifetime import end_with_parent
 
 __all__ = ["EXECUTORS", "DaskPool", "check_executor", "check_scheduler", "run_jobs"]
@@ -105,25 +104,7 @@ def _end_with_parent(parent_pid: int) -> None:
     signal.signal(signal.SIGTERM, _parent_gone)
     if not end_with_parent(parent_pid):  # the compare ended before the worker started
         os._exit(143)
-    warnings.showwarning = _show_in_worker
-
-
-_SHOWN: set[str] = set()
-
-
-def _show_in_worker(
-    message: Warning | str,
-    category: type[Warning],
-    filename: str,
-    lineno: int,
-    file: object = None,
-    line: str | None = None,
-) -> None:
-    """A pool worker's warnings as estwork's lines (each once per worker), not Python's with source."""
-    del filename, lineno, file, line
-    if str(message) not in _SHOWN:
-        _SHOWN.add(str(message))
-        print(warning_line(message, category), file=sys.stderr, flush=True)
+    warnings.showwarning = show_warning_once  # estwork's lines, not Python's with the source
 
 
 def _parent_gone(signum: int, frame: object) -> None:

@@ -20,6 +20,14 @@ def _tum(path: Path, t_s: np.ndarray, p: np.ndarray) -> Path:
     return path
 
 
+def _bag_without_truth(tmp_path: Path, duration_s: float, seed: int) -> tuple[Path, np.ndarray, np.ndarray]:
+    """A flight saved without its truth, and the truth's stamps [s] and positions [m] for a TUM file."""
+    log = synthetic_log(SyntheticSpec(duration_s=duration_s), seed=seed)
+    bag = save(dataclasses.replace(log, truth=None), tmp_path / "f.bag", format="ros1")
+    assert log.truth is not None
+    return bag, log.truth.index.to_numpy() * 1e-9, log.truth[["px", "py", "pz"]].to_numpy()
+
+
 def test_a_truth_of_one_sample_is_one_error(cli, tiny_bag: Path, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     t0 = int(load(tiny_bag).imu.index[0]) * 1e-9
     truth = _tum(tmp_path / "one.txt", np.array([t0 + 0.5]), np.array([[0.0, 0.0, 1.0]]))
@@ -31,11 +39,7 @@ def test_a_truth_of_one_sample_is_one_error(cli, tiny_bag: Path, tmp_path: Path)
 
 
 def test_a_truth_of_another_trajectory_or_half_the_span_is_warned_about(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    log = synthetic_log(SyntheticSpec(duration_s=6.0), seed=4)
-    bag = save(dataclasses.replace(log, truth=None), tmp_path / "f.bag", format="ros1")
-    assert log.truth is not None
-    t_s = log.truth.index.to_numpy() * 1e-9
-    p = log.truth[["px", "py", "pz"]].to_numpy()
+    bag, t_s, p = _bag_without_truth(tmp_path, 6.0, seed=4)
     own = _tum(tmp_path / "own.txt", t_s, p)
     result = cli("info", str(bag), "--truth", str(own))
     assert result.code == 0 and result.warnings == [], result.err
@@ -67,11 +71,7 @@ def test_a_start_quaternion_that_is_no_rotation_is_one_error(cli, tiny_bag: Path
 
 
 def test_a_tum_truth_with_a_row_written_twice_loads_as_without_it(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    log = synthetic_log(SyntheticSpec(duration_s=3.0), seed=5)
-    bag = save(dataclasses.replace(log, truth=None), tmp_path / "f.bag", format="ros1")
-    assert log.truth is not None
-    t_s = log.truth.index.to_numpy() * 1e-9
-    p = log.truth[["px", "py", "pz"]].to_numpy()
+    bag, t_s, p = _bag_without_truth(tmp_path, 3.0, seed=5)
     once = _tum(tmp_path / "once.txt", t_s, p)
     lines = (tmp_path / "once.txt").read_text().splitlines()
     twice = tmp_path / "twice.txt"
