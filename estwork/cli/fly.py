@@ -39,7 +39,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from estwork.cli.names import add_filter_option, add_strategy_option
+from estwork.cli.names import DEFAULT_STRATEGY, add_filter_option, add_strategy_option
 from estwork.cli.options import (
     MAX_SEED,
     MAX_SIM_DURATION_S,
@@ -88,6 +88,10 @@ MAX_SATURATION_S = 1.0
 """A flight with a rotor at its speed limit this long without a break [s] has diverged."""
 
 
+DEFAULT_FILTER = "ekf"
+"""``fly --filter``'s default."""
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of ``fly``."""
     p.add_argument(
@@ -101,7 +105,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="re-fly the scenario (reference, wind, duration, seed) recorded by a flight folder or a "
         "simulated Log folder, with this estimator in the loop",
     )
-    add_filter_option(p, default="ekf", help_text="filter the position loop flies on (ekf, eskf, ukf …)")
+    add_filter_option(
+        p, default=DEFAULT_FILTER, help_text="filter the position loop flies on (ekf, eskf, ukf …)"
+    )
     add_strategy_option(p)
     p.add_argument(
         "--config", type=Path, help="filter tuning TOML (default: the shipped C3 simulator tuning)"
@@ -371,7 +377,7 @@ def run(args: argparse.Namespace) -> int:
     inputs = [Path(p) for p in paths if p and Path(p).exists()]
     kind = FLIGHT_KIND if args.seeds is None else FLIGHTS_KIND
     check_output(args.out, inputs=inputs, force=args.force, kind=kind)
-    defaults = {"--filter": "ekf", "--oosm": "reprocess", "--config": None}  # the parser's
+    defaults = {"--filter": DEFAULT_FILTER, "--oosm": DEFAULT_STRATEGY, "--config": None}  # the parser's
     chosen = {"--filter": args.filter, "--oosm": args.oosm, "--config": args.config}
     unused = [o for o, d in defaults.items() if chosen[o] != d]
     if args.on_truth and unused:

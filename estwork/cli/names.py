@@ -14,6 +14,7 @@ import argparse
 from collections.abc import Callable
 
 __all__ = [
+    "DEFAULT_STRATEGY",
     "add_filter_option",
     "add_strategy_option",
     "filter_list",
@@ -94,11 +95,15 @@ def add_filter_option(
     )
 
 
+DEFAULT_STRATEGY = "reprocess"
+"""``--oosm``'s default."""
+
+
 def add_strategy_option(p: argparse.ArgumentParser) -> None:
-    """``--oosm STRATEGY`` (default ``reprocess``)."""
+    """``--oosm STRATEGY`` (default :data:`DEFAULT_STRATEGY`)."""
     p.add_argument(
         "--oosm",
-        default="reprocess",
+        default=DEFAULT_STRATEGY,
         type=strategy_name,
         metavar="STRATEGY",
         help="delay strategy: naive, drop, reprocess, horizon, larsen or retrodict",

@@ -738,8 +738,8 @@ def _rp_carry(
                 if keep_pv:  # its position/velocity covariance block, downdated as well
                     for i in range(6):
                         for j in range(6):
-                            yy = W[5, i, 0] * W[5, j, 0] + W[5, i, 1] * W[5, j, 1] + W[5, i, 2] * W[5, j, 2]
-                            out_pv[ref, i, j] = snap[slot, n + n * i + j] - yy
+                            out_pv[ref, i, j] = snap[slot, n + n * i + j]
+                    _downdate_pv(out_pv, ref, W[5])
                 meta[slot, _M_DOWNDATE] = 1
             else:  # its state and variances are its filt row, downdated now
                 for i in range(n):
@@ -749,12 +749,18 @@ def _rp_carry(
                         yy += W[5, i, c] * W[5, i, c]
                     out_var[ref, i] -= yy
                 if keep_pv:
-                    for i in range(6):
-                        for j in range(6):
-                            yy = W[5, i, 0] * W[5, j, 0] + W[5, i, 1] * W[5, j, 1] + W[5, i, 2] * W[5, j, 2]
-                            out_pv[ref, i, j] -= yy
+                    _downdate_pv(out_pv, ref, W[5])
         _save_gate(slot, st, counts, hist)
     hold(st, counts, hist, filt, scr, W, M, V, meta, snap, order, out_x, out_var, out_pv)
+
+
+@njit(cache=True, forceinline=True, error_model="numpy")
+def _downdate_pv(out_pv: FloatArray, ref: int, Y: FloatArray) -> None:
+    """``out_pv[ref] −= (Y Yᵀ)[:6, :6]``: a compensated state's p/v block after a carried correction."""
+    for i in range(6):
+        for j in range(6):
+            out_pv[ref, i, j] -= Y[i, 0] * Y[j, 0] + Y[i, 1] * Y[j, 1] + Y[i, 2] * Y[j, 2]
+    hold(out_pv, Y)
 
 
 @njit(cache=True, forceinline=True, error_model="numpy")

@@ -123,11 +123,15 @@ def _refuse_fractional_ns(stamps: pd.Series, where: str) -> None:
     Raises:
         DataError: Naming the first such stamp and what it would be in nanoseconds.
     """
-    text = stamps.astype(str).str.strip()
-    fractional = text.str.fullmatch(r"\d+\.\d*[1-9]\d*").to_numpy(dtype=bool)
+    text = stamps.astype(str)
+    dotted = text[text.str.contains(".", regex=False).to_numpy(dtype=bool)]  # integer ns: none, cheaply
+    if not len(dotted):
+        return
+    dotted = dotted.str.strip()
+    fractional = dotted.str.fullmatch(r"\d+\.\d*[1-9]\d*").to_numpy(dtype=bool)
     if not fractional.any():
         return
-    sample = str(text.iloc[int(np.argmax(fractional))])
+    sample = str(dotted.iloc[int(np.argmax(fractional))])
     as_ns = int(Decimal(sample) * 1_000_000_000)
     msg = (
         f"{where}: stamps like {sample!r} have a fraction of a nanosecond, so they are not nanoseconds "
