@@ -22,7 +22,7 @@ from scipy.stats import chi2
 
 from estwork.errors import DataError
 from estwork.eval.trajectory import attitude_error_rotvec
-from estwork.io.truth import associate_truth
+from estwork.io.truth import associate_pv
 from estwork.replay.estimates import Estimates
 from estwork.typing import FloatArray, IntArray
 
@@ -32,6 +32,7 @@ __all__ = [
     "NisResult",
     "WhitenessResult",
     "autocorrelation",
+    "block_nees_values",
     "chi2_band",
     "chi2_mean_band",
     "innovation_whiteness",
@@ -113,8 +114,13 @@ def nees_values(error: FloatArray, cov: FloatArray) -> FloatArray:
         msg = f"NEES needs an (N, k) error; got {e.shape}"
         raise ValueError(msg)
     n, k = e.shape
-    P = _covariances(cov, n, k)
     out = np.full(n, np.nan)
+    var = np.asarray(cov, dtype=np.float64)
+    if var.shape == (n, k):  # diagonal: positive definite where every variance is positive
+        ok = np.isfinite(e).all(axis=1) & np.isfinite(var).all(axis=1) & (var > 0.0).all(axis=1)
+        out[ok] = np.sum(e[ok] ** 2 / var[ok], axis=1)
+        return out
+    P = _covariances(cov, n, k)
     ok = np.isfinite(e).all(axis=1) & np.isfinite(P).all(axis=(1, 2))
     if not ok.any():
         return out
@@ -510,14 +516,42 @@ def nees_pv(est: Estimates, truth: pd.DataFrame | None, *, filtered: bool = Fals
     out = np.full(len(s), np.nan)
     if truth is None or not len(truth) or cov is None or not set(_PV_COLUMNS) <= set(s.columns) or not len(s):
         return out
-    tr = associate_truth(truth, s.index.to_numpy())
-    rows = np.flatnonzero(tr.mask)
-    e = s[_PV_COLUMNS].to_numpy()[rows] - np.hstack([tr.p_wb, tr.v_wb])
-    for r, k in enumerate(rows):
+    mask, pv = associate_pv(truth, s.index.to_numpy())
+    rows = np.flatnonzero(mask)
+    out[rows] = block_nees_values(s[_PV_COLUMNS].to_numpy()[rows] - pv, cov[rows])
+    return out
+
+
+_SOLVE_CHUNK = 4096
+"""Rows solved at once by :func:`block_nees_values` (a singular block re-solves its chunk row by row)."""
+
+
+def block_nees_values(error: FloatArray, cov: FloatArray) -> FloatArray:
+    """``eᵢᵀ Pᵢ⁻¹ eᵢ`` per row by LU solves (any non-singular block, not only positive definite).
+
+    Args:
+        error: Errors, shape (N, k).
+        cov: Full covariance blocks, shape (N, k, k).
+
+    Returns:
+        Shape (N,): NaN where the error or the block is not finite, inf where the block is singular.
+    """
+    e = np.asarray(error, dtype=np.float64)
+    P = np.asarray(cov, dtype=np.float64)
+    out = np.full(len(e), np.nan)
+    ok = np.flatnonzero(np.isfinite(e).all(axis=1) & np.isfinite(P).all(axis=(1, 2)))
+    for start in range(0, len(ok), _SOLVE_CHUNK):
+        rows = ok[start : start + _SOLVE_CHUNK]
         try:
-            out[k] = float(e[r] @ np.linalg.solve(cov[k], e[r]))
-        except np.linalg.LinAlgError:
-            out[k] = np.inf
+            w = np.linalg.solve(P[rows], e[rows][:, :, None])[:, :, 0]
+        except np.linalg.LinAlgError:  # a singular block among them: each on its own
+            for k in rows:
+                try:
+                    out[k] = float(e[k] @ np.linalg.solve(P[k], e[k]))
+                except np.linalg.LinAlgError:
+                    out[k] = np.inf
+            continue
+        out[rows] = np.einsum("ij,ij->i", e[rows], w)
     return out
 
 

@@ -18,7 +18,14 @@ import pandas as pd
 
 from estwork.errors import DataError
 from estwork.eval.align import umeyama_alignment
-from estwork.eval.consistency import NEES_COLUMN, chi2_band, innovation_whiteness, nees, nees_pv, state_nees
+from estwork.eval.consistency import (
+    NEES_COLUMN,
+    block_nees_values,
+    chi2_band,
+    innovation_whiteness,
+    nees,
+    state_nees,
+)
 from estwork.eval.trajectory import ate, attitude_rmse, rpe, vector_rmse
 from estwork.io.truth import associate_truth
 from estwork.replay.estimates import Estimates
@@ -109,15 +116,20 @@ def _fraction(values: FloatArray, band: tuple[float, float]) -> float:
     return float(np.mean((v >= band[0]) & (v <= band[1])))
 
 
-def _nees(est: Estimates, truth: pd.DataFrame, *, filtered: bool = False) -> FloatArray | None:
+def _nees(est: Estimates, at: pd.DataFrame, *, filtered: bool = False) -> FloatArray | None:
     """Full 6×6 p/v NEES per online (``filtered``: compensated) state: from the recorded
-    covariance, else a ``nees_pv`` column already there; None when neither is."""
+    covariance and the truth at the states' stamps ``at`` (:func:`truth_at_estimates`), else a
+    ``nees_pv`` column already there; None when neither is."""
     cov, s = (est.filtered_pv_cov, est.filtered) if filtered else (est.pv_cov, est.states)
     if s is None:
         return None
     if cov is not None:
-        return nees_pv(est, truth, filtered=filtered)
+        x = _cols(s, _PV_NAMES)
+        return None if x is None else block_nees_values(x - at[list(_PV_NAMES)].to_numpy(), cov)
     return s[NEES_COLUMN].to_numpy() if NEES_COLUMN in s.columns else None
+
+
+_PV_NAMES = ("px", "py", "pz", "vx", "vy", "vz")
 
 
 def _cols(frame: pd.DataFrame, names: tuple[str, ...]) -> FloatArray | None:
@@ -173,13 +185,12 @@ def _accuracy(states: pd.DataFrame, at: pd.DataFrame) -> dict[str, Any]:
 def _pv_nees_diagonal(states: pd.DataFrame, at: pd.DataFrame) -> dict[str, Any]:
     """``nees_mean``/``nees_in_band_fraction`` of p and v with the diagonal variances (6 dof): for
     compensated states whose covariance blocks were not recorded."""
-    names = ("px", "py", "pz", "vx", "vy", "vz")
-    x = _cols(states, names)
-    var = _cols(states, tuple(f"var_{n}" for n in names))
+    x = _cols(states, _PV_NAMES)
+    var = _cols(states, tuple(f"var_{n}" for n in _PV_NAMES))
     if x is None or var is None:
         return {}
     try:
-        result = nees(x - at[list(names)].to_numpy(), var, block="pv")
+        result = nees(x - at[list(_PV_NAMES)].to_numpy(), var, block="pv")
     except DataError:
         return {}
     return {"nees_mean": result.mean, "nees_in_band_fraction": result.fraction_in_band}
@@ -268,16 +279,19 @@ def metrics(est: Estimates, truth: pd.DataFrame | None) -> dict[str, Any]:
         out["backend_used"] = est.backend  # what ran: ``auto`` resolved
     s = est.states
     has_truth = truth is not None and len(truth) > 0
+    at = None
     if has_truth and truth is not None and len(s):
-        out |= _accuracy(s, truth_at_estimates(truth, s.index))
+        at = truth_at_estimates(truth, s.index)
+        out |= _accuracy(s, at)
         if "position_rmse_m" in out:
-            out |= _pv_nees(_nees(est, truth))
+            out |= _pv_nees(_nees(est, at))
     f = est.filtered
     if has_truth and truth is not None and f is not None and len(f):
-        at = truth_at_estimates(truth, f.index)
+        if at is None or not f.index.equals(s.index):  # the compensated states share the online stamps
+            at = truth_at_estimates(truth, f.index)
         twin = _accuracy(f, at)
         if twin:
-            full = _nees(est, truth, filtered=True)
+            full = _nees(est, at, filtered=True)
             twin |= _pv_nees(full) if full is not None else _pv_nees_diagonal(f, at)
         out |= {filtered_key(k): v for k, v in twin.items()}
     out |= _innovation_metrics(est.innovations)

@@ -11,6 +11,7 @@ from scipy.stats import chi2
 from estwork.errors import DataError
 from estwork.eval.consistency import (
     autocorrelation,
+    block_nees_values,
     chi2_band,
     chi2_mean_band,
     innovation_whiteness,
@@ -35,6 +36,29 @@ def test_nees_values_by_hand_with_full_and_diagonal_covariances() -> None:
     np.testing.assert_allclose(nees_values(e, var), [2.0, 1.0])
     P = np.array([[[2.0, 1.0], [1.0, 2.0]], [[1.0, 0.0], [0.0, 1.0]]])
     np.testing.assert_allclose(nees_values(e, P), [float(e[0] @ np.linalg.solve(P[0], e[0])), 0.25])
+
+
+def test_diagonal_nees_is_nan_where_a_variance_is_not_positive_or_a_value_not_finite() -> None:
+    e = np.array([[1.0, 2.0], [1.0, 1.0], [1.0, 1.0], [np.nan, 1.0], [1.0, 1.0]])
+    var = np.array([[1.0, 4.0], [0.0, 1.0], [-1.0, 1.0], [1.0, 1.0], [np.inf, 1.0]])
+    v = nees_values(e, var)
+    assert v[0] == pytest.approx(2.0) and np.isnan(v[1:]).all()
+
+
+def test_block_nees_is_each_rows_own_solve_with_inf_for_a_singular_block() -> None:
+    rng = np.random.default_rng(4)
+    n, k = 10_000, 6  # more rows than one solve takes at once
+    A = rng.normal(size=(n, k, k))
+    P = A @ A.transpose(0, 2, 1) + 0.1 * np.eye(k)
+    P[5_000, 0] = 0.0  # singular: a zero row and column
+    P[5_000, :, 0] = 0.0
+    P[7, 1, 2] = np.nan
+    e = rng.normal(size=(n, k))
+    e[9, 3] = np.nan
+    v = block_nees_values(e, P)
+    by_row = np.array([float(e[i] @ np.linalg.solve(P[i], e[i])) for i in range(n) if i not in (7, 9, 5_000)])
+    np.testing.assert_allclose(np.delete(v, [7, 9, 5_000]), by_row, rtol=1e-12)
+    assert v[5_000] == np.inf and np.isnan(v[7]) and np.isnan(v[9])
 
 
 def test_nees_is_nan_where_the_covariance_is_not_positive_definite() -> None:

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 
 from estwork.conventions import quat_exp_batch
-from estwork.io.truth import associate_truth
+from estwork.io.truth import associate_pv, associate_truth
 
 
 def _truth(t_ns: np.ndarray) -> pd.DataFrame:
@@ -66,3 +66,15 @@ def test_a_few_stamps_get_what_the_same_stamps_get_among_all() -> None:
         assert few.mask.tolist() == [True]
         for name in ("p_wb", "v_wb", "q_wb", "b_a"):
             np.testing.assert_array_equal(getattr(few, name)[0], getattr(every, name)[k + 1], err_msg=name)
+
+
+def test_associate_pv_gives_associate_truths_positions_and_velocities() -> None:
+    rng = np.random.default_rng(3)
+    t_truth = np.cumsum(rng.integers(5, 15, 200)).astype(np.int64) * 1_000_000
+    truth = _truth(t_truth)
+    t = np.sort(rng.integers(t_truth[0] - 50_000_000, t_truth[-1] + 50_000_000, 500)).astype(np.int64)
+    tr = associate_truth(truth, t)
+    mask, pv = associate_pv(truth, t)
+    assert not mask.all() and mask.any()
+    np.testing.assert_array_equal(mask, tr.mask)
+    np.testing.assert_array_equal(pv, np.hstack([tr.p_wb, tr.v_wb]))
