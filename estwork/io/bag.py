@@ -75,6 +75,7 @@ class BagSource:
         cdr: Whether payloads are CDR (ROS 2) rather than ROS 1 serialised.
         topics: Message type of each topic.
         counts: Message count of each topic.
+        mixed: Topics whose connections carry more than one message type, with those types.
     """
 
     def __init__(self, path: Path, *, ros1: bool) -> None:
@@ -90,14 +91,18 @@ class BagSource:
             self.topics: dict[str, str] = {}
             self.counts: dict[str, int] = {}
             self._conn_ids: dict[str, list[int]] = {}
+            types: dict[str, set[str]] = {}
             for cid, conn in self._ros1.connections.items():
                 self.topics[conn.topic] = conn.msgtype
+                types.setdefault(conn.topic, set()).add(conn.msgtype)
                 self.counts[conn.topic] = self.counts.get(conn.topic, 0) + counts.get(cid, 0)
                 self._conn_ids.setdefault(conn.topic, []).append(cid)
         else:
             self._reader = self._open()
-            self.topics = {t: i.msgtype for t, i in self._reader.topics.items()}
+            types = {t: {c.msgtype for c in i.connections} for t, i in self._reader.topics.items()}
+            self.topics = {t: i.msgtype or min(types[t]) for t, i in self._reader.topics.items()}
             self.counts = {t: i.msgcount for t, i in self._reader.topics.items()}
+        self.mixed = {t: sorted(names) for t, names in types.items() if len(names) > 1}
 
     def close(self) -> None:
         """Close the bag."""
@@ -247,12 +252,20 @@ def read_topics(
         Decoded data by topic, each sorted by arrival (log) time.
 
     Raises:
-        DataError: A topic is missing or has an unsupported type, or the bag is damaged.
+        DataError: A topic is missing, has an unsupported type or several types, or the bag is
+            damaged.
     """
     where = source.where
     for topic in topics:
         if topic not in source.topics:
             msg = f"Topic {topic!r} not in {where}; it has {sorted(source.topics)}."
+            raise DataError(msg)
+        if topic in source.mixed:
+            msg = (
+                f"Topic {topic!r} in {where} carries {len(source.mixed[topic])} message types "
+                f"({', '.join(source.mixed[topic])}); estwork reads one type per topic: record each "
+                "type on a topic of its own."
+            )
             raise DataError(msg)
         msgtype = source.topics[topic]
         if msgtype not in SPECS:

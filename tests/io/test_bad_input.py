@@ -156,6 +156,48 @@ def test_a_topic_of_an_unreadable_type(tmp_path: Path, capsys: pytest.CaptureFix
     expect_error(path, ["--imu-topic", "/imu_a", "--pose-topic", "/fix"], capsys, "NavSatFix")
 
 
+def _topic_of_two_types(path: Path, *, ros1: bool) -> None:
+    """``/pose`` recorded as PoseStamped and as PointStamped, beside an ``/imu``."""
+    if ros1:
+        ts, writer = get_typestore(Stores.ROS1_NOETIC), Writer1(path)
+    else:
+        from rosbags.rosbag2 import Writer as Writer2
+
+        ts, writer = get_typestore(Stores.ROS2_HUMBLE), Writer2(path, version=9)
+    stamps = np.arange(1, 4) * 10**7
+    with writer:
+        for topic, msgtype in (
+            ("/imu", "sensor_msgs/msg/Imu"),
+            ("/pose", "geometry_msgs/msg/PoseStamped"),
+            ("/pose", "geometry_msgs/msg/PointStamped"),
+        ):
+            layout = LAYOUTS[msgtype]
+            floats = np.zeros((3, layout.n_floats))
+            if msgtype != "geometry_msgs/msg/PointStamped":
+                floats[:, 3 if msgtype.endswith("Imu") else 6] = 1.0  # unit quaternions
+            conn = writer.add_connection(topic, msgtype, typestore=ts)
+            for t, row in zip(
+                stamps, encode_bulk(layout, stamps, floats, frame_id="a", cdr=not ros1), strict=True
+            ):
+                writer.write(conn, int(t), row.tobytes())
+
+
+@pytest.mark.parametrize("ros1", [True, False], ids=["ros1", "ros2"])
+def test_a_topic_recorded_with_two_message_types_names_them(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], ros1: bool
+) -> None:
+    path = tmp_path / ("two_types.bag" if ros1 else "two_types")
+    _topic_of_two_types(path, ros1=ros1)
+    expect_error(
+        path,
+        ["--imu-topic", "/imu", "--pose-topic", "/pose"],
+        capsys,
+        "'/pose'",
+        "2 message types",
+        "geometry_msgs/msg/PointStamped, geometry_msgs/msg/PoseStamped",
+    )
+
+
 def _imu_csv(tmp_path: Path, rows: list[str]) -> Path:
     folder = tmp_path / "euroc" / "mav0" / "imu0"
     folder.mkdir(parents=True)
