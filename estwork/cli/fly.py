@@ -597,6 +597,7 @@ def _fly_folder(
     from estwork.oosm import pick_options
     from estwork.oosm.registry import STRATEGIES
     from estwork.outputs import atomic_dir
+    from estwork.replay.engine import warn_unused
     from estwork.replay.estimates import Estimates
     from estwork.replay.live import LiveEstimator
     from estwork.replay.recorders import CompensatedRecorder, InnovationRecorder, OnlineRecorder
@@ -683,7 +684,7 @@ def _fly_folder(
             updates_dropped=c.dropped,
             updates_too_late=c.too_late + live.before_start,
             reprocessed_steps=c.reprocessed_steps,
-        )
+        ).with_after_end(live.delivered)
         produces = STRATEGIES[args.oosm].produces_compensated
         est = Estimates(
             online.frame(),
@@ -699,6 +700,8 @@ def _fly_folder(
             log.truth if log.truth is not None and len(log.truth) >= 2 else None
         )  # a flight stopped at once
         est = with_nees(est, truth)
+        if result.stopped is None:  # a flight cut short says so already
+            warn_unused(log, est)
         result_metrics |= {"estimation": metrics(est, truth)}
     with atomic_dir(
         out,

@@ -166,6 +166,10 @@ class Strategy(Generic[OptionsT]):
         """Delay-compensated states that can no longer change, oldest first (since the last call)."""
         return []
 
+    def on_end(self) -> list[Update]:
+        """After the last event: fuse what the strategy still holds back (none by default)."""
+        return []
+
     def finish(self) -> list[Estimate]:
         """All remaining delay-compensated states at the end of a replay."""
         return []

@@ -281,9 +281,14 @@ class Horizon(Strategy[HorizonOptions]):
         out, self._final = self._final, []
         return out
 
+    def on_end(self) -> list[Update]:
+        """The delayed filter run up to the last IMU sample, fusing what has arrived on the way
+        (the online estimates, already handed out, stay what they were)."""
+        self.delay_ns = 0
+        return self._advance(track=False)
+
     def finish(self) -> list[Estimate]:
-        """The remaining states; measurements the horizon never reached are counted too late."""
-        self.counts.too_late += len(self._pending)
+        """The remaining states; measurements stamped after the last IMU sample stay undecided."""
         self._pending = []
         steps = list(self._steps)
         following: list[_Step | None] = [*steps[1:], None]

@@ -256,8 +256,7 @@ class LinearizedStrategy(Strategy[OptionsT]):
         return self._fuse(z)
 
     def finish(self) -> list[Estimate]:
-        """End of a replay: measurements the IMU never reached are counted too late."""
-        self.counts.too_late += len(self._pending)
+        """End of a replay: measurements the IMU never reached stay undecided (``updates_after_end``)."""
         self._pending = []
         return []
 

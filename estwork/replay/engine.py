@@ -7,6 +7,7 @@ produces goes to recorders; scoring against truth is ``estwork.eval``'s job.
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
@@ -27,7 +28,7 @@ from estwork.replay.inputs import prepare_inputs, with_stamp_jitter
 from estwork.replay.recorders import Recorder
 from estwork.replay.sensors import needs_models, sensor_models, sensor_offsets_ns
 
-__all__ = ["DivergenceError", "Estimates", "prepare_replay", "replay"]
+__all__ = ["DivergenceError", "Estimates", "prepare_replay", "replay", "warn_unused"]
 
 
 def _first_index(log: Log, init: str | None) -> int:
@@ -136,12 +137,21 @@ def replay(
     job = prepare_replay(
         log, filt, strategy, tuning, init=init, strategy_options=options, tick=tick, recorders=recorders
     )
-    est = run(job)
-    _warn_unused(log, est)
+    try:
+        est = run(job)
+    except DivergenceError as err:
+        err.estimates = _with_after_end(err.estimates, job.inputs.n_meas)
+        raise
+    est = _with_after_end(est, job.inputs.n_meas)
+    warn_unused(log, est)
     return est
 
 
-def _warn_unused(log: Log, est: Estimates) -> None:
+def _with_after_end(est: Estimates, delivered: int) -> Estimates:
+    return dataclasses.replace(est, stats=est.stats.with_after_end(delivered))
+
+
+def warn_unused(log: Log, est: Estimates) -> None:
     """A named warning when measurements arrived but none, or few for reasons of timing, were applied.
 
     Also when the pose stream holds one message (a static transform taken for a sensor).  The
@@ -170,13 +180,40 @@ def _warn_unused(log: Log, est: Estimates) -> None:
             f"the estimate runs mostly on the IMU; {hint}"
         )
         warnings.warn(msg, DataWarning, stacklevel=3)
+    _warn_silent_sensors(log, est)
     if s.updates_applied or not n_meas:
         return
-    unused = max(n_meas - s.updates_too_late - s.updates_dropped - s.updates_gated, 0)
+    counted = s.updates_too_late + s.updates_dropped + s.updates_gated + s.updates_after_end
+    unheard = f", {n_meas - counted} arriving after the end" if n_meas > counted else ""  # a flight's
     msg = (
         f"{log.meta.source}: no measurement was ever applied ({n_meas} in the log: "
         f"{s.updates_too_late} too late or stamped before the start, {s.updates_dropped} dropped, "
-        f"{s.updates_gated} gated, {unused} stamped after the last IMU sample); check the pose "
-        "stamps against the IMU's (--pose-time-offset)"
+        f"{s.updates_gated} gated, {s.updates_after_end} stamped after the last IMU sample{unheard}); "
+        "check the pose stamps against the IMU's (--pose-time-offset)"
     )
     warnings.warn(msg, DataWarning, stacklevel=3)
+
+
+def _warn_silent_sensors(log: Log, est: Estimates) -> None:
+    """Of a replay of several pose sensors, one named warning per sensor that gave no update
+    while others did (the counts above are over all sensors together)."""
+    inn = est.innovations
+    if len(est.sensor_names) < 2 or not est.stats.updates_applied or "sensor" not in inn.columns:
+        return
+    frames = log.poses
+    which, accepted = inn["sensor"].to_numpy(), inn["accepted"].to_numpy(dtype=bool)
+    for i, name in enumerate(est.sensor_names):
+        n = len(frames[name]) if name in frames else 0
+        if n == 0:
+            msg = f"{log.meta.source}: pose sensor {name!r} (--pose-topic {i + 1}) has no messages"
+        elif accepted[which == i].any():
+            continue
+        else:
+            gated = int((which == i).sum())
+            msg = (
+                f"{log.meta.source}: pose sensor {name!r} (--pose-topic {i + 1}) gave no update: none of "
+                f"its {n} measurements was applied ({gated} gated, the others too late for the horizon, "
+                "dropped or stamped after the last IMU sample); check its --pose-time-offset and noise, "
+                "or give a longer --horizon"
+            )
+        warnings.warn(msg, DataWarning, stacklevel=4)

@@ -65,6 +65,8 @@ class LiveEstimator:
         self.replayer: Replayer | None = None
         self.before_start = 0
         """Measurements that arrived before the first IMU sample (never applied)."""
+        self.delivered = 0
+        """Measurements pushed, before the start or not."""
         self.stamp_jitter_s = stamp_jitter_s
         self._tracks: dict[int, tuple[list[int], list[FloatArray]]] = {}
 
@@ -81,6 +83,7 @@ class LiveEstimator:
 
     def push_measurement(self, z: Measurement) -> None:
         """One measurement on its arrival (older than the start: counted as too late)."""
+        self.delivered += 1
         if self.stamp_jitter_s > 0 and z.stamp_var is None:
             z = self._with_stamp_var(z)
         if self.replayer is None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 
 __all__ = ["ReplayStats"]
 
@@ -19,6 +19,8 @@ class ReplayStats:
         updates_gated: Updates the innovation gate rejected (final decisions).
         updates_dropped: Measurements ``drop`` discarded.
         updates_too_late: Measurements older than the history horizon or the start.
+        updates_after_end: Measurements still waiting when the replay ended: stamped after its
+            last IMU step (or arriving after a replay that stopped), never decided.
         gate_readmissions: Times the gate released a locked-out filter.
         reprocessed_steps: IMU steps run again by ``reprocess``.
         wall_s: Wall time of the event loop [s].
@@ -30,10 +32,17 @@ class ReplayStats:
     updates_gated: int = 0
     updates_dropped: int = 0
     updates_too_late: int = 0
+    updates_after_end: int = 0
     gate_readmissions: int = 0
     reprocessed_steps: int = 0
     wall_s: float = math.nan
     imu_steps_per_s: float = math.nan
+
+    def with_after_end(self, delivered: int) -> ReplayStats:
+        """These stats with ``updates_after_end``: the ``delivered`` measurements that no decision
+        or count took."""
+        decided = self.updates_applied + self.updates_gated + self.updates_dropped + self.updates_too_late
+        return replace(self, updates_after_end=max(delivered - decided, 0))
 
     def as_dict(self) -> dict[str, int | float]:
         """The stats under their ``metrics.json`` keys."""

@@ -193,6 +193,7 @@ class Replayer:
         """End of the events: hand every remaining online and compensated state to the recorders."""
         if self.check_every > 1:
             self.drain()
+        self._hand(self.strategy.on_end())
         self._hand_compensated(self.strategy.finish())
 
     def _hand_compensated(self, estimates: list[Estimate]) -> None:

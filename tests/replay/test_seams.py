@@ -108,6 +108,7 @@ def test_stats_are_typed_and_keep_their_metrics_keys() -> None:
         "updates_gated",
         "updates_dropped",
         "updates_too_late",
+        "updates_after_end",
         "gate_readmissions",
         "reprocessed_steps",
         "wall_s",
