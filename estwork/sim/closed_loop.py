@@ -151,8 +151,8 @@ def fly(
 
     Returns:
         The flight, its sensor log, the estimates and the scores.  A stopped flight's
-        ``sim.flight`` and estimates end at the stop; its ``sim.log`` is drawn again for that
-        length, so its noise is not the one the loop saw.
+        ``sim.flight``, estimates and ``sim.log`` end at the stop; the log holds the samples
+        the loop saw (their noise drawn for the whole flight, as in the loop).
 
     Raises:
         ValueError: ``gains.controller.rate_hz`` is above the IMU rate or does not divide it.
@@ -173,7 +173,7 @@ def fly(
     phys_per_tick = round(sc.physics_rate_hz / imu_hz)
     ticks_per_ctrl = ticks_per_sample("controller.rate_hz", gains.controller.rate_hz, imu_hz)
     ticks_per_pose = ticks_per_sample("pose.rate_hz", sc.pose.rate_hz, imu_hz)
-    delay_ticks = round(sc.pose.delay_s * imu_hz)
+    delay_ns = round(sc.pose.delay_s * 1e9)  # as the log records it
     n = round(sc.duration_s * imu_hz)
     g_w = gravity_w(vp.gravity_mps2)
     imu_rng, pose_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(sc.seed).spawn(2))
@@ -217,9 +217,12 @@ def fly(
                 j = k // ticks_per_pose - 1
                 q_ws = quat_multiply_single(quat_multiply_single(s[6:10], q_bs), quat_exp_single(pose_dth[j]))
                 p_ws = s[0:3] + quat_to_rotmat_single(s[6:10]) @ p_bs + pose_dp[j]
-                pending.append(Measurement(t_ns, t_ns + delay_ticks * dt_ns, p_ws, q_ws))
+                pending.append(Measurement(t_ns, t_ns + delay_ns, p_ws, q_ws))
             if estimator is not None:
                 try:
+                    # arrivals since the last tick, before this one's IMU sample (replay's order)
+                    while pending and pending[0].t_recv_ns < t_ns:
+                        estimator.push_measurement(pending.pop(0))
                     estimator.push_imu(ImuSample(t_ns, w_m, f_m, q_ahrs))
                 except EstworkError as exc:
                     stopped, n_flown = f"at {t:.2f} s: estimator: {exc}", k - 1
@@ -260,7 +263,7 @@ def fly(
         )
         ref_p[-1] = reference_at(sc.reference, n_flown * dt).p_w
         winds[-1] = wind.force_w(n_flown * dt)
-    sim = _outputs(sc, states, ref_p, winds, cmds, dt, ticks_per_pose, g_w)
+    sim = _outputs(sc, states, ref_p, winds, cmds, dt, ticks_per_pose, g_w, n_full=n)
     f = sim.flight
     index = f.index
     window_ok = len(index) and (index[-1] - index[0]) * 1e-9 >= window_start_s

@@ -76,7 +76,14 @@ def tilt_between(a_b: FloatArray, b_b: FloatArray) -> FloatArray:
 
 
 def imu_samples(
-    p: ImuParams, v_w: FloatArray, q_wb: FloatArray, dt_s: float, g_w: FloatArray, rng: np.random.Generator
+    p: ImuParams,
+    v_w: FloatArray,
+    q_wb: FloatArray,
+    dt_s: float,
+    g_w: FloatArray,
+    rng: np.random.Generator,
+    *,
+    n_draw: int | None = None,
 ) -> dict[str, FloatArray]:
     """IMU samples for ticks 1…N from true states at ticks 0…N.
 
@@ -87,38 +94,53 @@ def imu_samples(
         dt_s: Sample period [s].
         g_w: Gravity [m/s²], shape (3,).
         rng: Noise generator.
+        n_draw: Draw the errors of this many samples (≥ N) and keep the first N: the first N
+            samples of a longer flight (one cut short) with the errors they had in it.
 
     Returns:
         ``f_b``, ``omega_b`` (measured, shape (N, 3)), ``q_ahrs`` (N, 4), and the error
         parts ``accel_bias``, ``gyro_bias`` (offset + drift, (N, 3)).
     """
     n = len(v_w) - 1
+    m = n if n_draw is None else max(n_draw, n)
     a_mean = (v_w[1:] - v_w[:-1]) / dt_s
     f_true = rotate_batch(q_wb[1:], a_mean - g_w, inverse=True)
     w_true = relative_rotvec_batch(q_wb[:-1], q_wb[1:]) / dt_s
-    b_a = np.asarray(p.accel_offset_mps2) + hector_drift(
-        n, dt_s, p.accel_drift_mps2, p.accel_drift_frequency_hz, rng
+    b_a = (
+        np.asarray(p.accel_offset_mps2)
+        + hector_drift(m, dt_s, p.accel_drift_mps2, p.accel_drift_frequency_hz, rng)[:n]
     )
-    b_g = np.asarray(p.gyro_offset_radps) + hector_drift(
-        n, dt_s, p.gyro_drift_radps, p.gyro_drift_frequency_hz, rng
+    b_g = (
+        np.asarray(p.gyro_offset_radps)
+        + hector_drift(m, dt_s, p.gyro_drift_radps, p.gyro_drift_frequency_hz, rng)[:n]
     )
-    f_meas = f_true + b_a + rng.normal(0.0, p.accel_noise_std_mps2, (n, 3))
-    w_meas = w_true + b_g + rng.normal(0.0, p.gyro_noise_std_radps, (n, 3))
+    f_meas = f_true + b_a + rng.normal(0.0, p.accel_noise_std_mps2, (m, 3))[:n]
+    w_meas = w_true + b_g + rng.normal(0.0, p.gyro_noise_std_radps, (m, 3))[:n]
     # the AHRS takes the measured specific force for "up": its attitude is tilted by the error
     q_ahrs = canonical_quat_batch(quat_multiply_batch(q_wb[1:], tilt_between(f_meas, f_true)))
     return {"f_b": f_meas, "omega_b": w_meas, "q_ahrs": q_ahrs, "accel_bias": b_a, "gyro_bias": b_g}
 
 
 def pose_samples(
-    p: PoseSensorParams, p_wb: FloatArray, q_wb: FloatArray, rng: np.random.Generator
+    p: PoseSensorParams,
+    p_wb: FloatArray,
+    q_wb: FloatArray,
+    rng: np.random.Generator,
+    *,
+    n_draw: int | None = None,
 ) -> tuple[FloatArray, FloatArray]:
-    """Noisy sensor-frame poses of the given body poses: ``(p_ws (N, 3), q_ws (N, 4))``."""
+    """Noisy sensor-frame poses of the given body poses: ``(p_ws (N, 3), q_ws (N, 4))``.
+
+    ``n_draw`` (≥ N): the noise of that many poses is drawn and the first N kept, as
+    :func:`imu_samples` does.
+    """
     q_bs = sensor_rotation(p)
     n = len(p_wb)
+    m = n if n_draw is None else max(n_draw, n)
     p_ws = p_wb + rotate_batch(q_wb, np.tile(p.p_bs_m, (n, 1)))
     q_ws = quat_multiply_batch(q_wb, np.tile(q_bs, (n, 1)))
-    p_meas = p_ws + rng.normal(0.0, p.position_std_m, (n, 3))
-    q_meas = quat_multiply_batch(q_ws, quat_exp_batch(rng.normal(0.0, p.orientation_std_rad, (n, 3))))
+    p_meas = p_ws + rng.normal(0.0, p.position_std_m, (m, 3))[:n]
+    q_meas = quat_multiply_batch(q_ws, quat_exp_batch(rng.normal(0.0, p.orientation_std_rad, (m, 3))[:n]))
     return p_meas, q_meas
 
 

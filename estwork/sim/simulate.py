@@ -156,19 +156,27 @@ def _outputs(
     dt: float,
     ticks_per_pose: int,
     g_w: np.ndarray,
+    n_full: int | None = None,
 ) -> SimResult:
+    """The flight, its sensor log and truth from the states of ticks 0…N.
+
+    ``n_full``: the ticks of the whole flight when these are its first N (a flight cut short):
+    the sensors' noise is drawn for all of them, so the first N samples are those it flew on.
+    """
     n = len(states) - 1
+    n_all = n if n_full is None else max(n_full, n)
     dt_ns = round(dt * 1e9)
     t_ns = sc.start_time_ns + np.arange(n + 1, dtype=np.int64) * dt_ns
     p, v, q, w = states[:, 0:3], states[:, 3:6], states[:, 6:10], states[:, 10:13]
     q = q * np.where(q[:, 3:4] < 0, -1.0, 1.0)
     imu_rng, pose_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(sc.seed).spawn(2))
-    imu = imu_samples(sc.imu, v, q, dt, g_w, imu_rng)
+    imu = imu_samples(sc.imu, v, q, dt, g_w, imu_rng, n_draw=n_all)
     imu_frame_ = imu_frame(
         t_ns[1:], t_ns[1:], imu["omega_b"], imu["f_b"], imu["q_ahrs"] if sc.imu.orientation_output else None
     )
     k_pose = np.arange(ticks_per_pose, n + 1, ticks_per_pose)
-    p_ws, q_ws = pose_samples(sc.pose, p[k_pose], q[k_pose], pose_rng)
+    n_pose = len(range(ticks_per_pose, n_all + 1, ticks_per_pose))
+    p_ws, q_ws = pose_samples(sc.pose, p[k_pose], q[k_pose], pose_rng, n_draw=n_pose)
     delay_ns = round(sc.pose.delay_s * 1e9)
     pose_frame_ = pose_frame(t_ns[k_pose], t_ns[k_pose] + delay_ns, p_ws, q_ws)
     truth = truth_frame(
@@ -176,7 +184,7 @@ def _outputs(
     )
     q_bs = sensor_rotation(sc.pose)
     p_bs = sc.pose.p_bs_m
-    extra = tuple(_extra_pose(sc, i, p, q, t_ns, dt) for i in range(len(sc.extra_poses)))
+    extra = tuple(_extra_pose(sc, i, p, q, t_ns, dt, n_all) for i in range(len(sc.extra_poses)))
     meta = generated_meta(
         f"estwork.sim:{sc.name}",
         "sim",
@@ -214,7 +222,7 @@ def _outputs(
 
 
 def _extra_pose(
-    sc: ScenarioParams, i: int, p: np.ndarray, q: np.ndarray, t_ns: np.ndarray, dt: float
+    sc: ScenarioParams, i: int, p: np.ndarray, q: np.ndarray, t_ns: np.ndarray, dt: float, n_all: int
 ) -> PoseStream:
     """The ``i``-th further pose sensor of the scenario, sampled from the true body poses.
 
@@ -225,7 +233,7 @@ def _extra_pose(
     ticks = max(1, round(1.0 / (dt * ps.rate_hz)))
     k = np.arange(ticks, len(p), ticks)
     rng = np.random.default_rng(np.random.SeedSequence([sc.seed, 1 + i]))
-    p_ws, q_ws = pose_samples(ps, p[k], q[k], rng)
+    p_ws, q_ws = pose_samples(ps, p[k], q[k], rng, n_draw=len(range(ticks, n_all + 1, ticks)))
     frame = pose_frame(t_ns[k], t_ns[k] + round(ps.delay_s * 1e9), p_ws, None if ps.position_only else q_ws)
     q_bs = sensor_rotation(ps)
     return PoseStream(

@@ -182,6 +182,50 @@ def test_a_stopped_flight_keeps_what_was_flown() -> None:
     assert len(r.attitude) == len(r.sim.flight) - 1
 
 
+def test_a_stopped_flights_log_holds_the_samples_it_flew_on() -> None:
+    sc = replace(load_scenario("t3_1_hover"), duration_s=3.0)
+    whole = fly(sc, load_gains("t3_1_hover"), window_start_s=1.0)
+    cut = fly(sc, load_gains("t3_1_hover"), stop=lambda t, s, p: "test stop" if t >= 1.5 else None)
+    for name in ("imu", "pose", "truth"):
+        a, b = getattr(cut.sim.log, name), getattr(whole.sim.log, name)
+        assert 0 < len(a) < len(b), name
+        pd.testing.assert_frame_equal(a, b.iloc[: len(a)], check_exact=True, obj=name)
+
+
+def _scenario(tmp_path: Path, delay_s: float, duration_s: float) -> Path:
+    path = tmp_path / "scenario.toml"
+    path.write_text(f'name = "delayed"\nduration_s = {duration_s}\n[pose]\ndelay_s = {delay_s}\n')
+    return path
+
+
+def test_a_pose_delay_between_imu_ticks_is_kept_and_the_log_replays_to_the_flight(tmp_path: Path) -> None:
+    run, again = tmp_path / "run", tmp_path / "replay"
+    common = ["--filter", "ekf", "--oosm", "naive", "--quiet", "-o"]
+    assert main(["fly", str(_scenario(tmp_path, 0.015, 11.0)), *common, str(run)]) == 0
+    pose = pd.read_parquet(run / "log" / "pose.parquet")
+    np.testing.assert_array_equal(pose["t_recv_ns"].to_numpy() - pose.index.to_numpy(), 15_000_000)
+    assert main(["replay", str(run / "log"), "--config", str(run / "tuning.toml"), *common, str(again)]) == 0
+    a, b = pd.read_parquet(run / "estimates.parquet"), pd.read_parquet(again / "estimates.parquet")
+    assert list(a.index) == list(b.index)
+    cols = [c for c in a.columns if c != "nees_pv"]
+    np.testing.assert_allclose(a[cols].to_numpy(), b[cols].to_numpy(), rtol=0, atol=1e-9)
+    lag_s = json.loads((run / "metrics.json").read_text())["estimation"]["measurement_lag_median_s"]
+    assert lag_s == pytest.approx(0.015)
+
+
+def test_a_flight_whose_estimator_gets_no_pose_says_so(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code = main(
+        ["fly", str(_scenario(tmp_path, 50.0, 11.0)), "--filter", "ekf", "-q", "-o", str(tmp_path / "r")]
+    )
+    err = capsys.readouterr().err
+    assert code == 0
+    assert "no measurement was ever applied (110 in the log" in err and "110 arriving after the end" in err, (
+        err
+    )
+
+
 def test_a_diverging_flight_stops_with_a_message_and_keeps_its_data(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
