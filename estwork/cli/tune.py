@@ -136,6 +136,41 @@ def _no_effect(objective: Any, theta: Any, theta0: Any, params: tuple[str, ...])
     return out
 
 
+def _check_resumed(objective: Any, evals_path: Path, *, force: bool) -> None:
+    """Refuse to resume evaluations whose best one does not reproduce (``--force``: start over).
+
+    Raises:
+        ConfigError: The best evaluation read back scores differently now, without ``--force``.
+    """
+    import warnings
+
+    from estwork.errors import ConfigError, DataWarning
+
+    if not objective.resumed:
+        return
+    bad = objective.unreproduced()
+    if bad is None:
+        return
+    row, stored, now = bad
+    what = (
+        f"{evals_path}: evaluation {row} does not reproduce (−log L {stored:.10g} stored, {now:.10g} "
+        "now): the file was edited, or written by another problem or estwork version"
+    )
+    if not force:
+        msg = f"{what}; add --force to discard its evaluations and start again"
+        raise ConfigError(msg)
+    warnings.warn(f"tune: --force: {what}; its evaluations are discarded", DataWarning, stacklevel=1)
+    objective.discard()
+
+
+def _held_evaluations(path: Path) -> int:
+    """Rows of an ``evaluations.csv`` (0 when there is none, or it is not text: nothing to keep)."""
+    try:
+        return max(len(path.read_text(encoding="utf-8").splitlines()) - 1, 0) if path.is_file() else 0
+    except (UnicodeDecodeError, OSError):
+        return 0
+
+
 _PARTIAL_FILES = frozenset({"inputs.json", "evaluations.csv"})
 """What ``DIR.partial`` holds: the problem's identity and the evaluations so far."""
 
@@ -313,14 +348,18 @@ def run(args: argparse.Namespace) -> int:
         "problem_sha256": _problem_digest(logs),
     }
     ident_path, evals_path = partial / "inputs.json", partial / "evaluations.csv"
-    earlier = _read_identity(ident_path) if ident_path.is_file() else identity
+    earlier = _read_identity(ident_path) if ident_path.is_file() else None
     if earlier != identity:
-        held = len(evals_path.read_text(encoding="utf-8").splitlines()) - 1 if evals_path.is_file() else 0
+        held = _held_evaluations(evals_path)
         if held > 0 and not args.force:  # an interrupted tune's work is never thrown away unasked
             changed = [k for k in identity if not isinstance(earlier, dict) or earlier.get(k) != identity[k]]
+            which = (
+                f"a tune whose record {ident_path.name} is missing, so of no known problem"
+                if earlier is None
+                else f"an interrupted tune of a different problem (changed: {', '.join(changed)})"
+            )
             msg = (
-                f"{evals_path} holds {held} evaluation(s) of an interrupted tune of a different problem "
-                f"(changed: {', '.join(changed) or 'its record'}); run that tune's command again "
+                f"{evals_path} holds {held} evaluation(s) of {which}; run that tune's command again "
                 "to resume it, or add --force to discard them and start this one"
             )
             raise ConfigError(msg)
@@ -344,6 +383,7 @@ def run(args: argparse.Namespace) -> int:
         on_eval=lambda _k, _f: tick(1),
         pool=pool,
     )
+    _check_resumed(objective, evals_path, force=args.force)
     try:
         if pool is None:
             result = fit(objective, theta0, max_iterations=args.max_iterations)

@@ -283,6 +283,34 @@ class Objective:
         os.replace(tmp, path)
         self.resumed = len(self.cache)
 
+    def unreproduced(self) -> tuple[int, float, float] | None:
+        """The best evaluation read back, scored again: ``(eval, stored, now)`` when the two
+        differ (a hand-edited file, or one another problem or estwork version wrote), else None.
+
+        One point is replayed; batched and single scoring agree far inside the 1e-6
+        relative tolerance used here.
+        """
+        best: tuple[float, int, FloatArray] | None = None
+        for k, row in enumerate(self.rows):
+            value = float(row["neg_loglik"])
+            if math.isfinite(value) and value < DIVERGED_PENALTY and (best is None or value < best[0]):
+                best = (value, k, np.array([float(row[f"log_{n}"]) for n in self.names]))
+        if best is None:
+            return None
+        stored, k, theta = best
+        now = evaluate_points(self.context, [theta])[0].neg_loglik
+        if abs(now - stored) <= 1e-6 * max(1.0, abs(stored)):
+            return None
+        return int(self.rows[k].get("eval", k)), stored, now
+
+    def discard(self) -> None:
+        """Forget every evaluation read back and remove the file (the fit starts over)."""
+        self.cache.clear()
+        self.rows.clear()
+        self.resumed = 0
+        if self.path is not None:
+            self.path.unlink(missing_ok=True)
+
     def _take(self, row: dict[str, Any]) -> bool:
         """Cache one row read back; False for a row an interruption cut short."""
         try:

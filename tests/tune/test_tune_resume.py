@@ -71,6 +71,44 @@ def test_a_resume_reuses_the_evaluations_only_for_the_same_problem(
     assert fit["neg_loglik_start"] != fresh  # the offset changed the likelihood it resumed from
 
 
+def test_evaluations_without_their_record_are_not_taken_for_this_problems(
+    bag: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "t"
+    evals = _interrupted_tune(bag, out, monkeypatch)
+    (evals.parent / "inputs.json").unlink()
+    capsys.readouterr()
+    assert _tune(bag, out, "--pose-time-offset", "0.05") == 1
+    err = capsys.readouterr().err.strip()
+    assert "holds 2 evaluation(s) of a tune whose record inputs.json is missing" in err and "\n" not in err
+    assert len(evals.read_text().splitlines()) == 3 and not out.exists()
+    assert _tune(bag, out, "--pose-time-offset", "0.05", "--force") == 0
+    assert json.loads((out / "fit.json").read_text())["fit"]["resumed_evaluations"] == 0
+
+
+def test_an_edited_evaluation_is_found_and_not_resumed(
+    bag: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "t"
+    evals = _interrupted_tune(bag, out, monkeypatch)
+    lines = evals.read_text().splitlines()
+    header = lines[0].split(",")
+    row = lines[1].split(",")
+    col = header.index("neg_loglik")
+    row[col] = repr(float(row[col]) - 500.0)  # made to look better than it is
+    evals.write_text("\n".join([lines[0], ",".join(row), *lines[2:]]) + "\n")
+    capsys.readouterr()
+    assert _tune(bag, out) == 1
+    err = capsys.readouterr().err.strip()
+    assert "evaluation 0 does not reproduce" in err and "--force" in err and "\n" not in err
+    assert not out.exists()
+    assert _tune(bag, out, "--force") == 0
+    assert "its evaluations are discarded" in capsys.readouterr().err
+    fit = json.loads((out / "fit.json").read_text())["fit"]
+    assert fit["resumed_evaluations"] == 0
+    assert fit["neg_loglik_start"] == pytest.approx(float(row[col]) + 500.0, rel=1e-9)
+
+
 def test_a_partial_folder_tune_did_not_write_is_left_alone(
     bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
