@@ -15,7 +15,9 @@ time, as child processes (:mod:`estwork.cli.side_tasks`).  ``DIR`` is the compar
 folder (``jobs/<job_id>/``, ``results.parquet``, ``results.csv``) plus ``tune/``,
 ``flights/<name>/``, ``report/`` (the comparison, then a section on the tuning and one on
 the flights, then every run) and ``summary.json`` (what the demo prints,
-:mod:`estwork.cli.demo_summary`).  It is built beside ``DIR`` and swapped in when finished.
+:mod:`estwork.cli.demo_summary`).  It is built in ``DIR.partial`` beside ``DIR`` and swapped in
+when finished; an interrupted demo's finished jobs, tune and flights stay there, and the same
+command goes on from them.
 """
 
 from __future__ import annotations
@@ -244,52 +246,51 @@ def run_demo(
     from estwork.cli.side_tasks import SideRunner
     from estwork.compare import run_compare
     from estwork.io.progress import progress_bar
-    from estwork.outputs import commit, replace_dir, scratch_dir, write_atomic_text
+    from estwork.outputs import commit, replace_dir, write_atomic_text
 
     out = Path(os.path.abspath(out))
     spec = demo_spec(quick=quick, command=command)
     _check_replaceable(out, spec, force=force)
     out.parent.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    # the new demo is built beside the old one and swapped in when finished: an interrupted
-    # demo leaves the earlier folder as it was
-    tmp = scratch_dir(out)
-    tmp.rmdir()  # a unique name; compare makes the folder itself
-    side = scratch_dir(out, "side")
+    # the new demo is built in DIR.partial beside the old one and swapped in when finished: an
+    # interrupted demo leaves the earlier folder as it was, and its finished work for the next run
+    tmp = _partial(out, spec)
     tasks = side_tasks()
-    (side / "flights").mkdir()
     runner: SideRunner | None = None
     try:
         # the compare first, alone: its jobs' wall times and steps/s are then not shared with the rest
         result = run_compare(spec, tmp, jobs=workers, progress=progress, report=False)
-        runner = SideRunner([(t.name, t.argv) for t in tasks], side, lanes=2)
+        (tmp / "flights").mkdir(exist_ok=True)
+        todo = [t for t in tasks if not _finished(tmp / t.name)]  # the others ran before an interruption
+        runner = SideRunner([(t.name, t.argv) for t in todo], tmp, lanes=2)
         tick, close = progress_bar(len(tasks), progress, "demo: tune, flights")
         try:
+            tick(len(tasks) - len(todo))
             codes = runner.wait(tick)
         finally:
             close()
         failed_side: dict[str, str] = {}
         for task in tasks:
-            code, line = codes.get(task.name, (-1, "did not run"))
-            if code == 0 and (side / task.name).is_dir():
-                (tmp / task.name).parent.mkdir(parents=True, exist_ok=True)
-                os.replace(side / task.name, tmp / task.name)
-            else:
+            code, line = codes.get(task.name, (0, ""))
+            shutil.rmtree(tmp / f"{task.name}.partial", ignore_errors=True)  # a failed tune's evaluations
+            if not (code == 0 and _finished(tmp / task.name)):
                 failed_side[task.name] = line or f"exit code {code}"
         reference = _reference_run(result, tmp)
         summary = _summary(result, tmp, tasks, failed_side, reference)
         _write_report(tmp, out, tasks, summary, result.runs, reference, quick=quick)
         write_atomic_text(tmp / SUMMARY, json.dumps(summary, indent=1, sort_keys=True) + "\n")
         commit(tmp, out, replace_dir)  # unless something else took the path meanwhile
-    except BaseException:
-        with _signals_held():
-            shutil.rmtree(tmp, ignore_errors=True)
+    except KeyboardInterrupt:  # Ctrl-C or SIGTERM (estwork.cli.stops.Terminated)
+        print(
+            f"estwork: demo: its finished work is kept in {tmp}; the same command goes on from it",
+            file=sys.stderr,
+        )
         raise
     finally:
         with _signals_held():
             if runner is not None:
                 runner.stop()
-            shutil.rmtree(side, ignore_errors=True)
     for line in runner.warnings:
         print(line, file=sys.stderr)
     failed = [f"{job} (see results.csv)" for job in result.failed]
@@ -299,6 +300,45 @@ def run_demo(
         "failed": failed,
         "wall_s": time.perf_counter() - t0,
     }
+
+
+def _partial(out: Path, spec: CompareSpec) -> Path:
+    """``DIR.partial``, where the demo is built: an interrupted demo's work to go on from, or new.
+
+    The work of another size of demo there (``--quick`` or not: another number of compare
+    jobs) is discarded, with a warning; a folder there that is no compare's is refused (one
+    line, nothing changed).
+
+    Raises:
+        OutputError: ``DIR.partial`` exists and is not a compare folder.
+    """
+    import warnings
+
+    from estwork.errors import DataWarning, OutputError
+    from estwork.outputs import read_marker
+
+    partial = out.with_name(out.name + ".partial")
+    if not (partial.exists() or partial.is_symlink()):
+        return partial  # the compare makes it
+    marker = read_marker(partial) if partial.is_dir() and not partial.is_symlink() else None
+    if marker is None or marker.get("kind") != "compare":
+        msg = (
+            f"{partial} (where the demo is built while it runs) is not the work of a demo; "
+            "move it away or choose another -o"
+        )
+        raise OutputError(msg)
+    if marker.get("jobs") != len(spec.logs) * len(spec.filters) * len(spec.strategies):
+        msg = f"{partial}: the interrupted demo there was of another size; its work is discarded"
+        warnings.warn(msg, DataWarning, stacklevel=2)
+        shutil.rmtree(partial)
+    return partial
+
+
+def _finished(path: Path) -> bool:
+    """Whether ``path`` is a finished estwork output (its marker written last, at its commit)."""
+    from estwork.outputs import read_marker
+
+    return path.is_dir() and not path.is_symlink() and read_marker(path) is not None
 
 
 def _rows(result: CompareResult) -> list[dict[str, Any]]:

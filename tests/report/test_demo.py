@@ -13,6 +13,7 @@ import pytest
 from estwork.cli import main
 from estwork.cli.demo import FILTERS, FLIGHTS, STRATEGIES, SUMMARY_KEYS, demo_spec, side_tasks, summarise
 from estwork.compare import plan_compare
+from estwork.errors import DataWarning, OutputError
 from estwork.outputs import is_complete
 
 COMMITTED = Path(__file__).resolve().parents[2] / "reports" / "demo"
@@ -65,11 +66,32 @@ def quick_demo(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
     import contextlib
     import io
 
+    from estwork.cli.side_tasks import SideRunner
+
+    def stopped(self: SideRunner, tick: object) -> None:
+        raise KeyboardInterrupt  # Ctrl-C once the compare is done
+
+    with pytest.MonkeyPatch.context() as m, contextlib.redirect_stderr(io.StringIO()):
+        m.setattr(SideRunner, "wait", stopped)
+        assert main(["demo", "--quick", "-o", str(out), "--jobs", "2"]) == 130
+    partial = out.with_name("demo.partial")
+    kept = {p.name: p.stat().st_mtime_ns for p in (partial / "jobs").iterdir()}
+    (out.parent / "kept_jobs.json").write_text(json.dumps(kept))
     buf = io.StringIO()
-    with contextlib.redirect_stdout(buf):
+    with contextlib.redirect_stdout(buf):  # the same command again: goes on from the kept jobs
         assert main(["demo", "--quick", "-o", str(out), "--jobs", "2"]) == 0
     capsys_out.write_text(buf.getvalue())
     return out, buf.getvalue()
+
+
+def test_a_demo_stopped_after_its_compare_goes_on_from_the_finished_jobs(
+    quick_demo: tuple[Path, str],
+) -> None:
+    out, _ = quick_demo
+    kept = json.loads((out.parent / "kept_jobs.json").read_text())
+    assert len(kept) == 10
+    assert {p.name: p.stat().st_mtime_ns for p in (out / "jobs").iterdir()} == kept  # none run again
+    assert not out.with_name("demo.partial").exists()
 
 
 def test_the_quick_demo_writes_runs_results_and_report(quick_demo: tuple[Path, str]) -> None:
@@ -155,28 +177,51 @@ def test_the_finished_demo_names_its_own_folder_not_the_one_it_was_built_in(
     assert texts
     for path in texts:
         text = path.read_text(encoding="utf-8", errors="replace")
-        assert ".demo.tmp-" not in text and ".demo.side-" not in text, path
-    assert not list(out.parent.glob(".demo.tmp-*")) and not list(out.parent.glob(".demo.side-*"))
+        assert "demo.partial" not in text, path
+    assert not list(out.parent.glob("*demo.partial*")) and not list(out.rglob("*.partial"))
 
 
-def test_an_interrupted_demo_leaves_the_earlier_folder_as_it_was(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+def test_an_interrupted_demo_leaves_the_earlier_folder_as_it_was_and_its_work_for_the_next(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     from estwork import compare
     from estwork.cli import demo
+    from estwork.compare.run import _write_marker
 
     out = tmp_path / "demo"
     out.mkdir()
     (out / "summary.json").write_text('{"best_position_rmse_m": 1.0}')
     (out / "results.csv").write_text("job_id\n")
     before = {p.name: p.read_bytes() for p in out.iterdir()}
+    seen: list[bool] = []
 
     def interrupted(spec: object, folder: Path, **_: object) -> None:
-        (folder / "jobs").mkdir(parents=True)
+        seen.append((folder / "jobs" / "done").is_dir())
+        (folder / "jobs" / "done").mkdir(parents=True, exist_ok=True)
+        _write_marker(folder, complete=False, jobs=10, failed=0)
         raise KeyboardInterrupt
 
     monkeypatch.setattr(compare, "run_compare", interrupted)
-    with pytest.raises(KeyboardInterrupt):
-        demo.run_demo(out, quick=True, force=True)
-    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
-    assert not list(tmp_path.glob(".demo.tmp-*")) and not list(tmp_path.glob(".demo.side-*"))
+    for _ in range(2):
+        with pytest.raises(KeyboardInterrupt):
+            demo.run_demo(out, quick=True, force=True)
+        assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert seen == [False, True]  # the second run went on in the first one's folder
+    assert "finished work is kept in" in capsys.readouterr().err
+    with (
+        pytest.warns(DataWarning, match="of another size; its work is discarded"),
+        pytest.raises(KeyboardInterrupt),
+    ):
+        demo.run_demo(out, quick=False, force=True)
+    assert seen[-1] is False
+
+
+def test_a_partial_folder_that_is_no_demos_is_refused(tmp_path: Path) -> None:
+    from estwork.cli import demo
+
+    partial = tmp_path / "demo.partial"
+    partial.mkdir()
+    (partial / "notes.txt").write_text("mine")
+    with pytest.raises(OutputError, match=r"demo\.partial \(where the demo is built while it runs\) is not"):
+        demo.run_demo(tmp_path / "demo", quick=True)
+    assert [p.name for p in partial.iterdir()] == ["notes.txt"]
