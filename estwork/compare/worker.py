@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import copy
 import functools
-import hashlib
 import json
 import traceback
 import warnings
@@ -33,6 +32,7 @@ from estwork.compare.spec import LogSource
 from estwork.errors import DataError, DataWarning
 from estwork.io.log import Log
 from estwork.outputs import MARKER, atomic_dir, is_complete, read_marker, write_atomic_text
+from estwork.replay.rundir import FILES_DIGEST, changed_files, file_digest
 
 __all__ = ["ERROR_FILE", "MAX_GROUP", "JobOutcome", "execute_group", "execute_job", "group_jobs", "is_done"]
 
@@ -74,15 +74,6 @@ def read_json_dict(path: Path) -> dict[str, Any] | None:
 
 METRICS_DIGEST = "metrics_sha256"
 """Marker field of a job folder: the SHA-256 of its ``metrics.json`` as the job wrote it."""
-FILES_DIGEST = "files_sha256"
-"""Marker field of a job folder: ``{file name: SHA-256}`` of every file the job wrote."""
-
-
-def _digest(path: Path) -> str | None:
-    try:
-        return hashlib.sha256(path.read_bytes()).hexdigest()
-    except OSError:
-        return None
 
 
 def is_done(job_dir: Path, job_id: str) -> bool:
@@ -101,9 +92,9 @@ def is_done(job_dir: Path, job_id: str) -> bool:
         return False
     files = marker.get(FILES_DIGEST)
     if isinstance(files, dict) and files:
-        return all(_digest(job_dir / str(name)) == digest for name, digest in files.items())
+        return not changed_files(job_dir, marker)
     if METRICS_DIGEST in marker:
-        return bool(_digest(job_dir / "metrics.json") == marker[METRICS_DIGEST])
+        return bool(file_digest(job_dir / "metrics.json") == marker[METRICS_DIGEST])
     return read_json_dict(job_dir / "metrics.json") is not None
 
 
@@ -169,7 +160,7 @@ def _write_run(
         write_run(tmp, est, config, result, truth_at=at, attitude_wb=log.imu)
         # the marker is written last, with the digests
         files = sorted(f for f in tmp.iterdir() if f.is_file() and f.name != MARKER)
-        marker[FILES_DIGEST] = {f.name: _digest(f) for f in files}
+        marker[FILES_DIGEST] = {f.name: file_digest(f) for f in files}
 
 
 def _finish(job: Job, job_dir: Path, log: Log, est: Any) -> JobOutcome:

@@ -27,7 +27,17 @@ from estwork.io.tum import write_tum_columns
 from estwork.outputs import MARKER, atomic_dir, is_complete, read_marker
 from estwork.replay.estimates import Estimates
 
-__all__ = ["REQUIRED_FILES", "REQUIRED_METRICS", "RUN_KIND", "RunFolder", "read_run", "write_run"]
+__all__ = [
+    "FILES_DIGEST",
+    "REQUIRED_FILES",
+    "REQUIRED_METRICS",
+    "RUN_KIND",
+    "RunFolder",
+    "changed_files",
+    "file_digest",
+    "read_run",
+    "write_run",
+]
 
 RUN_KIND = "run"
 """Marker kind of a run folder."""
@@ -110,10 +120,38 @@ def write_run(
         ]
     if truth_at is not None:
         writes.append(("truth_at_estimates.parquet", lambda p: write_frame(truth_at, p)))
-    with atomic_dir(out, RUN_KIND, marker=fields | (marker or {})) as tmp:
+    record = fields | (marker or {})
+    with atomic_dir(out, RUN_KIND, marker=record) as tmp:
         for name, write in writes:
             write(tmp / name)
+        record[FILES_DIGEST] = {name: file_digest(tmp / name) for name, _ in writes}  # the marker, last
     return out
+
+
+FILES_DIGEST = "files_sha256"
+"""Marker field of a run folder: ``{file name: SHA-256}`` of every file the run wrote."""
+
+
+def file_digest(path: Path) -> str | None:
+    """SHA-256 of a file (hex), or None when it cannot be read."""
+    import hashlib
+
+    h = hashlib.sha256()
+    try:
+        with path.open("rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
+    except OSError:
+        return None
+    return h.hexdigest()
+
+
+def changed_files(path: Path, marker: dict[str, Any]) -> list[str]:
+    """The files of a run folder whose content is no longer what its marker records (none recorded: [])."""
+    files = marker.get(FILES_DIGEST)
+    if not isinstance(files, dict):
+        return []
+    return [str(name) for name, digest in files.items() if file_digest(path / str(name)) != digest]
 
 
 @dataclass(frozen=True, slots=True)
@@ -295,6 +333,14 @@ def read_run(path: Path) -> RunFolder:
             f"{_rebuild_hint(path, found)}"
         )
         raise DataError(msg) from err
+    changed = changed_files(path, found)  # read back fine, but not what the run wrote
+    if changed:
+        more = f", and {len(changed) - 1} more file(s)" if len(changed) > 1 else ""
+        msg = (
+            f"run folder {shown}: {changed[0]} is not what the run wrote (its SHA-256 differs from the "
+            f"one in {MARKER}{more}); {_rebuild_hint(path, found)}"
+        )
+        raise DataError(msg)
     return RunFolder(
         path=path,
         config=config,

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import base64
+import json
 import re
 import shutil
 from pathlib import Path
 
+import numpy as np
+import pandas as pd
 import pytest
 
 from estwork.cli import main
@@ -97,6 +100,27 @@ def test_report_names_a_damaged_file_of_a_run_folder(
     assert main(["report", str(broken), "-o", str(tmp_path / "r")]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"{name} is damaged or not estwork's" in err[0] and "broken" in err[0], err
+    assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize("name", ["estimates.parquet", "metrics.json"])
+def test_report_refuses_a_run_folder_whose_file_was_changed_after_the_run(
+    run_folders: list[Path], tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str
+) -> None:
+    edited = tmp_path / "edited"
+    shutil.copytree(run_folders[0], edited)
+    if name == "metrics.json":  # still a valid metrics.json, with a better number
+        metrics = json.loads((edited / name).read_text())
+        metrics["position_rmse_m"] /= 2
+        (edited / name).write_text(json.dumps(metrics))
+    else:  # still a valid estimates frame, every value NaN
+        states = pd.read_parquet(edited / name)
+        states.loc[:, :] = np.nan
+        states.to_parquet(edited / name)
+    assert main(["report", str(edited), "-o", str(tmp_path / "r")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{name} is not what the run wrote" in err[0] and "edited" in err[0], err
+    assert "estwork replay" in err[0]
     assert not (tmp_path / "r").exists()
 
 
