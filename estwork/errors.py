@@ -19,6 +19,7 @@ __all__ = [
     "NotInitializedError",
     "OosmError",
     "OutputError",
+    "ScenarioWarning",
     "SchemaError",
     "one_line",
     "show_warning_once",
@@ -72,6 +73,10 @@ class OutputError(EstworkError):
 
 class DataWarning(UserWarning):
     """The data was usable but something was dropped or repaired; the message says what."""
+
+
+class ScenarioWarning(DataWarning):
+    """A scenario runs but will not do what it says (a gust that starts after the flight ends)."""
 
 
 def one_line(text: str) -> str:

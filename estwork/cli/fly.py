@@ -303,8 +303,9 @@ def divergence_check(
     return check
 
 
-def _scores_dict(s: Any) -> dict[str, float | None]:
-    return dict(s.as_dict()) if s is not None else {}
+def _scores_dict(s: ContestScores | None) -> dict[str, Any]:
+    """The scores' ``metrics.json`` keys, with ``settled`` and ``final_position_error_m``."""
+    return {**s.as_dict(), **s.settling_dict()} if s is not None else {}
 
 
 def flight_scenario(args: argparse.Namespace) -> ScenarioParams:
@@ -347,6 +348,35 @@ def flight_scenario(args: argparse.Namespace) -> ScenarioParams:
     return scenario_from_args(args, scenario_of_log(load(path, cache=False), str(args.from_log)))
 
 
+SEED_NOTE_KEY = "seed_scores_note"
+"""``metrics.json`` key of why a flight's scores do not compare with the seed team's."""
+
+
+def _seed_comparison(sc: ScenarioParams) -> dict[str, Any]:
+    """The seed team's figures of the task ``sc`` is named after, and whether ``sc`` is that task.
+
+    Returns:
+        ``{}`` for a scenario that is no contest task; else ``seed_scores``, ``contest_task``
+        (false when ``sc`` differs from the shipped task in more than its noise seed and
+        controller, e.g. a ``--duration`` that cuts or misses the disturbance) and, then,
+        ``seed_scores_note`` saying what differs.
+    """
+    from estwork.control.scores import SEED_SCORES
+    from estwork.sim.scenario import task_difference
+
+    s0 = SEED_SCORES.get(sc.name)
+    if s0 is None:
+        return {}
+    out: dict[str, Any] = {"seed_scores": s0.as_dict()}
+    why = task_difference(sc)
+    out["contest_task"] = why is None
+    if why is not None:
+        out[SEED_NOTE_KEY] = (
+            f"not the contest task {sc.name} ({why}): not comparable with the seed team's figures"
+        )
+    return out
+
+
 SCENARIO_FILE = "scenario.toml"
 """The scenario a flight flew, in its folder (read back by ``--from``)."""
 
@@ -365,7 +395,7 @@ def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     from estwork.config import dump_toml
-    from estwork.control.scores import WINDOW_START_S, score_summary
+    from estwork.control.scores import WINDOW_START_S, limits_text, score_summary
     from estwork.errors import ConfigError, DataWarning, EstworkError
     from estwork.filters import make_filter, names
     from estwork.filters.tuning import GateTuning
@@ -407,9 +437,9 @@ def run(args: argparse.Namespace) -> int:
         if flown.stopped is not None:
             msg = f"flight {sc.name} on {mode} diverged {flown.stopped}; what was flown is in {args.out}"
             raise EstworkError(msg)
-        print(
-            f"{args.out}: {sc.name} on {mode}: {_score_line(flown.metrics, flown.metrics.get('seed_scores'))}"
-        )
+        line = _score_line(flown.metrics, flown.metrics.get("seed_scores"), flown.metrics.get(SEED_NOTE_KEY))
+        limits = limits_text(flown.metrics)
+        print(f"{args.out}: {sc.name} on {mode}: {line}" + (f"; {limits}" if limits else ""))
         return 0
     if sc.seed + args.seeds - 1 > MAX_SEED:
         msg = (
@@ -433,9 +463,17 @@ def run(args: argparse.Namespace) -> int:
         **{f"{k}_{stat}": v[stat] for k, v in summary.items() for stat in ("mean", "worst")},
         "per_seed": {str(s): _scores_dict(f.scores) for s, f in flights.items()},
     }
+    unsettled = {
+        str(s): f.scores.final_position_error_m
+        for s, f in flights.items()
+        if f.scores is not None and f.scores.settled is False
+    }
+    if unsettled:  # settling_time_s_mean and _worst are null (inf): these seeds never settled
+        metrics["unsettled"] = unsettled
     first = next(iter(flights.values())).metrics
-    if "seed_scores" in first:
-        metrics["seed_scores"] = first["seed_scores"]
+    for key in ("seed_scores", "contest_task", SEED_NOTE_KEY):
+        if key in first:
+            metrics[key] = first[key]
     if diverged:
         metrics["diverged"] = diverged
     with atomic_dir(args.out, FLIGHTS_KIND, marker={"scenario": sc.name, "seeds": seeds}) as tmp:
@@ -448,8 +486,12 @@ def run(args: argparse.Namespace) -> int:
     shutil.rmtree(partial, ignore_errors=True)
     s0 = metrics.get("seed_scores")
     for stat in ("mean", "worst"):
-        line = {k: v[stat] for k, v in summary.items()}
-        print(f"{args.out}: {sc.name} on {mode}, {len(seeds)} seeds, {stat}: {_score_line(line, s0)}")
+        shown: dict[str, Any] = {k: v[stat] for k, v in summary.items()}
+        if unsettled:
+            errors = [e for e in unsettled.values() if e is not None]
+            shown |= {"settled": False, "final_position_error_m": max(errors) if errors else None}
+        text = _score_line(shown, s0, metrics.get(SEED_NOTE_KEY))
+        print(f"{args.out}: {sc.name} on {mode}, {len(seeds)} seeds, {stat}: {text}")
     if diverged:
         s, why = next(iter(diverged.items()))
         msg = (
@@ -553,7 +595,7 @@ def _reused(record: Path, key: str, out: Path) -> _Flown | None:
         if doc.get("key") != key or not is_complete(out, FLIGHT_KIND):
             return None
         metrics = json.loads((out / "metrics.json").read_text(encoding="utf-8"))
-        scores = None if doc["scores"] is None else ContestScores(**doc["scores"])
+        scores = None if doc["scores"] is None else ContestScores.from_dict(doc["scores"])
         return _Flown(metrics, scores, doc["stopped"])
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return None
@@ -588,7 +630,7 @@ def _fly_folder(
     """
     from estwork.cli import progress_enabled
     from estwork.config import dump_toml, to_mapping
-    from estwork.control.scores import SEED_SCORES
+    from estwork.control.scores import limits_text
     from estwork.eval import metrics, with_nees
     from estwork.eval.metrics import truth_at_estimates
     from estwork.filters import make_filter
@@ -667,11 +709,11 @@ def _fly_folder(
         close()
     flight, log = result.sim.flight, result.sim.log
     result_metrics: dict[str, Any] = {"scenario": sc.name, **_scores_dict(result.scores)}
-    s0 = SEED_SCORES.get(sc.name)
-    if s0 is not None:
-        result_metrics["seed_scores"] = s0.as_dict()
-    if result.stopped is not None:
-        result_metrics["diverged"] = result.stopped
+    result_metrics |= _seed_comparison(sc) | result.limits.as_dict()
+    limits = limits_text(result_metrics)
+    stopped = result.stopped if result.stopped is None or limits is None else f"{result.stopped} ({limits})"
+    if stopped is not None:
+        result_metrics["diverged"] = stopped
     est: Estimates | None = None
     truth = None
     if live is not None and live.replayer is not None:
@@ -700,13 +742,13 @@ def _fly_folder(
             log.truth if log.truth is not None and len(log.truth) >= 2 else None
         )  # a flight stopped at once
         est = with_nees(est, truth)
-        if result.stopped is None:  # a flight cut short says so already
+        if stopped is None:  # a flight cut short says so already
             warn_unused(log, est)
         result_metrics |= {"estimation": metrics(est, truth)}
     with atomic_dir(
         out,
         FLIGHT_KIND,
-        marker={"scenario": sc.name, **({"diverged": result.stopped} if result.stopped else {})},
+        marker={"scenario": sc.name, **({"diverged": stopped} if stopped else {})},
     ) as tmp:
         flight.to_parquet(tmp / "flight.parquet")
         save(log, tmp / "log", format="parquet")
@@ -726,10 +768,10 @@ def _fly_folder(
     if resumable:
         from estwork.outputs import write_atomic_text
 
-        scores = None if result.scores is None else result.scores.as_dict()
-        doc = {"key": key, "scores": scores, "stopped": result.stopped}
+        scores = None if result.scores is None else _scores_dict(result.scores)
+        doc = {"key": key, "scores": scores, "stopped": stopped}
         write_atomic_text(record, json.dumps(doc, sort_keys=True) + "\n")  # inf kept (never settles)
-    return _Flown(result_metrics, result.scores, result.stopped)
+    return _Flown(result_metrics, result.scores, stopped)
 
 
 def _fmt(v: float | None, unit: str) -> str:
@@ -737,8 +779,18 @@ def _fmt(v: float | None, unit: str) -> str:
     return "—" if v is None or not math.isfinite(v) else f"{v:.{digits}f} {unit}"
 
 
-def _score_line(m: dict[str, Any], s0: dict[str, Any] | None) -> str:
-    """``position RMS … (seed …), ω RMS … (seed …), settling … (seed …)``."""
+def _settling(m: dict[str, Any]) -> str:
+    """The settling time, ``never (… m off at the end …)`` when it was never reached, ``—`` in still air."""
+    from estwork.control.scores import never_settled_text
+
+    if m.get("settled") is False:
+        return never_settled_text(m.get("final_position_error_m"))
+    return _fmt(m.get("settling_time_s"), "s")
+
+
+def _score_line(m: dict[str, Any], s0: dict[str, Any] | None, note: str | None = None) -> str:
+    """``position RMS … (seed …), ω RMS … (seed …), settling … (seed …)``, and ``note`` (why the
+    seed team's figures do not compare) after a ``;``."""
     parts = []
     for key, name, unit in (
         ("position_rms_m", "position RMS", "m"),
@@ -746,8 +798,9 @@ def _score_line(m: dict[str, Any], s0: dict[str, Any] | None) -> str:
         ("settling_time_s", "settling", "s"),
     ):
         seed_v = None if s0 is None else s0.get(key)
-        parts.append(f"{name} {_fmt(m.get(key), unit)} (seed {_fmt(seed_v, unit)})")
-    return ", ".join(parts)
+        value = _settling(m) if key == "settling_time_s" else _fmt(m.get(key), unit)
+        parts.append(f"{name} {value} (seed {_fmt(seed_v, unit)})")
+    return ", ".join(parts) + (f"; {note}" if note else "")
 
 
 def _strict_json(value: object) -> object:

@@ -48,6 +48,9 @@ def scenario_from_args(args: argparse.Namespace, base: ScenarioParams | None = N
         args: Parsed options (``scenario``, ``seed``, ``duration``).
         base: The scenario to apply the options to instead of ``args.scenario`` (``fly --from``).
 
+    Warns:
+        ScenarioWarning: The scenario's gust starts at or after the end of the flight.
+
     Raises:
         ConfigError: The scenario is unknown or an option makes it invalid.
     """
@@ -55,6 +58,7 @@ def scenario_from_args(args: argparse.Namespace, base: ScenarioParams | None = N
 
     from estwork.errors import ConfigError
     from estwork.sim import load_scenario
+    from estwork.sim.scenario import warn_unfelt_wind
 
     sc = base if base is not None else load_scenario(args.scenario)
     try:
@@ -65,6 +69,7 @@ def scenario_from_args(args: argparse.Namespace, base: ScenarioParams | None = N
     except ValueError as err:
         msg = f"Invalid option: {err}"
         raise ConfigError(msg) from None
+    warn_unfelt_wind(sc)
     return sc
 
 

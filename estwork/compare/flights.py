@@ -6,7 +6,8 @@ the table of the README is made from flights flown once.  The compare folder::
 
     DIR/.estwork.json   kind "flight-compare", with the runs
     DIR/results.csv     one row per flight: task, position loop, gains, seeds, the scores
-                        (mean over seeds; ``*_worst`` the largest), the seed team's, diverged
+                        (mean over seeds; ``*_worst`` the largest), the seed team's, diverged,
+                        unsettled_seeds and final_position_error_m, seed_note
     DIR/results.md      the same as a Markdown table, one block per task with the seed
                         team's figures first
 """
@@ -23,6 +24,7 @@ from typing import Any
 import pandas as pd
 
 from estwork.config import read_toml
+from estwork.control.scores import never_settled_text
 from estwork.errors import DataError
 from estwork.outputs import atomic_dir, check_output, read_marker
 
@@ -88,7 +90,9 @@ def flight_row(path: Path) -> dict[str, Any]:
 
     Returns:
         ``run, task, loop, gains, seeds`` (count), the three scores, their ``_worst``, the seed
-        team's as ``seed_team_<key>``, ``diverged`` (the first cause, or "").
+        team's as ``seed_team_<key>``, ``diverged`` (the first cause, or ""), ``unsettled_seeds``
+        (how many flights never settled) with the largest ``final_position_error_m`` among them,
+        and ``seed_note`` (why the seed team's figures do not compare, or "").
 
     Raises:
         DataError: Not a complete flight folder, or its files do not read.
@@ -123,15 +127,27 @@ def flight_row(path: Path) -> dict[str, Any]:
             row[f"{key}_worst"] = _number(metrics.get(f"{key}_worst"))
         causes = metrics.get("diverged") or {}
         row["diverged"] = next(iter(causes.values()), "") if isinstance(causes, dict) else str(causes)
+        row |= _unsettled_of_seeds(metrics)
     else:
         row["seeds"] = 1
         for key in SCORE_KEYS:
             row[key] = _number(metrics.get(key))
             row[f"{key}_worst"] = row[key]
         row["diverged"] = str(metrics.get("diverged") or "")
+        never = metrics.get("settled") is False
+        row["unsettled_seeds"] = int(never)
+        row["final_position_error_m"] = _number(metrics.get("final_position_error_m")) if never else None
     for key in SCORE_KEYS:
         row[f"seed_team_{key}"] = _number(seed_team.get(key))
+    row["seed_note"] = str(metrics.get("seed_scores_note") or "")
     return row
+
+
+def _unsettled_of_seeds(metrics: dict[str, Any]) -> dict[str, Any]:
+    """``unsettled_seeds`` (how many seeds never settled), the largest ``final_position_error_m`` of them."""
+    unsettled = metrics.get("unsettled") or {}
+    errors = [e for e in (_number(v) for v in unsettled.values()) if e is not None]
+    return {"unsettled_seeds": len(unsettled), "final_position_error_m": max(errors) if errors else None}
 
 
 def flight_table(runs: Sequence[Path]) -> pd.DataFrame:
@@ -145,11 +161,32 @@ def _cell(value: Any, key: str) -> str:
     return f"{value:.2f}" if key == "settling_time_s" else f"{value:.4f}"
 
 
+def _missing(value: Any) -> bool:
+    return value is None or (isinstance(value, float) and math.isnan(value))
+
+
+def _score_cell(r: Any, key: str) -> str:
+    """One score of a flight's row: ``mean (worst)`` for several seeds, ``never (…)`` for a settling
+    time some seed never reached (its mean and worst are then never too), bold below the seed team's."""
+    if key == "settling_time_s" and r["unsettled_seeds"]:
+        final = None if _missing(r["final_position_error_m"]) else float(r["final_position_error_m"])
+        return never_settled_text(final)
+    text = _cell(r[key], key)
+    if r["seeds"] > 1:
+        text += f" ({_cell(r[f'{key}_worst'], key)})"
+    target, value = r[f"seed_team_{key}"], r[f"{key}_worst"]
+    if text != "—" and not r["seed_note"] and not _missing(target) and not _missing(value) and value < target:
+        text = f"**{text}**"
+    return text
+
+
 def markdown_table(table: pd.DataFrame) -> str:
     """The scores as a Markdown table: per task the seed team's row, then each flight.
 
-    A flight whose figure is below the seed team's has it in bold; several seeds show
-    ``mean (worst)``; a diverged flight says so in the last column.
+    A flight whose figure is below the seed team's has it in bold, unless the flight is not the
+    contest task (its ``seed_scores_note``, shown in the last column); several seeds show
+    ``mean (worst)``; a settling time never reached shows ``never (… m off at the end …)`` (``—``:
+    no disturbance); a diverged flight says so in the last column.
     """
     head = ["task", "position loop on", *(_HEADINGS[k] for k in SCORE_KEYS), "seeds", "gains", "note"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -159,23 +196,9 @@ def markdown_table(table: pd.DataFrame) -> str:
         if any(t != "—" for t in team):
             lines.append(f"| {task} | (seed team) | " + " | ".join(team) + " | | | |")
         for _, r in rows.iterrows():
-            cells = []
-            for k in SCORE_KEYS:
-                text = _cell(r[k], k)
-                if r["seeds"] > 1:
-                    text += f" ({_cell(r[f'{k}_worst'], k)})"
-                target = r[f"seed_team_{k}"]
-                value = r[f"{k}_worst"]
-                if (
-                    text != "—"
-                    and target is not None
-                    and not pd.isna(target)
-                    and value is not None
-                    and value < target
-                ):
-                    text = f"**{text}**"
-                cells.append(text)
-            note = f"diverged {r['diverged']}" if r["diverged"] else ""
+            cells = [_score_cell(r, k) for k in SCORE_KEYS]
+            notes = [f"diverged {r['diverged']}" if r["diverged"] else "", r["seed_note"]]
+            note = "; ".join(n for n in notes if n)
             lines.append(
                 f"| {task} | {r['loop']} | "
                 + " | ".join(cells)

@@ -13,8 +13,9 @@ Times are relative to the first sample (``t_ns[0]`` is the start of the flight).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
 
@@ -22,12 +23,18 @@ from estwork.typing import FloatArray, IntArray
 
 __all__ = [
     "SEED_SCORES",
+    "SETTLING_BAND_M",
     "WINDOW_START_S",
     "ContestScores",
     "contest_scores",
+    "limits_text",
+    "never_settled_text",
     "score_summary",
     "settling_time",
 ]
+
+SETTLING_BAND_M = 0.05
+"""Half-width of the settling band around the reference [m] (DESIGN §7)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -39,11 +46,21 @@ class ContestScores:
         angular_velocity_rms_radps: RMS of ``‖ω‖`` over the window [rad/s].
         settling_time_s: Seconds from the disturbance onset until the error stays inside the
             band; ``None`` without a disturbance, ``inf`` when it never settles.
+        final_position_error_m: ``‖p − p_ref‖`` at the last sample [m] (None when not known,
+            as for the seed team's figures).
     """
 
     position_rms_m: float
     angular_velocity_rms_radps: float
     settling_time_s: float | None
+    final_position_error_m: float | None = None
+
+    @property
+    def settled(self) -> bool | None:
+        """True when it settled, False when it never did, None without a disturbance."""
+        if self.settling_time_s is None:
+            return None
+        return math.isfinite(self.settling_time_s)
 
     def as_dict(self) -> dict[str, float | None]:
         """The ``metrics.json`` keys (DESIGN §10) and their values."""
@@ -52,6 +69,24 @@ class ContestScores:
             "angular_velocity_rms_radps": self.angular_velocity_rms_radps,
             "settling_time_s": self.settling_time_s,
         }
+
+    def settling_dict(self) -> dict[str, bool | float | None]:
+        """``settled`` (true, false, or None without a disturbance) and ``final_position_error_m``.
+
+        They tell a flight that never settled (``settling_time_s`` ``inf``, null in strict JSON)
+        from one that had nothing to settle from (``settling_time_s`` None).
+        """
+        return {"settled": self.settled, "final_position_error_m": self.final_position_error_m}
+
+    @classmethod
+    def from_dict(cls, doc: Mapping[str, Any]) -> ContestScores:
+        """The scores of :meth:`as_dict` (and ``final_position_error_m``); other keys are ignored.
+
+        Raises:
+            KeyError: One of the three contest keys is missing.
+        """
+        names = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in doc.items() if k in names})
 
 
 SEED_SCORES: dict[str, ContestScores] = {
@@ -64,6 +99,40 @@ SEED_SCORES: dict[str, ContestScores] = {
 
 WINDOW_START_S = 10.0
 """Start of the position-RMS window after the first sample [s] (DESIGN §7)."""
+
+
+def never_settled_text(final_position_error_m: float | None, band_m: float = SETTLING_BAND_M) -> str:
+    """How a settling time that was never reached is shown: ``never (0.33 m off at the end)``.
+
+    Args:
+        final_position_error_m: ``‖p − p_ref‖`` at the end of the flight [m], None when unknown.
+        band_m: The settling band [m].
+    """
+    if final_position_error_m is None or not math.isfinite(final_position_error_m):
+        return f"never (outside the {band_m:g} m band at the end)"
+    return f"never ({final_position_error_m:.2f} m off at the end, band {band_m:g} m)"
+
+
+def limits_text(metrics: Mapping[str, Any]) -> str | None:
+    """``at the tilt limit 2.00 s from 12.20 s, rotors at their speed limit 0.10 s from …``.
+
+    Args:
+        metrics: A flight's ``metrics.json``: ``tilt_limit_s``, ``tilt_limit_from_s``,
+            ``rotor_speed_limit_s``, ``rotor_speed_limit_from_s`` [s]
+            (:meth:`estwork.sim.closed_loop.LimitTimes.as_dict`).
+
+    Returns:
+        The text, None when the flight was never at a limit (or the keys are absent).
+    """
+    parts = []
+    for key, what in (
+        ("tilt_limit", "at the tilt limit"),
+        ("rotor_speed_limit", "rotors at their speed limit"),
+    ):
+        held_s, from_s = metrics.get(f"{key}_s"), metrics.get(f"{key}_from_s")
+        if isinstance(held_s, int | float) and held_s > 0 and isinstance(from_s, int | float):
+            parts.append(f"{what} {held_s:.2f} s from {from_s:.2f} s")
+    return ", ".join(parts) or None
 
 
 def settling_time(t_s: FloatArray, error_m: FloatArray, onset_s: float, band_m: float) -> float:
@@ -101,7 +170,7 @@ def contest_scores(
     *,
     window_start_s: float = WINDOW_START_S,
     disturbance_onset_s: float | None = None,
-    band_m: float = 0.05,
+    band_m: float = SETTLING_BAND_M,
 ) -> ContestScores:
     """The contest scores of a flight.
 
@@ -117,7 +186,7 @@ def contest_scores(
         band_m: Settling band [m].
 
     Returns:
-        The three figures.
+        The three figures and the error at the last sample.
 
     Raises:
         ValueError: On mismatched shapes or an empty window.
@@ -144,6 +213,7 @@ def contest_scores(
         float(np.sqrt(np.mean(err[window] ** 2))),
         float(np.sqrt(np.mean(rate[window] ** 2))),
         settle,
+        float(err[-1]),
     )
 
 

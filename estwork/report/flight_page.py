@@ -23,6 +23,7 @@ import matplotlib.pyplot as plt
 import pandas as pd
 
 from estwork.config import read_toml
+from estwork.control.scores import limits_text, never_settled_text
 from estwork.errors import DataError
 from estwork.replay.rundir import RunFolder
 from estwork.report import flight as ff
@@ -126,17 +127,35 @@ def _fmt(value: Any, unit: str) -> str:
     return f"{value:.2f} {unit}" if unit == "s" else f"{value:.4f} {unit}"
 
 
+def _value(metrics: dict[str, Any], key: str, unit: str) -> str:
+    """A score as shown: ``never (…)`` for a settling time never reached, ``—`` for none."""
+    if key == "settling_time_s" and metrics.get("settled") is False:
+        return never_settled_text(metrics.get("final_position_error_m"))
+    return _fmt(metrics.get(key), unit)
+
+
+def _below_seed(metrics: dict[str, Any], key: str, seed_value: Any) -> str:
+    """``yes``/``no`` against the seed team's figure; ``not compared`` when the flight is not the task."""
+    if not isinstance(seed_value, int | float):
+        return "—"
+    if metrics.get("seed_scores_note"):
+        return "not compared"
+    if key == "settling_time_s" and metrics.get("settled") is False:
+        return "no"
+    v = metrics.get(key)
+    if isinstance(v, int | float) and math.isfinite(float(v)):
+        return "yes" if v < seed_value else "no"
+    return "—"
+
+
 def _score_table(metrics: dict[str, Any]) -> str:
     seed = metrics.get("seed_scores") or {}
     rows = []
     for key, name, unit in SCORES:
-        v, s = metrics.get(key), seed.get(key)
-        better = "—"
-        if isinstance(v, int | float) and isinstance(s, int | float):
-            better = "yes" if v < s else "no"
+        s = seed.get(key)
         rows.append(
-            f"<tr><td>{html.escape(name)} ({key})</td><td>{_fmt(v, unit)}</td><td>{_fmt(s, unit)}</td>"
-            f"<td>{better}</td></tr>"
+            f"<tr><td>{html.escape(name)} ({key})</td><td>{html.escape(_value(metrics, key, unit))}</td>"
+            f"<td>{_fmt(s, unit)}</td><td>{_below_seed(metrics, key, s)}</td></tr>"
         )
     head = "<thead><tr><th>score</th><th>this flight</th><th>seed team</th><th>below seed</th></tr></thead>"
     return f"<table id=scores>{head}<tbody>{''.join(rows)}</tbody></table>"
@@ -176,6 +195,13 @@ def write_flight_report(folder: Path) -> Path:
         "on the true state; settling = time from the wind onset until ‖p − p_ref‖ stays inside 0.05 m.</p>",
         _score_table(metrics),
     ]
+    if metrics.get("seed_scores_note"):
+        parts.append(
+            f"<p class=note id=seed-note><b>{html.escape(str(metrics['seed_scores_note']))}</b>.</p>"
+        )
+    limits = limits_text(metrics)
+    if limits:
+        parts.append(f"<p class=note id=limits>Saturation: {html.escape(limits)}.</p>")
     est = metrics.get("estimation")
     if isinstance(est, dict):
         keys = ("position_rmse_m", "velocity_rmse_mps", "nees_in_band_fraction", "nis_in_band_fraction")

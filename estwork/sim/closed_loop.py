@@ -50,7 +50,19 @@ from estwork.sim.wind import Wind
 from estwork.typing import FloatArray
 from estwork.vehicle import hover_rotor_speed
 
-__all__ = ["ClosedLoopResult", "OnlineEstimator", "StopCheck", "disturbance_onset_s", "fly"]
+__all__ = [
+    "ROTOR_LIMIT_FRACTION",
+    "ClosedLoopResult",
+    "LimitTimes",
+    "OnlineEstimator",
+    "StopCheck",
+    "disturbance_onset_s",
+    "fly",
+    "limit_times",
+]
+
+ROTOR_LIMIT_FRACTION = 0.999
+"""A rotor at this fraction of ``max_rotor_speed_radps`` or faster counts as at its limit."""
 
 StopCheck = Callable[[float, FloatArray, FloatArray], str | None]
 """``(t_s, state, p_ref_w) -> cause or None``: called after each IMU period on the true state
@@ -70,6 +82,71 @@ class OnlineEstimator(Protocol):
     def estimate(self) -> Estimate: ...
 
 
+@dataclass(frozen=True, slots=True)
+class LimitTimes:
+    """How long a flight spent at its actuator limits (IMU periods at the limit × period).
+
+    Attributes:
+        tilt_s: Time the commanded roll or pitch was at ``controller.max_tilt_rad`` [s].
+        tilt_from_s: First time it was [s] (None when never).
+        rotor_speed_s: Time a rotor ran at its speed limit (:data:`ROTOR_LIMIT_FRACTION`) [s].
+        rotor_speed_from_s: First time one did [s] (None when never).
+        max_tilt_rad: The tilt limit [rad].
+    """
+
+    tilt_s: float = 0.0
+    tilt_from_s: float | None = None
+    rotor_speed_s: float = 0.0
+    rotor_speed_from_s: float | None = None
+    max_tilt_rad: float = 0.5
+
+    def as_dict(self) -> dict[str, float | None]:
+        """The ``metrics.json`` keys: ``tilt_limit_s``, ``rotor_speed_limit_s`` and when each began."""
+        return {
+            "tilt_limit_s": self.tilt_s,
+            "tilt_limit_from_s": self.tilt_from_s,
+            "rotor_speed_limit_s": self.rotor_speed_s,
+            "rotor_speed_limit_from_s": self.rotor_speed_from_s,
+        }
+
+
+def limit_times(
+    t_s: FloatArray,
+    tilt_cmd_rad: FloatArray,
+    rotor_speeds_radps: FloatArray,
+    max_tilt_rad: float,
+    max_rotor_speed_radps: float,
+) -> LimitTimes:
+    """The time a flight spent at the tilt limit and at the rotor-speed limit.
+
+    Args:
+        t_s: Sample times from the start [s], shape (N,), evenly spaced.
+        tilt_cmd_rad: Commanded roll and pitch [rad], shape (N, 2) (NaN where there is none).
+        rotor_speeds_radps: Rotor speeds [rad/s], shape (N, rotors).
+        max_tilt_rad: The controller's tilt limit [rad].
+        max_rotor_speed_radps: The rotors' speed limit [rad/s].
+
+    Returns:
+        Each time as the number of samples at the limit times the sample period.
+    """
+    dt_s = float(t_s[1] - t_s[0]) if len(t_s) > 1 else 0.0
+    with np.errstate(invalid="ignore"):
+        tilted = np.max(np.abs(np.nan_to_num(tilt_cmd_rad)), axis=1) >= max_tilt_rad * (1.0 - 1e-9)
+    saturated = np.max(rotor_speeds_radps, axis=1) >= ROTOR_LIMIT_FRACTION * max_rotor_speed_radps
+
+    def first(mask: FloatArray) -> float | None:
+        hits = np.flatnonzero(mask)
+        return float(t_s[hits[0]]) if len(hits) else None
+
+    return LimitTimes(
+        float(np.count_nonzero(tilted)) * dt_s,
+        first(tilted),
+        float(np.count_nonzero(saturated)) * dt_s,
+        first(saturated),
+        max_tilt_rad,
+    )
+
+
 @dataclass(frozen=True)
 class ClosedLoopResult:
     """A closed-loop flight.
@@ -83,6 +160,7 @@ class ClosedLoopResult:
         scores: The contest scores of the true flight (DESIGN §7); None when a stopped
             flight ends before the RMS window.
         stopped: Why the flight stopped early (``"at 12.34 s: …"``), None when it flew to the end.
+        limits: How long the flight spent at the tilt and rotor-speed limits.
     """
 
     sim: SimResult
@@ -90,6 +168,7 @@ class ClosedLoopResult:
     attitude: pd.DataFrame
     scores: ContestScores | None
     stopped: str | None = None
+    limits: LimitTimes = LimitTimes()
 
 
 def disturbance_onset_s(sc: ScenarioParams) -> float | None:
@@ -285,4 +364,11 @@ def fly(
         if estimator is None
         else pd.DataFrame(est_pv[1:], index=index[1:], columns=["px", "py", "pz", "vx", "vy", "vz"])
     )
-    return ClosedLoopResult(sim, estimates, attitude, scores, stopped)
+    limits = limit_times(
+        (index.to_numpy() - index[0]) * 1e-9,
+        f[["roll_cmd", "pitch_cmd"]].to_numpy(),
+        states[:, 13:],
+        gains.controller.max_tilt_rad,
+        vp.max_rotor_speed_radps,
+    )
+    return ClosedLoopResult(sim, estimates, attitude, scores, stopped, limits)

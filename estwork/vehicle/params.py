@@ -59,6 +59,21 @@ class VehicleParams:
         if any(d not in (-1, 1) for d in self.rotor_directions):
             msg = "rotor_directions must be +1 or -1"
             raise ValueError(msg)
+        self._require_lift()
+
+    def _require_lift(self) -> None:
+        """Refuse a vehicle whose weight is more than its rotors can lift at their speed limit."""
+        weight_n = self.mass_kg * self.gravity_mps2
+        max_thrust_n = self.n_rotors * self.thrust_constant * self.max_rotor_speed_radps**2
+        if weight_n > max_thrust_n:
+            msg = (
+                f"mass_kg = {self.mass_kg:g} needs {weight_n:.2f} N of thrust to hover, more than the "
+                f"{max_thrust_n:.2f} N its {self.n_rotors} rotors give at max_rotor_speed_radps = "
+                f"{self.max_rotor_speed_radps:g} (thrust_constant = {self.thrust_constant:g}): at most "
+                f"{max_thrust_n / self.gravity_mps2:.3f} kg can fly; lower mass_kg or raise "
+                "max_rotor_speed_radps or thrust_constant"
+            )
+            raise ValueError(msg)
 
     @property
     def n_rotors(self) -> int:

@@ -444,3 +444,129 @@ def test_a_flight_on_truth_says_that_the_filter_it_was_given_is_not_used(
     assert "estwork: warning: --on-truth flies the position loop on the true state: --filter not used" in err
     assert main(["fly", "t3_1_hover", "--on-truth", "--duration", "10", "-q", "-o", str(out), "--force"]) == 0
     assert "not used" not in capsys.readouterr().err
+
+
+def test_a_flight_that_never_settles_is_told_from_one_without_a_disturbance(
+    flights: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "cut"  # the gust blows from 40 s to 42 s: at 41 s the vehicle is still off
+    assert main(["fly", "t3_3_gust", "--on-truth", "--duration", "41", "-q", "-o", str(out)]) == 0
+    line = capsys.readouterr().out
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["settling_time_s"] is None and m["settled"] is False and m["final_position_error_m"] > 0.05
+    never = f"never ({m['final_position_error_m']:.2f} m off at the end, band 0.05 m)"
+    assert f"settling {never}" in line and never in (out / "report.html").read_text()
+    still = json.loads((flights["truth"] / "metrics.json").read_text())
+    assert still["settling_time_s"] is None and still["settled"] is None
+    table = tmp_path / "table"
+    assert main(["compare", str(out), str(flights["truth"]), "-q", "-o", str(table)]) == 0
+    md = (table / "results.md").read_text()
+    assert f"| t3_3_gust | truth | {never} |" in md and "| t3_1_hover | truth | — |" in md
+
+
+def test_several_seeds_that_never_settle_say_so_in_the_summary_and_the_table(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "seeds"
+    argv = ["fly", "t3_3_gust", "--on-truth", "--duration", "41", "--seeds", "2", "-q", "-o", str(out)]
+    assert main(argv) == 0
+    lines = capsys.readouterr().out.splitlines()
+    summary = json.loads((out / "metrics.json").read_text())
+    assert summary["settling_time_s_mean"] is None and len(summary["unsettled"]) == 2
+    assert all("settling never (" in ln for ln in lines if " seeds, " in ln), lines
+    assert main(["compare", str(out), "-q", "-o", str(tmp_path / "table")]) == 0
+    assert "| never (" in (tmp_path / "table" / "results.md").read_text()
+
+
+def test_a_flight_that_is_not_the_task_is_never_a_win_over_the_seed_team(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "short"  # ends before the gust: a calm hover scored against the gust's figures
+    assert main(["fly", "t3_3_gust", "--on-truth", "--duration", "39", "-q", "-o", str(out)]) == 0
+    line = capsys.readouterr().out
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["position_rms_m"] < SEED_SCORES["t3_3_gust"].position_rms_m  # it would look like a win
+    assert m["contest_task"] is False and "duration_s 39, the task's 70" in m["seed_scores_note"]
+    assert m["seed_scores_note"] in line
+    report = (out / "report.html").read_text()
+    assert "not compared" in report and "yes" not in report.split("id=scores>")[1].split("</table>")[0]
+    table = tmp_path / "table"
+    assert main(["compare", str(out), "-q", "-o", str(table)]) == 0
+    row = (table / "results.md").read_text().splitlines()[-1]
+    assert "**" not in row and "not the contest task" in row, row
+
+
+def test_only_a_changed_noise_seed_or_controller_keeps_a_flight_the_contest_task() -> None:
+    from estwork.control.params import ControllerParams
+    from estwork.sim.scenario import task_difference
+
+    task = load_scenario("t3_3_gust")
+    assert task_difference(replace(task, seed=7, controller=ControllerParams(c_x=1.0))) is None
+    assert task_difference(replace(task, duration_s=39.0)) == "duration_s 39, the task's 70"
+    assert task_difference(replace(task, name="my_gust", duration_s=39.0)) is None  # no contest task
+
+
+def test_a_gust_that_starts_after_the_flight_ends_is_a_warning(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    scenario = tmp_path / "late.toml"
+    scenario.write_text(
+        'name = "late"\nduration_s = 10.0\n'
+        "[wind]\ngust_force_n = 3.0\ngust_start_s = 100.0\ngust_duration_s = 2.0\n"
+    )
+    assert main(["fly", str(scenario), "--on-truth", "-q", "-o", str(tmp_path / "run")]) == 0
+    err = capsys.readouterr().err
+    assert "estwork: warning: [wind] gust_start_s = 100 s" in err and "10 s flight" in err, err
+
+
+def test_a_vehicle_its_rotors_cannot_lift_is_one_line_at_load(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    scenario = tmp_path / "heavy.toml"
+    scenario.write_text('name = "heavy"\nduration_s = 10.0\n[vehicle]\nmass_kg = 5.0\n')
+    code = main(["fly", str(scenario), "--on-truth", "-q", "-o", str(tmp_path / "run")])
+    err = capsys.readouterr().err.strip()
+    assert code == 1 and len(err.splitlines()) == 1, err
+    assert "mass_kg = 5 needs 49.05 N" in err and "36.02 N" in err and "heavy.toml" in err, err
+    assert not (tmp_path / "run").exists()
+
+
+def _strong_gust(tmp_path: Path, gust_s: float, duration_s: float) -> Path:
+    """A 12 N gust from 2 s: more than the tilt limit of 0.5 rad can hold against."""
+    text = (Path(__file__).parents[2] / "estwork" / "sim" / "scenarios" / "t3_3_gust.toml").read_text()
+    text = text.replace('name = "t3_3_gust"', 'name = "strong_gust"').replace(
+        "duration_s = 70.0", f"duration_s = {duration_s}"
+    )
+    text = text.replace("gust_start_s = 40.0", "gust_start_s = 2.0").replace(
+        "gust_duration_s = 2.0", f"gust_duration_s = {gust_s}"
+    )
+    scenario = tmp_path / "strong_gust.toml"
+    scenario.write_text(text.replace("gust_force_n = 5.0", "gust_force_n = 12.0"))
+    return scenario
+
+
+def test_the_time_at_the_tilt_limit_is_in_the_metrics_and_the_summary(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "run"
+    argv = ["fly", str(_strong_gust(tmp_path, 2.0, 12.0)), "--on-truth", "--gains", "t3_3_gust", "-q"]
+    assert main([*argv, "-o", str(out)]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    flight = pd.read_parquet(out / "flight.parquet")
+    tilted = np.max(np.abs(flight[["roll_cmd", "pitch_cmd"]].fillna(0.0).to_numpy()), axis=1) >= 0.5 - 1e-9
+    assert m["tilt_limit_s"] == pytest.approx(0.01 * tilted.sum()) and m["tilt_limit_s"] > 0.5
+    assert m["rotor_speed_limit_s"] == 0.0 and m["rotor_speed_limit_from_s"] is None
+    assert f"at the tilt limit {m['tilt_limit_s']:.2f} s from {m['tilt_limit_from_s']:.2f} s" in (
+        capsys.readouterr().out
+    )
+
+
+def test_a_flight_that_diverges_at_the_tilt_limit_says_so(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "run"
+    argv = ["fly", str(_strong_gust(tmp_path, 20.0, 20.0)), "--on-truth", "--gains", "t3_3_gust", "-q"]
+    assert main([*argv, "-o", str(out)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "diverged at " in err and "at the tilt limit" in err, err
+    assert "at the tilt limit" in json.loads((out / "metrics.json").read_text())["diverged"]

@@ -116,3 +116,16 @@ def test_the_cli_tabulates_flights_and_refuses_a_mix_of_logs_and_flights(
     assert main(["compare", str(log), "-o", str(tmp_path / "nofilters"), "-q"]) == 1
     assert "--filters" in capsys.readouterr().err
     assert not (tmp_path / "mixed").exists() and not (tmp_path / "nofilters").exists()
+
+
+def test_a_flight_not_of_the_task_is_never_bold_and_one_that_never_settled_says_so(tmp_path: Path) -> None:
+    from estwork.compare.flights import markdown_table
+
+    truth = {"scenario": "t3_2_wind", "on_truth": True, "gains_file": "t3_2_wind"}
+    note = "not the contest task t3_2_wind (duration_s 20, the task's 70): not comparable"
+    short = _flight(tmp_path / "short", truth, _scores(0.001, 0.002, 1.0) | {"seed_scores_note": note})
+    never = _scores(0.02, 0.03, None) | {"settled": False, "final_position_error_m": 0.33}
+    table = pd.DataFrame([flight_row(short), flight_row(_flight(tmp_path / "never", truth, never))])
+    rows = markdown_table(table).splitlines()[-2:]
+    assert "**" not in rows[0] and note in rows[0], rows[0]
+    assert "| never (0.33 m off at the end, band 0.05 m) | **0.0200** |" in rows[1], rows[1]

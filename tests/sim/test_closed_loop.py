@@ -14,7 +14,7 @@ from estwork.filters.tuning import InitialTuning, load_tuning
 from estwork.replay.engine import replay
 from estwork.replay.live import LiveEstimator
 from estwork.sim import load_scenario
-from estwork.sim.closed_loop import disturbance_onset_s, fly
+from estwork.sim.closed_loop import disturbance_onset_s, fly, limit_times
 
 
 class _Recorder:
@@ -119,3 +119,20 @@ def test_scores_equal_a_recomputation_from_the_flight(name: str) -> None:
     )
     assert again == r.scores
     assert r.scores.settling_time_s is not None
+
+
+def test_the_time_at_the_limits_counts_the_samples_there() -> None:
+    t_s = np.arange(6) * 0.01
+    tilt = np.array([[np.nan, np.nan], [0.1, 0.5], [-0.5, 0.0], [0.2, 0.2], [0.0, -0.5], [0.0, 0.0]])
+    rotors = np.full((6, 6), 500.0)
+    rotors[3:5, 2] = 838.0
+    limits = limit_times(t_s, tilt, rotors, 0.5, 838.0)
+    assert limits.tilt_s == pytest.approx(0.03) and limits.tilt_from_s == pytest.approx(0.01)
+    assert limits.rotor_speed_s == pytest.approx(0.02) and limits.rotor_speed_from_s == pytest.approx(0.03)
+    none = limit_times(t_s, tilt * 0.0, rotors * 0.0, 0.5, 838.0)
+    assert none.as_dict() == {
+        "tilt_limit_s": 0.0,
+        "tilt_limit_from_s": None,
+        "rotor_speed_limit_s": 0.0,
+        "rotor_speed_limit_from_s": None,
+    }
