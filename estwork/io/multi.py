@@ -46,8 +46,8 @@ def load_sensors(
 
     Raises:
         DataError: No topic, a topic given twice, offsets that do not pair with the
-            topics, or what loading a single topic raises (a topic that is not in the
-            log names the pose topics that are).
+            topics, a later topic that the log's truth is read from, or what loading a single
+            topic raises (a topic that is not in the log names the pose topics that are).
     """
     topics = list(pose_topics)
     offsets = [float(v) for v in pose_time_offsets_s] or [0.0] * len(topics)
@@ -75,4 +75,13 @@ def load_sensors(
         )
         for topic, offset in zip(topics, offsets, strict=True)
     ]
+    truth_topic = logs[0].meta.truth_topic
+    if truth is None and truth_topic in topics[1:]:  # the first topic is never taken for the truth
+        k = topics.index(truth_topic) + 1
+        msg = (
+            f"{path}: topic {truth_topic!r} is both the log's truth and pose sensor {k} (--pose-topic "
+            f"number {k}): a sensor scored against itself says nothing; give the truth with --truth, "
+            "or leave that --pose-topic out"
+        )
+        raise DataError(msg)
     return with_pose_streams(logs[0], [lg.pose_streams[0] for lg in logs[1:]])

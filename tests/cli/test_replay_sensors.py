@@ -85,3 +85,17 @@ def test_one_pose_topic_runs_as_before(two_bag: Path, tmp_path: Path) -> None:
     m = json.loads((out / "metrics.json").read_text())
     assert "sensor1_topic" not in m
     assert "pose_topics" not in tomllib.loads((out / "config.toml").read_text())
+
+
+def test_the_truth_topic_given_as_a_second_pose_sensor_is_one_line(
+    two_bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from estwork.io import load
+
+    truth_topic = load(two_bag, pose_topic="/pose").meta.truth_topic
+    assert truth_topic
+    capsys.readouterr()
+    assert _replay(two_bag, tmp_path / "run", "--pose-topic", "/pose", "--pose-topic", truth_topic) == 1
+    err = capsys.readouterr().err.strip()
+    assert f"topic {truth_topic!r} is both the log's truth and pose sensor 2" in err and "\n" not in err
+    assert not (tmp_path / "run").exists()
