@@ -130,8 +130,15 @@ def calibrated_offset(args: argparse.Namespace, log: Log, tuning: Tuning) -> Off
 
 def undetermined(result: OffsetResult, args: argparse.Namespace, log: Log) -> str:
     """Why ``result`` does not fix the offset (its 95 % interval reaches the search range), or ""."""
+    from estwork.eval.time_offset import MIN_SCORED
+
     if result.identified:
         return ""
+    if result.measurements < MIN_SCORED:
+        return (
+            f"{log.meta.source}: only {result.measurements} pose measurement(s) of {log.meta.pose_topic} "
+            f"were scored (at least {MIN_SCORED} fix a clock offset): give a longer --calib-window or log"
+        )
     low, high = result.interval_s
     given = given_offset_s(args)  # the search ran around it: its range is relative to it
     lo_s, hi_s = args.offset_min + given, args.offset_max + given
@@ -216,9 +223,11 @@ def run(args: argparse.Namespace) -> int:
     why = undetermined(result, args, log)
     if why:
         warnings.warn(f'{why}; calibration.json says "identified": false', DataWarning, stacklevel=1)
-    interval = "open" if why else f"{low:+.5f} to {high:+.5f}"
+    interval = "open" if low is None or high is None else f"{low:+.5f} to {high:+.5f}"
+    std = body["pose_time_offset_std_s"]
     print(
         f"{args.out}: pose_time_offset_s {body['pose_time_offset_s']:+.5f} "
-        f"± {result.std_s:.5f} s (95 % interval {interval}; {result.measurements} measurements scored)"
+        f"± {'n/a' if std is None else f'{std:.5f}'} s (95 % interval {interval}; "
+        f"{result.measurements} measurements scored)"
     )
     return 0

@@ -49,6 +49,7 @@ from estwork.io.log import Log
 from estwork.replay.engine import DivergenceError, replay
 
 __all__ = [
+    "MIN_SCORED",
     "OffsetResult",
     "OffsetSearch",
     "estimate_pose_time_offset",
@@ -98,6 +99,10 @@ class OffsetSearch:
             raise DataError(msg)
 
 
+MIN_SCORED = 20
+"""Fewest scored pose measurements an offset is taken from (fewer: not identified)."""
+
+
 @dataclass(frozen=True, slots=True)
 class OffsetResult:
     """The estimated offset and the likelihood evaluations behind it.
@@ -127,14 +132,16 @@ class OffsetResult:
 
     @property
     def identified(self) -> bool:
-        """Whether the 95 % interval closes inside the search range (the data fix the offset)."""
-        return self.interval_s[0] is not None and self.interval_s[1] is not None
+        """Whether the data fix the offset: the 95 % interval closes inside the search range, on
+        at least :data:`MIN_SCORED` measurements."""
+        closed = self.interval_s[0] is not None and self.interval_s[1] is not None
+        return closed and self.measurements >= MIN_SCORED
 
     def as_dict(self) -> dict[str, object]:
         """The JSON form (``calibration.json``)."""
         return {
             "pose_time_offset_s": self.offset_s,
-            "pose_time_offset_std_s": self.std_s,
+            "pose_time_offset_std_s": self.std_s if self.identified and math.isfinite(self.std_s) else None,
             "pose_time_offset_interval95_s": list(self.interval_s),
             "identified": self.identified,
             "loglik": self.loglik,
@@ -418,8 +425,14 @@ def estimate_pose_time_offset(
     if values[best] > -float(res.fun):  # the refinement never does worse than the grid
         tau = float(grid[best])
     h = s.curvature_step_s
-    l0, lp, lm = evaluate(tau), evaluate(tau + h), evaluate(tau - h)
+    # the second difference on three offsets inside the search range (moved in from an end)
+    c = min(max(tau, s.min_s + h), s.max_s - h) if s.max_s - s.min_s >= 2 * h else tau
+    l0, lp, lm = evaluate(c), evaluate(c + h), evaluate(c - h)
     curvature = (lp - 2.0 * l0 + lm) / (h * h)
+    best_k = max(score.cache, key=lambda k: score.cache[k])
+    if score.cache[best_k] > score(tau):  # an evaluation beside the refinement did better
+        tau = best_k / _NS
+    l0 = score(tau)
     offsets = sorted(score.cache)
     offsets_s = np.array([k / _NS for k in offsets])
     interval = lr_interval(

@@ -471,3 +471,34 @@ def test_an_offset_beyond_the_range_is_told_apart_from_a_log_that_moves_too_litt
     err = capsys.readouterr().err
     assert "highest at the end of the range (-0.06 s)" in err and "moves too little" not in err, err
     assert "--init truth" not in err.split("highest", 1)[1]  # the replay already starts from the truth
+    body = json.loads((tmp_path / "c" / "calibration.json").read_text())
+    assert body["identified"] is False and body["pose_time_offset_std_s"] is None
+    assert body["pose_time_offset_s"] == pytest.approx(-0.06)
+    assert (
+        min(body["curve"]["offset_s"]) >= -0.06 and max(body["curve"]["offset_s"]) <= 0.06
+    )  # no point outside
+    low, high = body["pose_time_offset_interval95_s"]
+    assert low is None and high is not None and high >= body["pose_time_offset_s"]  # it holds the estimate
+
+
+def test_an_offset_from_too_few_measurements_is_not_identified_and_auto_refuses(
+    tmp_path: Path, fast_flight: Log, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from estwork.cli import main
+    from estwork.eval.time_offset import MIN_SCORED
+    from estwork.io import save
+
+    sparse = dataclasses.replace(fast_flight, pose=fast_flight.pose.iloc[::12])  # a pose every 0.6 s
+    bag = save(sparse, tmp_path / "sparse.bag", format="ros1")
+    args = ["--filter", "ekf", "--init", "truth", *known_start_config(tmp_path), "--calib-window", "6"]
+    capsys.readouterr()
+    assert main(["calibrate", str(bag), "-o", str(tmp_path / "cal"), *args]) == 0
+    err = capsys.readouterr().err
+    body = json.loads((tmp_path / "cal" / "calibration.json").read_text())
+    assert body["measurements_scored"] < MIN_SCORED
+    assert body["identified"] is False and body["pose_time_offset_std_s"] is None
+    assert f"were scored (at least {MIN_SCORED} fix a clock offset)" in err
+    run = tmp_path / "run"
+    argv = ["replay", str(bag), "--oosm", "reprocess", "--quiet", "--pose-time-offset", "auto", *args]
+    assert main([*argv, "-o", str(run)]) == 1
+    assert "--pose-time-offset auto" in capsys.readouterr().err and not run.exists()
