@@ -10,10 +10,16 @@ import argparse
 import shlex
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from estwork.cli.info import add_log_options
 from estwork.cli.names import filter_list, strategy_list
 from estwork.cli.options import BACKEND_CHOICES, MAX_JOBS, AppendOnce, StoreOnce, bounded_int, vector3
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+    from estwork.compare import Grid
 
 __all__ = ["add_arguments", "run"]
 
@@ -102,6 +108,18 @@ def _run_flights(args: argparse.Namespace) -> int:
     return 0
 
 
+def _grid_point(best: pd.Series, grid: Grid | None) -> str:
+    """``, key = value, ...`` of the job's grid point (its results columns), "" without a grid."""
+    if grid is None:
+        return ""
+    parts = []
+    for column in (axis.column for axis in grid.axes):
+        value = best.get(column)
+        shown = f"{value:.4g}" if isinstance(value, float) else str(value)
+        parts.append(f"{column} = {shown}")
+    return "".join(f", {p}" for p in parts)
+
+
 def run(args: argparse.Namespace) -> int:
     """Plan, run (or resume) and tabulate the compare; or tabulate flight folders."""
     from estwork.cli import progress_enabled
@@ -171,7 +189,7 @@ def run(args: argparse.Namespace) -> int:
         best = table.sort_values("position_rmse_m", na_position="last").iloc[0]
         print(
             f"lowest position_rmse_m {best['position_rmse_m']:.4g} m: {best['filter']}/{best['oosm']} "
-            f"({best['config']}, job {best['job_id']})"
+            f"({best['config']}{_grid_point(best, spec.grid)}, job {best['job_id']})"
         )
     if result.failed:
         first = table.loc[table["status"] == "failed", "error"].iloc[0]

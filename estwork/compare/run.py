@@ -308,17 +308,30 @@ def _write_marker(out: Path, *, complete: bool, jobs: int, failed: int) -> None:
     write_atomic_text(out / MARKER, json.dumps(doc, indent=1, sort_keys=True) + "\n")
 
 
+def _grid_rank(job: Job, spec: CompareSpec) -> tuple[int, ...]:
+    """Where the job's grid point comes in the grid file: the place of its value on each axis."""
+    if spec.grid is None:
+        return ()
+    ranks = []
+    for axis in spec.grid.axes:
+        values = [list(v) if isinstance(v, tuple) else v for v in axis.values]
+        value = job.params.get(axis.column)
+        ranks.append(values.index(value) if value in values else len(values))
+    return tuple(ranks)
+
+
 def _spec_order(planned: Sequence[Job], spec: CompareSpec) -> list[Job]:
-    """The jobs in the order the compare names them (log, filter, strategy, then the grid), for
-    the report; the results table stays sorted by job id."""
+    """The jobs in the order the compare names them (log, filter, strategy, then the grid in the
+    order of its file), for the report; the results table stays sorted by job id."""
 
     logs = [str(src) for src in spec.logs]
 
-    def rank(job: Job) -> tuple[int, int, int, str]:
+    def rank(job: Job) -> tuple[int, int, int, tuple[int, ...], str]:
         return (
             logs.index(str(job.log)) if str(job.log) in logs else len(logs),
             spec.filters.index(job.filter_name) if job.filter_name in spec.filters else len(spec.filters),
             spec.strategies.index(job.strategy) if job.strategy in spec.strategies else len(spec.strategies),
+            _grid_rank(job, spec),
             json.dumps(job.params, sort_keys=True, default=str),
         )
 

@@ -3,9 +3,11 @@
 One run gives its appendix: metrics (online and delay-compensated side by side), the
 command line, the resolved configuration and every figure of :mod:`estwork.report.panels`.
 Several runs add, first, a comparison table sortable by any metric (a few lines of inline
-JavaScript, no network) and grouped bar charts (one colour per filter), then one section
-per run.  ``index.html`` embeds its figures (base64 PNG); ``index.md`` links
-``figures/*.png`` beside it.  The folder is written atomically with a ``report`` marker.
+JavaScript, no network), with a column per compare parameter that differs between the runs
+(tuning file, grid values), and grouped bar charts (one colour per filter, a group per log
+and grid point), then one section per run.  ``index.html`` embeds its figures (base64
+PNG); ``index.md`` links ``figures/*.png`` beside it.  The folder is written atomically
+with a ``report`` marker.
 """
 
 from __future__ import annotations
@@ -22,7 +24,17 @@ from typing import Any
 from estwork.eval.metrics import filtered_key
 from estwork.outputs import atomic_dir, check_output
 from estwork.replay.rundir import RunFolder, read_run
-from estwork.report.panels import COMPACT, RenderedFigure, comparison_bars, log_name, run_figures
+from estwork.report.panels import (
+    COMPACT,
+    RenderedFigure,
+    comparison_bars,
+    grid_point_text,
+    log_name,
+    param_text,
+    run_figures,
+    run_params,
+    varying_params,
+)
 
 __all__ = ["COMPARED_METRICS", "PAGE_CSS", "REPORT_KIND", "ReportSection", "figure_html", "write_report"]
 
@@ -184,6 +196,13 @@ def _sort_value(value: Any) -> str:
     return repr(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else ""
 
 
+def _param_cell(value: Any) -> str:
+    """A parameter's table cell: sorted by the number, or by the text (a tuning file's name)."""
+    text = html.escape(param_text(value))
+    shown = _sort_value(value) or ("" if value is None else text)
+    return f'<td data-v="{shown}">{text}</td>'
+
+
 def _slug(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9]+", "-", text).strip("-").lower()
 
@@ -201,13 +220,18 @@ PAGE_CSS = _CSS
 
 
 def _run_section(
-    run: RunFolder, prefix: str, anchor: str, *, compact: bool, base: Path
+    run: RunFolder, prefix: str, anchor: str, *, compact: bool, base: Path, params: Sequence[str] = ()
 ) -> tuple[list[str], list[str], dict[str, bytes]]:
-    """The HTML and Markdown of one run's appendix, and its PNGs by file name."""
+    """The HTML and Markdown of one run's appendix, and its PNGs by file name.
+
+    ``params`` are the compare parameters that tell this run from the others (its heading names
+    their values).
+    """
     figures = run_figures(run, only=COMPACT if compact else None)
     level = 3 if compact else 2
     h, hx = "#" * level, f"h{level}"
-    title = f"{run.label} on {log_name(run)}"
+    point = grid_point_text(run, params)
+    title = f"{run.label}{f' ({point})' if point else ''} on {log_name(run)}"
     shown = _shown_path(run.path, base)
     command = str(run.config.get("command", "(not recorded)"))
     config_text = (run.path / "config.toml").read_text(encoding="utf-8")
@@ -285,7 +309,8 @@ figure_html = _figure_html
 
 def _comparison(runs: Sequence[RunFolder]) -> tuple[list[str], list[str], dict[str, bytes]]:
     present = [(k, t) for k, t in COMPARED_METRICS if any(k in r.metrics for r in runs)]
-    head = ["run", "log", "filter", "strategy", *(t for _, t in present)]
+    params = varying_params(runs)  # a compare's tuning file and grid values, where they differ
+    head = ["run", "log", "filter", "strategy", *params, *(t for _, t in present)]
     md = [
         "## Comparison",
         "",
@@ -293,16 +318,20 @@ def _comparison(runs: Sequence[RunFolder]) -> tuple[list[str], list[str], dict[s
         "measurement applied at its stamp (reprocess only). Bands are two-sided 95 % χ².",
         "",
         "| " + " | ".join(head) + " |",
-        "| " + " | ".join(["---"] * 4 + ["---:"] * len(present)) + " |",
+        "| " + " | ".join(["---"] * 4 + ["---:"] * (len(params) + len(present))) + " |",
     ]
     cells_html = []
     for i, r in enumerate(runs):
         base = [r.label, log_name(r), str(r.metrics.get("filter", "")), str(r.metrics.get("oosm", ""))]
+        given = [run_params(r).get(k) for k in params]
         vals = [r.metrics.get(k) for k, _ in present]
-        md.append("| " + " | ".join([*base, *(_fmt(v) for v in vals)]) + " |")
+        md.append(
+            "| " + " | ".join([*base, *(param_text(v) for v in given), *(_fmt(v) for v in vals)]) + " |"
+        )
         link = f'<a href="#run-{i:02d}">{html.escape(base[0])}</a>'
         tds = [f'<td data-v="{html.escape(base[0])}">{link}</td>']
         tds += [f'<td data-v="{html.escape(b)}">{html.escape(b)}</td>' for b in base[1:]]
+        tds += [_param_cell(v) for v in given]
         tds += [f'<td data-v="{_sort_value(v)}">{_fmt(v)}</td>' for v in vals]
         cells_html.append("<tr>" + "".join(tds) + "</tr>")
     out = [
@@ -387,10 +416,13 @@ def write_report(
     if len(loaded) > 1:
         html_parts.append("<h2>Runs</h2>")
         md += ["## Runs", ""]
+    params = varying_params(loaded)
     for i, run in enumerate(loaded):
         several = len(loaded) > 1
         prefix = f"run-{i:02d}-{_slug(log_name(run))}-{_slug(run.label)}-" if several else ""
-        h, m, p = _run_section(run, prefix, f"run-{i:02d}", compact=several, base=Path(out).parent)
+        h, m, p = _run_section(
+            run, prefix, f"run-{i:02d}", compact=several, base=Path(out).parent, params=params
+        )
         html_parts += h
         md += m
         _add_figures(pngs, p)

@@ -7,8 +7,10 @@ Only this module and ``build`` create matplotlib figures; both force the ``Agg``
 from __future__ import annotations
 
 import io
+import json
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import matplotlib
 
@@ -35,8 +37,12 @@ __all__ = [
     "RenderedFigure",
     "comparison_bars",
     "figure_png",
+    "grid_point_text",
     "log_name",
+    "param_text",
     "run_figures",
+    "run_params",
+    "varying_params",
 ]
 
 DPI = 80
@@ -345,8 +351,116 @@ _HATCH_NAMES: dict[str | None, str] = {
 }
 
 
+_SHOWN_APART = ("log", "filter", "oosm")
+"""Job parameters that a report shows in columns of their own (log, and the run's label)."""
+
+
+def run_params(run: RunFolder) -> dict[str, Any]:
+    """What a compare set for this job beside its log, filter and strategy: tuning file, grid values.
+
+    Args:
+        run: A run folder.
+
+    Returns:
+        The ``[params]`` of its ``config.toml`` (``config``, one key per grid axis: the value
+        or ``<key>.scale`` factor, and the scaled ``<key>``) without ``log``, ``filter`` and
+        ``oosm``; empty for a run of ``estwork replay``.
+    """
+    params = run.config.get("params")
+    if not isinstance(params, dict):
+        return {}
+    return {str(k): v for k, v in params.items() if k not in _SHOWN_APART}
+
+
+def varying_params(runs: Sequence[RunFolder]) -> list[str]:
+    """The :func:`run_params` keys whose value differs between the runs, in first-seen order.
+
+    A key some runs lack counts as differing; a key every run has with one value (one tuning,
+    a grid axis of one value) is left out.
+    """
+    keys: dict[str, None] = {}
+    for run in runs:
+        keys.update(dict.fromkeys(run_params(run)))
+    return [k for k in keys if len({json.dumps(run_params(r).get(k), sort_keys=True) for r in runs}) > 1]
+
+
+def param_text(value: Any) -> str:
+    """A parameter value as a report shows it: numbers to 4 significant digits, lists bracketed."""
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    if isinstance(value, list):
+        return "[" + ", ".join(param_text(v) for v in value) + "]"
+    return "—" if value is None else str(value)
+
+
+def grid_point_text(run: RunFolder, keys: Sequence[str]) -> str:
+    """``key = value, ...`` of ``keys`` for this run (``""`` without keys), e.g. for its heading."""
+    params = run_params(run)
+    return ", ".join(f"{k} = {param_text(params.get(k))}" for k in keys)
+
+
+def _point_keys(runs: Sequence[RunFolder]) -> list[str]:
+    """The varying parameters that tell grid points apart: a scale axis by its factor alone (the
+    scaled value it gives differs between filters, whose tunings start from different values)."""
+    varying = varying_params(runs)
+    return [k for k in varying if f"{k}.scale" not in varying]
+
+
+def _order_key(value: Any) -> tuple[int, float, str]:
+    """Numbers by value, then anything else by its text."""
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        return (0, float(value), "")
+    return (1, 0.0, json.dumps(value, sort_keys=True))
+
+
+@dataclass(frozen=True, slots=True)
+class _BarGroups:
+    """Where each run's bar goes: a group per log and grid point, a bar per ``filter/oosm``.
+
+    Attributes:
+        groups: ``(log, grid point values)`` of each group, in x order.
+        labels: Run labels (``filter/oosm``), the bars of each group in order.
+        runs: The run of each ``(group index, label)``.
+        point_keys: The parameters a grid point is made of (empty: one group per log).
+    """
+
+    groups: list[tuple[str, tuple[str, ...]]]
+    labels: list[str]
+    runs: dict[tuple[int, str], RunFolder]
+    point_keys: list[str]
+
+
+def _bar_groups(runs: Sequence[RunFolder]) -> _BarGroups:
+    keys = _point_keys(runs)
+
+    def place(run: RunFolder) -> tuple[str, tuple[Any, ...]]:
+        params = run_params(run)
+        return log_name(run), tuple(params.get(k) for k in keys)
+
+    places = {json.dumps(place(r), sort_keys=True): place(r) for r in runs}
+    ordered = sorted(places.values(), key=lambda p: (p[0], tuple(_order_key(v) for v in p[1])))
+    index = {json.dumps(p, sort_keys=True): i for i, p in enumerate(ordered)}
+    placed = {(index[json.dumps(place(r), sort_keys=True)], r.label): r for r in runs}
+    groups = [(log, tuple(param_text(v) for v in point)) for log, point in ordered]
+    return _BarGroups(groups, sorted({r.label for r in runs}), placed, keys)
+
+
+def _group_ticks(bars: _BarGroups) -> list[str]:
+    """Tick text of each group: its grid values, under the log's name when there are several logs."""
+    several = len({log for log, _ in bars.groups}) > 1
+    out = []
+    for log, point in bars.groups:
+        lines = ([log] if several or not point else []) + ([", ".join(point)] if point else [])
+        out.append("\n".join(lines))
+    return out
+
+
 def comparison_bars(runs: Sequence[RunFolder], keys: Sequence[tuple[str, str]]) -> list[RenderedFigure]:
-    """Grouped bar charts in one figure: a panel per metric, groups by log, a bar per run.
+    """Grouped bar charts in one figure: a panel per metric, a group per log and grid point, a bar per run.
+
+    Runs of a compare over a grid (or over several tunings) are grouped by the parameters
+    that differ between them (:func:`varying_params`; a scale axis by its factor), named
+    under each group, so that every run has its own bar.
 
     Args:
         runs: The runs.
@@ -355,22 +469,24 @@ def comparison_bars(runs: Sequence[RunFolder], keys: Sequence[tuple[str, str]]) 
     Returns:
         One figure (``compare_metrics``), or none when no run has any of the keys.
     """
-    logs = sorted({log_name(r) for r in runs})
-    labels = sorted({r.label for r in runs})
+    bars = _bar_groups(runs)
+    labels = bars.labels
     charted = [(k, u) for k, u in keys if any(isinstance(r.metrics.get(k), (int, float)) for r in runs)]
     if not charted:
         return []
     cols = 2
     rows = (len(charted) + cols - 1) // cols
-    group_w = max(4.5, 0.28 * len(logs) * len(labels) + 1.5)
+    group_w = max(4.5, 0.28 * len(bars.groups) * len(labels) + 1.5)
     fig, grid = plt.subplots(rows, cols, figsize=(2 * group_w, 2.9 * rows + 0.8), squeeze=False)
     axes = [a for row in grid for a in row]
     width = 0.8 / max(len(labels), 1)
-    x = np.arange(len(logs), dtype=np.float64)
+    x = np.arange(len(bars.groups), dtype=np.float64)
+    ticks = _group_ticks(bars)
     for ax, (key, unit) in zip(axes, charted, strict=False):
-        values = {(log_name(r), r.label): r.metrics.get(key) for r in runs}
         for j, lab in enumerate(labels):
-            ys = [values.get((log, lab)) for log in logs]
+            ys = [
+                bars.runs[(g, lab)].metrics.get(key) if (g, lab) in bars.runs else None for g in range(len(x))
+            ]
             heights = [float(y) if isinstance(y, (int, float)) else np.nan for y in ys]
             ax.bar(
                 x + (j - (len(labels) - 1) / 2) * width,
@@ -381,8 +497,10 @@ def comparison_bars(runs: Sequence[RunFolder], keys: Sequence[tuple[str, str]]) 
                 edgecolor="white",
                 label=lab,
             )
-        ax.set_xticks(x, logs)
-        ax.set_xlim(-0.5, len(logs) - 0.5)
+        ax.set_xticks(x, ticks)
+        ax.set_xlim(-0.5, len(x) - 0.5)
+        if bars.point_keys:
+            ax.set_xlabel(", ".join(bars.point_keys), fontsize="small")
         ax.set_ylabel(unit.rsplit("[", 1)[-1].rstrip("]").replace("-", "fraction") if "[" in unit else "")
         ax.set_title(unit, fontsize="medium")
         ax.grid(True, axis="y", alpha=0.3)
@@ -396,7 +514,8 @@ def comparison_bars(runs: Sequence[RunFolder], keys: Sequence[tuple[str, str]]) 
         {lab.rsplit("/", 1)[-1] for lab in labels} & set(STRATEGY_HATCH), key=list(STRATEGY_HATCH).index
     )
     hatches = [f"{s} {_HATCH_NAMES.get(STRATEGY_HATCH[s], 'plain')}" for s in shown]
-    cap = "Metrics of every run, grouped by log; one colour per filter" + (
+    by = f"log and {', '.join(bars.point_keys)} (named under each group)" if bars.point_keys else "log"
+    cap = f"Metrics of every run, grouped by {by}; one colour per filter" + (
         f"; bars by delay strategy: {', '.join(hatches)}." if len(hatches) > 1 else "."
     )
     return [RenderedFigure("compare_metrics", cap, png)]

@@ -65,6 +65,21 @@ def test_compare_two_tunings_then_resume(
     assert "2 jobs, 0 run now, 2 done before" in capsys.readouterr().out
 
 
+def test_the_best_job_line_of_a_grid_compare_names_its_grid_point(
+    bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    grid = tmp_path / "g.toml"
+    grid.write_text("[measurement]\nposition_std_m = [0.01, 0.05]\n")
+    out = tmp_path / "cmp"
+    args = ["compare", str(bag), "--filters", "ekf", "--oosm", "naive", "--grid", str(grid)]
+    assert main([*args, "--init", "truth", "-o", str(out), "-q"]) == 0, capsys.readouterr().err
+    (line,) = [s for s in capsys.readouterr().out.splitlines() if s.startswith("lowest position_rmse_m")]
+    table = pd.read_csv(out / "results.csv")
+    best = table.sort_values("position_rmse_m").iloc[0]
+    point = f"measurement.position_std_m = {best['measurement.position_std_m']:g}"
+    assert f"ekf/naive (default, {point}, job {best['job_id']})" in line
+
+
 def test_a_log_that_does_not_load_is_one_line_and_writes_nothing(
     bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -7,6 +7,7 @@ import contextlib
 import importlib.machinery
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -266,6 +267,26 @@ def test_the_report_gets_every_finished_run(
     assert oosm == sorted(oosm, key=spec.strategies.index) and len(set(oosm)) > 1
     assert got["out"] == out / "report" and "ekf" in got["title"] and got["force"] is True
     assert list(result.runs) == runs  # what the report shows, for a caller that writes its own
+
+
+def test_the_report_of_a_grid_compare_has_a_column_with_each_runs_grid_value(
+    reference: CompareResult,
+) -> None:
+    md = (reference.out / "report" / "index.md").read_text(encoding="utf-8")
+    head, _, *rows = [line for line in md.split("## Runs")[0].splitlines() if line.startswith("| ")]
+    cells = [[c.strip() for c in row.strip("|").split("|")] for row in rows]
+    column = [c.strip() for c in head.strip("|").split("|")].index("measurement.position_std_m")
+    assert [(r[0], r[column]) for r in cells] == [  # the runs as the compare names them, grid in order
+        ("ekf/naive", "0.01"),
+        ("ekf/naive", "0.02"),
+        ("ekf/reprocess", "0.01"),
+        ("ekf/reprocess", "0.02"),
+    ]
+    page = (reference.out / "report" / "index.html").read_text(encoding="utf-8")
+    assert "<th>measurement.position_std_m</th>" in page
+    assert page.count('<td data-v="0.01">0.01</td>') == 2 and page.count('<td data-v="0.02">0.02</td>') == 2
+    titles = re.findall(r"<h3>([^<]+)</h3>", page)  # each run's section names its grid point
+    assert len(set(titles)) == 4 and all("measurement.position_std_m = 0.0" in t for t in titles)
 
 
 def test_a_compare_asked_for_no_report_writes_none_and_lists_its_runs(

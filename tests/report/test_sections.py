@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import json
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -12,11 +13,12 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt
 import numpy as np
+import pandas as pd
 import pytest
 from PIL import Image
 
 from estwork.errors import DataError
-from estwork.replay.rundir import read_run
+from estwork.replay.rundir import RunFolder, read_run
 from estwork.report.build import ReportSection, write_report
 from estwork.report.panels import DPI, STRATEGY_HATCH, comparison_bars, figure_png
 from estwork.report.sections import flight_section, tune_section
@@ -161,3 +163,47 @@ def test_the_bars_name_each_strategy_by_its_hatch(run_folders: list[Path]) -> No
     assert "naive plain" in fig.caption and "reprocess hatched /" in fig.caption
     assert STRATEGY_HATCH["reprocess"] == "//" and STRATEGY_HATCH["naive"] is None
     assert len(set(STRATEGY_HATCH.values())) == len(STRATEGY_HATCH)  # every strategy its own hatch
+
+
+def _grid_run(filt: str, oosm: str, position_std_m: float, rmse_m: float) -> RunFolder:
+    """A compare job's run read back, as far as the bars need it (no estimates)."""
+    params = {"log": "/data/f.bag", "filter": filt, "config": "default", "oosm": oosm}
+    params["measurement.position_std_m"] = position_std_m
+    return RunFolder(
+        path=Path("jobs") / f"{filt}-{oosm}-{position_std_m}",
+        config={"log": "/data/f.bag", "filter": filt, "oosm": oosm, "params": params},
+        metrics={"filter": filt, "oosm": oosm, "position_rmse_m": rmse_m},
+        states=pd.DataFrame(),
+        innovations=pd.DataFrame(),
+        filtered=None,
+        truth_at=None,
+        marker={},
+    )
+
+
+def test_the_bars_of_a_grid_compare_show_every_grid_point(monkeypatch: pytest.MonkeyPatch) -> None:
+    from matplotlib.axes import Axes
+
+    drawn: list[float] = []
+    ticks: list[str] = []
+    bar, set_xticks = Axes.bar, Axes.set_xticks
+
+    def record_bar(self: Axes, x: Any, height: Any, *args: Any, **kw: Any) -> Any:
+        drawn.extend(float(h) for h in np.atleast_1d(height) if np.isfinite(h))
+        return bar(self, x, height, *args, **kw)
+
+    def record_ticks(self: Axes, positions: Any, labels: Any = None, **kw: Any) -> Any:
+        ticks.extend(str(t) for t in labels or ())
+        return set_xticks(self, positions, labels, **kw)
+
+    monkeypatch.setattr(Axes, "bar", record_bar)
+    monkeypatch.setattr(Axes, "set_xticks", record_ticks)
+    runs = [
+        _grid_run(filt, oosm, std, rmse)
+        for (filt, oosm), base in ((("ekf", "naive"), 0.08), (("eskf", "reprocess"), 0.01))
+        for std, rmse in ((0.005, base + 0.001), (0.01, base + 0.002), (0.02, base + 0.003))
+    ]
+    (fig,) = comparison_bars(runs, [("position_rmse_m", "pos. RMSE [m]")])
+    assert sorted(drawn) == sorted(r.metrics["position_rmse_m"] for r in runs)  # one bar per run
+    assert [t for t in ticks if t] == ["0.005", "0.01", "0.02"]  # a group per grid point, in order
+    assert "measurement.position_std_m" in fig.caption
