@@ -395,13 +395,14 @@ def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     from estwork.config import dump_toml
-    from estwork.control.scores import WINDOW_START_S, limits_text, score_summary
+    from estwork.control.scores import WINDOW_START_S, score_summary
     from estwork.errors import ConfigError, DataWarning, EstworkError
     from estwork.filters import make_filter, names
     from estwork.filters.tuning import GateTuning
     from estwork.oosm import Gate, make_strategy, pick_options
     from estwork.oosm.registry import STRATEGIES
     from estwork.outputs import atomic_dir, check_output
+    from estwork.report.flight_text import limits_text
 
     paths = (args.scenario, args.config, args.gains, args.from_log)
     inputs = [Path(p) for p in paths if p and Path(p).exists()]
@@ -630,7 +631,6 @@ def _fly_folder(
     """
     from estwork.cli import progress_enabled
     from estwork.config import dump_toml, to_mapping
-    from estwork.control.scores import limits_text
     from estwork.eval import metrics, with_nees
     from estwork.eval.metrics import truth_at_estimates
     from estwork.filters import make_filter
@@ -645,6 +645,7 @@ def _fly_folder(
     from estwork.replay.recorders import CompensatedRecorder, InnovationRecorder, OnlineRecorder
     from estwork.replay.stats import ReplayStats
     from estwork.report.flight_page import write_flight_report
+    from estwork.report.flight_text import limits_text
     from estwork.sim.closed_loop import fly
 
     gains = flight_gains(sc, gains_name)
@@ -781,7 +782,7 @@ def _fmt(v: float | None, unit: str) -> str:
 
 def _settling(m: dict[str, Any]) -> str:
     """The settling time, ``never (… m off at the end …)`` when it was never reached, ``—`` in still air."""
-    from estwork.control.scores import never_settled_text
+    from estwork.report.flight_text import never_settled_text
 
     if m.get("settled") is False:
         return never_settled_text(m.get("final_position_error_m"))

@@ -24,9 +24,9 @@ from typing import Any
 import pandas as pd
 
 from estwork.config import read_toml
-from estwork.control.scores import never_settled_text
 from estwork.errors import DataError
 from estwork.outputs import atomic_dir, check_output, read_marker
+from estwork.report.flight_text import never_settled_text
 
 __all__ = [
     "FLIGHT_COMPARE_KIND",

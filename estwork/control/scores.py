@@ -27,8 +27,6 @@ __all__ = [
     "WINDOW_START_S",
     "ContestScores",
     "contest_scores",
-    "limits_text",
-    "never_settled_text",
     "score_summary",
     "settling_time",
 ]
@@ -99,40 +97,6 @@ SEED_SCORES: dict[str, ContestScores] = {
 
 WINDOW_START_S = 10.0
 """Start of the position-RMS window after the first sample [s] (DESIGN §7)."""
-
-
-def never_settled_text(final_position_error_m: float | None, band_m: float = SETTLING_BAND_M) -> str:
-    """How a settling time that was never reached is shown: ``never (0.33 m off at the end)``.
-
-    Args:
-        final_position_error_m: ``‖p − p_ref‖`` at the end of the flight [m], None when unknown.
-        band_m: The settling band [m].
-    """
-    if final_position_error_m is None or not math.isfinite(final_position_error_m):
-        return f"never (outside the {band_m:g} m band at the end)"
-    return f"never ({final_position_error_m:.2f} m off at the end, band {band_m:g} m)"
-
-
-def limits_text(metrics: Mapping[str, Any]) -> str | None:
-    """``at the tilt limit 2.00 s from 12.20 s, rotors at their speed limit 0.10 s from …``.
-
-    Args:
-        metrics: A flight's ``metrics.json``: ``tilt_limit_s``, ``tilt_limit_from_s``,
-            ``rotor_speed_limit_s``, ``rotor_speed_limit_from_s`` [s]
-            (:meth:`estwork.sim.closed_loop.LimitTimes.as_dict`).
-
-    Returns:
-        The text, None when the flight was never at a limit (or the keys are absent).
-    """
-    parts = []
-    for key, what in (
-        ("tilt_limit", "at the tilt limit"),
-        ("rotor_speed_limit", "rotors at their speed limit"),
-    ):
-        held_s, from_s = metrics.get(f"{key}_s"), metrics.get(f"{key}_from_s")
-        if isinstance(held_s, int | float) and held_s > 0 and isinstance(from_s, int | float):
-            parts.append(f"{what} {held_s:.2f} s from {from_s:.2f} s")
-    return ", ".join(parts) or None
 
 
 def settling_time(t_s: FloatArray, error_m: FloatArray, onset_s: float, band_m: float) -> float:

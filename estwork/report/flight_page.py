@@ -23,11 +23,11 @@ import matplotlib.pyplot as plt
 import pandas as pd
 
 from estwork.config import read_toml
-from estwork.control.scores import limits_text, never_settled_text
 from estwork.errors import DataError
 from estwork.replay.rundir import RunFolder
 from estwork.report import flight as ff
 from estwork.report.build import PAGE_CSS, figure_html
+from estwork.report.flight_text import limits_text, never_settled_text
 from estwork.report.panels import RenderedFigure, figure_png, run_figures
 
 __all__ = ["ESTIMATION_FIGURES", "FLIGHT_FIGURES", "SCORES", "flight_figures", "write_flight_report"]

@@ -454,7 +454,7 @@ def test_a_flight_that_never_settles_is_told_from_one_without_a_disturbance(
     line = capsys.readouterr().out
     m = json.loads((out / "metrics.json").read_text())
     assert m["settling_time_s"] is None and m["settled"] is False and m["final_position_error_m"] > 0.05
-    never = f"never ({m['final_position_error_m']:.2f} m off at the end, band 0.05 m)"
+    never = f"never ({m['final_position_error_m']:.2f} m off at the end)"
     assert f"settling {never}" in line and never in (out / "report.html").read_text()
     still = json.loads((flights["truth"] / "metrics.json").read_text())
     assert still["settling_time_s"] is None and still["settled"] is None

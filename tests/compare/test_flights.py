@@ -128,4 +128,4 @@ def test_a_flight_not_of_the_task_is_never_bold_and_one_that_never_settled_says_
     table = pd.DataFrame([flight_row(short), flight_row(_flight(tmp_path / "never", truth, never))])
     rows = markdown_table(table).splitlines()[-2:]
     assert "**" not in rows[0] and note in rows[0], rows[0]
-    assert "| never (0.33 m off at the end, band 0.05 m) | **0.0200** |" in rows[1], rows[1]
+    assert "| never (0.33 m off at the end) | **0.0200** |" in rows[1], rows[1]

@@ -102,7 +102,7 @@ def test_the_summary_of_several_flights_gives_mean_and_worst_and_keeps_a_flight_
 
 
 def test_a_flight_that_never_settles_is_told_from_one_without_a_disturbance() -> None:
-    from estwork.control.scores import never_settled_text
+    from estwork.report.flight_text import never_settled_text
 
     errors = [0.0, 0.0, 0.01, 0.2, 0.01, 0.06, 0.04, 0.33]  # outside the band at the last sample
     t_ns, p, p_ref, omega = _flight(errors, [0.0] * 8)
@@ -111,4 +111,4 @@ def test_a_flight_that_never_settles_is_told_from_one_without_a_disturbance() ->
     assert never.settling_dict() == {"settled": False, "final_position_error_m": pytest.approx(0.33)}
     still = contest_scores(t_ns, p, p_ref, omega, window_start_s=0.0)
     assert still.settling_time_s is None and still.settled is None
-    assert never_settled_text(never.final_position_error_m) == "never (0.33 m off at the end, band 0.05 m)"
+    assert never_settled_text(never.final_position_error_m) == "never (0.33 m off at the end)"

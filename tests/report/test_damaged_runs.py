@@ -13,6 +13,7 @@ import pytest
 from estwork.cli import main
 from estwork.io import save
 from estwork.outputs import MARKER, atomic_dir
+from estwork.replay.rundir import FILES_DIGEST, file_digest
 from estwork.sim.kinematic import SyntheticSpec, synthetic_log
 
 
@@ -152,6 +153,9 @@ def test_report_takes_the_metrics_estwork_writes(
     assert any(isinstance(v, bool) for v in doc.values()) and any(isinstance(v, list) for v in doc.values())
     doc |= {"diverged": "position beyond 1e6 m at t_ns 5", "nis_mean": None, "wall_s": None}
     (run / "metrics.json").write_text(json.dumps(doc))
+    marker = json.loads((run / MARKER).read_text())  # as if the run had written these values
+    marker[FILES_DIGEST]["metrics.json"] = file_digest(run / "metrics.json")
+    (run / MARKER).write_text(json.dumps(marker))
     code, err = _report(capsys, run, tmp_path / "r")
     assert code == 0, err
 
