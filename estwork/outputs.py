@@ -226,6 +226,10 @@ def _not_replaceable(
         marker = read_marker(out)
         if marker is None and recognise is not None and recognise(out):
             return None  # a folder output without a marker that carries estwork's own mark (a ROS 2 bag)
+        if marker is None and (out / MARKER).exists():
+            return (
+                f"output {shown} exists and its {MARKER} cannot be read (damaged or not estwork's); {never}"
+            )
         if marker is None:
             return f"output {shown} exists and is a folder estwork did not write (no {MARKER}); {never}"
         if marker.get("kind") not in (kind, None):

@@ -130,7 +130,30 @@ def plan_compare(spec: CompareSpec) -> list[Job]:
     jobs = expand_jobs(spec, logs)
     _check_initial_tables(jobs)
     _check_pairs(jobs)
+    _check_kernels(spec)
     return jobs
+
+
+def _check_kernels(spec: CompareSpec) -> None:
+    """Refuse, before any job runs, ``--backend fast`` with a pair no compiled kernel runs.
+
+    Raises:
+        FilterError: Naming the pair and what to do.
+    """
+    if spec.options.backend != "fast":
+        return
+    from estwork.errors import FilterError
+    from estwork.fast.api import has_kernel
+
+    for name in spec.filters:
+        for strategy in spec.strategies:
+            if not has_kernel(name, strategy):
+                msg = (
+                    f"--backend fast has no compiled kernel for {name!r} with --oosm {strategy}; use "
+                    "--backend auto (compiled where a kernel runs the replay, filterpy elsewhere) or "
+                    "leave the pair out"
+                )
+                raise FilterError(msg)
 
 
 def _check_pairs(jobs: Sequence[Job]) -> None:

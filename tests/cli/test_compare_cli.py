@@ -92,6 +92,28 @@ def test_a_log_that_does_not_load_is_one_line_and_writes_nothing(
     assert not out.exists()
 
 
+def test_backend_fast_with_a_pair_no_kernel_runs_is_refused_before_any_job(
+    bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "cmp"
+    argv = ["compare", str(bag), "--filters", "ekf", "--oosm", "naive,horizon", "--backend", "fast"]
+    assert main([*argv, "--init", "truth", "-o", str(out), "-q"]) == 1
+    line = _error_line(capsys)
+    assert "no compiled kernel for 'ekf' with --oosm horizon" in line and "--backend auto" in line
+    assert not out.exists()
+
+
+def test_a_folder_whose_marker_cannot_be_read_is_named_so(
+    bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "cmp"
+    out.mkdir()
+    (out / ".estwork.json").write_text("garbage{")
+    assert main(["compare", str(bag), "--filters", "ekf", "--oosm", "naive", "-o", str(out), "-q"]) == 1
+    assert "its .estwork.json cannot be read (damaged or not estwork's)" in _error_line(capsys)
+    assert [p.name for p in out.iterdir()] == [".estwork.json"]
+
+
 def test_a_bad_grid_is_one_line(bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     grid = tmp_path / "g.toml"
     grid.write_text("[process]\naccel_noise_density = {scale = [0.5, 2]}\n")
