@@ -79,3 +79,13 @@ def test_one_sensor_that_is_fused_gives_no_such_warning(recwarn: pytest.Warnings
     half = FULL.pose[["px", "py", "pz", "t_recv_ns"]].iloc[::2]
     replay(_second_sensor(FULL, half), "ekf", "reprocess", dataclasses.replace(TUNING), init="truth")
     assert not [w for w in recwarn if "pose sensor" in str(w.message)]
+
+
+def test_a_batched_pass_counts_them_as_a_single_replay_does() -> None:
+    from estwork.fast.sweep import replay_batch
+
+    wider = dataclasses.replace(
+        TUNING, measurement=dataclasses.replace(TUNING.measurement, position_std_m=0.02)
+    )
+    for est in replay_batch(LOG, "ekf", "reprocess", [TUNING, wider], init="truth"):
+        assert est is not None and est.stats.updates_after_end == AHEAD
