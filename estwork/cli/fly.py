@@ -703,7 +703,7 @@ def _fly_folder(
             return done
         record.unlink(missing_ok=True)  # the folder is flown again: no record may vouch for it meanwhile
     max_w = sc.vehicle.max_rotor_speed_radps
-    tick, close = progress_bar(n_imu, progress_enabled(args), f"fly {sc.name} seed {sc.seed}")
+    tick, close = progress_bar(n_imu, progress_enabled(args), f"fly {sc.name} seed {sc.seed}", unit="step")
     try:
         result = fly(sc, gains, estimator=live, tick=tick, stop=divergence_check(max_w, 1.0 / sc.imu.rate_hz))
     finally:

@@ -82,6 +82,16 @@ MAX_JOBS = 1024
 """Most parallel ``--jobs``."""
 
 
+def _number(text: str) -> float | None:
+    """``float(text)``, or None for what is not a number (``float`` reads ``1_0`` as 10: refused)."""
+    if "_" in text:
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        return None
+
+
 def parse_finite(text: str, what: str) -> float:
     """``float(text)``, refusing what is not a finite number.
 
@@ -95,11 +105,10 @@ def parse_finite(text: str, what: str) -> float:
     Raises:
         argparse.ArgumentTypeError: Not a number, or nan / inf.
     """
-    try:
-        value = float(text)
-    except ValueError:
+    value = _number(text)
+    if value is None:
         msg = f"expected a number ({what}), got {text!r}"
-        raise argparse.ArgumentTypeError(msg) from None
+        raise argparse.ArgumentTypeError(msg)
     if not math.isfinite(value):
         msg = f"expected a finite number ({what}), got {text!r}"
         raise argparse.ArgumentTypeError(msg)

@@ -10,13 +10,16 @@ from collections.abc import Callable
 __all__ = ["progress_bar"]
 
 
-def progress_bar(total: int, enabled: bool, desc: str) -> tuple[Callable[[int], None], Callable[[], None]]:
+def progress_bar(
+    total: int, enabled: bool, desc: str, unit: str = "msg"
+) -> tuple[Callable[[int], None], Callable[[], None]]:
     """A tqdm bar on stderr when ``enabled``.
 
     Args:
         total: Expected number of items.
         enabled: Whether to show a bar at all.
         desc: Label in front of the bar.
+        unit: What an item is (``msg``: a message or event; ``step``: a simulation tick).
 
     Returns:
         ``(tick, close)``: ``tick(n)`` advances by n items, ``close()`` removes the bar.
@@ -28,7 +31,7 @@ def progress_bar(total: int, enabled: bool, desc: str) -> tuple[Callable[[int], 
     size = _fixed_size()
     bar = tqdm(
         total=total,
-        unit="msg",
+        unit=unit,
         unit_scale=True,
         desc=desc,
         file=sys.stderr,

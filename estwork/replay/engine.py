@@ -189,7 +189,11 @@ def warn_unused(log: Log, est: Estimates) -> None:
         f"{log.meta.source}: no measurement was ever applied ({n_meas} in the log: "
         f"{s.updates_too_late} too late or stamped before the start, {s.updates_dropped} dropped, "
         f"{s.updates_gated} gated, {s.updates_after_end} stamped after the last IMU sample{unheard}); "
-        "check the pose stamps against the IMU's (--pose-time-offset)"
+        + (
+            "--oosm drop discards every pose later than --drop-tolerance: give a larger one, or use reprocess"
+            if s.updates_dropped and s.updates_dropped >= n_meas - s.updates_gated
+            else "check the pose stamps against the IMU's (--pose-time-offset)"
+        )
     )
     warnings.warn(msg, DataWarning, stacklevel=3)
 

@@ -201,3 +201,18 @@ def test_resuming_a_tune_with_the_log_path_written_otherwise_resumes(  # type: i
     result = cli("tune", relative, *argv, "-o", str(out))
     assert result.code == 0, result.err
     assert json.loads((out / "fit.json").read_text())["fit"]["resumed_evaluations"] == 1
+
+
+def test_a_number_with_an_underscore_is_refused(cli, tiny_bag: Path, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    result = cli("replay", str(tiny_bag), "--pose-time-offset=1_0", "-o", str(tmp_path / "r"))
+    assert result.code == 2 and "expected a number (seconds), got '1_0'" in result.err
+    assert not (tmp_path / "r").exists()
+
+
+def test_every_pose_dropped_points_to_the_drop_tolerance(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    bag = save(synthetic_log(SyntheticSpec(duration_s=2.0), seed=3), tmp_path / "late.bag", format="ros1")
+    argv = ["replay", str(bag), "--filter", "ekf", "--init", "truth", "--oosm", "drop"]
+    result = cli(*argv, "--drop-tolerance", "0.01", "-o", str(tmp_path / "r"))
+    assert result.code == 0, result.err
+    (warning,) = [w for w in result.warnings if "no measurement was ever applied" in w]
+    assert "40 dropped" in warning and "give a larger one" in warning and "--pose-time-offset" not in warning
