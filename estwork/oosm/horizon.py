@@ -113,6 +113,7 @@ class Horizon(Strategy[HorizonOptions]):
         self._pending: list[Measurement] = []
         self._steps: deque[_Step] = deque()
         self._final: list[Estimate] = []
+        self._started = False  # the initial state handed out as the first compensated one
         self._reported: set[int] = set()  # ids of re-queued measurements whose innovation was handed out
         self._now_ns = filt.t_ns
         self._out = OutputPredictor(filt)
@@ -219,8 +220,15 @@ class Horizon(Strategy[HorizonOptions]):
         self._pending.extend(again)
         return True
 
+    def _start(self) -> None:
+        """Before the first event: the initial state is the first compensated one (as ``reprocess``'s)."""
+        if not self._started:
+            self._started = True
+            self._final.append(self.filt.estimate())
+
     def on_imu(self, imu: ImuSample) -> list[Update]:
         """Step the output predictor to the sample, then the delayed filter up to its horizon."""
+        self._start()
         self._now_ns = imu.t_ns
         self._imu.append(imu)
         self._out.step(imu)
@@ -231,6 +239,7 @@ class Horizon(Strategy[HorizonOptions]):
 
     def on_measurement(self, z: Measurement) -> list[Update]:
         """Wait for the horizon to pass the stamp; one later than the delay rewinds and grows it."""
+        self._start()
         lag_ns = self._now_ns - z.t_ns
         if lag_ns > self.horizon_ns:
             self.counts.too_late += 1

@@ -44,6 +44,8 @@ def test_horizon_fuses_what_it_held_back_and_reaches_the_last_imu_sample() -> No
     est = replay(LOG, "ekf", "horizon", TUNING, init="truth", strategy_options={"delay_s": 0.15})
     assert est.filtered is not None and ref.filtered is not None
     assert est.filtered.index[-1] == ref.filtered.index[-1] == T_LAST_NS
+    assert list(est.filtered.index) == list(ref.filtered.index)  # the initial state's row included
+    np.testing.assert_allclose(est.filtered.iloc[0].to_numpy(), ref.filtered.iloc[0].to_numpy(), atol=1e-12)
     tail = ref.filtered.index[ref.filtered.index > T_LAST_NS - 300_000_000]  # what the horizon held back
     np.testing.assert_allclose(
         est.filtered.loc[tail].to_numpy(), ref.filtered.loc[tail].to_numpy(), atol=1e-9
