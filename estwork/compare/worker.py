@@ -31,7 +31,7 @@ from estwork.compare.jobs import Job, log_fingerprint
 from estwork.compare.spec import LogSource
 from estwork.errors import DataError, DataWarning
 from estwork.io.log import Log
-from estwork.outputs import MARKER, atomic_dir, is_complete, read_marker, write_atomic_text
+from estwork.outputs import is_complete, read_marker, write_atomic_text
 from estwork.replay.rundir import FILES_DIGEST, changed_files, file_digest
 
 __all__ = ["ERROR_FILE", "MAX_GROUP", "JobOutcome", "execute_group", "execute_job", "group_jobs", "is_done"]
@@ -156,11 +156,8 @@ def _write_run(
         "log": str(job.params.get("log", job.log.path)),
         "job_id": job.job_id,
     }
-    with atomic_dir(job_dir, "run", marker=marker) as tmp:
-        write_run(tmp, est, config, result, truth_at=at, attitude_wb=log.imu)
-        # the marker is written last, with the digests
-        files = sorted(f for f in tmp.iterdir() if f.is_file() and f.name != MARKER)
-        marker[FILES_DIGEST] = {f.name: file_digest(f) for f in files}
+    # the marker, written last, holds every file's digest (FILES_DIGEST, which is_done checks)
+    write_run(job_dir, est, config, result, truth_at=at, marker=marker, attitude_wb=log.imu)
 
 
 def _finish(job: Job, job_dir: Path, log: Log, est: Any) -> JobOutcome:

@@ -94,7 +94,7 @@ def _estimates(job: ReplayJob, inputs: FastInputs, result: FastResult) -> Estima
         reprocessed_steps=c.reprocessed_steps,
         wall_s=result.wall_s,
         imu_steps_per_s=c.imu_steps / result.wall_s if result.wall_s > 0 else float("nan"),
-    ).with_after_end(job.inputs.n_meas)  # also for a batched pass's tunings, which skip the engine
+    ).with_after_end(job.inputs.n_meas)  # a batched pass's tunings come here too
     produces = STRATEGIES[job.strategy].produces_compensated
     pv_cov = None
     if job.keep_pv_cov and result.pv_cov is not None:

@@ -207,7 +207,7 @@ def _run(job: ReplayJob, *, check_every: int) -> Estimates:
             reprocessed_steps=c.reprocessed_steps,
             wall_s=wall_s,
             imu_steps_per_s=stepper.steps / wall_s if wall_s > 0 else float("nan"),
-        )
+        ).with_after_end(inputs.n_meas)
         produces = STRATEGIES[job.strategy].produces_compensated
         return Estimates(
             online.frame(),

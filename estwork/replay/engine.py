@@ -7,7 +7,6 @@ produces goes to recorders; scoring against truth is ``estwork.eval``'s job.
 
 from __future__ import annotations
 
-import dataclasses
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
@@ -137,18 +136,9 @@ def replay(
     job = prepare_replay(
         log, filt, strategy, tuning, init=init, strategy_options=options, tick=tick, recorders=recorders
     )
-    try:
-        est = run(job)
-    except DivergenceError as err:
-        err.estimates = _with_after_end(err.estimates, job.inputs.n_meas)
-        raise
-    est = _with_after_end(est, job.inputs.n_meas)
+    est = run(job)  # its stats count updates_after_end (every backend's ReplayStats.with_after_end)
     warn_unused(log, est)
     return est
-
-
-def _with_after_end(est: Estimates, delivered: int) -> Estimates:
-    return dataclasses.replace(est, stats=est.stats.with_after_end(delivered))
 
 
 def warn_unused(log: Log, est: Estimates) -> None:
